@@ -1,0 +1,67 @@
+"""Entry point of the ``ctc`` console script."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+
+import ctc
+from ctc.cli import demo, rig, selfcheck
+from ctc.errors import CtcError
+
+SUBCOMMANDS = (selfcheck, demo, rig)
+"""Modules with a ``register(subparsers)`` function; add a new subcommand module here."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ctc`` argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="ctc",
+        description="Computed Tomography of Chemiluminescence on an annular combustor rig.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {ctc.__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
+    parser.add_argument("--log-file", metavar="PATH", help="also write the log to this file")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in SUBCOMMANDS:
+        module.register(subparsers)
+    return parser
+
+
+def configure_logging(verbosity: int, log_file: str | None) -> None:
+    """Log to stderr (warnings by default) and optionally to a file (always info and above)."""
+    level = logging.WARNING - 10 * min(verbosity, 2)
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    handlers[0].setLevel(level)
+    if log_file:
+        file_handler = logging.FileHandler(log_file, encoding="utf-8")
+        file_handler.setLevel(min(level, logging.INFO))
+        handlers.append(file_handler)
+    logging.basicConfig(
+        level=min(level, logging.INFO if log_file else level),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        handlers=handlers,
+        force=True,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``ctc``; returns the exit code (0 ok, 1 a check failed, 2 an error, 130 interrupted)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    configure_logging(args.verbose, args.log_file)
+    try:
+        return int(args.func(args) or 0)
+    except CtcError as exc:
+        for line in str(exc).splitlines() or [type(exc).__name__]:
+            print(f"ctc: error: {line}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ctc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

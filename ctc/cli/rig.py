@@ -1,0 +1,38 @@
+"""``ctc rig check|show``: validate a rig file, or print the embedded default simulated rig."""
+
+from __future__ import annotations
+
+import argparse
+
+from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
+from ctc.config import default_sim_rig_path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("rig", help="validate or show a rig configuration")
+    actions = parser.add_subparsers(dest="rig_action", metavar="ACTION", required=True)
+    check = actions.add_parser("check", help="validate a rig file and print a summary as JSON")
+    add_rig_options(check)
+    check.set_defaults(func=run_check)
+    show = actions.add_parser("show", help="print the embedded default simulated rig (a template)")
+    show.set_defaults(func=run_show)
+
+
+def run_check(args: argparse.Namespace) -> int:
+    rig = resolve_rig(args)
+    print_json(
+        {
+            "rig": rig.name,
+            "source": str(rig_source(args)),
+            "simulated": rig.is_simulated,
+            "mfc": {name: {"role": u.role, "gas": u.gas, "full_scale_slpm": u.full_scale_slpm} for name, u in rig.mfc.items()},
+            "sensors": [s.name for s in rig.sensors],
+            "view_angle_range_deg": [rig.camera.hinge.min_angle_deg, rig.camera.hinge.max_angle_deg],
+        }
+    )
+    return 0
+
+
+def run_show(args: argparse.Namespace) -> int:
+    print(default_sim_rig_path().read_text(encoding="utf-8"), end="")
+    return 0

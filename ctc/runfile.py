@@ -1,0 +1,334 @@
+"""One HDF5 file per recorded run: the writer, the reader and the crash-safety rules.
+
+The schema is described in ``docs/run-file.md``. The rules that keep data safe:
+
+- A run is written under ``NAME.h5.partial`` with root attribute ``status = "partial"``, flushed after
+  every appended chunk. Only when the writer completes does it set ``status = "complete"``, flush,
+  close, ``fsync`` and rename the file to ``NAME.h5``. So a file at its final name is always complete.
+- An exception (or Ctrl-C) inside the writer's ``with`` block marks the file ``aborted`` and leaves it
+  at the ``.partial`` name. A SIGKILL leaves it ``partial``. Either way earlier runs are untouched.
+- A resumed run is rewritten from the start: an existing ``.partial`` file is deleted, never appended to.
+- A complete run is never overwritten unless ``overwrite=True``.
+- The reader reports a file that is not complete (by name, by attribute or because HDF5 cannot open
+  it) as such, and retries an SWMR-written file with ``swmr=True``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+import ctc
+from ctc.errors import RunFileError
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = "1.0"
+RUN_KINDS = ("calibration", "calibration_repeat", "unforced", "forced", "dark", "background", "flat", "tuning")
+STATUSES = ("complete", "partial", "aborted")
+PARTIAL_SUFFIX = ".partial"
+GROUPS = ("camera", "daq", "forcing", "mfc", "events")
+
+
+def utc_now() -> str:
+    """Current UTC time as ISO 8601 with a ``Z``."""
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def partial_path(path: str | Path) -> Path:
+    """Where the run at ``path`` lives while it is being written."""
+    path = Path(path)
+    return path.with_name(path.name + PARTIAL_SUFFIX)
+
+
+class RunExistsError(RunFileError):
+    """A complete run already exists at the target path."""
+
+
+class RunWriter:
+    """Write one run file crash-safely. Use as a context manager.
+
+    Parameters
+    ----------
+    path:
+        Final path of the run (``.../forced.h5``); data goes to ``path + ".partial"`` until complete.
+    kind:
+        One of :data:`RUN_KINDS`.
+    view_angle_deg:
+        Camera view angle of the run (``None`` for runs without a view, e.g. tuning).
+    rig_toml, run_toml:
+        The rig configuration and this run's configuration as TOML text, stored verbatim.
+    overwrite:
+        Replace a complete run at ``path`` (default: refuse).
+    swmr:
+        Switch the file to HDF5 single-writer/multiple-reader mode at :meth:`begin_streaming`, so
+        readers can follow a live recording; after that no new datasets can be created.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        kind: str,
+        *,
+        view_angle_deg: float | None = None,
+        rig_toml: str = "",
+        run_toml: str = "",
+        overwrite: bool = False,
+        swmr: bool = False,
+    ) -> None:
+        if kind not in RUN_KINDS:
+            raise RunFileError(f"run kind {kind!r} is not one of {', '.join(RUN_KINDS)}")
+        self.path = Path(path)
+        self.partial = partial_path(self.path)
+        self.kind = kind
+        self._swmr = swmr
+        if self.path.exists() and not overwrite:
+            raise RunExistsError(f"{self.path} is a complete run; refusing to overwrite it (use overwrite)")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.partial.exists():
+            log.info("rewriting partial run %s from the start", self.partial)
+            self.partial.unlink()
+        self._file: h5py.File | None = h5py.File(self.partial, "w", libver="latest")
+        root = self._file.attrs
+        root["format_version"] = FORMAT_VERSION
+        root["kind"] = kind
+        root["status"] = "partial"
+        root["start_utc"] = utc_now()
+        root["end_utc"] = ""
+        root["view_angle_deg"] = np.nan if view_angle_deg is None else float(view_angle_deg)
+        root["rig_toml"] = rig_toml
+        root["run_toml"] = run_toml
+        root["package_version"] = ctc.__version__
+        root["abort_reason"] = ""
+        for name in GROUPS:
+            self._file.create_group(name)
+        events = self._file["events"]
+        events.create_dataset("utc", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(256,))
+        events.create_dataset("level", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(256,))
+        events.create_dataset("message", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(256,))
+        self._file.flush()
+        self.log_event(f"run started: kind={kind}")
+
+    # -- context manager -------------------------------------------------------------------------
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
+        if self._file is None:
+            return
+        if exc_type is None:
+            self.complete()
+        else:
+            self.abort(f"{exc_type.__name__}: {exc}" if str(exc) else exc_type.__name__)
+
+    @property
+    def file(self) -> h5py.File:
+        """The open HDF5 file (for groups and attributes not covered by the helpers)."""
+        if self._file is None:
+            raise RunFileError(f"{self.partial} is already closed")
+        return self._file
+
+    # -- writing ---------------------------------------------------------------------------------
+    def write_dataset(self, name: str, data: Any, units: str, **attrs: Any) -> h5py.Dataset:
+        """Write a whole dataset at ``name`` (e.g. ``"daq/pressure_pa"``) with its ``units``."""
+        dset = self.file.create_dataset(name, data=data)
+        dset.attrs["units"] = units
+        for key, value in attrs.items():
+            dset.attrs[key] = value
+        self.file.flush()
+        return dset
+
+    def create_growing(
+        self, name: str, row_shape: tuple[int, ...], dtype: Any, units: str, chunk_rows: int = 1, **attrs: Any
+    ) -> h5py.Dataset:
+        """Create an extendable dataset of rows shaped ``row_shape`` (e.g. frames, time series)."""
+        dset = self.file.create_dataset(
+            name,
+            shape=(0, *row_shape),
+            maxshape=(None, *row_shape),
+            dtype=dtype,
+            chunks=(max(1, chunk_rows), *row_shape),
+        )
+        dset.attrs["units"] = units
+        for key, value in attrs.items():
+            dset.attrs[key] = value
+        return dset
+
+    def create_frames(self, rows: int, cols: int, bit_depth: int, **settings: Any) -> h5py.Dataset:
+        """Create ``/camera/frames`` (N, rows, cols) uint16 and ``/camera/frame_time_s``."""
+        if bit_depth not in (8, 12, 16):
+            raise RunFileError(f"bit_depth = {bit_depth}: must be 8, 12 or 16")
+        frames = self.create_growing("camera/frames", (rows, cols), np.uint16, "counts", bit_depth=bit_depth)
+        self.create_growing("camera/frame_time_s", (), np.float64, "s", chunk_rows=4096)
+        for key, value in settings.items():
+            self.file["camera"].attrs[key] = value
+        self.file.flush()
+        return frames
+
+    def append(self, name: str, rows: Any) -> None:
+        """Append ``rows`` to the extendable dataset ``name`` and flush."""
+        dset = self.file[name]
+        rows = np.asarray(rows, dtype=dset.dtype)
+        if rows.shape[1:] != dset.shape[1:]:
+            raise RunFileError(f"{name}: rows shaped {rows.shape[1:]} do not match {dset.shape[1:]}")
+        start = dset.shape[0]
+        dset.resize(start + rows.shape[0], axis=0)
+        dset[start:] = rows
+        self.file.flush()
+
+    def append_frames(self, frames: Any, frame_time_s: Any | None = None) -> None:
+        """Append a chunk of frames (n, rows, cols) and, optionally, their times in seconds."""
+        frames = np.asarray(frames)
+        if frames.ndim == 2:
+            frames = frames[np.newaxis]
+        bit_depth = int(self.file["camera/frames"].attrs["bit_depth"])
+        if frames.size and int(frames.max()) >= 2**bit_depth:
+            raise RunFileError(f"frame values exceed the {bit_depth}-bit range")
+        self.append("camera/frames", frames)
+        if frame_time_s is not None:
+            self.append("camera/frame_time_s", np.atleast_1d(frame_time_s))
+
+    def set_attrs(self, group: str, **attrs: Any) -> None:
+        """Set attributes on ``group`` (``"/"`` for the root)."""
+        target = self.file[group].attrs
+        for key, value in attrs.items():
+            target[key] = value
+        self.file.flush()
+
+    def log_event(self, message: str, level: str = "info") -> None:
+        """Append a line to ``/events`` (UTC time, level, message)."""
+        events = self.file["events"]
+        n = events["message"].shape[0]
+        for key, value in (("utc", utc_now()), ("level", level), ("message", message)):
+            events[key].resize(n + 1, axis=0)
+            events[key][n] = value
+        self.file.flush()
+
+    def begin_streaming(self) -> None:
+        """Enter SWMR mode (when requested): from now on only appends to existing datasets."""
+        if self._swmr:
+            self.file.swmr_mode = True
+
+    # -- ending ----------------------------------------------------------------------------------
+    def complete(self) -> Path:
+        """Mark the run complete and move it to its final name; returns the final path."""
+        self._finish("complete", "")
+        _fsync_file(self.partial)
+        os.replace(self.partial, self.path)
+        _fsync_dir(self.path.parent)
+        log.info("run complete: %s", self.path)
+        return self.path
+
+    def abort(self, reason: str) -> Path:
+        """Mark the run aborted (it stays at the ``.partial`` name); returns its path."""
+        self._finish("aborted", reason)
+        log.warning("run aborted: %s (%s)", self.partial, reason)
+        return self.partial
+
+    def _finish(self, status: str, reason: str) -> None:
+        file = self.file
+        if file.swmr_mode:  # attributes cannot change in SWMR mode: reopen normally
+            file.close()
+            file = h5py.File(self.partial, "r+", libver="latest")
+        self._file = file
+        if status == "aborted":
+            self.log_event(f"run aborted: {reason}", level="error")
+        else:
+            self.log_event("run complete")
+        file.attrs["status"] = status
+        file.attrs["abort_reason"] = reason
+        file.attrs["end_utc"] = utc_now()
+        file.flush()
+        file.close()
+        self._file = None
+
+
+def _fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# -- reading -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunInfo:
+    """What a reader can say about a run file without trusting it."""
+
+    path: Path
+    status: str
+    """``complete``, ``partial`` or ``aborted``; ``partial`` also for an unreadable file."""
+    readable: bool
+    kind: str = ""
+    error: str = ""
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        return self.status == "complete"
+
+
+def _open_tolerant(path: Path) -> h5py.File:
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        return h5py.File(path, "r", libver="latest", swmr=True)
+
+
+def inspect_run(path: str | Path) -> RunInfo:
+    """Describe the run file at ``path`` (final or ``.partial`` name); never raises for a bad file."""
+    path = Path(path)
+    if not path.exists():
+        raise RunFileError(f"no run file at {path}")
+    named_partial = path.name.endswith(PARTIAL_SUFFIX)
+    try:
+        with _open_tolerant(path) as f:
+            attrs = {k: _plain(v) for k, v in f.attrs.items()}
+    except OSError as exc:
+        return RunInfo(path, "partial", readable=False, error=f"HDF5 cannot open it: {exc}")
+    status = str(attrs.get("status", "partial"))
+    if status not in STATUSES:
+        status = "partial"
+    if named_partial and status == "complete":
+        status = "partial"  # crashed between marking and renaming: not trusted as complete
+    if not named_partial and status != "complete":
+        return RunInfo(path, status, True, str(attrs.get("kind", "")), "not marked complete", attrs)
+    return RunInfo(path, status, True, str(attrs.get("kind", "")), "", attrs)
+
+
+@contextmanager
+def open_run(path: str | Path, *, allow_partial: bool = False) -> Iterator[h5py.File]:
+    """Open a run file for reading. A run that is not complete is refused unless ``allow_partial``."""
+    info = inspect_run(path)
+    if not info.complete and not allow_partial:
+        raise RunFileError(f"{info.path} is {info.status}" + (f" ({info.error})" if info.error else ""))
+    if not info.readable:
+        raise RunFileError(f"{info.path} cannot be read: {info.error}")
+    with _open_tolerant(Path(path)) as f:
+        yield f
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
