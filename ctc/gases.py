@@ -7,17 +7,41 @@ number of O2 molecules per fuel molecule for complete combustion (CxHy: x + y/4)
 from __future__ import annotations
 
 ALICAT_GAS_INDEX: dict[str, int] = {
-    "Air": 0, "Ar": 1, "CH4": 2, "CO": 3, "CO2": 4, "C2H6": 5, "H2": 6, "He": 7, "N2": 8, "N2O": 9,
-    "Ne": 10, "O2": 11, "C3H8": 12, "n-C4H10": 13, "C2H2": 14, "C2H4": 15, "i-C4H10": 16, "Kr": 17,
-    "Xe": 18, "SF6": 19,
+    "Air": 0,
+    "Ar": 1,
+    "CH4": 2,
+    "CO": 3,
+    "CO2": 4,
+    "C2H6": 5,
+    "H2": 6,
+    "He": 7,
+    "N2": 8,
+    "N2O": 9,
+    "Ne": 10,
+    "O2": 11,
+    "C3H8": 12,
+    "n-C4H10": 13,
+    "C2H2": 14,
+    "C2H4": 15,
+    "i-C4H10": 16,
+    "Kr": 17,
+    "Xe": 18,
+    "SF6": 19,
 }
 """Alicat standard gas numbers, by the short name the units display."""
 
 ALICAT_GAS_BY_INDEX: dict[int, str] = {i: name for name, i in ALICAT_GAS_INDEX.items()}
 
 STOICH_O2_PER_FUEL: dict[str, float] = {
-    "CH4": 2.0, "C2H6": 3.5, "C3H8": 5.0, "n-C4H10": 6.5, "i-C4H10": 6.5, "C2H2": 2.5, "C2H4": 3.0,
-    "H2": 0.5, "CO": 0.5,
+    "CH4": 2.0,
+    "C2H6": 3.5,
+    "C3H8": 5.0,
+    "n-C4H10": 6.5,
+    "i-C4H10": 6.5,
+    "C2H2": 2.5,
+    "C2H4": 3.0,
+    "H2": 0.5,
+    "CO": 0.5,
 }
 """Moles of O2 per mole of fuel for complete combustion."""
 

@@ -33,7 +33,16 @@ from ctc.errors import RunFileError
 log = logging.getLogger(__name__)
 
 FORMAT_VERSION = "1.0"
-RUN_KINDS = ("calibration", "calibration_repeat", "unforced", "forced", "dark", "background", "flat", "tuning")
+RUN_KINDS = (
+    "calibration",
+    "calibration_repeat",
+    "unforced",
+    "forced",
+    "dark",
+    "background",
+    "flat",
+    "tuning",
+)
 STATUSES = ("complete", "partial", "aborted")
 PARTIAL_SUFFIX = ".partial"
 GROUPS = ("camera", "daq", "forcing", "mfc", "events")
@@ -97,7 +106,7 @@ class RunWriter:
         if self.partial.exists():
             log.info("rewriting partial run %s from the start", self.partial)
             self.partial.unlink()
-        self._file: h5py.File | None = h5py.File(self.partial, "w", libver="latest")
+        self._file: h5py.File | None = h5py.File(self.partial, "w", libver=("latest" if swmr else "earliest"))
         root = self._file.attrs
         root["format_version"] = FORMAT_VERSION
         root["kind"] = kind
@@ -114,7 +123,9 @@ class RunWriter:
         events = self._file["events"]
         events.create_dataset("utc", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(256,))
         events.create_dataset("level", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(256,))
-        events.create_dataset("message", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(256,))
+        events.create_dataset(
+            "message", shape=(0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(256,)
+        )
         self._file.flush()
         self.log_event(f"run started: kind={kind}")
 
@@ -289,7 +300,7 @@ class RunInfo:
 def _open_tolerant(path: Path) -> h5py.File:
     try:
         return h5py.File(path, "r")
-    except OSError:
+    except (OSError, RuntimeError):
         return h5py.File(path, "r", libver="latest", swmr=True)
 
 
@@ -302,7 +313,7 @@ def inspect_run(path: str | Path) -> RunInfo:
     try:
         with _open_tolerant(path) as f:
             attrs = {k: _plain(v) for k, v in f.attrs.items()}
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:  # h5py raises either for a damaged file
         return RunInfo(path, "partial", readable=False, error=f"HDF5 cannot open it: {exc}")
     status = str(attrs.get("status", "partial"))
     if status not in STATUSES:

@@ -50,7 +50,9 @@ def check_clock(rig: RigConfig, workdir: Path) -> Check:
     real, sim = time.monotonic() - real0, clock.now() - sim0
     ratio = sim / real if real > 0 else float("inf")
     ok = abs(ratio - speed) <= 0.05 * speed
-    return Check("clock", ok, f"{sim:.2f} s simulated in {real:.3f} s real (x{ratio:.1f}, configured x{speed:g})")
+    return Check(
+        "clock", ok, f"{sim:.2f} s simulated in {real:.3f} s real (x{ratio:.1f}, configured x{speed:g})"
+    )
 
 
 def check_run_files(rig: RigConfig, workdir: Path) -> Check:
@@ -63,9 +65,10 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
     writer = RunWriter(layout.run_path(0.0, "background"), "background", view_angle_deg=0.0)
     writer.abort("self-check interruption")
     states = layout.runs(0.0)
-    ok = states == {"background": "aborted", "dark": "complete"} and inspect_run(
-        layout.run_path(0.0, "dark")
-    ).complete
+    ok = (
+        states == {"background": "aborted", "dark": "complete"}
+        and inspect_run(layout.run_path(0.0, "dark")).complete
+    )
     return Check("run files", ok, f"states after a complete and an aborted run: {states}")
 
 

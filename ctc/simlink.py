@@ -114,7 +114,9 @@ class SimLinkClient:
         self._file = self._sock.makefile("rwb")
         self._lock = threading.Lock()
 
-    def call(self, method: str, params: dict[str, Any] | None = None, payload: bytes = b"") -> tuple[Any, bytes]:
+    def call(
+        self, method: str, params: dict[str, Any] | None = None, payload: bytes = b""
+    ) -> tuple[Any, bytes]:
         """Send a request and wait for its reply; raises :class:`SimLinkError` on an error reply."""
         with self._lock:
             try:

@@ -103,4 +103,6 @@ class PinholeCamera:
         return cls(np.asarray(data["matrix"]), data["image_shape"])
 
     def __repr__(self) -> str:
-        return f"PinholeCamera(centre_mm={np.round(self.centre_mm, 3).tolist()}, image_shape={self.image_shape})"
+        return (
+            f"PinholeCamera(centre_mm={np.round(self.centre_mm, 3).tolist()}, image_shape={self.image_shape})"
+        )

@@ -15,7 +15,9 @@ from ctc.selfcheck import run_selfcheck
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="run the main job on the embedded simulated rig")
-    parser.add_argument("--out", type=Path, default=Path("ctc-demo"), help="output folder (default ./ctc-demo)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("ctc-demo"), help="output folder (default ./ctc-demo)"
+    )
     parser.set_defaults(func=run)
 
 

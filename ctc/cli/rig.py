@@ -25,7 +25,10 @@ def run_check(args: argparse.Namespace) -> int:
             "rig": rig.name,
             "source": str(rig_source(args)),
             "simulated": rig.is_simulated,
-            "mfc": {name: {"role": u.role, "gas": u.gas, "full_scale_slpm": u.full_scale_slpm} for name, u in rig.mfc.items()},
+            "mfc": {
+                name: {"role": u.role, "gas": u.gas, "full_scale_slpm": u.full_scale_slpm}
+                for name, u in rig.mfc.items()
+            },
             "sensors": [s.name for s in rig.sensors],
             "view_angle_range_deg": [rig.camera.hinge.min_angle_deg, rig.camera.hinge.max_angle_deg],
         }

@@ -70,7 +70,9 @@ class Solenoid(Section):
     backend: Literal["sim", "nidaqmx"] = "sim"
     line: str = Field("Dev1/port0/line0", description="digital output line driving the heartbeat")
     heartbeat_period_s: PositiveFloat = 0.1
-    watchdog_timeout_s: PositiveFloat = Field(0.5, description="relay drops out after this long without heartbeat")
+    watchdog_timeout_s: PositiveFloat = Field(
+        0.5, description="relay drops out after this long without heartbeat"
+    )
 
     @model_validator(mode="after")
     def _period(self) -> Solenoid:
@@ -94,12 +96,16 @@ class Safety(Section):
 
     phi_min: PositiveFloat = Field(0.5, description="lowest equivalence ratio allowed")
     phi_max: PositiveFloat = Field(1.3, description="highest equivalence ratio allowed")
-    flashback_min_velocity_m_s: PositiveFloat = Field(8.0, description="bulk velocity below which flashback is a risk")
+    flashback_min_velocity_m_s: PositiveFloat = Field(
+        8.0, description="bulk velocity below which flashback is a risk"
+    )
     hot_run_max_s: PositiveFloat = 120.0
     cool_down_s: NonNegativeFloat = 600.0
     ignition_timeout_s: PositiveFloat = 5.0
     purge_air_slpm: PositiveFloat = Field(100.0, description="air kept on after a stop to purge and cool")
-    flow_tolerance_fraction: PositiveFloat = Field(0.05, description="allowed |reading - setpoint| / setpoint")
+    flow_tolerance_fraction: PositiveFloat = Field(
+        0.05, description="allowed |reading - setpoint| / setpoint"
+    )
     flow_deviation_delay_s: PositiveFloat = 2.0
     max_failed_polls: PositiveInt = 3
     max_pressure_amplitude_pa: PositiveFloat = 2000.0

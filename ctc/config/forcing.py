@@ -35,7 +35,9 @@ class Fgen(Section):
     resource: str = Field("ASRL/dev/ttyUSB1::INSTR", description="VISA resource name")
     visa_library: str = Field("@py", description="pyvisa backend: '@py' (pyvisa-py) or a VISA library path")
     baud: int = Field(9600, ge=300, le=115200, description="RS232 baud set on the front panel")
-    load: Literal["high", "50", "600"] = Field("high", description="ZLOAD setting; the amplifier input is high-Z")
+    load: Literal["high", "50", "600"] = Field(
+        "high", description="ZLOAD setting; the amplifier input is high-Z"
+    )
     limits: FgenLimits = Field(default_factory=FgenLimits)
 
 

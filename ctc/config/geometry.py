@@ -49,7 +49,9 @@ class Annulus(Section):
     pitch_radius_mm: PositiveFloat = 85.0
     outer_diameter_mm: PositiveFloat = 210.0
     inner_diameter_mm: PositiveFloat = 130.0
-    axis_z_mm: float = Field(-85.0, description="Z of the annulus axis; the investigated burner is at the origin")
+    axis_z_mm: float = Field(
+        -85.0, description="Z of the annulus axis; the investigated burner is at the origin"
+    )
     optical_height_mm: PositiveFloat = 50.0
     speed_of_sound_m_s: PositiveFloat = Field(347.0, description="in the burner tubes (cold premix)")
 
@@ -60,4 +62,6 @@ class Enclosure(Section):
     outer_diameter_mm: PositiveFloat = 210.0
     wall_thickness_mm: PositiveFloat = 3.0
     material: str = Field("fused_silica", pattern="^(fused_silica|none)$")
-    painted_fraction: float = Field(2.0 / 3.0, ge=0.0, le=1.0, description="share of the inner surface painted matt black")
+    painted_fraction: float = Field(
+        2.0 / 3.0, ge=0.0, le=1.0, description="share of the inner surface painted matt black"
+    )

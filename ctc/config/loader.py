@@ -29,6 +29,8 @@ def format_validation_error(source: str, error: ValidationError, model: type[Bas
         message = item["msg"].removeprefix("Value error, ")
         if kind == "missing":
             lines.append(f"{source}: {key}: required key is missing")
+        elif isinstance(item["input"], dict):  # a rule across a whole table: the message names the keys
+            lines.append(f"{source}: {key}: {message}")
         else:
             lines.append(f"{source}: {key} = {item['input']!r}: {message}")
     return "\n".join(lines)

@@ -22,7 +22,9 @@ class Daq(Section):
     exposure_channel: str = Field("ai3", description="channel wired to the camera's exposure output")
     start_trigger: str = Field("/Dev1/PFI0", description="digital start-trigger line")
     filter_delay_samples: float = Field(
-        38.4, ge=0.0, description="delta-sigma filter delay, samples (read back from the device when possible)"
+        38.4,
+        ge=0.0,
+        description="delta-sigma filter delay, samples (read back from the device when possible)",
     )
 
     @model_validator(mode="after")

@@ -1,0 +1,100 @@
+"""The rig config schema: the default rig validates; every kind of mistake is refused with the key."""
+
+from __future__ import annotations
+
+import pytest
+
+from ctc.config import default_sim_rig, default_sim_rig_path, load_rig, load_rig_text
+from ctc.errors import ConfigError
+
+DEFAULT_TEXT = default_sim_rig_path().read_text(encoding="utf-8")
+
+
+def test_default_sim_rig_holds_the_design_facts():
+    rig = default_sim_rig()
+    assert rig.is_simulated
+    assert rig.burners.open_count == 3
+    assert rig.burners.tube_diameter_mm == 18.0 and rig.burners.bluff_body_diameter_mm == 13.0
+    assert [s.azimuth_deg for s in rig.sensors] == [0.0, 120.0, 240.0]
+    assert rig.speakers.azimuths_deg == [45.0, 135.0, 225.0, 315.0]
+    assert set(rig.mfc_units("air")) == {"air1", "air2"} and set(rig.mfc_units("fuel")) == {"fuel"}
+    assert rig.mfc["fuel"].gas == "C2H4"
+    assert rig.daq.sample_rate_hz == 51200.0
+
+
+def test_empty_file_gives_a_complete_default_rig():
+    rig = load_rig_text("", "empty.toml")
+    assert not rig.is_simulated
+    assert rig.camera.hinge.min_angle_deg == -70.0
+
+
+def _error(text: str) -> str:
+    with pytest.raises(ConfigError) as info:
+        load_rig_text(text, "bad.toml")
+    return str(info.value)
+
+
+def test_typo_in_a_key_names_the_key_and_the_allowed_ones():
+    message = _error(DEFAULT_TEXT.replace("tube_diameter_mm = 18.0", "tube_diamter_mm = 18.0"))
+    assert message.startswith("bad.toml: unknown key 'burners.tube_diamter_mm'")
+    assert "tube_diameter_mm" in message.split("allowed:")[1]
+    assert len(message.splitlines()) == 1
+
+
+def test_negative_diameter_names_key_value_and_rule():
+    message = _error(DEFAULT_TEXT.replace("tube_diameter_mm = 18.0", "tube_diameter_mm = -18.0"))
+    assert message == "bad.toml: burners.tube_diameter_mm = -18.0: Input should be greater than 0"
+
+
+def test_unknown_gas_lists_the_known_ones():
+    message = _error(DEFAULT_TEXT.replace('gas = "C2H4"', 'gas = "C2H5"'))
+    assert "mfc.fuel.gas = 'C2H5'" in message and "unknown gas" in message and "C2H4" in message
+
+
+def test_gas_names_are_case_insensitive_and_canonicalised():
+    rig = load_rig_text(DEFAULT_TEXT.replace('gas = "C2H4"', 'gas = "c2h4"'), "x.toml")
+    assert rig.mfc["fuel"].gas == "C2H4"
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("open_count = 3", "open_count = 2"), "azimuths_deg has 3 entries; open_count = 2"),
+        (("phi_min = 0.5", "phi_min = 1.5"), "phi_min = 1.5 must be below phi_max"),
+        (
+            ("sample_rate_hz = 51200.0", "sample_rate_hz = 100.0"),
+            "bad.toml: daq: sample_rate_hz = 100.0 is outside 1651.6..51200",
+        ),
+        (('unit_id = "C"', 'unit_id = "c"'), "mfc.fuel.unit_id = 'c'"),
+        (("heartbeat_period_s = 0.1", "heartbeat_period_s = 0.9"), "must be shorter than watchdog"),
+        (('name = "P3"', 'name = "P2"'), "sensor names repeat"),
+        (("channels = [1, 2, 3, 4]", "channels = [1, 2, 3, 5]"), "each must be a distinct fgen channel 1..4"),
+    ],
+)
+def test_inconsistent_values_are_refused_with_a_reason(change, expected):
+    old, new = change
+    assert old in DEFAULT_TEXT
+    assert expected in _error(DEFAULT_TEXT.replace(old, new, 1))
+
+
+def test_fuel_unit_with_the_wrong_gas_is_refused():
+    text = DEFAULT_TEXT.replace('gas = "C2H4"\nfirmware', 'gas = "CH4"\nfirmware')
+    assert "mfc.fuel: role 'fuel' needs gas 'C2H4', got 'CH4'" in _error(text)
+
+
+def test_missing_required_key_is_named():
+    assert "mfc.x.full_scale_slpm: required key is missing" in _error(
+        '[mfc.x]\nrole = "air"\nport = "/dev/ttyUSB0"\ngas = "Air"\n'
+    )
+
+
+def test_toml_syntax_error_and_missing_file(tmp_path):
+    assert _error("name = ").startswith("bad.toml: not valid TOML")
+    with pytest.raises(ConfigError, match="cannot read rig config"):
+        load_rig(tmp_path / "nope.toml")
+
+
+def test_round_trip_through_a_file(tmp_path):
+    path = tmp_path / "rig.toml"
+    path.write_text(DEFAULT_TEXT, encoding="utf-8")
+    assert load_rig(path) == default_sim_rig()
