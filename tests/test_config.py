@@ -98,3 +98,12 @@ def test_round_trip_through_a_file(tmp_path):
     path = tmp_path / "rig.toml"
     path.write_text(DEFAULT_TEXT, encoding="utf-8")
     assert load_rig(path) == default_sim_rig()
+
+
+def test_rig_config_reference_page_is_current():
+    from pathlib import Path
+
+    from ctc.config.reference import markdown_reference
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "rig-config.md"
+    assert page.read_text(encoding="utf-8") == markdown_reference(), "run: ctc rig reference > docs/rig-config.md"

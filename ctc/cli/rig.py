@@ -6,6 +6,7 @@ import argparse
 
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.config import default_sim_rig_path
+from ctc.config.reference import markdown_reference
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -16,6 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.set_defaults(func=run_check)
     show = actions.add_parser("show", help="print the embedded default simulated rig (a template)")
     show.set_defaults(func=run_show)
+    reference = actions.add_parser("reference", help="print the rig-config reference (Markdown)")
+    reference.set_defaults(func=run_reference)
 
 
 def run_check(args: argparse.Namespace) -> int:
@@ -38,4 +41,9 @@ def run_check(args: argparse.Namespace) -> int:
 
 def run_show(args: argparse.Namespace) -> int:
     print(default_sim_rig_path().read_text(encoding="utf-8"), end="")
+    return 0
+
+
+def run_reference(args: argparse.Namespace) -> int:
+    print(markdown_reference(), end="")
     return 0
