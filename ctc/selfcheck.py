@@ -63,7 +63,12 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
         run.create_frames(8, 10, 12)
         run.append_frames(frames, [0.0, 0.01])
     writer = RunWriter(layout.run_path(0.0, "background"), "background", view_angle_deg=0.0)
-    writer.abort("self-check interruption")
+    runfile_log = logging.getLogger("ctc.runfile")
+    previous, runfile_log.disabled = runfile_log.disabled, True  # the abort below is deliberate
+    try:
+        writer.abort("self-check interruption")
+    finally:
+        runfile_log.disabled = previous
     states = layout.runs(0.0)
     ok = (
         states == {"background": "aborted", "dark": "complete"}

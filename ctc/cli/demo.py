@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     rig = default_sim_rig()
     args.out.mkdir(parents=True, exist_ok=True)
-    results = run_selfcheck(rig, workdir=args.out)
+    results = run_selfcheck(rig)
     lines = [f"# ctc demo: {rig.name}", "", "| check | result | detail |", "| --- | --- | --- |"]
     lines += [f"| {r.name} | {'ok' if r.ok else 'FAILED'} | {r.detail} |" for r in results]
     report = args.out / "report.md"
