@@ -106,4 +106,6 @@ def test_rig_config_reference_page_is_current():
     from ctc.config.reference import markdown_reference
 
     page = Path(__file__).resolve().parents[1] / "docs" / "rig-config.md"
-    assert page.read_text(encoding="utf-8") == markdown_reference(), "run: ctc rig reference > docs/rig-config.md"
+    assert page.read_text(encoding="utf-8") == markdown_reference(), (
+        "run: ctc rig reference > docs/rig-config.md"
+    )

@@ -1,0 +1,206 @@
+"""Campaign plans as data: a TOML file validated against :class:`CampaignPlan`.
+
+A plan names its rig (``rig = "RIG.toml"``, relative to the plan; or ``--rig``/``--sim`` on the command
+line), the views (angles in degrees) and the runs each view records. Defaults are the thesis's: 50
+calibration images; unforced 1000 frames at 100 Hz; forced 20000 frames at 10 kHz with pressure at
+51.2 kHz. :func:`check_plan_against_rig` checks the plan against the rig's camera capability table and
+hinge range before any device is touched.
+
+The campaign directory is the folder holding the plan (``CAMPAIGN/campaign.toml``; see
+:mod:`ctc.layout`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, PositiveFloat, PositiveInt, model_validator
+
+from ctc.config import RigConfig
+from ctc.config.base import Section
+from ctc.config.loader import parse_toml, read_text, validate
+from ctc.errors import ConfigError
+
+
+class PlateSpec(Section):
+    """The dual-plane calibration plate (design.md)."""
+
+    front_rows: PositiveInt = 11
+    front_cols: PositiveInt = 11
+    back_rows: PositiveInt = 10
+    back_cols: PositiveInt = 10
+    spacing_mm: PositiveFloat = 10.0
+    plane_offset_mm: PositiveFloat = Field(2.0, description="distance between the two dot planes")
+    dot_diameter_mm: PositiveFloat = 1.5
+
+
+class CameraSettings(Section):
+    """Recording settings common to every run of the campaign."""
+
+    resolution: tuple[PositiveInt, PositiveInt] = Field((640, 400), description="(cols, rows)")
+    bit_depth: Literal[8, 12, 16] = 12
+    shutter_s: PositiveFloat | None = Field(None, description="exposure; default 1 / frame rate")
+
+
+class CalibrationRun(Section):
+    """Calibration images of the plate in the burner."""
+
+    images: PositiveInt = 50
+    plate: PlateSpec = Field(default_factory=PlateSpec)
+    repeat: bool = Field(
+        False, description="a second calibration after repositioning the plate (thesis 6.2.2)"
+    )
+    frame_rate_hz: PositiveFloat = 50.0
+
+
+class FramesRun(Section):
+    """A run of flame-free frames (dark: lens capped; background: rig hot, flame out)."""
+
+    enabled: bool = False
+    frames: PositiveInt = 100
+    frame_rate_hz: PositiveFloat = 100.0
+
+
+class UnforcedRun(Section):
+    """The flame without forcing."""
+
+    enabled: bool = True
+    frames: PositiveInt = 1000
+    frame_rate_hz: PositiveFloat = 100.0
+
+
+class ForcedRun(Section):
+    """The forced flame with synchronised pressure."""
+
+    enabled: bool = True
+    frames: PositiveInt = 20000
+    frame_rate_hz: PositiveFloat = 10000.0
+    pressure_sample_rate_hz: PositiveFloat = 51200.0
+    pressure_channels: list[str] = Field(
+        default_factory=lambda: ["P1", "P2", "P3"], description="sensor names recorded with the frames"
+    )
+    freq_hz: PositiveFloat = 955.0
+    target_spin_ratio: float | None = Field(1.0, ge=-1.0, le=1.0, description="tune to this first")
+    amplitude_pa: PositiveFloat = 400.0
+    setting: str | None = Field(None, description="a saved tuned forcing setting (file) instead of a target")
+    retune_hot: bool = True
+
+    @model_validator(mode="after")
+    def _forcing_source(self) -> ForcedRun:
+        if self.setting is None and self.target_spin_ratio is None:
+            raise ValueError("give either target_spin_ratio or setting")
+        if not self.pressure_channels:
+            raise ValueError("a forced run needs pressure_channels (the phase reference)")
+        return self
+
+
+class Flow(Section):
+    """The operating point."""
+
+    velocity_m_s: PositiveFloat = 18.0
+    phi: PositiveFloat = 0.95
+
+
+class View(Section):
+    """One camera position; ``runs`` limits which runs it records (default: all enabled)."""
+
+    angle_deg: float
+    runs: (
+        list[Literal["calibration", "calibration_repeat", "dark", "background", "unforced", "forced"]] | None
+    ) = None
+
+
+class CampaignPlan(Section):
+    """A whole campaign: views and the runs each records."""
+
+    name: str = "campaign"
+    rig: str | None = Field(None, description="rig file, relative to the plan")
+    views: list[View] = Field(min_length=1)
+    flow: Flow = Field(default_factory=Flow)
+    camera: CameraSettings = Field(default_factory=CameraSettings)
+    calibration: CalibrationRun = Field(default_factory=CalibrationRun)
+    dark: FramesRun = Field(default_factory=FramesRun)
+    background: FramesRun = Field(default_factory=FramesRun)
+    unforced: UnforcedRun = Field(default_factory=UnforcedRun)
+    forced: ForcedRun = Field(default_factory=ForcedRun)
+
+    @model_validator(mode="after")
+    def _unique_views(self) -> CampaignPlan:
+        angles = [round(v.angle_deg, 1) for v in self.views]
+        if len(set(angles)) != len(angles):
+            raise ValueError(f"views repeat an angle: {angles}")
+        return self
+
+    def runs_of(self, view: View) -> list[str]:
+        """Run kinds this view records, in the order they are recorded."""
+        enabled = ["calibration"]
+        if self.calibration.repeat:
+            enabled.append("calibration_repeat")
+        enabled += [k for k in ("dark", "background") if getattr(self, k).enabled]
+        enabled += [k for k in ("unforced", "forced") if getattr(self, k).enabled]
+        return [k for k in enabled if view.runs is None or k in view.runs]
+
+
+def load_plan(path: str | Path) -> CampaignPlan:
+    """Read and validate a campaign file."""
+    source = str(path)
+    return validate(CampaignPlan, parse_toml(read_text(path, "campaign file"), source), source)
+
+
+def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "campaign") -> None:
+    """Refuse a plan the rig cannot record, naming the key; touches no device."""
+    problems: list[str] = []
+    hinge = rig.camera.hinge
+    caps = rig.camera.capabilities
+    for i, view in enumerate(plan.views):
+        if not hinge.min_angle_deg <= view.angle_deg <= hinge.max_angle_deg:
+            problems.append(
+                f"views[{i}].angle_deg = {view.angle_deg}: outside the hinge range "
+                f"{hinge.min_angle_deg}..{hinge.max_angle_deg} deg"
+            )
+    cols, rows = plan.camera.resolution
+    if (cols, rows) not in {tuple(r) for r in caps.resolutions}:
+        allowed = ", ".join(f"{c}x{r}" for c, r in caps.resolutions)
+        problems.append(f"camera.resolution = {cols}x{rows}: the camera offers {allowed}")
+    if plan.camera.bit_depth not in caps.bit_depths:
+        problems.append(f"camera.bit_depth = {plan.camera.bit_depth}: the camera offers {caps.bit_depths}")
+    runs = {
+        "calibration": plan.calibration,
+        "dark": plan.dark,
+        "background": plan.background,
+        "unforced": plan.unforced,
+        "forced": plan.forced,
+    }
+    for key, run in runs.items():
+        if key != "calibration" and not run.enabled:
+            continue
+        rate = run.frame_rate_hz
+        if rate not in caps.frame_rates_hz:
+            problems.append(
+                f"{key}.frame_rate_hz = {rate:g}: the camera offers {[f'{r:g}' for r in caps.frame_rates_hz]}"
+            )
+        frames = run.images if key == "calibration" else run.frames
+        if frames > caps.max_frames:
+            name = "images" if key == "calibration" else "frames"
+            problems.append(f"{key}.{name} = {frames}: the camera memory holds at most {caps.max_frames}")
+    if plan.forced.enabled:
+        sensors = {s.name for s in rig.sensors}
+        missing = [c for c in plan.forced.pressure_channels if c not in sensors]
+        if missing:
+            problems.append(f"forced.pressure_channels = {missing}: the rig's sensors are {sorted(sensors)}")
+        if plan.forced.pressure_sample_rate_hz > rig.daq.sample_rate_hz:
+            problems.append(
+                f"forced.pressure_sample_rate_hz = {plan.forced.pressure_sample_rate_hz:g}: "
+                f"above the DAQ's {rig.daq.sample_rate_hz:g}"
+            )
+    if problems:
+        raise ConfigError("\n".join(f"{source}: {p}" for p in problems))
+
+
+def resolve_rig_path(plan: CampaignPlan, plan_path: str | Path) -> Path | None:
+    """The rig file the plan names, relative to the plan's folder (None when it names none)."""
+    if plan.rig is None:
+        return None
+    rig = Path(plan.rig)
+    return rig if rig.is_absolute() else Path(plan_path).parent / rig

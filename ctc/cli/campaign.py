@@ -1,0 +1,44 @@
+"""``ctc campaign status``: the state of every planned run of a campaign."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from acquisition.plan import load_plan
+from acquisition.status import campaign_status, pending_runs
+from ctc.cli.common import print_json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("campaign", help="campaign-wide actions")
+    actions = parser.add_subparsers(dest="campaign_action", metavar="ACTION", required=True)
+    status = actions.add_parser("status", help="which views and runs are complete, partial or missing")
+    status.add_argument(
+        "--config", type=Path, required=True, metavar="campaign.toml", help="the campaign plan"
+    )
+    status.add_argument("--json", action="store_true", help="one JSON object instead of a table")
+    status.set_defaults(func=run_status)
+
+
+def run_status(args: argparse.Namespace) -> int:
+    plan = load_plan(args.config)
+    status = campaign_status(plan, args.config.parent)
+    if args.json:
+        print_json(
+            {
+                "campaign": plan.name,
+                "views": [{"angle_deg": v.angle_deg, "runs": v.runs} for v in status],
+                "pending": [{"angle_deg": a, "kind": k} for a, k in pending_runs(status)],
+            }
+        )
+        return 0
+    kinds = list(dict.fromkeys(k for v in status for k in v.runs))
+    print(f"campaign {plan.name!r} in {args.config.parent.resolve()}")
+    print(f"{'view':>8}  " + "  ".join(f"{k:>18}" for k in kinds))
+    for v in status:
+        cells = "  ".join(f"{v.runs.get(k, '-'):>18}" for k in kinds)
+        print(f"{v.angle_deg:>+8.1f}  {cells}")
+    done = sum(v.complete for v in status)
+    print(f"{done} of {len(status)} views complete; {len(pending_runs(status))} runs to record")
+    return 0
