@@ -1,10 +1,14 @@
-"""Streaming mean and per-bin mean images of a run's frames.
+"""Streaming mean and per-bin mean images of a run's frames, with the input checksum in the same pass.
 
 Frames are read in chunks of ``chunk_frames`` and never held as a stack: memory is
-``O(n_bins * rows * cols)`` whatever the frame count. The sums are float64 (exact for 12-bit counts
-up to 2^40 frames). A checksum of the raw frame bytes (BLAKE2b) is computed in the same pass, so the
-provenance of a result names exactly the data it came from. While one chunk is being summed and
-hashed in worker threads (numpy and hashlib release the GIL), the next is read from the file.
+``O(n_bins * rows * cols)`` whatever the frame count. Sums are float64 (exact for 12-bit counts up
+to 2^40 frames). One numba kernel, parallel over image rows, adds each frame to its bin and folds it
+into the checksum, so averaging runs at close to the file's read rate; the kernel sums one chunk while the next is read.
+
+Checksum (``fnv1a-pixel64``): for every pixel, ``h = 0xcbf29ce484222325``, then for each frame in file
+order ``h = (h XOR value) * 0x100000001b3 mod 2^64`` (FNV-1a over the pixel's time series); the digest is
+BLAKE2b-160 of the ``(rows, cols)`` array of ``h`` as little-endian uint64 bytes. It depends on every
+value, its pixel and its frame order, not on the chunking; :func:`frames_checksum` recomputes it.
 """
 
 from __future__ import annotations
@@ -14,9 +18,13 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from reconstruction.errors import ReconstructionInputError
+
+FNV_OFFSET = np.uint64(0xCBF29CE484222325)
+FNV_PRIME = np.uint64(0x100000001B3)
 
 
 @dataclass(frozen=True)
@@ -31,22 +39,24 @@ class BinMeans:
     """(n_bins,) frames in each bin."""
     frames_read: int
     checksum: str
-    """``blake2b:<hex>`` of the raw frame bytes in file order."""
+    """``fnv1a-pixel64:<hex>`` of every frame read (see the module docstring)."""
 
 
-def _accumulate(sums: np.ndarray, total: np.ndarray, chunk: np.ndarray, bins: np.ndarray) -> None:
-    """Add each frame of ``chunk`` to the sum of its bin (frames with bin -1 are skipped)."""
-    order = np.argsort(bins, kind="stable")
-    sorted_bins = bins[order]
-    starts = np.flatnonzero(np.r_[True, sorted_bins[1:] != sorted_bins[:-1]])
-    ends = np.r_[starts[1:], sorted_bins.size]
-    for start, end in zip(starts, ends, strict=True):
-        b = sorted_bins[start]
-        if b < 0:
-            continue
-        part = chunk[order[start:end]].sum(axis=0, dtype=np.float64)
-        sums[b] += part
-        total += part
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _accumulate(chunk, bins, sums, hashes):  # pragma: no cover - compiled
+    n, rows, cols = chunk.shape
+    for r in numba.prange(rows):
+        for f in range(n):
+            b = bins[f]
+            for c in range(cols):
+                v = chunk[f, r, c]
+                hashes[r, c] = (hashes[r, c] ^ numba.uint64(v)) * FNV_PRIME
+                if b >= 0:
+                    sums[b, r, c] += v
+
+
+def _digest(hashes: np.ndarray) -> str:
+    return "fnv1a-pixel64:" + hashlib.blake2b(hashes.astype("<u8").tobytes(), digest_size=20).hexdigest()
 
 
 def stream_bin_means(
@@ -66,23 +76,29 @@ def stream_bin_means(
     if bins.size and (bins.max() >= n_bins or bins.min() < -1):
         raise ReconstructionInputError(f"bin_index values must lie in -1..{n_bins - 1}")
     sums = np.zeros((n_bins, rows, cols), np.float64)
-    total = np.zeros((rows, cols), np.float64)
-    digest = hashlib.blake2b(digest_size=20)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        pending: list = []
+    hashes = np.full((rows, cols), FNV_OFFSET, np.uint64)
+    with ThreadPoolExecutor(max_workers=1) as worker:  # sum chunk i while chunk i+1 is read
+        pending = None
         for start in range(0, n, chunk_frames):
-            chunk = np.ascontiguousarray(frames[start : start + chunk_frames])
-            for future in pending:
-                future.result()
-            pending = [
-                pool.submit(digest.update, memoryview(chunk).cast("B")),
-                pool.submit(_accumulate, sums, total, chunk, bins[start : start + chunk.shape[0]]),
-            ]
-        for future in pending:
-            future.result()
+            chunk = np.ascontiguousarray(frames[start : start + chunk_frames], dtype=np.uint16)
+            if pending is not None:
+                pending.result()
+            pending = worker.submit(_accumulate, chunk, bins[start : start + chunk.shape[0]], sums, hashes)
+        if pending is not None:
+            pending.result()
     counts = np.bincount(bins[bins >= 0], minlength=n_bins)
     with np.errstate(invalid="ignore", divide="ignore"):
         bin_means = sums / counts[:, None, None]
     used = int(counts.sum())
-    mean = total / used if used else np.full((rows, cols), np.nan)
-    return BinMeans(mean, bin_means, counts, n, f"blake2b:{digest.hexdigest()}")
+    mean = sums.sum(axis=0) / used if used else np.full((rows, cols), np.nan)
+    return BinMeans(mean, bin_means, counts, n, _digest(hashes))
+
+
+def frames_checksum(frames: np.ndarray) -> str:
+    """The ``fnv1a-pixel64`` checksum of a (N, rows, cols) uint16 stack, in plain numpy (reference)."""
+    frames = np.asarray(frames, dtype=np.uint16)
+    h = np.full(frames.shape[1:], FNV_OFFSET, np.uint64)
+    with np.errstate(over="ignore"):
+        for frame in frames:
+            h = (h ^ frame.astype(np.uint64)) * FNV_PRIME
+    return _digest(h)

@@ -114,3 +114,12 @@ def test_stream_bin_means_refuses_bad_bins():
         stream_bin_means(np.zeros((3, 2, 2)), np.array([0, 1, 5]), n_bins=2)
     with pytest.raises(ReconstructionInputError, match="bin_index has 3 entries for 4 frames"):
         stream_bin_means(np.zeros((4, 2, 2)), np.array([0, 1, 1]), n_bins=2)
+
+
+def test_checksum_matches_the_plain_numpy_definition():
+    from reconstruction.averaging import frames_checksum
+
+    frames = np.random.default_rng(5).integers(0, 4096, size=(40, 6, 7), dtype=np.uint16)
+    assert stream_bin_means(frames, chunk_frames=9).checksum == frames_checksum(frames)
+    swapped = frames[[1, 0, *range(2, 40)]]
+    assert frames_checksum(swapped) != frames_checksum(frames)  # frame order matters
