@@ -29,6 +29,15 @@ class FgenLimits(Section):
         return self
 
 
+class FgenCommands(Section):
+    """TGA1244 command facts no public source settles (protocols.md "unconfirmed"): set them per unit."""
+
+    freq_mnemonic: str = Field("WAVFREQ", description="frequency command (FREQ on other Aim-TTI models)")
+    high_z_token: str = Field("OPEN", description="ZLOAD argument meaning high impedance")
+    readback: bool = Field(True, description="the unit answers ZLOAD? and AMPUNIT? (settings can be verified)")
+    lock_master_channel: int = Field(1, ge=1, le=4, description="channel set to LOCKMODE MASTER")
+
+
 class Fgen(Section):
     """The four-channel waveform generator feeding the speaker amplifier."""
 
@@ -37,6 +46,9 @@ class Fgen(Section):
     baud: int = Field(9600, ge=300, le=115200, description="RS232 baud set on the front panel")
     load: Literal["high", "50", "600"] = Field("high", description="ZLOAD setting; the amplifier input is high-Z")
     limits: FgenLimits = Field(default_factory=FgenLimits)
+    timeout_s: PositiveFloat = Field(2.0, description="VISA read timeout for replies, s (real time)")
+    probe_timeout_s: PositiveFloat = Field(0.5, description="timeout of connect-time probes that may go unanswered")
+    commands: FgenCommands = Field(default_factory=FgenCommands)
 
 
 class Speakers(Section):
