@@ -34,8 +34,22 @@ CHANNELS = (1, 2, 3, 4)
 SOURCE_IMPEDANCE_OHM = 50.0
 """Output impedance of the generator: a setting for load R gives (R + 50) / R times more into high-Z."""
 
-WAVEFORMS = ("SINE", "SQUARE", "TRIANG", "DC", "POSRMP", "NEGRMP", "COSINE", "HAVSIN", "HAVCOS", "SINC",
-             "PULSE", "PULSTRN", "ARB", "SEQ")
+WAVEFORMS = (
+    "SINE",
+    "SQUARE",
+    "TRIANG",
+    "DC",
+    "POSRMP",
+    "NEGRMP",
+    "COSINE",
+    "HAVSIN",
+    "HAVCOS",
+    "SINC",
+    "PULSE",
+    "PULSTRN",
+    "ARB",
+    "SEQ",
+)
 
 
 class FgenError(CtcError):
@@ -194,8 +208,10 @@ class TGA1244:
                 self._write(line)
                 reply = self._resource.read().strip()
             except pyvisa.errors.VisaIOError as exc:
-                raise FgenNoReplyError(f"TGA1244: no reply to {line!r} within "
-                                       f"{(timeout_s or self.fgen.timeout_s):g} s ({exc.abbreviation})") from exc
+                raise FgenNoReplyError(
+                    f"TGA1244: no reply to {line!r} within "
+                    f"{(timeout_s or self.fgen.timeout_s):g} s ({exc.abbreviation})"
+                ) from exc
             finally:
                 self._resource.timeout = previous
         log.debug("TGA1244 -> %s", reply)
@@ -207,6 +223,10 @@ class TGA1244:
             return self._query(line, timeout_s=self.fgen.probe_timeout_s)
         except FgenNoReplyError:
             log.info("TGA1244 did not answer %r: treated as unsupported", line)
+            if self.report.error_register:
+                self._read_error_register(
+                    "EER?"
+                )  # the unanswered query set it: clear it, blame no later line
             return None
 
     def _read_error_register(self, register: str) -> int:
@@ -258,7 +278,9 @@ class TGA1244:
         if not report.verified:
             log.warning(
                 "TGA1244 load/amplitude unit not verified (load read back %s, unit %s): amplitudes are "
-                "limited to %.3g Vpp", report.load_read_back, report.unit_read_back,
+                "limited to %.3g Vpp",
+                report.load_read_back,
+                report.unit_read_back,
                 self.fgen.limits.unverified_amplitude_vpp,
             )
         return report
@@ -294,8 +316,9 @@ class TGA1244:
             raise FgenLimitError(f"channel = {channel!r}: the TGA1244 has channels 1..4")
         return int(channel)
 
-    def _check_limits(self, channel: int, freq_hz: float | None, amplitude_vpp: float | None,
-                      offset_v: float | None) -> None:
+    def _check_limits(
+        self, channel: int, freq_hz: float | None, amplitude_vpp: float | None, offset_v: float | None
+    ) -> None:
         limits = self.fgen.limits
         if freq_hz is not None and not limits.min_freq_hz <= freq_hz <= limits.max_freq_hz:
             raise FgenLimitError(
@@ -304,7 +327,9 @@ class TGA1244:
             )
         if amplitude_vpp is not None:
             ceiling = self.amplitude_limit_vpp
-            which = "max_amplitude_vpp" if self.verified else "unverified_amplitude_vpp (settings not verified)"
+            which = (
+                "max_amplitude_vpp" if self.verified else "unverified_amplitude_vpp (settings not verified)"
+            )
             if not 0.0 <= amplitude_vpp <= ceiling:
                 raise FgenLimitError(
                     f"channel {channel}: amplitude_vpp = {amplitude_vpp:g} (real Vpp at the amplifier input) "
@@ -342,7 +367,9 @@ class TGA1244:
         if phase_deg is not None and not -360.0 <= phase_deg <= 360.0:
             raise FgenLimitError(f"channel {channel}: phase_deg = {phase_deg:g} is outside -360..360")
         if waveform is not None and waveform.upper() not in WAVEFORMS:
-            raise FgenLimitError(f"channel {channel}: waveform = {waveform!r} is not one of {', '.join(WAVEFORMS)}")
+            raise FgenLimitError(
+                f"channel {channel}: waveform = {waveform!r} is not one of {', '.join(WAVEFORMS)}"
+            )
         current = self._settings[channel]
         if output and amplitude_vpp is None and current.amplitude_vpp is None:
             raise FgenLimitError(
@@ -366,9 +393,14 @@ class TGA1244:
             return
         with self._lock:
             self._send(";".join(parts))
-            updates = {"waveform": waveform and waveform.upper(), "freq_hz": freq_hz,
-                       "amplitude_vpp": amplitude_vpp, "offset_v": offset_v, "phase_deg": phase_deg,
-                       "output": output}
+            updates = {
+                "waveform": waveform and waveform.upper(),
+                "freq_hz": freq_hz,
+                "amplitude_vpp": amplitude_vpp,
+                "offset_v": offset_v,
+                "phase_deg": phase_deg,
+                "output": output,
+            }
             self._settings[channel] = replace(current, **{k: v for k, v in updates.items() if v is not None})
 
     def setting(self, channel: int) -> ChannelSetting:
@@ -390,7 +422,9 @@ class TGA1244:
         relative to the master (positive advances it).
         """
         master = self.fgen.commands.lock_master_channel
-        slave_list = [self._check_channel(c) for c in (slaves if slaves is not None else CHANNELS) if c != master]
+        slave_list = [
+            self._check_channel(c) for c in (slaves if slaves is not None else CHANNELS) if c != master
+        ]
         parts = [f"SETUPCH {master}", "LOCKMODE MASTER"]
         for ch in slave_list:
             parts += [f"SETUPCH {ch}", "LOCKMODE SLAVE"]

@@ -26,6 +26,7 @@ import math
 import os
 import re
 import select
+import termios
 import threading
 import time
 import tty
@@ -46,13 +47,28 @@ ERR_BAD_ARGUMENT = 102
 ERR_QUEUE_OVERFLOW = 103
 ERR_LOCK = 104
 
+_READ_CHUNK_BYTES = 16  # a UART receive FIFO
 _SOURCE_OHM = 50.0
 _MAX_EMF_VPP = 20.0  # open-circuit amplitude range 2 mV .. 20 Vpp
 _MIN_EMF_VPP = 0.002
 _MAX_EMF_OFFSET_V = 10.0
 _FREQ_RANGE_HZ = (1e-4, 16e6)
-_WAVES = {"SINE", "SQUARE", "TRIANG", "DC", "POSRMP", "NEGRMP", "COSINE", "HAVSIN", "HAVCOS", "SINC",
-          "PULSE", "PULSTRN", "ARB", "SEQ"}
+_WAVES = {
+    "SINE",
+    "SQUARE",
+    "TRIANG",
+    "DC",
+    "POSRMP",
+    "NEGRMP",
+    "COSINE",
+    "HAVSIN",
+    "HAVCOS",
+    "SINC",
+    "PULSE",
+    "PULSTRN",
+    "ARB",
+    "SEQ",
+}
 _COMMAND = re.compile(r"(\*?[A-Z]+)(\?)?(.*)", re.DOTALL)
 
 
@@ -152,9 +168,11 @@ class TGA1244Emulator:
         self._state_lock = threading.RLock()
         self._subscribers: list[Callable[[dict[int, ChannelOutput]], None]] = []
         self.received: list[bytes] = []
-        """Every complete line received, exactly as on the wire (with its LF)."""
+        """Every line received and executed, exactly as on the wire (with its LF)."""
         self.xoff_sent = 0
         """How many times the queue filled up to the XOFF threshold."""
+        self.bytes_lost = 0
+        """Bytes dropped because the 256-byte input queue was full."""
         self._queue = bytearray()
         self._queue_cond = threading.Condition()
         self._xoff_active = False
@@ -241,13 +259,27 @@ class TGA1244Emulator:
             except OSError:
                 pass
 
+    def _host_honours_xoff(self) -> bool:
+        """True when the host side of the pty has XON/XOFF output flow control (IXON) on."""
+        try:
+            return bool(termios.tcgetattr(self._slave)[0] & termios.IXON)
+        except termios.error:
+            return False
+
     def _receive_loop(self) -> None:
+        # A pty has no wire delay: a burst the host wrote before our XOFF is already buffered in the
+        # kernel. On a real 9600 baud line the host stops within a few bytes of XOFF, so while XOFF is
+        # in force we leave the host's bytes in the kernel buffer if (and only if) the host honours
+        # XOFF; a host without flow control keeps "sending", and the queue overflows like the unit's.
         while not self._stop.is_set():
+            if self._xoff_active and self._host_honours_xoff():
+                time.sleep(0.002)
+                continue
             try:
                 ready, _, _ = select.select([self._master], [], [], 0.05)
                 if not ready:
                     continue
-                data = os.read(self._master, 1024)
+                data = os.read(self._master, _READ_CHUNK_BYTES)
             except OSError:
                 return
             with self._queue_cond:
@@ -256,6 +288,7 @@ class TGA1244Emulator:
                         continue
                     if len(self._queue) >= QUEUE_BYTES:
                         self._eer = ERR_QUEUE_OVERFLOW
+                        self.bytes_lost += 1
                         continue
                     self._queue.append(byte)
                 if len(self._queue) >= XOFF_AT_BYTES and not self._xoff_active:
@@ -274,8 +307,8 @@ class TGA1244Emulator:
                 end = self._queue.index(b"\n") + 1
                 line = bytes(self._queue[:end])
                 del self._queue[:end]
-            self.received.append(line)
             changed = self._execute_line(line)
+            self.received.append(line)
             with self._queue_cond:
                 if self._xoff_active and QUEUE_BYTES - len(self._queue) >= XON_FREE_BYTES:
                     self._xoff_active = False

@@ -34,7 +34,7 @@ class FgenCommands(Section):
 
     freq_mnemonic: str = Field("WAVFREQ", description="frequency command (FREQ on other Aim-TTI models)")
     high_z_token: str = Field("OPEN", description="ZLOAD argument meaning high impedance")
-    readback: bool = Field(True, description="the unit answers ZLOAD? and AMPUNIT? (settings can be verified)")
+    readback: bool = Field(True, description="the unit answers ZLOAD? and AMPUNIT? (settings verifiable)")
     lock_master_channel: int = Field(1, ge=1, le=4, description="channel set to LOCKMODE MASTER")
 
 
@@ -47,7 +47,7 @@ class Fgen(Section):
     load: Literal["high", "50", "600"] = Field("high", description="ZLOAD setting; the amplifier input is high-Z")
     limits: FgenLimits = Field(default_factory=FgenLimits)
     timeout_s: PositiveFloat = Field(2.0, description="VISA read timeout for replies, s (real time)")
-    probe_timeout_s: PositiveFloat = Field(0.5, description="timeout of connect-time probes that may go unanswered")
+    probe_timeout_s: PositiveFloat = Field(0.5, description="timeout of connect-time probes, s (may go unanswered)")
     commands: FgenCommands = Field(default_factory=FgenCommands)
 
 
