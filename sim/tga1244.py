@@ -307,8 +307,10 @@ class TGA1244Emulator:
                 end = self._queue.index(b"\n") + 1
                 line = bytes(self._queue[:end])
                 del self._queue[:end]
-            changed = self._execute_line(line)
-            self.received.append(line)
+            changed, replies = self._execute_line(line)
+            self.received.append(line)  # logged before replying: a client that got its reply sees the log
+            for reply in replies:
+                self._send(reply.encode("ascii") + b"\r\n")
             with self._queue_cond:
                 if self._xoff_active and QUEUE_BYTES - len(self._queue) >= XON_FREE_BYTES:
                     self._xoff_active = False
@@ -322,10 +324,11 @@ class TGA1244Emulator:
                         log.exception("TGA1244 emulator subscriber failed")
 
     # --- parsing -------------------------------------------------------------------------------
-    def _execute_line(self, line: bytes) -> bool:
-        """Run every command of one line; True when a setting changed."""
+    def _execute_line(self, line: bytes) -> tuple[bool, list[str]]:
+        """Run every command of one line; (a setting changed, the replies of its queries)."""
         text = line.decode("ascii", errors="replace").rstrip("\r\n")
         changed = False
+        replies: list[str] = []
         for command in text.split(";"):
             if not command.strip():
                 continue
@@ -340,8 +343,8 @@ class TGA1244Emulator:
             if reply is None:
                 changed = True
             else:
-                self._send(reply.encode("ascii") + b"\r\n")
-        return changed
+                replies.append(reply)
+        return changed, replies
 
     def _execute(self, command: str) -> str | None:
         """One command; returns the reply of a query, ``None`` for a set command."""

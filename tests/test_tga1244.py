@@ -9,7 +9,7 @@ import pytest
 from ctc.config.forcing import Fgen, FgenCommands, FgenLimits
 from instruments.forcing import Forcing
 from instruments.tga1244 import TGA1244, FgenError, FgenLimitError, FgenNoReplyError, FgenRejectedError
-from sim.tga1244 import ERR_OUT_OF_RANGE, ERR_QUEUE_OVERFLOW, ERR_UNKNOWN_COMMAND, TGA1244Emulator
+from sim.tga1244 import ERR_OUT_OF_RANGE, ERR_UNKNOWN_COMMAND, TGA1244Emulator
 
 FAST = {"probe_timeout_s": 0.1, "timeout_s": 0.5}
 

@@ -47,7 +47,7 @@ class Fgen(Section):
     load: Literal["high", "50", "600"] = Field("high", description="ZLOAD setting; the amplifier input is high-Z")
     limits: FgenLimits = Field(default_factory=FgenLimits)
     timeout_s: PositiveFloat = Field(2.0, description="VISA read timeout for replies, s (real time)")
-    probe_timeout_s: PositiveFloat = Field(0.5, description="timeout of connect-time probes, s (may go unanswered)")
+    probe_timeout_s: PositiveFloat = Field(0.5, description="connect-time probe timeout, s")
     commands: FgenCommands = Field(default_factory=FgenCommands)
 
 
