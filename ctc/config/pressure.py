@@ -17,6 +17,9 @@ class Daq(Section):
 
     backend: Literal["sim", "nidaqmx"] = "sim"
     device: str = "Dev1"
+    endpoint: str = Field(
+        "sim://daq", description="backend 'sim': simulator link 'host:port' (sim://daq: started in-process)"
+    )
     sample_rate_hz: PositiveFloat = Field(BASE_RATE_HZ, description="requested rate; the device coerces it")
     range_v: PositiveFloat = Field(5.0, description="input range +-V")
     exposure_channel: str = Field("ai3", description="channel wired to the camera's exposure output")
