@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from ctc.clock import Clock
-from ctc.config.pressure import BASE_RATE_HZ
+from ctc.config.pressure import BASE_RATE_HZ, Daq
 from ctc.simlink import SimLinkServer
 
 log = logging.getLogger(__name__)
@@ -90,6 +90,11 @@ class SimDaq:
         self._fifo_fault = False
         self.lines: dict[str, bool] = {}
         """Last value written to each digital line."""
+
+    @classmethod
+    def from_config(cls, daq: Daq, clock: Clock, source: Source | None = None, **kwargs: Any) -> SimDaq:
+        """A simulated device with the rig's ``daq.filter_delay_samples``."""
+        return cls(clock, source, filter_delay_samples=daq.filter_delay_samples, **kwargs)
 
     # --- device actions ------------------------------------------------------------------------
     def configure(

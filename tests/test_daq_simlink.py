@@ -123,3 +123,15 @@ def test_read_before_configure_and_start(rig):
     daq.configure(["ai0"], 51200.0)
     with pytest.raises(DaqError, match="before start"):
         daq.read(10)
+
+
+def test_open_daq_from_the_rig_config(server, sim_rig):
+    from instruments.daq import open_daq
+
+    SimDaq.from_config(sim_rig.daq, ManualClock(), source).register(server)
+    with pytest.raises(DaqError, match="sim://daq"):
+        open_daq(sim_rig.daq)
+    host, port = server.address
+    daq = open_daq(sim_rig.daq.model_copy(update={"endpoint": f"{host}:{port}"}))
+    assert daq.configure(["ai0"], sim_rig.daq.sample_rate_hz).filter_delay_samples == pytest.approx(38.4)
+    daq.close()

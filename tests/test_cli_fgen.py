@@ -1,0 +1,67 @@
+"""``ctc fgen`` against the in-process emulator (``--sim``) and against a resource given by name."""
+
+from __future__ import annotations
+
+import json
+
+from ctc.cli.main import main
+from ctc.config.forcing import Fgen
+from instruments.tga1244 import TGA1244
+from sim.tga1244 import TGA1244Emulator
+
+
+def test_set_on_the_simulated_rig(capsys):
+    code = main(
+        [
+            "fgen",
+            "--sim",
+            "set",
+            "--channel",
+            "1",
+            "--freq-hz",
+            "955",
+            "--amplitude-vpp",
+            "1.5",
+            "--phase-deg",
+            "0",
+            "--on",
+        ]
+    )
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["verified"] is True
+    assert result["setting"] == {
+        "waveform": None,
+        "freq_hz": 955.0,
+        "amplitude_vpp": 1.5,
+        "offset_v": None,
+        "phase_deg": 0.0,
+        "output": True,
+    }
+    out = result["simulated_output"]
+    assert (out["freq_hz"], out["amplitude_vpp"], out["output_on"]) == (955.0, 1.5, True)
+
+
+def test_limit_is_one_line_error(capsys):
+    code = main(["fgen", "--sim", "set", "--channel", "3", "--amplitude-vpp", "2.5"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "ctc: error: channel 3: amplitude_vpp = 2.5 (real Vpp at the amplifier input) is outside "
+        "0..2 Vpp allowed by fgen.limits.max_amplitude_vpp"
+    ]
+
+
+def test_off_by_resource_name(capsys):
+    with TGA1244Emulator() as emulator:
+        with TGA1244.open(Fgen(), emulator.resource_name) as device:  # an earlier session left it on
+            device.set_channel(2, amplitude_vpp=0.5, output=True)
+        assert emulator.outputs()[2].output_on
+        assert main(["fgen", "--resource", emulator.resource_name, "off"]) == 0
+        assert not any(out.output_on for out in emulator.outputs().values())
+    assert json.loads(capsys.readouterr().out) == {"resource": emulator.resource_name, "outputs": "off"}
+
+
+def test_resource_or_rig_is_required(capsys):
+    assert main(["fgen", "off"]) == 2
+    assert "--resource" in capsys.readouterr().err
