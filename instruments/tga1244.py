@@ -464,6 +464,14 @@ class TGA1244:
         if failures:
             raise FgenError("TGA1244 outputs_off incomplete: " + "; ".join(failures))
 
+    def confirm_outputs_off(self) -> bool:
+        """Ask every channel ``OUTPUT?``; True only when all four answer OFF (False: off or unknown).
+
+        The unit executes lines in order, so an answer also means the earlier ``OUTPUT OFF`` was run.
+        """
+        replies = [self._probe(f"SETUPCH {ch};OUTPUT?") for ch in CHANNELS]
+        return all(reply is not None and reply.strip().upper() == "OFF" for reply in replies)
+
 
 def _same_token(reply: str, expected: str) -> bool:
     """A read-back matches: same token, or the same number (``50`` vs ``50.0``), case-insensitive."""

@@ -59,7 +59,11 @@ def test_off_by_resource_name(capsys):
         assert emulator.outputs()[2].output_on
         assert main(["fgen", "--resource", emulator.resource_name, "off"]) == 0
         assert not any(out.output_on for out in emulator.outputs().values())
-    assert json.loads(capsys.readouterr().out) == {"resource": emulator.resource_name, "outputs": "off"}
+    assert json.loads(capsys.readouterr().out) == {
+        "resource": emulator.resource_name,
+        "outputs": "off",
+        "confirmed": True,
+    }
 
 
 def test_resource_or_rig_is_required(capsys):

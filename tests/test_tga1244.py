@@ -169,6 +169,7 @@ def test_outputs_off(fgen, emulator):
     assert all(out.output_on for out in emulator.outputs().values())
     fgen.outputs_off()
     assert not any(out.output_on for out in emulator.outputs().values())
+    assert fgen.confirm_outputs_off()
     assert emulator.received[-5:] == [f"SETUPCH {ch};OUTPUT OFF\n".encode() for ch in (1, 2, 3, 4)] + [
         b"EER?\n"
     ]
@@ -215,6 +216,8 @@ def test_unverified_settings_cap_the_amplitude():
         assert emu.received == []
         device.set_channel(1, amplitude_vpp=0.4)
         assert emu.outputs()[1].amplitude_vpp == 0.4
+        device.outputs_off()
+        assert not device.confirm_outputs_off()  # OUTPUT? unanswered: off cannot be confirmed
         device.close()
 
 

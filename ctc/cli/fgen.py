@@ -101,5 +101,6 @@ def run_off(args: argparse.Namespace) -> int:
     name = args.resource or fgen.resource
     with _resource(fgen, name) as (resource, _), TGA1244.open(fgen, resource, configure=False) as device:
         device.outputs_off()
-    print_json({"resource": name, "outputs": "off"})
+        confirmed = device.confirm_outputs_off()
+    print_json({"resource": name, "outputs": "off", "confirmed": confirmed})
     return 0
