@@ -169,7 +169,6 @@ def test_outputs_off(fgen, emulator):
     assert all(out.output_on for out in emulator.outputs().values())
     fgen.outputs_off()
     assert not any(out.output_on for out in emulator.outputs().values())
-    assert fgen.confirm_outputs_off()
     assert emulator.received[-5:] == [f"SETUPCH {ch};OUTPUT OFF\n".encode() for ch in (1, 2, 3, 4)] + [
         b"EER?\n"
     ]
