@@ -32,6 +32,9 @@ import time
 import tty
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
+
+from ctc.config.forcing import Fgen
 
 log = logging.getLogger(__name__)
 
@@ -183,6 +186,15 @@ class TGA1244Emulator:
         tty.setraw(self._slave)
         self.port = os.ttyname(self._slave)
 
+    @classmethod
+    def from_config(cls, fgen: Fgen, **options: Any) -> TGA1244Emulator:
+        """An emulated unit that speaks the command spellings the rig's ``fgen.commands`` expects."""
+        commands = fgen.commands
+        options.setdefault("high_z_token", commands.high_z_token)
+        options.setdefault("freq_mnemonic", commands.freq_mnemonic)
+        options.setdefault("readback", commands.readback)
+        return cls(**options)
+
     # --- life cycle ----------------------------------------------------------------------------
     @property
     def resource_name(self) -> str:
@@ -259,7 +271,8 @@ class TGA1244Emulator:
             except OSError:
                 pass
 
-    def _host_honours_xoff(self) -> bool:
+    @property
+    def host_honours_xoff(self) -> bool:
         """True when the host side of the pty has XON/XOFF output flow control (IXON) on."""
         try:
             return bool(termios.tcgetattr(self._slave)[0] & termios.IXON)
@@ -272,7 +285,7 @@ class TGA1244Emulator:
         # in force we leave the host's bytes in the kernel buffer if (and only if) the host honours
         # XOFF; a host without flow control keeps "sending", and the queue overflows like the unit's.
         while not self._stop.is_set():
-            if self._xoff_active and self._host_honours_xoff():
+            if self._xoff_active and self.host_honours_xoff:
                 time.sleep(0.002)
                 continue
             try:

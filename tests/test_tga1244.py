@@ -274,3 +274,40 @@ def test_host_without_flow_control_overflows_the_queue():
         time.sleep(0.5)
         port.close()
         assert emu.bytes_lost > 0
+
+
+def test_driver_turns_on_xon_xoff_and_serial_settings(emulator):
+    device = TGA1244.open(Fgen(**FAST), emulator.resource_name)
+    assert emulator.host_honours_xoff
+    assert device._resource.baud_rate == 9600
+    device.close()
+
+
+def test_gpib_resource_gets_no_serial_settings(mocker):
+    manager = mocker.patch("pyvisa.ResourceManager")
+    TGA1244.open(Fgen(), "GPIB0::5::INSTR", configure=False)
+    manager.assert_called_once_with("@py")
+    manager.return_value.open_resource.assert_called_once_with(
+        "GPIB0::5::INSTR", write_termination="\n", read_termination="\r\n", timeout=2000
+    )
+
+
+@pytest.mark.parametrize(
+    "line", [b"wavfreq 955\n", b"  WAVFREQ   955  \n", b"WaVfReQ955\n", b"SETUPCH1 ; WAVFREQ 9 55\n"]
+)
+def test_emulator_ignores_case_and_white_space(emulator, line):
+    import serial
+
+    with serial.Serial(emulator.port, 9600, xonxoff=True, timeout=1.0) as port:
+        port.write(line + b"EER?\n")
+        assert port.readline() == b"0\r\n"
+    assert emulator.outputs()[1].freq_hz == 955.0
+
+
+def test_emulator_rejects_white_space_inside_a_mnemonic(emulator):
+    import serial
+
+    with serial.Serial(emulator.port, 9600, xonxoff=True, timeout=1.0) as port:
+        port.write(b"WAV FREQ 955\nEER?\n")
+        assert port.readline() == f"{ERR_UNKNOWN_COMMAND}\r\n".encode()
+    assert emulator.outputs()[1].freq_hz == 1000.0

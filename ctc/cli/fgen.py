@@ -62,10 +62,7 @@ def _resource(fgen: Fgen, name: str) -> Iterator[tuple[str, object | None]]:
         return
     from sim.tga1244 import TGA1244Emulator
 
-    commands = fgen.commands
-    with TGA1244Emulator(
-        high_z_token=commands.high_z_token, freq_mnemonic=commands.freq_mnemonic, readback=commands.readback
-    ) as emulator:
+    with TGA1244Emulator.from_config(fgen) as emulator:
         yield emulator.resource_name, emulator
 
 
