@@ -224,9 +224,8 @@ class TGA1244:
         except FgenNoReplyError:
             log.info("TGA1244 did not answer %r: treated as unsupported", line)
             if self.report.error_register:
-                self._read_error_register(
-                    "EER?"
-                )  # the unanswered query set it: clear it, blame no later line
+                # the unanswered query set the register: clear it so that no later line is blamed
+                self._read_error_register("EER?")
             return None
 
     def _read_error_register(self, register: str) -> int:
@@ -252,12 +251,11 @@ class TGA1244:
         load_token = commands.high_z_token if self.fgen.load == "high" else self.fgen.load
         report = ConnectReport()
         with self._lock:
-            report.identity = self._probe("*IDN?")
-            for register in ("EER?", "QER?"):  # both clear on read
-                reply = self._probe(register)
-                if register == "EER?":
-                    report.error_register = reply is not None and re.search(r"-?\d+", reply) is not None
             self.report = report
+            report.identity = self._probe("*IDN?")
+            reply = self._probe("EER?")  # reading clears it
+            report.error_register = reply is not None and re.search(r"-?\d+", reply) is not None
+            self._probe("QER?")  # clears the query error register where the unit has one
             for ch in CHANNELS:
                 self._send(f"SETUPCH {ch};ZLOAD {load_token}")
             report.ampunit_set = self._set_amplitude_unit()
