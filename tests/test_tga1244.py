@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from ctc.config.forcing import Fgen, FgenCommands, FgenLimits
 from instruments.forcing import Forcing
@@ -311,3 +313,30 @@ def test_emulator_rejects_white_space_inside_a_mnemonic(emulator):
         port.write(b"WAV FREQ 955\nEER?\n")
         assert port.readline() == f"{ERR_UNKNOWN_COMMAND}\r\n".encode()
     assert emulator.outputs()[1].freq_hz == 1000.0
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(1, 4),
+            st.one_of(st.none(), st.floats(10.0, 5000.0)),
+            st.one_of(st.none(), st.floats(0.01, 2.0)),
+            st.one_of(st.none(), st.floats(-360.0, 360.0)),
+        ),
+        min_size=1,
+        max_size=8,
+    )
+)
+def test_any_sequence_of_settings_lands_on_the_right_channels(fgen, emulator, operations):
+    for channel, freq_hz, amplitude_vpp, phase_deg in operations:
+        fgen.set_channel(channel, freq_hz=freq_hz, amplitude_vpp=amplitude_vpp, phase_deg=phase_deg)
+    outputs = emulator.outputs()
+    for channel in (1, 2, 3, 4):
+        record = fgen.setting(channel)
+        if record.freq_hz is not None:
+            assert outputs[channel].freq_hz == pytest.approx(record.freq_hz, rel=1e-6)
+        if record.amplitude_vpp is not None:
+            assert outputs[channel].amplitude_vpp == pytest.approx(record.amplitude_vpp, rel=1e-6)
+        if record.phase_deg is not None:
+            assert outputs[channel].phase_deg == pytest.approx(record.phase_deg, rel=1e-6, abs=1e-6)
