@@ -91,3 +91,9 @@ def run_selfcheck(rig: RigConfig, workdir: Path | None = None) -> list[Check]:
 def as_dict(results: list[Check]) -> dict[str, object]:
     """JSON-ready summary."""
     return {"ok": all(r.ok for r in results), "checks": [asdict(r) for r in results]}
+
+
+# The forcing hardware checks import ``Check`` from this module, so they are added after it exists.
+from ctc.selfcheck_forcing import FORCING_CHECKS  # noqa: E402
+
+CHECKS += FORCING_CHECKS

@@ -17,7 +17,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.signal import hilbert
 
 from ctc.config.pressure import Sensor
 from ctc.errors import ConfigError
@@ -36,6 +35,8 @@ def sensor_pressure_pa(sensor: Sensor, volts: np.ndarray) -> np.ndarray:
         * sensor.gain_correction
     )
     if sensor.phase_correction_deg:
+        from scipy.signal import hilbert  # (imported here: scipy.signal takes seconds to import)
+
         mean = pressure.mean()
         analytic = hilbert(pressure - mean)
         pressure = np.real(analytic * np.exp(1j * np.deg2rad(sensor.phase_correction_deg))) + mean
