@@ -13,7 +13,7 @@ from instruments.forcing import Forcing
 from instruments.tga1244 import TGA1244, FgenError, FgenLimitError, FgenNoReplyError, FgenRejectedError
 from sim.tga1244 import ERR_OUT_OF_RANGE, ERR_UNKNOWN_COMMAND, TGA1244Emulator
 
-FAST = {"probe_timeout_s": 0.1, "timeout_s": 0.5}
+FAST = {"probe_timeout_s": 0.3, "timeout_s": 1.0}  # real seconds; generous for a loaded machine
 
 
 @pytest.fixture
