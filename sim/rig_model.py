@@ -1,0 +1,312 @@
+"""The physical state of the simulated rig, shared by every emulator.
+
+One :class:`SimRig` holds the rig's physics; each wire-level emulator (the Alicat units on a pty, the
+Alicat Modbus server, the simulated relay behind the simlink) reads and changes it. The physics lives
+in small logic objects, each explained in comments, in the style of ophyd-async's simulated motor:
+
+- :class:`FlowChannel`: one mass flow controller's gas path (first-order valve, noise, hold states,
+  totalizer, an optional upstream shut-off valve).
+- :class:`WatchdogRelay`: the fuel solenoid's relay with a heartbeat (watchdog) input.
+- :class:`Combustion`: what the flows mean for the burners (equivalence ratio, bulk velocity, a flame
+  that can be lit and blown out).
+
+Other parts of the simulator (acoustics, flame emission, camera) add their own sub-models as attributes
+of :class:`SimRig`. Everything is evaluated lazily at the injected clock's time: a reader calls
+:meth:`SimRig.advance` (or a property that does) and each sub-model integrates itself up to ``now``.
+Every public method is thread-safe (one re-entrant lock per rig), since emulators run in threads.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ctc.clock import Clock, SystemClock
+from ctc.config import RigConfig
+from ctc.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
+
+STANDARD_PRESSURE_PSIA = 14.696
+"""Atmospheric pressure: what the burners exhaust into and what the MFCs' inlets roughly see."""
+
+ZERO_CELSIUS_K = 273.15
+
+
+@dataclass
+class FlowChannel:
+    """The gas path through one mass flow controller.
+
+    Physics: the controller's valve and PID loop settle like a first-order lag, so the mass flow obeys
+    ``d(flow)/dt = (target - flow) / tau_s``, integrated exactly between two evaluation times
+    (``flow += (target - flow) * (1 - exp(-dt / tau_s))``). The target is the setpoint, except when the
+    valve is held: ``hold = "closed"`` drives it to zero, ``hold = "position"`` freezes the present flow.
+    A closed upstream valve (``supply_open() -> False``, the fuel solenoid) stops the flow whatever the
+    valve does. The valve can pass at most ``max_flow_fraction`` of full scale. Readings carry Gaussian
+    noise of ``noise_fraction`` of full scale (evaluated per reading, not integrated). The totalizer
+    integrates the noise-free mass flow, in standard litres.
+    """
+
+    name: str
+    gas: str
+    full_scale_slpm: float
+    controller: bool = True
+    tau_s: float = 0.3
+    noise_fraction: float = 2e-4
+    max_flow_fraction: float = 1.25
+    supply_open: Callable[[float], bool] | None = None
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    setpoint_slpm: float = 0.0
+    hold: str = "none"
+    flow_slpm: float = 0.0
+    totalizer_sl: float = 0.0
+    _t_s: float | None = None
+    _held_flow_slpm: float = 0.0
+
+    def advance(self, t_s: float) -> None:
+        """Integrate the flow up to time ``t_s`` (seconds of the rig clock)."""
+        if self._t_s is None:
+            self._t_s = t_s
+            return
+        dt = t_s - self._t_s
+        if dt <= 0:
+            return
+        target = self._target(t_s)
+        start = self.flow_slpm
+        self.flow_slpm = target + (start - target) * math.exp(-dt / self.tau_s)
+        # the exact integral of the first-order response over dt, for the totalizer
+        self.totalizer_sl += (target * dt + (start - target) * self.tau_s * (1 - math.exp(-dt / self.tau_s))) / 60.0
+        self._t_s = t_s
+
+    def _target(self, t_s: float) -> float:
+        if self.supply_open is not None and not self.supply_open(t_s):
+            return 0.0
+        if not self.controller:
+            return self.setpoint_slpm  # a meter measures whatever the rig pushes through it
+        if self.hold == "closed":
+            return 0.0
+        if self.hold == "position":
+            return self._held_flow_slpm
+        return min(max(self.setpoint_slpm, 0.0), self.max_flow_fraction * self.full_scale_slpm)
+
+    def set_setpoint(self, t_s: float, flow_slpm: float) -> None:
+        """A new mass-flow setpoint (SLPM); a held valve keeps holding until cancelled."""
+        self.advance(t_s)
+        self.setpoint_slpm = float(flow_slpm)
+
+    def set_hold(self, t_s: float, hold: str) -> None:
+        """``"none"`` (control), ``"position"`` (freeze the valve) or ``"closed"``."""
+        if hold not in ("none", "position", "closed"):
+            raise ValueError(f"hold = {hold!r}: allowed none, position, closed")
+        self.advance(t_s)
+        self.hold = hold
+        self._held_flow_slpm = self.flow_slpm
+
+    def reading_slpm(self) -> float:
+        """The mass flow a sensor reads now: the true flow plus noise (after :meth:`advance`)."""
+        return self.flow_slpm + float(self.rng.normal(0.0, self.noise_fraction * self.full_scale_slpm))
+
+
+@dataclass
+class WatchdogRelay:
+    """The relay that powers the normally closed fuel solenoid, with a heartbeat input.
+
+    Physics (a retriggerable monostable): each rising edge on the heartbeat line energises the relay
+    for ``timeout_s``; with no rising edge for longer than that the relay drops out and the solenoid
+    closes. Nothing but a fresh train of edges re-energises it, so a process that dies, hangs or stops
+    its heartbeat closes the fuel within ``timeout_s``. ``dropouts`` counts the times it dropped out.
+    """
+
+    timeout_s: float = 0.5
+    level: bool = False
+    last_rising_s: float | None = None
+    dropouts: int = 0
+    _was_open: bool = False
+
+    def write(self, t_s: float, level: bool) -> None:
+        """The heartbeat line changes to ``level`` at time ``t_s``."""
+        self._update(t_s)
+        if level and not self.level:
+            self.last_rising_s = t_s
+            self._was_open = True
+        self.level = bool(level)
+
+    def is_open(self, t_s: float) -> bool:
+        """True while the relay is energised (the solenoid lets fuel through)."""
+        self._update(t_s)
+        return self._was_open
+
+    def _update(self, t_s: float) -> None:
+        open_now = self.last_rising_s is not None and t_s - self.last_rising_s <= self.timeout_s
+        if self._was_open and not open_now:
+            self.dropouts += 1
+        self._was_open = open_now
+
+
+@dataclass
+class Combustion:
+    """What the gas flows mean for the burners.
+
+    Equivalence ratio: ``phi = (fuel / air) / (fuel / air)_stoich`` with molar (= standard volume)
+    flows and ``(fuel / air)_stoich = x_O2 / nu_O2`` (``nu_O2`` = O2 per fuel molecule). Bulk velocity:
+    the total standard flow converted to the actual volume at ``bulk_temperature_c`` and atmospheric
+    pressure (ideal gas), divided by the open burners' annular gap area. The flame, once lit by
+    :meth:`ignite`, burns while fuel flows and ``phi`` stays within the flammability band; otherwise it
+    goes out (and must be lit again).
+    """
+
+    fuel: str
+    flow_area_m2: float
+    reference_temperature_c: float = 25.0
+    reference_pressure_psia: float = STANDARD_PRESSURE_PSIA
+    bulk_temperature_c: float = 20.0
+    lean_limit_phi: float = 0.4
+    rich_limit_phi: float = 3.0
+    lit: bool = False
+
+    @property
+    def stoich_fuel_air(self) -> float:
+        """Fuel-to-air molar ratio of a stoichiometric mixture."""
+        return O2_MOLE_FRACTION_IN_AIR / STOICH_O2_PER_FUEL[self.fuel]
+
+    def phi(self, air_slpm: float, fuel_slpm: float) -> float:
+        """Equivalence ratio of the mixture (0 without fuel, inf without air)."""
+        if fuel_slpm <= 0:
+            return 0.0
+        if air_slpm <= 0:
+            return math.inf
+        return fuel_slpm / air_slpm / self.stoich_fuel_air
+
+    def bulk_velocity_m_s(self, total_slpm: float) -> float:
+        """Mean velocity in the burners' annular gaps, m/s."""
+        actual_l_min = (
+            total_slpm
+            * (self.bulk_temperature_c + ZERO_CELSIUS_K)
+            / (self.reference_temperature_c + ZERO_CELSIUS_K)
+            * self.reference_pressure_psia
+            / STANDARD_PRESSURE_PSIA
+        )
+        return actual_l_min / 1000.0 / 60.0 / self.flow_area_m2
+
+    def flammable(self, air_slpm: float, fuel_slpm: float) -> bool:
+        phi = self.phi(air_slpm, fuel_slpm)
+        return fuel_slpm > 1e-3 and self.lean_limit_phi <= phi <= self.rich_limit_phi
+
+    def update(self, air_slpm: float, fuel_slpm: float) -> None:
+        """Blow the flame out when the mixture stops burning."""
+        if self.lit and not self.flammable(air_slpm, fuel_slpm):
+            self.lit = False
+
+
+class SimRig:
+    """The simulated rig's physical state; emulators read and drive it at the clock's time.
+
+    Attributes: ``clock``; ``flows`` (a :class:`FlowChannel` per MFC name of the rig config);
+    ``relay`` (:class:`WatchdogRelay`); ``combustion`` (:class:`Combustion`). Later sub-models
+    (acoustics, flame emission) are added as attributes and advanced by :meth:`advance` when they
+    define ``advance(t_s)``; register them with :meth:`add_submodel`.
+    """
+
+    def __init__(self, rig: RigConfig, clock: Clock | None = None, seed: int | None = None) -> None:
+        self.config = rig
+        self.clock: Clock = clock or SystemClock()
+        self.lock = threading.RLock()
+        base_seed = seed if seed is not None else (rig.sim.seed if rig.sim else 0)
+        seeds = np.random.SeedSequence(base_seed).spawn(len(rig.mfc) + 1)
+        self.relay = WatchdogRelay(timeout_s=rig.solenoid.watchdog_timeout_s)
+        self.flows: dict[str, FlowChannel] = {}
+        for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
+            self.flows[name] = FlowChannel(
+                name=name,
+                gas=unit.gas,
+                full_scale_slpm=unit.full_scale_slpm,
+                controller=unit.controller,
+                supply_open=self.relay.is_open if unit.role == "fuel" else None,
+                rng=np.random.default_rng(child),
+            )
+        area_m2 = rig.burners.open_count * rig.burners.annular_area_mm2 * 1e-6
+        self.combustion = Combustion(
+            fuel=rig.gases.fuel,
+            flow_area_m2=area_m2,
+            reference_temperature_c=rig.reference_conditions.temperature_c,
+            reference_pressure_psia=rig.reference_conditions.pressure_psia,
+        )
+        self._submodels: list[object] = []
+
+    def add_submodel(self, name: str, model: object) -> None:
+        """Attach another physics object as ``self.<name>``; its ``advance(t_s)`` runs with the rig's."""
+        setattr(self, name, model)
+        self._submodels.append(model)
+
+    def now(self) -> float:
+        return self.clock.now()
+
+    def advance(self, t_s: float | None = None) -> float:
+        """Bring every sub-model up to ``t_s`` (default: now); returns the time used."""
+        with self.lock:
+            t = self.clock.now() if t_s is None else t_s
+            for channel in self.flows.values():
+                channel.advance(t)
+            self.combustion.update(self._role_flow("air"), self._role_flow("fuel"))
+            for model in self._submodels:
+                advance = getattr(model, "advance", None)
+                if advance is not None:
+                    advance(t)
+            return t
+
+    def _role_flow(self, role: str) -> float:
+        names = self.config.mfc_units(role)
+        return sum(self.flows[name].flow_slpm for name in names)
+
+    # --- what the rest of the simulator (and tests) ask ---------------------------------------
+    def air_slpm(self) -> float:
+        """Total true air flow now, SLPM."""
+        with self.lock:
+            self.advance()
+            return self._role_flow("air")
+
+    def fuel_slpm(self) -> float:
+        """Total true fuel flow now, SLPM (zero while the solenoid is closed, once the line empties)."""
+        with self.lock:
+            self.advance()
+            return self._role_flow("fuel")
+
+    def phi(self) -> float:
+        """Equivalence ratio of the mixture now."""
+        with self.lock:
+            self.advance()
+            return self.combustion.phi(self._role_flow("air"), self._role_flow("fuel"))
+
+    def bulk_velocity_m_s(self) -> float:
+        """Bulk velocity in the open burners now, m/s."""
+        with self.lock:
+            self.advance()
+            return self.combustion.bulk_velocity_m_s(self._role_flow("air") + self._role_flow("fuel"))
+
+    def solenoid_open(self) -> bool:
+        """True while the fuel solenoid's relay is energised."""
+        with self.lock:
+            return self.relay.is_open(self.clock.now())
+
+    def write_heartbeat(self, level: bool) -> None:
+        """The heartbeat line of the relay changes to ``level`` now."""
+        with self.lock:
+            self.advance()
+            self.relay.write(self.clock.now(), level)
+
+    def ignite(self) -> bool:
+        """Spark the igniter: the flame lights if the mixture burns. Returns whether it is lit."""
+        with self.lock:
+            self.advance()
+            air, fuel = self._role_flow("air"), self._role_flow("fuel")
+            if self.combustion.flammable(air, fuel):
+                self.combustion.lit = True
+            return self.combustion.lit
+
+    @property
+    def flame_lit(self) -> bool:
+        with self.lock:
+            self.advance()
+            return self.combustion.lit
