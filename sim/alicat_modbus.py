@@ -34,7 +34,18 @@ LAST_PDU = 1209  # register 1210
 
 OK, INVALID_COMMAND, INVALID_SETTING, UNSUPPORTED = 0, 32769, 32770, 32771
 
-STATUS_BIT = {"TOV": 0, "VOV": 2, "MOV": 4, "POV": 6, "OVR": 7, "HLD": 8, "ADC": 9, "EXH": 10, "OPL": 11, "TMF": 12}
+STATUS_BIT = {
+    "TOV": 0,
+    "VOV": 2,
+    "MOV": 4,
+    "POV": 6,
+    "OVR": 7,
+    "HLD": 8,
+    "ADC": 9,
+    "EXH": 10,
+    "OPL": 11,
+    "TMF": 12,
+}
 
 
 def float_registers(value: float) -> list[int]:
@@ -94,7 +105,9 @@ class AlicatModbusServer:
         devices = [
             SimDevice(
                 unit.device_id,
-                simdata=[SimData(FIRST_PDU, count=LAST_PDU - FIRST_PDU + 1, values=0, datatype=DataType.REGISTERS)],
+                simdata=[
+                    SimData(FIRST_PDU, count=LAST_PDU - FIRST_PDU + 1, values=0, datatype=DataType.REGISTERS)
+                ],
                 action=self._action_for(unit),
             )
             for unit in self.units.values()
@@ -124,7 +137,7 @@ class AlicatModbusServer:
 
         def put(register: int, words: list[int]) -> None:
             offset = register - 1 - start
-            registers[offset:offset + len(words)] = words
+            registers[offset : offset + len(words)] = words
 
         mass = channel.reading_slpm()
         pressure = STANDARD_PRESSURE_PSIA + 0.3 * channel.flow_slpm / channel.full_scale_slpm

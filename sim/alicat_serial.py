@@ -30,16 +30,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ctc.gases import ALICAT_GAS_BY_INDEX, ALICAT_GAS_INDEX
+from ctc.gases import ALICAT_GAS_BY_INDEX
 from sim.rig_model import STANDARD_PRESSURE_PSIA, SimRig
 
 log = logging.getLogger(__name__)
 
 GAS_LONG_NAMES = {
-    "Air": "Air", "Ar": "Argon", "CH4": "Methane", "CO": "Carbon Monoxide", "CO2": "Carbon Dioxide",
-    "C2H6": "Ethane", "H2": "Hydrogen", "He": "Helium", "N2": "Nitrogen", "N2O": "Nitrous Oxide",
-    "Ne": "Neon", "O2": "Oxygen", "C3H8": "Propane", "n-C4H10": "normal-Butane", "C2H2": "Acetylene",
-    "C2H4": "Ethylene", "i-C4H10": "iso-Butane", "Kr": "Krypton", "Xe": "Xenon", "SF6": "Sulfur Hexafluoride",
+    "Air": "Air",
+    "Ar": "Argon",
+    "CH4": "Methane",
+    "CO": "Carbon Monoxide",
+    "CO2": "Carbon Dioxide",
+    "C2H6": "Ethane",
+    "H2": "Hydrogen",
+    "He": "Helium",
+    "N2": "Nitrogen",
+    "N2O": "Nitrous Oxide",
+    "Ne": "Neon",
+    "O2": "Oxygen",
+    "C3H8": "Propane",
+    "n-C4H10": "normal-Butane",
+    "C2H2": "Acetylene",
+    "C2H4": "Ethylene",
+    "i-C4H10": "iso-Butane",
+    "Kr": "Krypton",
+    "Xe": "Xenon",
+    "SF6": "Sulfur Hexafluoride",
 }
 
 FAULTS = ("silence", "garbled", "slow", "reject", "foreign", "nul")
@@ -119,7 +135,9 @@ class AlicatBus:
             except OSError:
                 pass
 
-    def inject(self, unit_id: str, fault: str, count: int | None = 1, slow_reply_s: float | None = None) -> None:
+    def inject(
+        self, unit_id: str, fault: str, count: int | None = 1, slow_reply_s: float | None = None
+    ) -> None:
         """Make the next ``count`` replies of ``unit_id`` faulty (``count=None``: until cleared)."""
         if fault not in FAULTS:
             raise ValueError(f"fault {fault!r}: allowed {', '.join(FAULTS)}")
@@ -225,8 +243,10 @@ class AlicatBus:
                     return ["?"]
                 channel.set_setpoint(t, value)
             dec = _decimals(channel.full_scale_slpm)
-            return [f"{uid} {self._num(unit, channel.reading_slpm(), dec)} "
-                    f"{self._num(unit, channel.setpoint_slpm, dec)} 12 SLPM"]
+            return [
+                f"{uid} {self._num(unit, channel.reading_slpm(), dec)} "
+                f"{self._num(unit, channel.setpoint_slpm, dec)} 12 SLPM"
+            ]
         if head == "S":
             value = _number(arg)
             if not channel.controller or value is None or value < 0:
@@ -267,8 +287,13 @@ class AlicatBus:
         temperature = 21.9 + float(self._rng.normal(0.0, 0.01))
         volumetric = mass * (temperature + 273.15) / 298.15 * STANDARD_PRESSURE_PSIA / pressure
         dec = _decimals(channel.full_scale_slpm)
-        fields = [unit.unit_id, self._num(unit, pressure, 2), self._num(unit, temperature, 2),
-                  self._num(unit, volumetric, dec), self._num(unit, mass, dec)]
+        fields = [
+            unit.unit_id,
+            self._num(unit, pressure, 2),
+            self._num(unit, temperature, 2),
+            self._num(unit, volumetric, dec),
+            self._num(unit, mass, dec),
+        ]
         if channel.controller:
             fields.append(self._num(unit, channel.setpoint_slpm, dec))
         if unit.totalizer:
@@ -293,7 +318,7 @@ class AlicatBus:
         dec = _decimals(channel.full_scale_slpm)
         uid = unit.unit_id
         rows = [
-            ("002", "Abs Press", f"7/2 010 02 PSIA"),
+            ("002", "Abs Press", "7/2 010 02 PSIA"),
             ("003", "Flow Temp", "7/2 002 02 `C"),
             ("004", "Volu Flow", f"7/{dec} 012 02 LPM"),
             ("005", "Mass Flow", f"7/{dec} 012 02 SLPM"),
@@ -302,8 +327,10 @@ class AlicatBus:
             rows.append(("037", "Mass Flow Setpt", f"7/{dec} 012 02 SLPM"))
         if unit.totalizer:
             rows.append(("009", "Mass Total", "10/1 061 02 SL"))
-        lines = [f"{uid} D00 ID_ NAME______________________ TYPE_______ WIDTH NOTES",
-                 f"{uid} D01 700 Unit ID                    string           1"]
+        lines = [
+            f"{uid} D00 ID_ NAME______________________ TYPE_______ WIDTH NOTES",
+            f"{uid} D01 700 Unit ID                    string           1",
+        ]
         for i, (code, name, notes) in enumerate(rows, start=2):
             lines.append(f"{uid} D{i:02d} {code} {name:<26} s decimal   {notes}")
         lines.append(f"{uid} D{len(rows) + 2:02d} 703 Gas                        string           6")
@@ -313,10 +340,18 @@ class AlicatBus:
         channel = self.model.flows[unit.channel]
         kind = "MC" if channel.controller else "M"
         uid = unit.unit_id
-        info = ["Alicat Scientific", "www.alicat.com", "Ph   520-290-6060", "Fax  520-290-0109",
-                f"Model Number {kind}-{channel.full_scale_slpm:g}SLPM-D", f"Serial Number {100000 + ord(uid)}",
-                "Date Manufactured 01/15/2016", "Date Calibrated   03/02/2024", "Calibrated By JS",
-                f"Software {unit.dialect.ve_text.split(' ')[0]}"]
+        info = [
+            "Alicat Scientific",
+            "www.alicat.com",
+            "Ph   520-290-6060",
+            "Fax  520-290-0109",
+            f"Model Number {kind}-{channel.full_scale_slpm:g}SLPM-D",
+            f"Serial Number {100000 + ord(uid)}",
+            "Date Manufactured 01/15/2016",
+            "Date Calibrated   03/02/2024",
+            "Calibrated By JS",
+            f"Software {unit.dialect.ve_text.split(' ')[0]}",
+        ]
         return [f"{uid} M{i:02d} {text}" for i, text in enumerate(info)]
 
 
@@ -326,6 +361,3 @@ def _number(text: str) -> float | None:
     except ValueError:
         return None
     return value if np.isfinite(value) else None
-
-
-GAS_INDEX = ALICAT_GAS_INDEX

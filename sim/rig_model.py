@@ -77,7 +77,9 @@ class FlowChannel:
         start = self.flow_slpm
         self.flow_slpm = target + (start - target) * math.exp(-dt / self.tau_s)
         # the exact integral of the first-order response over dt, for the totalizer
-        self.totalizer_sl += (target * dt + (start - target) * self.tau_s * (1 - math.exp(-dt / self.tau_s))) / 60.0
+        self.totalizer_sl += (
+            target * dt + (start - target) * self.tau_s * (1 - math.exp(-dt / self.tau_s))
+        ) / 60.0
         self._t_s = t_s
 
     def _target(self, t_s: float) -> float:
@@ -217,12 +219,14 @@ class SimRig:
         seeds = np.random.SeedSequence(base_seed).spawn(len(rig.mfc) + 1)
         self.relay = WatchdogRelay(timeout_s=rig.solenoid.watchdog_timeout_s)
         self.flows: dict[str, FlowChannel] = {}
+        tau_s = rig.sim.mfc_tau_s if rig.sim else 0.3
         for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
             self.flows[name] = FlowChannel(
                 name=name,
                 gas=unit.gas,
                 full_scale_slpm=unit.full_scale_slpm,
                 controller=unit.controller,
+                tau_s=tau_s,
                 supply_open=self.relay.is_open if unit.role == "fuel" else None,
                 rng=np.random.default_rng(child),
             )

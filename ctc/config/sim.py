@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-from pydantic import Field, PositiveFloat
+from pydantic import Field, PositiveFloat, field_validator
 
 from ctc.config.base import Section
+
+ALICAT_DIALECTS = ("10v20", "5v12")
+"""Firmware dialects the Alicat emulator speaks."""
 
 
 class Sim(Section):
@@ -12,3 +15,30 @@ class Sim(Section):
 
     seed: int = Field(2018, ge=0, description="seed of every random choice of the simulator")
     clock_speed: PositiveFloat = Field(20.0, description="simulated seconds per real second")
+    link: str = Field(
+        "sim://simlink",
+        description="simulator link (SimLinkServer) of devices without a wire of their own: 'host:port' of a "
+        "running `ctc sim serve`, or 'sim://simlink' for the simulator the CLI starts in-process",
+    )
+    alicat_firmware: dict[str, str] = Field(
+        default_factory=dict,
+        description="firmware dialect the emulator speaks per MFC name (default '10v20')",
+    )
+    mfc_tau_s: PositiveFloat = Field(0.3, description="time constant of the simulated MFC valves, s")
+
+    @field_validator("alicat_firmware")
+    @classmethod
+    def _dialects(cls, value: dict[str, str]) -> dict[str, str]:
+        for name, dialect in value.items():
+            if dialect not in ALICAT_DIALECTS:
+                raise ValueError(f"{name} = {dialect!r}: allowed {', '.join(ALICAT_DIALECTS)}")
+        return value
+
+    @field_validator("link")
+    @classmethod
+    def _link(cls, value: str) -> str:
+        if not value.startswith("sim://"):
+            host, sep, port = value.rpartition(":")
+            if not sep or not host or not port.isdigit():
+                raise ValueError("expected 'host:port' or 'sim://...'")
+        return value

@@ -29,7 +29,11 @@ from instruments.mfc import FLOW_UNIT_TO_SLPM, MFCReading
 log = logging.getLogger(__name__)
 
 DEFAULT_UNITS = {
-    "pressure": "PSIA", "temperature": "C", "volumetric_flow": "LPM", "mass_flow": "SLPM", "setpoint": "SLPM",
+    "pressure": "PSIA",
+    "temperature": "C",
+    "volumetric_flow": "LPM",
+    "mass_flow": "SLPM",
+    "setpoint": "SLPM",
     "totalizer": "SL",
 }
 """Units assumed when the unit cannot report its data-frame layout (``??D*`` missing on old firmware)."""
@@ -78,10 +82,11 @@ class AlicatMFC:
         self._units = dict(DEFAULT_UNITS, **(units or {}))
         self._decimals = 2
         self._release = release
+        self._version = (0, 0)  # until known, only commands that are safe on every firmware
+        self.read()  # fails early if the unit is not there; learns the setpoint precision
         self._version = self._detect_firmware(firmware)
-        if self._version >= (8, 0):
+        if self._version >= LEGACY_LIMIT:
             self._read_layout()
-        self.read()  # learn the setpoint precision; fails early if the unit is not there
 
     # --- identity ---------------------------------------------------------------------------------
     def _detect_firmware(self, firmware: str) -> tuple[int, int]:
@@ -89,7 +94,9 @@ class AlicatMFC:
             try:
                 return parse_firmware(firmware)
             except ValueError:
-                raise AlicatRefusedError(f"firmware = {firmware!r}: use 'auto' or a version like '10v20'") from None
+                raise AlicatRefusedError(
+                    f"firmware = {firmware!r}: use 'auto' or a version like '10v20'"
+                ) from None
         try:
             reply = self._query("VE")[0]
             return parse_firmware(reply)
@@ -133,9 +140,16 @@ class AlicatMFC:
 
     def _reading(self, frame: DataFrame) -> MFCReading:
         return MFCReading(
-            unit=frame.unit, pressure=frame.pressure, temperature=frame.temperature,
-            volumetric_flow=frame.volumetric_flow, mass_flow=frame.mass_flow, setpoint=frame.setpoint,
-            gas=frame.gas, status=frame.status, totalizer=frame.totalizer, units=self.units,
+            unit=frame.unit,
+            pressure=frame.pressure,
+            temperature=frame.temperature,
+            volumetric_flow=frame.volumetric_flow,
+            mass_flow=frame.mass_flow,
+            setpoint=frame.setpoint,
+            gas=frame.gas,
+            status=frame.status,
+            totalizer=frame.totalizer,
+            units=self.units,
         )
 
     # --- control ----------------------------------------------------------------------------------
@@ -151,7 +165,9 @@ class AlicatMFC:
         try:
             value = flow_slpm / FLOW_UNIT_TO_SLPM[units.upper()]
         except KeyError:
-            raise AlicatUnsupportedError(f"setpoint unit {units!r} has no SLPM factor", self.unit_id) from None
+            raise AlicatUnsupportedError(
+                f"setpoint unit {units!r} has no SLPM factor", self.unit_id
+            ) from None
         text = format_value(value, self._decimals)
         if self._version >= MODERN_SETPOINT:
             command = f"LS {text}"
@@ -160,7 +176,9 @@ class AlicatMFC:
             command = f"S {text}"
             requested = self._frame(command).setpoint
         if requested is None or abs(requested - float(text)) > 0.51 * 10.0 ** (-self._decimals):
-            raise AlicatError(f"setpoint not taken: asked {text}, unit reports {requested}", self.unit_id, command)
+            raise AlicatError(
+                f"setpoint not taken: asked {text}, unit reports {requested}", self.unit_id, command
+            )
 
     def set_gas(self, gas: str | int) -> None:
         """Select the gas; verified from the unit's reply."""
@@ -169,7 +187,9 @@ class AlicatMFC:
         except ValueError as exc:
             raise AlicatRefusedError(str(exc), self.unit_id, "G") from None
         if index not in ALICAT_GAS_BY_INDEX:
-            raise AlicatRefusedError(f"gas index {index}: allowed 0..{max(ALICAT_GAS_BY_INDEX)}", self.unit_id, "G")
+            raise AlicatRefusedError(
+                f"gas index {index}: allowed 0..{max(ALICAT_GAS_BY_INDEX)}", self.unit_id, "G"
+            )
         expected = ALICAT_GAS_BY_INDEX[index]
         if self._version >= MODERN_GAS:
             command = f"GS {index}"
@@ -190,7 +210,9 @@ class AlicatMFC:
         if abs(flow_slpm) > TARE_MAX_FRACTION * scale:
             raise AlicatRefusedError(
                 f"tare needs zero flow; reading {flow_slpm:.3g} SLPM (allowed |flow| <= "
-                f"{TARE_MAX_FRACTION * scale:.3g} SLPM)", self.unit_id, "T",
+                f"{TARE_MAX_FRACTION * scale:.3g} SLPM)",
+                self.unit_id,
+                "T",
             )
         self._frame("T")
 

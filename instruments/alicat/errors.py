@@ -12,7 +12,7 @@ class AlicatError(CtcError):
         self.unit = unit
         self.command = command
         where = f"Alicat unit {unit}" if unit else "Alicat"
-        what = f" command {command!r}" if command else ""
+        what = f" command {command!r}" if command else " poll" if unit else ""
         super().__init__(f"{where}{what}: {message}")
 
 

@@ -61,7 +61,7 @@ def parse_data_frame(text: str, unit_id: str, controller: bool, command: str = "
         if not is_number(token):
             break
         numbers.append(token)
-    rest = fields[1 + len(numbers):]
+    rest = fields[1 + len(numbers) :]
     base = 5 if controller else 4
     if len(numbers) not in (base, base + 1) or not rest:
         kind = "controller" if controller else "meter"
@@ -140,7 +140,7 @@ def parse_layout(lines: list[str]) -> dict[str, str]:
         if len(fields) < 6 or "decimal" not in fields:
             continue
         at = fields.index("decimal")
-        name = " ".join(fields[3:at - 1] if fields[at - 1] in ("s", "u") else fields[3:at]).lower()
+        name = " ".join(fields[3 : at - 1] if fields[at - 1] in ("s", "u") else fields[3:at]).lower()
         key = LAYOUT_NAMES.get(name)
         if key is not None:
             label = fields[-1]

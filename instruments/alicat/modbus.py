@@ -45,8 +45,13 @@ RESULTS = {32769: "invalid command", 32770: "invalid setting", 32771: "unsupport
 STATUS_BITS = ("TOV", "TOV", "VOV", "VOV", "MOV", "MOV", "POV", "OVR", "HLD", "ADC", "EXH", "OPL", "TMF")
 """Status code of each bit of registers 1201-1202 (bit 0 first; over- and under-range share a code)."""
 
-MODBUS_UNITS = {"pressure": "PSIA", "temperature": "C", "volumetric_flow": "LPM", "mass_flow": "SLPM",
-                "setpoint": "SLPM"}
+MODBUS_UNITS = {
+    "pressure": "PSIA",
+    "temperature": "C",
+    "volumetric_flow": "LPM",
+    "mass_flow": "SLPM",
+    "setpoint": "SLPM",
+}
 
 _F32 = ModbusClientMixin.DATATYPE.FLOAT32
 
@@ -73,7 +78,9 @@ class AlicatModbusMFC:
         self._units = dict(MODBUS_UNITS, **(units or {}))
         self._owns_client = owns_client
         if not client.connected and not client.connect():
-            raise AlicatTimeoutError(f"cannot connect to the Modbus endpoint of device {device_id}", self.name)
+            raise AlicatTimeoutError(
+                f"cannot connect to the Modbus endpoint of device {device_id}", self.name
+            )
         self.read()
 
     @classmethod
@@ -111,21 +118,33 @@ class AlicatModbusMFC:
         self._write(REG_COMMAND, [command, argument], what)
         result = self._read(REG_COMMAND + 1, 1, what)[0]
         if result != 0:
-            raise AlicatRejectedError(f"{what}: {RESULTS.get(result, f'result {result}')}", self.name, str(command))
+            raise AlicatRejectedError(
+                f"{what}: {RESULTS.get(result, f'result {result}')}", self.name, str(command)
+            )
 
     # --- the MFC interface --------------------------------------------------------------------
     def read(self) -> MFCReading:
         block = self._read(REG_GAS, 11, "data")
         status_word = (block[1] << 16) | block[2]
         status = frozenset(code for bit, code in enumerate(STATUS_BITS) if status_word >> bit & 1)
-        floats = [self.client.convert_from_registers(block[i:i + 2], _F32, word_order="big") for i in (3, 5, 7, 9)]
+        floats = [
+            self.client.convert_from_registers(block[i : i + 2], _F32, word_order="big") for i in (3, 5, 7, 9)
+        ]
         setpoint = None
         if self.controller:
-            setpoint = float(self.client.convert_from_registers(self._read(REG_SETPOINT, 2, "setpoint"), _F32))
+            setpoint = float(
+                self.client.convert_from_registers(self._read(REG_SETPOINT, 2, "setpoint"), _F32)
+            )
         return MFCReading(
-            unit=str(self.device_id), pressure=float(floats[0]), temperature=float(floats[1]),
-            volumetric_flow=float(floats[2]), mass_flow=float(floats[3]), setpoint=setpoint,
-            gas=ALICAT_GAS_BY_INDEX.get(block[0], str(block[0])), status=status, units=self.units,
+            unit=str(self.device_id),
+            pressure=float(floats[0]),
+            temperature=float(floats[1]),
+            volumetric_flow=float(floats[2]),
+            mass_flow=float(floats[3]),
+            setpoint=setpoint,
+            gas=ALICAT_GAS_BY_INDEX.get(block[0], str(block[0])),
+            status=status,
+            units=self.units,
         )
 
     def set_flow_slpm(self, flow_slpm: float) -> None:
@@ -136,7 +155,9 @@ class AlicatModbusMFC:
             allowed = f"0..{limit:g}" if limit is not None else ">= 0"
             raise AlicatRefusedError(f"setpoint {flow_slpm!r} SLPM outside {allowed} SLPM", self.name)
         value = flow_slpm / FLOW_UNIT_TO_SLPM[self._units["setpoint"].upper()]
-        self._write(REG_SETPOINT, self.client.convert_to_registers(float(value), _F32, word_order="big"), "setpoint")
+        self._write(
+            REG_SETPOINT, self.client.convert_to_registers(float(value), _F32, word_order="big"), "setpoint"
+        )
         back = float(self.client.convert_from_registers(self._read(REG_SETPOINT, 2, "setpoint"), _F32))
         if abs(back - value) > 1e-4 * max(1.0, abs(value)):
             raise AlicatError(f"setpoint not taken: asked {value:g}, unit reports {back:g}", self.name)

@@ -54,7 +54,7 @@ class AlicatProtocol:
                 raise
             except (AlicatTimeoutError, AlicatGarbledError, AlicatWrongUnitError) as exc:
                 last = exc
-                log.warning("%s (attempt %d of %d)", exc, attempt + 1, self.retries + 1)
+                log.info("%s (attempt %d of %d)", exc, attempt + 1, self.retries + 1)
         assert last is not None
         raise type(last)(f"{_detail(last)} after {self.retries + 1} attempts", unit_id, command)
 
@@ -76,7 +76,8 @@ class AlicatProtocol:
                     if foreign:
                         raise AlicatWrongUnitError(
                             f"only replies from other units arrived ({foreign}) in {self.timeout_s} s",
-                            unit_id, command,
+                            unit_id,
+                            command,
                         )
                     raise AlicatTimeoutError(f"no reply in {self.timeout_s} s", unit_id, command)
                 try:

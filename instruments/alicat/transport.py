@@ -37,16 +37,22 @@ class SerialTransport:
 
     def write(self, data: bytes) -> None:
         log.debug("%s <- %r", self.port, data)
-        self._serial.write(data)
-        self._serial.flush()
+        try:
+            self._serial.write(data)
+            self._serial.flush()
+        except (serial.SerialException, OSError) as exc:
+            raise AlicatError(f"writing to serial port {self.port!r} failed: {exc}") from None
 
     def drain(self) -> bytes:
         """Discard whatever is waiting (a late reply to an earlier command, a blank line)."""
         discarded = self._buffer
         self._buffer = b""
-        self._serial.reset_input_buffer()
-        while waiting := self._serial.in_waiting:
-            discarded += self._serial.read(waiting)
+        try:
+            self._serial.reset_input_buffer()
+            while waiting := self._serial.in_waiting:
+                discarded += self._serial.read(waiting)
+        except (serial.SerialException, OSError) as exc:
+            raise AlicatError(f"reading serial port {self.port!r} failed: {exc}") from None
         if discarded:
             log.debug("%s drained %r", self.port, discarded)
         return discarded
@@ -57,7 +63,10 @@ class SerialTransport:
         while b"\r" not in self._buffer:
             if time.monotonic() >= deadline:
                 return None
-            chunk = self._serial.read(max(1, self._serial.in_waiting))
+            try:
+                chunk = self._serial.read(max(1, self._serial.in_waiting))
+            except (serial.SerialException, OSError) as exc:
+                raise AlicatError(f"reading serial port {self.port!r} failed: {exc}") from None
             self._buffer += chunk
         line, self._buffer = self._buffer.split(b"\r", 1)
         line = line.replace(b"\x00", b"").replace(b"\n", b"")
