@@ -4,7 +4,9 @@ A command is ``<unit ID><command>\\r``; every reply line ends in a single CR. Be
 input is drained (a late reply to a timed-out command must not be taken for this one). Reply lines are
 stripped of NUL bytes; blank lines are skipped. A line whose first field is another unit's ID is
 logged and skipped: it is never taken as ours. ``?`` is a rejection (not retried: the unit will
-reject it again). A timeout or an unreadable reply is retried up to ``retries`` times.
+reject it again). A timeout or an unreadable reply is retried up to ``retries`` times; after a
+timeout the next exchange first waits ``idle_s`` so that a late reply is discarded, not taken for the
+answer to the next command.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ class AlicatProtocol:
         self.timeout_s = timeout_s
         self.retries = retries
         self.idle_s = idle_s
+        self._late_reply_possible = False
 
     def query(self, unit_id: str, command: str, *, multiline: bool = False) -> list[str]:
         """Send ``command`` to ``unit_id``; the reply lines (text, without the CR).
@@ -60,6 +63,10 @@ class AlicatProtocol:
 
     def _exchange(self, unit_id: str, command: str, multiline: bool) -> list[str]:
         with self.transport.lock:
+            if self._late_reply_possible:
+                # after a timeout the unit may still answer: let a late reply arrive, then discard it
+                time.sleep(self.idle_s)
+                self._late_reply_possible = False
             self.transport.drain()
             self.transport.write(f"{unit_id}{command}\r".encode("ascii"))
             lines: list[str] = []
@@ -79,6 +86,7 @@ class AlicatProtocol:
                             unit_id,
                             command,
                         )
+                    self._late_reply_possible = True
                     raise AlicatTimeoutError(f"no reply in {self.timeout_s} s", unit_id, command)
                 try:
                     text = raw.decode("ascii").strip()

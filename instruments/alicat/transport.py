@@ -34,6 +34,8 @@ class SerialTransport:
         self.lock = threading.RLock()
         self._buffer = b""
         self._users = 0
+        self.discarded_bytes = 0
+        """Bytes thrown away by :meth:`drain` (late or unsolicited replies), for diagnostics."""
 
     def write(self, data: bytes) -> None:
         log.debug("%s <- %r", self.port, data)
@@ -48,13 +50,13 @@ class SerialTransport:
         discarded = self._buffer
         self._buffer = b""
         try:
-            self._serial.reset_input_buffer()
             while waiting := self._serial.in_waiting:
                 discarded += self._serial.read(waiting)
         except (serial.SerialException, OSError) as exc:
             raise AlicatError(f"reading serial port {self.port!r} failed: {exc}") from None
         if discarded:
-            log.debug("%s drained %r", self.port, discarded)
+            self.discarded_bytes += len(discarded)
+            log.info("%s: discarded %r before a command", self.port, discarded)
         return discarded
 
     def read_line(self, timeout_s: float) -> bytes | None:

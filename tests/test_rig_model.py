@@ -1,0 +1,73 @@
+"""The rig model's physics: valve dynamics, watchdog relay, combustion."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from ctc.clock import ManualClock
+from sim.rig_model import SimRig
+
+
+@pytest.fixture
+def model(sim_rig):
+    return SimRig(sim_rig, ManualClock())
+
+
+def test_first_order_valve_reaches_setpoint(model):
+    air = model.flows["air1"]
+    air.set_setpoint(model.now(), 300.0)
+    model.clock.advance(air.tau_s)
+    model.advance()
+    assert air.flow_slpm == pytest.approx(300.0 * (1 - math.exp(-1)), rel=1e-9)
+    model.clock.advance(20 * air.tau_s)
+    assert model.air_slpm() == pytest.approx(300.0, rel=1e-6)
+
+
+def test_hold_closed_and_position(model):
+    air = model.flows["air1"]
+    air.set_setpoint(model.now(), 200.0)
+    model.clock.advance(5.0)
+    air.set_hold(model.now(), "position")
+    air.set_setpoint(model.now(), 50.0)
+    model.clock.advance(5.0)
+    model.advance()
+    assert air.flow_slpm == pytest.approx(200.0, rel=1e-3)
+    air.set_hold(model.now(), "closed")
+    model.clock.advance(5.0)
+    model.advance()
+    assert air.flow_slpm == pytest.approx(0.0, abs=0.1)
+
+
+def test_fuel_flows_only_through_an_energised_relay(model):
+    fuel = model.flows["fuel"]
+    fuel.set_setpoint(model.now(), 25.0)
+    model.clock.advance(5.0)
+    assert model.fuel_slpm() == pytest.approx(0.0, abs=1e-9)
+    for _ in range(50):  # a 0.1 s heartbeat for 5 s
+        model.write_heartbeat(True)
+        model.clock.advance(0.05)
+        model.write_heartbeat(False)
+        model.clock.advance(0.05)
+    assert model.solenoid_open() and model.fuel_slpm() == pytest.approx(25.0, rel=1e-3)
+    model.clock.advance(model.relay.timeout_s + 0.01)  # heartbeat stops
+    assert not model.solenoid_open() and model.relay.dropouts == 1
+    model.clock.advance(5.0)
+    assert model.fuel_slpm() == pytest.approx(0.0, abs=1e-3)
+
+
+def test_combustion_figures_and_flame(model):
+    for name, flow in {"air1": 313.5, "air2": 62.7}.items():
+        model.flows[name].set_setpoint(model.now(), flow)
+    model.clock.advance(10.0)
+    assert not model.ignite()  # no fuel
+    model.flows["fuel"].flow_slpm = 24.96  # as if the solenoid were open
+    model.flows["fuel"].supply_open = None
+    model.flows["fuel"].set_setpoint(model.now(), 24.96)
+    assert model.phi() == pytest.approx(0.95, rel=0.01)
+    assert model.bulk_velocity_m_s() == pytest.approx(18.0, rel=0.01)
+    assert model.ignite() and model.flame_lit
+    model.flows["fuel"].set_setpoint(model.now(), 0.0)
+    model.clock.advance(10.0)
+    assert not model.flame_lit
