@@ -1,0 +1,91 @@
+"""The Modbus driver against the pymodbus TCP server on loopback with the Alicat register map."""
+
+from __future__ import annotations
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from ctc.clock import ManualClock
+from instruments.alicat import AlicatModbusMFC, AlicatRefusedError, AlicatRejectedError
+from sim.alicat_modbus import AlicatModbusServer, ModbusUnit, float_registers, registers_float
+from sim.rig_model import SimRig
+
+
+@pytest.fixture(scope="module")
+def served():
+    from ctc.config import default_sim_rig
+
+    model = SimRig(default_sim_rig(), ManualClock())
+    server = AlicatModbusServer(model, [ModbusUnit(1, "air1"), ModbusUnit(3, "fuel")]).start()
+    yield model, server
+    server.close()
+
+
+@pytest.fixture
+def air(served):
+    model, server = served
+    mfc = AlicatModbusMFC.tcp(*server.address, device_id=1, full_scale_slpm=500.0)
+    yield mfc
+    mfc.cancel_hold()
+    mfc.set_flow_slpm(0.0)
+    mfc.close()
+
+
+def test_float_packing_is_big_endian_high_word_first():
+    assert float_registers(1.0) == [0x3F80, 0x0000]
+    assert registers_float([0x41C8, 0x0000]) == 25.0
+
+
+def test_setpoint_and_reading(served, air):
+    model, _ = served
+    air.set_flow_slpm(313.5)
+    model.clock.advance(5.0)
+    reading = air.read()
+    assert reading.setpoint == pytest.approx(313.5)
+    assert reading.mass_flow_slpm == pytest.approx(313.5, abs=1.0)
+    assert reading.gas == "Air" and reading.pressure > 14.0 and reading.units["mass_flow"] == "SLPM"
+
+
+def test_registers_on_the_wire(served, air):
+    """Raw FC03 of registers 1010-1011 (PDU 1009) carries the setpoint float."""
+    _, server = served
+    air.set_flow_slpm(25.0)
+    host, port = server.address
+    client = ModbusTcpClient(host, port=port)
+    client.connect()
+    try:
+        regs = client.read_holding_registers(1009, count=2, device_id=1).registers
+        assert regs == [0x41C8, 0x0000]
+        assert client.read_holding_registers(1199, count=1, device_id=1).registers == [0]  # gas 0 = Air
+    finally:
+        client.close()
+
+
+def test_valve_hold_and_gas(served, air):
+    air.hold()
+    assert "HLD" in air.read().status
+    air.cancel_hold()
+    assert "HLD" not in air.read().status
+    air.set_gas("N2")
+    assert air.read().gas == "N2"
+    air.set_gas("Air")
+
+
+def test_errors(served, air):
+    with pytest.raises(AlicatRejectedError, match="invalid setting"):
+        air.set_gas(77)
+    with pytest.raises(AlicatRejectedError, match="invalid command"):
+        air._command(99, 0, "command 99")
+    with pytest.raises(AlicatRefusedError, match="outside 0..500"):
+        air.set_flow_slpm(600.0)
+
+
+def test_devices_are_separate(served):
+    _, server = served
+    fuel = AlicatModbusMFC.tcp(*server.address, device_id=3, full_scale_slpm=50.0)
+    try:
+        fuel.set_flow_slpm(10.0)
+        assert fuel.read().gas == "C2H4" and fuel.read().setpoint == pytest.approx(10.0)
+    finally:
+        fuel.set_flow_slpm(0.0)
+        fuel.close()

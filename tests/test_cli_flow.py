@@ -1,0 +1,139 @@
+"""``ctc flows``, ``ctc mfc`` and ``ctc sim serve``, in-process and as subprocesses."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ctc.cli.main import main
+from ctc.clock import ScaledClock
+from ctc.config import load_rig
+from ctc.config.writer import dump_toml
+from sim.serve import running_sim_rig
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYS = ["unit", "pressure", "temperature", "volumetric_flow", "mass_flow", "setpoint", "gas", "status", "units"]
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_flows_prints_the_design_figures(capsys):
+    code, out, _ = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "0.95", "--sim", "--json")
+    result = json.loads(out)
+    assert code == 0
+    assert result["fuel_slpm"] == pytest.approx(25.0, rel=0.01)
+    assert result["air_slpm"] == pytest.approx(376.0, rel=0.01)
+    code, out, _ = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "0.95", "--sim")
+    assert "C2H4" in out and "24.96 SLPM" in out and "376.20 SLPM" in out
+
+
+def test_flows_refused_before_any_device(capsys, tmp_path):
+    rig = tmp_path / "rig.toml"
+    rig.write_text((ROOT / "ctc/data/sim_rig.toml").read_text().replace("sim://alicat", "/dev/nonexistent-port"))
+    code, out, err = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "1.6", "--rig", str(rig), "--apply")
+    assert code == 2 and out == ""
+    assert err.strip().splitlines() == ["ctc: error: equivalence ratio phi = 1.6: allowed 0.5..1.3 (safety.phi_min/phi_max)"]
+
+
+def test_flows_apply_on_the_embedded_sim(capsys):
+    code, out, _ = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "0.95", "--sim", "--apply", "--json")
+    result = json.loads(out)
+    assert code == 0 and result["applied"] == "air and fuel"
+    assert result["readings"]["fuel"]["setpoint"] == pytest.approx(24.96)
+    assert result["air_readings_slpm"]["air1"] == pytest.approx(313.5, rel=0.05)
+
+
+def _write_live(rig, path: Path, real: bool = False) -> Path:
+    data = rig.model_dump(mode="json", exclude_none=True)
+    if real:
+        data.pop("sim")  # the same endpoints, but presented as a real rig
+    path.write_text(dump_toml(data), encoding="utf-8")
+    return path
+
+
+def test_flows_apply_on_a_real_rig_sets_air_only(capsys, sim_rig, tmp_path):
+    with running_sim_rig(sim_rig, ScaledClock(20.0)) as (live, model):
+        rig_file = _write_live(live, tmp_path / "real.toml", real=True)
+        assert not load_rig(rig_file).is_simulated
+        code, out, _ = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "0.95", "--rig", str(rig_file),
+                           "--apply", "--json")
+        assert code == 0 and json.loads(out)["applied"].startswith("air")
+        assert model.flows["air1"].setpoint_slpm == pytest.approx(313.5)
+        assert model.flows["fuel"].setpoint_slpm == 0.0
+
+
+def test_mfc_read_set_gas(capsys, sim_rig, tmp_path):
+    with running_sim_rig(sim_rig, ScaledClock(20.0)) as (live, model):
+        port = live.mfc["air1"].port
+        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "A", "read")
+        reading = json.loads(out)
+        assert code == 0 and list(reading) == KEYS
+        assert reading["unit"] == "A" and reading["gas"] == "Air" and reading["units"]["mass_flow"] == "SLPM"
+        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "A", "set", "120")
+        assert code == 0 and json.loads(out)["setpoint"] == 120.0
+        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "B", "gas", "N2")
+        assert code == 0 and json.loads(out)["gas"] == "N2"
+        # fuel is refused while too little air flows, allowed once enough does
+        rig_file = _write_live(live, tmp_path / "live.toml")
+        code, out, err = run(capsys, "mfc", "--port", port, "--unit", "C", "--rig", str(rig_file), "set", "25")
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "refused" in err
+        model.flows["air1"].set_setpoint(model.now(), 376.0)
+        time.sleep(0.2)  # 4 s simulated: the air settles
+        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "C", "--rig", str(rig_file), "set", "25")
+        assert code == 0 and json.loads(out)["setpoint"] == 25.0
+
+
+def test_mfc_errors_are_one_line(capsys):
+    code, out, err = run(capsys, "mfc", "--port", "/dev/nonexistent-port", "read")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert "cannot open serial port '/dev/nonexistent-port'" in err
+    code, out, err = run(capsys, "mfc", "--sim", "--name", "fuel", "set", "10")
+    assert code == 2 and "air flowing is" in err and len(err.strip().splitlines()) == 1
+    code, out, err = run(capsys, "mfc", "--sim", "--name", "air1", "set", "600")
+    assert code == 2 and "outside 0..500 SLPM" in err
+
+
+def test_mfc_over_modbus(capsys, sim_rig):
+    text = (ROOT / "ctc/data/sim_rig.toml").read_text()
+    text = text.replace('transport = "serial"\nport = "sim://alicat"\nunit_id = "B"',
+                        'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 2\nunit_id = "B"')
+    from ctc.config import load_rig_text
+
+    rig = load_rig_text(text)
+    with running_sim_rig(rig, ScaledClock(20.0)) as (live, _model):
+        endpoint = f"{live.mfc['air2'].host}:{live.mfc['air2'].tcp_port}"
+        code, out, _ = run(capsys, "mfc", "--modbus", endpoint, "--device-id", "2", "set", "50")
+        reading = json.loads(out)
+        assert code == 0 and list(reading) == KEYS and reading["setpoint"] == pytest.approx(50.0)
+
+
+def test_sim_serve_in_another_process(capsys, tmp_path):
+    out_rig = tmp_path / "live.toml"
+    server = subprocess.Popen(
+        [sys.executable, "-m", "ctc", "sim", "serve", "--write-rig", str(out_rig)],
+        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        endpoints = json.loads(server.stdout.readline())
+        live = load_rig(out_rig)
+        assert endpoints["mfc"]["air1"] == live.mfc["air1"].port and live.sim.link == endpoints["simlink"]
+        code, out, _ = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "0.95", "--rig", str(out_rig),
+                           "--apply", "--json")
+        assert code == 0 and json.loads(out)["applied"] == "air and fuel"
+        code, out, _ = run(capsys, "mfc", "--rig", str(out_rig), "--name", "fuel", "read")
+        assert json.loads(out)["setpoint"] == pytest.approx(24.96)
+    finally:
+        server.send_signal(signal.SIGTERM)
+        assert server.wait(10.0) == 0

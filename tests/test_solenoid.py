@@ -1,0 +1,107 @@
+"""The fuel solenoid's heartbeat and the simulated relay's watchdog, also across a killed process."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ctc.clock import SystemClock
+from instruments.digital import DigitalLineError, SimLinkDigitalLine
+from instruments.solenoid import FuelSolenoid
+from sim.serve import running_sim_rig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def live(sim_rig):
+    """The default simulated rig in real time (watchdog 0.5 s, heartbeat 0.1 s)."""
+    with running_sim_rig(sim_rig, SystemClock()) as (rig, model):
+        yield rig, model
+
+
+def _wait(predicate, timeout_s: float) -> float:
+    start = time.monotonic()
+    while not predicate():
+        if time.monotonic() - start > timeout_s:
+            raise AssertionError(f"condition not met within {timeout_s} s")
+        time.sleep(0.005)
+    return time.monotonic() - start
+
+
+def test_heartbeat_holds_the_relay_and_close_drops_it(live):
+    rig, model = live
+    line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, SystemClock())
+    assert not model.solenoid_open()
+    solenoid.open()
+    _wait(model.solenoid_open, 0.5)
+    time.sleep(1.0)  # twice the watchdog time: the heartbeat keeps it energised
+    assert model.solenoid_open() and model.relay.dropouts == 0 and solenoid.is_open
+    solenoid.close()
+    assert not solenoid.is_open
+    elapsed = _wait(lambda: not model.solenoid_open(), 1.0)
+    assert elapsed <= rig.solenoid.watchdog_timeout_s + 0.05
+    line.close()
+
+
+def test_close_works_after_the_heartbeat_died(live):
+    rig, model = live
+    line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, SystemClock())
+    solenoid.open()
+    _wait(model.solenoid_open, 0.5)
+    line.client.close()  # the link breaks under the heartbeat thread
+    _wait(lambda: not solenoid.is_open, 1.0)
+    assert isinstance(solenoid.fault, DigitalLineError)
+    solenoid.close()  # must not raise although the line is gone
+    _wait(lambda: not model.solenoid_open(), 1.0)
+
+
+def test_wrong_line_name_is_an_error(live):
+    rig, _ = live
+    line = SimLinkDigitalLine.connect(rig.sim.link, "Dev9/port0/line7")
+    with pytest.raises(DigitalLineError, match="no digital line"):
+        line.write(True)
+    line.close()
+
+
+CHILD = """
+import sys, time
+from ctc.clock import SystemClock
+from instruments.digital import SimLinkDigitalLine
+from instruments.solenoid import FuelSolenoid
+solenoid = FuelSolenoid(SimLinkDigitalLine.connect(sys.argv[1], sys.argv[2]), float(sys.argv[3]), SystemClock())
+solenoid.open()
+print("open", flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_killed_process_closes_the_fuel(live):
+    rig, model = live
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, rig.sim.link, rig.solenoid.line, str(rig.solenoid.heartbeat_period_s)],
+        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert child.stdout.readline().strip() == "open"
+        _wait(model.solenoid_open, 1.0)
+        time.sleep(0.3)
+        assert model.solenoid_open()
+        os.kill(child.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        child.wait(5.0)
+        _wait(lambda: not model.solenoid_open(), 2.0)
+        assert time.monotonic() - killed <= rig.solenoid.watchdog_timeout_s + 0.1
+        assert model.relay.dropouts == 1
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait(5.0)
