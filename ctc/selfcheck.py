@@ -69,7 +69,14 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
     return Check("run files", ok, f"states after a complete and an aborted run: {states}")
 
 
-CHECKS: list[Callable[[RigConfig, Path], Check]] = [check_config, check_clock, check_run_files]
+def check_flow_control(rig: RigConfig, workdir: Path) -> Check:
+    """Flow control on the simulated rig (see :mod:`acquisition.flow_check`)."""
+    from acquisition.flow_check import check_flow_control as check
+
+    return check(rig, workdir)
+
+
+CHECKS: list[Callable[[RigConfig, Path], Check]] = [check_config, check_clock, check_run_files, check_flow_control]
 
 
 def run_selfcheck(rig: RigConfig, workdir: Path | None = None) -> list[Check]:

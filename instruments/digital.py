@@ -57,7 +57,7 @@ class SimLinkDigitalLine:
     def write(self, level: bool) -> None:
         try:
             self.client.call("digital.write", {"line": self.name, "level": bool(level)})
-        except SimLinkError as exc:
+        except (SimLinkError, OSError, ValueError) as exc:  # ValueError: the link's file was closed
             raise DigitalLineError(f"digital line {self.name!r}: {exc}") from None
 
     def close(self) -> None:

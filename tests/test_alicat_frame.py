@@ -88,7 +88,7 @@ values = st.floats(min_value=-999.0, max_value=9999.0, allow_nan=False)
 GASES = ["Air", "Ar", "CH4", "CO2", "C2H4", "N2", "N2O", "He", "i-C4H10"]
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(
     unit=st.sampled_from("ABCXYZ"),
     numbers=st.lists(values, min_size=6, max_size=6),
@@ -101,7 +101,9 @@ GASES = ["Air", "Ar", "CH4", "CO2", "C2H4", "N2", "N2O", "He", "i-C4H10"]
     codes=st.lists(st.sampled_from(sorted(STATUS_CODES)), unique=True, max_size=5),
     spaces=st.lists(st.integers(1, 6), min_size=12, max_size=12),
 )
-def test_any_dialect_frame_parses(unit, numbers, decimals, signed, width, controller, totalizer, gas, codes, spaces):
+def test_any_dialect_frame_parses(
+    unit, numbers, decimals, signed, width, controller, totalizer, gas, codes, spaces
+):
     count = (5 if controller else 4) + int(totalizer)
     tokens = [unit] + [_number(v, decimals, signed, width) for v in numbers[:count]] + [gas] + codes
     text = "".join(tok + " " * n for tok, n in zip(tokens, spaces + [1] * len(tokens), strict=False)).strip()

@@ -97,7 +97,9 @@ def test_emulated_legacy_unit_locks_on_an_l_command(bus, protocol):
 
 
 def test_multi_drop_units_answer_for_themselves(bus, protocol, model):
-    units = {uid: AlicatMFC(protocol, uid, full_scale_slpm=fs) for uid, fs in (("A", 500), ("B", 100), ("C", 50))}
+    units = {
+        uid: AlicatMFC(protocol, uid, full_scale_slpm=fs) for uid, fs in (("A", 500), ("B", 100), ("C", 50))
+    }
     units["A"].set_flow_slpm(300.0)
     units["B"].set_flow_slpm(60.0)
     model.clock.advance(5.0)

@@ -19,7 +19,17 @@ from ctc.config.writer import dump_toml
 from sim.serve import running_sim_rig
 
 ROOT = Path(__file__).resolve().parents[1]
-KEYS = ["unit", "pressure", "temperature", "volumetric_flow", "mass_flow", "setpoint", "gas", "status", "units"]
+KEYS = [
+    "unit",
+    "pressure",
+    "temperature",
+    "volumetric_flow",
+    "mass_flow",
+    "setpoint",
+    "gas",
+    "status",
+    "units",
+]
 
 
 def run(capsys, *argv):
@@ -40,10 +50,16 @@ def test_flows_prints_the_design_figures(capsys):
 
 def test_flows_refused_before_any_device(capsys, tmp_path):
     rig = tmp_path / "rig.toml"
-    rig.write_text((ROOT / "ctc/data/sim_rig.toml").read_text().replace("sim://alicat", "/dev/nonexistent-port"))
-    code, out, err = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "1.6", "--rig", str(rig), "--apply")
+    rig.write_text(
+        (ROOT / "ctc/data/sim_rig.toml").read_text().replace("sim://alicat", "/dev/nonexistent-port")
+    )
+    code, out, err = run(
+        capsys, "flows", "--velocity-m-s", "18", "--phi", "1.6", "--rig", str(rig), "--apply"
+    )
     assert code == 2 and out == ""
-    assert err.strip().splitlines() == ["ctc: error: equivalence ratio phi = 1.6: allowed 0.5..1.3 (safety.phi_min/phi_max)"]
+    assert err.strip().splitlines() == [
+        "ctc: error: equivalence ratio phi = 1.6: allowed 0.5..1.3 (safety.phi_min/phi_max)"
+    ]
 
 
 def test_flows_apply_on_the_embedded_sim(capsys):
@@ -66,8 +82,18 @@ def test_flows_apply_on_a_real_rig_sets_air_only(capsys, sim_rig, tmp_path):
     with running_sim_rig(sim_rig, ScaledClock(20.0)) as (live, model):
         rig_file = _write_live(live, tmp_path / "real.toml", real=True)
         assert not load_rig(rig_file).is_simulated
-        code, out, _ = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "0.95", "--rig", str(rig_file),
-                           "--apply", "--json")
+        code, out, _ = run(
+            capsys,
+            "flows",
+            "--velocity-m-s",
+            "18",
+            "--phi",
+            "0.95",
+            "--rig",
+            str(rig_file),
+            "--apply",
+            "--json",
+        )
         assert code == 0 and json.loads(out)["applied"].startswith("air")
         assert model.flows["air1"].setpoint_slpm == pytest.approx(313.5)
         assert model.flows["fuel"].setpoint_slpm == 0.0
@@ -86,7 +112,9 @@ def test_mfc_read_set_gas(capsys, sim_rig, tmp_path):
         assert code == 0 and json.loads(out)["gas"] == "N2"
         # fuel is refused while too little air flows, allowed once enough does
         rig_file = _write_live(live, tmp_path / "live.toml")
-        code, out, err = run(capsys, "mfc", "--port", port, "--unit", "C", "--rig", str(rig_file), "set", "25")
+        code, out, err = run(
+            capsys, "mfc", "--port", port, "--unit", "C", "--rig", str(rig_file), "set", "25"
+        )
         assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "refused" in err
         model.flows["air1"].set_setpoint(model.now(), 376.0)
         time.sleep(0.2)  # 4 s simulated: the air settles
@@ -106,8 +134,10 @@ def test_mfc_errors_are_one_line(capsys):
 
 def test_mfc_over_modbus(capsys, sim_rig):
     text = (ROOT / "ctc/data/sim_rig.toml").read_text()
-    text = text.replace('transport = "serial"\nport = "sim://alicat"\nunit_id = "B"',
-                        'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 2\nunit_id = "B"')
+    text = text.replace(
+        'transport = "serial"\nport = "sim://alicat"\nunit_id = "B"',
+        'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 2\nunit_id = "B"',
+    )
     from ctc.config import load_rig_text
 
     rig = load_rig_text(text)
@@ -122,15 +152,28 @@ def test_sim_serve_in_another_process(capsys, tmp_path):
     out_rig = tmp_path / "live.toml"
     server = subprocess.Popen(
         [sys.executable, "-m", "ctc", "sim", "serve", "--write-rig", str(out_rig)],
-        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
     )
     try:
         endpoints = json.loads(server.stdout.readline())
         live = load_rig(out_rig)
         assert endpoints["mfc"]["air1"] == live.mfc["air1"].port and live.sim.link == endpoints["simlink"]
-        code, out, _ = run(capsys, "flows", "--velocity-m-s", "18", "--phi", "0.95", "--rig", str(out_rig),
-                           "--apply", "--json")
+        code, out, _ = run(
+            capsys,
+            "flows",
+            "--velocity-m-s",
+            "18",
+            "--phi",
+            "0.95",
+            "--rig",
+            str(out_rig),
+            "--apply",
+            "--json",
+        )
         assert code == 0 and json.loads(out)["applied"] == "air and fuel"
         code, out, _ = run(capsys, "mfc", "--rig", str(out_rig), "--name", "fuel", "read")
         assert json.loads(out)["setpoint"] == pytest.approx(24.96)

@@ -16,6 +16,10 @@ def test_default_rig_round_trips(sim_rig):
 
 
 def test_strings_and_nested_values_are_quoted_safely():
-    data = {"name": 'a "quoted" \\ name', "t": {"x": [1.5, 2], "inline": {"a": "b"}, "deep": {"k": True}},
-            "rows": [{"a": 1}, {"a": 2}], "none": None}
+    data = {
+        "name": 'a "quoted" \\ name',
+        "t": {"x": [1.5, 2], "inline": {"a": "b"}, "deep": {"k": True}},
+        "rows": [{"a": 1}, {"a": 2}],
+        "none": None,
+    }
     assert tomllib.loads(dump_toml(data)) == {k: v for k, v in data.items() if v is not None}

@@ -90,3 +90,11 @@ def test_air_that_cannot_settle_is_reported(sim_rig):
         finally:
             for mfc in mfcs.values():
                 mfc.close()
+
+
+def test_selfcheck_of_flow_control(sim_rig, tmp_path):
+    from acquisition.flow_check import check_flow_control
+
+    result = check_flow_control(sim_rig, tmp_path)
+    assert result.ok, result.detail
+    assert "phi 0.95" in result.detail

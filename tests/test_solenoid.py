@@ -77,7 +77,8 @@ import sys, time
 from ctc.clock import SystemClock
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
-solenoid = FuelSolenoid(SimLinkDigitalLine.connect(sys.argv[1], sys.argv[2]), float(sys.argv[3]), SystemClock())
+line = SimLinkDigitalLine.connect(sys.argv[1], sys.argv[2])
+solenoid = FuelSolenoid(line, float(sys.argv[3]), SystemClock())
 solenoid.open()
 print("open", flush=True)
 time.sleep(60)
@@ -88,7 +89,10 @@ def test_a_killed_process_closes_the_fuel(live):
     rig, model = live
     child = subprocess.Popen(
         [sys.executable, "-c", CHILD, rig.sim.link, rig.solenoid.line, str(rig.solenoid.heartbeat_period_s)],
-        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE, text=True,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        text=True,
     )
     try:
         assert child.stdout.readline().strip() == "open"

@@ -3,16 +3,34 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
+import pkgutil
 import sys
 from collections.abc import Sequence
+from types import ModuleType
 
 import ctc
-from ctc.cli import demo, flows, mfc, rig, selfcheck, sim
+import ctc.cli
 from ctc.errors import CtcError
 
-SUBCOMMANDS = (selfcheck, demo, rig, mfc, flows, sim)
-"""Modules with a ``register(subparsers)`` function; add a new subcommand module here."""
+NOT_SUBCOMMANDS = {"common", "main"}
+"""Modules of ``ctc.cli`` that are helpers, not subcommands."""
+
+
+def subcommand_modules() -> list[ModuleType]:
+    """Every module of ``ctc.cli`` with a ``register(subparsers)`` function, by name.
+
+    A new subcommand is a new module in ``ctc/cli/``; nothing else needs editing.
+    """
+    modules = []
+    for info in sorted(pkgutil.iter_modules(ctc.cli.__path__), key=lambda m: m.name):
+        if info.name in NOT_SUBCOMMANDS or info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"ctc.cli.{info.name}")
+        if hasattr(module, "register"):
+            modules.append(module)
+    return modules
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     parser.add_argument("--log-file", metavar="PATH", help="also write the log to this file")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in SUBCOMMANDS:
+    for module in subcommand_modules():
         module.register(subparsers)
     return parser
 
