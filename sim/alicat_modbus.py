@@ -1,4 +1,4 @@
-"""Alicat units as a Modbus TCP server on loopback (pymodbus), with the Alicat register map.
+"""Alicat units as a Modbus server (pymodbus): TCP on loopback, or RTU on a pty, with the Alicat map.
 
 Each emulated unit is a pymodbus ``SimDevice`` (device ID = the unit's Modbus ID) holding registers
 1000-1210 (1-based register numbers; PDU addresses 999-1209). An ``action`` hook fills the registers
@@ -21,10 +21,11 @@ import threading
 from dataclasses import dataclass
 
 from pymodbus.constants import ExcCodes
-from pymodbus.server import ModbusTcpServer
+from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from ctc.gases import ALICAT_GAS_BY_INDEX, ALICAT_GAS_INDEX
+from sim.null_modem import NullModem
 from sim.rig_model import STANDARD_PRESSURE_PSIA, SimRig
 
 log = logging.getLogger(__name__)
@@ -68,13 +69,20 @@ class ModbusUnit:
 
 
 class AlicatModbusServer:
-    """A pymodbus TCP server on 127.0.0.1 (port chosen by the OS unless given), in its own thread."""
+    """A pymodbus server in its own thread: ``framing="tcp"`` on 127.0.0.1 (port chosen by the OS unless
+    given; see :attr:`address`) or ``framing="rtu"`` behind a :class:`NullModem` (open :attr:`port`)."""
 
-    def __init__(self, model: SimRig, units: list[ModbusUnit], port: int = 0) -> None:
+    def __init__(self, model: SimRig, units: list[ModbusUnit], port: int = 0, framing: str = "tcp") -> None:
+        if framing not in ("tcp", "rtu"):
+            raise ValueError(f"framing {framing!r}: allowed tcp, rtu")
         self.model = model
         self.units = {u.device_id: u for u in units}
+        self.framing = framing
         self._port = port
         self.address: tuple[str, int] = ("127.0.0.1", port)
+        self._modem = NullModem().start() if framing == "rtu" else None
+        self.port: str | None = self._modem.host_port if self._modem else None
+        """The serial port a driver opens (RTU only)."""
         self._loop: asyncio.AbstractEventLoop | None = None
         self._server: ModbusTcpServer | None = None
         self._ready = threading.Event()
@@ -92,6 +100,8 @@ class AlicatModbusServer:
         if self._loop is not None and self._server is not None:
             asyncio.run_coroutine_threadsafe(self._server.shutdown(), self._loop).result(5.0)
         self._thread.join(5.0)
+        if self._modem is not None:
+            self._modem.close()
 
     def _run(self) -> None:
         try:
@@ -112,7 +122,10 @@ class AlicatModbusServer:
             )
             for unit in self.units.values()
         ]
-        self._server = ModbusTcpServer(devices, address=("127.0.0.1", self._port))
+        if self._modem is not None:
+            self._server = ModbusSerialServer(devices, port=self._modem.device_port, baudrate=19200)
+        else:
+            self._server = ModbusTcpServer(devices, address=("127.0.0.1", self._port))
         await self._server.serve_forever(background=True)
         sockets = getattr(self._server.transport, "sockets", None)
         if sockets:

@@ -53,7 +53,7 @@ class FlowChannel:
     gas: str
     full_scale_slpm: float
     controller: bool = True
-    tau_s: float = 0.3
+    tau_s: float = 0.1
     noise_fraction: float = 2e-4
     max_flow_fraction: float = 1.25
     supply_open: Callable[[float], bool] | None = None
@@ -219,7 +219,7 @@ class SimRig:
         seeds = np.random.SeedSequence(base_seed).spawn(len(rig.mfc) + 1)
         self.relay = WatchdogRelay(timeout_s=rig.solenoid.watchdog_timeout_s)
         self.flows: dict[str, FlowChannel] = {}
-        tau_s = rig.sim.mfc_tau_s if rig.sim else 0.3
+        tau_s = rig.sim.mfc_tau_s if rig.sim else 0.1
         for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
             self.flows[name] = FlowChannel(
                 name=name,

@@ -126,18 +126,25 @@ def start_alicat_serial(ctx: ServeContext) -> None:
 
 
 def start_alicat_modbus(ctx: ServeContext) -> None:
-    """One Modbus TCP server on 127.0.0.1 per distinct ``sim://`` host of ``modbus_tcp`` units."""
-    servers: dict[str, list[tuple[str, ModbusUnit]]] = {}
+    """One Modbus server per distinct ``sim://`` endpoint: TCP on 127.0.0.1 (``modbus_tcp`` units, by
+    ``host``) or RTU behind a null-modem pty pair (``modbus_rtu`` units, by ``port``)."""
+    servers: dict[tuple[str, str], list[tuple[str, ModbusUnit]]] = {}
     for name, unit in ctx.rig.mfc.items():
-        if unit.transport == "modbus_tcp" and is_sim_endpoint(unit.host):
-            servers.setdefault(unit.host, []).append((name, ModbusUnit(unit.device_id, name)))
-    for host, members in servers.items():
-        server = AlicatModbusServer(ctx.model, [u for _, u in members]).start()
+        endpoint = unit.host if unit.transport == "modbus_tcp" else unit.port
+        if unit.transport.startswith("modbus") and is_sim_endpoint(endpoint):
+            key = (unit.transport, str(endpoint))
+            servers.setdefault(key, []).append((name, ModbusUnit(unit.device_id, name)))
+    for (transport, endpoint), members in servers.items():
+        framing = "rtu" if transport == "modbus_rtu" else "tcp"
+        server = AlicatModbusServer(ctx.model, [u for _, u in members], framing=framing).start()
         ctx.stack.callback(server.close)
-        ctx.devices[f"modbus:{host}"] = server
+        ctx.devices[f"modbus:{endpoint}"] = server
         for name, _ in members:
-            ctx.set(f"mfc.{name}.host", server.address[0])
-            ctx.set(f"mfc.{name}.tcp_port", server.address[1])
+            if framing == "rtu":
+                ctx.set(f"mfc.{name}.port", server.port)
+            else:
+                ctx.set(f"mfc.{name}.host", server.address[0])
+                ctx.set(f"mfc.{name}.tcp_port", server.address[1])
 
 
 STARTERS: list[Callable[[ServeContext], None]] = [

@@ -89,3 +89,31 @@ def test_devices_are_separate(served):
     finally:
         fuel.set_flow_slpm(0.0)
         fuel.close()
+
+
+def test_modbus_rtu_through_the_rig_config(sim_rig):
+    """A ``modbus_rtu`` unit on a simulated serial line, opened by the factory like a real one."""
+    from ctc.clock import ScaledClock
+    from ctc.config import load_rig_text
+    from ctc.config.loader import default_sim_rig_path
+    from instruments.alicat.factory import open_mfc
+    from sim.serve import running_sim_rig
+
+    text = (
+        default_sim_rig_path()
+        .read_text()
+        .replace(
+            'transport = "serial"\nport = "sim://alicat"\nunit_id = "C"',
+            'transport = "modbus_rtu"\nport = "sim://alicat-rtu"\ndevice_id = 5\nunit_id = "C"',
+        )
+    )
+    with running_sim_rig(load_rig_text(text), ScaledClock(20.0)) as (live, model):
+        assert live.mfc["fuel"].port.startswith("/dev/")
+        fuel = open_mfc("fuel", live.mfc["fuel"])
+        try:
+            fuel.set_flow_slpm(12.5)
+            reading = fuel.read()
+            assert reading.setpoint == pytest.approx(12.5) and reading.gas == "C2H4"
+            assert model.flows["fuel"].setpoint_slpm == pytest.approx(12.5)
+        finally:
+            fuel.close()

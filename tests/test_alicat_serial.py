@@ -222,3 +222,42 @@ def test_unanswered_ve_falls_back_to_legacy_commands(bus, protocol):
     assert mfc.firmware == "unknown"
     mfc.set_flow_slpm(10.0)
     assert bus.commands[-1] == b"AS 10.0"
+
+
+def test_threads_polling_different_units_never_mix_replies(bus, protocol):
+    import threading
+
+    units = {uid: AlicatMFC(protocol, uid, full_scale_slpm=50.0) for uid in "ABC"}
+    errors: list[BaseException] = []
+    seen: dict[str, set[str]] = {uid: set() for uid in units}
+
+    def poll(uid: str) -> None:
+        try:
+            for _ in range(40):
+                seen[uid].add(units[uid].read().unit)
+        except BaseException as exc:  # reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=poll, args=(uid,)) for uid in units]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(20.0)
+    assert errors == [] and seen == {"A": {"A"}, "B": {"B"}, "C": {"C"}}
+
+
+def test_units_on_one_port_share_one_transport(bus):
+    from ctc.config import default_sim_rig
+    from instruments.alicat.errors import AlicatError
+    from instruments.alicat.factory import open_mfc
+
+    rig = default_sim_rig()
+    air = open_mfc("air1", rig.mfc["air1"].model_copy(update={"port": bus.port}))
+    fuel = open_mfc("fuel", rig.mfc["fuel"].model_copy(update={"port": bus.port}))
+    assert air.protocol.transport is fuel.protocol.transport
+    with pytest.raises(AlicatError, match="cannot open serial port"):
+        SerialTransport(bus.port)  # exclusive: a second opener of the port is refused
+    air.close()
+    assert fuel.read().unit == "C"  # still open for the other unit
+    fuel.close()
+    SerialTransport(bus.port).close()  # released with its last user

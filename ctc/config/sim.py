@@ -24,7 +24,9 @@ class Sim(Section):
         default_factory=dict,
         description="firmware dialect the emulator speaks per MFC name (default '10v20')",
     )
-    mfc_tau_s: PositiveFloat = Field(0.3, description="time constant of the simulated MFC valves, s")
+    mfc_tau_s: PositiveFloat = Field(
+        0.1, description="time constant of the simulated MFC valves, s (Alicat: ~100 ms control response)"
+    )
 
     @field_validator("alicat_firmware")
     @classmethod
