@@ -95,7 +95,8 @@ class EmulatedUnit:
     totalizer: bool = False
     locked: bool = False
     tare_offset_slpm: float = 0.0
-    faults: deque[str] = field(default_factory=deque)
+    faults: deque[str | None] = field(default_factory=deque)
+    """Faults of the next replies, in order (None: a normal reply)."""
     persistent_fault: str | None = None
     slow_reply_s: float = 0.3
 

@@ -37,6 +37,9 @@ def test_float_packing_is_big_endian_high_word_first():
 
 
 def test_setpoint_and_reading(served, air):
+    from instruments.mfc import MFC
+
+    assert isinstance(air, MFC)
     model, _ = served
     air.set_flow_slpm(313.5)
     model.clock.advance(5.0)

@@ -18,6 +18,7 @@ from instruments.alicat import (
 )
 from instruments.alicat.protocol import AlicatProtocol
 from instruments.alicat.transport import SerialTransport
+from instruments.mfc import MFC
 from sim.alicat_serial import DIALECTS, AlicatBus, EmulatedUnit
 from sim.rig_model import SimRig
 
@@ -60,6 +61,7 @@ def protocol(bus):
 
 def test_v10_unit_identity_units_and_setpoint(bus, protocol, model):
     mfc = AlicatMFC(protocol, "A", full_scale_slpm=500.0)
+    assert isinstance(mfc, MFC)
     assert mfc.firmware == "10v20"
     assert mfc.units["mass_flow"] == "SLPM" and mfc.units["temperature"] == "C"
     assert mfc.model() == "MC-500SLPM-D"
