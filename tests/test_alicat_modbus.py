@@ -75,8 +75,10 @@ def test_valve_hold_and_gas(served, air):
 
 
 def test_errors(served, air):
+    with pytest.raises(AlicatRefusedError, match=r"gas index 77: allowed 0..19"):
+        air.set_gas(77)  # refused before sending
     with pytest.raises(AlicatRejectedError, match="invalid setting"):
-        air.set_gas(77)
+        air._command(1, 77, "gas 77")  # the unit's own answer
     with pytest.raises(AlicatRejectedError, match="invalid command"):
         air._command(99, 0, "command 99")
     with pytest.raises(AlicatRefusedError, match="outside 0..500"):

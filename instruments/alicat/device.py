@@ -5,7 +5,8 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Mapping
 
-from ctc.gases import ALICAT_GAS_BY_INDEX, gas_index
+from ctc.gases import ALICAT_GAS_BY_INDEX
+from instruments.alicat.checks import check_setpoint, check_tare, gas_number
 from instruments.alicat.errors import (
     AlicatError,
     AlicatGarbledError,
@@ -46,9 +47,6 @@ MODERN_GAS = (10, 5)
 
 LEGACY_LIMIT = (8, 0)
 """Firmware V1-V7 reads any ``L...`` command as 'lock display': never send one below 8v00."""
-
-TARE_MAX_FRACTION = 0.01
-"""A flow tare is refused while the unit reads more than this share of full scale."""
 
 
 class AlicatMFC:
@@ -157,10 +155,7 @@ class AlicatMFC:
         """Set the mass-flow setpoint; checks the requested value the unit echoes (not the flow)."""
         if not self.controller:
             raise AlicatUnsupportedError("a meter has no setpoint", self.unit_id, "S")
-        limit = self.full_scale_slpm
-        if not (flow_slpm >= 0 and (limit is None or flow_slpm <= limit)):
-            allowed = f"0..{limit:g}" if limit is not None else ">= 0"
-            raise AlicatRefusedError(f"setpoint {flow_slpm!r} SLPM outside {allowed} SLPM", self.unit_id, "S")
+        check_setpoint(flow_slpm, self.full_scale_slpm, self.unit_id, "S")
         units = self._units.get("setpoint", self._units["mass_flow"])
         try:
             value = flow_slpm / FLOW_UNIT_TO_SLPM[units.upper()]
@@ -182,14 +177,7 @@ class AlicatMFC:
 
     def set_gas(self, gas: str | int) -> None:
         """Select the gas; verified from the unit's reply."""
-        try:
-            index = gas if isinstance(gas, int) else int(gas) if str(gas).isdigit() else gas_index(str(gas))
-        except ValueError as exc:
-            raise AlicatRefusedError(str(exc), self.unit_id, "G") from None
-        if index not in ALICAT_GAS_BY_INDEX:
-            raise AlicatRefusedError(
-                f"gas index {index}: allowed 0..{max(ALICAT_GAS_BY_INDEX)}", self.unit_id, "G"
-            )
+        index = gas_number(gas, self.unit_id, "G")
         expected = ALICAT_GAS_BY_INDEX[index]
         if self._version >= MODERN_GAS:
             command = f"GS {index}"
@@ -204,16 +192,7 @@ class AlicatMFC:
 
     def tare(self) -> None:
         """Tare the flow; refused unless the unit reads (almost) no flow."""
-        reading = self.read()
-        scale = self.full_scale_slpm or 0.0
-        flow_slpm = reading.mass_flow_slpm
-        if abs(flow_slpm) > TARE_MAX_FRACTION * scale:
-            raise AlicatRefusedError(
-                f"tare needs zero flow; reading {flow_slpm:.3g} SLPM (allowed |flow| <= "
-                f"{TARE_MAX_FRACTION * scale:.3g} SLPM)",
-                self.unit_id,
-                "T",
-            )
+        check_tare(self.read(), self.full_scale_slpm, self.unit_id, "T")
         self._frame("T")
 
     def hold(self) -> None:

@@ -17,10 +17,10 @@ from pymodbus.client import ModbusTcpClient
 from pymodbus.client.mixin import ModbusClientMixin
 from pymodbus.exceptions import ModbusException
 
-from ctc.gases import ALICAT_GAS_BY_INDEX, gas_index
+from ctc.gases import ALICAT_GAS_BY_INDEX
+from instruments.alicat.checks import check_setpoint, check_tare, gas_number
 from instruments.alicat.errors import (
     AlicatError,
-    AlicatRefusedError,
     AlicatRejectedError,
     AlicatTimeoutError,
     AlicatUnsupportedError,
@@ -150,10 +150,7 @@ class AlicatModbusMFC:
     def set_flow_slpm(self, flow_slpm: float) -> None:
         if not self.controller:
             raise AlicatUnsupportedError("a meter has no setpoint", self.name)
-        limit = self.full_scale_slpm
-        if not (flow_slpm >= 0 and (limit is None or flow_slpm <= limit)):
-            allowed = f"0..{limit:g}" if limit is not None else ">= 0"
-            raise AlicatRefusedError(f"setpoint {flow_slpm!r} SLPM outside {allowed} SLPM", self.name)
+        check_setpoint(flow_slpm, self.full_scale_slpm, self.name)
         value = flow_slpm / FLOW_UNIT_TO_SLPM[self._units["setpoint"].upper()]
         self._write(
             REG_SETPOINT, self.client.convert_to_registers(float(value), _F32, word_order="big"), "setpoint"
@@ -163,22 +160,14 @@ class AlicatModbusMFC:
             raise AlicatError(f"setpoint not taken: asked {value:g}, unit reports {back:g}", self.name)
 
     def set_gas(self, gas: str | int) -> None:
-        try:
-            index = gas if isinstance(gas, int) else int(gas) if str(gas).isdigit() else gas_index(str(gas))
-        except ValueError as exc:
-            raise AlicatRefusedError(str(exc), self.name) from None
+        index = gas_number(gas, self.name)
         self._command(COMMAND_GAS, index, f"gas {index}")
         got = self._read(REG_GAS, 1, "gas")[0]
         if got != index:
             raise AlicatError(f"gas not taken: asked {index}, unit reports {got}", self.name)
 
     def tare(self) -> None:
-        reading = self.read()
-        scale = self.full_scale_slpm or 0.0
-        if abs(reading.mass_flow_slpm) > 0.01 * scale:
-            raise AlicatRefusedError(
-                f"tare needs zero flow; reading {reading.mass_flow_slpm:.3g} SLPM", self.name
-            )
+        check_tare(self.read(), self.full_scale_slpm, self.name)
         self._command(COMMAND_TARE, TARE_FLOW, "tare flow")
 
     def hold(self) -> None:
