@@ -1,0 +1,124 @@
+"""The Modbus driver against the pymodbus TCP server on loopback with the Alicat register map."""
+
+from __future__ import annotations
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from ctc.clock import ManualClock
+from instruments.alicat import AlicatModbusMFC, AlicatRefusedError, AlicatRejectedError
+from sim.alicat_modbus import AlicatModbusServer, ModbusUnit, float_registers, registers_float
+from sim.rig_model import SimRig
+
+
+@pytest.fixture(scope="module")
+def served():
+    from ctc.config import default_sim_rig
+
+    model = SimRig(default_sim_rig(), ManualClock())
+    server = AlicatModbusServer(model, [ModbusUnit(1, "air1"), ModbusUnit(3, "fuel")]).start()
+    yield model, server
+    server.close()
+
+
+@pytest.fixture
+def air(served):
+    model, server = served
+    mfc = AlicatModbusMFC.tcp(*server.address, device_id=1, full_scale_slpm=500.0)
+    yield mfc
+    mfc.cancel_hold()
+    mfc.set_flow_slpm(0.0)
+    mfc.close()
+
+
+def test_float_packing_is_big_endian_high_word_first():
+    assert float_registers(1.0) == [0x3F80, 0x0000]
+    assert registers_float([0x41C8, 0x0000]) == 25.0
+
+
+def test_setpoint_and_reading(served, air):
+    from instruments.mfc import MFC
+
+    assert isinstance(air, MFC)
+    model, _ = served
+    air.set_flow_slpm(313.5)
+    model.clock.advance(5.0)
+    reading = air.read()
+    assert reading.setpoint == pytest.approx(313.5)
+    assert reading.mass_flow_slpm == pytest.approx(313.5, abs=1.0)
+    assert reading.gas == "Air" and reading.pressure > 14.0 and reading.units["mass_flow"] == "SLPM"
+
+
+def test_registers_on_the_wire(served, air):
+    """Raw FC03 of registers 1010-1011 (PDU 1009) carries the setpoint float."""
+    _, server = served
+    air.set_flow_slpm(25.0)
+    host, port = server.address
+    client = ModbusTcpClient(host, port=port)
+    client.connect()
+    try:
+        regs = client.read_holding_registers(1009, count=2, device_id=1).registers
+        assert regs == [0x41C8, 0x0000]
+        assert client.read_holding_registers(1199, count=1, device_id=1).registers == [0]  # gas 0 = Air
+    finally:
+        client.close()
+
+
+def test_valve_hold_and_gas(served, air):
+    air.hold()
+    assert "HLD" in air.read().status
+    air.cancel_hold()
+    assert "HLD" not in air.read().status
+    air.set_gas("N2")
+    assert air.read().gas == "N2"
+    air.set_gas("Air")
+
+
+def test_errors(served, air):
+    with pytest.raises(AlicatRefusedError, match=r"gas index 77: allowed 0..19"):
+        air.set_gas(77)  # refused before sending
+    with pytest.raises(AlicatRejectedError, match="invalid setting"):
+        air._command(1, 77, "gas 77")  # the unit's own answer
+    with pytest.raises(AlicatRejectedError, match="invalid command"):
+        air._command(99, 0, "command 99")
+    with pytest.raises(AlicatRefusedError, match="outside 0..500"):
+        air.set_flow_slpm(600.0)
+
+
+def test_devices_are_separate(served):
+    _, server = served
+    fuel = AlicatModbusMFC.tcp(*server.address, device_id=3, full_scale_slpm=50.0)
+    try:
+        fuel.set_flow_slpm(10.0)
+        assert fuel.read().gas == "C2H4" and fuel.read().setpoint == pytest.approx(10.0)
+    finally:
+        fuel.set_flow_slpm(0.0)
+        fuel.close()
+
+
+def test_modbus_rtu_through_the_rig_config(sim_rig):
+    """A ``modbus_rtu`` unit on a simulated serial line, opened by the factory like a real one."""
+    from ctc.clock import ScaledClock
+    from ctc.config import load_rig_text
+    from ctc.config.loader import default_sim_rig_path
+    from instruments.alicat.factory import open_mfc
+    from sim.serve import running_sim_rig
+
+    text = (
+        default_sim_rig_path()
+        .read_text()
+        .replace(
+            'transport = "serial"\nport = "sim://alicat"\nunit_id = "C"',
+            'transport = "modbus_rtu"\nport = "sim://alicat-rtu"\ndevice_id = 5\nunit_id = "C"',
+        )
+    )
+    with running_sim_rig(load_rig_text(text), ScaledClock(20.0)) as (live, model):
+        assert live.mfc["fuel"].port.startswith("/dev/")
+        fuel = open_mfc("fuel", live.mfc["fuel"])
+        try:
+            fuel.set_flow_slpm(12.5)
+            reading = fuel.read()
+            assert reading.setpoint == pytest.approx(12.5) and reading.gas == "C2H4"
+            assert model.flows["fuel"].setpoint_slpm == pytest.approx(12.5)
+        finally:
+            fuel.close()
