@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, PositiveFloat
 
+from ctc.config.acoustics_sim import AcousticsSim
 from ctc.config.base import Section
 
 
@@ -12,3 +13,4 @@ class Sim(Section):
 
     seed: int = Field(2018, ge=0, description="seed of every random choice of the simulator")
     clock_speed: PositiveFloat = Field(20.0, description="simulated seconds per real second")
+    acoustics: AcousticsSim = Field(default_factory=AcousticsSim)
