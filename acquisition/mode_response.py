@@ -36,7 +36,7 @@ class ModeResponseError(CtcError):
 
 
 def probe_design(n_groups: int) -> list[np.ndarray]:
-    """Unit drives of the ``n^2`` probes: each group alone, then every two groups in phase and in quadrature."""
+    """Unit drives of the ``n^2`` probes: each group alone, then every two in phase and in quadrature."""
     probes = [np.eye(n_groups, dtype=complex)[p] for p in range(n_groups)]
     for p in range(n_groups):
         for q in range(p + 1, n_groups):
@@ -93,7 +93,6 @@ class DriveSolution:
     predicted_pa: tuple[float, float]
     needed_vpp: float
     """Largest channel amplitude the target would need (above the limit when unreachable)."""
-
 
 
 def _tanh_ratio(x: np.ndarray) -> np.ndarray:
@@ -211,7 +210,9 @@ class ModeResponse:
         """
         pinv = np.linalg.pinv(np.vstack([self.b_plus, self.b_minus]))
         beta = np.linspace(0.0, 2.0 * np.pi, n_beta, endpoint=False)
-        targets = np.stack([np.full(n_beta, target_plus_pa, dtype=complex), target_minus_pa * np.exp(1j * beta)])
+        targets = np.stack(
+            [np.full(n_beta, target_plus_pa, dtype=complex), target_minus_pa * np.exp(1j * beta)]
+        )
         effective = (pinv @ targets).T  # (n_beta, groups)
         vpp = self.vpp_for(np.abs(effective))
         peak = vpp.max(axis=1)
@@ -225,7 +226,9 @@ class ModeResponse:
             reachable, scale = False, self._scale_to_limit(np.abs(effective[i]), max_vpp)
         e = effective[i] * scale
         drives = self.vpp_for(np.abs(e)) * np.exp(1j * np.angle(e))
-        drives = drives * np.exp(-1j * np.angle(drives[np.argmax(np.abs(drives))]))  # strongest group at 0 deg
+        drives = drives * np.exp(
+            -1j * np.angle(drives[np.argmax(np.abs(drives))])
+        )  # strongest group at 0 deg
         return DriveSolution(drives, reachable, self.predict(drives), float(peak[i]))
 
     def vpp_for(self, effective_vpp: np.ndarray) -> np.ndarray:

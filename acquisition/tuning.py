@@ -133,7 +133,7 @@ class TuningStep:
     amplitude_pa: float
     nodal_drift_rad_s: float
     error: float
-    """``max(|SR - target| / sr_tolerance, |A - target| / (amplitude_tolerance target))``: <= 1 is in tolerance."""
+    """``max(|SR - SR*| / sr_tolerance, |A - A*| / (amplitude_tolerance A*))``; <= 1 is in tolerance."""
     predicted_pa: tuple[float, float] | None = None
     """Model's ``(|A+|, |A-|)`` for the drives (iterations only)."""
     limited: bool = False
@@ -149,6 +149,7 @@ class TuningResult:
     """Outcome of a tuning: the best step and the whole history."""
 
     target: TuningTarget
+    options: TuningOptions
     converged: bool
     best: TuningStep
     steps: list[TuningStep]
@@ -218,12 +219,18 @@ class _Session:
         """Channel ``(amplitude_vpp, phase_deg)`` at the generator's resolution, for group drives."""
         settings = {}
         for group, d in zip(self.groups, drives, strict=True):
-            vpp = round(min(abs(d), self.options.max_amplitude_vpp) / AMPLITUDE_RESOLUTION_VPP) * AMPLITUDE_RESOLUTION_VPP
+            vpp = (
+                round(min(abs(d), self.options.max_amplitude_vpp) / AMPLITUDE_RESOLUTION_VPP)
+                * AMPLITUDE_RESOLUTION_VPP
+            )
             if vpp <= 0:
                 continue
             for channel, offset in zip(group.channels, group.phase_offsets_deg, strict=True):
                 phase = _wrap_deg(np.rad2deg(np.angle(d)) + offset)
-                settings[channel] = (round(vpp, 6), round(round(phase / PHASE_RESOLUTION_DEG) * PHASE_RESOLUTION_DEG, 6))
+                settings[channel] = (
+                    round(vpp, 6),
+                    round(round(phase / PHASE_RESOLUTION_DEG) * PHASE_RESOLUTION_DEG, 6),
+                )
         return settings
 
     def group_drives(self, settings: dict[int, tuple[float, float]]) -> np.ndarray:
@@ -246,7 +253,10 @@ class _Session:
                     self.output.set_channel(channel, output=False)
 
     def measure(
-        self, settings: dict[int, tuple[float, float]], kind: str, predicted: tuple[float, float] | None = None,
+        self,
+        settings: dict[int, tuple[float, float]],
+        kind: str,
+        predicted: tuple[float, float] | None = None,
         limited: bool = False,
     ) -> TuningStep:
         self.apply(settings)
@@ -255,7 +265,8 @@ class _Session:
         result = analyse_mode(pressure, self.angles, rate, freq_hz=self.target.freq_hz)
         error = max(
             abs(result.spin_ratio - self.target.spin_ratio) / self.options.sr_tolerance,
-            abs(result.amplitude_pa - self.target.amplitude_pa) / (self.options.amplitude_tolerance * self.target.amplitude_pa),
+            abs(result.amplitude_pa - self.target.amplitude_pa)
+            / (self.options.amplitude_tolerance * self.target.amplitude_pa),
         )
         step = TuningStep(
             index=len(self.steps),
@@ -273,7 +284,12 @@ class _Session:
         self.steps.append(step)
         log.info(
             "tuning step %d (%s): SR %.3f, amplitude %.1f Pa (A+ %.1f, A- %.1f)",
-            step.index, kind, step.spin_ratio, step.amplitude_pa, step.a_plus_pa, step.a_minus_pa,
+            step.index,
+            kind,
+            step.spin_ratio,
+            step.amplitude_pa,
+            step.a_plus_pa,
+            step.a_minus_pa,
         )
         if self.run_log is not None:
             self.run_log.record_step(step, pressure, rate, self.angles)
@@ -299,8 +315,8 @@ def tune_forcing(
     probes = probe_design(len(groups))
     if len(probes) + 1 > options.max_iterations:
         raise TuningError(
-            f"max_iterations = {options.max_iterations}: {len(groups)} drive groups need {len(probes)} probes "
-            "and at least one iteration"
+            f"max_iterations = {options.max_iterations}: {len(groups)} drive groups need "
+            f"{len(probes)} probes and at least one iteration"
         )
     session = _Session(output, recorder, groups, target, options, clock, run_log)
     if run_log is not None:
@@ -324,7 +340,9 @@ def _run(session: _Session, probes: list[np.ndarray]) -> TuningResult:
     options, target = session.options, session.target
     for channel in sorted({c for g in session.groups for c in g.channels}):
         session.output.set_channel(channel, freq_hz=target.freq_hz)
-    probe_steps = [session.measure(session.channel_settings(options.probe_vpp * unit), "probe") for unit in probes]
+    probe_steps = [
+        session.measure(session.channel_settings(options.probe_vpp * unit), "probe") for unit in probes
+    ]
     model = ModeResponse.identify(
         [session.group_drives(s.channels) for s in probe_steps],
         [s.a_plus_pa for s in probe_steps],
@@ -343,7 +361,12 @@ def _run(session: _Session, probes: list[np.ndarray]) -> TuningResult:
             f"the target needs {solution.needed_vpp:.3g} Vpp on a channel; the limit is "
             f"{options.max_amplitude_vpp:g} Vpp"
         )
-        if not solution.reachable and last.kind == "iteration" and last.limited and _same(settings, last.channels):
+        if (
+            not solution.reachable
+            and last.kind == "iteration"
+            and last.limited
+            and _same(settings, last.channels)
+        ):
             reason = limit_note
             break
         step = session.measure(settings, "iteration", solution.predicted_pa, not solution.reachable)
@@ -353,13 +376,17 @@ def _run(session: _Session, probes: list[np.ndarray]) -> TuningResult:
         if not solution.reachable:
             reason = limit_note
         model.correct(session.group_drives(settings), step.a_plus_pa, step.a_minus_pa)
-    return TuningResult(target, converged, _best(session), list(session.steps), reason, model.to_dict())
+    return TuningResult(
+        target, options, converged, _best(session), list(session.steps), reason, model.to_dict()
+    )
 
 
 def _best(session: _Session) -> TuningStep:
     """The iteration closest to the target: the right spin ratio first, then the amplitude."""
     iterations = [s for s in session.steps if s.kind == "iteration"]
-    sr_ok = [s for s in iterations if abs(s.spin_ratio - session.target.spin_ratio) <= session.options.sr_tolerance]
+    sr_ok = [
+        s for s in iterations if abs(s.spin_ratio - session.target.spin_ratio) <= session.options.sr_tolerance
+    ]
     if sr_ok:
         return min(sr_ok, key=lambda s: abs(s.amplitude_pa - session.target.amplitude_pa))
     return min(iterations, key=lambda s: s.error)
@@ -370,5 +397,6 @@ def _same(a: dict[int, tuple[float, float]], b: dict[int, tuple[float, float]]) 
     if a.keys() != b.keys():
         return False
     return all(
-        abs(a[c][0] - b[c][0]) <= 0.005 * max(a[c][0], 1e-9) and abs(_wrap_deg(a[c][1] - b[c][1])) <= 0.5 for c in a
+        abs(a[c][0] - b[c][0]) <= 0.005 * max(a[c][0], 1e-9) and abs(_wrap_deg(a[c][1] - b[c][1])) <= 0.5
+        for c in a
     )

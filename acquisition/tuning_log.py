@@ -51,19 +51,28 @@ class TuningRunLog:
             target_amplitude_pa=target.amplitude_pa,
             freq_hz=target.freq_hz,
             channels=np.array(self.channels),
-            groups_json=json.dumps([{"channels": g.channels, "phase_offsets_deg": g.phase_offsets_deg} for g in groups]),
+            groups_json=json.dumps(
+                [{"channels": g.channels, "phase_offsets_deg": g.phase_offsets_deg} for g in groups]
+            ),
             options_json=json.dumps(options.__dict__),
         )
         n = len(self.channels)
         w.create_growing("forcing/steps/kind", (), h5py.string_dtype(), "")
-        w.create_growing("forcing/steps/amplitude_vpp", (n,), np.float64, "Vpp", channels=np.array(self.channels))
+        w.create_growing(
+            "forcing/steps/amplitude_vpp", (n,), np.float64, "Vpp", channels=np.array(self.channels)
+        )
         w.create_growing("forcing/steps/phase_deg", (n,), np.float64, "deg", channels=np.array(self.channels))
         for name, units in _SCALARS:
             w.create_growing(f"forcing/steps/{name}", (), np.float64, units)
         w.create_growing("forcing/steps/limited", (), np.bool_, "")
-        w.log_event(f"tuning started: target SR {target.spin_ratio:+.3f}, {target.amplitude_pa:g} Pa, {target.freq_hz:g} Hz")
+        w.log_event(
+            f"tuning started: target SR {target.spin_ratio:+.3f}, {target.amplitude_pa:g} Pa, "
+            f"{target.freq_hz:g} Hz"
+        )
 
-    def record_step(self, step: TuningStep, pressure_pa: np.ndarray, sample_rate_hz: float, angles_deg: np.ndarray) -> None:
+    def record_step(
+        self, step: TuningStep, pressure_pa: np.ndarray, sample_rate_hz: float, angles_deg: np.ndarray
+    ) -> None:
         w = self.writer
         amp = [step.channels.get(c, (np.nan, np.nan))[0] for c in self.channels]
         phase = [step.channels.get(c, (np.nan, np.nan))[1] for c in self.channels]
@@ -92,7 +101,8 @@ class TuningRunLog:
             kind=step.kind,
         )
         w.log_event(
-            f"step {step.index} ({step.kind}): SR {step.spin_ratio:+.3f}, amplitude {step.amplitude_pa:.1f} Pa"
+            f"step {step.index} ({step.kind}): SR {step.spin_ratio:+.3f}, "
+            f"amplitude {step.amplitude_pa:.1f} Pa"
         )
 
     def finish(self, result: TuningResult) -> None:

@@ -344,7 +344,8 @@ def check_sensors(
         detail = "mode shape does not change over the record: sensor gains are not identifiable"
         return SensorCheck(False, gain, lead, (), detail)
     flagged = tuple(
-        int(i) for i in np.flatnonzero((np.abs(gain - 1.0) > gain_tolerance) | (np.abs(lead) > phase_tolerance_deg))
+        int(i)
+        for i in np.flatnonzero((np.abs(gain - 1.0) > gain_tolerance) | (np.abs(lead) > phase_tolerance_deg))
     )
     detail = ", ".join(f"sensor {i}: gain {gain[i]:.3f}, phase lead {lead[i]:+.1f} deg" for i in flagged)
     return SensorCheck(True, gain, lead, flagged, detail)

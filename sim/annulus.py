@@ -87,7 +87,9 @@ class NodalDrift:
         self._fwd_rate = self._bwd_rate = np.zeros(0)
         self._fwd_angle = self._bwd_angle = np.zeros(0)
 
-    def _extend(self, rate: np.ndarray, angle: np.ndarray, count: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+    def _extend(
+        self, rate: np.ndarray, angle: np.ndarray, count: int, sign: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Grow one direction's grid to at least ``count`` points."""
         if rate.size >= count:
             return rate, angle
@@ -158,7 +160,9 @@ class AnnulusAcoustics:
             values = getattr(params, name)
             if len(values) != n:
                 raise ConfigError(f"sim.acoustics.{name} = {values}: needs one entry per speaker ({n})")
-        if params.miscalibrated_sensor is not None and params.miscalibrated_sensor not in [s.name for s in sensors]:
+        if params.miscalibrated_sensor is not None and params.miscalibrated_sensor not in [
+            s.name for s in sensors
+        ]:
             raise ConfigError(
                 f"sim.acoustics.miscalibrated_sensor = {params.miscalibrated_sensor!r}: "
                 f"not a sensor name ({', '.join(s.name for s in sensors)})"
@@ -172,9 +176,15 @@ class AnnulusAcoustics:
         self.speaker_gain_errors = _uniform(errors, params.speaker_gain_error_fraction, n)
         self.speaker_phase_errors_deg = _uniform(errors, params.speaker_phase_error_deg, n)
         hot = np.random.default_rng([seed, _STREAM_HOT])
-        hot_gain = np.asarray(params.hot_speaker_gain_factors) * (1.0 + _uniform(hot, params.hot_speaker_error_fraction, n))
-        hot_phase = np.asarray(params.hot_speaker_phase_shift_deg) + _uniform(hot, params.hot_speaker_phase_error_deg, n)
-        self._cold_response = (1.0 + self.speaker_gain_errors) * np.exp(1j * np.deg2rad(self.speaker_phase_errors_deg))
+        hot_gain = np.asarray(params.hot_speaker_gain_factors) * (
+            1.0 + _uniform(hot, params.hot_speaker_error_fraction, n)
+        )
+        hot_phase = np.asarray(params.hot_speaker_phase_shift_deg) + _uniform(
+            hot, params.hot_speaker_phase_error_deg, n
+        )
+        self._cold_response = (1.0 + self.speaker_gain_errors) * np.exp(
+            1j * np.deg2rad(self.speaker_phase_errors_deg)
+        )
         self._hot_response = self._cold_response * hot_gain * np.exp(1j * np.deg2rad(hot_phase))
         self._drift = NodalDrift(
             params.nodal_drift_rad_s,
@@ -187,7 +197,9 @@ class AnnulusAcoustics:
         for k, sensor in enumerate(sensors):
             if sensor.name == params.miscalibrated_sensor:
                 # a lag of phi delays the signal: Re{c e^{i phi} e^{-i w t}} = Re{c e^{-i w (t - phi / w)}}
-                self._sensor_factor[k] = params.miscalibration_gain * np.exp(1j * np.deg2rad(params.miscalibration_phase_deg))
+                self._sensor_factor[k] = params.miscalibration_gain * np.exp(
+                    1j * np.deg2rad(params.miscalibration_phase_deg)
+                )
         self._drives = {channel: ChannelDrive() for channel in range(1, 5)}
         self._hot = False
         self._lock = threading.RLock()
@@ -211,14 +223,18 @@ class AnnulusAcoustics:
         with self._lock:
             self._hot = bool(value)
 
-    def set_drive(self, channel: int, *, amplitude_vpp: float, phase_deg: float, freq_hz: float, on: bool) -> None:
+    def set_drive(
+        self, channel: int, *, amplitude_vpp: float, phase_deg: float, freq_hz: float, on: bool
+    ) -> None:
         """Set what generator ``channel`` (1-4) sends: real Vpp at the amplifier input."""
         if channel not in self._drives:
             raise ValueError(f"channel = {channel!r}: the generator has channels 1-4")
         if amplitude_vpp < 0 or freq_hz <= 0:
             raise ValueError(f"amplitude_vpp = {amplitude_vpp!r} must be >= 0 and freq_hz = {freq_hz!r} > 0")
         with self._lock:
-            self._drives[channel] = ChannelDrive(float(amplitude_vpp), float(phase_deg), float(freq_hz), bool(on))
+            self._drives[channel] = ChannelDrive(
+                float(amplitude_vpp), float(phase_deg), float(freq_hz), bool(on)
+            )
 
     def drive(self, channel: int) -> ChannelDrive:
         """The current setting of ``channel``."""
@@ -251,7 +267,13 @@ class AnnulusAcoustics:
             if not d.on or d.amplitude_vpp == 0:
                 continue
             v_eff = p.saturation_vpp * np.tanh(d.amplitude_vpp / p.saturation_vpp)
-            source = p.pa_per_vpp * self.resonance(d.freq_hz, hot) * response[j] * v_eff * np.exp(-1j * np.deg2rad(d.phase_deg))
+            source = (
+                p.pa_per_vpp
+                * self.resonance(d.freq_hz, hot)
+                * response[j]
+                * v_eff
+                * np.exp(-1j * np.deg2rad(d.phase_deg))
+            )
             psi = np.deg2rad(self.speaker_azimuths_deg[j])
             sums = by_freq.setdefault(d.freq_hz, [0j, 0j])
             sums[0] += g_plus * source * np.exp(-1j * psi)

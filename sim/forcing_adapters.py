@@ -61,11 +61,14 @@ class SimForcingOutput:
             raise SimForcingLimitError(f"channel = {channel!r}: allowed 1-4")
         if amplitude_vpp is not None and not 0.0 <= amplitude_vpp <= self.max_amplitude_vpp:
             raise SimForcingLimitError(
-                f"amplitude_vpp = {amplitude_vpp!r} on channel {channel}: allowed 0..{self.max_amplitude_vpp:g} Vpp"
+                f"amplitude_vpp = {amplitude_vpp!r} on channel {channel}: "
+                f"allowed 0..{self.max_amplitude_vpp:g} Vpp"
             )
         low, high = self.freq_range_hz
         if freq_hz is not None and not low <= freq_hz <= high:
-            raise SimForcingLimitError(f"freq_hz = {freq_hz!r} on channel {channel}: allowed {low:g}..{high:g} Hz")
+            raise SimForcingLimitError(
+                f"freq_hz = {freq_hz!r} on channel {channel}: allowed {low:g}..{high:g} Hz"
+            )
         state = self._channels[channel]
         if freq_hz is not None:
             state.freq_hz = float(freq_hz)
@@ -137,6 +140,8 @@ class SimForcingRig:
         """Build from a rig config (limits from ``fgen.limits``, sample rate from ``daq``)."""
         acoustics = AnnulusAcoustics.from_rig(rig)
         limits = rig.fgen.limits
-        output = SimForcingOutput(acoustics, limits.max_amplitude_vpp, (limits.min_freq_hz, limits.max_freq_hz))
+        output = SimForcingOutput(
+            acoustics, limits.max_amplitude_vpp, (limits.min_freq_hz, limits.max_freq_hz)
+        )
         rate = sample_rate_hz if sample_rate_hz is not None else rig.daq.sample_rate_hz
         return cls(acoustics, output, SimPressureRecorder(acoustics, clock, rate, rig.sensors))

@@ -33,7 +33,8 @@ class AcousticsSim(Section):
         30.0, ge=0.0, le=180.0, description="per-speaker phase errors are drawn uniformly in +-this"
     )
     hot_speaker_gain_factors: list[PositiveFloat] = Field(
-        default_factory=lambda: [1.0, 0.75, 1.0, 0.75], description="per speaker, multiplies its gain when hot"
+        default_factory=lambda: [1.0, 0.75, 1.0, 0.75],
+        description="per speaker, multiplies its gain when hot",
     )
     hot_speaker_phase_shift_deg: list[float] = Field(
         default_factory=lambda: [0.0, 50.0, 0.0, 50.0], description="per speaker, added to its phase when hot"
@@ -56,11 +57,15 @@ class AcousticsSim(Section):
     )
     nodal_rate_correlation_s: PositiveFloat = Field(0.5, description="correlation time of the rate's wander")
     noise_pa: NonNegativeFloat = Field(8.0, description="white pressure noise at each sensor, RMS Pa, cold")
-    hot_noise_pa: NonNegativeFloat = Field(15.0, description="white pressure noise at each sensor, RMS Pa, hot")
+    hot_noise_pa: NonNegativeFloat = Field(
+        15.0, description="white pressure noise at each sensor, RMS Pa, hot"
+    )
     miscalibrated_sensor: str | None = Field(
         None, description="name of a sensor whose real sensitivity and phase differ from its configuration"
     )
-    miscalibration_gain: PositiveFloat = Field(1.4, description="real / configured sensitivity of that sensor")
+    miscalibration_gain: PositiveFloat = Field(
+        1.4, description="real / configured sensitivity of that sensor"
+    )
     miscalibration_phase_deg: float = Field(
         20.0, ge=-180.0, le=180.0, description="phase lag of that sensor's signal, deg"
     )

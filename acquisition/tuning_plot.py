@@ -1,0 +1,46 @@
+"""Plot of a tuning: spin ratio and amplitude against record number (PNG)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from acquisition.tuning import TuningResult
+
+
+def plot_tuning(results: dict[str, TuningResult], path: str | Path, title: str = "Forcing tuning") -> Path:
+    """Spin ratio (top) and amplitude / target (bottom) against record, one line per labelled tuning.
+
+    Probes are drawn as open markers, iterations as filled ones; the grey bands are the tolerances.
+    """
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_sr, ax_amp = fig.subplots(2, 1, sharex=True)
+    for label, result in results.items():
+        steps = result.steps
+        x = [s.index + 1 for s in steps]
+        line = ax_sr.plot(x, [s.spin_ratio for s in steps], "-", lw=1.0, label=label)[0]
+        color = line.get_color()
+        amp = [s.amplitude_pa / result.target.amplitude_pa for s in steps]
+        ax_amp.plot(x, amp, "-", lw=1.0, color=color)
+        for s, a in zip(steps, amp, strict=True):
+            face = "none" if s.kind == "probe" else color
+            ax_sr.plot(s.index + 1, s.spin_ratio, "o", mfc=face, mec=color, ms=5)
+            ax_amp.plot(s.index + 1, a, "o", mfc=face, mec=color, ms=5)
+        sr, tol = result.target.spin_ratio, result.options.sr_tolerance
+        ax_sr.axhspan(sr - tol, sr + tol, color="0.85", zorder=0)
+        amp_tol = result.options.amplitude_tolerance
+        ax_amp.axhspan(1.0 - amp_tol, 1.0 + amp_tol, color="0.85", zorder=0)
+    ax_sr.set_ylabel("spin ratio SR")
+    ax_sr.set_ylim(-1.1, 1.1)
+    ax_sr.set_title(title + " (open: probes, filled: iterations)")
+    ax_sr.legend(fontsize="small", loc="lower right")
+    ax_amp.set_ylabel("amplitude / target")
+    ax_amp.set_xlabel("record (probes included)")
+    ax_amp.set_xticks(range(1, 1 + max(len(r.steps) for r in results.values())))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
