@@ -107,9 +107,9 @@ class ModeAnalysis:
     aliases: dict[int, int]
     """Azimuthal orders the layout cannot tell apart from a fitted one, e.g. ``{2: -1, -2: 1}``."""
     a_plus_pa: float
-    """Mean amplitude of the ACW wave, peak Pa."""
+    """Mean amplitude of the ACW wave over the intervals, peak Pa (noise bias removed, see below)."""
     a_minus_pa: float
-    """Mean amplitude of the CW wave, peak Pa."""
+    """Mean amplitude of the CW wave over the intervals, peak Pa."""
     a0_pa: float
     """Mean amplitude of the axisymmetric part, peak Pa."""
     spin_ratio: float
@@ -128,6 +128,12 @@ class ModeAnalysis:
     """Complex CW phasor per interval, Pa."""
     a0: np.ndarray
     """Complex axisymmetric phasor per interval, Pa."""
+    a_plus_abs_pa: np.ndarray
+    """ACW amplitude per interval: ``sqrt(max(|a+|^2 - v, 0))`` with ``v`` the mean square that the
+    white noise (estimated from the fit residuals) adds to ``|a+|^2``; so a wave that is absent does
+    not read as a spurious few pascals."""
+    a_minus_abs_pa: np.ndarray
+    """CW amplitude per interval, noise bias removed likewise."""
     spin_ratio_series: np.ndarray
     nodal_angle_series_deg: np.ndarray
     """Nodal line per interval, deg in [0, 180), NaN where undefined."""
@@ -135,7 +141,7 @@ class ModeAnalysis:
 
     def quaternion(self) -> Quaternion:
         """The quaternion description of every interval."""
-        return quaternion_state(self.a_plus, self.a_minus)
+        return quaternion_state(self.a_plus, self.a_minus, self.a_plus_abs_pa, self.a_minus_abs_pa)
 
     def to_dict(self) -> dict[str, object]:
         """Record-level results as plain numbers (JSON-ready)."""
@@ -221,6 +227,7 @@ class _Fit:
     time_s: np.ndarray  # (n,)
     phasors: np.ndarray  # (n, sensors) complex: per-sensor Re{c e^{-i w t}} coefficients
     coefs: np.ndarray  # (n, 3) complex: a0, a+, a-
+    noise_var: np.ndarray  # (n, 3): variance (|.|^2) that white noise adds to each of a0, a+, a-
 
 
 def _interval_fit(
@@ -248,7 +255,17 @@ def _interval_fit(
     right = np.einsum("kia,nij,nkj->na", real, schur, obs)
     x = np.linalg.solve(normal, right[:, :, None])[:, :, 0]
     coefs = x[:, 0::2] + 1j * x[:, 1::2]
-    return _Fit(t.mean(axis=1), phasors, coefs)
+    # White-noise variance per sample from the per-sensor residuals; covariance of x is sigma^2 N^-1.
+    rss = np.einsum("nlk,nlk->n", segments, segments) - np.einsum("nak,nak->n", beta, rhs)
+    sigma2 = np.maximum(rss, 0.0) / max(p.shape[1] * (length - 3), 1)
+    diag = np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2)
+    noise_var = sigma2[:, None] * (diag[:, 0::2] + diag[:, 1::2])
+    return _Fit(t.mean(axis=1), phasors, coefs, noise_var)
+
+
+def _debiased(phasor: np.ndarray, noise_var: np.ndarray) -> np.ndarray:
+    """Amplitudes with the noise's mean-square contribution removed: ``sqrt(max(|a|^2 - var, 0))``."""
+    return np.sqrt(np.maximum(np.abs(phasor) ** 2 - noise_var, 0.0))
 
 
 def _phase_slope(time_s: np.ndarray, phasor: np.ndarray) -> float:
@@ -295,10 +312,19 @@ def axial_mean_deg(angles_deg: np.ndarray) -> float:
     return float(np.mod(np.rad2deg(np.angle(resultant)) / 2.0, 180.0))
 
 
-def quaternion_state(a_plus: np.ndarray, a_minus: np.ndarray) -> Quaternion:
-    """Quaternion description (Ghirardo & Bothien 2018) of (a+, a-) phasor pairs."""
+def quaternion_state(
+    a_plus: np.ndarray,
+    a_minus: np.ndarray,
+    a_plus_abs_pa: np.ndarray | None = None,
+    a_minus_abs_pa: np.ndarray | None = None,
+) -> Quaternion:
+    """Quaternion description (Ghirardo & Bothien 2018) of (a+, a-) phasor pairs.
+
+    The amplitudes default to the phasors' magnitudes; pass noise-corrected ones to use those.
+    """
     a_plus, a_minus = np.asarray(a_plus), np.asarray(a_minus)
-    ap, am = np.abs(a_plus), np.abs(a_minus)
+    ap = np.abs(a_plus) if a_plus_abs_pa is None else np.asarray(a_plus_abs_pa)
+    am = np.abs(a_minus) if a_minus_abs_pa is None else np.asarray(a_minus_abs_pa)
     alpha, beta = np.angle(a_plus), np.angle(a_minus)
     return Quaternion(
         amplitude_pa=np.sqrt(2.0 * (ap**2 + am**2)),
@@ -314,39 +340,45 @@ def check_sensors(
     sensor_angles_deg: np.ndarray,
     gain_tolerance: float = 0.1,
     phase_tolerance_deg: float = 10.0,
-    iterations: int = 200,
 ) -> SensorCheck:
     """Fit a complex gain per sensor to per-interval sensor phasors (intervals, sensors).
 
-    Alternating least squares on ``c_kn = g_k [a+_n e^{i theta_k} + a-_n e^{-i theta_k}]``; the gains are
-    referred to the median sensor (median log-amplitude and median phase), so one bad sensor among
-    good ones stands out instead of spreading over all.
+    Model ``c_kn = g_k [a+_n e^{i theta_k} + a-_n e^{-i theta_k}]``. With ``h = 1/g`` the corrected
+    phasors ``h * c_n`` must lie in the span of the two wave patterns for every interval, a linear
+    homogeneous condition ``P (h * c_n) = 0`` (P the projector off that span): ``h`` is the singular
+    vector of the stacked conditions with the smallest singular value. It is unique (the gains are
+    identifiable) only when the next singular value is clearly larger, i.e. when the mode's shape
+    changes over the record. The gains are referred to the median sensor (median log-amplitude and
+    median phase), so one bad sensor among good ones stands out instead of spreading over all.
     """
-    c = np.asarray(phasors).T  # (K, n)
+    c = np.asarray(phasors)  # (n, K)
+    k = c.shape[1]
     e2 = spatial_matrix(sensor_angles_deg)[:, 1:]  # (K, 2)
-    k = c.shape[0]
-    g = np.ones(k, dtype=complex)
-    waves = np.zeros((2, c.shape[1]), dtype=complex)
-    for _ in range(iterations):
-        waves = np.linalg.lstsq(g[:, None] * e2, c, rcond=None)[0]
-        model = e2 @ waves
-        g_new = (np.conj(model) * c).sum(axis=1) / np.maximum((np.abs(model) ** 2).sum(axis=1), 1e-300)
-        g_new = g_new / (np.exp(np.median(np.log(np.abs(g_new)))) * np.exp(1j * np.median(np.angle(g_new))))
-        if np.max(np.abs(g_new - g)) < 1e-10:
-            g = g_new
-            break
-        g = g_new
+    q, _ = np.linalg.qr(e2, mode="complete")
+    off_span = q[:, 2:].conj().T  # (K - 2, K): rows orthogonal to both wave patterns
+    stacked = (off_span[None, :, :] * c[:, None, :]).reshape(-1, k)
+    _, sv, vh = np.linalg.svd(stacked, full_matrices=False)
+    h = np.conj(vh[-1])
+    ones = np.ones(k)
+    unique = (
+        sv.size >= 2 and sv[-2] > 5.0 * sv[-1] + 1e-9 * sv[0] and np.min(np.abs(h)) > 1e-6 * np.max(np.abs(h))
+    )
+    if not unique:
+        detail = "mode shape does not change over the record: sensor gains are not identifiable"
+        return SensorCheck(False, ones, np.zeros(k), (), detail)
+    g = 1.0 / h
+    g = g / (
+        np.exp(np.median(np.log(np.abs(g)))) * np.exp(1j * (np.median(np.angle(g / g[0])) + np.angle(g[0])))
+    )
     gain = np.abs(g)
     lead = -np.rad2deg(np.angle(g))
+    waves = np.linalg.lstsq(g[:, None] * e2, c.T, rcond=None)[0]
     ap, am = np.abs(waves[0]).mean(), np.abs(waves[1]).mean()
-    spread = 1.0 - abs(np.exp(1j * np.angle(waves[1] * np.conj(waves[0]))).mean())
-    if k < 3 or min(ap, am) < NODAL_THRESHOLD * max(ap, am) or spread < 0.05:
-        detail = "mode shape does not change over the record: sensor gains are not identifiable"
+    if min(ap, am) < NODAL_THRESHOLD * max(ap, am):
+        detail = "the mode is a pure spin: sensor gains are not identifiable"
         return SensorCheck(False, gain, lead, (), detail)
-    flagged = tuple(
-        int(i)
-        for i in np.flatnonzero((np.abs(gain - 1.0) > gain_tolerance) | (np.abs(lead) > phase_tolerance_deg))
-    )
+    bad = (np.abs(gain - 1.0) > gain_tolerance) | (np.abs(lead) > phase_tolerance_deg)
+    flagged = tuple(int(i) for i in np.flatnonzero(bad))
     detail = ", ".join(f"sensor {i}: gain {gain[i]:.3f}, phase lead {lead[i]:+.1f} deg" for i in flagged)
     return SensorCheck(True, gain, lead, flagged, detail)
 
@@ -410,7 +442,8 @@ def analyse_mode(
             freq += _carrier_correction_rad_s(fit) / (2.0 * np.pi)
             fit = _interval_fit(p, angles, sample_rate_hz, freq, length)
     a0, a_plus, a_minus = fit.coefs[:, 0], fit.coefs[:, 1], fit.coefs[:, 2]
-    mean_plus, mean_minus = float(np.abs(a_plus).mean()), float(np.abs(a_minus).mean())
+    amp0, amp_plus, amp_minus = (_debiased(fit.coefs[:, i], fit.noise_var[:, i]) for i in range(3))
+    mean_plus, mean_minus = float(amp_plus.mean()), float(amp_minus.mean())
     nodal_series = nodal_angle_deg(a_plus, a_minus)
     defined = min(mean_plus, mean_minus) >= NODAL_THRESHOLD * max(mean_plus, mean_minus)
     nodal_mean, drift = float("nan"), float("nan")
@@ -427,8 +460,8 @@ def analyse_mode(
         aliases=layout_aliases(angles),
         a_plus_pa=mean_plus,
         a_minus_pa=mean_minus,
-        a0_pa=float(np.abs(a0).mean()),
-        spin_ratio=float(np.nanmean(spin_ratio(a_plus, a_minus))),
+        a0_pa=float(amp0.mean()),
+        spin_ratio=float(np.nanmean(spin_ratio(amp_plus, amp_minus))),
         amplitude_pa=float(np.hypot(mean_plus, mean_minus)),
         nodal_angle_deg=nodal_mean,
         nodal_drift_rad_s=drift,
@@ -436,7 +469,9 @@ def analyse_mode(
         a_plus=a_plus,
         a_minus=a_minus,
         a0=a0,
-        spin_ratio_series=spin_ratio(a_plus, a_minus),
+        a_plus_abs_pa=amp_plus,
+        a_minus_abs_pa=amp_minus,
+        spin_ratio_series=spin_ratio(amp_plus, amp_minus),
         nodal_angle_series_deg=nodal_series,
         sensor_check=check_sensors(fit.phasors, angles),
     )
