@@ -154,3 +154,26 @@ def test_configuration_errors_name_the_field():
     rig.sim.acoustics.miscalibrated_sensor = "P9"
     with pytest.raises(ConfigError, match="miscalibrated_sensor = 'P9'"):
         AnnulusAcoustics.from_rig(rig)
+
+
+def test_miscalibrated_sensor_found_and_corrected_through_the_chain():
+    from ctc.clock import ManualClock
+    from sim.forcing_adapters import SimForcingRig
+
+    rig = default_sim_rig()
+    rig.sim.acoustics.miscalibrated_sensor = "P3"
+    sim = SimForcingRig.from_rig(rig, ManualClock(), sample_rate_hz=FS)
+    sim.acoustics.hot = True
+    drive_pair(sim.acoustics, (1, 3), 0.6)
+    drive_pair(sim.acoustics, (2, 4), 0.4, -40.0)
+    p, rate = sim.recorder.record(1.0)
+    check = analyse_mode(p, sim.recorder.sensor_angles_deg, rate, freq_hz=F).sensor_check
+    assert check.flagged == (2,)
+    assert check.gain[2] == pytest.approx(1.4, rel=0.03)
+    assert check.phase_lead_deg[2] == pytest.approx(-20.0, abs=1.5)
+    # the suggested corrections go into the rig config; the recorder applies them
+    sensor = rig.sensors[2]
+    sensor.gain_correction = float(check.gain_correction[2])
+    sensor.phase_correction_deg = float(check.phase_correction_deg[2])
+    p, rate = sim.recorder.record(1.0)
+    assert analyse_mode(p, sim.recorder.sensor_angles_deg, rate, freq_hz=F).sensor_check.flagged == ()
