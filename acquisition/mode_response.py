@@ -226,9 +226,6 @@ class ModeResponse:
             reachable, scale = False, self._scale_to_limit(np.abs(effective[i]), max_vpp)
         e = effective[i] * scale
         drives = self.vpp_for(np.abs(e)) * np.exp(1j * np.angle(e))
-        drives = drives * np.exp(
-            -1j * np.angle(drives[np.argmax(np.abs(drives))])
-        )  # strongest group at 0 deg
         return DriveSolution(drives, reachable, self.predict(drives), float(peak[i]))
 
     def vpp_for(self, effective_vpp: np.ndarray) -> np.ndarray:

@@ -216,8 +216,20 @@ class _Session:
         self.steps: list[TuningStep] = []
 
     def channel_settings(self, drives: np.ndarray) -> dict[int, tuple[float, float]]:
-        """Channel ``(amplitude_vpp, phase_deg)`` at the generator's resolution, for group drives."""
+        """Channel ``(amplitude_vpp, phase_deg)`` at the generator's resolution, for group drives.
+
+        Only relative phases matter, so the drives are turned to put the lowest-numbered channel that is
+        on (the phase-locking master) at 0 deg.
+        """
         settings = {}
+        on = [(min(g.channels), p) for p, g in enumerate(self.groups) if abs(drives[p]) > 0]
+        if on:
+            channel, p = min(on)
+            group = self.groups[p]
+            master_deg = (
+                np.rad2deg(np.angle(drives[p])) + group.phase_offsets_deg[group.channels.index(channel)]
+            )
+            drives = drives * np.exp(-1j * np.deg2rad(master_deg))
         for group, d in zip(self.groups, drives, strict=True):
             vpp = (
                 round(min(abs(d), self.options.max_amplitude_vpp) / AMPLITUDE_RESOLUTION_VPP)

@@ -224,7 +224,7 @@ class AnnulusAcoustics:
             self._hot = bool(value)
 
     def set_drive(
-        self, channel: int, *, amplitude_vpp: float, phase_deg: float, freq_hz: float, on: bool
+        self, channel: int, amplitude_vpp: float, phase_deg: float, freq_hz: float, on: bool
     ) -> None:
         """Set what generator ``channel`` (1-4) sends: real Vpp at the amplifier input."""
         if channel not in self._drives:
