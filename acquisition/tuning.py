@@ -372,6 +372,9 @@ def _run(session: _Session, probes: list[np.ndarray]) -> TuningResult:
         limit_note = (
             f"the target needs {solution.needed_vpp:.3g} Vpp on a channel; the limit is "
             f"{options.max_amplitude_vpp:g} Vpp"
+            if np.isfinite(solution.needed_vpp)
+            else "the target is beyond what the speakers deliver (they saturate); the limit is "
+            f"{options.max_amplitude_vpp:g} Vpp"
         )
         if (
             not solution.reachable

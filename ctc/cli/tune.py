@@ -42,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--hot", action="store_true", help="simulated rig only: the chamber is burning")
     parser.add_argument("--run-file", type=Path, default=Path("tuning/forcing.h5"), help="tuning run file")
     parser.add_argument(
-        "--setting", type=Path, help="setting file (default: forcing_setting.toml beside the run)"
+        "--setting", type=Path, help="setting file (default: RUN_setting.toml beside the run file)"
     )
     parser.add_argument("--plot", type=Path, help="also write a PNG of SR and amplitude against record")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing complete run file")
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
             output, recorder, drive_groups(rig.speakers), target, clock, options, TuningRunLog(writer)
         )
     condition = ("hot" if args.hot else "cold") if sim is not None else ""
-    setting_path = args.setting or args.run_file.with_name("forcing_setting.toml")
+    setting_path = args.setting or args.run_file.with_name(args.run_file.stem + "_setting.toml")
     save_setting(setting_path, ForcingSetting.from_result(result, condition))
     report = result.to_json() | {"run_file": str(args.run_file), "setting_file": str(setting_path)}
     if args.plot is not None:
