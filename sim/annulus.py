@@ -37,8 +37,9 @@ short against any settling wait).
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import lfilter
@@ -236,6 +237,15 @@ class AnnulusAcoustics:
                 float(amplitude_vpp), float(phase_deg), float(freq_hz), bool(on)
             )
 
+    def set_drives(self, outputs: Mapping[int, Any]) -> None:
+        """Set every channel from generator-emulator outputs: ``{channel: obj}`` where ``obj`` has
+        ``amplitude_vpp`` (real Vpp at the amplifier), ``phase_deg``, ``freq_hz`` and ``output_on``.
+
+        Any waveform is taken as its fundamental sine; a DC offset does not reach the speakers.
+        """
+        for channel, out in outputs.items():
+            self.set_drive(channel, out.amplitude_vpp, out.phase_deg, out.freq_hz, out.output_on)
+
     def drive(self, channel: int) -> ChannelDrive:
         """The current setting of ``channel``."""
         with self._lock:
@@ -315,3 +325,9 @@ class AnnulusAcoustics:
         scale = np.array([s.amplifier_gain * s.sensitivity_mv_per_pa * 1e-3 for s in self.sensors])
         zero = np.array([s.zero_v for s in self.sensors])
         return zero + p * scale
+
+    def volts_by_channel(self, t_s: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`volts` keyed by each sensor's DAQ channel (``"ai0"``...), as a DAQ simulator's source."""
+        v = self.volts(t_s)
+        shape = np.shape(t_s)
+        return {s.channel: v[:, k].reshape(shape) for k, s in enumerate(self.sensors)}

@@ -177,3 +177,17 @@ def test_miscalibrated_sensor_found_and_corrected_through_the_chain():
     sensor.phase_correction_deg = float(check.phase_correction_deg[2])
     p, rate = sim.recorder.record(1.0)
     assert analyse_mode(p, sim.recorder.sensor_angles_deg, rate, freq_hz=F).sensor_check.flagged == ()
+
+
+def test_feeds_from_generator_outputs_and_serves_daq_channels():
+    from types import SimpleNamespace
+
+    m = model(noise_pa=0.0)
+    out = {c: SimpleNamespace(amplitude_vpp=0.5, phase_deg=180.0 * (c > 2), freq_hz=F, output_on=c in (1, 3))
+           for c in (1, 2, 3, 4)}  # fmt: skip
+    m.set_drives(out)
+    assert m.drive(1).on and not m.drive(2).on and m.drive(3).phase_deg == 180.0
+    t = np.arange(64) / FS
+    by_channel = m.volts_by_channel(t)
+    assert set(by_channel) == {"ai0", "ai1", "ai2"}
+    assert np.allclose(np.stack([by_channel[c] for c in ("ai0", "ai1", "ai2")], axis=1), m.volts(t))
