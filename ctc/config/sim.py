@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, PositiveFloat, field_validator
 
+from ctc.config.acoustics_sim import AcousticsSim
 from ctc.config.base import Section
 
 ALICAT_DIALECTS = ("10v20", "5v12")
@@ -44,3 +45,4 @@ class Sim(Section):
             if not sep or not host or not port.isdigit():
                 raise ValueError("expected 'host:port' or 'sim://...'")
         return value
+    acoustics: AcousticsSim = Field(default_factory=AcousticsSim)
