@@ -21,6 +21,11 @@ class Capabilities(Section):
     )
     bit_depths: list[Literal[8, 12, 16]] = Field(default_factory=lambda: [8, 12])
     max_frames: PositiveInt = Field(21000, description="frames the camera memory holds at 640x656")
+    trigger_modes: list[Literal["start", "center", "end", "manual"]] = Field(
+        default_factory=lambda: ["start", "center", "end", "manual"],
+        description="PDC trigger modes the recording plans may use",
+    )
+    min_shutter_s: PositiveFloat = Field(1.0e-6, description="shortest exposure the camera offers, s")
 
 
 class Hinge(Section):
@@ -61,6 +66,20 @@ class Camera(Section):
     sync_master: Literal["daq", "camera"] = Field(
         "daq", description="who starts the recording: the DAQ's counter output or the camera's output"
     )
+    endpoint: str = Field(
+        "sim://camera", description="simulated camera: 'sim://camera' (in-process) or 'tcp://127.0.0.1:PORT'"
+    )
+    sdk_library: str = Field("PDCLIB.dll", description="Photron PDC SDK library (Windows only)")
+    trigger_in_port: int = Field(1, ge=1, le=4, description="camera external input port wired to the trigger")
+    trigger_edge: Literal["rising", "falling"] = "rising"
+    exposure_out_port: int = Field(
+        1, ge=1, le=4, description="camera external output port giving the exposure pulse (intensifier + DAQ)"
+    )
+    start_out_port: int = Field(
+        2, ge=1, le=4, description="output port that starts the DAQ when sync_master = 'camera'"
+    )
+    connect_timeout_s: PositiveFloat = Field(10.0, description="wire timeout of detect/open, real seconds")
+    readout_chunk_frames: PositiveInt = Field(256, description="frames per chunk when downloading")
 
 
 class Intensifier(Section):
@@ -69,4 +88,8 @@ class Intensifier(Section):
     model: str = "LaVision IRO"
     gate_source: Literal["camera_exposure", "external"] = "camera_exposure"
     gain: float = Field(70.0, ge=0.0, le=100.0, description="gain setting, percent")
-    gate_width_us: PositiveFloat = 50.0
+    gate_width_us: PositiveFloat = Field(
+        50.0, description="gate width, us; with gate_source = 'camera_exposure' it follows the shutter"
+    )
+    gate_delay_us: float = Field(0.0, ge=0.0, description="gate delay after the exposure edge, us")
+    phosphor: str = Field("P46", description="output phosphor (decay sets the frame-to-frame lag)")

@@ -1,0 +1,325 @@
+"""The Photron PDC backend against a mocked PDCLIB: exact call sequence, arguments and error handling."""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+
+import numpy as np
+import pytest
+
+from ctc.clock import ManualClock
+from ctc.config.camera import Camera as CameraConfig
+from instruments.camera import pdc
+from instruments.camera.errors import (
+    CameraSettingsError,
+    CameraStateError,
+    CameraTimeoutError,
+    PdcError,
+    PdcUnavailableError,
+)
+from instruments.camera.photron import PhotronCamera, ip_host_order, load_pdc_library
+from instruments.camera.settings import CameraSettings
+
+ROWS, COLS = 4, 6
+
+
+def _value(arg):
+    """Plain value of an argument the driver passed (int, ctypes scalar, byref of a scalar)."""
+    obj = getattr(arg, "_obj", arg)
+    return getattr(obj, "value", obj)
+
+
+class FakePdc:
+    """A mocked PDCLIB whose functions answer like an SA1.1 (status machine, lists, memory)."""
+
+    def __init__(self, mocker, *, recording_polls: int = 2, fail: dict[str, int] | None = None) -> None:
+        self.lib = mocker.MagicMock(name="PDCLIB")
+        self.status = pdc.STATUS_LIVE
+        self.recording_polls = recording_polls
+        self.fail = fail or {}
+        self.triggered = False
+        self.frames_read: list[int] = []
+        for name in dir(self):
+            if name.startswith("PDC_"):
+                getattr(self.lib, name).side_effect = self._wrap(name, getattr(self, name))
+
+    def _wrap(self, name, handler):
+        def call(*args):
+            error = args[-1]._obj
+            if name in self.fail:
+                error.value = self.fail[name]
+                return pdc.FAILED
+            handler(*args[:-1])
+            error.value = 1
+            return pdc.SUCCEEDED
+
+        return call
+
+    @staticmethod
+    def _fill_list(size_ref, array, values):
+        size_ref._obj.value = len(values)
+        for i, v in enumerate(values):
+            array[i] = v
+
+    def PDC_Init(self):
+        pass
+
+    def PDC_DetectDevice(self, interface, ip_list, count, param, info_ref):
+        info = info_ref._obj
+        info.m_nDeviceNum = 1
+        info.m_DetectInfo[0].m_nDeviceCode = 0x12
+        info.m_DetectInfo[0].m_nTmpDeviceNo = ip_list[0]
+        info.m_DetectInfo[0].m_nInterfaceCode = interface
+
+    def PDC_OpenDevice(self, detect_ref, device_ref):
+        device_ref._obj.value = 7
+
+    def PDC_CloseDevice(self, dev):
+        pass
+
+    def PDC_GetStatus(self, dev, status_ref):
+        if self.status in (pdc.STATUS_RECREADY, pdc.STATUS_ENDLESS) and self.triggered:
+            self.status = pdc.STATUS_REC
+        elif self.status == pdc.STATUS_REC:
+            self.recording_polls -= 1
+            if self.recording_polls <= 0:
+                self.status = pdc.STATUS_LIVE
+        status_ref._obj.value = self.status
+
+    def PDC_SetStatus(self, dev, status):
+        self.status = status
+
+    def PDC_GetRecordRateList(self, dev, child, size, array):
+        self._fill_list(size, array, [1000, 5000, 10000, 20000])
+
+    def PDC_GetResolutionList(self, dev, child, size, array):
+        self._fill_list(size, array, [(640 << 16) | 400, (COLS << 16) | ROWS])
+
+    def PDC_GetShutterSpeedFpsList(self, dev, child, size, array):
+        self._fill_list(size, array, [10000, 20000, 50000])
+
+    def PDC_GetTriggerModeList(self, dev, size, array):
+        self._fill_list(size, array, [pdc.TRIGGER_MODES[m] for m in ("start", "center", "end", "manual")])
+
+    def PDC_GetExternalOutModeList(self, dev, port, size, array):
+        self._fill_list(size, array, [0x01, 0x05, 0x0D])
+
+    def PDC_SetRecordRate(self, dev, child, rate):
+        pass
+
+    def PDC_SetResolution(self, dev, child, width, height):
+        pass
+
+    def PDC_SetShutterSpeedFps(self, dev, child, fps):
+        pass
+
+    def PDC_SetExternalInMode(self, dev, port, mode):
+        pass
+
+    def PDC_SetExternalOutMode(self, dev, port, mode):
+        pass
+
+    def PDC_SetTriggerMode(self, dev, mode, aframes, rframes, rcount):
+        pass
+
+    def PDC_SetRecReady(self, dev):
+        self.status = pdc.STATUS_RECREADY
+
+    def PDC_SetEndless(self, dev):
+        self.status = pdc.STATUS_ENDLESS
+
+    def PDC_TriggerIn(self, dev):
+        self.triggered = True
+
+    def PDC_GetMemFrameInfo(self, dev, child, info_ref):
+        info = info_ref._obj
+        info.m_nStart, info.m_nEnd, info.m_nTrigger, info.m_nRecordedFrames = 0, 9, 0, 10
+
+    def PDC_GetMemImageData(self, dev, child, frame_no, bits, pointer):
+        frame = np.full((ROWS, COLS), 100 + frame_no, dtype=np.uint16 if bits == 16 else np.uint8)
+        ctypes.memmove(pointer, frame.ctypes.data, frame.nbytes)
+        self.frames_read.append(frame_no)
+
+    def calls(self):
+        """(function name, plain arguments without the error pointer) in call order."""
+        out = []
+        for call in self.lib.mock_calls:
+            name, args, _ = call
+            if name.startswith("PDC_"):
+                out.append((name, tuple(_value(a) for a in args[:-1])))
+        return out
+
+
+SETTINGS = CameraSettings(
+    frame_rate_hz=10000,
+    shutter_s=1 / 20000,
+    cols=COLS,
+    rows=ROWS,
+    bit_depth=12,
+    frame_count=5,
+    trigger_mode="start",
+    trigger_source="software",
+)
+
+
+def _camera(fake, **config):
+    return PhotronCamera(fake.lib, CameraConfig(**config), clock=ManualClock())
+
+
+def test_full_recording_call_sequence(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake, ip="192.168.0.10")
+    camera.connect()
+    camera.configure(SETTINGS)
+    camera.arm()
+    camera.trigger()
+    info = camera.wait_recorded(timeout_s=1.0)
+    chunks = []
+    n = camera.download(chunks.append, chunk_frames=2)
+    camera.close()
+
+    assert info.recorded_frames == 10 and n == 5
+    assert [c.shape for c in chunks] == [(2, ROWS, COLS), (2, ROWS, COLS), (1, ROWS, COLS)]
+    frames = np.concatenate(chunks)
+    assert frames.dtype == np.uint16
+    assert frames[:, 0, 0].tolist() == [100, 101, 102, 103, 104]
+    names = [name for name, _ in fake.calls()]
+    # Status polls are interleaved wherever the driver waits; the order of the commands is what matters.
+    commands = [n for n in names if n != "PDC_GetStatus"]
+    assert commands == [
+        "PDC_Init",
+        "PDC_DetectDevice",
+        "PDC_OpenDevice",
+        "PDC_SetStatus",
+        "PDC_GetRecordRateList",
+        "PDC_SetRecordRate",
+        "PDC_GetRecordRateList",
+        "PDC_GetResolutionList",
+        "PDC_GetShutterSpeedFpsList",
+        "PDC_GetTriggerModeList",
+        "PDC_GetExternalOutModeList",
+        "PDC_SetResolution",
+        "PDC_SetShutterSpeedFps",
+        "PDC_SetExternalOutMode",
+        "PDC_SetTriggerMode",
+        "PDC_SetRecReady",
+        "PDC_TriggerIn",
+        "PDC_SetStatus",
+        "PDC_GetMemFrameInfo",
+        *["PDC_GetMemImageData"] * 5,
+        "PDC_SetStatus",
+        "PDC_CloseDevice",
+    ]
+    args = dict((name, a) for name, a in fake.calls() if name != "PDC_GetStatus")
+    detect = next(a for name, a in fake.calls() if name == "PDC_DetectDevice")
+    assert detect[0] == pdc.INTTYPE_G_ETHER and detect[1][0] == 0xC0A8000A and detect[2:4] == (1, 0)
+    assert args["PDC_SetRecordRate"] == (7, 1, 10000)
+    assert args["PDC_SetResolution"] == (7, 1, COLS, ROWS)
+    assert args["PDC_SetShutterSpeedFps"] == (7, 1, 20000)
+    assert args["PDC_SetExternalOutMode"] == (7, 1, pdc.EXT_OUT_EXPOSE_POSI)
+    assert args["PDC_SetTriggerMode"] == (7, pdc.TRIGGER_MODES["start"], 0, 0, 0)
+    reads = [a for name, a in fake.calls() if name == "PDC_GetMemImageData"]
+    assert [(a[0], a[1], a[2], a[3]) for a in reads] == [(7, 1, k, 16) for k in range(5)]
+    set_status = [a[1] for name, a in fake.calls() if name == "PDC_SetStatus"]
+    assert set_status == [pdc.STATUS_LIVE, pdc.STATUS_PLAYBACK, pdc.STATUS_LIVE]
+
+
+def test_trigger_mode_changed_only_in_live(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake)
+    camera.connect()
+    seen = []
+    original = fake.lib.PDC_SetTriggerMode.side_effect
+    fake.lib.PDC_SetTriggerMode.side_effect = lambda *a: (seen.append(fake.status), original(*a))[1]
+    camera.configure(SETTINGS)
+    assert seen == [pdc.STATUS_LIVE]
+
+
+def test_manual_mode_external_trigger_and_camera_master(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake, sync_master="camera", trigger_edge="falling", trigger_in_port=2, start_out_port=3)
+    camera.connect()
+    settings = CameraSettings(**{**SETTINGS.__dict__, "trigger_mode": "manual", "trigger_source": "external"})
+    camera.configure(settings)
+    camera.arm()
+    calls = [(n, a) for n, a in fake.calls() if n != "PDC_GetStatus"]
+    assert ("PDC_SetExternalInMode", (7, 2, pdc.EXT_IN_TRIGGER_NEGA)) in calls
+    assert ("PDC_SetExternalOutMode", (7, 3, pdc.EXT_OUT_TRIGGER_POSI)) in calls
+    assert ("PDC_SetTriggerMode", (7, pdc.TRIGGER_MODES["manual"], 5, 0, 0)) in calls
+    names = [n for n, _ in calls]
+    assert names[-2:] == ["PDC_SetRecReady", "PDC_SetEndless"]
+    with pytest.raises(CameraStateError, match="TTL"):
+        camera.trigger()
+
+
+def test_every_failure_code_is_a_clear_error(mocker):
+    fake = FakePdc(mocker, fail={"PDC_SetRecordRate": 110})
+    camera = _camera(fake)
+    camera.connect()
+    with pytest.raises(
+        PdcError, match=r"PDC_SetRecordRate failed: PDC error 110 \(only allowed in LIVE status\)"
+    ):
+        camera.configure(SETTINGS)
+    fake = FakePdc(mocker, fail={"PDC_OpenDevice": 8})
+    with pytest.raises(PdcError, match="device not found") as info:
+        _camera(fake).connect()
+    assert info.value.code == 8 and info.value.function == "PDC_OpenDevice"
+    fake = FakePdc(mocker, fail={"PDC_GetStatus": 4242})
+    camera = _camera(fake)
+    camera.connect()
+    with pytest.raises(PdcError, match="4242 \\(undocumented error code\\)"):
+        camera.status()
+
+
+def test_already_initialised_is_tolerated(mocker):
+    fake = FakePdc(mocker, fail={"PDC_Init": 7})
+    camera = _camera(fake)
+    camera.connect()
+    assert camera.device_no == 7
+
+
+def test_settings_checked_against_camera_lists(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake)
+    camera.connect()
+    bad_rate = CameraSettings(**{**SETTINGS.__dict__, "frame_rate_hz": 3000})
+    with pytest.raises(CameraSettingsError, match=r"frame_rate_hz = 3000 .*offers \[1000.0, 5000.0"):
+        camera.configure(bad_rate)
+    bad_res = CameraSettings(**{**SETTINGS.__dict__, "cols": 512, "rows": 512})
+    with pytest.raises(CameraSettingsError, match=r"resolution = \(512, 512\)"):
+        camera.configure(bad_res)
+    bad_shutter = CameraSettings(**{**SETTINGS.__dict__, "shutter_s": 1 / 30000})
+    with pytest.raises(CameraSettingsError, match="shutter_s"):
+        camera.configure(bad_shutter)
+    names = [n for n, _ in fake.calls()]
+    assert "PDC_SetResolution" not in names and "PDC_SetTriggerMode" not in names
+
+
+def test_no_trigger_times_out_with_status(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake)
+    camera.connect()
+    camera.configure(SETTINGS)
+    camera.arm()
+    with pytest.raises(CameraTimeoutError, match="status RECREADY \\(no trigger arrived\\)"):
+        camera.wait_recorded(timeout_s=0.5)
+
+
+def test_download_before_recording_is_refused(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake)
+    camera.connect()
+    camera.configure(SETTINGS)
+    with pytest.raises(CameraStateError, match="nothing recorded"):
+        camera.download(lambda frames: None)
+
+
+def test_ip_conversion_and_library_message():
+    assert ip_host_order("192.168.0.10") == 0xC0A8000A
+    if sys.platform != "win32":
+        with pytest.raises(PdcUnavailableError, match="needs Windows with Photron's PDC SDK"):
+            load_pdc_library("PDCLIB.dll")
+    else:  # pragma: no cover - Windows without the SDK
+        with pytest.raises(PdcUnavailableError, match="cannot load"):
+            load_pdc_library("Z:/nowhere/PDCLIB.dll")
