@@ -20,6 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from instruments.camera.errors import CameraError
 from instruments.camera.settings import CameraSettings, DeviceLists
 
 FrameSink = Callable[[np.ndarray], object]
@@ -40,6 +41,16 @@ class RecordingInfo:
     def frame_numbers(self) -> range:
         """Camera frame numbers of the stored frames, in order."""
         return range(self.start_frame, self.start_frame + self.recorded_frames)
+
+
+def check_recorded(recording: RecordingInfo, settings: CameraSettings) -> RecordingInfo:
+    """Refuse a recording that holds fewer frames than ``settings.frame_count``."""
+    if recording.recorded_frames < settings.frame_count:
+        raise CameraError(
+            f"camera memory holds {recording.recorded_frames} frames; "
+            f"frame_count = {settings.frame_count} was requested"
+        )
+    return recording
 
 
 @runtime_checkable

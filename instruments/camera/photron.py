@@ -40,7 +40,7 @@ from instruments.camera.errors import (
     PdcError,
     PdcUnavailableError,
 )
-from instruments.camera.interface import FrameSink, RecordingInfo
+from instruments.camera.interface import FrameSink, RecordingInfo, check_recorded
 from instruments.camera.settings import CameraSettings, DeviceLists, check_device_lists, shutter_fps
 
 log = logging.getLogger(__name__)
@@ -294,11 +294,7 @@ class PhotronCamera:
             trigger_frame=int(info.m_nTrigger),
             recorded_frames=int(info.m_nRecordedFrames),
         )
-        if recording.recorded_frames < settings.frame_count:
-            raise CameraError(
-                f"camera memory holds {recording.recorded_frames} frames; "
-                f"frame_count = {settings.frame_count} requested"
-            )
+        check_recorded(recording, settings)
         self._recording = recording
         return recording
 
