@@ -8,10 +8,10 @@ import sys
 from collections.abc import Sequence
 
 import ctc
-from ctc.cli import demo, rig, selfcheck
+from ctc.cli import demo, import_mraw, rig, selfcheck
 from ctc.errors import CtcError
 
-SUBCOMMANDS = (selfcheck, demo, rig)
+SUBCOMMANDS = (selfcheck, demo, rig, import_mraw)
 """Modules with a ``register(subparsers)`` function; add a new subcommand module here."""
 
 
