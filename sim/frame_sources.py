@@ -1,0 +1,96 @@
+"""Frame sources for the simulated camera: ``frames(times_s) -> uint16 (n, rows, cols)``.
+
+:class:`PhaseImageSource` makes frames at any time from images precomputed at equally spaced phases
+of the forcing cycle (e.g. 48 phases of the flame rendered through :class:`sim.optics.RefractedCamera`),
+interpolating linearly in phase, so a 20000-frame recording costs one interpolation per frame, not a
+projection. The phase of a time comes from the forcing frequency or from any callable (the simulated
+acoustic field, with its drifting nodal line). :class:`IntensifierNoise` turns the expected signal into
+counts as a gated intensifier + 12-bit camera would: photon (shot) noise amplified by the gain, dark
+offset and read noise, quantised and clipped to the bit depth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class IntensifierNoise:
+    """Counts from an expected signal (counts): ``gain * Poisson(signal / gain) + dark + read noise``."""
+
+    counts_per_photoelectron: float = 4.0
+    """Intensifier gain expressed as camera counts per detected photoelectron."""
+    dark_counts: float = 40.0
+    read_noise_counts: float = 3.0
+    bit_depth: int = 12
+
+    def apply(self, signal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        electrons = rng.poisson(np.maximum(signal, 0.0) / self.counts_per_photoelectron)
+        counts = electrons * self.counts_per_photoelectron + self.dark_counts
+        counts = counts + rng.normal(0.0, self.read_noise_counts, size=signal.shape)
+        return np.clip(np.rint(counts), 0, 2**self.bit_depth - 1).astype(np.uint16)
+
+
+class PhaseImageSource:
+    """Frames interpolated between images at equally spaced phases.
+
+    Parameters
+    ----------
+    phase_images:
+        ``(n_phases, rows, cols)`` expected counts at phases ``2 pi k / n_phases``.
+    freq_hz, phase0_rad:
+        Phase of a time ``t`` is ``2 pi freq_hz t + phase0_rad`` unless ``phase_of_time`` is given.
+    phase_of_time:
+        ``times_s -> phases_rad``, e.g. from the simulated pressure at the flame.
+    noise:
+        Intensifier + quantisation model; ``None`` gives the noiseless expected counts, rounded.
+    """
+
+    def __init__(
+        self,
+        phase_images: np.ndarray,
+        *,
+        freq_hz: float = 0.0,
+        phase0_rad: float = 0.0,
+        phase_of_time: Callable[[np.ndarray], np.ndarray] | None = None,
+        noise: IntensifierNoise | None = None,
+        seed: int = 0,
+    ) -> None:
+        images = np.asarray(phase_images, dtype=np.float32)
+        if images.ndim != 3 or images.shape[0] < 1:
+            raise ValueError(f"phase_images must be shaped (n_phases, rows, cols), got {images.shape}")
+        self.images = images
+        self.shape = images.shape[1:]
+        self._freq_hz = freq_hz
+        self._phase0 = phase0_rad
+        self._phase_of_time = phase_of_time
+        self.noise = noise
+        self._rng = np.random.default_rng(seed)
+
+    def phases_rad(self, times_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(times_s, dtype=np.float64)
+        if self._phase_of_time is not None:
+            return np.asarray(self._phase_of_time(t), dtype=np.float64)
+        return 2 * np.pi * self._freq_hz * t + self._phase0
+
+    def expected(self, times_s: np.ndarray) -> np.ndarray:
+        """Noiseless expected counts (n, rows, cols) float32 at ``times_s``."""
+        n_phases = self.images.shape[0]
+        position = np.mod(self.phases_rad(times_s), 2 * np.pi) / (2 * np.pi) * n_phases
+        i0 = np.floor(position).astype(np.int64) % n_phases
+        w = (position - np.floor(position)).astype(np.float32)[:, None, None]
+        return (1 - w) * self.images[i0] + w * self.images[(i0 + 1) % n_phases]
+
+    def __call__(self, times_s: np.ndarray) -> np.ndarray:
+        out = np.empty((len(times_s), *self.shape), dtype=np.uint16)
+        limit = 2 ** (self.noise.bit_depth if self.noise else 16) - 1
+        for start in range(0, len(times_s), 32):  # bounded temporaries for large frames
+            expected = self.expected(np.asarray(times_s)[start : start + 32])
+            if self.noise is None:
+                out[start : start + 32] = np.clip(np.rint(expected), 0, limit)
+            else:
+                out[start : start + 32] = self.noise.apply(expected, self._rng)
+        return out
