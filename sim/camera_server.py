@@ -305,3 +305,23 @@ def serve_camera(server: SimLinkServer, camera: SimCamera) -> None:
     }
     for name, handler in methods.items():
         server.register(name, handler)
+
+
+def start_sim_camera(
+    clock: Clock,
+    frame_source: FrameSource | None = None,
+    *,
+    server: SimLinkServer | None = None,
+    **options: Any,
+) -> tuple[SimLinkServer, SimCamera, str]:
+    """Start (or reuse) a loopback simlink server with a simulated camera on it.
+
+    Returns the server, the camera logic object (for the simulated DAQ to trigger it and read its
+    exposure pulses) and the endpoint ``tcp://127.0.0.1:PORT`` to give to ``camera.endpoint``.
+    """
+    camera = SimCamera(clock, frame_source, **options)
+    if server is None:
+        server = SimLinkServer().start()
+    serve_camera(server, camera)
+    host, port = server.address
+    return server, camera, f"tcp://{host}:{port}"

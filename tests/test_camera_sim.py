@@ -135,3 +135,22 @@ def test_endpoint_parsing():
     assert parse_endpoint("tcp://127.0.0.1:5005") == ("127.0.0.1", 5005)
     with pytest.raises(CameraError, match="expected tcp://HOST:PORT"):
         parse_endpoint("sim://camera")
+
+
+def test_open_camera_by_config(sim_rig):
+    from instruments.camera import open_camera
+    from sim.camera_server import start_sim_camera
+
+    clock = ManualClock()
+    server, sim, endpoint = start_sim_camera(clock)
+    try:
+        camera = open_camera(sim_rig.camera, clock=clock, endpoint=endpoint)
+        assert camera.device_lists().max_bit_depth == 12
+        camera.close()
+        with pytest.raises(CameraError, match="expected tcp://HOST:PORT"):
+            open_camera(sim_rig.camera, clock=clock)  # sim://camera must be resolved by the CLI
+        sim_rig.camera.backend = "photron"
+        with pytest.raises(CameraError, match="PDC SDK"):
+            open_camera(sim_rig.camera)
+    finally:
+        server.close()

@@ -25,4 +25,21 @@ __all__ = [
     "RecordingInfo",
     "check_capabilities",
     "check_device_lists",
+    "open_camera",
 ]
+
+
+def open_camera(config, *, clock=None, endpoint: str | None = None) -> Camera:
+    """The camera backend named by ``config.backend`` (a :class:`ctc.config.camera.Camera`).
+
+    ``photron``: the PDC SDK at ``config.sdk_library`` (Windows), camera at ``config.ip``.
+    ``sim``: the simulated camera at ``endpoint`` or ``config.endpoint`` (must be ``tcp://HOST:PORT``;
+    the CLI resolves ``sim://camera`` to the in-process simulator's address).
+    """
+    if config.backend == "photron":
+        from instruments.camera.photron import PhotronCamera
+
+        return PhotronCamera.open(config, clock=clock)
+    from instruments.camera.simulated import SimulatedCamera
+
+    return SimulatedCamera.connect(endpoint or config.endpoint, clock=clock)
