@@ -263,7 +263,9 @@ class SimCamera:
         if frames.shape != (count, *shape):
             raise RuntimeError(f"frame source returned {frames.shape}, camera is set to {(count, *shape)}")
         limit = 2 ** int(rec.settings["bit_depth"]) - 1
-        return np.clip(frames, 0, limit).astype(np.uint16)
+        if frames.dtype == np.uint16 and int(frames.max(initial=0)) <= limit:
+            return frames
+        return np.clip(frames, 0, limit).astype(np.uint16)  # the ADC saturates
 
 
 def serve_camera(server: SimLinkServer, camera: SimCamera) -> None:
@@ -285,7 +287,8 @@ def serve_camera(server: SimLinkServer, camera: SimCamera) -> None:
 
     def read(params: dict, payload: bytes) -> tuple[Any, bytes]:
         frames = camera.read(int(params["first"]), int(params["count"]))
-        return {"shape": list(frames.shape)}, frames.astype("<u2").tobytes()
+        data = memoryview(np.ascontiguousarray(frames, dtype="<u2")).cast("B")  # no extra copy
+        return {"shape": list(frames.shape)}, data
 
     def exposures(params: dict, payload: bytes) -> tuple[Any, bytes]:
         starts, gate_s = camera.exposures()

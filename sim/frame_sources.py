@@ -82,15 +82,22 @@ class PhaseImageSource:
         position = np.mod(self.phases_rad(times_s), 2 * np.pi) / (2 * np.pi) * n_phases
         i0 = np.floor(position).astype(np.int64) % n_phases
         w = (position - np.floor(position)).astype(np.float32)[:, None, None]
-        return (1 - w) * self.images[i0] + w * self.images[(i0 + 1) % n_phases]
+        out = self.images[(i0 + 1) % n_phases]  # fancy indexing: a new array, safe to work in place
+        out -= self.images[i0]
+        out *= w
+        out += self.images[i0]
+        return out
 
     def __call__(self, times_s: np.ndarray) -> np.ndarray:
+        times_s = np.asarray(times_s)
         out = np.empty((len(times_s), *self.shape), dtype=np.uint16)
         limit = 2 ** (self.noise.bit_depth if self.noise else 16) - 1
         for start in range(0, len(times_s), 32):  # bounded temporaries for large frames
-            expected = self.expected(np.asarray(times_s)[start : start + 32])
+            expected = self.expected(times_s[start : start + 32])
             if self.noise is None:
-                out[start : start + 32] = np.clip(np.rint(expected), 0, limit)
+                np.rint(expected, out=expected)
+                np.clip(expected, 0, limit, out=expected)
+                out[start : start + 32] = expected
             else:
                 out[start : start + 32] = self.noise.apply(expected, self._rng)
         return out

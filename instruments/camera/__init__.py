@@ -42,4 +42,6 @@ def open_camera(config, *, clock=None, endpoint: str | None = None) -> Camera:
         return PhotronCamera.open(config, clock=clock)
     from instruments.camera.simulated import SimulatedCamera
 
-    return SimulatedCamera.connect(endpoint or config.endpoint, clock=clock)
+    return SimulatedCamera.connect(
+        endpoint or config.endpoint, clock=clock, timeout_s=config.connect_timeout_s
+    )
