@@ -105,6 +105,12 @@ class FakePdc:
     def PDC_GetExternalOutModeList(self, dev, port, size, array):
         self._fill_list(size, array, [0x01, 0x05, 0x0D])
 
+    def PDC_IsFunction(self, dev, child, function, flag_ref):
+        flag_ref._obj.value = bytes([1 if function == pdc.EXIST_BITDEPTH else 0])
+
+    def PDC_GetMaxBitDepth(self, dev, child, depth_ref):
+        ctypes.memmove(ctypes.addressof(depth_ref._obj), bytes([12]), 1)  # the SDK writes one char
+
     def PDC_SetRecordRate(self, dev, child, rate):
         pass
 
@@ -199,6 +205,8 @@ def test_full_recording_call_sequence(mocker):
         "PDC_GetShutterSpeedFpsList",
         "PDC_GetTriggerModeList",
         "PDC_GetExternalOutModeList",
+        "PDC_IsFunction",
+        "PDC_GetMaxBitDepth",
         "PDC_SetResolution",
         "PDC_SetShutterSpeedFps",
         "PDC_SetExternalOutMode",
@@ -313,6 +321,15 @@ def test_download_before_recording_is_refused(mocker):
     camera.configure(SETTINGS)
     with pytest.raises(CameraStateError, match="nothing recorded"):
         camera.download(lambda frames: None)
+
+
+def test_bit_depth_beyond_the_sensor_refused(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake)
+    camera.connect()
+    assert camera.max_bit_depth() == 12
+    with pytest.raises(CameraSettingsError, match="bit_depth = 16 .*12 bits"):
+        camera.configure(CameraSettings(**{**SETTINGS.__dict__, "bit_depth": 16}))
 
 
 def test_ip_conversion_and_library_message():

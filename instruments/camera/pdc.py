@@ -20,6 +20,10 @@ DETECT_NORMAL = 0
 CHILD_NO = 1
 """Child (head) number of a single-head camera such as the SA1.1."""
 
+EXIST_BITDEPTH = 35
+"""``PDC_IsFunction`` code: the camera answers ``PDC_GetMaxBitDepth``."""
+EXIST_SUPPORTED = 1
+
 # Status (PDC_GetStatus / PDC_SetStatus)
 STATUS_LIVE = 0x00
 STATUS_PLAYBACK = 0x01

@@ -204,9 +204,25 @@ class PhotronCamera:
             resolutions=tuple((r >> 16, r & 0xFFFF) for r in resolutions),
             shutter_fps=tuple(float(s) for s in shutters),
             trigger_modes=tuple(pdc.TRIGGER_NAMES[m] for m in modes if m in pdc.TRIGGER_NAMES),
-            max_bit_depth=12,
+            max_bit_depth=self.max_bit_depth(),
             external_out_modes=outs,
         )
+
+    def max_bit_depth(self) -> int:
+        """The sensor's bit depth (``PDC_GetMaxBitDepth`` where the camera offers it).
+
+        The header declares the output as ``char *``, the SDK manual as ``unsigned long *``: a zeroed
+        32-bit buffer reads right either way (one byte written on a little-endian machine, or four).
+        Cameras without the function are taken at the rig config's largest bit depth.
+        """
+        dev = self.device_no
+        flag = ctypes.c_char(b"\x00")
+        self._call("PDC_IsFunction", dev, pdc.CHILD_NO, pdc.EXIST_BITDEPTH, ctypes.byref(flag))
+        if flag.value[0] != pdc.EXIST_SUPPORTED:
+            return max(self._config.capabilities.bit_depths)
+        depth = ctypes.c_uint32(0)
+        self._call("PDC_GetMaxBitDepth", dev, pdc.CHILD_NO, ctypes.byref(depth))
+        return int(depth.value) & 0xFF
 
     def configure(self, settings: CameraSettings) -> None:
         """Apply ``settings`` in LIVE status, each value checked against the camera's lists first."""
