@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 
@@ -32,6 +33,19 @@ class IntensifierNoise:
         counts = electrons * self.counts_per_photoelectron + self.dark_counts
         counts = counts + rng.normal(0.0, self.read_noise_counts, size=signal.shape)
         return np.clip(np.rint(counts), 0, 2**self.bit_depth - 1).astype(np.uint16)
+
+
+@numba.njit(cache=True)
+def _interpolate_counts(images, i0, i1, w, limit, out):  # pragma: no cover - compiled
+    """out[k] = clip(rint((1 - w[k]) images[i0[k]] + w[k] images[i1[k]]), 0, limit), in one pass."""
+    rows, cols = images.shape[1], images.shape[2]
+    for k in range(out.shape[0]):
+        a, b = images[i0[k]], images[i1[k]]
+        wk = w[k]
+        for r in range(rows):
+            for c in range(cols):
+                value = np.rint(a[r, c] + wk * (b[r, c] - a[r, c]))
+                out[k, r, c] = 0 if value < 0 else (limit if value > limit else np.uint16(value))
 
 
 class PhaseImageSource:
@@ -59,7 +73,7 @@ class PhaseImageSource:
         noise: IntensifierNoise | None = None,
         seed: int = 0,
     ) -> None:
-        images = np.asarray(phase_images, dtype=np.float32)
+        images = np.ascontiguousarray(phase_images, dtype=np.float32)
         if images.ndim != 3 or images.shape[0] < 1:
             raise ValueError(f"phase_images must be shaped (n_phases, rows, cols), got {images.shape}")
         self.images = images
@@ -76,28 +90,28 @@ class PhaseImageSource:
             return np.asarray(self._phase_of_time(t), dtype=np.float64)
         return 2 * np.pi * self._freq_hz * t + self._phase0
 
-    def expected(self, times_s: np.ndarray) -> np.ndarray:
-        """Noiseless expected counts (n, rows, cols) float32 at ``times_s``."""
+    def _weights(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n_phases = self.images.shape[0]
         position = np.mod(self.phases_rad(times_s), 2 * np.pi) / (2 * np.pi) * n_phases
         i0 = np.floor(position).astype(np.int64) % n_phases
-        w = (position - np.floor(position)).astype(np.float32)[:, None, None]
-        out = self.images[(i0 + 1) % n_phases]  # fancy indexing: a new array, safe to work in place
+        return i0, (i0 + 1) % n_phases, (position - np.floor(position)).astype(np.float32)
+
+    def expected(self, times_s: np.ndarray) -> np.ndarray:
+        """Noiseless expected counts (n, rows, cols) float32 at ``times_s``."""
+        i0, i1, w = self._weights(times_s)
+        out = self.images[i1]  # fancy indexing: a new array, safe to work in place
         out -= self.images[i0]
-        out *= w
+        out *= w[:, None, None]
         out += self.images[i0]
         return out
 
     def __call__(self, times_s: np.ndarray) -> np.ndarray:
-        times_s = np.asarray(times_s)
+        times_s = np.asarray(times_s, dtype=np.float64)
         out = np.empty((len(times_s), *self.shape), dtype=np.uint16)
-        limit = 2 ** (self.noise.bit_depth if self.noise else 16) - 1
+        if self.noise is None:
+            _interpolate_counts(self.images, *self._weights(times_s), 2**16 - 1, out)
+            return out
         for start in range(0, len(times_s), 32):  # bounded temporaries for large frames
             expected = self.expected(times_s[start : start + 32])
-            if self.noise is None:
-                np.rint(expected, out=expected)
-                np.clip(expected, 0, limit, out=expected)
-                out[start : start + 32] = expected
-            else:
-                out[start : start + 32] = self.noise.apply(expected, self._rng)
+            out[start : start + 32] = self.noise.apply(expected, self._rng)
         return out

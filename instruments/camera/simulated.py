@@ -128,7 +128,7 @@ class SimulatedCamera:
                 raise CameraError(
                     f"simulated camera sent {len(payload)} bytes for {count} frames, expected {expected}"
                 )
-            sink(np.frombuffer(payload, dtype="<u2").reshape(count, *shape).astype(np.uint16))
+            sink(np.frombuffer(payload, dtype="<u2").reshape(count, *shape).astype(np.uint16, copy=False))
             done += count
         return done
 
