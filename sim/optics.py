@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import RegularGridInterpolator
 
 from reconstruction.pinhole import PinholeCamera
 
@@ -333,6 +334,18 @@ class RefractedCamera:
         """Blur-circle diameter (pixels) of each point, from the thin-lens equation."""
         return self.lens.blur_diameter_mm(self.optical_distance_mm(points_mm)) / self.pixel_pitch_mm
 
+    def tabulated(
+        self, lower_mm: tuple[float, float, float], upper_mm: tuple[float, float, float], step_mm: float = 1.0
+    ) -> TabulatedCamera:
+        """A fast stand-in: exact projections and blur on a grid over the box, interpolated trilinearly.
+
+        The refracted mapping is smooth away from the glass: a 1 mm grid interpolates it to a few
+        hundredths of a pixel at 70 degrees (tested; the blur to a few tenths, its V-shaped minimum at
+        focus being a kink). Use it to render many voxels. Points outside the box, and within
+        max(2 steps, 4 mm) of the glass (where the mapping bends sharply), are projected exactly.
+        """
+        return TabulatedCamera(self, lower_mm, upper_mm, step_mm)
+
     def as_rational(self):
         raise NotImplementedError(
             "RefractedCamera has no exact rational form: refraction through a cylinder is not a rational "
@@ -360,4 +373,71 @@ class RefractedCamera:
                 "f_number": self.lens.f_number,
                 "focus_distance_mm": self.lens.focus_distance_mm,
             },
+        }
+
+
+class TabulatedCamera:
+    """:class:`RefractedCamera` tabulated on a grid over a box (see :meth:`RefractedCamera.tabulated`)."""
+
+    def __init__(
+        self,
+        exact: RefractedCamera,
+        lower_mm: tuple[float, float, float],
+        upper_mm: tuple[float, float, float],
+        step_mm: float = 1.0,
+    ) -> None:
+        self.exact = exact
+        lo, hi = np.asarray(lower_mm, dtype=np.float64), np.asarray(upper_mm, dtype=np.float64)
+        if not np.all(hi > lo) or step_mm <= 0:
+            raise ValueError(f"need lower < upper and step > 0, got {lower_mm}, {upper_mm}, {step_mm}")
+        axes = [
+            np.linspace(a, b, max(2, int(np.ceil((b - a) / step_mm)) + 1))
+            for a, b in zip(lo, hi, strict=True)
+        ]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        shape = tuple(len(a) for a in axes)
+        uv = exact.project(grid).reshape(*shape, 2)
+        blur = exact.blur_diameter_px(grid).reshape(shape)
+        self._lo, self._hi = lo, hi
+        enc = exact.enclosure
+        # near the glass the mapping bends sharply (and has a kink at the surface): project exactly there
+        self._safe_radius_mm = np.inf if enc is None else enc.inner_radius_mm - max(2.0 * step_mm, 4.0)
+        self._uv = RegularGridInterpolator(axes, uv, method="linear")
+        self._blur = RegularGridInterpolator(axes, blur, method="linear")
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        return self.exact.image_shape
+
+    def _inside(self, p: np.ndarray) -> np.ndarray:
+        in_box = np.all((p >= self._lo) & (p <= self._hi), axis=1)
+        if self.exact.enclosure is None:
+            return in_box
+        return in_box & (self.exact.enclosure.radius_of(p) < self._safe_radius_mm)
+
+    def project(self, points_mm: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_mm, dtype=np.float64)
+        inside = self._inside(p)
+        out = np.empty((len(p), 2))
+        out[inside] = self._uv(p[inside])
+        if not inside.all():
+            out[~inside] = self.exact.project(p[~inside])
+        return out
+
+    def blur_diameter_px(self, points_mm: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_mm, dtype=np.float64)
+        inside = self._inside(p)
+        out = np.empty(len(p))
+        out[inside] = self._blur(p[inside])
+        if not inside.all():
+            out[~inside] = self.exact.blur_diameter_px(p[~inside])
+        return out
+
+    def as_rational(self):
+        return self.exact.as_rational()
+
+    def to_dict(self) -> dict:
+        return {
+            **self.exact.to_dict(),
+            "tabulated": {"lower_mm": self._lo.tolist(), "upper_mm": self._hi.tolist()},
         }

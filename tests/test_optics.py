@@ -172,3 +172,15 @@ def test_camera_like_object():
     with pytest.raises(NotImplementedError, match="no exact rational form"):
         camera.as_rational()
     assert camera.to_dict()["enclosure"]["outer_radius_mm"] == 105.0
+
+
+def test_tabulated_camera_matches_the_exact_projection():
+    exact = RefractedCamera(hinge_pinhole(70.0), ENCLOSURE, 310.0)
+    lower, upper = (-20.0, 20.0, 5.0), (20.0, 30.0, 20.0)  # reaches the glass (z = 17 mm at x = 0)
+    fast = exact.tabulated(lower, upper, step_mm=1.0)
+    points = np.random.default_rng(3).uniform(lower, upper, size=(400, 3))
+    assert np.max(np.linalg.norm(fast.project(points) - exact.project(points), axis=1)) < 0.05
+    assert np.max(np.abs(fast.blur_diameter_px(points) - exact.blur_diameter_px(points))) < 0.3
+    outside = np.array([[0.0, 80.0, 0.0]])
+    np.testing.assert_allclose(fast.project(outside), exact.project(outside))
+    assert fast.image_shape == (400, 640)
