@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ctc.runfile import RunWriter, open_run
 from reconstruction.frame_times import (
@@ -14,6 +16,7 @@ from reconstruction.frame_times import (
     frame_times,
     frame_timing,
     gate_centres,
+    match_pulses,
     write_frame_timing,
 )
 from sim.exposure_pulses import exposure_voltage
@@ -124,3 +127,22 @@ def test_more_pulses_than_frames(tmp_path):
     starts, _, _ = _exposures(30)
     _, _, report = frame_timing(_run(tmp_path, starts, 25))
     assert report.extra_pulses == 5 and not report.ok
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    drops=st.sets(st.integers(1, 280), max_size=6),
+    ppm=st.floats(-100.0, 100.0),
+    t0=st.floats(0.0, 1e-3),
+)
+def test_any_dropped_slots_are_found(drops, ppm, t0):
+    starts, _, _ = _exposures(300, ppm=ppm, t0=t0, drop=drops)
+    n_samples = int((starts[-1] + 0.005) * FS)
+    signal = exposure_voltage(
+        starts, GATE, sample_rate_hz=FS, n_samples=n_samples, filter_delay_samples=DELAY
+    )
+    samples, _ = gate_centres(signal)
+    times, flags, found = match_pulses((samples - DELAY) / FS, len(starts), 1 / RATE)
+    assert found["dropped_slots"] == sorted(drops)
+    np.testing.assert_allclose(times, starts + GATE / 2, atol=SUB_SAMPLE, rtol=0)
+    assert int(np.count_nonzero(flags & FLAG_AFTER_GAP)) == len({d for d in drops if d - 1 not in drops})
