@@ -1,5 +1,7 @@
 """The high-speed camera: interface, settings checks, Photron PDC and simulated backends, MRAW files."""
 
+from ctc.clock import Clock
+from ctc.config.camera import Camera as CameraConfig
 from instruments.camera.errors import (
     CameraError,
     CameraSettingsError,
@@ -29,7 +31,7 @@ __all__ = [
 ]
 
 
-def open_camera(config, *, clock=None, endpoint: str | None = None) -> Camera:
+def open_camera(config: CameraConfig, *, clock: Clock | None = None, endpoint: str | None = None) -> Camera:
     """The camera backend named by ``config.backend`` (a :class:`ctc.config.camera.Camera`).
 
     ``photron``: the PDC SDK at ``config.sdk_library`` (Windows), camera at ``config.ip``.
