@@ -1,0 +1,38 @@
+"""Camera calibration from images of a dual-plane dot plate (see docs/calibration.md)."""
+
+from reconstruction.calibration.accuracy import ReprojectionError, reprojection_error, volume_points
+from reconstruction.calibration.assign import Assignment, assign_dots
+from reconstruction.calibration.detect import DetectedDots, DetectorSettings, detect_dots
+from reconstruction.calibration.pinhole_fit import fit_pinhole
+from reconstruction.calibration.plate import PLATES, DualPlanePlate, PlateDots, PlatePlacement, plate_by_name
+from reconstruction.calibration.view import (
+    PlateObservation,
+    ViewCalibration,
+    calibrate_view,
+    fit_camera,
+    observe_plate,
+)
+from reconstruction.camera_errors import CalibrationError
+
+__all__ = [
+    "PLATES",
+    "Assignment",
+    "CalibrationError",
+    "DetectedDots",
+    "DetectorSettings",
+    "DualPlanePlate",
+    "PlateDots",
+    "PlateObservation",
+    "PlatePlacement",
+    "ReprojectionError",
+    "ViewCalibration",
+    "assign_dots",
+    "calibrate_view",
+    "detect_dots",
+    "fit_camera",
+    "fit_pinhole",
+    "observe_plate",
+    "plate_by_name",
+    "reprojection_error",
+    "volume_points",
+]

@@ -1,0 +1,253 @@
+"""The Soloff polynomial camera: image coordinates as polynomials of the world coordinates.
+
+Soloff, Adrian & Liu (1997) map a world point ``(X, Y, Z)`` (mm) to a pixel ``(u, v)`` by two
+polynomials. Ours have every monomial ``X^a Y^b Z^c`` with total degree ``a + b + c <= order`` (3: cubic
+in X and Y) and ``c <= z_order``. A calibration plate only fixes the dependence on Z at the Z levels it
+occupies, so ``z_order`` is at most *levels - 1*: a dual-plane plate (two levels) gives a model linear
+in Z; a quadratic Z term needs the plate at three or more positions. A fit that would be
+rank-deficient is refused (:class:`~reconstruction.camera_errors.CalibrationError`) with the cause.
+
+Coordinates are normalised internally (world points by the centre and half-range of the fitted data,
+pixels by the image centre and half-size) so that the least-squares problem is well conditioned;
+:meth:`PolynomialCamera.as_rational` expands the normalisation back into coefficients of raw mm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from reconstruction.camera import MAX_DEGREE, RationalMap
+from reconstruction.camera_errors import CalibrationError
+from reconstruction.fit_report import FitReport
+from reconstruction.robust import irls_lstsq
+
+Z_LEVEL_TOLERANCE_MM = 1e-3
+MAX_Z_ORDER = 2  # Soloff's model; a cubic Z term is never worth its noise for a thin volume
+RANK_TOLERANCE = 1e-9
+MIN_RESIDUAL_SCALE_PX = 0.02  # below this a residual is measurement precision, never an outlier
+
+
+def monomial_terms(order: int, z_order: int) -> list[tuple[int, int, int]]:
+    """Exponents ``(a, b, c)`` with ``a + b + c <= order`` and ``c <= z_order``, in a fixed order."""
+    return [
+        (a, b, c)
+        for c in range(z_order + 1)
+        for total in range(order - c + 1)
+        for b in range(total + 1)
+        for a in (total - b,)
+    ]
+
+
+def distinct_levels(values: np.ndarray, tolerance: float = Z_LEVEL_TOLERANCE_MM) -> np.ndarray:
+    """Sorted distinct values of ``values`` (values closer than ``tolerance`` count as one level)."""
+    s = np.sort(np.asarray(values, dtype=np.float64))
+    if s.size == 0:
+        return s
+    starts = np.concatenate([[True], np.diff(s) > tolerance])
+    return s[starts]
+
+
+def _basis(points_n: np.ndarray, terms: Sequence[tuple[int, int, int]]) -> np.ndarray:
+    """Design matrix (N, P) of normalised points."""
+    max_exp = max(max(t) for t in terms)
+    powers = np.ones((3, max_exp + 1, points_n.shape[0]))
+    for e in range(1, max_exp + 1):
+        powers[:, e] = powers[:, e - 1] * points_n.T
+    return np.stack([powers[0, a] * powers[1, b] * powers[2, c] for a, b, c in terms], axis=1)
+
+
+class PolynomialCamera:
+    """A world -> image polynomial camera (Soloff et al. 1997).
+
+    Usually made by :meth:`fit`. ``coeffs`` is (P, 2): the u and v coefficients of ``terms`` over the
+    normalised world coordinates ``(p - world_centre_mm) / world_scale_mm``, giving normalised pixel
+    coordinates ``(uv - image_centre_px) / image_scale_px``.
+    """
+
+    def __init__(
+        self,
+        *,
+        image_shape: Sequence[int],
+        order: int,
+        z_order: int,
+        coeffs: np.ndarray,
+        world_centre_mm: Sequence[float],
+        world_scale_mm: Sequence[float],
+        fit_report: FitReport | None = None,
+        fit_summary: dict | None = None,
+    ) -> None:
+        rows, cols = (int(n) for n in image_shape)
+        if rows <= 0 or cols <= 0:
+            raise ValueError(f"image_shape must be positive (rows, cols), got {tuple(image_shape)}")
+        if not 1 <= order <= MAX_DEGREE:
+            raise ValueError(f"order must be 1..{MAX_DEGREE}, got {order}")
+        if not 0 <= z_order <= min(order, MAX_Z_ORDER):
+            raise ValueError(f"z_order must be 0..{min(order, MAX_Z_ORDER)}, got {z_order}")
+        self.terms = monomial_terms(order, z_order)
+        coeffs = np.asarray(coeffs, dtype=np.float64)
+        if coeffs.shape != (len(self.terms), 2) or not np.all(np.isfinite(coeffs)):
+            raise ValueError(f"coeffs must be finite, shaped ({len(self.terms)}, 2), got {coeffs.shape}")
+        scale = np.asarray(world_scale_mm, dtype=np.float64)
+        if scale.shape != (3,) or np.any(scale <= 0):
+            raise ValueError(f"world_scale_mm must be 3 positive numbers, got {world_scale_mm}")
+        self._image_shape = (rows, cols)
+        self.order = int(order)
+        self.z_order = int(z_order)
+        self.coeffs = coeffs
+        self.world_centre_mm = np.asarray(world_centre_mm, dtype=np.float64).reshape(3)
+        self.world_scale_mm = scale
+        self.image_centre_px = np.array([(cols - 1) / 2.0, (rows - 1) / 2.0])
+        self.image_scale_px = max(rows, cols) / 2.0
+        self.fit_report = fit_report
+        self.fit_summary = fit_report.summary() if fit_report is not None else fit_summary
+
+    # ----------------------------------------------------------------------------------------- fit
+    @classmethod
+    def fit(
+        cls,
+        world_mm: np.ndarray,
+        image_px: np.ndarray,
+        image_shape: Sequence[int],
+        order: int = 3,
+        *,
+        z_order: int | None = None,
+    ) -> PolynomialCamera:
+        """Fit the model to world points (N, 3) mm and their pixel positions (N, 2) by robust least squares.
+
+        ``z_order`` defaults to ``min(order - 1, levels - 1, 2)`` with *levels* the number of distinct
+        Z values in ``world_mm``. Outliers are down-weighted (Tukey bisquare IRLS, as MATLAB's
+        ``robustfit`` that the thesis used); the residuals are in ``camera.fit_report``.
+        Raises :class:`CalibrationError` if the fit would be rank-deficient.
+        """
+        world = np.asarray(world_mm, dtype=np.float64)
+        image = np.asarray(image_px, dtype=np.float64)
+        if world.ndim != 2 or world.shape[1] != 3 or image.shape != (world.shape[0], 2):
+            raise ValueError(f"world_mm must be (N, 3) and image_px (N, 2), got {world.shape}, {image.shape}")
+        if not (np.all(np.isfinite(world)) and np.all(np.isfinite(image))):
+            raise ValueError("world_mm and image_px must be finite")
+        if not 1 <= order <= MAX_DEGREE:
+            raise CalibrationError(f"polynomial order = {order} is outside the allowed range 1..{MAX_DEGREE}")
+        levels = distinct_levels(world[:, 2])
+        allowed = min(order - 1 if order > 1 else 1, len(levels) - 1, MAX_Z_ORDER)
+        if z_order is None:
+            z_order = max(allowed, 0)
+        elif z_order > len(levels) - 1:
+            shown = ", ".join(f"{z:g}" for z in levels[:6]) + (", ..." if len(levels) > 6 else "")
+            raise CalibrationError(
+                f"z_order = {z_order} needs at least {z_order + 1} distinct Z levels of calibration points, "
+                f"the data have {len(levels)} (Z = {shown} mm): a Z^{z_order} term would be "
+                f"rank-deficient; place the plate at more Z positions or use z_order <= {len(levels) - 1}"
+            )
+        elif not 0 <= z_order <= min(order, MAX_Z_ORDER):
+            raise CalibrationError(
+                f"z_order = {z_order} is outside the allowed range 0..{min(order, MAX_Z_ORDER)}"
+            )
+        terms = monomial_terms(order, z_order)
+        if world.shape[0] < len(terms):
+            raise CalibrationError(
+                f"a polynomial camera of order {order} (z_order {z_order}) has {len(terms)} coefficients per "
+                f"image axis but only {world.shape[0]} points were given"
+            )
+        centre = 0.5 * (world.min(axis=0) + world.max(axis=0))
+        scale = 0.5 * (world.max(axis=0) - world.min(axis=0))
+        scale[scale <= 0] = 1.0
+        cam = cls(
+            image_shape=image_shape,
+            order=order,
+            z_order=z_order,
+            coeffs=np.zeros((len(terms), 2)),
+            world_centre_mm=centre,
+            world_scale_mm=scale,
+        )
+        design = _basis((world - centre) / scale, terms)
+        singular = np.linalg.svd(design, compute_uv=False)
+        rank = int(np.count_nonzero(singular > RANK_TOLERANCE * singular[0]))
+        if rank < len(terms):
+            raise CalibrationError(
+                f"the calibration points determine only {rank} of the {len(terms)} coefficients of a "
+                f"polynomial camera of order {order} (z_order {z_order}): the points do not spread over "
+                f"enough distinct X, Y (and Z) values for this model; lower the order or add points"
+            )
+        targets = (image - cam.image_centre_px) / cam.image_scale_px
+        coeffs, weights = irls_lstsq(design, targets, min_scale=MIN_RESIDUAL_SCALE_PX / cam.image_scale_px)
+        cam.coeffs = coeffs
+        cam.fit_report = FitReport(residuals_px=image - cam.project(world), weights=weights)
+        cam.fit_summary = cam.fit_report.summary()
+        return cam
+
+    # ------------------------------------------------------------------------------- Camera protocol
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        return self._image_shape
+
+    def project(self, points_mm: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_mm, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError(f"points_mm must be shaped (N, 3), got {p.shape}")
+        design = _basis((p - self.world_centre_mm) / self.world_scale_mm, self.terms)
+        return self.image_centre_px + self.image_scale_px * (design @ self.coeffs)
+
+    def as_rational(self) -> RationalMap:
+        """Coefficients over raw-mm monomials (normalisation expanded); ``cw = 1``."""
+        size = MAX_DEGREE + 1
+        axis_powers = []
+        for k in range(3):  # ((x - c) / s)^e as polynomials in raw x, zero-padded to degree 3
+            base = np.array([-self.world_centre_mm[k], 1.0]) / self.world_scale_mm[k]
+            rows = np.zeros((size, size))
+            for e in range(size):
+                poly = np.polynomial.polynomial.polypow(base, e)
+                rows[e, : poly.size] = poly
+            axis_powers.append(rows)
+        cu, cv = np.zeros((size,) * 3), np.zeros((size,) * 3)
+        for (a, b, c), (bu, bv) in zip(self.terms, self.coeffs, strict=True):
+            block = np.einsum("i,j,k->ijk", axis_powers[0][a], axis_powers[1][b], axis_powers[2][c])
+            cu += bu * block
+            cv += bv * block
+        cu *= self.image_scale_px
+        cv *= self.image_scale_px
+        cu[0, 0, 0] += self.image_centre_px[0]
+        cv[0, 0, 0] += self.image_centre_px[1]
+        cw = np.zeros((size,) * 3)
+        cw[0, 0, 0] = 1.0
+        return RationalMap(cu, cv, cw)
+
+    # ------------------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict:
+        data = {
+            "model": "polynomial",
+            "image_shape": list(self.image_shape),
+            "order": self.order,
+            "z_order": self.z_order,
+            "terms": [list(t) for t in self.terms],
+            "coeffs": self.coeffs.tolist(),
+            "world_centre_mm": self.world_centre_mm.tolist(),
+            "world_scale_mm": self.world_scale_mm.tolist(),
+        }
+        if self.fit_summary is not None:
+            data["fit"] = dict(self.fit_summary)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PolynomialCamera:
+        if data.get("model") != "polynomial":
+            raise ValueError(f"not a polynomial camera: model = {data.get('model')!r}")
+        cam = cls(
+            image_shape=data["image_shape"],
+            order=int(data["order"]),
+            z_order=int(data["z_order"]),
+            coeffs=np.asarray(data["coeffs"], dtype=np.float64),
+            world_centre_mm=data["world_centre_mm"],
+            world_scale_mm=data["world_scale_mm"],
+            fit_summary=data.get("fit"),
+        )
+        stored = [tuple(int(e) for e in t) for t in data.get("terms", cam.terms)]
+        if stored != cam.terms:
+            raise ValueError(f"stored terms {stored} do not match order {cam.order}, z_order {cam.z_order}")
+        return cam
+
+    def __repr__(self) -> str:
+        fit = f", rms_px={self.fit_summary['rms_px']:.4f}" if self.fit_summary else ""
+        shape = self.image_shape
+        return f"PolynomialCamera(order={self.order}, z_order={self.z_order}, image_shape={shape}{fit})"
