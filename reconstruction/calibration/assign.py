@@ -36,6 +36,8 @@ MATCH_FRACTION = 0.3  # a prediction claims a dot within this fraction of the lo
 SEED_MATCH_FRACTION = 0.15  # tighter, when testing neighbour hypotheses with an affine lattice
 CONE_DEG = 40.0  # the +x / +y neighbour lies within this angle of image right / image up
 REACH = 2  # nodes up to this many lattice steps beyond the assigned set are predicted
+HYPOTHESES_TRIED = 3  # neighbour choices tried in rank order until one leaves a back plane
+MIN_BACK_DOTS = 4
 
 
 @dataclass(frozen=True)
@@ -158,9 +160,14 @@ def find_origin_marker(dots: DetectedDots, plate: DualPlanePlate, view: str) -> 
     return best
 
 
-def _neighbour_steps(centres: np.ndarray, origin: int) -> tuple[int, int, list[tuple[int, int, int]]]:
-    """Best (+x dot, +y dot) around the origin and the 5x5 front nodes they explain (row, col, dot)."""
-    k = min(16, centres.shape[0])
+def _neighbour_hypotheses(centres: np.ndarray, origin: int, cos_expected: float | None) -> list[list]:
+    """Ranked (+x, +y) neighbour choices around the origin, each as the 5 x 5 front nodes it explains.
+
+    Each entry is a list of ``(row offset, col offset, dot)``. Ranking: upright (the x step no longer
+    than the y step), then steps foreshortened as expected for the view angle (when known), then the
+    number of nodes explained, then shorter steps.
+    """
+    k = min(40, centres.shape[0])
     dist, near = cKDTree(centres).query(centres[origin], k=k)
     o = centres[origin]
     tree = cKDTree(centres)
@@ -171,7 +178,7 @@ def _neighbour_steps(centres: np.ndarray, origin: int) -> tuple[int, int, list[t
             x_cand.append(int(j))
         if np.degrees(np.arccos(np.clip(-dv / d, -1, 1))) < CONE_DEG:
             y_cand.append(int(j))
-    best = None
+    ranked = []
     for xj in x_cand[:5]:
         for yj in y_cand[:5]:
             ex, ey = centres[xj] - o, centres[yj] - o
@@ -187,13 +194,14 @@ def _neighbour_steps(centres: np.ndarray, origin: int) -> tuple[int, int, list[t
                 if d < tol
             ]
             # turned about the vertical only, the plate's x step is foreshortened, its y step is not
-            upright = np.linalg.norm(ex) <= 1.05 * np.linalg.norm(ey)
-            score = (upright, len(matched), -(np.linalg.norm(ex) + np.linalg.norm(ey)))
-            if best is None or score > best[0]:
-                best = (score, xj, yj, matched)
-    if best is None:
+            lx, ly = np.linalg.norm(ex), np.linalg.norm(ey)
+            upright = lx <= 1.05 * ly
+            expected = cos_expected is None or abs(lx / ly - cos_expected) < 0.2 * cos_expected + 0.05
+            ranked.append(((upright, expected, len(matched), -(lx + ly)), matched))
+    if not ranked:
         raise CalibrationError("no +x / +y neighbour dots found next to the origin dot")
-    return best[1], best[2], best[3]
+    ranked.sort(key=lambda item: item[0], reverse=True)
+    return [m for _, m in ranked]
 
 
 def assign_dots(
@@ -221,23 +229,44 @@ def assign_dots(
         origin = _snap(centres, origin_px, "origin_px", view, 1.0 * spacing)
     else:
         origin = find_origin_marker(dots, plate, view)
-    seeds: dict[tuple[int, int], int] = {(0, 0): origin}
     if x_neighbour_px is not None and y_neighbour_px is not None:
-        seeds[(0, 1)] = _snap(centres, x_neighbour_px, "x_neighbour_px", view, 1.0 * spacing)
-        seeds[(1, 0)] = _snap(centres, y_neighbour_px, "y_neighbour_px", view, 1.0 * spacing)
+        x_dot = _snap(centres, x_neighbour_px, "x_neighbour_px", view, 1.0 * spacing)
+        y_dot = _snap(centres, y_neighbour_px, "y_neighbour_px", view, 1.0 * spacing)
+        hypotheses = [[(0, 0, origin), (0, 1, x_dot), (1, 0, y_dot)]]
     else:
+        cos_expected = None if view_angle_deg is None else abs(np.cos(np.radians(view_angle_deg)))
         try:
-            _, _, matched = _neighbour_steps(centres, origin)
+            hypotheses = _neighbour_hypotheses(centres, origin, cos_expected)[:HYPOTHESES_TRIED]
         except CalibrationError as exc:
             raise CalibrationError(f"view {view!r}: {exc}; give x_neighbour_px and y_neighbour_px") from None
-        seeds.update({(r, c): d for r, c, d in matched})
-    if len(set(seeds.values())) < 3:
+    best = None
+    for seeds in hypotheses:
+        if len({d for _, _, d in seeds} | {origin}) < 3:
+            continue
+        result = _grow_both(plate, centres, origin, seeds, view_angle_deg)
+        n_back = int(np.count_nonzero(result.plane == BACK))
+        if best is None or len(result) > len(best):
+            best = result
+        # a neighbour choice that swallows the back plane into the front lattice leaves no back dots
+        if n_back >= MIN_BACK_DOTS or min(plate.back_shape) == 0:
+            return result
+    if best is None:
         raise CalibrationError(f"view {view!r}: the origin and its neighbours are not three distinct dots")
+    return best
 
+
+def _grow_both(
+    plate: DualPlanePlate,
+    centres: np.ndarray,
+    origin: int,
+    seeds: list[tuple[int, int, int]],
+    view_angle_deg: float | None,
+) -> Assignment:
+    """Grow the front plane from ``seeds`` (row offset, col offset, dot), then the back plane."""
     r0, c0 = plate.origin_row_col
-    free = np.ones(len(dots), dtype=bool)
+    free = np.ones(centres.shape[0], dtype=bool)
     front = _PlaneGrower(plate.front_shape, (0.0, 0.0), centres, free)
-    for (dr, dc), d in seeds.items():
+    for dr, dc, d in [(0, 0, origin), *seeds]:
         r, c = r0 + dr, c0 + dc
         if 0 <= r < plate.front_shape[0] and 0 <= c < plate.front_shape[1] and free[d]:
             front.nodes[(r, c)] = d
@@ -245,12 +274,10 @@ def assign_dots(
     h_front = front.grow(
         _homography(front.lattice_xy(np.array(list(front.nodes))), centres[list(front.nodes.values())])
     )
-
     parallax = 0.0
     back_nodes: dict[tuple[int, int], int] = {}
     if min(plate.back_shape) > 0 and np.any(free):
         back_nodes, parallax = _grow_back(plate, h_front, centres, free, view_angle_deg)
-
     items = [(FRONT, r, c, d) for (r, c), d in front.nodes.items()] + [
         (BACK, r, c, d) for (r, c), d in back_nodes.items()
     ]

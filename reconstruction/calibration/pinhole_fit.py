@@ -68,11 +68,25 @@ def fit_pinhole(
         h = homog @ unpack(x).T
         return ((h[:, :2] / h[:, 2:3] - image) * sw[:, None]).ravel()
 
+    def jacobian(x: np.ndarray, sw: np.ndarray) -> np.ndarray:
+        h = homog @ unpack(x).T
+        n = homog.shape[0]
+        jac = np.zeros((n, 2, 12))
+        for axis in range(2):  # d(h_axis / h_2) / dP
+            jac[:, axis, 4 * axis : 4 * axis + 4] = homog / h[:, 2:3]
+            jac[:, axis, 8:12] = -homog * (h[:, axis] / h[:, 2] ** 2)[:, None]
+        jac *= sw[:, None, None]
+        return jac.reshape(2 * n, 12)[:, : x.size]
+
     x = p0.ravel()[:11] if fixed else p0.ravel()
     weights = np.ones(world.shape[0])
     for _ in range(ROBUST_ROUNDS):
-        x = least_squares(residuals, x, args=(np.sqrt(weights),), method="lm", xtol=1e-14, ftol=1e-14).x
+        sw = np.sqrt(weights)
+        x = least_squares(residuals, x, jac=jacobian, args=(sw,), method="lm", xtol=1e-15, ftol=1e-15).x
         norms = np.linalg.norm(residuals(x, np.ones_like(weights)).reshape(-1, 2), axis=1)
-        weights = bisquare_weights(norms, max(residual_scale(norms, 2), MIN_RESIDUAL_SCALE_PX))
+        new = bisquare_weights(norms, max(residual_scale(norms, 2), MIN_RESIDUAL_SCALE_PX))
+        if np.allclose(new, weights, atol=1e-6):
+            break
+        weights = new
     camera = PinholeCamera.from_matrix(unpack(x), image_shape)
     return camera, FitReport(residuals_px=image - camera.project(world), weights=weights)
