@@ -10,9 +10,9 @@ Steps (docs/calibration.md explains the choices):
    and convexity filters tolerant enough for blurred, foreshortened ellipses).
 3. OpenCV's blob centre is the mean of the centroids of *binarised* contours at several thresholds: it
    is biased where the lighting or the blur is uneven across a dot and quantised by the thresholds.
-   Each centre is refined by an intensity-weighted centroid of the top-hat image in a disc around the
-   dot, with the local residual background and a small threshold subtracted, re-centred until it
-   stops moving. Pixels nearer another dot are excluded; dots cut by the image border are dropped.
+   Each centre is refined by an intensity-weighted centroid of the flat-fielded top-hat image (so a
+   lighting gradient across a dot does not pull its centroid) in a disc around the dot, with the
+   local residual background and a small threshold subtracted, re-centred until it stops moving. Pixels nearer another dot are excluded; dots cut by the image border are dropped.
 """
 
 from __future__ import annotations
@@ -70,8 +70,8 @@ def _disc(diameter_px: float) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (n, n))
 
 
-def flatten_background(image: np.ndarray, max_diameter_px: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """(top-hat, normalised image in [0, 1], noise sigma) of an image with bright dots."""
+def flatten_background(image: np.ndarray, max_diameter_px: float) -> tuple[np.ndarray, float]:
+    """(flat-fielded top-hat, noise sigma) of an image with bright dots: background 0, dot plateaus ~1."""
     img = np.asarray(image, dtype=np.float32)
     size = 1.3 * max_diameter_px + 2
     background = cv2.morphologyEx(img, cv2.MORPH_OPEN, _disc(size))
@@ -80,8 +80,7 @@ def flatten_background(image: np.ndarray, max_diameter_px: float) -> tuple[np.nd
     noise = _noise_sigma(img)
     envelope = cv2.GaussianBlur(cv2.dilate(tophat, _disc(2 * size)), (0, 0), size / 2)
     floor = max(8.0 * noise, 1e-6 * float(np.max(np.abs(tophat))), 1e-12)
-    normalised = np.clip(tophat / np.maximum(envelope, floor), 0.0, 1.0)
-    return tophat, normalised, noise
+    return tophat / np.maximum(envelope, floor), noise
 
 
 def _blob_detector(settings: DetectorSettings) -> cv2.SimpleBlobDetector:
@@ -178,7 +177,8 @@ def detect_dots(
         raise CalibrationError(f"view {view!r}: the calibration image contains NaN or infinite pixels")
     if not dots_bright:
         img = img.max() - img
-    tophat, normalised, _ = flatten_background(img, settings.max_diameter_px)
+    flat, _ = flatten_background(img, settings.max_diameter_px)
+    normalised = np.clip(flat, 0.0, 1.0)
     smooth = (
         cv2.GaussianBlur(normalised, (0, 0), settings.smoothing_sigma_px)
         if settings.smoothing_sigma_px
@@ -191,5 +191,5 @@ def detect_dots(
     blob = np.array([k.pt for k in keypoints], dtype=np.float64)
     diameters = np.array([k.size for k in keypoints], dtype=np.float64)
     radii = settings.window_scale * diameters + settings.window_margin_px
-    centres, mass, peak, ok = _refine(tophat, blob, radii, settings)
+    centres, mass, peak, ok = _refine(flat, blob, radii, settings)
     return DetectedDots(centres[ok], blob[ok], diameters[ok], mass[ok], peak[ok], img.shape)
