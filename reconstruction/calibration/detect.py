@@ -3,7 +3,7 @@
 Steps (docs/calibration.md explains the choices):
 
 1. Flatten the lighting: the plate background is estimated by a grey-level morphological opening with a
-   disc larger than any dot and subtracted (top-hat); the top-hat is divided by a smooth envelope of the
+   square larger than any dot and subtracted (top-hat); the top-hat is divided by a smooth envelope of the
    local dot brightness, so dots in a dim corner look like dots in the centre. Noise is estimated from
    pixel differences and keeps empty regions from being amplified.
 2. ``cv2.SimpleBlobDetector`` on a lightly smoothed copy finds the dots (area, circularity, inertia
@@ -65,20 +65,21 @@ def _noise_sigma(image: np.ndarray) -> float:
     return float(np.median(np.abs(d - np.median(d))) / 0.6745 / np.sqrt(2.0))
 
 
-def _disc(diameter_px: float) -> np.ndarray:
-    n = int(2 * np.ceil(diameter_px / 2) + 1)
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (n, n))
+def _square(side_px: float) -> np.ndarray:
+    """A square structuring element (OpenCV erodes and dilates by squares in constant time per pixel)."""
+    n = int(2 * np.ceil(side_px / 2) + 1)
+    return cv2.getStructuringElement(cv2.MORPH_RECT, (n, n))
 
 
 def flatten_background(image: np.ndarray, max_diameter_px: float) -> tuple[np.ndarray, float]:
     """(flat-fielded top-hat, noise sigma) of an image with bright dots: background 0, dot plateaus ~1."""
     img = np.asarray(image, dtype=np.float32)
     size = 1.3 * max_diameter_px + 2
-    background = cv2.morphologyEx(img, cv2.MORPH_OPEN, _disc(size))
+    background = cv2.morphologyEx(img, cv2.MORPH_OPEN, _square(size))
     background = cv2.GaussianBlur(background, (0, 0), size / 4)
     tophat = img - background
     noise = _noise_sigma(img)
-    envelope = cv2.GaussianBlur(cv2.dilate(tophat, _disc(2 * size)), (0, 0), size / 2)
+    envelope = cv2.GaussianBlur(cv2.dilate(tophat, _square(2 * size)), (0, 0), size / 2)
     floor = max(8.0 * noise, 1e-6 * float(np.max(np.abs(tophat))), 1e-12)
     return tophat / np.maximum(envelope, floor), noise
 
@@ -139,8 +140,9 @@ def _refine(
         cell = own & (d2 <= (outer**2)[:, None, None])
         enough = (cell.reshape(n, -1).sum(axis=1) >= 8) & (inner.reshape(n, -1).sum(axis=1) >= 3)
         ok &= enough
-        cell_values = np.where(cell | ~enough[:, None, None], patch, np.nan).reshape(n, -1)
-        background = np.nanpercentile(cell_values, BACKGROUND_PERCENTILE, axis=1)
+        cell_values = np.sort(np.where(cell, patch, np.inf).reshape(n, -1), axis=1)
+        rank = np.floor(BACKGROUND_PERCENTILE / 100 * (cell.reshape(n, -1).sum(axis=1) - 1)).astype(np.int64)
+        background = np.where(enough, cell_values[np.arange(n), np.maximum(rank, 0)], 0.0)
         signal = patch - background[:, None, None]
         top = np.where(inner, signal, -np.inf).reshape(n, -1).max(axis=1)
         w = np.where(inner, np.maximum(signal - settings.threshold_fraction * top[:, None, None], 0.0), 0.0)
