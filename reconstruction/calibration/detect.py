@@ -12,7 +12,8 @@ Steps (docs/calibration.md explains the choices):
    is biased where the lighting or the blur is uneven across a dot and quantised by the thresholds.
    Each centre is refined by an intensity-weighted centroid of the flat-fielded top-hat image (so a
    lighting gradient across a dot does not pull its centroid) in a disc around the dot, with the
-   local residual background and a small threshold subtracted, re-centred until it stops moving. Pixels nearer another dot are excluded; dots cut by the image border are dropped.
+   local residual background and a small threshold subtracted, re-centred until it stops moving.
+   Pixels nearer another dot are excluded; dots cut by the image border are dropped.
 """
 
 from __future__ import annotations
