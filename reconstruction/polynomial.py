@@ -24,6 +24,7 @@ from reconstruction.fit_report import FitReport
 from reconstruction.robust import irls_lstsq
 
 Z_LEVEL_TOLERANCE_MM = 1e-3
+MAX_ORDER = 5  # orders above MAX_DEGREE (3) serve calibration diagnostics only: no RationalMap
 MAX_Z_ORDER = 2  # Soloff's model; a cubic Z term is never worth its noise for a thin volume
 RANK_TOLERANCE = 1e-9
 MIN_RESIDUAL_SCALE_PX = 0.02  # below this a residual is measurement precision, never an outlier
@@ -81,8 +82,8 @@ class PolynomialCamera:
         rows, cols = (int(n) for n in image_shape)
         if rows <= 0 or cols <= 0:
             raise ValueError(f"image_shape must be positive (rows, cols), got {tuple(image_shape)}")
-        if not 1 <= order <= MAX_DEGREE:
-            raise ValueError(f"order must be 1..{MAX_DEGREE}, got {order}")
+        if not 1 <= order <= MAX_ORDER:
+            raise ValueError(f"order must be 1..{MAX_ORDER}, got {order}")
         if not 0 <= z_order <= min(order, MAX_Z_ORDER):
             raise ValueError(f"z_order must be 0..{min(order, MAX_Z_ORDER)}, got {z_order}")
         self.terms = monomial_terms(order, z_order)
@@ -127,8 +128,8 @@ class PolynomialCamera:
             raise ValueError(f"world_mm must be (N, 3) and image_px (N, 2), got {world.shape}, {image.shape}")
         if not (np.all(np.isfinite(world)) and np.all(np.isfinite(image))):
             raise ValueError("world_mm and image_px must be finite")
-        if not 1 <= order <= MAX_DEGREE:
-            raise CalibrationError(f"polynomial order = {order} is outside the allowed range 1..{MAX_DEGREE}")
+        if not 1 <= order <= MAX_ORDER:
+            raise CalibrationError(f"polynomial order = {order} is outside the allowed range 1..{MAX_ORDER}")
         levels = distinct_levels(world[:, 2])
         allowed = min(order - 1 if order > 1 else 1, len(levels) - 1, MAX_Z_ORDER)
         if z_order is None:
@@ -190,7 +191,16 @@ class PolynomialCamera:
         return self.image_centre_px + self.image_scale_px * (design @ self.coeffs)
 
     def as_rational(self) -> RationalMap:
-        """Coefficients over raw-mm monomials (normalisation expanded); ``cw = 1``."""
+        """Coefficients over raw-mm monomials (normalisation expanded); ``cw = 1``.
+
+        Only models of order <= 3 fit the projector's (4, 4, 4) layout; higher orders (for calibration
+        diagnostics) raise ``ValueError``.
+        """
+        if self.order > MAX_DEGREE:
+            raise ValueError(
+                f"a polynomial camera of order {self.order} has no RationalMap (the projector takes order <= "
+                f"{MAX_DEGREE}); refit with order={MAX_DEGREE}"
+            )
         size = MAX_DEGREE + 1
         axis_powers = []
         for k in range(3):  # ((x - c) / s)^e as polynomials in raw x, zero-padded to degree 3

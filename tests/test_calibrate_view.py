@@ -29,6 +29,7 @@ def mean_image(camera, plate, placement=None, seed=0, **kw):
     """A mean calibration image: uneven lighting, slight blur, the noise left after averaging frames."""
     kw.setdefault("blur_sigma_px", 0.8)
     kw.setdefault("illumination", uneven_illumination(camera.image_shape, gradient=0.6, vignetting=0.3))
+    kw.setdefault("supersample", 3)
     return render_plate(camera, plate, placement, noise_std=2.0, rng=np.random.default_rng(seed), **kw)
 
 

@@ -68,8 +68,17 @@ def test_rank_deficient_points_are_refused() -> None:
     few = plate_points([0.0, -2.0], n=2)
     with pytest.raises(CalibrationError, match="16 coefficients per image axis but only 8 points"):
         PolynomialCamera.fit(few, truth.project(few), truth.image_shape)
-    with pytest.raises(CalibrationError, match="order = 5 is outside the allowed range 1..3"):
-        PolynomialCamera.fit(few, truth.project(few), truth.image_shape, order=5)
+    with pytest.raises(CalibrationError, match="order = 6 is outside the allowed range 1..5"):
+        PolynomialCamera.fit(few, truth.project(few), truth.image_shape, order=6)
+
+
+def test_higher_orders_fit_but_have_no_rational_form() -> None:
+    truth = phantom_camera(20.0)
+    world = plate_points([0.0, -2.0])
+    cam = PolynomialCamera.fit(world, truth.project(world), truth.image_shape, order=5)
+    assert cam.fit_report.rms_px < 1e-3 and len(cam.terms) == 21 + 15
+    with pytest.raises(ValueError, match="order 5 has no RationalMap"):
+        cam.as_rational()
 
 
 def test_robust_fit_ignores_outliers() -> None:

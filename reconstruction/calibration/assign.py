@@ -38,6 +38,7 @@ CONE_DEG = 40.0  # the +x / +y neighbour lies within this angle of image right /
 REACH = 2  # nodes up to this many lattice steps beyond the assigned set are predicted
 HYPOTHESES_TRIED = 3  # neighbour choices tried in rank order until one leaves a back plane
 MIN_BACK_DOTS = 4
+MARKER_ASPECT_TOLERANCE = 0.15  # the marker's minor/major axis ratio matches its neighbours' this closely
 
 
 @dataclass(frozen=True)
@@ -140,8 +141,17 @@ def _snap(centres: np.ndarray, point_px, what: str, view: str, limit_px: float) 
     return k
 
 
+def _aspect(covariance: np.ndarray) -> np.ndarray:
+    """Minor / major axis ratio of each dot from its second moments (N, 2, 2)."""
+    eig = np.linalg.eigvalsh(covariance)
+    return np.sqrt(np.clip(eig[:, 0], 0, None) / np.maximum(eig[:, 1], 1e-12))
+
+
 def find_origin_marker(dots: DetectedDots, plate: DualPlanePlate, view: str) -> int:
-    """Index of the origin marker: the dot with the largest intensity relative to its 8 nearest dots."""
+    """Index of the origin marker: the one dot whose integrated intensity exceeds its 8 nearest
+    neighbours' by a good part of (marker / dot diameter)^2 and whose shape matches theirs (two dots
+    blurred into one also look heavy, but usually not like a scaled copy of their neighbours). Several
+    such dots make the marker ambiguous: refused rather than guessed."""
     if plate.origin_marker_diameter_mm is None:
         raise CalibrationError(
             f"view {view!r}: plate {plate.name!r} has no origin marker; give origin_px (the origin dot in "
@@ -150,14 +160,25 @@ def find_origin_marker(dots: DetectedDots, plate: DualPlanePlate, view: str) -> 
     k = min(9, len(dots))
     _, near = cKDTree(dots.centres_px).query(dots.centres_px, k=k)
     ratio = dots.mass / np.median(dots.mass[near[:, 1:]], axis=1)
+    aspect = _aspect(dots.covariance_px2)
+    shape_match = np.abs(aspect - np.median(aspect[near[:, 1:]], axis=1)) < MARKER_ASPECT_TOLERANCE
     expected = (plate.origin_marker_diameter_mm / plate.dot_diameter_mm) ** 2
-    best = int(np.argmax(ratio))
-    if ratio[best] < 1.0 + 0.4 * (expected - 1.0):
+    heavy = ratio > 1.0 + 0.4 * (expected - 1.0)
+    candidates = np.flatnonzero(heavy & shape_match)
+    if candidates.size == 0:
+        best = int(np.argmax(np.where(shape_match, ratio, 0.0)))
         raise CalibrationError(
-            f"view {view!r}: origin marker not found (largest dot is {ratio[best]:.2f} times its neighbours, "
-            f"the marker should be about {expected:.2f}); give origin_px, or check that it is in view"
+            f"view {view!r}: origin marker not found (the heaviest well-shaped dot is {ratio[best]:.2f} "
+            f"times its neighbours, the marker should be about {expected:.2f}); give origin_px, or check "
+            f"that it is in view"
         )
-    return best
+    if candidates.size > 1:
+        where = ", ".join(f"({u:.0f}, {v:.0f})" for u, v in dots.centres_px[candidates[:5]])
+        raise CalibrationError(
+            f"view {view!r}: origin marker ambiguous: {candidates.size} dots look like it, at {where} px "
+            f"(blurred dots merged into one?); give origin_px"
+        )
+    return int(candidates[0])
 
 
 def _neighbour_hypotheses(centres: np.ndarray, origin: int, cos_expected: float | None) -> list[list]:

@@ -54,6 +54,7 @@ class DetectedDots:
     diameters_px: np.ndarray  # (N,) blob diameters
     mass: np.ndarray  # (N,) integrated background-free intensity (compare dot sizes locally)
     peak: np.ndarray  # (N,) background-free peak intensity
+    covariance_px2: np.ndarray  # (N, 2, 2) intensity-weighted second moments about the centre (shape, blur)
     image_shape: tuple[int, int]
 
     def __len__(self) -> int:
@@ -103,7 +104,7 @@ def _blob_detector(settings: DetectorSettings) -> cv2.SimpleBlobDetector:
 def _refine(
     tophat: np.ndarray, start: np.ndarray, radii: np.ndarray, settings: DetectorSettings
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Intensity-weighted centroids of all dots at once; returns (centres, mass, peak, ok).
+    """Intensity-weighted centroids of all dots at once; returns (centres, mass, peak, covariance, ok).
 
     Each dot's centroid disc has radius ``radii[k]``; its local residual background is a low percentile
     of its cell (the window out to 1.6 radii, without the pixels nearer a neighbouring dot, which are
@@ -120,7 +121,7 @@ def _refine(
         near = near[:, 1:]
     centres = start.copy()
     ok = np.ones(n, dtype=bool)
-    mass, peak = np.zeros(n), np.zeros(n)
+    mass, peak, cov = np.zeros(n), np.zeros(n), np.zeros((n, 2, 2))
     for _ in range(settings.refine_iterations):
         base = np.rint(centres).astype(np.int64)  # (n, 2) window centre pixel (u, v)
         ok &= (base[:, 0] - half >= 0) & (base[:, 0] + half < cols) & (base[:, 1] - half >= 0)
@@ -155,9 +156,12 @@ def _refine(
         centres = np.where(ok[:, None], new, centres)
         mass = np.where(inner, np.maximum(signal, 0.0), 0.0).sum(axis=(1, 2))
         peak = top
+        eu, ev = uu - new[:, 0, None, None], vv - new[:, 1, None, None]
+        suu, svv, suv = ((w * a * b).sum(axis=(1, 2)) / total for a, b in ((eu, eu), (ev, ev), (eu, ev)))
+        cov = np.stack([np.stack([suu, suv], -1), np.stack([suv, svv], -1)], -2)
         if np.all(moved[ok] < 1e-3):
             break
-    return centres, mass, peak, ok
+    return centres, mass, peak, cov, ok
 
 
 def detect_dots(
@@ -190,9 +194,11 @@ def detect_dots(
     keypoints = _blob_detector(settings).detect(np.round(smooth * 255).astype(np.uint8))
     empty = np.zeros((0, 2))
     if not keypoints:
-        return DetectedDots(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), img.shape)
+        return DetectedDots(
+            empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 2, 2)), img.shape
+        )
     blob = np.array([k.pt for k in keypoints], dtype=np.float64)
     diameters = np.array([k.size for k in keypoints], dtype=np.float64)
     radii = settings.window_scale * diameters + settings.window_margin_px
-    centres, mass, peak, ok = _refine(flat, blob, radii, settings)
-    return DetectedDots(centres[ok], blob[ok], diameters[ok], mass[ok], peak[ok], img.shape)
+    centres, mass, peak, cov, ok = _refine(flat, blob, radii, settings)
+    return DetectedDots(centres[ok], blob[ok], diameters[ok], mass[ok], peak[ok], cov[ok], img.shape)
