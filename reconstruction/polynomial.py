@@ -117,10 +117,11 @@ class PolynomialCamera:
     ) -> PolynomialCamera:
         """Fit the model to world points (N, 3) mm and their pixel positions (N, 2) by robust least squares.
 
-        ``z_order`` defaults to ``min(order - 1, levels - 1, 2)`` with *levels* the number of distinct
-        Z values in ``world_mm``. Outliers are down-weighted (Tukey bisquare IRLS, as MATLAB's
-        ``robustfit`` that the thesis used); the residuals are in ``camera.fit_report``.
-        Raises :class:`CalibrationError` if the fit would be rank-deficient.
+        ``z_order`` defaults to the largest degree up to ``min(order - 1, levels - 1, 2)`` (*levels*: the
+        number of distinct Z values in ``world_mm``) that the points determine (a tilted plate has many Z
+        values but its two planes still determine only a linear Z dependence). Outliers are
+        down-weighted (Tukey bisquare IRLS, as MATLAB's ``robustfit`` that the thesis used); the
+        residuals are in ``camera.fit_report``. Raises :class:`CalibrationError` if the fit would be rank-deficient.
         """
         world = np.asarray(world_mm, dtype=np.float64)
         image = np.asarray(image_px, dtype=np.float64)
@@ -131,9 +132,10 @@ class PolynomialCamera:
         if not 1 <= order <= MAX_ORDER:
             raise CalibrationError(f"polynomial order = {order} is outside the allowed range 1..{MAX_ORDER}")
         levels = distinct_levels(world[:, 2])
-        allowed = min(order - 1 if order > 1 else 1, len(levels) - 1, MAX_Z_ORDER)
         if z_order is None:
-            z_order = max(allowed, 0)
+            # the largest Z degree the data determine: at most levels - 1, and less when the plate is
+            # tilted (its planes are not Z = const, so many Z values but few independent ones)
+            candidates = range(min(order - 1 if order > 1 else 1, len(levels) - 1, MAX_Z_ORDER), -1, -1)
         elif z_order > len(levels) - 1:
             shown = ", ".join(f"{z:g}" for z in levels[:6]) + (", ..." if len(levels) > 6 else "")
             raise CalibrationError(
@@ -145,15 +147,29 @@ class PolynomialCamera:
             raise CalibrationError(
                 f"z_order = {z_order} is outside the allowed range 0..{min(order, MAX_Z_ORDER)}"
             )
-        terms = monomial_terms(order, z_order)
-        if world.shape[0] < len(terms):
-            raise CalibrationError(
-                f"a polynomial camera of order {order} (z_order {z_order}) has {len(terms)} coefficients per "
-                f"image axis but only {world.shape[0]} points were given"
-            )
+        else:
+            candidates = [z_order]
         centre = 0.5 * (world.min(axis=0) + world.max(axis=0))
         scale = 0.5 * (world.max(axis=0) - world.min(axis=0))
         scale[scale <= 0] = 1.0
+        for z_order in candidates:
+            terms = monomial_terms(order, z_order)
+            if world.shape[0] < len(terms):
+                raise CalibrationError(
+                    f"a polynomial camera of order {order} (z_order {z_order}) has {len(terms)} coefficients "
+                    f"per image axis but only {world.shape[0]} points were given"
+                )
+            design = _basis((world - centre) / scale, terms)
+            singular = np.linalg.svd(design, compute_uv=False)
+            rank = int(np.count_nonzero(singular > RANK_TOLERANCE * singular[0]))
+            if rank == len(terms):
+                break
+            if z_order == candidates[-1]:
+                raise CalibrationError(
+                    f"the calibration points determine only {rank} of the {len(terms)} coefficients of a "
+                    f"polynomial camera of order {order} (z_order {z_order}): the points do not spread over "
+                    f"enough distinct X, Y (and Z) values for this model; lower the order or add points"
+                )
         cam = cls(
             image_shape=image_shape,
             order=order,
@@ -162,15 +178,6 @@ class PolynomialCamera:
             world_centre_mm=centre,
             world_scale_mm=scale,
         )
-        design = _basis((world - centre) / scale, terms)
-        singular = np.linalg.svd(design, compute_uv=False)
-        rank = int(np.count_nonzero(singular > RANK_TOLERANCE * singular[0]))
-        if rank < len(terms):
-            raise CalibrationError(
-                f"the calibration points determine only {rank} of the {len(terms)} coefficients of a "
-                f"polynomial camera of order {order} (z_order {z_order}): the points do not spread over "
-                f"enough distinct X, Y (and Z) values for this model; lower the order or add points"
-            )
         targets = (image - cam.image_centre_px) / cam.image_scale_px
         coeffs, weights = irls_lstsq(design, targets, min_scale=MIN_RESIDUAL_SCALE_PX / cam.image_scale_px)
         cam.coeffs = coeffs

@@ -138,3 +138,41 @@ def test_bad_arguments_are_refused() -> None:
         calibrate_view([image, image], PHANTOM_PLATE, placements=[PlatePlacement()])
     with pytest.raises(CalibrationError, match="unknown plate spec 'lavision-11'"):
         __import__("reconstruction.calibration", fromlist=["plate_by_name"]).plate_by_name("lavision-11")
+
+
+def test_spurious_spots_are_not_taken_for_dots() -> None:
+    """Dust or reflections: spots between the lattice sites are never identified; a spot on a dot shifts
+    its centre, and the robust fit rejects it."""
+    truth = phantom_camera(30.0)
+    image = mean_image(truth, PHANTOM_PLATE)
+    rng = np.random.default_rng(5)
+    v, u = np.mgrid[0:400, 0:400]
+    for cu, cv in rng.uniform(60, 340, (15, 2)):
+        image += 150.0 * np.exp(-((u - cu) ** 2 + (v - cv) ** 2) / (2 * 1.5**2))
+    cal = calibrate_view(image, PHANTOM_PLATE, view="theta=+30 dusty")
+    assert_identities_right(cal, truth, tol_px=3.0)  # the right dots, some with a spot on them
+    off = np.linalg.norm(truth.project(cal.world_mm) - cal.image_px, axis=1) > 0.3
+    assert off.any() and np.all(cal.report.weights[off] == 0)
+    assert reprojection_error(cal.camera, truth, PHANTOM_VOLUME_POINTS).rms_px < 0.2
+
+
+def test_plate_turned_to_face_a_wide_view_and_a_two_orientation_fit() -> None:
+    """Issue 11's remedy for the wide views: the plate yawed to face the camera, fitted in the global
+    frame together with the main orientation."""
+    truth = experiment_camera(70.0)
+    turned = PlatePlacement((0.0, 25.0, 0.0), yaw_deg=70.0)
+    image = mean_image(truth, DESIGN_PLATE, turned)
+    cal = calibrate_view(image, DESIGN_PLATE, placements=turned, view="theta=+70 turned", view_angle_deg=70.0)
+    assert_identities_right(cal, truth)
+    assert abs(cal.observations[0].parallax_pitch) < 0.05  # seen face on
+    main = calibrate_view(
+        mean_image(truth, DESIGN_PLATE, CAMPAIGN_PLACEMENT, seed=1),
+        DESIGN_PLATE,
+        placements=CAMPAIGN_PLACEMENT,
+        view_angle_deg=70.0,
+    ).observations[0]
+    both = fit_camera([main, cal.observations[0]], truth.image_shape, view="theta=+70 both")
+    assert both.camera.z_order == 2  # two orientations give many distinct Z levels
+    assert_identities_right(both, truth)
+    near = volume_points((-20.0, 20.0), (5.0, 45.0), (-10.0, 10.0), 7)
+    assert reprojection_error(both.camera, truth, near).rms_px < 0.2

@@ -63,7 +63,7 @@ def test_quadratic_z_on_two_levels_is_refused_naming_the_cause() -> None:
 def test_rank_deficient_points_are_refused() -> None:
     truth = phantom_camera(0.0)
     line = np.stack([np.linspace(-10, 10, 40), np.zeros(40), np.repeat([0.0, -2.0], 20)], axis=1)
-    with pytest.raises(CalibrationError, match="determine only .* of the 16 coefficients"):
+    with pytest.raises(CalibrationError, match=r"determine only 4 of the 10 coefficients .* \(z_order 0\)"):
         PolynomialCamera.fit(line, truth.project(line), truth.image_shape)
     few = plate_points([0.0, -2.0], n=2)
     with pytest.raises(CalibrationError, match="16 coefficients per image axis but only 8 points"):
