@@ -121,7 +121,8 @@ class PolynomialCamera:
         number of distinct Z values in ``world_mm``) that the points determine (a tilted plate has many Z
         values but its two planes still determine only a linear Z dependence). Outliers are
         down-weighted (Tukey bisquare IRLS, as MATLAB's ``robustfit`` that the thesis used); the
-        residuals are in ``camera.fit_report``. Raises :class:`CalibrationError` if the fit would be rank-deficient.
+        residuals are in ``camera.fit_report``. Raises :class:`CalibrationError` if the fit would be
+        rank-deficient.
         """
         world = np.asarray(world_mm, dtype=np.float64)
         image = np.asarray(image_px, dtype=np.float64)
