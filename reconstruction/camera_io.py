@@ -20,6 +20,7 @@ from reconstruction.camera import Camera
 from reconstruction.camera_errors import CameraFileError
 from reconstruction.pinhole import PinholeCamera
 from reconstruction.polynomial import PolynomialCamera
+from reconstruction.two_plane import TwoPlaneCamera
 
 FORMAT = "annular-ctc camera"
 FORMAT_VERSION = "1"
@@ -27,6 +28,7 @@ FORMAT_VERSION = "1"
 CAMERA_MODELS: dict[str, Callable[[dict], Camera]] = {
     "pinhole": PinholeCamera.from_dict,
     "polynomial": PolynomialCamera.from_dict,
+    "two_plane": TwoPlaneCamera.from_dict,
 }
 
 UNITS = {
@@ -34,6 +36,7 @@ UNITS = {
     "image_shape": "px (rows, cols)",
     "coeffs": "normalised px per normalised monomial (u, v columns; see terms)",
     "terms": "exponents (a, b, c) of x^a y^b z^c",
+    "guess_matrix": "px per mm (affine world -> image start for the inversion)",
 }
 
 

@@ -18,6 +18,7 @@ from reconstruction.camera_io import (
     write_camera_h5,
 )
 from reconstruction.polynomial import PolynomialCamera
+from reconstruction.two_plane import TwoPlaneCamera
 
 
 def polynomial_camera() -> PolynomialCamera:
@@ -27,9 +28,20 @@ def polynomial_camera() -> PolynomialCamera:
     return PolynomialCamera.fit(world, truth.project(world), truth.image_shape)
 
 
-@pytest.fixture(params=["pinhole", "polynomial"])
+def two_plane_camera() -> TwoPlaneCamera:
+    truth = phantom_camera(-45.0)
+    g = np.linspace(-12, 12, 9)
+    world = np.stack(np.meshgrid(g, g, [0.0, -2.0], indexing="ij"), axis=-1).reshape(-1, 3)
+    return TwoPlaneCamera.fit(world, truth.project(world), truth.image_shape)
+
+
+@pytest.fixture(params=["pinhole", "polynomial", "two_plane"])
 def camera(request):
-    return phantom_camera(-20.0) if request.param == "pinhole" else polynomial_camera()
+    return {
+        "pinhole": lambda: phantom_camera(-20.0),
+        "polynomial": polynomial_camera,
+        "two_plane": two_plane_camera,
+    }[request.param]()
 
 
 def assert_same(a, b) -> None:

@@ -14,8 +14,9 @@ from reconstruction.calibration.plate import PLANE_NAMES, DualPlanePlate, PlateD
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.fit_report import FitReport
 from reconstruction.polynomial import PolynomialCamera, monomial_terms
+from reconstruction.two_plane import TwoPlaneCamera
 
-MODELS = ("polynomial", "pinhole")
+MODELS = ("polynomial", "pinhole", "two_plane")
 MIN_DOTS_PER_PLANE = 10  # a cubic in X and Y has 10 coefficients per Z level
 MIN_PLANES = 2  # a 3D camera needs the dots on at least two depths
 
@@ -122,7 +123,8 @@ def fit_camera(
     z_order: int | None = None,
     view: str = "view",
 ) -> ViewCalibration:
-    """Fit ``model`` to the identified dots of one or more images of the same view."""
+    """Fit ``model`` (``polynomial``, ``pinhole`` or the thesis's ``two_plane``) to the identified dots
+    of one or more images of the same view."""
     if model not in MODELS:
         raise CalibrationError(f"view {view!r}: model = {model!r} is not one of {MODELS}")
     observations = tuple(observations)
@@ -154,6 +156,12 @@ def fit_camera(
             )
         try:
             camera = PolynomialCamera.fit(world, image, image_shape, order, z_order=z_order)
+        except CalibrationError as exc:
+            raise CalibrationError(f"view {view!r}: {exc}") from None
+        report = camera.fit_report
+    elif model == "two_plane":
+        try:
+            camera = TwoPlaneCamera.fit(world, image, image_shape, order)
         except CalibrationError as exc:
             raise CalibrationError(f"view {view!r}: {exc}") from None
         report = camera.fit_report
