@@ -2,7 +2,8 @@
 
 Prints, per view angle, the dots identified, the fit residual and the accuracy that matters (RMS
 reprojection error against the true camera on a grid filling the reconstruction volume) for the
-polynomial model from one plate position, from a three-position traverse, and for the pinhole model.
+polynomial model from one plate position, from a three-position traverse, and for the pinhole and the
+thesis's two-plane models from the one position.
 
     python benchmarks/bench_calibration.py
 """
@@ -17,6 +18,7 @@ from reconstruction.calibration import (
     PLATES,
     PlatePlacement,
     calibrate_view,
+    fit_camera,
     reprojection_error,
     volume_points,
 )
@@ -53,7 +55,7 @@ def main() -> None:
         plate = PLATES[plate_name]
         volume = volume_points(*box, 9)
         print(f"\n{name}: plate {plate_name}, volume {box} mm")
-        print("theta  dots(f/b)  fit_px  poly_1pos_px  poly_3pos_px  pinhole_px  calib_s")
+        print("theta  dots(f/b)  fit_px  poly_1pos_px  poly_3pos_px  pinhole_px  two_plane_px  calib_s")
         for theta in (-60, -30, 0, 30, 60, 70):
             t = np.radians(theta)
             pos = (dist * np.sin(t), aim_y, dist * np.cos(t))
@@ -89,17 +91,16 @@ def main() -> None:
                 three = calibrate_view(
                     images, plate, placements=placements, view=f"{theta:+d}", view_angle_deg=theta
                 )
-                pin = calibrate_view(
-                    images[1], plate, placements=placements[1], model="pinhole", view_angle_deg=theta
-                )
+                pin = fit_camera(one.observations, shape, model="pinhole")
+                two = fit_camera(one.observations, shape, model="two_plane")
             except Exception as exc:  # noqa: BLE001 - a benchmark reports, it does not stop
                 print(f"{theta:+4d}   failed: {exc}")
                 continue
             counts = one.observations[0].count_by_plane()
-            acc = [reprojection_error(c.camera, truth, volume).rms_px for c in (one, three, pin)]
+            acc = [reprojection_error(c.camera, truth, volume).rms_px for c in (one, three, pin, two)]
             print(
                 f"{theta:+4d}   {counts['front']:3d}/{counts['back']:3d}   {one.report.rms_px:.3f}   "
-                f"{acc[0]:10.3f}    {acc[1]:10.3f}   {acc[2]:9.3f}   {elapsed:6.2f}"
+                f"{acc[0]:10.3f}    {acc[1]:10.3f}   {acc[2]:9.3f}   {acc[3]:12.3f}   {elapsed:6.2f}"
             )
 
 
