@@ -65,7 +65,7 @@ def _homography(lattice: np.ndarray, image: np.ndarray) -> np.ndarray:
         a = np.hstack([lattice, np.ones((lattice.shape[0], 1))])
         m = np.linalg.lstsq(a, image, rcond=None)[0].T
         return np.vstack([m, [0.0, 0.0, 1.0]])
-    raise CalibrationError("internal: fewer than three dots to seed the lattice")
+    raise ValueError("a lattice map needs at least three dots")
 
 
 def _apply(h: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -264,7 +264,7 @@ def assign_dots(
     for seeds in hypotheses:
         if len({d for _, _, d in seeds} | {origin}) < 3:
             continue
-        result = _grow_both(plate, centres, origin, seeds, view_angle_deg)
+        result = _grow_both(plate, centres, origin, seeds, view_angle_deg, view)
         n_back = int(np.count_nonzero(result.plane == BACK))
         if best is None or len(result) > len(best):
             best = result
@@ -282,6 +282,7 @@ def _grow_both(
     origin: int,
     seeds: list[tuple[int, int, int]],
     view_angle_deg: float | None,
+    view: str,
 ) -> Assignment:
     """Grow the front plane from ``seeds`` (row offset, col offset, dot), then the back plane."""
     r0, c0 = plate.origin_row_col
@@ -292,6 +293,11 @@ def _grow_both(
         if 0 <= r < plate.front_shape[0] and 0 <= c < plate.front_shape[1] and free[d]:
             front.nodes[(r, c)] = d
             free[d] = False
+    if len(front.nodes) < 3:
+        raise CalibrationError(
+            f"view {view!r}: the origin and its neighbours give {len(front.nodes)} front-plane dots, 3 are "
+            f"needed to start the lattice (is origin_dot = {plate.origin_row_col} right for this plate?)"
+        )
     h_front = front.grow(
         _homography(front.lattice_xy(np.array(list(front.nodes))), centres[list(front.nodes.values())])
     )

@@ -83,7 +83,7 @@ def observe_plate(
     """
     placement = placement or PlatePlacement()
     detected = detect_dots(image, dots_bright=plate.dots_bright, settings=settings, view=view)
-    if len(detected) < MIN_DOTS_PER_PLANE:
+    if len(detected) < MIN_DOTS_PER_PLANE * MIN_PLANES:
         raise CalibrationError(
             f"view {view!r}: found {len(detected)} dots in the calibration image, at least "
             f"{MIN_DOTS_PER_PLANE * MIN_PLANES} are needed (is the plate lit, in focus and in view?)"
