@@ -13,7 +13,7 @@ Steps (docs/calibration.md explains the choices):
    Each centre is refined by an intensity-weighted centroid of the flat-fielded top-hat image (so a
    lighting gradient across a dot does not pull its centroid) in a disc around the dot, with the
    local residual background and a small threshold subtracted, re-centred until it stops moving.
-   Pixels nearer another dot are excluded; dots cut by the image border are dropped.
+   Pixels nearer another dot are excluded; dots whose centroid disc leaves the image are dropped.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 from reconstruction.camera_errors import CalibrationError
 
 BACKGROUND_PERCENTILE = 20  # of a dot's cell: its dark gaps to the neighbours
+WINDOW_GROUP_PX = 4  # dots whose window half-sizes round up to the same multiple of this share a pass
 
 
 @dataclass(frozen=True)
@@ -102,49 +103,70 @@ def _blob_detector(settings: DetectorSettings) -> cv2.SimpleBlobDetector:
 
 
 def _refine(
-    tophat: np.ndarray, start: np.ndarray, radii: np.ndarray, settings: DetectorSettings
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Intensity-weighted centroids of all dots at once; returns (centres, mass, peak, covariance, ok).
+    flat: np.ndarray, start: np.ndarray, radii: np.ndarray, settings: DetectorSettings
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Intensity-weighted centroids of all dots; returns (centres, mass, peak, covariance, ok).
 
     Each dot's centroid disc has radius ``radii[k]``; its local residual background is a low percentile
     of its cell (the window out to 1.6 radii, without the pixels nearer a neighbouring dot, which are
-    excluded from the centroid too). On a dense lattice the cell is smaller than the window.
+    excluded from the centroid too; on a dense lattice the cell is smaller than the window). A dot is
+    dropped if its centroid disc leaves the image. Dots are processed in groups of similar window size,
+    all dots of a group at once.
     """
-    rows, cols = tophat.shape
     n = start.shape[0]
-    outer = 1.6 * radii
-    half = int(np.ceil(outer.max())) + 1
-    offsets = np.arange(-half, half + 1)
-    k_near = min(8, n - 1)
-    if k_near > 0:
-        _, near = cKDTree(start).query(start, k=k_near + 1)
-        near = near[:, 1:]
+    near = cKDTree(start).query(start, k=min(9, n))[1][:, 1:] if n > 1 else np.zeros((n, 0), dtype=np.int64)
+    half = np.ceil(1.6 * radii).astype(np.int64) + 1
+    group = np.ceil(half / WINDOW_GROUP_PX).astype(np.int64)
     centres = start.copy()
+    out = (np.zeros(n), np.zeros(n), np.zeros((n, 2, 2)), np.ones(n, dtype=bool))
+    for g in np.unique(group):
+        idx = np.flatnonzero(group == g)
+        c, mass, peak, cov, ok = _refine_group(
+            flat, centres, idx, near[idx], radii[idx], int(g) * WINDOW_GROUP_PX, settings
+        )
+        centres[idx] = c
+        for arr, val in zip(out, (mass, peak, cov, ok), strict=True):
+            arr[idx] = val
+    return (centres, *out)
+
+
+def _refine_group(
+    flat: np.ndarray,
+    all_centres: np.ndarray,
+    idx: np.ndarray,
+    near: np.ndarray,
+    radii: np.ndarray,
+    half: int,
+    settings: DetectorSettings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    rows, cols = flat.shape
+    n = idx.size
+    outer = 1.6 * radii
+    offsets = np.arange(-half, half + 1)
+    centres = all_centres[idx].copy()
     ok = np.ones(n, dtype=bool)
     mass, peak, cov = np.zeros(n), np.zeros(n), np.zeros((n, 2, 2))
     for _ in range(settings.refine_iterations):
+        ok &= (centres[:, 0] - radii >= 0) & (centres[:, 0] + radii <= cols - 1)
+        ok &= (centres[:, 1] - radii >= 0) & (centres[:, 1] + radii <= rows - 1)
         base = np.rint(centres).astype(np.int64)  # (n, 2) window centre pixel (u, v)
-        ok &= (base[:, 0] - half >= 0) & (base[:, 0] + half < cols) & (base[:, 1] - half >= 0)
-        ok &= base[:, 1] + half < rows
-        base = np.where(ok[:, None], base, half)  # keep indices valid; these dots are dropped
         uu = base[:, 0, None, None] + offsets[None, None, :]  # (n, 1, W)
         vv = base[:, 1, None, None] + offsets[None, :, None]  # (n, W, 1)
-        patch = tophat[vv, uu].astype(np.float64)  # (n, W, W)
-        du, dv = uu - centres[:, 0, None, None], vv - centres[:, 1, None, None]
-        d2 = du**2 + dv**2
-        own = np.ones(patch.shape, dtype=bool)
-        if k_near > 0:
-            for j in range(k_near):
-                other = centres[near[:, j]]
-                own &= d2 <= (uu - other[:, 0, None, None]) ** 2 + (vv - other[:, 1, None, None]) ** 2
-        r2 = (radii**2)[:, None, None]
-        inner = own & (d2 <= r2)
+        valid = (uu >= 0) & (uu < cols) & (vv >= 0) & (vv < rows)
+        patch = flat[np.clip(vv, 0, rows - 1), np.clip(uu, 0, cols - 1)].astype(np.float64)  # (n, W, W)
+        d2 = (uu - centres[:, 0, None, None]) ** 2 + (vv - centres[:, 1, None, None]) ** 2
+        own = valid.copy()
+        for j in range(near.shape[1]):
+            other = all_centres[near[:, j]]
+            own &= d2 <= (uu - other[:, 0, None, None]) ** 2 + (vv - other[:, 1, None, None]) ** 2
+        inner = own & (d2 <= (radii**2)[:, None, None])
         cell = own & (d2 <= (outer**2)[:, None, None])
-        enough = (cell.reshape(n, -1).sum(axis=1) >= 8) & (inner.reshape(n, -1).sum(axis=1) >= 3)
+        n_cell = cell.reshape(n, -1).sum(axis=1)
+        enough = (n_cell >= 8) & (inner.reshape(n, -1).sum(axis=1) >= 3)
         ok &= enough
         cell_values = np.sort(np.where(cell, patch, np.inf).reshape(n, -1), axis=1)
-        rank = np.floor(BACKGROUND_PERCENTILE / 100 * (cell.reshape(n, -1).sum(axis=1) - 1)).astype(np.int64)
-        background = np.where(enough, cell_values[np.arange(n), np.maximum(rank, 0)], 0.0)
+        rank = np.maximum(np.floor(BACKGROUND_PERCENTILE / 100 * (n_cell - 1)).astype(np.int64), 0)
+        background = np.where(enough, cell_values[np.arange(n), rank], 0.0)
         signal = patch - background[:, None, None]
         top = np.where(inner, signal, -np.inf).reshape(n, -1).max(axis=1)
         w = np.where(inner, np.maximum(signal - settings.threshold_fraction * top[:, None, None], 0.0), 0.0)
@@ -154,6 +176,7 @@ def _refine(
         new = np.stack([(w * uu).sum(axis=(1, 2)) / total, (w * vv).sum(axis=(1, 2)) / total], axis=1)
         moved = np.hypot(*(new - centres).T)
         centres = np.where(ok[:, None], new, centres)
+        all_centres[idx] = centres  # neighbours in later groups see the refined centres
         mass = np.where(inner, np.maximum(signal, 0.0), 0.0).sum(axis=(1, 2))
         peak = top
         eu, ev = uu - new[:, 0, None, None], vv - new[:, 1, None, None]
@@ -200,5 +223,5 @@ def detect_dots(
     blob = np.array([k.pt for k in keypoints], dtype=np.float64)
     diameters = np.array([k.size for k in keypoints], dtype=np.float64)
     radii = settings.window_scale * diameters + settings.window_margin_px
-    centres, mass, peak, cov, ok = _refine(flat, blob, radii, settings)
+    centres, mass, peak, cov, ok = _refine(flat, blob.copy(), radii, settings)
     return DetectedDots(centres[ok], blob[ok], diameters[ok], mass[ok], peak[ok], cov[ok], img.shape)
