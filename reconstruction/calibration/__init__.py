@@ -5,6 +5,7 @@ from reconstruction.calibration.assign import Assignment, assign_dots
 from reconstruction.calibration.detect import DetectedDots, DetectorSettings, detect_dots
 from reconstruction.calibration.pinhole_fit import fit_pinhole
 from reconstruction.calibration.plate import PLATES, DualPlanePlate, PlateDots, PlatePlacement, plate_by_name
+from reconstruction.calibration.runs import CalibrationImage, calibrate_run, mean_calibration_image
 from reconstruction.calibration.view import (
     PlateObservation,
     ViewCalibration,
@@ -17,6 +18,7 @@ from reconstruction.camera_errors import CalibrationError
 __all__ = [
     "PLATES",
     "Assignment",
+    "CalibrationImage",
     "CalibrationError",
     "DetectedDots",
     "DetectorSettings",
@@ -27,10 +29,12 @@ __all__ = [
     "ReprojectionError",
     "ViewCalibration",
     "assign_dots",
+    "calibrate_run",
     "calibrate_view",
     "detect_dots",
     "fit_camera",
     "fit_pinhole",
+    "mean_calibration_image",
     "observe_plate",
     "plate_by_name",
     "reprojection_error",

@@ -1,0 +1,75 @@
+"""Calibration images from run files: the mean of a calibration run's frames, and its view angle.
+
+The thesis averaged 50 calibration frames per view (4.5); a run file of kind ``calibration`` (or
+``calibration_repeat``) holds those frames in ``/camera/frames`` and the view angle in its root
+attributes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ctc.runfile import open_run
+from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
+from reconstruction.calibration.view import ViewCalibration, calibrate_view
+from reconstruction.camera_errors import CalibrationError
+
+CALIBRATION_KINDS = ("calibration", "calibration_repeat")
+CHUNK_FRAMES = 16
+
+
+@dataclass(frozen=True)
+class CalibrationImage:
+    """The mean image of a calibration run (counts) with where it came from."""
+
+    image: np.ndarray
+    view_angle_deg: float | None
+    n_frames: int
+    source: str
+
+    @property
+    def view(self) -> str:
+        if self.view_angle_deg is None:
+            return Path(self.source).stem
+        return f"theta={self.view_angle_deg:+.0f}"
+
+
+def mean_calibration_image(path: str | Path) -> CalibrationImage:
+    """Average the frames of a complete calibration run file (read in chunks, float64)."""
+    with open_run(path) as f:
+        kind = str(f.attrs.get("kind", ""))
+        if kind not in CALIBRATION_KINDS:
+            raise CalibrationError(
+                f"{path}: run kind = {kind!r} is not a calibration run {CALIBRATION_KINDS}"
+            )
+        if "camera/frames" not in f or f["camera/frames"].shape[0] == 0:
+            raise CalibrationError(f"{path}: the calibration run holds no camera frames")
+        frames = f["camera/frames"]
+        total = np.zeros(frames.shape[1:], dtype=np.float64)
+        for start in range(0, frames.shape[0], CHUNK_FRAMES):
+            total += frames[start : start + CHUNK_FRAMES].astype(np.float64).sum(axis=0)
+        angle = float(f.attrs.get("view_angle_deg", math.nan))
+        return CalibrationImage(
+            image=total / frames.shape[0],
+            view_angle_deg=None if math.isnan(angle) else angle,
+            n_frames=int(frames.shape[0]),
+            source=str(path),
+        )
+
+
+def calibrate_run(
+    path: str | Path, plate: DualPlanePlate, placement: PlatePlacement | None = None, **options
+) -> ViewCalibration:
+    """Calibrate the view of a calibration run: its mean image, named and angled from the run file.
+
+    ``options`` go to :func:`~reconstruction.calibration.view.calibrate_view` (``model``, ``order``,
+    operator hints...); ``view`` and ``view_angle_deg`` default to the run's.
+    """
+    mean = mean_calibration_image(path)
+    options.setdefault("view", mean.view)
+    options.setdefault("view_angle_deg", mean.view_angle_deg)
+    return calibrate_view(mean.image, plate, placements=placement, **options)
