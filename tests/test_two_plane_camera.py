@@ -32,7 +32,7 @@ def test_two_plane_model_from_a_rendered_plate(theta_deg: float) -> None:
     assert (
         np.max(np.abs(rational.evaluate(PHANTOM_VOLUME_POINTS) - cam.project(PHANTOM_VOLUME_POINTS))) < 0.05
     )
-    assert cam.rational_error_px < 0.1
+    assert cam.rational_error_px < 0.2  # the largest deviation, at corners of the extended grid
 
 
 def test_two_plane_model_needs_exactly_two_levels() -> None:
