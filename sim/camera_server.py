@@ -231,6 +231,12 @@ class SimCamera:
             raise RuntimeError(f"PDC error 111: only in PLAYBACK with data (status {self._status})")
         return self._recording
 
+    @property
+    def frame_shape(self) -> tuple[int, int] | None:
+        """``(rows, cols)`` of the configured recording (``None`` before :meth:`configure`)."""
+        settings = self._settings
+        return None if settings is None else (int(settings["rows"]), int(settings["cols"]))
+
     def frame_info(self) -> dict[str, int]:
         rec = self._require_playback()
         n = len(rec.slots)

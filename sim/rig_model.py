@@ -238,6 +238,10 @@ class SimRig:
             reference_pressure_psia=rig.reference_conditions.pressure_psia,
         )
         self._submodels: list[object] = []
+        self.frame_source: Callable[[np.ndarray, tuple[int, int]], np.ndarray] | None = None
+        """What the simulated camera sees: ``frame_source(times_s, (rows, cols)) -> uint16 (n, rows, cols)``
+        at each exposure centre (``sim.serve`` installs :class:`sim.flame_frames.SyntheticFlameFrames`;
+        replace it to plug in another renderer). ``None``: dark frames."""
 
     def add_submodel(self, name: str, model: object) -> None:
         """Attach another physics object as ``self.<name>``; its ``advance(t_s)`` runs with the rig's."""

@@ -21,13 +21,21 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ctc.clock import Clock, ScaledClock
 from ctc.config import RigConfig
 from ctc.config.loader import validate
 from ctc.simlink import SimLinkServer
 from sim.alicat_modbus import AlicatModbusServer, ModbusUnit
 from sim.alicat_serial import DIALECTS, AlicatBus, EmulatedUnit
+from sim.annulus import AnnulusAcoustics
+from sim.camera_server import DarkFrames, SimCamera, serve_camera
+from sim.daq import SimDaq
+from sim.exposure_pulses import exposure_voltage
+from sim.flame_frames import SyntheticFlameFrames
 from sim.rig_model import SimRig
+from sim.tga1244 import TGA1244Emulator
 
 log = logging.getLogger(__name__)
 
@@ -147,10 +155,151 @@ def start_alicat_modbus(ctx: ServeContext) -> None:
                 ctx.set(f"mfc.{name}.tcp_port", server.address[1])
 
 
+class ChamberHeat:
+    """Sub-model coupling: the chamber's acoustics are hot while the flame burns (or ``sim.chamber_hot``).
+
+    Runs in :meth:`SimRig.advance` after the combustion update, so anything that advances the rig (a
+    DAQ read, an MFC poll) sees the acoustics in the flame's present state.
+    """
+
+    def __init__(self, model: SimRig, acoustics: AnnulusAcoustics, always_hot: bool = False) -> None:
+        self.model = model
+        self.acoustics = acoustics
+        self.always_hot = always_hot
+
+    def advance(self, t_s: float) -> None:
+        self.acoustics.hot = self.always_hot or self.model.combustion.lit
+
+
+def start_acoustics(ctx: ServeContext) -> None:
+    """The annulus acoustics as ``model.acoustics``, hot while the flame burns, and the default frame
+    source ``model.frame_source`` (a synthetic flame following the acoustic phase at the first burner)."""
+    model, rig = ctx.model, ctx.rig
+    acoustics = AnnulusAcoustics.from_rig(rig)
+    model.add_submodel("acoustics", acoustics)
+    model.add_submodel("chamber_heat", ChamberHeat(model, acoustics, rig.sim.chamber_hot))
+    model.frame_source = SyntheticFlameFrames(
+        acoustics,
+        lambda: model.flame_lit,
+        flame_azimuth_deg=rig.burners.azimuths_deg[0],
+        seed=rig.sim.seed,
+    )
+    model.advance()
+
+
+def start_tga1244(ctx: ServeContext) -> None:
+    """The TGA1244 emulator on a pty (pyvisa-py opens it as ``ASRL/dev/pts/N::INSTR``); its channel
+    outputs (a locked slave at its master's frequency) drive the speakers of ``model.acoustics``."""
+    fgen = ctx.rig.fgen
+    if not is_sim_endpoint(fgen.resource):
+        return
+    emulator = TGA1244Emulator.from_config(fgen).start()
+    ctx.stack.callback(emulator.close)
+    acoustics: AnnulusAcoustics = ctx.model.acoustics
+    emulator.subscribe(acoustics.set_drives)
+    acoustics.set_drives(emulator.outputs())
+    ctx.devices["tga1244"] = emulator
+    ctx.set("fgen.resource", emulator.resource_name)
+    log.info("TGA1244 emulator on %s", emulator.resource_name)
+
+
+def start_camera(ctx: ServeContext) -> None:
+    """The simulated camera on the simulator link (``camera.*``), seeing ``model.frame_source``."""
+    config = ctx.rig.camera
+    if config.backend != "sim" or not is_sim_endpoint(config.endpoint):
+        return
+    model = ctx.model
+    camera: SimCamera
+    dark = DarkFrames((1, 1), seed=ctx.rig.sim.seed)
+
+    def frames(times_s: Any) -> Any:
+        shape = camera.frame_shape
+        if model.frame_source is None:
+            dark.shape = shape
+            return dark(times_s)
+        return model.frame_source(times_s, shape)
+
+    camera = SimCamera(model.clock, frames, seed=ctx.rig.sim.seed)
+    serve_camera(ctx.link, camera)
+    ctx.devices["camera"] = camera
+    host, port = ctx.link.address
+    ctx.set("camera.endpoint", f"tcp://{host}:{port}")
+
+
+def start_daq(ctx: ServeContext) -> None:
+    """The simulated DAQ on the simulator link (``daq.*``).
+
+    Its source: the sensors' bridge voltages from ``model.acoustics`` and, on ``daq.exposure_channel``,
+    the simulated camera's exposure pulses. Its digital line writes on ``solenoid.line`` are the fuel
+    relay's heartbeat; a counter pulse on ``daq.start_trigger`` triggers the camera when
+    ``camera.sync_master = "daq"`` (the counter output is wired to the camera's trigger input and to
+    the DAQ's own start trigger); with ``sync_master = "camera"`` the camera's trigger starts the DAQ.
+    """
+    rig, model = ctx.rig, ctx.model
+    if rig.daq.backend != "sim" or not is_sim_endpoint(rig.daq.endpoint):
+        return
+    acoustics: AnnulusAcoustics = model.acoustics
+    camera: SimCamera | None = ctx.devices.get("camera")
+    exposure_channel = rig.daq.exposure_channel
+
+    def source(t_s: Any) -> dict[str, Any]:
+        model.advance()
+        values = acoustics.volts_by_channel(t_s)
+        if camera is not None:
+            values[exposure_channel] = exposure_channel_volts(camera, t_s)
+        return values
+
+    def on_line(line: str, value: bool, t_s: float) -> None:
+        if line == rig.solenoid.line:
+            model.write_heartbeat(value)
+
+    def on_pulse(counter: str, terminal: str | None, high_time_s: float, t_s: float) -> None:
+        if camera is not None and rig.camera.sync_master == "daq" and terminal == rig.daq.start_trigger:
+            camera.trigger(t_s)
+
+    daq = SimDaq.from_config(
+        rig.daq, model.clock, source, on_line=on_line, on_pulse=on_pulse, seed=rig.sim.seed
+    )
+    daq.register(ctx.link, prefix="daq")
+    ctx.devices["daq"] = daq
+    if camera is not None and rig.camera.sync_master == "camera":
+
+        def camera_trigger(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+            t_s = params.get("time_s")
+            t_s = model.clock.now() if t_s is None else float(t_s)
+            camera.trigger(t_s)
+            daq.fire_trigger(t_s)  # the camera's trigger output is wired to the DAQ's start trigger
+            return None, b""
+
+        ctx.link.register("camera.trigger", camera_trigger)
+    host, port = ctx.link.address
+    ctx.set("daq.endpoint", f"{host}:{port}")
+
+
+def exposure_channel_volts(camera: SimCamera, t_s: Any) -> Any:
+    """The camera's exposure output (TTL, 5 V while exposing) as the DAQ samples it at times ``t_s``
+    (equally spaced input times; each sample the mean over its sample period)."""
+    t = np.asarray(t_s, dtype=np.float64).reshape(-1)
+    starts, gate_s = camera.exposures()
+    if t.size == 0 or starts.size == 0:
+        return np.zeros(np.shape(t_s))
+    if t.size == 1:
+        inside = (starts <= t[0]) & (t[0] < starts + gate_s)
+        return np.full(np.shape(t_s), 5.0 if inside.any() else 0.0)
+    rate = (t.size - 1) / (t[-1] - t[0])
+    window = (starts + gate_s >= t[0] - 1 / rate) & (starts <= t[-1] + 1 / rate)
+    volts = exposure_voltage(starts[window] - t[0], gate_s, sample_rate_hz=rate, n_samples=t.size)
+    return volts.reshape(np.shape(t_s))
+
+
 STARTERS: list[Callable[[ServeContext], None]] = [
     start_simlink_devices,
     start_alicat_serial,
     start_alicat_modbus,
+    start_acoustics,
+    start_tga1244,
+    start_camera,
+    start_daq,
 ]
 """Device starters run in order by :func:`running_sim_rig`; append new simulated devices here."""
 

@@ -28,6 +28,11 @@ class Sim(Section):
     mfc_tau_s: PositiveFloat = Field(
         0.1, description="time constant of the simulated MFC valves, s (Alicat: ~100 ms control response)"
     )
+    chamber_hot: bool = Field(
+        False,
+        description="the simulated chamber's acoustics are hot (burning) whether or not the simulated flame "
+        "is lit: forcing can be tuned hot without lighting it (`ctc tune-forcing --sim --hot` sets it)",
+    )
 
     @field_validator("alicat_firmware")
     @classmethod
