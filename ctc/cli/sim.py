@@ -50,6 +50,9 @@ def run_serve(args: argparse.Namespace) -> int:
                 {
                     "rig": str(args.write_rig),
                     "simlink": services.rig.sim.link if services.rig.sim else None,
+                    "fgen": services.rig.fgen.resource,
+                    "daq": services.rig.daq.endpoint,
+                    "camera": services.rig.camera.endpoint,
                     "mfc": {
                         name: unit.port if unit.transport != "modbus_tcp" else f"{unit.host}:{unit.tcp_port}"
                         for name, unit in services.rig.mfc.items()

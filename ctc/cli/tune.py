@@ -5,30 +5,40 @@ Prints one JSON object (``spin_ratio``, ``amplitude_pa``, ``iterations``, ``conv
 (TOML) for the sequencer. Exit code 0 when the target was reached, 1 when not (the best setting is
 still saved and reported).
 
-The generator and the pressure recorder come from :func:`build_forcing_output` and
-:func:`build_pressure_recorder`. Today they support the in-process simulated annulus (``--sim``, or a
-rig whose ``fgen.resource`` is ``sim://...``) through the adapters of :mod:`sim.forcing_adapters`;
-the wire-level TGA1244 driver and the DAQ plug in there.
+The generator is the TGA1244 driver on ``fgen.resource`` (phases locked to the master channel) and
+the pressures come from the DAQ on the Kulite chain (:class:`acquisition.pressure_recorder.
+DaqPressureRecorder`), the same for a real rig and a simulated one: ``--sim`` (or any rig with
+``sim://`` endpoints) starts the simulated rig in this process first (:mod:`ctc.cli.live`); a rig file
+written by ``ctc sim serve --write-rig`` is used as is. The tuning's amplitude limit is the driver's
+``amplitude_limit_vpp`` (``fgen.limits``, or the unverified ceiling when the load and unit could not be
+read back).
+
+``--hot``: the chamber is burning. On a real rig the operator has lit it and the flag labels the
+setting ``hot``. On the embedded simulated rig it sets ``sim.chamber_hot`` (the simulated acoustics
+are hot without lighting the flame). A simulated rig served by another process must have been started
+hot (``[sim] chamber_hot = true``) or have its flame lit.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from acquisition.forcing_setting import ForcingSetting, save_setting
-from acquisition.protocols import ForcingOutput, PressureRecorder
+from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
 from acquisition.tuning_plot import plot_tuning
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
-from ctc.clock import Clock, ScaledClock, SystemClock
+from ctc.cli.live import live_rig, needs_embedded_sim, rig_clock
 from ctc.config.rig import RigConfig
 from ctc.errors import ConfigError
 from ctc.runfile import RunWriter
-from sim.forcing_adapters import SimForcingRig
-
-SIM_PREFIX = "sim://"
+from instruments.daq import PressureDaq, open_daq
+from instruments.kulite import KuliteChain
+from instruments.tga1244 import TGA1244
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,7 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--amplitude-pa", type=float, required=True, help="target sqrt(A+^2 + A-^2), Pa")
     parser.add_argument("--freq-hz", type=float, default=955.0, help="forcing frequency (default 955)")
     add_rig_options(parser)
-    parser.add_argument("--hot", action="store_true", help="simulated rig only: the chamber is burning")
+    parser.add_argument(
+        "--hot",
+        action="store_true",
+        help="the chamber is burning (embedded simulated rig: sets sim.chamber_hot; real rig: a label)",
+    )
     parser.add_argument("--run-file", type=Path, default=Path("tuning/forcing.h5"), help="tuning run file")
     parser.add_argument(
         "--setting", type=Path, help="setting file (default: RUN_setting.toml beside the run file)"
@@ -54,79 +68,94 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def build_sim(rig: RigConfig, args: argparse.Namespace) -> tuple[SimForcingRig | None, Clock]:
-    """The in-process simulated annulus when the rig's generator is ``sim://...``, and the clock."""
-    if not rig.fgen.resource.startswith(SIM_PREFIX):
-        if args.hot:
-            raise ConfigError("--hot applies to the simulated rig only (fgen.resource = 'sim://...')")
-        return None, SystemClock()
-    clock = ScaledClock(rig.sim.clock_speed if rig.sim is not None else 20.0)
-    sim = SimForcingRig.from_rig(rig, clock)
-    sim.acoustics.hot = args.hot
-    return sim, clock
+def apply_hot(rig: RigConfig, hot: bool) -> RigConfig:
+    """The rig to start for ``--hot``: the embedded simulated rig gets ``sim.chamber_hot = true``."""
+    if not hot or rig.sim is None:
+        return rig
+    if needs_embedded_sim(rig):
+        return rig.model_copy(update={"sim": rig.sim.model_copy(update={"chamber_hot": True})})
+    if not rig.sim.chamber_hot:
+        raise ConfigError(
+            "--hot on a simulated rig served by another process: sim.chamber_hot = false in this rig "
+            "file; start `ctc sim serve` with a rig whose [sim] has chamber_hot = true"
+        )
+    return rig
 
 
-def build_forcing_output(rig: RigConfig, sim: SimForcingRig | None) -> ForcingOutput:
-    """The generator: the simulated one for a ``sim://`` resource."""
-    if sim is not None:
-        return sim.output
-    raise ConfigError(
-        f"fgen.resource = {rig.fgen.resource!r}: tune-forcing drives the in-process simulator only "
-        "('sim://tga1244'); the TGA1244 driver is not wired in yet"
-    )
+def build_forcing_output(rig: RigConfig) -> TGA1244:
+    """The TGA1244 on ``rig.fgen.resource`` (a live endpoint), connected, phases locked to the master."""
+    device = TGA1244.open(rig.fgen)
+    try:
+        device.lock_phases()
+    except BaseException:
+        device.close()
+        raise
+    return device
 
 
-def build_pressure_recorder(rig: RigConfig, sim: SimForcingRig | None) -> PressureRecorder:
-    """The pressure recorder: the simulated sensors for a simulated rig."""
-    if sim is not None:
-        return sim.recorder
-    raise ConfigError(
-        f"daq.backend = {rig.daq.backend!r}: tune-forcing records from the in-process simulator only; "
-        "the DAQ recorder is not wired in yet"
-    )
+def build_pressure_recorder(rig: RigConfig) -> tuple[DaqPressureRecorder, PressureDaq]:
+    """The pressure recorder on the rig's DAQ (a live endpoint) and the DAQ to close afterwards."""
+    daq = open_daq(rig.daq)
+    return DaqPressureRecorder(
+        daq, KuliteChain(rig.sensors), rig.daq.sample_rate_hz, range_v=rig.daq.range_v
+    ), daq
+
+
+@contextmanager
+def forcing_devices(rig: RigConfig) -> Iterator[tuple[TGA1244, DaqPressureRecorder]]:
+    """Generator and recorder of ``rig`` (live endpoints); both released on exit."""
+    with ExitStack() as stack:
+        output = build_forcing_output(rig)
+        stack.callback(output.close)
+        recorder, daq = build_pressure_recorder(rig)
+        stack.callback(daq.close)
+        yield output, recorder
 
 
 def run(args: argparse.Namespace) -> int:
-    rig = resolve_rig(args)
+    rig = apply_hot(resolve_rig(args), args.hot)
     target = TuningTarget(args.target_sr, args.amplitude_pa, args.freq_hz)
-    options = TuningOptions(
-        max_amplitude_vpp=rig.fgen.limits.max_amplitude_vpp,
-        probe_vpp=args.probe_vpp,
-        record_s=args.record_s,
-        settle_s=args.settle_s,
-        max_iterations=args.max_iterations,
-        leave_on=args.leave_on,
-    )
-    sim, clock = build_sim(rig, args)
-    output = build_forcing_output(rig, sim)
-    recorder = build_pressure_recorder(rig, sim)
-    run_toml = "\n".join(
-        [
-            "[tuning]",
-            f"target_sr = {target.spin_ratio!r}",
-            f"amplitude_pa = {target.amplitude_pa!r}",
-            f"freq_hz = {target.freq_hz!r}",
-            f"probe_vpp = {options.probe_vpp!r}",
-            f"record_s = {options.record_s!r}",
-            f"settle_s = {options.settle_s!r}",
-            f"max_iterations = {options.max_iterations}",
-            f"hot = {'true' if args.hot else 'false'}",
-        ]
-    )
-    with RunWriter(
-        args.run_file,
-        "tuning",
-        rig_toml=rig_source(args).read_text(encoding="utf-8"),
-        run_toml=run_toml + "\n",
-        overwrite=args.overwrite,
-    ) as writer:
-        result = tune_forcing(
-            output, recorder, drive_groups(rig.speakers), target, clock, options, TuningRunLog(writer)
+    clock = rig_clock(rig)
+    with live_rig(rig, clock) as live, forcing_devices(live) as (output, recorder):
+        options = TuningOptions(
+            max_amplitude_vpp=min(rig.fgen.limits.max_amplitude_vpp, output.amplitude_limit_vpp),
+            probe_vpp=args.probe_vpp,
+            record_s=args.record_s,
+            settle_s=args.settle_s,
+            max_iterations=args.max_iterations,
+            leave_on=args.leave_on,
         )
-    condition = ("hot" if args.hot else "cold") if sim is not None else ""
+        run_toml = "\n".join(
+            [
+                "[tuning]",
+                f"target_sr = {target.spin_ratio!r}",
+                f"amplitude_pa = {target.amplitude_pa!r}",
+                f"freq_hz = {target.freq_hz!r}",
+                f"probe_vpp = {options.probe_vpp!r}",
+                f"record_s = {options.record_s!r}",
+                f"settle_s = {options.settle_s!r}",
+                f"max_iterations = {options.max_iterations}",
+                f"max_amplitude_vpp = {options.max_amplitude_vpp!r}",
+                f"hot = {'true' if args.hot else 'false'}",
+            ]
+        )
+        with RunWriter(
+            args.run_file,
+            "tuning",
+            rig_toml=rig_source(args).read_text(encoding="utf-8"),
+            run_toml=run_toml + "\n",
+            overwrite=args.overwrite,
+        ) as writer:
+            result = tune_forcing(
+                output, recorder, drive_groups(rig.speakers), target, clock, options, TuningRunLog(writer)
+            )
     setting_path = args.setting or args.run_file.with_name(args.run_file.stem + "_setting.toml")
-    save_setting(setting_path, ForcingSetting.from_result(result, condition))
-    report = result.to_json() | {"run_file": str(args.run_file), "setting_file": str(setting_path)}
+    save_setting(setting_path, ForcingSetting.from_result(result, "hot" if args.hot else "cold"))
+    report = result.to_json() | {
+        "run_file": str(args.run_file),
+        "setting_file": str(setting_path),
+        "max_amplitude_vpp": options.max_amplitude_vpp,
+    }
     if args.plot is not None:
         label = f"target SR {target.spin_ratio:+.2f}, {target.amplitude_pa:g} Pa"
         report["plot"] = str(plot_tuning({label: result}, args.plot))
