@@ -114,6 +114,9 @@ class DaqTiming:
 class DigitalOutput(Protocol):
     """One digital output line (what the fuel solenoid's heartbeat writes)."""
 
+    name: str
+    """Full physical name of the line (also makes it an :class:`instruments.digital.DigitalLine`)."""
+
     def write(self, value: bool) -> None: ...
 
     def close(self) -> None: ...

@@ -53,6 +53,7 @@ class NidaqmxDigitalLine:
     def __init__(self, nidaqmx: Any, line: str) -> None:
         self._nidaqmx = nidaqmx
         self.line = line
+        self.name = line  # the DigitalLine interface of instruments/digital.py (the solenoid's heartbeat)
         with _translated(nidaqmx):
             self._task = nidaqmx.Task()
             self._task.do_channels.add_do_chan(line)

@@ -39,6 +39,7 @@ class SimLinkDigitalLine:
         self._client = client
         self._method = f"{prefix}.line_write"
         self.line = line
+        self.name = line  # the DigitalLine interface of instruments/digital.py (the solenoid's heartbeat)
 
     def write(self, value: bool) -> None:
         _call(self._client, self._method, {"line": self.line, "value": bool(value)})
