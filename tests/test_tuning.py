@@ -1,4 +1,8 @@
-"""Closed-loop forcing tuning against the simulated annulus (through the sim adapters)."""
+"""Closed-loop forcing tuning against the simulated annulus (through the in-process sim adapters).
+
+The adapters keep this sweep (targets x seeds x cold/hot) fast and deterministic on a ManualClock; the
+same tuning over the wire-level TGA1244 and DAQ is tested in ``tests/test_sim_wiring.py``.
+"""
 
 from __future__ import annotations
 
@@ -25,6 +29,8 @@ from ctc.clock import ManualClock
 from ctc.config import default_sim_rig
 from ctc.errors import ConfigError
 from ctc.runfile import RunWriter, open_run
+from instruments.daq import DaqError
+from instruments.tga1244 import FgenError
 from reconstruction.modes import analyse_mode
 from sim.forcing_adapters import SimForcingRig
 
@@ -233,12 +239,10 @@ def test_cli_tune_forcing_sim(tmp_path, capsys):
     assert run_file.exists() and (tmp_path / "sr.png").exists()
     setting = load_setting(tmp_path / "tuning" / "forcing_setting.toml")
     assert setting.condition == "hot" and setting.converged
-    # a rig with a real generator is not wired yet: a clear one-line error, not a traceback
+    # unreachable devices: clear one-line errors naming the endpoint, not a traceback
     rig = default_sim_rig()
-    rig.fgen.resource = "ASRL/dev/ttyUSB1::INSTR"
-    sim_rig, _ = tune_cli.build_sim(rig, argparse.Namespace(hot=False))
-    assert sim_rig is None
-    with pytest.raises(ConfigError, match="TGA1244 driver is not wired in yet"):
-        tune_cli.build_forcing_output(rig, None)
-    with pytest.raises(ConfigError, match="--hot applies to the simulated rig only"):
-        tune_cli.build_sim(rig, argparse.Namespace(hot=True))
+    rig.fgen.resource = "ASRL/dev/no-such-tty::INSTR"
+    with pytest.raises(FgenError, match="no-such-tty"):
+        tune_cli.build_forcing_output(rig)
+    with pytest.raises(DaqError, match="daq.endpoint = 'sim://daq'"):
+        tune_cli.build_pressure_recorder(rig)
