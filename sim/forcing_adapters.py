@@ -3,8 +3,9 @@
 :class:`SimForcingOutput` stands where the TGA1244 driver stands (it keeps each channel's setting and
 feeds :meth:`sim.annulus.AnnulusAcoustics.set_drive`); :class:`SimPressureRecorder` stands where the
 DAQ and its Kulite conversion stand (it samples the simulated bridge voltages on the injected clock and
-converts them with the configured chain). They let tests and ``ctc tune-forcing --sim`` run the tuning
-against the acoustic model without the wire-level devices; the real rig uses the driver and the DAQ.
+converts them with the configured chain). They let the tuning's tests and benchmark sweep many
+targets and seeds on a :class:`~ctc.clock.ManualClock` without the wire-level devices;
+``ctc tune-forcing`` (``--sim`` included) uses the TGA1244 driver and the DAQ on the served rig.
 """
 
 from __future__ import annotations
