@@ -2,7 +2,8 @@
 
 :func:`running_sim_rig` is a context manager that starts every simulated device of a rig config
 (the one :class:`sim.rig_model.SimRig` model, the simulator link, the Alicat bus on a pty, the Alicat
-Modbus server, ...) and yields ``(live_rig, model)``: a copy of the rig config whose ``sim://``
+Modbus server, the TGA1244 on a pty driving the annulus acoustics, the DAQ and the camera on the
+simulator link; ``docs/sim-rig.md``) and yields ``(live_rig, model)``: a copy of the rig config whose ``sim://``
 endpoints are replaced by live ones (pty paths, ``127.0.0.1:port``). ``--sim`` on any command and the
 tests use it in-process; ``ctc sim serve`` runs it until stopped and writes the live rig to a file, so
 other processes can drive the simulated rig as if it were real.
