@@ -18,6 +18,7 @@ import numpy as np
 
 from acquisition.pressure_recorder import DaqPressureRecorder
 from ctc.cli.main import main
+from ctc.cli.tune import apply_hot
 from ctc.config import default_sim_rig, load_rig
 from ctc.config.writer import dump_toml
 from ctc.runfile import RunWriter, open_run
@@ -87,7 +88,10 @@ def test_tune_forcing_unreachable_target_reports_not_converged(tmp_path, capsys)
 
 
 def test_tune_forcing_hot_sets_the_simulated_chamber_hot(tmp_path, capsys):
-    """A cold-tuned pure spin measured hot loses it (SR about 0.3); ``--hot`` re-tunes to SR 1."""
+    """``--hot`` on the embedded rig starts it with ``sim.chamber_hot`` (hot acoustics) and re-tunes."""
+    rig = default_sim_rig()
+    assert apply_hot(rig, True).sim.chamber_hot is True and apply_hot(rig, False).sim.chamber_hot is False
+    run_file = tmp_path / "hot.h5"
     code, report = run_cli(
         capsys,
         "tune-forcing",
@@ -98,10 +102,13 @@ def test_tune_forcing_hot_sets_the_simulated_chamber_hot(tmp_path, capsys):
         "--amplitude-pa",
         "400",
         "--run-file",
-        str(tmp_path / "hot.h5"),
+        str(run_file),
     )
     assert code == 0 and report["converged"]
-    assert "hot" in Path(report["setting_file"]).read_text()
+    assert abs(report["spin_ratio"] - 1.0) <= 0.03 and report["iterations"] <= 10
+    assert 'condition = "hot"' in Path(report["setting_file"]).read_text()
+    with open_run(run_file) as f:
+        assert "hot = true" in f.attrs["run_toml"]
 
 
 def _amplitude_pa(daq, chain, rate_hz):
@@ -118,7 +125,7 @@ def test_served_rig_from_another_process(tmp_path, capsys):
         cwd=ROOT,
         env=env,
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
         text=True,
     )
     try:
