@@ -213,7 +213,7 @@ def start_camera(ctx: ServeContext) -> None:
     camera: SimCamera
     dark = DarkFrames((1, 1), seed=ctx.rig.sim.seed)
 
-    def frames(times_s: Any) -> Any:
+    def frames(times_s: np.ndarray) -> np.ndarray:
         shape = camera.frame_shape
         if model.frame_source is None:
             dark.shape = shape
@@ -243,7 +243,7 @@ def start_daq(ctx: ServeContext) -> None:
     camera: SimCamera | None = ctx.devices.get("camera")
     exposure_channel = rig.daq.exposure_channel
 
-    def source(t_s: Any) -> dict[str, Any]:
+    def source(t_s: np.ndarray) -> dict[str, np.ndarray]:
         model.advance()
         values = acoustics.volts_by_channel(t_s)
         if camera is not None:
@@ -277,7 +277,7 @@ def start_daq(ctx: ServeContext) -> None:
     ctx.set("daq.endpoint", f"{host}:{port}")
 
 
-def exposure_channel_volts(camera: SimCamera, t_s: Any) -> Any:
+def exposure_channel_volts(camera: SimCamera, t_s: np.ndarray) -> np.ndarray:
     """The camera's exposure output (TTL, 5 V while exposing) as the DAQ samples it at times ``t_s``
     (equally spaced input times; each sample the mean over its sample period)."""
     t = np.asarray(t_s, dtype=np.float64).reshape(-1)
