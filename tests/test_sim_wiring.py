@@ -271,3 +271,19 @@ def test_frames_follow_the_acoustic_phase_when_forced():
     swing = (forced[:8].max() - forced[:8].min()) / forced[:8].mean()
     assert 0.4 < swing < 0.7
     assert abs(forced[8] - forced[0]) < 0.1 * (forced[:8].max() - forced[:8].min())
+
+
+def test_unverified_generator_caps_the_tuning_at_the_conservative_limit(tmp_path, capsys):
+    """A unit that does not answer the read-backs keeps the drive at ``unverified_amplitude_vpp``."""
+    text = (ROOT / "ctc" / "data" / "sim_rig.toml").read_text()
+    rig_file = tmp_path / "rig.toml"
+    rig_file.write_text(
+        text.replace('load = "high"\n', 'load = "high"\n\n[fgen.commands]\nreadback = false\n')
+    )
+    code, report = run_cli(
+        capsys, "tune-forcing", "--rig", str(rig_file), "--target-sr", "1", "--amplitude-pa", "400",
+        "--probe-vpp", "0.25", "--run-file", str(tmp_path / "capped.h5"),
+    )  # fmt: skip
+    assert report["max_amplitude_vpp"] == 0.5
+    assert all(ch["amplitude_vpp"] <= 0.5 for ch in report["channels"].values())
+    assert code == 1 and report["converged"] is False  # 400 Pa needs more than 0.5 Vpp per channel
