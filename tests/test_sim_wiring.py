@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from acquisition.pressure_recorder import DaqPressureRecorder
+from acquisition.protocols import ForcingOutput, PressureRecorder
 from ctc.cli.main import main
-from ctc.cli.tune import apply_hot
+from ctc.cli.tune import apply_hot, forcing_devices
 from ctc.config import default_sim_rig, load_rig
 from ctc.config.writer import dump_toml
 from ctc.runfile import RunWriter, open_run
@@ -287,3 +288,10 @@ def test_unverified_generator_caps_the_tuning_at_the_conservative_limit(tmp_path
     assert report["max_amplitude_vpp"] == 0.5
     assert all(ch["amplitude_vpp"] <= 0.5 for ch in report["channels"].values())
     assert code == 1 and report["converged"] is False  # 400 Pa needs more than 0.5 Vpp per channel
+
+
+def test_driver_and_recorder_fit_the_tuning_protocols():
+    with serving(default_sim_rig()) as services, forcing_devices(services.rig) as (output, recorder):
+        assert isinstance(output, ForcingOutput) and isinstance(recorder, PressureRecorder)
+        assert output.locked and services.devices["tga1244"].outputs()[2].locked
+        assert recorder.sensor_angles_deg == [0.0, 120.0, 240.0]
