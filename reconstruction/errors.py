@@ -1,0 +1,10 @@
+"""Errors raised by the reconstruction: bad grids, images, cameras or options."""
+
+from ctc.errors import CtcError
+
+
+class ReconstructionError(CtcError):
+    """The reconstruction cannot run with the given grid, images, cameras or options.
+
+    The message names the offending input, its value and what is allowed.
+    """

@@ -1,0 +1,108 @@
+"""``reconstruct``: images + cameras + grid -> emission volume, by MART, SMART, SART or SIRT.
+
+Definitions of the updates are in :mod:`reconstruction.mart`, :mod:`reconstruction.smart` and
+:mod:`reconstruction.sart`; first guesses in :mod:`reconstruction.first_guess`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from reconstruction.camera import Camera
+from reconstruction.errors import ReconstructionError
+from reconstruction.first_guess import mfg, uniform
+from reconstruction.grid import Grid
+from reconstruction.mart import mart_sweep
+from reconstruction.projector import Projector
+from reconstruction.sart import row_sums, sart_sweep, sirt_iteration
+from reconstruction.smart import smart_iteration
+
+log = logging.getLogger(__name__)
+
+METHODS = ("mart", "smart", "sart", "sirt")
+FIRST_GUESSES = ("mfg", "uniform")
+MAX_RELAXATION = 2.0
+
+
+def reconstruct(
+    images: Sequence[np.ndarray],
+    cameras: Sequence[Camera],
+    grid: Grid,
+    method: str = "mart",
+    iterations: int = 5,
+    relaxation: float = 1.0,
+    first_guess: str = "mfg",
+    view_order: Sequence[int] | None = None,
+    mask: Sequence[np.ndarray] | None = None,
+    progress: bool = True,
+) -> np.ndarray:
+    """Reconstruct the emission volume (float32, ``grid.shape``, indexed ``[ix, iy, iz]``).
+
+    - ``images``: one (rows, cols) image per camera, same order as ``cameras``.
+    - ``method``: ``mart`` (block MART, view by view), ``smart``, ``sart`` (view by view), ``sirt``.
+    - ``iterations`` >= 0 sweeps after the first guess; ``relaxation`` mu in (0, 2].
+    - ``first_guess``: ``mfg`` (multiplicative first guess) or ``uniform``.
+    - ``view_order``: indices of the views in the order MART/SART process them (default 0..N-1);
+      SMART and SIRT use all views at once and ignore it.
+    - ``mask``: optional boolean image per camera, True where a pixel counts.
+    - ``progress``: show a tqdm progress bar.
+    """
+    if method not in METHODS:
+        raise ReconstructionError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+    if first_guess not in FIRST_GUESSES:
+        raise ReconstructionError(f"first_guess = {first_guess!r}: must be one of {', '.join(FIRST_GUESSES)}")
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 0:
+        raise ReconstructionError(f"iterations = {iterations!r}: must be an integer >= 0")
+    if not (np.isfinite(relaxation) and 0 < relaxation <= MAX_RELAXATION):
+        raise ReconstructionError(f"relaxation = {relaxation!r}: must be in (0, {MAX_RELAXATION}]")
+    cameras = list(cameras)
+    if len(images) != len(cameras):
+        raise ReconstructionError(f"got {len(images)} images for {len(cameras)} cameras: one image per camera")
+    projector = Projector(cameras, grid, mask)
+    stack = projector.stack(images)
+    order = _view_order(view_order, projector.n_views)
+    positive = projector.valid & (stack > 0)
+    if not positive.any():
+        raise ReconstructionError("images: no pixel is positive (inside the mask); nothing to reconstruct")
+
+    volume = mfg(projector, stack) if first_guess == "mfg" else uniform(projector, stack)
+    if not volume.any():
+        raise ReconstructionError(
+            "the first guess is zero everywhere: no voxel is seen by positive pixels in every camera "
+            "(check that the cameras and the grid describe the same frame)"
+        )
+    per_view = method in ("mart", "sart")
+    total = iterations * (len(order) if per_view else 1)
+    log.info("reconstruct: %s, %d iterations, mu = %g, %d views, grid %s", method, iterations,
+             relaxation, projector.n_views, grid.shape)
+    with tqdm(total=total, desc=method.upper(), unit="view" if per_view else "it",
+              disable=not progress) as bar:
+        rows = row_sums(projector) if method in ("sart", "sirt") else None
+        for _ in range(iterations):
+            if method == "mart":
+                mart_sweep(projector, volume, stack, positive, relaxation, order, on_view=bar.update)
+            elif method == "smart":
+                smart_iteration(projector, volume, stack, positive, relaxation)
+                bar.update()
+            elif method == "sart":
+                sart_sweep(projector, volume, stack, projector.valid, rows, relaxation, order,
+                           on_view=bar.update)
+            else:
+                sirt_iteration(projector, volume, stack, projector.valid, rows, relaxation)
+                bar.update()
+    return volume
+
+
+def _view_order(view_order: Sequence[int] | None, n_views: int) -> list[int]:
+    if view_order is None:
+        return list(range(n_views))
+    order = [int(v) for v in view_order]
+    if not order or any(v < 0 or v >= n_views for v in order):
+        raise ReconstructionError(
+            f"view_order = {list(view_order)!r}: must be a non-empty list of view indices in 0..{n_views - 1}"
+        )
+    return order
