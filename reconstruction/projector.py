@@ -171,6 +171,11 @@ def _half_widths(camera: Camera, grid: Grid) -> tuple[float, float]:
     extent = np.sqrt((jac**2).sum(axis=0))
     if not np.all(np.isfinite(extent)):
         raise ReconstructionError("a camera's projection is not finite at the grid centre")
+    if extent.max() > K.MAX_TAPS - 2:
+        raise ReconstructionError(
+            f"a voxel projects {extent.max():.1f} px wide; at most {K.MAX_TAPS - 2} px are supported: "
+            "use more voxels per mm"
+        )
     return tuple(0.5 * np.maximum(extent, 1.0))
 
 

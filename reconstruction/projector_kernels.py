@@ -26,6 +26,7 @@ ADDITIVE = 3  # vol = max(0, vol + mu * sum w img / sum w valid)
 MFG = 4  # out = geometric mean over seeing views of sum_i w_ij img_i
 
 _JIT = dict(nogil=True, cache=True, fastmath=True)
+MAX_TAPS = 64  # pixels per axis a footprint may touch (a voxel projected 63 px wide)
 
 
 @numba.njit(inline="always", **_JIT)
@@ -81,6 +82,15 @@ def _overlap(centre, half, k):
 
 
 @numba.njit(inline="always", **_JIT)
+def _box_weights(centre, half, n, out):
+    """Fill ``out`` with the box's overlaps with pixels ``lo..hi`` (see :func:`_taps`); return lo, count."""
+    lo, hi = _taps(centre, half, n)
+    for k in range(lo, hi + 1):
+        out[k - lo] = _overlap(centre, half, k)
+    return lo, hi - lo + 1
+
+
+@numba.njit(inline="always", **_JIT)
 def _bilinear(u, w, rows, cols):
     """Pixel ``(r0, c0)`` and fractions ``(a, b)`` of bilinear weights; ``inside`` if all 4 taps are."""
     c0f = math.floor(u)
@@ -104,6 +114,8 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
     for ix in numba.prange(nx):
         acc = out[numba.get_thread_id()]
         polys = np.empty((nv, 3, 4))
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
@@ -135,12 +147,12 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
                             img[r0 + 1, c0] += eb - eb * a
                             img[r0 + 1, c0 + 1] += eb * a
                             continue
-                    c_lo, c_hi = _taps(u, hu, cols)
-                    r_lo, r_hi = _taps(w, hv, rows)
-                    for r in range(r_lo, r_hi + 1):
-                        wr = _overlap(w, hv, r) * scale * e
-                        for c in range(c_lo, c_hi + 1):
-                            img[r, c] += wr * _overlap(u, hu, c)
+                    c_lo, nc = _box_weights(u, hu, cols, wu)
+                    r_lo, nr = _box_weights(w, hv, rows, wv)
+                    for r in range(nr):
+                        wr = wv[r] * scale * e
+                        for c in range(nc):
+                            img[r_lo + r, c_lo + c] += wr * wu[c]
 
 
 @numba.njit(parallel=True, **_JIT)
@@ -162,6 +174,8 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
         den = np.empty(nz)
         log_sum = np.empty(nz)
         seen = np.empty(nz, dtype=np.int64)
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
@@ -201,14 +215,19 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                             d_sum = (w00 * va[r0, c0] + w01 * va[r0, c0 + 1]
                                      + w10 * va[r0 + 1, c0] + w11 * va[r0 + 1, c0 + 1])
                     else:
-                        c_lo, c_hi = _taps(u, hu, cols)
-                        r_lo, r_hi = _taps(w, hv, rows)
-                        for r in range(r_lo, r_hi + 1):
-                            wr = _overlap(w, hv, r) * scale
-                            for c in range(c_lo, c_hi + 1):
-                                wt = wr * _overlap(u, hu, c)
-                                n_sum += wt * im[r, c]
-                                d_sum += wt * va[r, c]
+                        c_lo, nc = _box_weights(u, hu, cols, wu)
+                        r_lo, nr = _box_weights(w, hv, rows, wv)
+                        for r in range(nr):
+                            row_n = 0.0
+                            row_d = 0.0
+                            for c in range(nc):
+                                row_n += wu[c] * im[r_lo + r, c_lo + c]
+                                if need_den:
+                                    row_d += wu[c] * va[r_lo + r, c_lo + c]
+                            n_sum += wv[r] * row_n
+                            d_sum += wv[r] * row_d
+                        n_sum *= scale
+                        d_sum *= scale
                     if mode == MFG:
                         if d_sum > 0.0:
                             seen[iz] += 1

@@ -8,7 +8,7 @@ with the operator that made its data (an "inverse crime"):
 - each sub-voxel centre is projected with ``camera.project`` (the camera's own model, not the
   rational form the projector uses);
 - its intensity is spread on the sensor by a 2D Gaussian (``sigma_px``, 0.5 px default, thesis 2.1.4)
-  integrated exactly over each pixel (differences of erf), truncated at 3 sigma + 1 px;
+  integrated exactly over each pixel (differences of erf), truncated at ``ceil(3 sigma)`` pixels either side of the nearest pixel;
 - optional additive Gaussian noise of standard deviation ``noise`` times the image's maximum.
 
 Only voxels that are non-zero, or neighbour a non-zero voxel, produce samples, so sparse flames render
@@ -30,6 +30,16 @@ from reconstruction.grid import Grid
 CHUNK_VOXELS = 1 << 18
 
 
+@numba.njit(cache=True, fastmath=True)
+def _pixel_gaussian(centre, first, k, out):
+    """Integral over pixels ``first, first + 1, ...`` of a unit Gaussian at ``centre`` (k = 1/(sqrt2 sigma))."""
+    lower = math.erf((first - 0.5 - centre) * k)
+    for i in range(out.shape[0]):
+        upper = math.erf((first + i + 0.5 - centre) * k)
+        out[i] = 0.5 * (upper - lower)
+        lower = upper
+
+
 @numba.njit(parallel=True, cache=True, fastmath=True)
 def _splat(uv, values, sigma_px, radius, out):
     """Add Gaussian-spread ``values`` at ``uv`` (N, 2) to ``out`` (threads, rows, cols)."""
@@ -40,20 +50,22 @@ def _splat(uv, values, sigma_px, radius, out):
     step = (n + n_chunks - 1) // n_chunks
     for chunk in numba.prange(n_chunks):
         img = out[numba.get_thread_id()]
+        wu = np.empty(2 * radius + 1)
+        wv = np.empty(2 * radius + 1)
         for p in range(chunk * step, min(n, (chunk + 1) * step)):
             value = values[p]
-            if value == 0.0:
-                continue
             u = uv[p, 0]
             v = uv[p, 1]
-            if not (u > -radius and v > -radius and u < cols + radius and v < rows + radius):
+            if value == 0.0 or not (u > -radius and v > -radius and u < cols + radius and v < rows + radius):
                 continue
-            cu = int(math.floor(u + 0.5))
-            cv = int(math.floor(v + 0.5))
-            for r in range(max(cv - radius, 0), min(cv + radius + 1, rows)):
-                wr = 0.5 * (math.erf((r + 0.5 - v) * k) - math.erf((r - 0.5 - v) * k)) * value
-                for c in range(max(cu - radius, 0), min(cu + radius + 1, cols)):
-                    img[r, c] += wr * 0.5 * (math.erf((c + 0.5 - u) * k) - math.erf((c - 0.5 - u) * k))
+            c0 = int(math.floor(u + 0.5)) - radius
+            r0 = int(math.floor(v + 0.5)) - radius
+            _pixel_gaussian(u, c0, k, wu)
+            _pixel_gaussian(v, r0, k, wv)
+            for r in range(max(r0, 0), min(r0 + 2 * radius + 1, rows)):
+                wr = wv[r - r0] * value
+                for c in range(max(c0, 0), min(c0 + 2 * radius + 1, cols)):
+                    img[r, c] += wr * wu[c - c0]
 
 
 def _samples(volume: np.ndarray, grid: Grid, supersample: int):
@@ -85,7 +97,7 @@ def render(
     vol = grid.check_volume(volume)
     if sigma_px <= 0 or supersample < 1 or noise < 0:
         raise ValueError(f"render: sigma_px={sigma_px} > 0, supersample={supersample} >= 1, noise={noise} >= 0")
-    radius = int(math.ceil(3.0 * sigma_px)) + 1
+    radius = int(math.ceil(3.0 * sigma_px))
     threads = numba.get_num_threads()
     accumulators = [np.zeros((threads, *cam.image_shape), dtype=np.float64) for cam in cameras]
     for points, values in _samples(vol, grid, supersample):

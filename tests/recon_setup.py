@@ -1,0 +1,35 @@
+"""Shared, cached set-ups for the reconstruction tests (rendered once per test session)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from reconstruction import Grid, PinholeCamera, reference_phantom
+from sim.render import render
+
+
+def arc_cameras(n_views: int = 13, arc_deg: float = 120.0, distance_mm: float = 1000.0,
+                image_shape: tuple[int, int] = (400, 400)) -> list[PinholeCamera]:
+    """The thesis's phantom-study cameras: f = 30 mm, 2.5 um pixels, principal point (200, 200)."""
+    rows, cols = image_shape
+    cams = []
+    for theta in np.radians(np.linspace(-arc_deg / 2, arc_deg / 2, n_views)):
+        cams.append(PinholeCamera.look_at(
+            (distance_mm * np.sin(theta), 0.0, distance_mm * np.cos(theta)), (0.0, 0.0, 0.0),
+            focal_length_mm=30.0, pixel_pitch_mm=0.0025, image_shape=image_shape,
+            principal_point_px=(cols / 2, rows / 2)))
+    return cams
+
+
+THESIS_GRID = Grid(x_mm=(-6, 6), y_mm=(-7, 7), z_mm=(-6, 6), voxels_per_mm=8)
+
+
+@lru_cache(maxsize=None)
+def thesis_setup():
+    """(grid, truth, cameras, images): the reference phantom seen by 13 views over 120 degrees."""
+    truth = reference_phantom(THESIS_GRID)
+    cams = arc_cameras()
+    images = render(truth, THESIS_GRID, cams)
+    return THESIS_GRID, truth, cams, images
