@@ -91,6 +91,18 @@ def _box_weights(centre, half, n, out):
 
 
 @numba.njit(inline="always", **_JIT)
+def _three_taps(centre, half):
+    """Nearest pixel ``k`` and overlaps with ``k - 1, k, k + 1`` of a box with ``0.5 <= half <= 1``."""
+    kf = math.floor(centre + 0.5)
+    d = centre - kf
+    left = half - 0.5 - d
+    right = d + half - 0.5
+    left = left if left > 0.0 else 0.0
+    right = right if right > 0.0 else 0.0
+    return int(kf), left, 2.0 * half - left - right, right
+
+
+@numba.njit(inline="always", **_JIT)
 def _bilinear(u, w, rows, cols):
     """Pixel ``(r0, c0)`` and fractions ``(a, b)`` of bilinear weights; ``inside`` if all 4 taps are."""
     c0f = math.floor(u)
@@ -129,6 +141,7 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
                 cols = shapes[v, 1]
                 img = acc[v]
                 bilinear = hu == 0.5 and hv == 0.5
+                three = hu <= 1.0 and hv <= 1.0
                 scale = 1.0 / (4.0 * hu * hv)
                 for iz in range(nz):
                     e = column[iz]
@@ -137,6 +150,17 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
                     u, w, ok = _project(polys, v, z0 + iz * h)
                     if not ok:
                         continue
+                    if three and not bilinear:
+                        c1, a0, a1, a2 = _three_taps(u, hu)
+                        r1, b0, b1, b2 = _three_taps(w, hv)
+                        if c1 >= 1 and r1 >= 1 and c1 + 1 < cols and r1 + 1 < rows:
+                            es = e * scale
+                            for dr, b in ((-1, b0), (0, b1), (1, b2)):
+                                eb = es * b
+                                img[r1 + dr, c1 - 1] += eb * a0
+                                img[r1 + dr, c1] += eb * a1
+                                img[r1 + dr, c1 + 1] += eb * a2
+                            continue
                     if bilinear:
                         r0, c0, b, a, inside = _bilinear(u, w, rows, cols)
                         if inside:
@@ -194,6 +218,7 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                 im = img[v]
                 va = valid[v]
                 bilinear = hu == 0.5 and hv == 0.5
+                three = hu <= 1.0 and hv <= 1.0 and not bilinear
                 scale = 1.0 / (4.0 * hu * hv)
                 for iz in range(nz):
                     if skip_zero and column[iz] == 0.0:
@@ -203,8 +228,23 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                         continue
                     n_sum = 0.0
                     d_sum = 0.0
+                    done = False
+                    if three:
+                        c1, a0, a1, a2 = _three_taps(u, hu)
+                        r1, b0, b1, b2 = _three_taps(w, hv)
+                        if c1 >= 1 and r1 >= 1 and c1 + 1 < cols and r1 + 1 < rows:
+                            for dr, bw in ((-1, b0), (0, b1), (1, b2)):
+                                r = r1 + dr
+                                n_sum += bw * (a0 * im[r, c1 - 1] + a1 * im[r, c1] + a2 * im[r, c1 + 1])
+                                if need_den:
+                                    d_sum += bw * (a0 * va[r, c1 - 1] + a1 * va[r, c1] + a2 * va[r, c1 + 1])
+                            n_sum *= scale
+                            d_sum *= scale
+                            done = True
                     r0, c0, b, a, inside = _bilinear(u, w, rows, cols)
-                    if bilinear and inside:
+                    if done:
+                        pass
+                    elif bilinear and inside:
                         w00 = (1.0 - a) * (1.0 - b)
                         w01 = a * (1.0 - b)
                         w10 = (1.0 - a) * b

@@ -33,3 +33,27 @@ def thesis_setup():
     cams = arc_cameras()
     images = render(truth, THESIS_GRID, cams)
     return THESIS_GRID, truth, cams, images
+
+
+SMALL_GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
+
+
+@lru_cache(maxsize=None)
+def small_setup():
+    """The thesis set-up at half scale (phantom and domain halved, same cameras): 48 x 56 x 48 voxels."""
+    from reconstruction import ConicalSheetPhantom
+
+    truth = ConicalSheetPhantom().scaled(0.5).sample(SMALL_GRID)
+    cams = arc_cameras()
+    return SMALL_GRID, truth, cams, render(truth, SMALL_GRID, cams)
+
+
+@lru_cache(maxsize=None)
+def clean_quality(setup_name: str, **options) -> float:
+    """Q of a reconstruction of a named set-up's clean images (memoised: tests share the results)."""
+    from reconstruction import quality, reconstruct
+
+    grid, truth, cams, images = {"thesis": thesis_setup, "small": small_setup}[setup_name]()
+    if "view_order" in options:
+        options["view_order"] = list(options["view_order"])
+    return quality(reconstruct(images, cams, grid, progress=False, **options), truth)
