@@ -29,7 +29,7 @@ class Grid:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.voxels_per_mm) and self.voxels_per_mm > 0):
-            raise ReconstructionError(f"Grid.voxels_per_mm = {self.voxels_per_mm!r}: must be a positive number")
+            raise ReconstructionError(f"Grid.voxels_per_mm = {self.voxels_per_mm!r}: must be > 0")
         shape = []
         origin = []
         for name in ("x_mm", "y_mm", "z_mm"):

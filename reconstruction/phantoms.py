@@ -47,11 +47,12 @@ class ConicalSheetPhantom:
     def __post_init__(self) -> None:
         for name in ("base_radius_mm", "thickness_mm", "length_mm"):
             if not getattr(self, name) > 0:
-                raise ReconstructionError(f"ConicalSheetPhantom.{name} = {getattr(self, name)!r}: must be > 0")
+                value = getattr(self, name)
+                raise ReconstructionError(f"ConicalSheetPhantom.{name} = {value!r}: must be > 0")
         if not 0 <= self.half_angle_deg < 90:
             raise ReconstructionError(f"ConicalSheetPhantom.half_angle_deg = {self.half_angle_deg!r}: 0..90")
         if not 0 <= self.threshold < 1:
-            raise ReconstructionError(f"ConicalSheetPhantom.threshold = {self.threshold!r}: must be in [0, 1)")
+            raise ReconstructionError(f"ConicalSheetPhantom.threshold = {self.threshold!r}: must be in 0..1")
         if np.linalg.norm(self.axis) == 0:
             raise ReconstructionError("ConicalSheetPhantom.axis must be a non-zero vector")
 

@@ -6,13 +6,21 @@ emission of voxel ``j``. The weights are never stored; the kernels in
 any camera model works and memory stays O(volume + images).
 
 Footprint rule (no holes, no aliasing): voxel ``j``'s centre projects to ``(u, v)``. Its footprint is a
-separable box of width ``W_u = max(1, h * sqrt((du/dx)^2 + (du/dy)^2 + (du/dz)^2))`` pixels along u
-(likewise ``W_v``), never narrower than one pixel; ``w_ij`` is the fraction of the box inside pixel ``i``.
-``h |grad u|`` is the width of the box with the same second moment as the voxel's true shadow (a
-trapezoid when the cube is seen obliquely), and equals the shadow exactly at theta = 0. With ``W = 1`` this is exactly bilinear
-interpolation; when a voxel projects larger than a pixel (the thesis's phantom set-up: 1.5 px) the box
-covers its whole shadow, so a uniform slab seen at theta = 0 projects to a uniform image. The widths are
-evaluated once per view at the grid centre (magnification varies by a few per cent over the volume).
+separable box ``W_u`` x ``W_v`` pixels centred there, with
+``W_u = max(1, h * sqrt((du/dx)^2 + (du/dy)^2 + (du/dz)^2))`` (likewise ``W_v``), ``h`` the voxel size;
+``w_ij`` is the fraction of the box inside pixel ``i`` (the pixel integrates the voxel's shadow).
+
+- ``h |grad u|`` is the width of the box with the same second moment as the voxel's true shadow (a
+  cube seen obliquely casts a trapezoid, the convolution of boxes ``h |du/dx|``, ``h |du/dy|``,
+  ``h |du/dz|``); at theta = 0 it is the shadow itself.
+- ``W = 1`` (voxels smaller than a pixel: the experiment, 0.875 px) gives exactly bilinear weights.
+- When a voxel projects larger than a pixel (the thesis's phantom set-up: 1.5 px) the box covers its
+  whole shadow, so a uniform slab seen at theta = 0 projects to a uniform image (plain bilinear
+  splatting at 1.5 px spacing leaves a 1.5-px ripple). The price: the centroid of a pixel-integrated
+  box that is not a whole number of pixels wide moves by up to ~0.08 px with the sub-pixel position.
+- The widths are evaluated once per view at the grid centre (magnification varies by a few per cent
+  over the volume).
+
 Weights of one voxel in one view sum to 1 when its footprint lies inside the image, so every
 ``w_ij <= 1`` (the block MART's requirement). Pixels outside an image, and voxels behind a camera,
 carry no weight.
@@ -190,7 +198,8 @@ def _check_sees_volume(index: int, camera: Camera, grid: Grid, n: int = 9) -> No
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = r.evaluate(pts)
     rows, cols = camera.image_shape
-    inside = (w > 0) & (uv[:, 0] > -0.5) & (uv[:, 0] < cols - 0.5) & (uv[:, 1] > -0.5) & (uv[:, 1] < rows - 0.5)
+    u, v = uv[:, 0], uv[:, 1]
+    inside = (w > 0) & (u > -0.5) & (u < cols - 0.5) & (v > -0.5) & (v < rows - 0.5)
     if not inside.any():
         raise ReconstructionError(
             f"camera {index} sees none of the volume x={grid.x_mm}, y={grid.y_mm}, z={grid.z_mm} mm: "

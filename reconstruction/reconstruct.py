@@ -61,7 +61,7 @@ def reconstruct(
         raise ReconstructionError(f"relaxation = {relaxation!r}: must be in (0, {MAX_RELAXATION}]")
     cameras = list(cameras)
     if len(images) != len(cameras):
-        raise ReconstructionError(f"got {len(images)} images for {len(cameras)} cameras: one image per camera")
+        raise ReconstructionError(f"got {len(images)} images for {len(cameras)} cameras: one per camera")
     projector = Projector(cameras, grid, mask)
     stack = projector.stack(images)
     order = _view_order(view_order, projector.n_views)

@@ -4,11 +4,13 @@ A model deliberately different from the reconstruction's projector, so that no t
 with the operator that made its data (an "inverse crime"):
 
 - the volume is resampled at ``supersample`` (default 2) times the grid's voxel density by trilinear
-  interpolation (each sub-voxel carries ``1 / supersample^3`` of the interpolated value);
+  interpolation (each sub-voxel carries ``1 / supersample^3`` of the interpolated value; the volume is
+  extended by its edge values, so a flame that touches the grid boundary keeps its intensity);
 - each sub-voxel centre is projected with ``camera.project`` (the camera's own model, not the
   rational form the projector uses);
 - its intensity is spread on the sensor by a 2D Gaussian (``sigma_px``, 0.5 px default, thesis 2.1.4)
-  integrated exactly over each pixel (differences of erf), truncated at ``ceil(3 sigma)`` pixels either side of the nearest pixel;
+  integrated exactly over each pixel (differences of erf), truncated ``ceil(3 sigma)`` pixels either
+  side of the nearest pixel;
 - optional additive Gaussian noise of standard deviation ``noise`` times the image's maximum.
 
 Only voxels that are non-zero, or neighbour a non-zero voxel, produce samples, so sparse flames render
@@ -32,7 +34,7 @@ CHUNK_VOXELS = 1 << 18
 
 @numba.njit(cache=True, fastmath=True)
 def _pixel_gaussian(centre, first, k, out):
-    """Integral over pixels ``first, first + 1, ...`` of a unit Gaussian at ``centre`` (k = 1/(sqrt2 sigma))."""
+    """Integrals over pixels ``first, first + 1, ...`` of a unit Gaussian at ``centre``; k = 1/(sqrt2 sigma)."""
     lower = math.erf((first - 0.5 - centre) * k)
     for i in range(out.shape[0]):
         upper = math.erf((first + i + 0.5 - centre) * k)
@@ -77,7 +79,7 @@ def _samples(volume: np.ndarray, grid: Grid, supersample: int):
     origin = np.asarray(grid.origin_mm)
     for start in range(0, len(idx), CHUNK_VOXELS):
         coords = (idx[start : start + CHUNK_VOXELS, None, :] + sub[None, :, :]).reshape(-1, 3)
-        values = scipy.ndimage.map_coordinates(volume, coords.T, order=1, mode="constant", cval=0.0)
+        values = scipy.ndimage.map_coordinates(volume, coords.T, order=1, mode="nearest")
         keep = values > 0
         points = origin + (coords[keep] + 0.5) * grid.spacing_mm
         yield points, values[keep] / supersample**3
@@ -96,7 +98,7 @@ def render(
     """One float32 image (rows, cols) per camera of the emission ``volume`` on ``grid``."""
     vol = grid.check_volume(volume)
     if sigma_px <= 0 or supersample < 1 or noise < 0:
-        raise ValueError(f"render: sigma_px={sigma_px} > 0, supersample={supersample} >= 1, noise={noise} >= 0")
+        raise ValueError(f"render needs sigma_px={sigma_px} > 0, supersample={supersample} >= 1, noise={noise} >= 0")
     radius = int(math.ceil(3.0 * sigma_px))
     threads = numba.get_num_threads()
     accumulators = [np.zeros((threads, *cam.image_shape), dtype=np.float64) for cam in cameras]

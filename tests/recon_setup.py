@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -26,7 +26,7 @@ def arc_cameras(n_views: int = 13, arc_deg: float = 120.0, distance_mm: float = 
 THESIS_GRID = Grid(x_mm=(-6, 6), y_mm=(-7, 7), z_mm=(-6, 6), voxels_per_mm=8)
 
 
-@lru_cache(maxsize=None)
+@cache
 def thesis_setup():
     """(grid, truth, cameras, images): the reference phantom seen by 13 views over 120 degrees."""
     truth = reference_phantom(THESIS_GRID)
@@ -38,7 +38,7 @@ def thesis_setup():
 SMALL_GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
 
 
-@lru_cache(maxsize=None)
+@cache
 def small_setup():
     """The thesis set-up at half scale (phantom and domain halved, same cameras): 48 x 56 x 48 voxels."""
     from reconstruction import ConicalSheetPhantom
@@ -48,7 +48,7 @@ def small_setup():
     return SMALL_GRID, truth, cams, render(truth, SMALL_GRID, cams)
 
 
-@lru_cache(maxsize=None)
+@cache
 def clean_quality(setup_name: str, **options) -> float:
     """Q of a reconstruction of a named set-up's clean images (memoised: tests share the results)."""
     from reconstruction import quality, reconstruct

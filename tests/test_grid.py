@@ -24,7 +24,8 @@ def test_experiment_grid_is_41_million_voxels():
     g = Grid(x_mm=(-20, 20), y_mm=(0, 50), z_mm=(-20, 20))
     assert g.shape == (320, 400, 320)
     corners = g.corners_mm()
-    assert corners.min(axis=0) == pytest.approx([-20, 0, -20]) and corners.max(axis=0) == pytest.approx([20, 50, 20])
+    assert corners.min(axis=0) == pytest.approx([-20, 0, -20])
+    assert corners.max(axis=0) == pytest.approx([20, 50, 20])
 
 
 def test_zeros_is_float32_indexed_ix_iy_iz():
