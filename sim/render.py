@@ -34,7 +34,10 @@ CHUNK_VOXELS = 1 << 18
 
 @numba.njit(cache=True, fastmath=True)
 def _pixel_gaussian(centre, first, k, out):
-    """Integrals over pixels ``first, first + 1, ...`` of a unit Gaussian at ``centre``; k = 1/(sqrt2 sigma)."""
+    """Integrals of a unit Gaussian at ``centre`` over pixels ``first, first + 1, ...``.
+
+    ``k`` is ``1 / (sqrt(2) sigma)``.
+    """
     lower = math.erf((first - 0.5 - centre) * k)
     for i in range(out.shape[0]):
         upper = math.erf((first + i + 0.5 - centre) * k)
@@ -98,7 +101,9 @@ def render(
     """One float32 image (rows, cols) per camera of the emission ``volume`` on ``grid``."""
     vol = grid.check_volume(volume)
     if sigma_px <= 0 or supersample < 1 or noise < 0:
-        raise ValueError(f"render needs sigma_px={sigma_px} > 0, supersample={supersample} >= 1, noise={noise} >= 0")
+        raise ValueError(
+            f"render needs sigma_px > 0 ({sigma_px}), supersample >= 1 ({supersample}), noise >= 0 ({noise})"
+        )
     radius = int(math.ceil(3.0 * sigma_px))
     threads = numba.get_num_threads()
     accumulators = [np.zeros((threads, *cam.image_shape), dtype=np.float64) for cam in cameras]
