@@ -197,7 +197,9 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
         num = np.empty(nz)
         den = np.empty(nz)
         log_sum = np.empty(nz)
+        prod = np.empty(nz)
         seen = np.empty(nz, dtype=np.int64)
+        blank = np.empty(nz, dtype=np.uint8)
         wu = np.empty(MAX_TAPS)
         wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
@@ -209,7 +211,9 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
             num[:] = 0.0
             den[:] = 0.0
             log_sum[:] = 0.0
+            prod[:] = 1.0
             seen[:] = 0
+            blank[:] = 0
             for v in range(nv):
                 hu = half_w[v, 0]
                 hv = half_w[v, 1]
@@ -221,7 +225,7 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                 three = hu <= 1.0 and hv <= 1.0 and not bilinear
                 scale = 1.0 / (4.0 * hu * hv)
                 for iz in range(nz):
-                    if skip_zero and column[iz] == 0.0:
+                    if (skip_zero and column[iz] == 0.0) or blank[iz]:
                         continue
                     u, w, ok = _project(polys, v, z0 + iz * h)
                     if not ok:
@@ -269,9 +273,15 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                         n_sum *= scale
                         d_sum *= scale
                     if mode == MFG:
-                        if d_sum > 0.0:
+                        if d_sum > 0.0:  # a product, with its logarithm taken only when it gets extreme
                             seen[iz] += 1
-                            log_sum[iz] += math.log(n_sum) if n_sum > 0.0 else -math.inf
+                            if n_sum > 0.0:
+                                prod[iz] *= n_sum
+                                if prod[iz] < 1e-150 or prod[iz] > 1e150:
+                                    log_sum[iz] += math.log(prod[iz])
+                                    prod[iz] = 1.0
+                            else:
+                                blank[iz] = 1
                     else:
                         num[iz] += n_sum
                         den[iz] += d_sum
@@ -290,8 +300,8 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                         e = e + mu * num[iz] / den[iz]
                         column[iz] = e if e > 0.0 else 0.0
                 else:  # MFG: geometric mean over the views that see the voxel; 0 if any sees nothing
-                    if seen[iz] > 0 and log_sum[iz] > -math.inf:
-                        out[ix, iy, iz] = math.exp(log_sum[iz] / seen[iz])
+                    if seen[iz] > 0 and blank[iz] == 0:
+                        out[ix, iy, iz] = math.exp((log_sum[iz] + math.log(prod[iz])) / seen[iz])
                     else:
                         out[ix, iy, iz] = 0.0
 

@@ -9,8 +9,8 @@ with the operator that made its data (an "inverse crime"):
 - each sub-voxel centre is projected with ``camera.project`` (the camera's own model, not the
   rational form the projector uses);
 - its intensity is spread on the sensor by a 2D Gaussian (``sigma_px``, 0.5 px default, thesis 2.1.4)
-  integrated exactly over each pixel (differences of erf), truncated ``ceil(3 sigma)`` pixels either
-  side of the nearest pixel;
+  integrated over each pixel (differences of erf, tabulated at 1/1024 px steps), truncated
+  ``ceil(3 sigma)`` pixels either side of the nearest pixel;
 - optional additive Gaussian noise of standard deviation ``noise`` times the image's maximum.
 
 Only voxels that are non-zero, or neighbour a non-zero voxel, produce samples, so sparse flames render
@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 import scipy.ndimage
+import scipy.special
 
 from reconstruction.camera import Camera
 from reconstruction.grid import Grid
@@ -32,45 +33,45 @@ from reconstruction.grid import Grid
 CHUNK_VOXELS = 1 << 18
 
 
-@numba.njit(cache=True, fastmath=True)
-def _pixel_gaussian(centre, first, k, out):
-    """Integrals of a unit Gaussian at ``centre`` over pixels ``first, first + 1, ...``.
+LUT_STEPS = 1024  # sub-pixel positions tabulated per pixel (spread error < 1e-3 px)
 
-    ``k`` is ``1 / (sqrt(2) sigma)``.
+
+def _gaussian_table(sigma_px: float, radius: int) -> np.ndarray:
+    """``table[s, t]``: the integral of a unit Gaussian centred at ``s / LUT_STEPS - 0.5`` over pixel
+    ``t - radius`` (``[t - radius - 0.5, t - radius + 0.5]``), by differences of erf.
     """
-    lower = math.erf((first - 0.5 - centre) * k)
-    for i in range(out.shape[0]):
-        upper = math.erf((first + i + 0.5 - centre) * k)
-        out[i] = 0.5 * (upper - lower)
-        lower = upper
+    centres = np.arange(LUT_STEPS + 1) / LUT_STEPS - 0.5
+    edges = np.arange(-radius, radius + 2) - 0.5
+    cdf = 0.5 * (1.0 + scipy.special.erf((edges[None, :] - centres[:, None]) / (np.sqrt(2.0) * sigma_px)))
+    return np.ascontiguousarray(np.diff(cdf, axis=1))
 
 
 @numba.njit(parallel=True, cache=True, fastmath=True)
-def _splat(uv, values, sigma_px, radius, out):
+def _splat(uv, values, table, radius, out):
     """Add Gaussian-spread ``values`` at ``uv`` (N, 2) to ``out`` (threads, rows, cols)."""
     n = uv.shape[0]
     rows, cols = out.shape[1], out.shape[2]
-    k = 1.0 / (math.sqrt(2.0) * sigma_px)
+    steps = table.shape[0] - 1
     n_chunks = out.shape[0] * 8
     step = (n + n_chunks - 1) // n_chunks
     for chunk in numba.prange(n_chunks):
         img = out[numba.get_thread_id()]
-        wu = np.empty(2 * radius + 1)
-        wv = np.empty(2 * radius + 1)
         for p in range(chunk * step, min(n, (chunk + 1) * step)):
             value = values[p]
             u = uv[p, 0]
             v = uv[p, 1]
             if value == 0.0 or not (u > -radius and v > -radius and u < cols + radius and v < rows + radius):
                 continue
-            c0 = int(math.floor(u + 0.5)) - radius
-            r0 = int(math.floor(v + 0.5)) - radius
-            _pixel_gaussian(u, c0, k, wu)
-            _pixel_gaussian(v, r0, k, wv)
+            cu = math.floor(u + 0.5)
+            cv = math.floor(v + 0.5)
+            su = int((u - cu + 0.5) * steps + 0.5)
+            sv = int((v - cv + 0.5) * steps + 0.5)
+            c0 = int(cu) - radius
+            r0 = int(cv) - radius
             for r in range(max(r0, 0), min(r0 + 2 * radius + 1, rows)):
-                wr = wv[r - r0] * value
+                wr = table[sv, r - r0] * value
                 for c in range(max(c0, 0), min(c0 + 2 * radius + 1, cols)):
-                    img[r, c] += wr * wu[c - c0]
+                    img[r, c] += wr * table[su, c - c0]
 
 
 def _samples(volume: np.ndarray, grid: Grid, supersample: int):
@@ -105,12 +106,13 @@ def render(
             f"render needs sigma_px > 0 ({sigma_px}), supersample >= 1 ({supersample}), noise >= 0 ({noise})"
         )
     radius = int(math.ceil(3.0 * sigma_px))
+    table = _gaussian_table(float(sigma_px), radius)
     threads = numba.get_num_threads()
     accumulators = [np.zeros((threads, *cam.image_shape), dtype=np.float64) for cam in cameras]
     for points, values in _samples(vol, grid, supersample):
         for cam, acc in zip(cameras, accumulators, strict=True):
             uv = np.ascontiguousarray(cam.project(points), dtype=np.float64)
-            _splat(uv, values.astype(np.float64), float(sigma_px), radius, acc)
+            _splat(uv, values.astype(np.float64), table, radius, acc)
     images = [acc.sum(axis=0).astype(np.float32) for acc in accumulators]
     if noise > 0:
         rng = rng if rng is not None else np.random.default_rng()
