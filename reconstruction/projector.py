@@ -135,9 +135,10 @@ class Projector:
         if out is None and mode in (K.BACK, K.MFG):
             out = self.grid.zeros()
         valid = self.valid[idx] if valid is None else np.ascontiguousarray(valid, dtype=np.uint8)
-        K.gather(volume, self._coeffs[idx], self._geom, self.half_widths_px[idx], self.shapes[idx],
-                 np.ascontiguousarray(stack, dtype=np.float32), valid, mode, float(mu),
-                 out if out is not None else volume)
+        kernel = K.gather_view if len(idx) == 1 and mode in (K.BACK, K.MART, K.ADDITIVE) else K.gather
+        kernel(volume, self._coeffs[idx], self._geom, self.half_widths_px[idx], self.shapes[idx],
+               np.ascontiguousarray(stack, dtype=np.float32), valid, mode, float(mu),
+               out if out is not None else volume)
         return out
 
     def matrix(self, view: int) -> scipy.sparse.csr_matrix:

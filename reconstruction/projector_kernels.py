@@ -179,6 +179,90 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
                             img[r_lo + r, c_lo + c] += wr * wu[c]
 
 
+@numba.njit(inline="always", **_JIT)
+def _weighted_sums(im, va, u, w, hu, hv, rows, cols, need_den, wu, wv):
+    """``(sum_i w_ij im_i, sum_i w_ij va_i)`` over the footprint of a voxel projected to ``(u, w)``."""
+    n_sum = 0.0
+    d_sum = 0.0
+    if hu == 0.5 and hv == 0.5:
+        r0, c0, b, a, inside = _bilinear(u, w, rows, cols)
+        if inside:
+            top = im[r0, c0] + a * (im[r0, c0 + 1] - im[r0, c0])
+            bottom = im[r0 + 1, c0] + a * (im[r0 + 1, c0 + 1] - im[r0 + 1, c0])
+            n_sum = top + b * (bottom - top)
+            if need_den:
+                top = va[r0, c0] + a * (va[r0, c0 + 1] - va[r0, c0])
+                bottom = va[r0 + 1, c0] + a * (va[r0 + 1, c0 + 1] - va[r0 + 1, c0])
+                d_sum = top + b * (bottom - top)
+            return n_sum, d_sum
+    elif hu <= 1.0 and hv <= 1.0:
+        c1, a0, a1, a2 = _three_taps(u, hu)
+        r1, b0, b1, b2 = _three_taps(w, hv)
+        if c1 >= 1 and r1 >= 1 and c1 + 1 < cols and r1 + 1 < rows:
+            for dr, bw in ((-1, b0), (0, b1), (1, b2)):
+                r = r1 + dr
+                n_sum += bw * (a0 * im[r, c1 - 1] + a1 * im[r, c1] + a2 * im[r, c1 + 1])
+                if need_den:
+                    d_sum += bw * (a0 * va[r, c1 - 1] + a1 * va[r, c1] + a2 * va[r, c1 + 1])
+            scale = 1.0 / (4.0 * hu * hv)
+            return n_sum * scale, d_sum * scale
+    # general footprint, or one that crosses the image border
+    c_lo, nc = _box_weights(u, hu, cols, wu)
+    r_lo, nr = _box_weights(w, hv, rows, wv)
+    for r in range(nr):
+        row_n = 0.0
+        row_d = 0.0
+        for c in range(nc):
+            row_n += wu[c] * im[r_lo + r, c_lo + c]
+            if need_den:
+                row_d += wu[c] * va[r_lo + r, c_lo + c]
+        n_sum += wv[r] * row_n
+        d_sum += wv[r] * row_d
+    scale = 1.0 / (4.0 * hu * hv)
+    return n_sum * scale, d_sum * scale
+
+
+@numba.njit(parallel=True, **_JIT)
+def gather_view(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
+    """:func:`gather` for one view (arrays of length 1) and modes BACK, MART, ADDITIVE: no buffers."""
+    nx, ny, nz = vol.shape
+    x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
+    hu = half_w[0, 0]
+    hv = half_w[0, 1]
+    rows = shapes[0, 0]
+    cols = shapes[0, 1]
+    im = img[0]
+    va = valid[0]
+    skip_zero = mode == MART
+    need_den = mode == ADDITIVE
+    for ix in numba.prange(nx):
+        polys = np.empty((1, 3, 4))
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
+        x = x0 + ix * h
+        for iy in range(ny):
+            column = vol[ix, iy]
+            if skip_zero and not np.any(column):
+                continue
+            _column_polys(coeffs, x, y0 + iy * h, polys)
+            target = out[ix, iy]
+            for iz in range(nz):
+                e = column[iz]
+                if skip_zero and e == 0.0:
+                    continue
+                u, w, ok = _project(polys, 0, z0 + iz * h)
+                if not ok:
+                    continue
+                n_sum, d_sum = _weighted_sums(im, va, u, w, hu, hv, rows, cols, need_den, wu, wv)
+                if mode == BACK:
+                    target[iz] += n_sum
+                elif mode == MART:
+                    column[iz] = e * math.exp(mu * n_sum)
+                elif d_sum > 0.0:  # ADDITIVE
+                    e = e + mu * n_sum / d_sum
+                    column[iz] = e if e > 0.0 else 0.0
+
+
 @numba.njit(parallel=True, **_JIT)
 def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
     """Per voxel, weigh the pixels of every view and apply ``mode`` (module constants).
@@ -221,57 +305,13 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                 cols = shapes[v, 1]
                 im = img[v]
                 va = valid[v]
-                bilinear = hu == 0.5 and hv == 0.5
-                three = hu <= 1.0 and hv <= 1.0 and not bilinear
-                scale = 1.0 / (4.0 * hu * hv)
                 for iz in range(nz):
                     if (skip_zero and column[iz] == 0.0) or blank[iz]:
                         continue
                     u, w, ok = _project(polys, v, z0 + iz * h)
                     if not ok:
                         continue
-                    n_sum = 0.0
-                    d_sum = 0.0
-                    done = False
-                    if three:
-                        c1, a0, a1, a2 = _three_taps(u, hu)
-                        r1, b0, b1, b2 = _three_taps(w, hv)
-                        if c1 >= 1 and r1 >= 1 and c1 + 1 < cols and r1 + 1 < rows:
-                            for dr, bw in ((-1, b0), (0, b1), (1, b2)):
-                                r = r1 + dr
-                                n_sum += bw * (a0 * im[r, c1 - 1] + a1 * im[r, c1] + a2 * im[r, c1 + 1])
-                                if need_den:
-                                    d_sum += bw * (a0 * va[r, c1 - 1] + a1 * va[r, c1] + a2 * va[r, c1 + 1])
-                            n_sum *= scale
-                            d_sum *= scale
-                            done = True
-                    r0, c0, b, a, inside = _bilinear(u, w, rows, cols)
-                    if done:
-                        pass
-                    elif bilinear and inside:
-                        w00 = (1.0 - a) * (1.0 - b)
-                        w01 = a * (1.0 - b)
-                        w10 = (1.0 - a) * b
-                        w11 = a * b
-                        n_sum = (w00 * im[r0, c0] + w01 * im[r0, c0 + 1]
-                                 + w10 * im[r0 + 1, c0] + w11 * im[r0 + 1, c0 + 1])
-                        if need_den:
-                            d_sum = (w00 * va[r0, c0] + w01 * va[r0, c0 + 1]
-                                     + w10 * va[r0 + 1, c0] + w11 * va[r0 + 1, c0 + 1])
-                    else:
-                        c_lo, nc = _box_weights(u, hu, cols, wu)
-                        r_lo, nr = _box_weights(w, hv, rows, wv)
-                        for r in range(nr):
-                            row_n = 0.0
-                            row_d = 0.0
-                            for c in range(nc):
-                                row_n += wu[c] * im[r_lo + r, c_lo + c]
-                                if need_den:
-                                    row_d += wu[c] * va[r_lo + r, c_lo + c]
-                            n_sum += wv[r] * row_n
-                            d_sum += wv[r] * row_d
-                        n_sum *= scale
-                        d_sum *= scale
+                    n_sum, d_sum = _weighted_sums(im, va, u, w, hu, hv, rows, cols, need_den, wu, wv)
                     if mode == MFG:
                         if d_sum > 0.0:  # a product, with its logarithm taken only when it gets extreme
                             seen[iz] += 1
