@@ -34,7 +34,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector, quality  # noqa: E402
-from reconstruction import projector_kernels as K  # noqa: E402
 from reconstruction.first_guess import mfg  # noqa: E402
 from reconstruction.mart import log_ratio, mart_sweep  # noqa: E402
 
@@ -179,13 +178,12 @@ def part_csr(scale: str, workdir: Path) -> dict:
 
 
 PARTS = {"render": part_render, "matrix-free": part_matrix_free, "csr": part_csr}
-assert K.MART  # the kernels module is what the matrix-free part runs
 
 
 # ----------------------------------------------------------------------------------------- driver
 def run_part(part: str, scale: str, workdir: Path) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--part", part, "--scale", scale, "--workdir", str(workdir)],
-                         check=True, capture_output=True, text=True)
+    command = [sys.executable, __file__, "--part", part, "--scale", scale, "--workdir", str(workdir)]
+    out = subprocess.run(command, check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -227,10 +225,10 @@ def report() -> None:
               f"{e2e:.1f}x   [target >= 4x]")
         print(f"    per iteration: CSR {np.mean(csr['iterations_s']):.2f} s, matrix-free "
               f"{np.mean(mf['iterations_s']):.2f} s: {per_it:.1f}x   [target >= 1.5x]")
-        print(f"    peak memory: CSR {csr['peak_memory_mb']:.0f} MB, matrix-free {mf['peak_memory_mb']:.0f} MB: "
-              f"{mem:.1f}x less   [target >= 5x]")
-        print(f"    Q: CSR {csr['q']:.4f}, matrix-free {mf['q']:.4f}, difference {abs(csr['q'] - mf['q']):.5f}"
-              "   [target <= 0.01]")
+        print(f"    peak memory: CSR {csr['peak_memory_mb']:.0f} MB, matrix-free "
+              f"{mf['peak_memory_mb']:.0f} MB: {mem:.1f}x less   [target >= 5x]")
+        print(f"    Q: CSR {csr['q']:.4f}, matrix-free {mf['q']:.4f}, "
+              f"difference {abs(csr['q'] - mf['q']):.5f}   [target <= 0.01]")
 
 
 def main() -> None:
