@@ -7,8 +7,10 @@ costs nine multiply-adds and a division per view before its footprint weights.
 
 The footprint of a voxel in a view is a separable box of ``2 * half_w[view, 0]`` by
 ``2 * half_w[view, 1]`` pixels centred on the projected voxel centre; the weight of a pixel is the
-fraction of the box that falls inside it. Forward and back projection share :func:`_taps` and
-:func:`_overlap`, so they are exact adjoints.
+fraction of the box that falls inside it. Three evaluations of the same weights serve different
+widths: :func:`_bilinear` (box of one pixel), :func:`_three_taps` (up to two pixels, away from the
+image border) and :func:`_box_weights` (any width, any position); forward projection, the gathers and
+:func:`weights` use the same ones, so they are exact adjoints of each other.
 """
 
 from __future__ import annotations
@@ -48,15 +50,22 @@ def _column_polys(coeffs, x, y, out):
 
 
 @numba.njit(inline="always", **_JIT)
-def _project(polys, v, z):
-    """``(u, v, ok)`` of the voxel at depth ``z`` in view ``v``; ok is False behind the camera."""
-    pu = ((polys[v, 0, 3] * z + polys[v, 0, 2]) * z + polys[v, 0, 1]) * z + polys[v, 0, 0]
-    pv = ((polys[v, 1, 3] * z + polys[v, 1, 2]) * z + polys[v, 1, 1]) * z + polys[v, 1, 0]
-    pw = ((polys[v, 2, 3] * z + polys[v, 2, 2]) * z + polys[v, 2, 1]) * z + polys[v, 2, 0]
-    if pw <= 0.0:
-        return 0.0, 0.0, False
-    inv = 1.0 / pw
-    return pu * inv, pv * inv, True
+def _project_column(polys, v, zs, us, vs, ws):
+    """Project the voxel centres at depths ``zs`` of a column in view ``v``: ``u = us``, ``v = vs``.
+
+    ``ws`` is the rational denominator; ``ws <= 0`` marks voxels behind the camera. A branch-free loop,
+    so that it vectorises; the footprint loops then read the arrays.
+    """
+    a0, a1, a2, a3 = polys[v, 0, 0], polys[v, 0, 1], polys[v, 0, 2], polys[v, 0, 3]
+    b0, b1, b2, b3 = polys[v, 1, 0], polys[v, 1, 1], polys[v, 1, 2], polys[v, 1, 3]
+    c0, c1, c2, c3 = polys[v, 2, 0], polys[v, 2, 1], polys[v, 2, 2], polys[v, 2, 3]
+    for iz in range(zs.shape[0]):
+        z = zs[iz]
+        w = ((c3 * z + c2) * z + c1) * z + c0
+        ws[iz] = w
+        inv = 1.0 / w
+        us[iz] = (((a3 * z + a2) * z + a1) * z + a0) * inv
+        vs[iz] = (((b3 * z + b2) * z + b1) * z + b0) * inv
 
 
 @numba.njit(inline="always", **_JIT)
@@ -126,6 +135,10 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
     for ix in numba.prange(nx):
         acc = out[numba.get_thread_id()]
         polys = np.empty((nv, 3, 4))
+        us = np.empty(nz)
+        vs = np.empty(nz)
+        ws = np.empty(nz)
+        zs = z0 + h * np.arange(nz)
         wu = np.empty(MAX_TAPS)
         wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
@@ -143,13 +156,15 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
                 bilinear = hu == 0.5 and hv == 0.5
                 three = hu <= 1.0 and hv <= 1.0
                 scale = 1.0 / (4.0 * hu * hv)
+                _project_column(polys, v, zs, us, vs, ws)
                 for iz in range(nz):
                     e = column[iz]
                     if e == 0.0:
                         continue
-                    u, w, ok = _project(polys, v, z0 + iz * h)
-                    if not ok:
+                    if ws[iz] <= 0.0:
                         continue
+                    u = us[iz]
+                    w = vs[iz]
                     if three and not bilinear:
                         c1, a0, a1, a2 = _three_taps(u, hu)
                         r1, b0, b1, b2 = _three_taps(w, hv)
@@ -237,6 +252,10 @@ def gather_view(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
     need_den = mode == ADDITIVE
     for ix in numba.prange(nx):
         polys = np.empty((1, 3, 4))
+        us = np.empty(nz)
+        vs = np.empty(nz)
+        ws = np.empty(nz)
+        zs = z0 + h * np.arange(nz)
         wu = np.empty(MAX_TAPS)
         wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
@@ -246,13 +265,15 @@ def gather_view(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                 continue
             _column_polys(coeffs, x, y0 + iy * h, polys)
             target = out[ix, iy]
+            _project_column(polys, 0, zs, us, vs, ws)
             for iz in range(nz):
                 e = column[iz]
                 if skip_zero and e == 0.0:
                     continue
-                u, w, ok = _project(polys, 0, z0 + iz * h)
-                if not ok:
+                if ws[iz] <= 0.0:
                     continue
+                u = us[iz]
+                w = vs[iz]
                 n_sum, d_sum = _weighted_sums(im, va, u, w, hu, hv, rows, cols, need_den, wu, wv)
                 if mode == BACK:
                     target[iz] += n_sum
@@ -278,6 +299,10 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
     need_den = mode == SMART or mode == ADDITIVE or mode == MFG
     for ix in numba.prange(nx):
         polys = np.empty((nv, 3, 4))
+        us = np.empty(nz)
+        vs = np.empty(nz)
+        ws = np.empty(nz)
+        zs = z0 + h * np.arange(nz)
         num = np.empty(nz)
         den = np.empty(nz)
         log_sum = np.empty(nz)
@@ -305,12 +330,14 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                 cols = shapes[v, 1]
                 im = img[v]
                 va = valid[v]
+                _project_column(polys, v, zs, us, vs, ws)
                 for iz in range(nz):
                     if (skip_zero and column[iz] == 0.0) or blank[iz]:
                         continue
-                    u, w, ok = _project(polys, v, z0 + iz * h)
-                    if not ok:
+                    if ws[iz] <= 0.0:
                         continue
+                    u = us[iz]
+                    w = vs[iz]
                     n_sum, d_sum = _weighted_sums(im, va, u, w, hu, hv, rows, cols, need_den, wu, wv)
                     if mode == MFG:
                         if d_sum > 0.0:  # a product, with its logarithm taken only when it gets extreme
@@ -362,15 +389,21 @@ def weights(shape, coeffs, geom, half_w, shapes, count_only, indptr, pixel, weig
     scale = 1.0 / (4.0 * hu * hv)
     for ix in numba.prange(nx):
         polys = np.empty((1, 3, 4))
+        us = np.empty(nz)
+        vs = np.empty(nz)
+        ws = np.empty(nz)
+        zs = z0 + h * np.arange(nz)
         x = x0 + ix * h
         for iy in range(ny):
             _column_polys(coeffs, x, y0 + iy * h, polys)
+            _project_column(polys, 0, zs, us, vs, ws)
             for iz in range(nz):
                 j = (ix * ny + iy) * nz + iz
-                u, w, ok = _project(polys, 0, z0 + iz * h)
+                u = us[iz]
+                w = vs[iz]
                 n = 0
                 k = indptr[j]
-                if ok:
+                if ws[iz] > 0.0:
                     c_lo, c_hi = _taps(u, hu, cols)
                     r_lo, r_hi = _taps(w, hv, rows)
                     for r in range(r_lo, r_hi + 1):
