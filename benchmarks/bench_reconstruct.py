@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -190,7 +191,8 @@ def run_part(part: str, scale: str, workdir: Path) -> dict:
 def report() -> None:
     import numba
 
-    print(f"bench_reconstruct: numba {numba.__version__}, {numba.get_num_threads()} threads")
+    print(f"bench_reconstruct: numba {numba.__version__}, {numba.get_num_threads()} threads, "
+          f"load average {os.getloadavg()[0]:.1f} (machine shared with other work)")
     with tempfile.TemporaryDirectory(prefix="bench_reconstruct_") as tmp:
         workdir = Path(tmp)
         r = run_part("render", "full", workdir)
@@ -229,6 +231,7 @@ def report() -> None:
               f"{mf['peak_memory_mb']:.0f} MB: {mem:.1f}x less   [target >= 5x]")
         print(f"    Q: CSR {csr['q']:.4f}, matrix-free {mf['q']:.4f}, "
               f"difference {abs(csr['q'] - mf['q']):.5f}   [target <= 0.01]")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
 def main() -> None:

@@ -69,9 +69,9 @@ class Projector:
         self.image_stack_shape = (len(cameras), int(self.shapes[:, 0].max()), int(self.shapes[:, 1].max()))
         h = grid.spacing_mm
         self._geom = np.array([*(o + 0.5 * h for o in grid.origin_mm), h], dtype=np.float64)
-        self.half_widths_px = np.array([_half_widths(cam, grid) for cam in cameras], dtype=np.float64)
         for k, cam in enumerate(cameras):
             _check_sees_volume(k, cam, grid)
+        self.half_widths_px = np.array([_half_widths(cam, grid) for cam in cameras], dtype=np.float64)
         self.valid = self._valid_pixels(mask)
 
     @property
