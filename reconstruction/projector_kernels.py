@@ -50,8 +50,21 @@ def _column_polys(coeffs, x, y, out):
 
 
 @numba.njit(inline="always", **_JIT)
-def _project_column(polys, v, zs, us, vs, ws):
-    """Project the voxel centres at depths ``zs`` of a column in view ``v``: ``u = us``, ``v = vs``.
+def _nonzero_range(column):
+    """``(lo, hi)``: the first non-zero voxel of a column and one past the last (``(0, 0)`` if none)."""
+    n = column.shape[0]
+    lo = 0
+    while lo < n and column[lo] == 0.0:
+        lo += 1
+    hi = n
+    while hi > lo and column[hi - 1] == 0.0:
+        hi -= 1
+    return lo, hi
+
+
+@numba.njit(inline="always", **_JIT)
+def _project_column(polys, v, zs, us, vs, ws, lo, hi):
+    """Project the voxel centres ``lo..hi-1`` (depths ``zs``) of a column in view ``v`` to ``(us, vs)``.
 
     ``ws`` is the rational denominator; ``ws <= 0`` marks voxels behind the camera. A branch-free loop,
     so that it vectorises; the footprint loops then read the arrays.
@@ -59,7 +72,7 @@ def _project_column(polys, v, zs, us, vs, ws):
     a0, a1, a2, a3 = polys[v, 0, 0], polys[v, 0, 1], polys[v, 0, 2], polys[v, 0, 3]
     b0, b1, b2, b3 = polys[v, 1, 0], polys[v, 1, 1], polys[v, 1, 2], polys[v, 1, 3]
     c0, c1, c2, c3 = polys[v, 2, 0], polys[v, 2, 1], polys[v, 2, 2], polys[v, 2, 3]
-    for iz in range(zs.shape[0]):
+    for iz in range(lo, hi):
         z = zs[iz]
         w = ((c3 * z + c2) * z + c1) * z + c0
         ws[iz] = w
@@ -144,7 +157,8 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
-            if not np.any(column):
+            lo, hi = _nonzero_range(column)
+            if lo == hi:
                 continue
             _column_polys(coeffs, x, y0 + iy * h, polys)
             for v in range(nv):
@@ -156,8 +170,8 @@ def forward(vol, coeffs, geom, half_w, shapes, out):
                 bilinear = hu == 0.5 and hv == 0.5
                 three = hu <= 1.0 and hv <= 1.0
                 scale = 1.0 / (4.0 * hu * hv)
-                _project_column(polys, v, zs, us, vs, ws)
-                for iz in range(nz):
+                _project_column(polys, v, zs, us, vs, ws, lo, hi)
+                for iz in range(lo, hi):
                     e = column[iz]
                     if e == 0.0:
                         continue
@@ -261,12 +275,13 @@ def gather_view(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
-            if skip_zero and not np.any(column):
+            lo, hi = _nonzero_range(column) if skip_zero else (0, nz)
+            if lo == hi:
                 continue
             _column_polys(coeffs, x, y0 + iy * h, polys)
             target = out[ix, iy]
-            _project_column(polys, 0, zs, us, vs, ws)
-            for iz in range(nz):
+            _project_column(polys, 0, zs, us, vs, ws, lo, hi)
+            for iz in range(lo, hi):
                 e = column[iz]
                 if skip_zero and e == 0.0:
                     continue
@@ -314,7 +329,8 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
-            if skip_zero and not np.any(column):
+            lo, hi = _nonzero_range(column) if skip_zero else (0, nz)
+            if lo == hi:
                 continue
             _column_polys(coeffs, x, y0 + iy * h, polys)
             num[:] = 0.0
@@ -330,8 +346,8 @@ def gather(vol, coeffs, geom, half_w, shapes, img, valid, mode, mu, out):
                 cols = shapes[v, 1]
                 im = img[v]
                 va = valid[v]
-                _project_column(polys, v, zs, us, vs, ws)
-                for iz in range(nz):
+                _project_column(polys, v, zs, us, vs, ws, lo, hi)
+                for iz in range(lo, hi):
                     if (skip_zero and column[iz] == 0.0) or blank[iz]:
                         continue
                     if ws[iz] <= 0.0:
@@ -396,7 +412,7 @@ def weights(shape, coeffs, geom, half_w, shapes, count_only, indptr, pixel, weig
         x = x0 + ix * h
         for iy in range(ny):
             _column_polys(coeffs, x, y0 + iy * h, polys)
-            _project_column(polys, 0, zs, us, vs, ws)
+            _project_column(polys, 0, zs, us, vs, ws, 0, nz)
             for iz in range(nz):
                 j = (ix * ny + iy) * nz + iz
                 u = us[iz]
