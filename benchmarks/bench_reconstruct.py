@@ -123,16 +123,18 @@ def part_matrix_free(scale: str, workdir: Path) -> dict:
     volume = mfg(projector, stack)
     t_mfg = time.perf_counter() - t0 - t_setup
     nonzero_mfg = float((volume > 0).mean())
-    per_iteration = []
+    per_iteration, cpu_per_iteration = [], []
     for _ in range(ITERATIONS):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         mart_sweep(projector, volume, stack, valid, 1.0, range(N_VIEWS))
         per_iteration.append(time.perf_counter() - t)
+        cpu_per_iteration.append(time.process_time() - c)
     wall = time.perf_counter() - t0
     memory = peak_memory_mb()
     q = quality(volume, np.load(workdir / f"{scale}_truth.npy"))
     return {"camera_model": camera_model, "setup_s": t_setup, "mfg_s": t_mfg, "iterations_s": per_iteration,
-            "end_to_end_s": wall, "peak_memory_mb": memory, "q": q, "nonzero_after_mfg": nonzero_mfg,
+            "iterations_cpu_s": cpu_per_iteration, "end_to_end_s": wall, "peak_memory_mb": memory, "q": q,
+            "nonzero_after_mfg": nonzero_mfg,
             "voxels": grid.size}
 
 
@@ -161,13 +163,14 @@ def part_csr(scale: str, workdir: Path) -> dict:
         log_sum[sees & (back > 0)] += np.log(back[sees & (back > 0)])
     volume = np.where(blank | (seen == 0), 0.0, np.exp(log_sum / np.maximum(seen, 1))).astype(np.float32)
     t_mfg = time.perf_counter() - t0 - t_build
-    per_iteration = []
+    per_iteration, cpu_per_iteration = [], []
     for _ in range(ITERATIONS):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for a, m, ok in zip(matrices, measured, valid, strict=True):
             correction = log_ratio(m, (a @ volume).astype(np.float32), ok)
             volume *= np.exp(a.T @ correction).astype(np.float32)
         per_iteration.append(time.perf_counter() - t)
+        cpu_per_iteration.append(time.process_time() - c)
     wall = time.perf_counter() - t0
     memory = peak_memory_mb()
     nnz = sum(a.nnz for a in matrices)
@@ -175,7 +178,8 @@ def part_csr(scale: str, workdir: Path) -> dict:
     del matrices
     q = quality(volume.reshape(grid.shape), np.load(workdir / f"{scale}_truth.npy"))
     return {"camera_model": camera_model, "build_s": t_build, "mfg_s": t_mfg, "iterations_s": per_iteration,
-            "end_to_end_s": wall, "peak_memory_mb": memory, "q": q, "nnz": nnz, "matrix_mb": matrix_mb}
+            "iterations_cpu_s": cpu_per_iteration, "end_to_end_s": wall, "peak_memory_mb": memory, "q": q,
+            "nnz": nnz, "matrix_mb": matrix_mb}
 
 
 PARTS = {"render": part_render, "matrix-free": part_matrix_free, "csr": part_csr}
@@ -222,11 +226,14 @@ def report() -> None:
               + ", ".join(f"{t:.2f}" for t in mf["iterations_s"]) + " s")
         e2e = csr["end_to_end_s"] / mf["end_to_end_s"]
         per_it = np.mean(csr["iterations_s"]) / np.mean(mf["iterations_s"])
+        per_it_cpu = np.mean(csr["iterations_cpu_s"]) / np.mean(mf["iterations_cpu_s"])
         mem = csr["peak_memory_mb"] / mf["peak_memory_mb"]
         print(f"    end to end: CSR {csr['end_to_end_s']:.1f} s, matrix-free {mf['end_to_end_s']:.1f} s: "
               f"{e2e:.1f}x   [target >= 4x]")
         print(f"    per iteration: CSR {np.mean(csr['iterations_s']):.2f} s, matrix-free "
-              f"{np.mean(mf['iterations_s']):.2f} s: {per_it:.1f}x   [target >= 1.5x]")
+              f"{np.mean(mf['iterations_s']):.2f} s: {per_it:.2f}x   [target >= 1.5x]")
+        print(f"    per iteration, CPU time (all threads): CSR {np.mean(csr['iterations_cpu_s']):.2f} s, "
+              f"matrix-free {np.mean(mf['iterations_cpu_s']):.2f} s: {per_it_cpu:.2f}x")
         print(f"    peak memory: CSR {csr['peak_memory_mb']:.0f} MB, matrix-free "
               f"{mf['peak_memory_mb']:.0f} MB: {mem:.1f}x less   [target >= 5x]")
         print(f"    Q: CSR {csr['q']:.4f}, matrix-free {mf['q']:.4f}, "
