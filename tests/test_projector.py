@@ -53,10 +53,12 @@ def dot_product_mismatch(projector, rng):
     return abs(lhs - rhs) / abs(lhs)
 
 
-@pytest.mark.parametrize("cameras", ["thesis", "experiment", "cubic"])
+@pytest.mark.parametrize("cameras", ["thesis", "experiment", "cubic", "cropped"])
 def test_forward_and_back_are_adjoint_on_64_cubed(cameras):
+    """Also with images that cut through the volume (footprints crossing the image border)."""
     cams = {"thesis": lambda: arc_cameras(5), "experiment": experiment_cameras,
-            "cubic": lambda: [CubicCamera(c) for c in arc_cameras(3)]}[cameras]()
+            "cubic": lambda: [CubicCamera(c) for c in arc_cameras(3)],
+            "cropped": lambda: arc_cameras(3, image_shape=(61, 83)) + experiment_cameras(2)[:1]}[cameras]()
     projector = Projector(cams, GRID64)
     assert dot_product_mismatch(projector, np.random.default_rng(1)) < 1e-5
 
@@ -100,8 +102,8 @@ def test_uniform_slab_at_theta_zero_has_no_holes_or_aliasing():
 
 
 def test_matrix_is_the_same_operator():
-    grid = Grid((-1, 1), (-1, 1), (-1, 1), voxels_per_mm=8)
-    cams = arc_cameras(2, image_shape=(60, 80))
+    grid = Grid((-2, 2), (-1, 1), (-1, 1), voxels_per_mm=8)
+    cams = arc_cameras(2, image_shape=(30, 41))  # the grid overflows the images
     projector = Projector(cams, grid)
     x = np.random.default_rng(2).random(grid.shape, dtype=np.float32)
     for v, img in enumerate(projector.forward(x)):
