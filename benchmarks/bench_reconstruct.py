@@ -9,9 +9,9 @@
     memory, ratios and both Q. Targets: >= 4x end to end, >= 1.5x per iteration, >= 5x less memory,
     Q equal within 0.01.
 
-The cameras are ``PolynomialCamera`` models (cubic, as calibrated on the rig) fitted to points that
-the true pinhole cameras project from a 3D lattice filling the volume, when ``reconstruction.polynomial``
-is importable; otherwise the pinhole cameras themselves. The images are rendered through the true
+The cameras are ``PolynomialCamera`` models (cubic, as calibrated on the rig) fitted by
+``reconstruction.calibration.calibrate_view`` from plate images rendered through the true pinhole
+cameras (the design's dual-plane plate at three depths). The images are rendered through the true
 pinhole cameras by ``sim.render`` (a different model from the projector). Every part runs in its own
 subprocess so that each peak memory is its own.
 
@@ -64,22 +64,48 @@ def pinhole_cameras(grid: Grid) -> list[PinholeCamera]:
     return cams
 
 
-def reconstruction_cameras(grid: Grid) -> tuple[list, str]:
-    """Polynomial cameras fitted to the pinhole cameras if the model exists, else the pinholes."""
-    pinholes = pinhole_cameras(grid)
-    try:
-        from reconstruction.polynomial import PolynomialCamera
-    except ImportError:
-        return pinholes, "pinhole (reconstruction.polynomial not available)"
+PLATE_Z_MM = (-15.0, 0.0, 15.0)
+"""Plate positions of the calibration traverse (a single dual-plane position cannot fix the cubic model
+over a 40 mm deep volume: docs/calibration.md)."""
+
+
+def part_calibrate(scale: str, workdir: Path) -> dict:
+    """Fit a polynomial camera per view from rendered dual-plane plate images (a three-position traverse)."""
+    from reconstruction.calibration import (
+        PLATES,
+        PlatePlacement,
+        calibrate_view,
+        reprojection_error,
+        volume_points,
+    )
+    from reconstruction.camera_io import save_camera_json
+    from sim.plate import render_plate, uneven_illumination
+
+    grid = SCALES[scale]["grid"]
     lo = np.asarray(grid.origin_mm)
     hi = lo + np.asarray(grid.shape) * grid.spacing_mm
-    axes = [np.linspace(lo[k], hi[k], n) for k, n in enumerate((9, 11, 5))]
-    world = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    cams = [PolynomialCamera.fit(world, cam.project(world), cam.image_shape, order=3) for cam in pinholes]
-    fitted = [c[0] if isinstance(c, tuple) else c for c in cams]
-    rms = max(float(np.sqrt(np.mean(np.sum((c.project(world) - p.project(world)) ** 2, axis=1))))
-              for c, p in zip(fitted, pinholes, strict=True))
-    return fitted, f"polynomial (order 3, fitted to pinhole-projected points; worst RMS {rms:.3f} px)"
+    centre = 0.5 * (lo + hi)
+    plate = PLATES["design-dual-plane"]
+    placements = [PlatePlacement((centre[0], centre[1], z)) for z in PLATE_Z_MM]
+    points = volume_points(*((lo[k], hi[k]) for k in range(3)))
+    t0 = time.perf_counter()
+    accuracy = []
+    for k, truth in enumerate(pinhole_cameras(grid)):
+        rng = np.random.default_rng(k)
+        images = [render_plate(truth, plate, placement, blur_sigma_px=1.0, noise_std=2.0, rng=rng,
+                               illumination=uneven_illumination(truth.image_shape)) for placement in placements]
+        calibration = calibrate_view(images, plate, placements=placements, view=f"view {k}")
+        save_camera_json(calibration.camera, workdir / f"{scale}_camera_{k:02d}.json")
+        accuracy.append(reprojection_error(calibration.camera, truth, points).rms_px)
+    return {"calibrate_s": time.perf_counter() - t0, "worst_rms_px": max(accuracy)}
+
+
+def reconstruction_cameras(scale: str, workdir: Path) -> tuple[list, str]:
+    """The polynomial cameras of :func:`part_calibrate` (fitted from rendered plate images)."""
+    from reconstruction.camera_io import load_camera_json
+
+    cams = [load_camera_json(workdir / f"{scale}_camera_{k:02d}.json") for k in range(N_VIEWS)]
+    return cams, f"{type(cams[0]).__name__} fitted from rendered plates ({len(PLATE_Z_MM)}-position traverse)"
 
 
 def peak_memory_mb() -> float:
@@ -112,7 +138,7 @@ def _warm_up() -> None:
 
 def part_matrix_free(scale: str, workdir: Path) -> dict:
     grid = SCALES[scale]["grid"]
-    cams, camera_model = reconstruction_cameras(grid)
+    cams, camera_model = reconstruction_cameras(scale, workdir)
     images = list(np.load(workdir / f"{scale}_images.npy"))
     _warm_up()
     t0 = time.perf_counter()
@@ -141,7 +167,7 @@ def part_matrix_free(scale: str, workdir: Path) -> dict:
 def part_csr(scale: str, workdir: Path) -> dict:
     """The same MFG + block MART with an explicit CSR matrix per view (scipy.sparse matvecs)."""
     grid = SCALES[scale]["grid"]
-    cams, camera_model = reconstruction_cameras(grid)
+    cams, camera_model = reconstruction_cameras(scale, workdir)
     images = list(np.load(workdir / f"{scale}_images.npy"))
     _warm_up()
     t0 = time.perf_counter()
@@ -182,7 +208,7 @@ def part_csr(scale: str, workdir: Path) -> dict:
             "nnz": nnz, "matrix_mb": matrix_mb}
 
 
-PARTS = {"render": part_render, "matrix-free": part_matrix_free, "csr": part_csr}
+PARTS = {"render": part_render, "calibrate": part_calibrate, "matrix-free": part_matrix_free, "csr": part_csr}
 
 
 # ----------------------------------------------------------------------------------------- driver
@@ -202,6 +228,9 @@ def report() -> None:
         r = run_part("render", "full", workdir)
         print(f"(a) full scale: rendered phantom in {r['render_s']:.1f} s "
               f"({100 * r['nonzero_fraction']:.1f} % non-zero voxels)")
+        c = run_part("calibrate", "full", workdir)
+        print(f"    calibrated {N_VIEWS} polynomial cameras from rendered plates in {c['calibrate_s']:.1f} s; "
+              f"worst accuracy over the volume {c['worst_rms_px']:.3f} px RMS")
         a = run_part("matrix-free", "full", workdir)
         updates = ITERATIONS * N_VIEWS * a["voxels"]
         its = sum(a["iterations_s"])
@@ -215,6 +244,7 @@ def report() -> None:
         print(f"    peak memory {a['peak_memory_mb'] / 1024:.2f} GB   [target < 3 GB];  Q = {a['q']:.4f}")
 
         r = run_part("render", "reduced", workdir)
+        run_part("calibrate", "reduced", workdir)
         mf = run_part("matrix-free", "reduced", workdir)
         csr = run_part("csr", "reduced", workdir)
         print(f"(b) reduced scale 160x200x160 = {mf['voxels'] / 1e6:.2f} M voxels, {N_VIEWS} views "
