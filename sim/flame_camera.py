@@ -1,0 +1,415 @@
+"""What the simulated camera sees: the flame and the calibration plate through the quartz enclosure.
+
+- :func:`view_camera`: the camera on the hinge at a view angle (``sim.optics.hinge_pinhole`` with the
+  rig's hinge, lens and pixel pitch, cropped to the frame shape about the sensor centre) looking through
+  the enclosure (``RefractedCamera``; 310 nm for OH*, 550 nm for the visible-light calibration),
+  tabulated over a box for speed.
+- :func:`render_basis`: images of the five basis fields of :class:`sim.flame.VFlame` through that
+  camera. Each voxel is resampled (trilinear, ``supersample`` per axis), projected once, and spread
+  with the renderer's pixel-integrated Gaussian (``sim.render``, ``sigma_px``); the depth-dependent lens
+  blur (``RefractedCamera.blur_diameter_px``, a disc of diameter c taken as a Gaussian of sigma c / 4)
+  is applied by sorting the voxels into blur classes of ``blur_step_px`` and blurring each class's
+  image. An optional reflection: the flame mirrored in a plane behind it (``reflection_plane_z_mm``,
+  default the inner tube's surface behind the burner, 20 mm behind its axis) with a fraction
+  ``reflection_fraction`` of its emission: the self-reflection the thesis saw as an artifact (5.4.3).
+- :class:`FlameFrames`: the SimRig frame source ``frames(times_s, (rows, cols))``. Per view angle and
+  frame shape it renders the basis images once; each frame is then the mean image plus the four basis
+  images weighted by the flame's coefficients at the frame's time (exact for every phase and nodal-line
+  orientation, one pass per frame), through the intensifier noise and the 12-bit ADC.
+- :class:`CameraStand`: where the operator put the camera (the hinge angle; the real camera is moved by
+  hand, so the simulator takes it over the simulator link) and whether the calibration plate is in the
+  burner; :class:`PlateFrames` renders the plate at 550 nm with uneven lighting and depth-dependent
+  defocus through the same optics when it is.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+import scipy.ndimage
+
+from ctc.config import RigConfig
+from reconstruction.calibration.plate import PLATES, DualPlanePlate, PlatePlacement
+from reconstruction.grid import Grid
+from sim.flame import N_BASIS, FlameAcoustics, VFlame
+from sim.frame_sources import IntensifierNoise
+from sim.optics import Enclosure, RefractedCamera, TabulatedCamera, ThinLens, hinge_pinhole
+from sim.plate import render_plate, uneven_illumination
+from sim.render import _gaussian_table, _splat
+
+FLAME_BOX_MM = ((-22.0, 22.0), (0.0, 46.0), (-22.0, 22.0))
+"""Where the simulated flame is rendered from (covers the V-flame and the reconstruction volume)."""
+
+FLAME_NOISE = IntensifierNoise()
+"""Default noise of flame frames: intensifier shot noise, dark offset, read noise, 12-bit ADC."""
+PLATE_NOISE = IntensifierNoise(counts_per_photoelectron=1.0, dark_counts=0.0)
+"""Default noise of plate frames (visible light, no intensifier gain): shot and read noise, 12 bits."""
+
+PLATE_WAVELENGTH_NM = 550.0
+OH_WAVELENGTH_NM = 310.0
+
+
+def view_camera(
+    rig: RigConfig,
+    view_angle_deg: float,
+    image_shape: tuple[int, int] = (400, 640),
+    *,
+    wavelength_nm: float = OH_WAVELENGTH_NM,
+    enclosure: bool = True,
+    f_number: float | None = None,
+) -> RefractedCamera:
+    """The camera on the rig's hinge at ``view_angle_deg`` through the enclosure (exact refraction).
+
+    ``enclosure=False`` removes the glass (the thesis's refraction test); ``f_number`` overrides the
+    lens's (a stopped-down calibration).
+    """
+    hinge, lens_cfg = rig.camera.hinge, rig.camera.lens
+    lens = ThinLens(lens_cfg.focal_length_mm, f_number or lens_cfg.f_number, hinge.distance_mm)
+    pitch_mm = rig.camera.pixel_pitch_um * 1e-3
+    base = hinge_pinhole(
+        view_angle_deg,
+        distance_mm=hinge.distance_mm,
+        height_mm=hinge.height_mm,
+        lens=lens,
+        pixel_pitch_mm=pitch_mm,
+        image_shape=(int(image_shape[0]), int(image_shape[1])),
+    )
+    glass = Enclosure.from_rig(rig) if enclosure else None
+    return RefractedCamera(base, glass, wavelength_nm, lens=lens, pixel_pitch_mm=pitch_mm)
+
+
+def tabulated(camera: RefractedCamera, box_mm=FLAME_BOX_MM, step_mm: float = 2.0) -> TabulatedCamera:
+    """``camera.tabulated`` over ``box_mm`` ((lo, hi) per axis)."""
+    lower = tuple(b[0] for b in box_mm)
+    upper = tuple(b[1] for b in box_mm)
+    return camera.tabulated(lower, upper, step_mm)
+
+
+def _active_samples(basis: np.ndarray, grid: Grid, supersample: int):
+    """Sub-voxel points (N, 3), their values per basis field (5, N) and their voxel's index (N,)."""
+    active = scipy.ndimage.binary_dilation(basis[0] != 0, structure=np.ones((3, 3, 3), bool))
+    idx = np.argwhere(active)
+    offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
+    sub = np.stack(np.meshgrid(offsets, offsets, offsets, indexing="ij"), axis=-1).reshape(-1, 3)
+    coords = (idx[:, None, :] + sub[None, :, :]).reshape(-1, 3)
+    values = np.stack(
+        [scipy.ndimage.map_coordinates(b, coords.T, order=1, mode="nearest") for b in basis]
+    )
+    keep = values[0] > 0
+    points = np.asarray(grid.origin_mm) + (coords[keep] + 0.5) * grid.spacing_mm
+    scale = grid.spacing_mm**3 / supersample**3  # emission per sample, in field x mm^3
+    voxel = np.repeat(np.arange(len(idx)), len(sub))[keep]
+    return points, values[:, keep] * scale, idx, voxel
+
+
+def _px_per_mm(camera, grid: Grid) -> float:
+    """Magnification of ``camera`` at the grid centre (largest of X, Y, Z), px per mm."""
+    centre = np.asarray(grid.origin_mm) + 0.5 * np.asarray(grid.shape) * grid.spacing_mm
+    points = np.vstack([centre, centre + np.eye(3)])
+    uv = camera.project(points)
+    return float(np.max(np.linalg.norm(uv[1:] - uv[0], axis=1)))
+
+
+def render_basis(
+    basis: np.ndarray,
+    grid: Grid,
+    camera,
+    *,
+    sigma_px: float = 0.5,
+    supersample: int = 1,
+    depth_blur: bool = True,
+    blur_step_px: float = 0.5,
+    reflection_fraction: float = 0.0,
+    reflection_plane_z_mm: float = -20.0,
+) -> np.ndarray:
+    """Images ``(5, rows, cols)`` float32 of the basis fields (emission x mm^3 per pixel).
+
+    ``camera`` needs ``project`` and, with ``depth_blur``, ``blur_diameter_px`` (a ``RefractedCamera`` or
+    its tabulated form). Samples lie ``h`` = voxel / ``supersample`` apart (several pixels on a coarse
+    grid), so each is spread by ``sigma_px`` and then, with the depth blur, by a Gaussian of at least
+    ``h / 2`` (in pixels): a coarse grid renders smooth, at the price of that much extra blur.
+    """
+    points, values, voxel_idx, voxel_of = _active_samples(np.asarray(basis, np.float32), grid, supersample)
+    centres = np.asarray(grid.origin_mm) + (voxel_idx + 0.5) * grid.spacing_mm
+    if reflection_fraction > 0:
+        mirror = np.array([1.0, 1.0, -1.0])
+        shift = np.array([0.0, 0.0, 2 * reflection_plane_z_mm])
+        n_vox = len(centres)
+        points = np.vstack([points, points * mirror + shift])
+        values = np.hstack([values, reflection_fraction * values])
+        centres = np.vstack([centres, centres * mirror + shift])
+        voxel_of = np.concatenate([voxel_of, voxel_of + n_vox])
+    rows, cols = camera.image_shape
+    uv = np.ascontiguousarray(camera.project(points), dtype=np.float64)
+    spacing_sigma = 0.5 * _px_per_mm(camera, grid) * grid.spacing_mm / supersample
+    lens_sigma = np.zeros(len(centres))
+    if depth_blur:
+        lens_sigma = np.nan_to_num(camera.blur_diameter_px(centres), nan=0.0) / 4.0
+    voxel_class = np.rint(np.hypot(lens_sigma, spacing_sigma) / blur_step_px).astype(np.int64)
+    sample_class = voxel_class[voxel_of]
+    radius = int(math.ceil(3.0 * sigma_px))
+    table = _gaussian_table(float(sigma_px), radius)
+    threads = numba.get_num_threads()
+    images = np.zeros((N_BASIS, rows, cols), np.float64)
+    for k in np.unique(sample_class):
+        pick = np.flatnonzero(sample_class == k)
+        uv_k = np.ascontiguousarray(uv[pick])
+        blur_sigma = k * blur_step_px
+        for b in range(N_BASIS):
+            acc = np.zeros((threads, rows, cols), np.float64)
+            _splat(uv_k, np.ascontiguousarray(values[b, pick], dtype=np.float64), table, radius, acc)
+            layer = acc.sum(axis=0)
+            if blur_sigma > 0:
+                layer = scipy.ndimage.gaussian_filter(layer, blur_sigma, mode="constant")
+            images[b] += layer
+    return images.astype(np.float32)
+
+
+@numba.njit(cache=True)
+def _combine_counts(images, coeffs, limit, out):  # pragma: no cover - compiled
+    """out[k] = clip(rint(images[0] + sum_j coeffs[k, j] images[j + 1]), 0, limit)."""
+    rows, cols = images.shape[1], images.shape[2]
+    for k in range(out.shape[0]):
+        c0, c1, c2, c3 = coeffs[k, 0], coeffs[k, 1], coeffs[k, 2], coeffs[k, 3]
+        for r in range(rows):
+            for c in range(cols):
+                value = np.rint(
+                    images[0, r, c] + c0 * images[1, r, c] + c1 * images[2, r, c]
+                    + c2 * images[3, r, c] + c3 * images[4, r, c]
+                )
+                out[k, r, c] = 0 if value < 0 else (limit if value > limit else np.uint16(value))
+
+
+def frames_from_basis(
+    images: np.ndarray,
+    coefficients: np.ndarray,
+    noise: IntensifierNoise | None,
+    rng: np.random.Generator,
+    bit_depth: int = 12,
+) -> np.ndarray:
+    """uint16 frames ``(n, rows, cols)`` from basis images in counts and per-frame coefficients."""
+    images = np.ascontiguousarray(images, dtype=np.float32)
+    coefficients = np.ascontiguousarray(coefficients, dtype=np.float32).reshape(-1, N_BASIS - 1)
+    out = np.empty((len(coefficients), *images.shape[1:]), np.uint16)
+    if noise is None:
+        _combine_counts(images, coefficients, 2**bit_depth - 1, out)
+        return out
+    for start in range(0, len(coefficients), 32):
+        c = coefficients[start : start + 32]
+        expected = images[0] + np.tensordot(c, images[1:], axes=1)
+        out[start : start + 32] = noise.apply(expected, rng)
+    return out
+
+
+@dataclass
+class PlateState:
+    """The calibration plate: in the burner or not, and where (``PlatePlacement``)."""
+
+    inserted: bool = False
+    placement: PlatePlacement = field(default_factory=lambda: PlatePlacement((0.0, 25.0, 0.0)))
+    plate: DualPlanePlate = field(default_factory=lambda: PLATES["design-dual-plane"])
+
+
+class CameraStand:
+    """The operator's side of the simulated camera: the hinge angle and the calibration plate.
+
+    The real camera is moved by hand along its hinge; in the simulator the angle is set over the link
+    (``camera.set_view_angle``) and checked against ``camera.hinge``'s range.
+    """
+
+    def __init__(self, rig: RigConfig, view_angle_deg: float = 0.0) -> None:
+        self.rig = rig
+        self._lock = threading.Lock()
+        self._angle = 0.0
+        self.plate = PlateState()
+        self.set_view_angle(view_angle_deg)
+
+    @property
+    def view_angle_deg(self) -> float:
+        with self._lock:
+            return self._angle
+
+    def set_view_angle(self, angle_deg: float) -> float:
+        hinge = self.rig.camera.hinge
+        angle = float(angle_deg)
+        if not (math.isfinite(angle) and hinge.min_angle_deg <= angle <= hinge.max_angle_deg):
+            raise ValueError(
+                f"view angle {angle_deg!r} deg is off the hinge: allowed "
+                f"{hinge.min_angle_deg:g}..{hinge.max_angle_deg:g} deg (camera.hinge)"
+            )
+        with self._lock:
+            self._angle = angle
+        return angle
+
+    def set_plate(
+        self,
+        inserted: bool | None = None,
+        origin_mm: tuple[float, float, float] | None = None,
+        yaw_deg: float | None = None,
+    ) -> PlateState:
+        """Insert or remove the plate and/or move it; returns the new state."""
+        with self._lock:
+            state = self.plate
+            placement = state.placement
+            if origin_mm is not None or yaw_deg is not None:
+                origin = tuple(float(v) for v in (origin_mm if origin_mm is not None else placement.origin_mm))
+                if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
+                    raise ValueError(f"plate origin_mm = {origin_mm!r}: three finite numbers (mm)")
+                placement = PlatePlacement(origin, float(yaw_deg if yaw_deg is not None else placement.yaw_deg))
+            self.plate = PlateState(state.inserted if inserted is None else bool(inserted), placement, state.plate)
+            return self.plate
+
+
+class PlateFrames:
+    """Frames of the calibration plate through the enclosure at 550 nm (cached per view and shape).
+
+    ``dot_counts`` / ``plate_counts``: levels of a dot and of the bare plate; ``lighting_gradient`` and
+    ``vignetting``: uneven lighting (``sim.plate.uneven_illumination``); ``defocus``: each dot blurred by
+    the lens's blur circle at its depth (``f_number`` overrides the lens's, e.g. a stopped-down
+    calibration); ``noise``: read noise and 12-bit ADC.
+    """
+
+    def __init__(
+        self,
+        rig: RigConfig,
+        *,
+        dot_counts: float = 2500.0,
+        plate_counts: float = 300.0,
+        lighting_gradient: float = 0.5,
+        vignetting: float = 0.3,
+        defocus: bool = True,
+        f_number: float | None = None,
+        supersample: int = 2,
+        noise: IntensifierNoise | None = PLATE_NOISE,
+        seed: int = 0,
+    ) -> None:
+        self.rig = rig
+        self.dot_counts, self.plate_counts = dot_counts, plate_counts
+        self.lighting_gradient, self.vignetting = lighting_gradient, vignetting
+        self.defocus, self.f_number, self.supersample = defocus, f_number, supersample
+        self.noise = noise
+        self._rng = np.random.default_rng(seed)
+        self._cache: dict[tuple, np.ndarray] = {}
+        self._lock = threading.Lock()
+
+    def image(self, view_angle_deg: float, shape: tuple[int, int], state: PlateState) -> np.ndarray:
+        """Expected counts (rows, cols) of the plate seen from ``view_angle_deg``."""
+        key = (float(view_angle_deg), tuple(shape), state.placement, state.plate.name)
+        with self._lock:
+            if key not in self._cache:
+                self._cache = {key: self._render(view_angle_deg, shape, state)}  # keep the latest only
+            return self._cache[key]
+
+    def _render(self, view_angle_deg: float, shape: tuple[int, int], state: PlateState) -> np.ndarray:
+        exact = view_camera(
+            self.rig, view_angle_deg, shape, wavelength_nm=PLATE_WAVELENGTH_NM, f_number=self.f_number
+        )
+        plate, placement = state.plate, state.placement
+        dots = plate.dots(placement).world_mm
+        margin = plate.dot_diameter_mm + 1.0
+        box = tuple((float(dots[:, k].min() - margin), float(dots[:, k].max() + margin)) for k in range(3))
+        camera = tabulated(exact, box, step_mm=2.0)
+        blur = 0.0
+        if self.defocus:
+            def blur(points_mm: np.ndarray) -> np.ndarray:
+                return np.nan_to_num(camera.blur_diameter_px(points_mm), nan=0.0) / 4.0
+
+        illumination = uneven_illumination(shape, gradient=self.lighting_gradient, vignetting=self.vignetting)
+        return render_plate(
+            camera, plate, placement, dot_level=self.dot_counts, plate_level=self.plate_counts,
+            supersample=self.supersample, blur_sigma_px=blur, illumination=illumination,
+        )  # fmt: skip
+
+    def __call__(self, times_s: np.ndarray, shape: tuple[int, int], view_angle_deg: float,
+                 state: PlateState) -> np.ndarray:  # fmt: skip
+        expected = self.image(view_angle_deg, shape, state)
+        n = len(np.atleast_1d(times_s))
+        if self.noise is None:
+            return np.repeat(np.clip(np.rint(expected), 0, 4095).astype(np.uint16)[None], n, axis=0)
+        with self._lock:
+            return np.stack([self.noise.apply(expected, self._rng) for _ in range(n)]).reshape(n, *shape)
+
+
+class FlameFrames:
+    """The SimRig frame source: the simulated flame through the enclosure at the stand's view angle.
+
+    ``frames(times_s, (rows, cols)) -> uint16 (n, rows, cols)``. Dark frames while the flame is out; when
+    lit, the flame at each time: its coefficients from the acoustic field at the flame
+    (:class:`sim.flame.FlameAcoustics`; zero below ``forced_threshold_pa``, the mean flame). The basis
+    images are rendered per (view angle, shape, forcing frequency) on a grid of ``voxels_per_mm`` over
+    :data:`FLAME_BOX_MM` and kept (the latest few).
+    """
+
+    def __init__(
+        self,
+        rig: RigConfig,
+        acoustics: FlameAcoustics,
+        flame_lit: Callable[[], bool],
+        view_angle_deg: Callable[[], float],
+        *,
+        flame: VFlame | None = None,
+        voxels_per_mm: float = 2.0,
+        counts_per_emission: float = 18000.0,
+        forced_threshold_pa: float = 20.0,
+        reflection_fraction: float = 0.0,
+        noise: IntensifierNoise | None = FLAME_NOISE,
+        seed: int = 0,
+    ) -> None:
+        self.rig = rig
+        self.acoustics = acoustics
+        self.flame_lit = flame_lit
+        self.view_angle_deg = view_angle_deg
+        self.flame = flame or VFlame()
+        self.grid = Grid(*FLAME_BOX_MM, voxels_per_mm=voxels_per_mm)
+        self.counts_per_emission = float(counts_per_emission)
+        """Counts per unit of emission x mm^3 reaching a pixel (sets the brightness)."""
+        self.forced_threshold_pa = float(forced_threshold_pa)
+        self.reflection_fraction = float(reflection_fraction)
+        self.noise = noise
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.Lock()
+        self._images: dict[tuple, np.ndarray] = {}
+
+    def coefficients(self, times_s: np.ndarray) -> tuple[np.ndarray, float]:
+        """The flame's coefficients ``(n, 4)`` at ``times_s`` and the forcing frequency (0: unforced)."""
+        t = np.asarray(times_s, dtype=np.float64).reshape(-1)
+        p, u, freq = self.acoustics.at(t)
+        if freq == 0.0 or (np.abs(p).max(initial=0.0) < self.forced_threshold_pa
+                           and np.abs(u).max(initial=0.0) < self.forced_threshold_pa):  # fmt: skip
+            return np.zeros((t.size, N_BASIS - 1)), 0.0
+        return self.flame.coefficients(p, u, 2 * np.pi * freq * t), freq
+
+    def basis_images(self, view_angle_deg: float, shape: tuple[int, int], freq_hz: float) -> np.ndarray:
+        """Basis images in counts ``(5, rows, cols)`` for one view, shape and forcing frequency."""
+        key = (round(float(view_angle_deg), 6), tuple(int(s) for s in shape), round(float(freq_hz), 1))
+        with self._lock:
+            if key not in self._images:
+                camera = tabulated(view_camera(self.rig, view_angle_deg, shape))
+                basis = self.flame.basis(self.grid, freq_hz)
+                images = render_basis(basis, self.grid, camera, reflection_fraction=self.reflection_fraction)
+                if len(self._images) >= 4:
+                    self._images.pop(next(iter(self._images)))
+                self._images[key] = images * self.counts_per_emission
+            return self._images[key]
+
+    def expected(self, times_s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """Noiseless expected counts (n, rows, cols) float32 of the lit flame at ``times_s``."""
+        coeffs, freq = self.coefficients(times_s)
+        images = self.basis_images(self.view_angle_deg(), shape, freq)
+        return images[0] + np.tensordot(coeffs.astype(np.float32), images[1:], axes=1)
+
+    def __call__(self, times_s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        shape = (int(shape[0]), int(shape[1]))
+        t = np.asarray(times_s, dtype=np.float64).reshape(-1)
+        if not self.flame_lit():
+            dark = np.zeros((N_BASIS, *shape), np.float32)
+            return frames_from_basis(dark, np.zeros((t.size, N_BASIS - 1)), self.noise, self._rng)
+        coeffs, freq = self.coefficients(t)
+        images = self.basis_images(self.view_angle_deg(), shape, freq)
+        with self._lock:
+            return frames_from_basis(images, coeffs, self.noise, self._rng)
