@@ -12,18 +12,20 @@ Forced response (ours, documented; a linear flame response with convective delay
 ``rho c u``, positive ACW = +X at the investigated burner) that :class:`FlameAcoustics` takes from
 :class:`sim.annulus.AnnulusAcoustics`:
 
-    E(x, t) = E0(x) [1 + m_q Re{z_q(t) e^{i kappa s}} + m_t xi(x) Re{z_t(t) e^{i kappa s}}]
+    E(x, t) = E0(x) [1 + m_q Re{z_q(t) e^{i kappa_q s}} + m_t xi(x) Re{z_t(t) e^{i kappa_t s}}]
 
 - ``z_q = sat(P) e^{-i omega t} e^{i lag_q}``: the heat release follows the pressure at the flame
   (``sat(c) = c / |c| tanh(|c| / saturation_pa)``: the response saturates, so the field stays > 0);
 - ``z_t = sat(U) e^{-i omega t} e^{i lag_t}``: the transverse velocity makes the two sides of the flame
   respond in opposite senses, ``xi = -(x . e_x) / r_c(s)`` clipped to +-1, strongest on the side the
-  wave comes from: the ACW spinning component (``U = P``) hits the flame from the negative X side (the
+  wave comes from, fading along the sheet (``transverse_decay_mm``): the ACW spinning component (``U = P``) hits the flame from the negative X side (the
   thesis's observation, 5.4.3). A standing mode has ``U = 0`` at its pressure antinode (symmetric
   response) and ``P = 0`` at its node (only the asymmetric response), so the flame varies with the
   nodal-line orientation as the mode turns;
-- ``e^{i kappa s}`` with ``kappa = 2 pi f / convection_speed_m_s``: the disturbance is convected along
-  the sheet, so the flame's response is a travelling wrinkle, not a uniform flicker.
+- ``e^{i kappa_t s}`` with ``kappa_t = 2 pi f / convection_speed_m_s``: the transverse disturbance is
+  convected along the sheet, so it is a travelling wrinkle, not a uniform flicker; the heat-release
+  modulation travels faster (``heat_release_speed_m_s``), so the total heat release varies over the
+  cycle as the thesis saw (5.4.3).
 
 So the field is a first-order Fourier series in the forcing phase whose coefficients depend on the
 nodal-line orientation: ``E = B0 + c1 B1 + c2 B2 + c3 B3 + c4 B4`` with five fixed basis fields
@@ -57,21 +59,28 @@ class VFlame:
     length_mm: float = 40.0
     base_mm: tuple[float, float, float] = (0.0, 0.5, 0.0)
     axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
-    heat_release_gain: float = 0.3
+    heat_release_gain: float = 0.25
     """``m_q``: fractional heat-release modulation at saturated pressure."""
-    transverse_gain: float = 0.4
+    transverse_gain: float = 0.6
     """``m_t``: fractional antisymmetric modulation at saturated transverse velocity."""
     saturation_pa: float = 300.0
     lag_q_deg: float = 45.0
     lag_t_deg: float = 90.0
-    convection_speed_m_s: float = 18.0
-    """Speed at which disturbances travel along the sheet (about the bulk velocity)."""
+    convection_speed_m_s: float = 30.0
+    """Speed at which the transverse disturbance travels along the sheet (faster than the
+    18 m/s bulk velocity: the burnt gas accelerates)."""
+    transverse_decay_mm: float = 15.0
+    """The transverse response fades along the sheet as ``exp(-s / transverse_decay_mm)``: the wave acts
+    most on the flame's root (the thesis saw the lower brush on the negative X side roll up)."""
+    heat_release_speed_m_s: float = 60.0
+    """Phase speed of the heat-release modulation along the sheet (faster than the flow: the supply of
+    reactants is modulated nearly at once along the flame, so the total heat release varies)."""
     cutoff: float = 0.01
     """The mean field is set to zero below this (so it has a compact support that renders fast)."""
 
     def __post_init__(self) -> None:
         for name in ("bluff_body_diameter_mm", "thickness_mm", "length_mm", "saturation_pa",
-                     "convection_speed_m_s"):  # fmt: skip
+                     "convection_speed_m_s", "heat_release_speed_m_s", "transverse_decay_mm"):  # fmt: skip
             if not getattr(self, name) > 0:
                 raise ValueError(f"VFlame.{name} = {getattr(self, name)!r}: must be > 0")
         if not 0 <= self.half_angle_deg < 80:
@@ -112,13 +121,15 @@ class VFlame:
         """The five basis fields (5, N) at points: ``E = B0 + sum_k c_k B_k``."""
         s, _, x = self._frame(points_mm)
         e0 = self.mean(points_mm)
-        kappa_per_mm = 2 * np.pi * freq_hz / (self.convection_speed_m_s * 1e3)
-        phase = kappa_per_mm * np.clip(s, 0.0, None)
-        c, sn = np.cos(phase), np.sin(phase)
-        xi = np.clip(-x / self.sheet_radius_mm(np.clip(s, 0.0, None)), -1.0, 1.0)
-        mq, mt = self.heat_release_gain * e0, self.transverse_gain * xi * e0
+        s = np.clip(s, 0.0, None)
+        phase_q = 2 * np.pi * freq_hz / (self.heat_release_speed_m_s * 1e3) * s
+        phase_t = 2 * np.pi * freq_hz / (self.convection_speed_m_s * 1e3) * s
+        xi = np.clip(-x / self.sheet_radius_mm(s), -1.0, 1.0)
+        mq = self.heat_release_gain * e0
+        mt = self.transverse_gain * xi * np.exp(-s / self.transverse_decay_mm) * e0
         # Re{z e^{i phase}} = Re z cos(phase) - Im z sin(phase)
-        return np.stack([e0, mq * c, -mq * sn, mt * c, -mt * sn])
+        return np.stack([e0, mq * np.cos(phase_q), -mq * np.sin(phase_q), mt * np.cos(phase_t),
+                         -mt * np.sin(phase_t)])  # fmt: skip
 
     def basis(self, grid: Grid, freq_hz: float) -> np.ndarray:
         """The basis fields on ``grid``: float32 ``(5, nx, ny, nz)``."""

@@ -34,6 +34,8 @@ from sim.annulus import AnnulusAcoustics
 from sim.camera_server import DarkFrames, SimCamera, serve_camera
 from sim.daq import SimDaq
 from sim.exposure_pulses import exposure_voltage
+from sim.flame import FlameAcoustics
+from sim.flame_camera import CameraStand, FlameFrames, PlateFrames
 from sim.flame_frames import SyntheticFlameFrames
 from sim.rig_model import SimRig
 from sim.tga1244 import TGA1244Emulator
@@ -179,12 +181,25 @@ def start_acoustics(ctx: ServeContext) -> None:
     acoustics = AnnulusAcoustics.from_rig(rig)
     model.add_submodel("acoustics", acoustics)
     model.add_submodel("chamber_heat", ChamberHeat(model, acoustics, rig.sim.chamber_hot))
-    model.frame_source = SyntheticFlameFrames(
-        acoustics,
-        lambda: model.flame_lit,
-        flame_azimuth_deg=rig.burners.azimuths_deg[0],
-        seed=rig.sim.seed,
-    )
+    stand = CameraStand(rig, rig.sim.view_angle_deg)
+    model.add_submodel("camera_stand", stand)
+    if rig.sim.frame_source == "flame":
+        model.frame_source = FlameFrames(
+            rig,
+            FlameAcoustics(acoustics, rig.burners.azimuths_deg[0]),
+            lambda: model.flame_lit,
+            lambda: stand.view_angle_deg,
+            voxels_per_mm=rig.sim.flame_voxels_per_mm,
+            reflection_fraction=rig.sim.flame_reflection_fraction,
+            seed=rig.sim.seed,
+        )
+    else:
+        model.frame_source = SyntheticFlameFrames(
+            acoustics,
+            lambda: model.flame_lit,
+            flame_azimuth_deg=rig.burners.azimuths_deg[0],
+            seed=rig.sim.seed,
+        )
     model.advance()
 
 
@@ -205,16 +220,27 @@ def start_tga1244(ctx: ServeContext) -> None:
 
 
 def start_camera(ctx: ServeContext) -> None:
-    """The simulated camera on the simulator link (``camera.*``), seeing ``model.frame_source``."""
+    """The simulated camera on the simulator link (``camera.*``), seeing ``model.frame_source``, or the
+    calibration plate through the same optics while it is inserted (``model.camera_stand``).
+
+    Simulator-only methods (the operator's hands; no driver calls them): ``camera.set_view_angle
+    {angle_deg}`` and ``camera.view_angle`` (the hinge angle, moved by hand on the rig), ``rig.plate
+    {inserted?, origin_mm?, yaw_deg?}`` (insert, remove or move the plate; returns the state).
+    """
     config = ctx.rig.camera
     if config.backend != "sim" or not is_sim_endpoint(config.endpoint):
         return
     model = ctx.model
+    stand: CameraStand = model.camera_stand
+    plate_frames = PlateFrames(ctx.rig, seed=ctx.rig.sim.seed)
     camera: SimCamera
     dark = DarkFrames((1, 1), seed=ctx.rig.sim.seed)
 
     def frames(times_s: np.ndarray) -> np.ndarray:
         shape = camera.frame_shape
+        plate = stand.plate
+        if plate.inserted:
+            return plate_frames(times_s, shape, stand.view_angle_deg, plate)
         if model.frame_source is None:
             dark.shape = shape
             return dark(times_s)
@@ -222,9 +248,36 @@ def start_camera(ctx: ServeContext) -> None:
 
     camera = SimCamera(model.clock, frames, seed=ctx.rig.sim.seed)
     serve_camera(ctx.link, camera)
+    register_camera_stand(ctx.link, stand)
     ctx.devices["camera"] = camera
+    ctx.devices["plate_frames"] = plate_frames
     host, port = ctx.link.address
     ctx.set("camera.endpoint", f"tcp://{host}:{port}")
+
+
+def register_camera_stand(link: SimLinkServer, stand: CameraStand) -> None:
+    """``camera.set_view_angle``, ``camera.view_angle`` and ``rig.plate`` on the simulator link."""
+
+    def plate_state() -> dict[str, Any]:
+        state = stand.plate
+        return {
+            "inserted": state.inserted,
+            "origin_mm": list(state.placement.origin_mm),
+            "yaw_deg": state.placement.yaw_deg,
+            "plate": state.plate.name,
+        }
+
+    def set_view_angle(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+        return {"angle_deg": stand.set_view_angle(float(params["angle_deg"]))}, b""
+
+    def set_plate(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+        origin = params.get("origin_mm")
+        stand.set_plate(params.get("inserted"), None if origin is None else tuple(origin), params.get("yaw_deg"))
+        return plate_state(), b""
+
+    link.register("camera.set_view_angle", set_view_angle)
+    link.register("camera.view_angle", lambda p, b: ({"angle_deg": stand.view_angle_deg}, b""))
+    link.register("rig.plate", set_plate)
 
 
 def start_daq(ctx: ServeContext) -> None:

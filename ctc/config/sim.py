@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, PositiveFloat, field_validator
 
 from ctc.config.acoustics_sim import AcousticsSim
@@ -32,6 +34,25 @@ class Sim(Section):
         False,
         description="the simulated chamber's acoustics are hot (burning) whether or not the simulated flame "
         "is lit: forcing can be tuned hot without lighting it (`ctc tune-forcing --sim --hot` sets it)",
+    )
+
+    frame_source: Literal["synthetic", "flame"] = Field(
+        "synthetic",
+        description="what the simulated camera sees: 'synthetic' (sim.flame_frames, a cheap 2D stand-in) or "
+        "'flame' (sim.flame_camera: the 3D V-flame rendered through the quartz enclosure, about 1 s per "
+        "view angle and frame shape the first time)",
+    )
+    flame_voxels_per_mm: PositiveFloat = Field(
+        2.0, le=8.0, description="voxel density at which the 'flame' source renders the flame"
+    )
+    flame_reflection_fraction: float = Field(
+        0.0, ge=0.0, le=0.5,
+        description="'flame' source: fraction of the flame's emission seen again mirrored behind it (a "
+        "self-reflection); 0 = none",
+    )
+    view_angle_deg: float = Field(
+        0.0, description="hinge angle the simulated camera starts at (then set over the link: "
+        "camera.set_view_angle); the real camera is moved by hand",
     )
 
     @field_validator("alicat_firmware")
