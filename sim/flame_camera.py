@@ -90,6 +90,44 @@ def tabulated(camera: RefractedCamera, box_mm=FLAME_BOX_MM, step_mm: float = 2.0
     return camera.tabulated(lower, upper, step_mm)
 
 
+class InViewCamera:
+    """A refracting camera that refracts only points near the image: points whose straight projection
+    lands more than ``margin_px`` outside the image keep it (they are not seen either way; the glass
+    moves points by at most a few tens of pixels), which saves the exact solve for plate dots far out
+    of view next to the glass."""
+
+    def __init__(self, camera, margin_px: float = 100.0) -> None:
+        self.camera = camera
+        self.base = camera.exact.base if isinstance(camera, TabulatedCamera) else camera.base
+        self.margin_px = float(margin_px)
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        return self.camera.image_shape
+
+    def _near(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        uv = self.base.project(points)
+        rows, cols = self.image_shape
+        m = self.margin_px
+        near = (uv[:, 0] > -m) & (uv[:, 0] < cols + m) & (uv[:, 1] > -m) & (uv[:, 1] < rows + m)
+        return uv, near
+
+    def project(self, points_mm: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_mm, dtype=np.float64)
+        uv, near = self._near(p)
+        if near.any():
+            uv[near] = self.camera.project(p[near])
+        return uv
+
+    def blur_diameter_px(self, points_mm: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_mm, dtype=np.float64)
+        _, near = self._near(p)
+        out = np.zeros(len(p))
+        if near.any():
+            out[near] = self.camera.blur_diameter_px(p[near])
+        return out
+
+
 def _active_samples(basis: np.ndarray, grid: Grid, supersample: int):
     """Sub-voxel points (N, 3), their values per basis field (5, N) and their voxel's index (N,)."""
     active = scipy.ndimage.binary_dilation(basis[0] != 0, structure=np.ones((3, 3, 3), bool))
@@ -271,7 +309,8 @@ class PlateFrames:
     ``dot_counts`` / ``plate_counts``: levels of a dot and of the bare plate; ``lighting_gradient`` and
     ``vignetting``: uneven lighting (``sim.plate.uneven_illumination``); ``defocus``: each dot blurred by
     the lens's blur circle at its depth (``f_number`` overrides the lens's, e.g. a stopped-down
-    calibration); ``noise``: read noise and 12-bit ADC.
+    calibration); ``enclosure=False`` takes the glass away (the thesis's refraction test); ``noise``:
+    shot and read noise and the 12-bit ADC (``None``: the expected counts, rounded).
     """
 
     def __init__(
@@ -285,10 +324,12 @@ class PlateFrames:
         defocus: bool = True,
         f_number: float | None = None,
         supersample: int = 2,
+        enclosure: bool = True,
         noise: IntensifierNoise | None = PLATE_NOISE,
         seed: int = 0,
     ) -> None:
         self.rig = rig
+        self.enclosure = enclosure
         self.dot_counts, self.plate_counts = dot_counts, plate_counts
         self.lighting_gradient, self.vignetting = lighting_gradient, vignetting
         self.defocus, self.f_number, self.supersample = defocus, f_number, supersample
@@ -307,13 +348,14 @@ class PlateFrames:
 
     def _render(self, view_angle_deg: float, shape: tuple[int, int], state: PlateState) -> np.ndarray:
         exact = view_camera(
-            self.rig, view_angle_deg, shape, wavelength_nm=PLATE_WAVELENGTH_NM, f_number=self.f_number
-        )
+            self.rig, view_angle_deg, shape, wavelength_nm=PLATE_WAVELENGTH_NM, f_number=self.f_number,
+            enclosure=self.enclosure,
+        )  # fmt: skip
         plate, placement = state.plate, state.placement
         dots = plate.dots(placement).world_mm
         margin = plate.dot_diameter_mm + 1.0
         box = tuple((float(dots[:, k].min() - margin), float(dots[:, k].max() + margin)) for k in range(3))
-        camera = tabulated(exact, box, step_mm=2.0)
+        camera = InViewCamera(tabulated(exact, box, step_mm=2.0))
         blur = 0.0
         if self.defocus:
             def blur(points_mm: np.ndarray) -> np.ndarray:
