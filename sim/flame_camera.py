@@ -208,11 +208,11 @@ def render_basis(
     return images.astype(np.float32)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def _combine_counts(images, coeffs, limit, out):  # pragma: no cover - compiled
     """out[k] = clip(rint(images[0] + sum_j coeffs[k, j] images[j + 1]), 0, limit)."""
     rows, cols = images.shape[1], images.shape[2]
-    for k in range(out.shape[0]):
+    for k in numba.prange(out.shape[0]):
         c0, c1, c2, c3 = coeffs[k, 0], coeffs[k, 1], coeffs[k, 2], coeffs[k, 3]
         for r in range(rows):
             for c in range(cols):
