@@ -181,7 +181,12 @@ def start_acoustics(ctx: ServeContext) -> None:
     acoustics = AnnulusAcoustics.from_rig(rig)
     model.add_submodel("acoustics", acoustics)
     model.add_submodel("chamber_heat", ChamberHeat(model, acoustics, rig.sim.chamber_hot))
-    stand = CameraStand(rig, rig.sim.view_angle_deg)
+    try:
+        stand = CameraStand(rig, rig.sim.view_angle_deg)
+    except ValueError as exc:
+        from ctc.errors import ConfigError
+
+        raise ConfigError(f"sim.view_angle_deg = {rig.sim.view_angle_deg}: {exc}") from exc
     model.add_submodel("camera_stand", stand)
     if rig.sim.frame_source == "flame":
         model.frame_source = FlameFrames(
