@@ -239,7 +239,7 @@ def phase_bin_truth(
     """The truth for a phase bin: the mean of the true field over the frames whose phase is in the bin.
 
     ``basis`` from :meth:`VFlame.basis`; ``coefficients (n, 4)`` of each frame (from the frames' times
-    through :meth:`FlameSource.coefficients`, or :func:`state_coefficients`); ``frame_phases_rad (n,)``
+    through :meth:`sim.flame_camera.FlameFrames.coefficients`, or :func:`state_coefficients`); ``frame_phases_rad (n,)``
     the phase each frame is binned by; the bin ``[lo, hi)`` wraps at 2 pi (``lo > hi`` crosses zero).
     The field is linear in the coefficients, so the mean field is the field of the mean coefficients.
     """

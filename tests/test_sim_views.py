@@ -28,7 +28,7 @@ def plate_image(theta_deg: float, glass: bool) -> np.ndarray:
     """A mean calibration image through the optics at 550 nm: uneven lighting, the lens's depth-dependent
     defocus at f/11 (a stopped-down calibration: at f/2.8 the far side of the plate at 70 degrees blurs
     into merged dots, the thesis's failed outer calibrations) and the noise left after averaging."""
-    frames = PlateFrames(RIG, f_number=11.0, enclosure=glass, noise=None)
+    frames = PlateFrames(RIG, f_number=11.0, enclosure=glass, supersample=1, noise=None)
     image = frames.image(theta_deg, SHAPE, STATE)
     return image + np.random.default_rng(int(theta_deg) + 100 + 1000 * glass).normal(0.0, 2.0, image.shape)  # noqa
 
