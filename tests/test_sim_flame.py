@@ -130,3 +130,17 @@ def test_flame_images_vary_with_the_phase_and_follow_the_cycle():
     np.testing.assert_allclose(images[0], np.clip(np.rint(expected), 0, 4095), atol=1.0)
     dark = FlameFrames(RIG, acoustics, lambda: False, lambda: 30.0)(t[:2], (40, 64))
     assert dark.dtype == np.uint16 and 20 < dark.mean() < 60  # no flame: the intensifier's dark counts
+
+
+def test_optional_self_reflection_adds_a_fainter_mirrored_flame():
+    grid = Grid((-20.0, 20.0), (0.0, 44.0), (-20.0, 20.0), voxels_per_mm=1.0)
+    basis = FLAME.basis(grid, 955.0)
+    camera = view_camera(RIG, 40.0).tabulated((-22, 0, -62), (22, 46, 22), 4.0)
+    plain = render_basis(basis, grid, camera)[0]
+    reflected = render_basis(basis, grid, camera, reflection_fraction=0.2)[0]
+    extra = reflected - plain
+    assert extra.min() > -1e-6 and 0.05 < extra.sum() / plain.sum() <= 0.2  # part of it leaves the view
+    cols = np.arange(plain.shape[1])
+    # seen from +40 degrees, the mirror image 40 mm behind the flame appears shifted sideways
+    shift = (extra.sum(axis=0) @ cols) / extra.sum() - (plain.sum(axis=0) @ cols) / plain.sum()
+    assert abs(shift) > 5.0
