@@ -14,7 +14,7 @@ from ctc.simlink import SimLinkClient, SimLinkError
 from instruments.camera import CameraSettings, open_camera
 from instruments.camera.sync import camera_run_attrs
 from reconstruction.calibration import PLATES, calibrate_run, calibrate_view
-from sim.flame_camera import PlateFrames, PlateState
+from sim.flame_camera import CameraStand, PlateFrames, PlateState
 from sim.serve import serving
 
 RIG = default_sim_rig()
@@ -90,3 +90,15 @@ def test_served_camera_records_the_plate_when_inserted_and_the_flame_otherwise(t
     assert plate_frames.shape == flame_frames.shape == (4, 400, 640)
     assert np.abs(plate_frames.mean(axis=0) - flame_frames.mean(axis=0)).mean() > 100
     assert flame_frames.max() > 1000  # the flame, seen from 30 degrees
+
+
+def test_camera_stand_checks_the_hinge_and_the_plate_placement():
+    stand = CameraStand(RIG, -70.0)
+    assert stand.view_angle_deg == -70.0 and not stand.plate.inserted
+    with pytest.raises(ValueError, match=r"view angle nan deg is off the hinge"):
+        stand.set_view_angle(float("nan"))
+    moved = stand.set_plate(origin_mm=(0.0, 20.0, -15.0))  # one step of a traverse, still out
+    assert moved.placement.origin_mm == (0.0, 20.0, -15.0) and not moved.inserted
+    assert stand.set_plate(True).placement == moved.placement  # inserting keeps the placement
+    with pytest.raises(ValueError, match="plate origin_mm"):
+        stand.set_plate(origin_mm=(0.0, 1.0))
