@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from recon_setup import clean_quality, thesis_setup
 
 from reconstruction import PLATES, PolynomialCamera, calibrate_view, quality, reconstruct
 from sim.plate import render_plate, uneven_illumination
-from recon_setup import clean_quality, thesis_setup
 
 
 def test_polynomial_cameras_from_rendered_plates_give_q_within_002_of_pinhole():
