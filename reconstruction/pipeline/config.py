@@ -1,0 +1,189 @@
+"""The processing configuration (a TOML task file): what ``ctc process`` does with a campaign.
+
+Every table has defaults (the thesis's choices where it gives them, ours otherwise), unknown keys are
+refused and every value is range-checked, so a typo never passes silently::
+
+    [phase]
+    bins = 12                     # phase bins over the forcing cycle
+    reference = "pressure"        # "pressure" (analytic phase) or "drive_fit" (fitted sinusoid)
+    reference_sensor = "P1"
+    sensor_to_flame_mm = 45.0     # acoustic delay omega L / c added to the sensor phase
+    speed_of_sound_m_s = 347.0
+
+    [grid]
+    x_mm = [-20.0, 20.0]
+    ...
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
+
+from ctc.config.base import Section
+from ctc.config.loader import parse_toml, read_text, validate
+
+METHODS = ("mart", "smart", "sart", "sirt")
+
+
+class PhaseSection(Section):
+    """How every frame gets its forcing-cycle phase and bin."""
+
+    bins: PositiveInt = Field(12, le=360, description="equal phase bins, bin 0 centred on 0 deg")
+    reference: Literal["pressure", "drive_fit"] = Field(
+        "pressure",
+        description="pressure: analytic phase of the band-passed reference pressure; "
+        "drive_fit: phase of the drive-frequency sinusoid fitted to the whole record",
+    )
+    reference_sensor: str = Field("P1", description="name in /daq sensor_names")
+    freq_hz: PositiveFloat | None = Field(None, description="forcing frequency; None: estimated per run")
+    sensor_to_flame_mm: float = Field(45.0, ge=0.0, le=1000.0, description="L in the delay omega L / c")
+    speed_of_sound_m_s: PositiveFloat = Field(347.0, le=2000.0)
+    extra_offset_deg: float = Field(0.0, ge=-360.0, le=360.0, description="added after the acoustic delay")
+    envelope_threshold: float = Field(0.3, ge=0.0, lt=1.0, description="fraction of the median envelope")
+    edge_cycles: float = Field(5.0, ge=0.0, le=1000.0, description="cycles left out at each record end")
+    nodal_bins: PositiveInt = Field(
+        1, le=36, description="second binning by nodal-line angle (0..180 deg); 1 = off"
+    )
+
+
+class GridSection(Section):
+    """The voxel box (mm, global frame) and resolution."""
+
+    x_mm: tuple[float, float] = (-20.0, 20.0)
+    y_mm: tuple[float, float] = (0.0, 50.0)
+    z_mm: tuple[float, float] = (-20.0, 20.0)
+    voxels_per_mm: PositiveFloat = Field(8.0, le=100.0)
+
+
+class ReconstructionSection(Section):
+    """The tomographic solver and the final treatment of the volumes."""
+
+    method: Literal["mart", "smart", "sart", "sirt"] = "mart"
+    iterations: int = Field(5, ge=0, le=1000)
+    relaxation: float = Field(1.0, gt=0.0, le=2.0)
+    smooth_sigma_voxels: float = Field(2.0, ge=0.0, le=50.0, description="Gaussian smoothing; 0 = off")
+    scale_volumes_to: float = Field(
+        0.0, ge=0.0, description="one factor for the mean and all phase volumes so the largest is this; 0 = off"
+    )
+
+
+class ScalingSection(Section):
+    """Scaling of the averaged images (thesis: largest count 100, one factor for a whole condition)."""
+
+    images_max: float = Field(100.0, ge=0.0, description="0 = no scaling")
+
+
+class CalibrationSection(Section):
+    """Camera calibration per view from its calibration run(s)."""
+
+    plate: str = Field("design-dual-plane", description="a named plate (reconstruction.calibration.PLATES)")
+    plate_spec: dict[str, Any] | None = Field(None, description="an inline plate (DualPlanePlate fields)")
+    placement_origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    model: Literal["polynomial", "pinhole", "two_plane"] = "polynomial"
+    order: int = Field(3, ge=1, le=3)
+    residual_limit_px: PositiveFloat = Field(0.5, description="views whose RMS fit residual exceeds it are dropped")
+
+
+class AveragingSection(Section):
+    """Streaming averages."""
+
+    chunk_frames: PositiveInt = Field(256, le=100000)
+
+
+class ViewsSection(Section):
+    """Which views to use."""
+
+    expected_deg: list[float] | None = Field(
+        None, description="views the campaign should hold; a missing one is reported (default: all found)"
+    )
+    exclude_deg: list[float] = Field(default_factory=list)
+    min_views: int = Field(2, ge=1, le=100)
+
+
+class ProcessConfig(Section):
+    """The whole processing configuration."""
+
+    phase: PhaseSection = Field(default_factory=PhaseSection)
+    grid: GridSection = Field(default_factory=GridSection)
+    reconstruction: ReconstructionSection = Field(default_factory=ReconstructionSection)
+    scaling: ScalingSection = Field(default_factory=ScalingSection)
+    calibration: CalibrationSection = Field(default_factory=CalibrationSection)
+    averaging: AveragingSection = Field(default_factory=AveragingSection)
+    views: ViewsSection = Field(default_factory=ViewsSection)
+
+    @field_validator("grid")
+    @classmethod
+    def _grid_bounds(cls, grid: GridSection) -> GridSection:
+        for name in ("x_mm", "y_mm", "z_mm"):
+            lo, hi = getattr(grid, name)
+            if not hi > lo:
+                raise ValueError(f"grid.{name} = {[lo, hi]}: the upper bound must exceed the lower")
+        return grid
+
+    @model_validator(mode="after")
+    def _plate(self) -> ProcessConfig:
+        from reconstruction.calibration import PLATES
+
+        if self.calibration.plate_spec is None and self.calibration.plate not in PLATES:
+            raise ValueError(f"calibration.plate = {self.calibration.plate!r}: known plates {sorted(PLATES)}")
+        return self
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (stored with the results)."""
+        return _to_toml(self.model_dump(mode="json"))
+
+    def digest(self, *sections: str) -> str:
+        """A short hash of the named sections (all when none): the cache key's configuration part."""
+        data = self.model_dump(mode="json")
+        chosen = {k: data[k] for k in (sections or data.keys())}
+        return hashlib.blake2b(json.dumps(chosen, sort_keys=True).encode(), digest_size=8).hexdigest()
+
+
+def load_process_config(path: str | Path | None) -> ProcessConfig:
+    """Read and validate a processing config; ``None`` gives the defaults."""
+    if path is None:
+        return ProcessConfig()
+    return validate(ProcessConfig, parse_toml(read_text(path, "processing config"), str(path)), str(path))
+
+
+def config_from_toml(text: str, source: str = "<processing config>") -> ProcessConfig:
+    """Validate a processing config given as TOML text."""
+    return validate(ProcessConfig, parse_toml(text, source), source)
+
+
+def _to_toml(data: dict[str, Any], prefix: str = "") -> str:
+    scalars, tables = [], []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            tables.append((key, value))
+        elif value is not None:
+            scalars.append(f"{key} = {_toml_value(value)}")
+    out = []
+    if scalars:
+        if prefix:
+            out.append(f"[{prefix}]")
+        out.extend(scalars)
+        out.append("")
+    for key, value in tables:
+        out.append(_to_toml(value, f"{prefix}.{key}" if prefix else key))
+    text = "\n".join(out)
+    tomllib.loads(text)  # what we store must read back
+    return text
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")
