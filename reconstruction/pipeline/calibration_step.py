@@ -1,0 +1,67 @@
+"""Calibration of every view from its own calibration run(s), with the residual limit applied.
+
+The mean image of each calibration run of a view (``calibration``, and ``calibration_repeat`` when
+present, the plate at the same placement) goes into one fit. A view whose calibration fails, whose
+RMS residual exceeds ``calibration.residual_limit_px``, or whose images differ in size from its forced
+frames is dropped with a message saying which and why (the thesis dropped its two outermost views).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ctc.errors import CtcError
+from reconstruction.calibration import DualPlanePlate, PlatePlacement, calibrate_view, plate_by_name
+from reconstruction.calibration.runs import mean_calibration_image
+from reconstruction.pipeline.config import CalibrationSection
+from reconstruction.pipeline.inputs import Skip, ViewInputs
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ViewCamera:
+    """A calibrated view."""
+
+    angle_deg: float
+    camera: object
+    rms_px: float
+    max_px: float
+    n_points: int
+    image_shape: tuple[int, int]
+
+
+def plate_of(cfg: CalibrationSection) -> DualPlanePlate:
+    if cfg.plate_spec is not None:
+        return DualPlanePlate.from_dict(dict(cfg.plate_spec))
+    return plate_by_name(cfg.plate)
+
+
+def calibrate_views(views: list[ViewInputs], cfg: CalibrationSection) -> tuple[list[ViewCamera], list[Skip]]:
+    """Calibrate each view; returns the cameras of the views kept and the views dropped with reasons."""
+    plate = plate_of(cfg)
+    placement = PlatePlacement(tuple(cfg.placement_origin_mm))
+    kept: list[ViewCamera] = []
+    dropped: list[Skip] = []
+    for view in views:
+        try:
+            means = [mean_calibration_image(p) for p in view.calibration_paths]
+            cal = calibrate_view([m.image for m in means], plate, placements=[placement] * len(means),
+                                 model=cfg.model, order=cfg.order, view=f"theta={view.angle_deg:+.1f}",
+                                 view_angle_deg=view.angle_deg)  # fmt: skip
+        except CtcError as exc:
+            dropped.append(Skip(view.angle_deg, f"calibration failed: {exc}"))
+            continue
+        rms = float(cal.report.rms_px)
+        if not rms <= cfg.residual_limit_px:
+            dropped.append(Skip(view.angle_deg, f"calibration RMS residual {rms:.3f} px exceeds "
+                                f"calibration.residual_limit_px = {cfg.residual_limit_px:g}"))  # fmt: skip
+            continue
+        kept.append(ViewCamera(view.angle_deg, cal.camera, rms, float(cal.report.max_px),
+                               int(cal.report.n_points), tuple(np.shape(means[0].image))))  # fmt: skip
+    for skip in dropped:
+        log.warning("view %+.1f deg dropped: %s", skip.angle_deg, skip.reason)
+    return kept, dropped

@@ -1,0 +1,11 @@
+"""Errors of the campaign pipeline (all :class:`~ctc.errors.CtcError`: one line, exit 2 in the CLI)."""
+
+from ctc.errors import CtcError
+
+
+class PipelineError(CtcError):
+    """The campaign cannot be processed as asked (the message names the input, value and what is allowed)."""
+
+
+class ViewSkipped(PipelineError):
+    """One view cannot be used; the pipeline reports it and goes on with the others."""

@@ -1,0 +1,95 @@
+"""Which views of a campaign can be processed: each needs a complete forced run and calibration run(s).
+
+A view that lacks either is not an error of the whole campaign: it is reported as a skip with its
+reason (the pipeline goes on with the others); a campaign with fewer usable views than
+``views.min_views`` is an error.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+
+from ctc.layout import CampaignLayout, view_dir_name
+from reconstruction.pipeline.config import ViewsSection
+from reconstruction.pipeline.errors import PipelineError, ViewSkipped
+
+log = logging.getLogger(__name__)
+
+CALIBRATION_KINDS = ("calibration", "calibration_repeat")
+EXPECTED_UNITS = {
+    "camera/frames": "counts",
+    "camera/frame_time_s": "s",
+    "daq/pressure_pa": "Pa",
+    "daq/exposure_v": "V",
+}
+"""Datasets the pipeline reads and the ``units`` attribute each must carry."""
+
+
+@dataclass(frozen=True)
+class ViewInputs:
+    """The run files of one usable view."""
+
+    angle_deg: float
+    forced_path: Path
+    calibration_paths: tuple[Path, ...]
+
+
+@dataclass(frozen=True)
+class Skip:
+    """A view left out, and why."""
+
+    angle_deg: float
+    reason: str
+
+    def to_dict(self) -> dict:
+        return {"view_angle_deg": self.angle_deg, "reason": self.reason}
+
+
+def discover_views(root: str | Path, views: ViewsSection) -> tuple[list[ViewInputs], list[Skip]]:
+    """The views of the campaign at ``root`` that have the runs needed, and those skipped with reasons."""
+    layout = CampaignLayout(Path(root))
+    if not layout.root.is_dir():
+        raise PipelineError(f"campaign directory {str(root)!r} does not exist")
+    found = layout.view_angles_deg()
+    skips: list[Skip] = []
+    for angle in views.expected_deg or []:
+        if not any(abs(angle - a) < 0.05 for a in found):
+            skips.append(Skip(angle, f"no folder {view_dir_name(angle)} in the campaign (view missing)"))
+    usable: list[ViewInputs] = []
+    for angle in found:
+        if any(abs(angle - a) < 0.05 for a in views.exclude_deg):
+            skips.append(Skip(angle, "excluded by views.exclude_deg"))
+            continue
+        state = layout.run_state(angle, "forced")
+        if state != "complete":
+            skips.append(Skip(angle, f"forced run is {state}"))
+            continue
+        calibrations = tuple(
+            layout.run_path(angle, kind) for kind in CALIBRATION_KINDS if layout.run_state(angle, kind) == "complete"
+        )
+        if not calibrations:
+            states = {kind: layout.run_state(angle, kind) for kind in CALIBRATION_KINDS}
+            skips.append(Skip(angle, f"no calibration images (calibration runs: {states})"))
+            continue
+        usable.append(ViewInputs(angle, layout.run_path(angle, "forced"), calibrations))
+    for skip in skips:
+        log.warning("view %+.1f deg skipped: %s", skip.angle_deg, skip.reason)
+    return usable, skips
+
+
+def check_units(f: h5py.File, names: tuple[str, ...], source: str) -> None:
+    """Refuse a run whose datasets are missing or carry other units than :data:`EXPECTED_UNITS`."""
+    for name in names:
+        if name not in f:
+            raise ViewSkipped(f"{source}: no /{name} dataset")
+        units = f[name].attrs.get("units", None)
+        if isinstance(units, bytes):
+            units = units.decode()
+        if units != EXPECTED_UNITS[name]:
+            raise ViewSkipped(
+                f"{source}: /{name} has units = {units!r}, expected {EXPECTED_UNITS[name]!r}"
+            )
