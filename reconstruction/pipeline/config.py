@@ -106,6 +106,12 @@ class ViewsSection(Section):
     min_views: int = Field(2, ge=1, le=100)
 
 
+class OutputSection(Section):
+    """What is written besides the results file."""
+
+    figures: bool = Field(True, description="write the PNG figures")
+
+
 class ProcessConfig(Section):
     """The whole processing configuration."""
 
@@ -116,6 +122,7 @@ class ProcessConfig(Section):
     calibration: CalibrationSection = Field(default_factory=CalibrationSection)
     averaging: AveragingSection = Field(default_factory=AveragingSection)
     views: ViewsSection = Field(default_factory=ViewsSection)
+    output: OutputSection = Field(default_factory=OutputSection)
 
     @field_validator("grid")
     @classmethod

@@ -19,6 +19,8 @@ import numpy as np  # noqa: E402
 
 from reconstruction.grid import Grid  # noqa: E402
 
+DPI = 90
+
 
 def _extent(grid: Grid, a: int, b: int) -> list[float]:
     lo = np.asarray(grid.origin_mm)
@@ -42,7 +44,7 @@ def pressure_and_spin_ratio(path: Path, snippet_pa, sample_rate_hz, names, time_
     ax2.axhline(0, color="0.6", lw=0.8)
     ax2.set(xlabel="t (s)", ylabel="SR", ylim=(-1.05, 1.05))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
 
@@ -60,8 +62,8 @@ def _phase_panels(path: Path, images: list[np.ndarray], extent, labels, xlabel, 
         ax.tick_params(labelsize=6)
     axes[-1, 0].set(xlabel=xlabel, ylabel=ylabel)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.88, wspace=0.35, hspace=0.45)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
 
@@ -85,7 +87,7 @@ def symmetry(path: Path, phase_deg: np.ndarray, left: np.ndarray, right: np.ndar
     ax.set(xlabel="phase (deg)", ylabel="heat release / mean", title="left/right heat release")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
 
@@ -107,6 +109,6 @@ def mean_slices(path: Path, grid: Grid, volume: np.ndarray) -> Path:
         ax.set(title=title, xlabel=f"{xl} (mm)", ylabel=f"{yl} (mm)")
     fig.suptitle("mean volume")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

@@ -166,7 +166,10 @@ def process_campaign(
         cameras=used, averages=averages, skipped=[s.to_dict() for s in skipped], image_scale=image_scale,
         volume_scale=volume_scale, left=left, right=right, computed=computed, reused=reused,
     )  # fmt: skip
-    figs = _figures(out, grid, mean, bins, labels, reconstructed, centres, left, right, averages[len(averages) // 2])
+    figs = []
+    if config.output.figures:
+        ref = averages[len(averages) // 2]
+        figs = _figures(out, grid, mean, bins, labels, reconstructed, centres, left, right, ref)
     arc = float(max(a.angle_deg for a in averages) - min(a.angle_deg for a in averages))
     log.info("processed %d views over %.0f deg: %s", len(averages), arc, results_path)
     return ProcessResult(results_path, figs, [a.angle_deg for a in averages], skipped, arc,

@@ -50,9 +50,11 @@ def dask_client(address: str | None = None, tls: TlsFiles | None = None, workers
     from distributed.security import Security
 
     if address is None:
-        kwargs = dict(processes=False, n_workers=1, threads_per_worker=2) if workers == 0 else dict(
-            processes=True, n_workers=workers, threads_per_worker=1)  # fmt: skip
-        with LocalCluster(host="127.0.0.1", dashboard_address=None, **kwargs) as cluster, Client(cluster) as client:
+        if workers == 0:  # in-process transport (inproc://): no socket at all
+            kwargs = dict(processes=False, n_workers=1, threads_per_worker=2)
+        else:  # worker processes talk over TCP bound to loopback
+            kwargs = dict(processes=True, n_workers=workers, threads_per_worker=1, protocol="tcp", host="127.0.0.1")
+        with LocalCluster(dashboard_address=None, **kwargs) as cluster, Client(cluster) as client:
             yield client
         return
     scheme = urlsplit(address).scheme if "://" in address else "tcp"

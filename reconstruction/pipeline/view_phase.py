@@ -87,7 +87,9 @@ def run_phases(f: h5py.File, cfg: PhaseSection, source: str) -> ViewPhases:
             f"{source}: the pressure record ({t0:.4f}..{t_end:.4f} s) is shorter than the frames "
             f"({times[0]:.4f}..{times[-1]:.4f} s)"
         )
-    freq = cfg.freq_hz or float(f["forcing"].attrs.get("freq_hz", 0.0)) if "forcing" in f else cfg.freq_hz
+    freq = cfg.freq_hz
+    if freq is None and "forcing" in f and "freq_hz" in f["forcing"].attrs:
+        freq = float(f["forcing"].attrs["freq_hz"])  # the generator's setting
     mode = analyse_mode(pressure, angles, rate, freq_hz=freq or None)
     freq = freq or mode.freq_hz
     delay = acoustic_delay_deg(freq, cfg.sensor_to_flame_mm, cfg.speed_of_sound_m_s) + cfg.extra_offset_deg
