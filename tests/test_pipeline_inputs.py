@@ -1,0 +1,129 @@
+"""Pipeline inputs without a full campaign: frame phases of a forced run, refusals, config, scheduler."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ctc.errors import ConfigError
+from ctc.runfile import RunWriter, open_run
+from reconstruction.pipeline import PipelineError, ViewSkipped, config_from_toml, dask_client
+from reconstruction.pipeline.config import PhaseSection, ProcessConfig
+from reconstruction.pipeline.scheduler import is_loopback
+from reconstruction.pipeline.view_phase import run_phases
+from sim.exposure_pulses import exposure_voltage
+from sim.synthetic_campaign import SyntheticCampaign
+
+SIM = SyntheticCampaign(n_frames=400)
+
+
+def _circular_error_deg(a, b):
+    return np.abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def write_forced(path, sim=SIM, *, pressure_units="Pa", pressure_s=None, pulses=True, names=("P1", "P2", "P3")):
+    """A forced run with 4x4 blank frames, the simulator's pressures and exposure pulses."""
+    fs = sim.sample_rate_hz
+    starts = sim.exposure_starts_s(0)
+    n = int(np.ceil((starts[-1] + 0.008) * fs))
+    t = (np.arange(n) - sim.filter_delay_samples) / fs
+    pressure = sim.pressure_pa(t, np.random.default_rng(0)).astype(np.float32)
+    if pressure_s is not None:
+        pressure = pressure[: int(pressure_s * fs)]
+    with RunWriter(path, "forced", view_angle_deg=0.0) as run:
+        run.create_frames(4, 4, 12, frame_rate_hz=sim.frame_rate_hz, shutter_s=sim.gate_s, trigger_time_s=0.0)
+        run.append_frames(np.zeros((sim.n_frames, 4, 4), np.uint16), np.arange(sim.n_frames) / sim.frame_rate_hz)
+        run.write_dataset("daq/pressure_pa", pressure, pressure_units)
+        volts = exposure_voltage(starts, sim.gate_s, sample_rate_hz=fs, n_samples=n,
+                                 filter_delay_samples=sim.filter_delay_samples)  # fmt: skip
+        run.write_dataset("daq/exposure_v", volts if pulses else np.zeros(n), "V")
+        run.set_attrs("daq", sample_rate_hz=fs, filter_delay_samples=sim.filter_delay_samples,
+                      sensor_names=list(names), sensor_angles_deg=np.asarray(sim.sensor_angles_deg))  # fmt: skip
+    return path
+
+
+@pytest.mark.parametrize("reference", ["pressure", "drive_fit"])
+def test_frame_phase_follows_the_true_flame_phase_with_filter_delay_and_drift(tmp_path, reference):
+    path = write_forced(tmp_path / "forced.h5")
+    with open_run(path) as f:
+        vp = run_phases(f, PhaseSection(reference=reference, freq_hz=SIM.freq_hz), str(path))
+    truth = SIM.true_flame_phase_deg(SIM.true_frame_times_s(0))
+    ok = vp.bin_index >= 0
+    assert ok.sum() > 0.9 * SIM.n_frames
+    err = _circular_error_deg(vp.phases.phase_deg[ok], truth[ok])
+    # the analytic phase follows the mode's wander; one fitted sinusoid cannot (a+/a- and the drift move it)
+    assert err.max() < (5.0 if reference == "pressure" else 60.0)
+    assert vp.delay_deg == pytest.approx(SIM.acoustic_delay_deg, abs=1e-9)
+    # the filter delay matters: without it the phase is hundreds of degrees off
+    delay_deg = 360 * SIM.freq_hz * SIM.filter_delay_samples / SIM.sample_rate_hz
+    assert delay_deg > 200
+
+
+def test_ignoring_the_filter_delay_would_be_caught(tmp_path):
+    path = write_forced(tmp_path / "forced.h5")
+    with open_run(path) as f:
+        vp = run_phases(f, PhaseSection(), str(path))
+    truth = SIM.true_flame_phase_deg(SIM.true_frame_times_s(0))
+    ok = vp.bin_index >= 0
+    assert _circular_error_deg(vp.phases.phase_deg[ok], truth[ok]).max() < 5.0  # freq estimated here
+    wrong = np.mod(vp.phases.phase_deg[ok] + 360 * SIM.freq_hz * SIM.filter_delay_samples / SIM.sample_rate_hz, 360)
+    assert _circular_error_deg(wrong, truth[ok]).min() > 30.0
+
+
+def test_nodal_bins_follow_the_turning_nodal_line(tmp_path):
+    sim = SyntheticCampaign(n_frames=1500, nodal_drift_rad_s=100.0)
+    path = write_forced(tmp_path / "forced.h5", sim)
+    with open_run(path) as f:
+        vp = run_phases(f, PhaseSection(bins=4, nodal_bins=3, freq_hz=sim.freq_hz), str(path))
+    assert vp.n_bins == 12
+    nodal = vp.bin_index[vp.bin_index >= 0] % 3
+    # the line turns through 180 deg in 31 ms: about 5 turns in the record, each nodal bin a third of it
+    np.testing.assert_allclose(np.bincount(nodal, minlength=3) / nodal.size, 1 / 3, atol=0.07)
+    # and in the direction of the drift: the nodal bin advances (mod 3) from one interval to the next
+    steps = np.diff(nodal[::100]) % 3
+    assert np.all(steps != 2)
+    assert np.all(vp.bin_index[vp.bin_index >= 0] // 3 == vp.phases.bin_index[vp.bin_index >= 0])
+
+
+def test_pressure_shorter_than_the_frames_is_refused(tmp_path):
+    path = write_forced(tmp_path / "forced.h5", pressure_s=0.02)
+    with open_run(path) as f, pytest.raises(ViewSkipped, match="pressure record .* is shorter than the frames"):
+        run_phases(f, PhaseSection(), str(path))
+
+
+def test_wrong_units_are_refused(tmp_path):
+    path = write_forced(tmp_path / "forced.h5", pressure_units="kPa")
+    with open_run(path) as f, pytest.raises(ViewSkipped, match=r"/daq/pressure_pa has units = 'kPa', expected 'Pa'"):
+        run_phases(f, PhaseSection(), str(path))
+
+
+def test_missing_pulses_and_unknown_reference_are_refused(tmp_path):
+    path = write_forced(tmp_path / "a.h5", pulses=False)
+    with open_run(path) as f, pytest.raises(ViewSkipped, match="no exposure pulses"):
+        run_phases(f, PhaseSection(), str(path))
+    path = write_forced(tmp_path / "b.h5", names=("A", "B", "C"))
+    with open_run(path) as f, pytest.raises(ViewSkipped, match="reference_sensor = 'P1' is not among"):
+        run_phases(f, PhaseSection(), str(path))
+
+
+def test_config_defaults_round_trip_and_refusals():
+    config = ProcessConfig()
+    assert config.phase.bins == 12 and config.reconstruction.method == "mart"
+    assert config_from_toml(config.to_toml()) == config
+    with pytest.raises(ConfigError, match="unknown key 'phase.bin'"):
+        config_from_toml("[phase]\nbin = 12\n")
+    with pytest.raises(ConfigError, match="reconstruction.relaxation = 3.0"):
+        config_from_toml("[reconstruction]\nrelaxation = 3.0\n")
+    with pytest.raises(ConfigError, match="grid.x_mm"):
+        config_from_toml("[grid]\nx_mm = [5.0, -5.0]\n")
+    with pytest.raises(ConfigError, match="calibration.plate = 'nope'|known plates"):
+        config_from_toml('[calibration]\nplate = "nope"\n')
+    other = config_from_toml("[phase]\nbins = 6\n")
+    assert other.digest("phase") != config.digest("phase") and other.digest("grid") == config.digest("grid")
+
+
+def test_scheduler_off_loopback_needs_tls():
+    assert is_loopback("tcp://127.0.0.1:8786") and is_loopback("localhost:8786") and is_loopback("tls://[::1]:1")
+    assert not is_loopback("tcp://10.0.0.5:8786") and not is_loopback("scheduler.example.org:8786")
+    with pytest.raises(PipelineError, match="not on loopback: use a tls:// address"), dask_client("tcp://10.0.0.5:8786"):
+        pass
