@@ -1,0 +1,194 @@
+"""The campaign pipeline end to end on a small synthetic campaign whose flame is known."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import h5py
+import numpy as np
+import pytest
+
+from ctc.cli.main import main
+from ctc.layout import CampaignLayout, view_dir_name
+from ctc.runfile import open_run
+from reconstruction.averaging import frames_checksum
+from reconstruction.pipeline import PipelineError, config_from_toml, dask_client, process_campaign
+from reconstruction.pipeline.view_average import average_view
+from reconstruction.pipeline.volumes import grid_of
+from reconstruction.quality import quality
+from sim.synthetic_campaign import SyntheticCampaign
+
+SIM = SyntheticCampaign(views_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), n_frames=360)
+
+
+def _config(sim=SIM, **tables):
+    text = sim.process_toml().replace("voxels_per_mm = 2.0", "voxels_per_mm = 1.5")
+    for table, body in tables.items():
+        text += f"\n[{table}]\n{body}\n"
+    return config_from_toml(text)
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    root = tmp_path_factory.mktemp("campaign")
+    SIM.write(root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def processed(campaign, tmp_path_factory):
+    out = tmp_path_factory.mktemp("out")
+    result = process_campaign(campaign, out, _config())
+    return out, result
+
+
+def _circular_error_deg(a, b):
+    return np.abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def _true_phases(f):
+    """Per view: (true flame phase of every frame, the bin the pipeline gave it)."""
+    out = {}
+    for i, theta in enumerate(SIM.views_deg):
+        g = f[f"views/phases/{view_dir_name(theta)}"]
+        out[theta] = (SIM.true_flame_phase_deg(SIM.true_frame_times_s(i)), g["phase_deg"][...], g["bin_index"][...])
+    return out
+
+
+def test_frame_phases_are_within_5_degrees_of_the_truth(processed):
+    out, _ = processed
+    with h5py.File(out / "results.h5") as f:
+        for truth, phase, bins in _true_phases(f).values():
+            ok = bins >= 0
+            assert ok.sum() >= 0.9 * SIM.n_frames
+            assert _circular_error_deg(phase[ok], truth[ok]).max() < 5.0
+
+
+def test_every_phase_volume_matches_the_truth_of_its_frames(processed):
+    out, result = processed
+    grid = grid_of(_config())
+    with h5py.File(out / "results.h5") as f:
+        bins, mean = f["volumes/bins"][...], f["volumes/mean"][...]
+        phases = _true_phases(f)
+    assert bins.shape == (12, *grid.shape)
+    truths = [SIM.truth(grid, np.concatenate([t[b == k] for t, _, b in phases.values()])) for k in range(12)]
+    qs = [quality(bins[k], truths[k]) for k in range(12)]
+    assert min(qs) >= 0.9, qs
+    used = np.concatenate([truth[b >= 0] for truth, _, b in phases.values()])
+    assert quality(mean, SIM.truth(grid, used)) >= 0.9
+    # each volume is closer to its own bin's truth than to the opposite phase's (not 12 copies of the mean)
+    assert all(quality(bins[k], truths[(k + 6) % 12]) < qs[k] for k in range(12))
+    # and the total heat release cycles as the truth's does (one image scale for all phases)
+    recon, true = bins.sum(axis=(1, 2, 3)), np.array([t.sum() for t in truths])
+    assert np.corrcoef(recon, true)[0, 1] > 0.95
+
+
+def test_results_file_holds_grid_cameras_counts_modes_and_provenance(processed, campaign):
+    out, result = processed
+    assert result.views_used_deg == list(SIM.views_deg) and result.arc_deg == 120.0 and not result.skipped
+    with h5py.File(out / "results.h5") as f:
+        assert f.attrs["arc_deg"] == 120.0
+        assert f["grid"].attrs["voxels_per_mm"] == 1.5 and f["grid/x_mm"].attrs["units"] == "mm"
+        assert sorted(f["cameras"]) == sorted(view_dir_name(t) for t in SIM.views_deg)
+        assert all(f["cameras"][name].attrs["rms_px"] < 0.3 for name in f["cameras"])
+        counts = f["views/counts"][...]
+        assert counts.shape == (5, 12) and np.all(counts > 20)
+        assert np.all(counts.sum(axis=1) + f["views/n_ill_defined"][...] == SIM.n_frames)
+        sr = f["modes/spin_ratio"][...]
+        np.testing.assert_allclose(sr, (SIM.a_plus_pa - SIM.a_minus_pa) / (SIM.a_plus_pa + SIM.a_minus_pa), atol=0.03)
+        np.testing.assert_allclose(f["modes/a_plus_pa"][...], SIM.a_plus_pa, rtol=0.03)
+        assert np.all(np.isfinite(f["modes/nodal_drift_rad_s"][...]))
+        prov = f["provenance"].attrs
+        assert prov["package_version"] and "[phase]" in prov["config_toml"]
+        checksums = json.loads(prov["input_checksums_json"])
+        with open_run(CampaignLayout(campaign).run_path(0.0, "forced")) as run:
+            assert checksums["view_+000.0"] == frames_checksum(run["camera/frames"][...])
+        left, right = f["symmetry/left"][...], f["symmetry/right"][...]
+        # the flame's two halves are out of step by the phase gradient across X: their cycles peak apart
+        assert np.argmax(left) != np.argmax(right)
+    for name in ("pressure_sr", "phase_slices_xy", "phase_overhead", "symmetry", "mean_slices"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+    assert len(result.figures) == 5
+
+
+def test_streaming_averages_match_an_in_memory_reference(processed, campaign):
+    path = CampaignLayout(campaign).run_path(30.0, "forced")
+    avg = average_view(30.0, str(path), _config().to_toml(), None)
+    with open_run(path) as run:
+        frames = run["camera/frames"][...].astype(np.float64)
+    for k in range(12):
+        np.testing.assert_allclose(avg.bin_means[k], frames[avg.bin_index == k].mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(avg.mean, frames[avg.bin_index >= 0].mean(axis=0), rtol=1e-12)
+    assert avg.counts.sum() == (avg.bin_index >= 0).sum() and not avg.reused
+
+
+def test_a_second_run_reuses_every_finished_piece(processed, campaign):
+    out, first = processed
+    with h5py.File(out / "results.h5") as f:
+        before = f["volumes/bins"][...]
+    again = process_campaign(campaign, out, _config(output="figures = false"))
+    assert again.computed == [] and len(again.reused) == 5 + 13
+    with h5py.File(out / "results.h5") as f:
+        np.testing.assert_array_equal(f["volumes/bins"][...], before)
+    # a changed reconstruction setting redoes the volumes but not the averages
+    changed = process_campaign(campaign, out, _config(output="figures = false").model_copy(
+        update={"reconstruction": _config().reconstruction.model_copy(update={"iterations": 1})}))
+    assert all(p.startswith("volume") for p in changed.computed) and len(changed.computed) == 13
+    assert all(p.startswith("average") for p in changed.reused)
+
+
+def test_dask_local_cluster_equals_the_serial_path(campaign, tmp_path):
+    config = _config(output="figures = false").model_copy()
+    config.phase.bins = 4
+    serial = process_campaign(campaign, tmp_path / "serial", config)
+    with dask_client() as client:
+        assert client.scheduler.address.startswith("inproc://")
+        distributed = process_campaign(campaign, tmp_path / "dask", config, client=client)
+    assert serial.views_used_deg == distributed.views_used_deg
+    with h5py.File(tmp_path / "serial/results.h5") as a, h5py.File(tmp_path / "dask/results.h5") as b:
+        for name in ("volumes/mean", "volumes/bins", "views/counts"):
+            np.testing.assert_allclose(b[name][...], a[name][...], rtol=1e-6)
+
+
+def test_missing_view_and_view_without_calibration_are_reported_and_skipped(campaign, tmp_path):
+    root = tmp_path / "partial_campaign"
+    layout, source = CampaignLayout(root), CampaignLayout(campaign)
+    for theta in (-60.0, -30.0, 0.0):  # +30 has no folder, +60 no calibration
+        layout.view_dir(theta).mkdir(parents=True)
+        for kind in ("calibration", "forced"):
+            os.symlink(source.run_path(theta, kind), layout.run_path(theta, kind))
+    layout.view_dir(60.0).mkdir()
+    os.symlink(source.run_path(60.0, "forced"), layout.run_path(60.0, "forced"))
+    config = _config(output="figures = false", views=f"expected_deg = {list(SIM.views_deg)}")
+    config.phase.bins = 2
+    config.reconstruction.iterations = 1
+    result = process_campaign(root, tmp_path / "out", config)
+    reasons = {s.angle_deg: s.reason for s in result.skipped}
+    assert "view missing" in reasons[30.0] and "no calibration images" in reasons[60.0]
+    assert result.views_used_deg == [-60.0, -30.0, 0.0] and result.arc_deg == 60.0
+    with h5py.File(tmp_path / "out/results.h5") as f:
+        skipped = json.loads(f["views"].attrs["skipped_json"])
+        assert {s["view_angle_deg"] for s in skipped} == {30.0, 60.0}
+
+
+def test_views_failing_the_residual_limit_are_dropped_and_too_few_left_is_an_error(campaign, tmp_path):
+    config = _config()
+    config.calibration.residual_limit_px = 1e-6
+    with pytest.raises(PipelineError, match=r"0 usable views.*calibration RMS residual .* exceeds calibration.residual_limit_px"):
+        process_campaign(campaign, tmp_path / "out", config)
+    with pytest.raises(PipelineError, match="does not exist"):
+        process_campaign(tmp_path / "nowhere", tmp_path / "out", config)
+
+
+def test_cli_process_prints_a_summary_and_reuses_the_cache(processed, campaign, tmp_path, capsys):
+    out, _ = processed
+    config = tmp_path / "process.toml"
+    config.write_text(_config(output="figures = false").to_toml())
+    assert main(["process", str(campaign), "--config", str(config), "--out", str(out), "--serial"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["computed"] == [] and summary["arc_deg"] == 120.0 and len(summary["frames_per_bin"]) == 12
+    assert main(["process", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o"), "--serial"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["process", str(campaign), "--phases", "0", "--serial"]) == 2
+    assert "--phases = 0: must be in 1..360" in capsys.readouterr().err
