@@ -77,13 +77,21 @@ def stream_bin_means(
         raise ReconstructionInputError(f"bin_index values must lie in -1..{n_bins - 1}")
     sums = np.zeros((n_bins, rows, cols), np.float64)
     hashes = np.full((rows, cols), FNV_OFFSET, np.uint64)
+    direct = hasattr(frames, "read_direct") and frames.dtype == np.uint16
+    # two preallocated buffers: the file is read into one while the kernel sums the other
+    buffers = [np.empty((min(chunk_frames, n), rows, cols), np.uint16) for _ in range(2 if n > chunk_frames else 1)]
     with ThreadPoolExecutor(max_workers=1) as worker:  # sum chunk i while chunk i+1 is read
         pending = None
-        for start in range(0, n, chunk_frames):
-            chunk = np.ascontiguousarray(frames[start : start + chunk_frames], dtype=np.uint16)
+        for i, start in enumerate(range(0, n, chunk_frames)):
+            stop = min(n, start + chunk_frames)
+            buf = buffers[i % len(buffers)][: stop - start]
+            if direct:
+                frames.read_direct(buf, np.s_[start:stop], np.s_[0 : stop - start])
+            else:
+                buf[...] = frames[start:stop]
             if pending is not None:
                 pending.result()
-            pending = worker.submit(_accumulate, chunk, bins[start : start + chunk.shape[0]], sums, hashes)
+            pending = worker.submit(_accumulate, buf, bins[start:stop], sums, hashes)
         if pending is not None:
             pending.result()
     counts = np.bincount(bins[bins >= 0], minlength=n_bins)
