@@ -3,7 +3,8 @@
 Frames are read in chunks of ``chunk_frames`` and never held as a stack: memory is
 ``O(n_bins * rows * cols)`` whatever the frame count. Sums are float64 (exact for 12-bit counts up
 to 2^40 frames). One numba kernel, parallel over image rows, adds each frame to its bin and folds it
-into the checksum, so averaging runs at close to the file's read rate; the kernel sums one chunk while the next is read.
+into the checksum, so averaging runs at close to the file's read rate; an h5py dataset is read with
+``read_direct`` into two preallocated buffers, and the kernel sums one while the next chunk is read.
 
 Checksum (``fnv1a-pixel64``): for every pixel, ``h = 0xcbf29ce484222325``, then for each frame in file
 order ``h = (h XOR value) * 0x100000001b3 mod 2^64`` (FNV-1a over the pixel's time series); the digest is
