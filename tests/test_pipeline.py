@@ -8,6 +8,7 @@ import os
 import h5py
 import numpy as np
 import pytest
+from pipeline_setup import write_forced
 
 from ctc.cli.main import main
 from ctc.layout import CampaignLayout, view_dir_name
@@ -141,6 +142,7 @@ def test_a_second_run_reuses_every_finished_piece(processed, campaign):
 def test_dask_local_cluster_equals_the_serial_path(campaign, tmp_path):
     config = _config(output="figures = false").model_copy()
     config.phase.bins = 4
+    config.reconstruction.iterations = 2
     serial = process_campaign(campaign, tmp_path / "serial", config)
     with dask_client() as client:
         assert client.scheduler.address.startswith("inproc://")
@@ -151,25 +153,29 @@ def test_dask_local_cluster_equals_the_serial_path(campaign, tmp_path):
             np.testing.assert_allclose(b[name][...], a[name][...], rtol=1e-6)
 
 
-def test_missing_view_and_view_without_calibration_are_reported_and_skipped(campaign, tmp_path):
+def test_missing_view_bad_pressure_and_view_without_calibration_are_reported_and_skipped(campaign, tmp_path):
     root = tmp_path / "partial_campaign"
     layout, source = CampaignLayout(root), CampaignLayout(campaign)
-    for theta in (-60.0, -30.0, 0.0):  # +30 has no folder, +60 no calibration
+    for theta in (-60.0, -30.0, 0.0):
         layout.view_dir(theta).mkdir(parents=True)
         for kind in ("calibration", "forced"):
             os.symlink(source.run_path(theta, kind), layout.run_path(theta, kind))
-    layout.view_dir(60.0).mkdir()
+    layout.view_dir(60.0).mkdir()  # +60: no calibration
     os.symlink(source.run_path(60.0, "forced"), layout.run_path(60.0, "forced"))
-    config = _config(output="figures = false", views=f"expected_deg = {list(SIM.views_deg)}")
+    layout.view_dir(30.0).mkdir()  # +30: its pressure record ends before its frames
+    os.symlink(source.run_path(30.0, "calibration"), layout.run_path(30.0, "calibration"))
+    write_forced(layout.run_path(30.0, "forced"), pressure_s=0.02)
+    config = _config(output="figures = false", views=f"expected_deg = {[*SIM.views_deg, 90.0]}")
     config.phase.bins = 2
     config.reconstruction.iterations = 1
     result = process_campaign(root, tmp_path / "out", config)
     reasons = {s.angle_deg: s.reason for s in result.skipped}
-    assert "view missing" in reasons[30.0] and "no calibration images" in reasons[60.0]
+    assert "view missing" in reasons[90.0] and "no calibration images" in reasons[60.0]
+    assert "is shorter than the frames" in reasons[30.0]
     assert result.views_used_deg == [-60.0, -30.0, 0.0] and result.arc_deg == 60.0
     with h5py.File(tmp_path / "out/results.h5") as f:
         skipped = json.loads(f["views"].attrs["skipped_json"])
-        assert {s["view_angle_deg"] for s in skipped} == {30.0, 60.0}
+        assert {s["view_angle_deg"] for s in skipped} == {30.0, 60.0, 90.0}
 
 
 def test_views_failing_the_residual_limit_are_dropped_and_too_few_left_is_an_error(campaign, tmp_path):
