@@ -93,6 +93,7 @@ def test_results_file_holds_grid_cameras_counts_modes_and_provenance(processed, 
         assert f["grid"].attrs["voxels_per_mm"] == 1.5 and f["grid/x_mm"].attrs["units"] == "mm"
         assert sorted(f["cameras"]) == sorted(view_dir_name(t) for t in SIM.views_deg)
         assert all(f["cameras"][name].attrs["rms_px"] < 0.3 for name in f["cameras"])
+        assert f["cameras/view_+000.0/residuals_px"].shape == (f["cameras/view_+000.0"].attrs["n_points"],)
         counts = f["views/counts"][...]
         assert counts.shape == (5, 12) and np.all(counts > 20)
         assert np.all(counts.sum(axis=1) + f["views/n_ill_defined"][...] == SIM.n_frames)

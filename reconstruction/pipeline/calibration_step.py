@@ -32,6 +32,8 @@ class ViewCamera:
     max_px: float
     n_points: int
     image_shape: tuple[int, int]
+    residuals_px: np.ndarray
+    """(dots,) norm of each calibration dot's fit residual, px (0 weight dots included)."""
 
 
 def plate_of(cfg: CalibrationSection) -> DualPlanePlate:
@@ -61,7 +63,8 @@ def calibrate_views(views: list[ViewInputs], cfg: CalibrationSection) -> tuple[l
                                 f"calibration.residual_limit_px = {cfg.residual_limit_px:g}"))  # fmt: skip
             continue
         kept.append(ViewCamera(view.angle_deg, cal.camera, rms, float(cal.report.max_px),
-                               int(cal.report.n_points), tuple(np.shape(means[0].image))))  # fmt: skip
+                               int(cal.report.n_points), tuple(np.shape(means[0].image)),
+                               np.asarray(cal.report.norms_px, dtype=float)))  # fmt: skip
     for skip in dropped:
         log.warning("view %+.1f deg dropped: %s", skip.angle_deg, skip.reason)
     return kept, dropped

@@ -43,7 +43,7 @@ def pressure_and_spin_ratio(path: Path, snippet_pa, sample_rate_hz, names, time_
     ax2.plot(time_s, spin_ratio, ".-", ms=3)
     ax2.axhline(0, color="0.6", lw=0.8)
     ax2.set(xlabel="t (s)", ylabel="SR", ylim=(-1.05, 1.05))
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.93, hspace=0.35)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
@@ -86,7 +86,7 @@ def symmetry(path: Path, phase_deg: np.ndarray, left: np.ndarray, right: np.ndar
     ax.plot(phase_deg, right / scale, "s-", label="right (X > 0)")
     ax.set(xlabel="phase (deg)", ylabel="heat release / mean", title="left/right heat release")
     ax.legend()
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.15, top=0.9)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
@@ -108,7 +108,7 @@ def mean_slices(path: Path, grid: Grid, volume: np.ndarray) -> Path:
         ax.imshow(im, origin="lower", extent=extent, vmin=0, vmax=vmax, cmap="inferno")
         ax.set(title=title, xlabel=f"{xl} (mm)", ylabel=f"{yl} (mm)")
     fig.suptitle("mean volume")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.04, right=0.99, bottom=0.17, top=0.82, wspace=0.4)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

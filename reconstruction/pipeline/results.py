@@ -8,7 +8,8 @@
     /volumes/mean        (nx, ny, nz) float32
     /volumes/bins        (n_bins, nx, ny, nz) float32, NaN for a bin not reconstructed;
                          attrs phase_centres_deg, nodal_bins, labels, reconstructed
-    /cameras/view_+00.0  each used view's camera (reconstruction.camera_io), attrs rms_px, max_px, n_points
+    /cameras/view_+00.0  each used view's camera (reconstruction.camera_io), attrs rms_px, max_px, n_points;
+                         residuals_px: each dot's fit residual
     /views               angle_deg, counts (views, bins), n_frames, n_ill_defined, freq_hz, delay_deg,
                          checksum; attrs skipped_json; /views/phases/view_*: phase_deg, bin_index per frame
     /modes               per view: a_plus_pa, a_minus_pa, spin_ratio, amplitude_pa, nodal_drift_rad_s;
@@ -72,6 +73,7 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
             group = write_camera_h5(cams.create_group(view_dir_name(cam.angle_deg)), cam.camera)
             group.attrs.update({"rms_px": cam.rms_px, "max_px": cam.max_px, "n_points": cam.n_points,
                                 "view_angle_deg": cam.angle_deg})  # fmt: skip
+            _dataset(group, "residuals_px", cam.residuals_px, "px")
         views = f.create_group("views")
         _dataset(views, "angle_deg", np.asarray(angles), "deg")
         _dataset(views, "counts", np.stack([a.counts for a in averages]), "frames")
