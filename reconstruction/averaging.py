@@ -3,7 +3,8 @@
 Frames are read in chunks of ``chunk_frames`` and never held as a stack: memory is
 ``O(n_bins * rows * cols)`` whatever the frame count. Sums are float64 (exact for 12-bit counts up
 to 2^40 frames). One numba kernel, parallel over image rows, adds each frame to its bin and folds it
-into the checksum, so averaging runs at close to the file's read rate; the kernel sums one chunk while the next is read.
+into the checksum, so averaging runs at close to the file's read rate; an h5py dataset is read with
+``read_direct`` into two preallocated buffers, and the kernel sums one while the next chunk is read.
 
 Checksum (``fnv1a-pixel64``): for every pixel, ``h = 0xcbf29ce484222325``, then for each frame in file
 order ``h = (h XOR value) * 0x100000001b3 mod 2^64`` (FNV-1a over the pixel's time series); the digest is
@@ -77,13 +78,21 @@ def stream_bin_means(
         raise ReconstructionInputError(f"bin_index values must lie in -1..{n_bins - 1}")
     sums = np.zeros((n_bins, rows, cols), np.float64)
     hashes = np.full((rows, cols), FNV_OFFSET, np.uint64)
+    direct = hasattr(frames, "read_direct") and frames.dtype == np.uint16
+    # two preallocated buffers: the file is read into one while the kernel sums the other
+    buffers = [np.empty((min(chunk_frames, n), rows, cols), np.uint16) for _ in range(2 if n > chunk_frames else 1)]
     with ThreadPoolExecutor(max_workers=1) as worker:  # sum chunk i while chunk i+1 is read
         pending = None
-        for start in range(0, n, chunk_frames):
-            chunk = np.ascontiguousarray(frames[start : start + chunk_frames], dtype=np.uint16)
+        for i, start in enumerate(range(0, n, chunk_frames)):
+            stop = min(n, start + chunk_frames)
+            buf = buffers[i % len(buffers)][: stop - start]
+            if direct:
+                frames.read_direct(buf, np.s_[start:stop], np.s_[0 : stop - start])
+            else:
+                buf[...] = frames[start:stop]
             if pending is not None:
                 pending.result()
-            pending = worker.submit(_accumulate, chunk, bins[start : start + chunk.shape[0]], sums, hashes)
+            pending = worker.submit(_accumulate, buf, bins[start:stop], sums, hashes)
         if pending is not None:
             pending.result()
     counts = np.bincount(bins[bins >= 0], minlength=n_bins)
