@@ -253,6 +253,18 @@ class PlateState:
     plate: DualPlanePlate = field(default_factory=lambda: PLATES["design-dual-plane"])
 
 
+@dataclass(frozen=True)
+class TruthRecord:
+    """The true flame of a batch of served frames: view angle, frame times (simulated s), coefficients."""
+
+    view_angle_deg: float
+    times_s: np.ndarray
+    coefficients: np.ndarray
+    """(n, 4) of :meth:`sim.flame.VFlame.coefficients` (zeros when unforced)."""
+    freq_hz: float
+    """forcing frequency (0 when unforced)."""
+
+
 class CameraStand:
     """The operator's side of the simulated camera: the hinge angle and the calibration plate.
 
@@ -416,6 +428,8 @@ class FlameFrames:
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
         self._images: dict[tuple, np.ndarray] = {}
+        self.truth_log: list[TruthRecord] = []
+        """Every lit frame served, in order: the simulator's truth, for scoring reconstructions."""
 
     def coefficients(self, times_s: np.ndarray) -> tuple[np.ndarray, float]:
         """The flame's coefficients ``(n, 4)`` at ``times_s`` and the forcing frequency (0: unforced)."""
@@ -452,6 +466,8 @@ class FlameFrames:
             dark = np.zeros((N_BASIS, *shape), np.float32)
             return frames_from_basis(dark, np.zeros((t.size, N_BASIS - 1)), self.noise, self._rng)
         coeffs, freq = self.coefficients(t)
-        images = self.basis_images(self.view_angle_deg(), shape, freq)
+        angle = self.view_angle_deg()
+        images = self.basis_images(angle, shape, freq)
         with self._lock:
+            self.truth_log.append(TruthRecord(angle, t.copy(), coeffs, freq))
             return frames_from_basis(images, coeffs, self.noise, self._rng)

@@ -1,0 +1,51 @@
+"""The simulated operator: answers the sequencer's prompts by doing what they ask on the simulated rig.
+
+On the real rig the prompts ("move the camera to -30 deg and lock the hinge", "insert the calibration
+plate", "remove the plate", ...) are done by hand. On a simulated rig, ``--yes`` hands them to this
+operator, which acts through the simulator link (``camera.set_view_angle``, ``rig.plate``) the way the
+operator's hands would, so that a campaign recorded unattended on the simulator has its views at the
+right angles and real plate images in its calibration runs. Prompts it does not know are answered with
+their default. It fits the sequencer's ``Prompter`` protocol (``ask(message, *, default) -> bool``).
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+
+from ctc.simlink import SimLinkClient
+
+log = logging.getLogger(__name__)
+
+_MOVE = re.compile(r"^move the camera to (?P<angle>[-+]?\d+(?:\.\d+)?) deg")
+
+
+class SimulatedOperator:
+    """Does each prompt's manual step on the simulated rig, then answers yes (the default)."""
+
+    def __init__(self, link: SimLinkClient) -> None:
+        self.link = link
+        self.asked: list[str] = []
+
+    @classmethod
+    def connect(cls, address: str) -> SimulatedOperator:
+        """An operator for the simulated rig whose simulator link is at ``host:port``."""
+        host, _, port = address.rpartition(":")
+        return cls(SimLinkClient(host, int(port)))
+
+    def ask(self, message: str, *, default: bool = True) -> bool:
+        self.asked.append(message)
+        move = _MOVE.match(message)
+        if move:
+            self.link.call("camera.set_view_angle", {"angle_deg": float(move.group("angle"))})
+        elif message.startswith("insert the calibration plate") or message.startswith(
+            "remove the plate and insert it again"
+        ):
+            self.link.call("rig.plate", {"inserted": True})
+        elif message.startswith("remove the plate"):
+            self.link.call("rig.plate", {"inserted": False})
+        log.info("simulated operator: %r done, answered %s", message, "yes" if default else "no")
+        return default
+
+    def close(self) -> None:
+        self.link.close()
