@@ -1,0 +1,307 @@
+"""Volume self-calibration of the views from the flame images themselves.
+
+Tomographic PIV corrects its mapping functions from particle disparities (Wieneke 2008); a flame has
+no particles, so we correlate images instead. Each round:
+
+1. **Judge**: for every view ``k`` a reconstruction that was not pulled towards view ``k``: by default
+   one made without it (leave-one-out, SMART); ``judge="joint"`` uses one order-independent
+   reconstruction of all views (SMART or SIRT; cheaper, but each view then judges itself a little,
+   so disparities are underestimated by roughly ``1 / N`` and more rounds are needed). MART is refused
+   as a judge: it makes the volume agree with the view it processed last.
+2. **Disparity**: the judge is reprojected into view ``k`` and compared with the recorded image window
+   by window (:mod:`reconstruction.self_calibration.disparity`), with a confidence per window.
+3. **Correction**: a smooth image-plane correction per view (:class:`ImageCorrection`: shift, affine
+   or quadratic) is fitted to the disparities, weighted by confidence, with outlier windows rejected
+   (Tukey bisquare IRLS, :func:`reconstruction.robust.irls_lstsq`).
+4. **Gauge**: the common similarity motion of the corrections is removed
+   (:mod:`reconstruction.self_calibration.gauge`), or a reference view is held fixed.
+
+Rounds repeat until every view's disparity is below ``tolerance_px`` or the mean disparity stops
+shrinking (by ``min_improvement``); a round that made the disparities grow is undone. The result holds
+the corrected cameras (:class:`CorrectedCamera`, each with a record of its correction), the disparity
+maps before and after, and the history.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from reconstruction.camera import Camera
+from reconstruction.errors import ReconstructionError
+from reconstruction.grid import Grid
+from reconstruction.projector import Projector
+from reconstruction.reconstruct import reconstruct
+from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection, correction_terms
+from reconstruction.self_calibration.disparity import DisparityMap, DisparitySettings, measure_disparity
+from reconstruction.self_calibration.gauge import common_motion, projection_jacobians
+
+log = logging.getLogger(__name__)
+
+JUDGES = ("leave_one_out", "joint")
+JUDGE_METHODS = ("smart", "sirt")
+GAUGES = ("similarity", "reference")
+MIN_WINDOWS_PER_TERM = 2
+MAX_GAUGE_POINTS = 3000
+SUPPORT_FRACTION = 0.2  # voxels above this fraction of the judge's maximum define the flame region
+ROBUST_FLOOR = 1.5  # robust residual scale floor, in window standard errors
+
+
+@dataclass(frozen=True)
+class SelfCalibrationSettings:
+    """Options of :func:`self_calibrate` (defaults ours; see docs/self-calibration.md)."""
+
+    correction_order: int = 0  # 0 shift, 1 affine (exact in the projector), 2 quadratic (refitted)
+    judge: str = "leave_one_out"
+    method: str = "smart"
+    iterations: int = 10
+    relaxation: float = 1.0
+    max_rounds: int = 6
+    tolerance_px: float = 0.05
+    min_improvement: float = 0.1
+    worst_fraction: float = 0.5
+    gauge: str = "similarity"
+    reference_view: int | None = None
+    disparity: DisparitySettings = field(default_factory=DisparitySettings)
+
+    def check(self, n_views: int) -> None:
+        if self.judge not in JUDGES:
+            raise ReconstructionError(f"judge = {self.judge!r}: must be one of {', '.join(JUDGES)}")
+        if self.method not in JUDGE_METHODS:
+            raise ReconstructionError(
+                f"method = {self.method!r}: the judging reconstruction must be order-independent, one of "
+                f"{', '.join(JUDGE_METHODS)} (MART hides the error of the view it processes last)")
+        if not 0 <= self.correction_order <= 2:
+            raise ReconstructionError(f"correction_order = {self.correction_order}: must be 0, 1 or 2")
+        if self.gauge not in GAUGES:
+            raise ReconstructionError(f"gauge = {self.gauge!r}: must be one of {', '.join(GAUGES)}")
+        if self.gauge == "reference" and not (
+                self.reference_view is not None and 0 <= self.reference_view < n_views):
+            raise ReconstructionError(
+                f"reference_view = {self.reference_view!r}: the reference gauge needs a view index in "
+                f"0..{n_views - 1}")
+        if self.judge == "leave_one_out" and n_views < 3:
+            raise ReconstructionError(f"{n_views} views: leave-one-out self-calibration needs at least 3")
+        if not (isinstance(self.max_rounds, int) and self.max_rounds >= 0):
+            raise ReconstructionError(f"max_rounds = {self.max_rounds!r}: must be an integer >= 0")
+        if not self.tolerance_px >= 0:
+            raise ReconstructionError(f"tolerance_px = {self.tolerance_px!r}: must be >= 0")
+
+    def to_dict(self) -> dict:
+        data = {k: v for k, v in self.__dict__.items() if k != "disparity"}
+        data["disparity"] = self.disparity.to_dict()
+        return data
+
+
+@dataclass
+class SelfCalibrationResult:
+    """What :func:`self_calibrate` found.
+
+    ``cameras``: the corrected cameras (``CorrectedCamera``, base = the input camera, ``record`` = this
+    view's history); ``before`` / ``after``: the disparity maps of the first and the last accepted
+    round; ``history``: per round, the disparity RMS (px) of every view; ``rounds``: corrections
+    applied; ``stop_reason``.
+    """
+
+    cameras: list[CorrectedCamera]
+    before: list[DisparityMap]
+    after: list[DisparityMap]
+    history: list[list[float]]
+    rounds: int
+    stop_reason: str
+    settings: SelfCalibrationSettings
+    gauge_params: list[list[float]] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        views = []
+        for k, cam in enumerate(self.cameras):
+            views.append({"view": k, **cam.record})
+        return {"rounds": self.rounds, "stop_reason": self.stop_reason,
+                "disparity_history_px": self.history, "views": views, "settings": self.settings.to_dict()}
+
+
+def _judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings):
+    """(reprojection of a judge into every view, a volume for the flame region)."""
+    options = dict(method=s.method, iterations=s.iterations, relaxation=s.relaxation, progress=False)
+    n = len(cameras)
+    if s.judge == "joint":
+        volume = reconstruct(images, cameras, grid, **options)
+        return Projector(cameras, grid).forward(volume), volume
+    reprojections = []
+    support = grid.zeros()
+    for k in range(n):
+        others = [j for j in range(n) if j != k]
+        volume = reconstruct([images[j] for j in others], [cameras[j] for j in others], grid, **options)
+        reprojections.append(Projector([cameras[k]], grid).forward(volume)[0])
+        support += volume / n
+    return reprojections, support
+
+
+def _flame_points(volume: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, 3) and weights of the bright voxels of ``volume`` (at most MAX_GAUGE_POINTS)."""
+    threshold = SUPPORT_FRACTION * float(volume.max())
+    idx = np.argwhere(volume > threshold)
+    if idx.shape[0] == 0:
+        raise ReconstructionError("self-calibration: the judging reconstruction is empty")
+    idx = idx[:: max(1, idx.shape[0] // MAX_GAUGE_POINTS)]
+    points = np.asarray(grid.origin_mm) + (idx + 0.5) * grid.spacing_mm
+    return points, volume[tuple(idx.T)].astype(np.float64)
+
+
+def _fit_total(current: ImageCorrection, dmap: DisparityMap, order: int):
+    """Fit the total correction (relative to the base camera) to one view's disparity map.
+
+    Window centres are in current-camera pixels; the base-camera pixel that maps there is found by
+    inverting the current correction. Returns (correction, robust weights) or None with too few windows.
+    """
+    n_terms = len(correction_terms(order))
+    while dmap.n_windows < MIN_WINDOWS_PER_TERM * n_terms and order > 0:
+        order -= 1
+        n_terms = len(correction_terms(order))
+    if dmap.n_windows < 1:
+        return None
+    base_uv = current.invert(dmap.centres_px)
+    targets = current.displacement(base_uv) + dmap.disparity_px
+    shell = ImageCorrection(order, np.zeros((n_terms, 2)), current.centre_px, current.scale_px)
+    # whitened by each window's information matrix: unknowns (du coeffs, dv coeffs), rows (2 per window)
+    white = dmap.whitening()  # (M, 2, 2)
+    basis = shell.basis(base_uv)  # (M, P)
+    design = np.einsum("mij,mp->mijp", white, basis).reshape(-1, 2, 2 * n_terms)
+    rhs = np.einsum("mij,mj->mi", white, targets)
+    coeffs, weights = _robust_whitened(design, rhs)
+    return replace(shell, coeffs=coeffs.reshape(2, n_terms).T), weights
+
+
+def _robust_whitened(design: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """IRLS over windows (one weight per window from its whitened 2D residual): Huber, then bisquare."""
+    from reconstruction.robust import HUBER_TUNING, bisquare_weights, residual_scale
+
+    m = design.shape[0]
+    weights = np.ones(m)
+    a, b = design.reshape(2 * m, -1), rhs.ravel()
+    coeffs = np.linalg.lstsq(a, b, rcond=None)[0]
+    for iteration in range(30):
+        norms = np.linalg.norm(rhs - design @ coeffs, axis=1)
+        scale = max(residual_scale(norms, 2), ROBUST_FLOOR)
+        weights = (np.minimum(1.0, HUBER_TUNING * scale / np.maximum(norms, 1e-300)) if iteration < 3
+                   else bisquare_weights(norms, scale))
+        sw = np.repeat(np.sqrt(weights), 2)
+        new = np.linalg.lstsq(a * sw[:, None], b * sw, rcond=None)[0]
+        done = iteration >= 3 and np.max(np.abs(new - coeffs)) < 1e-6
+        coeffs = new
+        if done:
+            break
+    return coeffs, weights
+
+
+def self_calibrate(
+    images: Sequence[np.ndarray],
+    cameras: Sequence[Camera],
+    grid: Grid,
+    settings: SelfCalibrationSettings | None = None,
+    progress: Callable[[int, list[float]], None] | None = None,
+) -> SelfCalibrationResult:
+    """Correct the cameras of ``images`` from the images themselves (see the module docstring).
+
+    ``images``: one mean image (rows, cols) per camera, same order as ``cameras``; ``grid`` the volume
+    to reconstruct (a coarser grid than the final one is enough). ``progress(round, rms_per_view)`` is
+    called after each measurement. Returns a :class:`SelfCalibrationResult`.
+    """
+    s = settings or SelfCalibrationSettings()
+    cameras = list(cameras)
+    if len(images) != len(cameras):
+        raise ReconstructionError(f"got {len(images)} images for {len(cameras)} cameras: one per camera")
+    s.check(len(cameras))
+    images = [np.asarray(im, dtype=np.float64) for im in images]
+    n = len(cameras)
+    box = np.array([grid.x_mm, grid.y_mm, grid.z_mm], dtype=np.float64)
+    corrections = [ImageCorrection.identity(cam.image_shape, s.correction_order) for cam in cameras]
+
+    def corrected(corrs):
+        return [CorrectedCamera(cam, c, box) for cam, c in zip(cameras, corrs, strict=True)]
+
+    def measure(corrs):
+        cams = corrected(corrs)
+        reprojections, support = _judge_reprojections(images, cams, grid, s)
+        maps = [measure_disparity(images[k], reprojections[k], s.disparity) for k in range(n)]
+        fits = [_fit_total(corrs[k], maps[k], s.correction_order) for k in range(n)]
+        maps = [m if f is None else m.with_weights(f[1]) for m, f in zip(maps, fits, strict=True)]
+        return maps, fits, support
+
+    maps, fits, support = measure(corrections)
+    before = maps
+    history = [[m.rms_px() for m in maps]]
+    gauge_params: list[list[float]] = []
+    if progress:
+        progress(0, history[-1])
+    rounds, stop_reason = 0, f"max_rounds = {s.max_rounds} reached"
+    while True:
+        rms = np.array(history[-1])
+        if np.nanmax(rms) < s.tolerance_px:
+            stop_reason = f"every view's disparity below tolerance {s.tolerance_px} px"
+            break
+        if rounds >= s.max_rounds:
+            break
+        # worst views first: a badly calibrated view also disturbs its neighbours' judges, so only the
+        # views within ``worst_fraction`` of the largest disparity (and above tolerance) are corrected
+        limit = max(s.tolerance_px, s.worst_fraction * float(np.nanmax(rms)))
+        proposed = [f[0] if f is not None and rms[k] >= limit else c
+                    for k, (c, f) in enumerate(zip(corrections, fits, strict=True))]
+        points, weights = _flame_points(support, grid)
+        proposed, params = _fix_gauge(cameras, proposed, points, weights, s)
+        new_maps, new_fits, new_support = measure(proposed)
+        new_rms = [m.rms_px() for m in new_maps]
+        if progress:
+            progress(rounds + 1, new_rms)
+        old_mean, new_mean = float(np.nanmean(rms)), float(np.nanmean(new_rms))
+        if new_mean > old_mean:
+            stop_reason = f"round {rounds + 1} made the disparity grow ({old_mean:.3f} -> {new_mean:.3f} px): undone"
+            break
+        corrections, maps, fits, support = proposed, new_maps, new_fits, new_support
+        history.append(new_rms)
+        gauge_params.append(params)
+        rounds += 1
+        if new_mean > (1.0 - s.min_improvement) * old_mean and np.nanmax(new_rms) >= s.tolerance_px:
+            stop_reason = f"disparity stopped shrinking ({old_mean:.3f} -> {new_mean:.3f} px)"
+            break
+    log.info("self-calibration: %d rounds, %s", rounds, stop_reason)
+    points, weights = _flame_points(support, grid)
+    result_cams = corrected(corrections)
+    for k, cam in enumerate(result_cams):
+        base_uv = cameras[k].project(points)
+        change = np.linalg.norm(corrections[k].displacement(base_uv), axis=1)
+        cam.record = {
+            "status": "corrected" if not corrections[k].is_identity else "unchanged",
+            "rounds": rounds,
+            "disparity_before_px": float(before[k].rms_px()),
+            "disparity_after_px": float(maps[k].rms_px()),
+            "windows_before": before[k].n_windows,
+            "windows_after": maps[k].n_windows,
+            "windows_rejected_after": int(np.count_nonzero(maps[k].weight < 0.05)),
+            "change_max_px": float(change.max()),
+            "change_rms_px": float(np.sqrt(np.average(change**2, weights=weights))),
+            "stop_reason": stop_reason,
+        }
+    return SelfCalibrationResult(result_cams, before, maps, history, rounds, stop_reason, s, gauge_params)
+
+
+def _fix_gauge(cameras, corrections, points, weights, s: SelfCalibrationSettings):
+    """Remove the common motion from the corrections (or hold the reference view)."""
+    base_uv = [cam.project(points) for cam in cameras]
+    if s.gauge == "reference":
+        ref = s.reference_view
+        held = [replace(c, coeffs=np.zeros_like(c.coeffs)) if k == ref else c for k, c in enumerate(corrections)]
+        return held, []
+    displacements = [c.displacement(uv) for c, uv in zip(corrections, base_uv, strict=True)]
+    jacobians = [projection_jacobians(cam, points) for cam in cameras]
+    gauge, params, _ = common_motion(displacements, jacobians, points, weights,
+                                     with_rotation_scale=s.correction_order >= 1)
+    fixed = []
+    sw = np.sqrt(weights / weights.sum())[:, None]
+    for c, uv, d, g in zip(corrections, base_uv, displacements, gauge, strict=True):
+        coeffs = np.linalg.lstsq(c.basis(uv) * sw, (d - g) * sw, rcond=None)[0]
+        fixed.append(replace(c, coeffs=coeffs))
+    return fixed, params.tolist()
