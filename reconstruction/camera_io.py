@@ -25,7 +25,14 @@ from reconstruction.two_plane import TwoPlaneCamera
 FORMAT = "annular-ctc camera"
 FORMAT_VERSION = "1"
 
+def _corrected_from_dict(data: dict) -> Camera:
+    from reconstruction.self_calibration.correction import CorrectedCamera  # imports this module
+
+    return CorrectedCamera.from_dict(data)
+
+
 CAMERA_MODELS: dict[str, Callable[[dict], Camera]] = {
+    "corrected": _corrected_from_dict,
     "pinhole": PinholeCamera.from_dict,
     "polynomial": PolynomialCamera.from_dict,
     "two_plane": TwoPlaneCamera.from_dict,

@@ -62,7 +62,7 @@ class SelfCalibrationSettings:
     max_rounds: int = 6
     tolerance_px: float = 0.05
     min_improvement: float = 0.1
-    worst_fraction: float = 0.5
+    worst_fraction: float = 0.8
     gauge: str = "similarity"
     reference_view: int | None = None
     disparity: DisparitySettings = field(default_factory=DisparitySettings)

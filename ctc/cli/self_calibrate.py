@@ -1,0 +1,56 @@
+"""``ctc self-calibrate CAMPAIGN_DIR``: correct the views' cameras from the campaign's mean images."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ctc.cli.common import print_json
+from ctc.errors import ConfigError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "self-calibrate",
+        help="volume self-calibration of the views from the mean flame images",
+        description="Reads CAMPAIGN_DIR/self_calibration_input.h5 (/views/<k>/mean_image and a camera "
+                    "JSON attribute per view), corrects each view's camera from the disparities between "
+                    "its image and the reprojection of a reconstruction made without it, and writes "
+                    "CAMPAIGN_DIR/self_calibration.h5 (corrected cameras, disparity maps, summary).")
+    p.add_argument("campaign_dir", type=Path, metavar="CAMPAIGN_DIR")
+    p.add_argument("--input", type=Path, default=None, help="input file (default CAMPAIGN_DIR/%(default)s)")
+    p.add_argument("--output", type=Path, default=None, help="result file (default CAMPAIGN_DIR/self_calibration.h5)")
+    p.add_argument("--voxels-per-mm", type=float, default=None,
+                   help="grid resolution (default: the input file's, else 4)")
+    p.add_argument("--correction-order", type=int, default=0, choices=(0, 1, 2),
+                   help="0 shift, 1 affine, 2 quadratic image correction per view")
+    p.add_argument("--max-rounds", type=int, default=6)
+    p.add_argument("--tolerance-px", type=float, default=None, help="stop when every view is below this")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from reconstruction.grid import Grid
+    from reconstruction.self_calibration import io
+    from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettings, self_calibrate
+
+    root = args.campaign_dir
+    if not root.is_dir():
+        raise ConfigError(f"CAMPAIGN_DIR = {str(root)!r} is not a directory")
+    images, cameras, grid = io.read_input(args.input or root / io.INPUT_NAME)
+    if grid is None:  # the campaign's reconstruction volume (design.md), coarse
+        grid = Grid(x_mm=(-20, 20), y_mm=(0, 50), z_mm=(-20, 20), voxels_per_mm=args.voxels_per_mm or 4)
+    elif args.voxels_per_mm:
+        grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm)
+    settings = SelfCalibrationSettings(correction_order=args.correction_order, max_rounds=args.max_rounds)
+    if args.tolerance_px is not None:
+        settings = replace(settings, tolerance_px=args.tolerance_px)
+    result = self_calibrate(images, cameras, grid, settings)
+    out = io.write_result(args.output or root / io.RESULT_NAME, result)
+    summary = result.summary()
+    print_json({"output": str(out), "rounds": summary["rounds"], "stop_reason": summary["stop_reason"],
+                "views": [{k: v[k] for k in ("view", "disparity_before_px", "disparity_after_px",
+                                              "change_max_px")} for v in summary["views"]]})
+    return 0

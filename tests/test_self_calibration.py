@@ -1,0 +1,124 @@
+"""Self-calibration: corrected cameras, disparity maps, gauge, and the loop on simulated views."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+
+import h5py
+import numpy as np
+import pytest
+import scipy.ndimage
+
+from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector, quality, reconstruct
+from reconstruction.camera_io import camera_from_json, read_camera_h5, write_camera_h5
+from reconstruction.self_calibration import io
+from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection
+from reconstruction.self_calibration.disparity import DisparitySettings, measure_disparity
+from reconstruction.self_calibration.gauge import common_motion, projection_jacobians
+from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettings, self_calibrate
+from sim.render import render
+from tests.recon_setup import arc_cameras
+
+GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
+PROBE = np.array([[0.0, 0.0, 0.0], [1.5, 2.0, -1.0], [-2.0, -2.5, 1.5]])
+
+
+@cache
+def setup():
+    truth = ConicalSheetPhantom().scaled(0.5).sample(GRID)
+    cams = arc_cameras(9, 120.0, image_shape=(200, 200))
+    return truth, cams, render(truth, GRID, cams)
+
+
+def test_affine_correction_composes_exactly_into_the_rational_map():
+    cam = arc_cameras(3)[2]
+    corr = ImageCorrection(1, np.array([[1.5, -0.7], [0.4, -0.2], [0.3, 0.6]]), (200.0, 200.0), 200.0)
+    corrected = CorrectedCamera(cam, corr)
+    pts = np.random.default_rng(0).uniform(-6, 6, (50, 3))
+    np.testing.assert_allclose(corrected.as_rational().evaluate(pts), corrected.project(pts), atol=1e-9)
+    np.testing.assert_allclose(corr.invert(corr.apply(pts[:, :2] * 30 + 200)), pts[:, :2] * 30 + 200, atol=1e-6)
+
+
+def test_quadratic_correction_is_refitted_within_a_small_error():
+    cam = arc_cameras(3)[0]
+    corr = ImageCorrection(2, np.array([[0.5, 0], [0, 0], [0, 0], [1.0, 0.5], [0, -1.0], [0.3, 0]]),
+                           (200.0, 200.0), 200.0)
+    corrected = CorrectedCamera(cam, corr, fit_box_mm=[GRID.x_mm, GRID.y_mm, GRID.z_mm])
+    pts = np.random.default_rng(1).uniform(-3, 3, (50, 3))
+    assert np.abs(corrected.as_rational().evaluate(pts) - corrected.project(pts)).max() < 0.01
+    assert corrected.rational_error_px < 0.01
+
+
+def test_corrected_camera_round_trips_through_json_and_hdf5(tmp_path):
+    cam = CorrectedCamera(arc_cameras(3)[1], ImageCorrection.shift((400, 400), 1.25, -0.5),
+                          record={"disparity_before_px": 1.3})
+    again = camera_from_json(json.dumps(cam.to_dict()))
+    np.testing.assert_allclose(again.project(PROBE), cam.project(PROBE))
+    with h5py.File(tmp_path / "c.h5", "w") as f:
+        write_camera_h5(f.create_group("camera"), cam)
+    with h5py.File(tmp_path / "c.h5", "r") as f:
+        loaded = read_camera_h5(f["camera"])
+    np.testing.assert_allclose(loaded.project(PROBE), cam.project(PROBE))
+    assert loaded.record["disparity_before_px"] == 1.3
+
+
+@pytest.mark.parametrize("shift", [(2.7, -1.3), (-0.4, 0.25)])
+def test_disparity_of_a_shifted_image(shift):
+    rng = np.random.default_rng(2)
+    pattern = np.clip(scipy.ndimage.gaussian_filter(rng.random((160, 160)), 3) - 0.5, 0, None)
+    moved = scipy.ndimage.shift(pattern, (shift[1], shift[0]), order=3)
+    whole = measure_disparity(moved, pattern)
+    np.testing.assert_allclose(whole.disparity_px[0], shift, atol=0.01)
+    windows = measure_disparity(moved, pattern, DisparitySettings(window_px=32, step_px=16))
+    assert windows.n_windows > 20
+    np.testing.assert_allclose(np.median(windows.disparity_px, axis=0), shift, atol=0.05)
+
+
+def test_gauge_removes_a_common_translation_but_not_one_view_error():
+    cams = arc_cameras(7)
+    pts = np.random.default_rng(3).uniform(-3, 3, (200, 3))
+    jac = [projection_jacobians(c, pts) for c in cams]
+    motion = np.array([0.02, -0.03, 0.01])  # mm: every view sees the same world translation
+    disp = [j @ motion for j in jac]
+    disp[3] = disp[3] + np.array([1.0, 0.0])  # plus a real error of view 3
+    gauge, params, weights = common_motion(disp, jac, pts, np.ones(len(pts)), with_rotation_scale=False)
+    np.testing.assert_allclose(params, motion, atol=1e-6)
+    assert weights[3] == 0.0
+    np.testing.assert_allclose(disp[3] - gauge[3], np.broadcast_to([1.0, 0.0], (200, 2)), atol=1e-6)
+
+
+def _u_errors(result, cams):
+    return np.array([np.abs(c.project(PROBE) - t.project(PROBE))[:, 0].max()
+                     for c, t in zip(result.cameras, cams, strict=True)])
+
+
+def test_a_shifted_last_view_is_found_and_corrected():
+    truth, cams, images = setup()
+    bad = list(cams)
+    bad[-1] = CorrectedCamera(cams[-1], ImageCorrection.shift((200, 200), 2.0, 0.0))
+    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(max_rounds=1))
+    assert result.history[0][-1] > 1.8  # the leave-one-out judge sees the whole error
+    assert result.cameras[-1].record["disparity_after_px"] < 0.2
+    assert _u_errors(result, cams).max() < 0.05
+    q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
+    q_bad = quality(reconstruct(images, bad, GRID, progress=False), truth)
+    q_fixed = quality(reconstruct(images, result.cameras, GRID, progress=False), truth)
+    assert q_bad < q_perfect - 0.05
+    assert q_fixed > q_perfect - 0.01
+
+
+def test_error_free_views_keep_their_u_calibration():
+    truth, cams, images = setup()
+    result = self_calibrate(images, cams, GRID, SelfCalibrationSettings(max_rounds=1))
+    assert _u_errors(result, cams).max() < 0.05  # the last-processed view included
+
+
+def test_io_round_trip(tmp_path):
+    _, cams, images = setup()
+    path = io.write_input(tmp_path / io.INPUT_NAME, images, cams, GRID)
+    imgs, cameras, grid = io.read_input(path)
+    assert grid.shape == GRID.shape and len(cameras) == 9
+    np.testing.assert_allclose(imgs[4], images[4], rtol=1e-6)
+    assert isinstance(cameras[0], PinholeCamera)
+    assert Projector(cameras, grid).n_views == 9
