@@ -12,6 +12,7 @@ import scipy.ndimage
 
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector, quality, reconstruct
 from reconstruction.camera_io import camera_from_json, read_camera_h5, write_camera_h5
+from reconstruction.errors import ReconstructionError
 from reconstruction.self_calibration import io
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection
 from reconstruction.self_calibration.disparity import DisparitySettings, measure_disparity
@@ -97,10 +98,11 @@ def test_a_shifted_last_view_is_found_and_corrected():
     truth, cams, images = setup()
     bad = list(cams)
     bad[-1] = CorrectedCamera(cams[-1], ImageCorrection.shift((200, 200), 2.0, 0.0))
-    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(max_rounds=1))
+    result = self_calibrate(images, bad, GRID)
     assert result.history[0][-1] > 1.8  # the leave-one-out judge sees the whole error
     assert result.cameras[-1].record["disparity_after_px"] < 0.2
     assert _u_errors(result, cams).max() < 0.05
+    assert all(cam.record["change_max_px"] < 0.05 for cam in result.cameras[:-1])  # good views held
     q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
     q_bad = quality(reconstruct(images, bad, GRID, progress=False), truth)
     q_fixed = quality(reconstruct(images, result.cameras, GRID, progress=False), truth)
@@ -108,10 +110,12 @@ def test_a_shifted_last_view_is_found_and_corrected():
     assert q_fixed > q_perfect - 0.01
 
 
-def test_error_free_views_keep_their_u_calibration():
+def test_error_free_views_keep_their_calibration():
     truth, cams, images = setup()
-    result = self_calibrate(images, cams, GRID, SelfCalibrationSettings(max_rounds=1))
-    assert _u_errors(result, cams).max() < 0.05  # the last-processed view included
+    result = self_calibrate(images, cams, GRID)
+    assert result.rounds == 0
+    for cam, truth_cam in zip(result.cameras, cams, strict=True):  # the last-processed view included
+        assert np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max() < 0.05
 
 
 def test_io_round_trip(tmp_path):
@@ -122,3 +126,9 @@ def test_io_round_trip(tmp_path):
     np.testing.assert_allclose(imgs[4], images[4], rtol=1e-6)
     assert isinstance(cameras[0], PinholeCamera)
     assert Projector(cameras, grid).n_views == 9
+
+
+def test_mart_is_refused_as_a_judge():
+    _, cams, images = setup()
+    with pytest.raises(ReconstructionError, match="order-independent"):
+        self_calibrate(images, cams, GRID, SelfCalibrationSettings(method="mart"))

@@ -191,3 +191,4 @@ def measure_disparity(recorded: np.ndarray, reprojected: np.ndarray,
     table = np.array(found, dtype=np.float64).reshape(-1, 9)
     return DisparityMap(table[:, 0:2], table[:, 2:4], table[:, 4:8].reshape(-1, 2, 2), table[:, 8],
                         np.ones(len(table)))
+

@@ -63,6 +63,7 @@ class SelfCalibrationSettings:
     tolerance_px: float = 0.05
     min_improvement: float = 0.1
     worst_fraction: float = 0.8
+    significance: float = 3.0
     gauge: str = "similarity"
     reference_view: int | None = None
     disparity: DisparitySettings = field(default_factory=DisparitySettings)
@@ -243,13 +244,19 @@ def self_calibrate(
         if np.nanmax(rms) < s.tolerance_px:
             stop_reason = f"every view's disparity below tolerance {s.tolerance_px} px"
             break
+        # the judges' own inconsistency (a reconstruction from fewer views, artefacts) gives every view a
+        # disparity floor; the median over views estimates it, and only views standing out of it are
+        # corrected, worst first: a bad view also disturbs its neighbours' judges
+        floor = s.significance * float(np.nanmedian(rms))
+        limit = max(s.tolerance_px, s.worst_fraction * float(np.nanmax(rms)), floor)
+        selected = [k for k in range(n) if fits[k] is not None and rms[k] >= limit]
+        if not selected:
+            stop_reason = (f"no view stands out of the judges' disparity floor ({s.significance:g} x median "
+                           f"{float(np.nanmedian(rms)):.3f} px)")
+            break
         if rounds >= s.max_rounds:
             break
-        # worst views first: a badly calibrated view also disturbs its neighbours' judges, so only the
-        # views within ``worst_fraction`` of the largest disparity (and above tolerance) are corrected
-        limit = max(s.tolerance_px, s.worst_fraction * float(np.nanmax(rms)))
-        proposed = [f[0] if f is not None and rms[k] >= limit else c
-                    for k, (c, f) in enumerate(zip(corrections, fits, strict=True))]
+        proposed = [fits[k][0] if k in selected else c for k, c in enumerate(corrections)]
         points, weights = _flame_points(support, grid)
         proposed, params = _fix_gauge(cameras, proposed, points, weights, s)
         new_maps, new_fits, new_support = measure(proposed)
