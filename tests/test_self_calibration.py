@@ -89,20 +89,18 @@ def test_gauge_removes_a_common_translation_but_not_one_view_error():
     np.testing.assert_allclose(disp[3] - gauge[3], np.broadcast_to([1.0, 0.0], (200, 2)), atol=1e-6)
 
 
-def _u_errors(result, cams):
-    return np.array([np.abs(c.project(PROBE) - t.project(PROBE))[:, 0].max()
-                     for c, t in zip(result.cameras, cams, strict=True)])
-
-
 def test_a_shifted_last_view_is_found_and_corrected():
     truth, cams, images = setup()
     bad = list(cams)
     bad[-1] = CorrectedCamera(cams[-1], ImageCorrection.shift((200, 200), 2.0, 0.0))
     result = self_calibrate(images, bad, GRID)
     assert result.history[0][-1] > 1.8  # the leave-one-out judge sees the whole error
-    assert result.cameras[-1].record["disparity_after_px"] < 0.2
-    assert _u_errors(result, cams).max() < 0.05
-    assert all(cam.record["change_max_px"] < 0.05 for cam in result.cameras[:-1])  # good views held
+    record = result.cameras[-1].record
+    assert record["disparity_after_uv_px"][0] < 0.2
+    # v reads the judges' floor for this view, the same with perfect cameras (0.21 px), and is left alone
+    assert record["disparity_after_uv_px"][1] == pytest.approx(record["disparity_before_uv_px"][1], abs=0.02)
+    for cam, truth_cam in zip(result.cameras, cams, strict=True):  # u and v, good views held
+        assert np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max() < 0.05
     q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
     q_bad = quality(reconstruct(images, bad, GRID, progress=False), truth)
     q_fixed = quality(reconstruct(images, result.cameras, GRID, progress=False), truth)

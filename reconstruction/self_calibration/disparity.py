@@ -90,6 +90,13 @@ class DisparityMap:
             return float("nan")
         return float(np.sqrt(np.sum(w * np.sum(self.disparity_px**2, axis=1)) / w.sum()))
 
+    def rms_axes_px(self) -> np.ndarray:
+        """(2,) the weighted RMS of the u and of the v disparities (NaN without windows)."""
+        w = self.confidence * self.weight
+        if self.n_windows == 0 or w.sum() <= 0:
+            return np.full(2, np.nan)
+        return np.sqrt(np.sum(w[:, None] * self.disparity_px**2, axis=0) / w.sum())
+
     def to_dict(self) -> dict:
         return {k: getattr(self, k).tolist() for k in
                 ("centres_px", "disparity_px", "covariance_px2", "correlation", "weight")}

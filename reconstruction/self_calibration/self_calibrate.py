@@ -124,7 +124,7 @@ class SelfCalibrationResult:
                 "disparity_history_px": self.history, "views": views, "settings": self.settings.to_dict()}
 
 
-def _judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings):
+def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings):
     """(reprojection of a judge into every view, a volume for the flame region)."""
     options = dict(method=s.method, iterations=s.iterations, relaxation=s.relaxation, progress=False)
     n = len(cameras)
@@ -226,7 +226,7 @@ def self_calibrate(
 
     def measure(corrs):
         cams = corrected(corrs)
-        reprojections, support = _judge_reprojections(images, cams, grid, s)
+        reprojections, support = judge_reprojections(images, cams, grid, s)
         maps = [measure_disparity(images[k], reprojections[k], s.disparity) for k in range(n)]
         fits = [_fit_total(corrs[k], maps[k], s.correction_order) for k in range(n)]
         maps = [m if f is None else m.with_weights(f[1]) for m, f in zip(maps, fits, strict=True)]
@@ -245,18 +245,22 @@ def self_calibrate(
             stop_reason = f"every view's disparity below tolerance {s.tolerance_px} px"
             break
         # the judges' own inconsistency (a reconstruction from fewer views, artefacts) gives every view a
-        # disparity floor; the median over views estimates it, and only views standing out of it are
-        # corrected, worst first: a bad view also disturbs its neighbours' judges
-        floor = s.significance * float(np.nanmedian(rms))
-        limit = max(s.tolerance_px, s.worst_fraction * float(np.nanmax(rms)), floor)
-        selected = [k for k in range(n) if fits[k] is not None and rms[k] >= limit]
-        if not selected:
-            stop_reason = (f"no view stands out of the judges' disparity floor ({s.significance:g} x median "
-                           f"{float(np.nanmedian(rms)):.3f} px)")
+        # disparity floor, different along u and v (the flame may carry little structure along one axis);
+        # the median over views estimates it, and only views standing out of it are corrected, worst
+        # first (a bad view also disturbs its neighbours' judges), on the axes where they stand out
+        axes = np.array([m.rms_axes_px() for m in maps])  # (views, 2)
+        floor = np.nanmedian(axes, axis=0)
+        limit = np.maximum(np.maximum(s.tolerance_px, s.worst_fraction * np.nanmax(axes, axis=0)),
+                           s.significance * floor)
+        chosen = (axes >= limit) & np.array([f is not None for f in fits])[:, None]
+        if not chosen.any():
+            stop_reason = (f"no view stands out of the judges' disparity floor ({s.significance:g} x median: "
+                           f"u {floor[0]:.3f} px, v {floor[1]:.3f} px)")
             break
         if rounds >= s.max_rounds:
             break
-        proposed = [fits[k][0] if k in selected else c for k, c in enumerate(corrections)]
+        proposed = [_take_axes(c, fits[k][0], chosen[k]) if chosen[k].any() else c
+                    for k, c in enumerate(corrections)]
         points, weights = _flame_points(support, grid)
         proposed, params = _fix_gauge(cameras, proposed, points, weights, s)
         new_maps, new_fits, new_support = measure(proposed)
@@ -285,6 +289,8 @@ def self_calibrate(
             "rounds": rounds,
             "disparity_before_px": float(before[k].rms_px()),
             "disparity_after_px": float(maps[k].rms_px()),
+            "disparity_before_uv_px": before[k].rms_axes_px().tolist(),
+            "disparity_after_uv_px": maps[k].rms_axes_px().tolist(),
             "windows_before": before[k].n_windows,
             "windows_after": maps[k].n_windows,
             "windows_rejected_after": int(np.count_nonzero(maps[k].weight < 0.05)),
@@ -293,6 +299,16 @@ def self_calibrate(
             "stop_reason": stop_reason,
         }
     return SelfCalibrationResult(result_cams, before, maps, history, rounds, stop_reason, s, gauge_params)
+
+
+def _take_axes(current: ImageCorrection, fitted: ImageCorrection, axes: np.ndarray) -> ImageCorrection:
+    """``fitted`` on the chosen axes (u, v), ``current`` on the others (same order after padding)."""
+    coeffs = np.zeros((max(current.coeffs.shape[0], fitted.coeffs.shape[0]), 2))
+    order = max(current.order, fitted.order)
+    for axis in range(2):
+        src = fitted if axes[axis] else current
+        coeffs[: src.coeffs.shape[0], axis] = src.coeffs[:, axis]
+    return replace(fitted, order=order, coeffs=coeffs)
 
 
 def _fix_gauge(cameras, corrections, points, weights, s: SelfCalibrationSettings):
