@@ -91,8 +91,8 @@ def main() -> None:
         dmap = measure_disparity(images[BAD_VIEW], reprojections[BAD_VIEW], MAP_WINDOWS)
         ax.imshow(images[BAD_VIEW], cmap="gray")
         ax.quiver(dmap.centres_px[:, 0], dmap.centres_px[:, 1], dmap.disparity_px[:, 0], -dmap.disparity_px[:, 1],
-                  color="tab:red", angles="xy", scale_units="xy", scale=0.05)
-        ax.set_title(f"view {BAD_VIEW + 1} {label}: window disparities (x20)\n"
+                  color="tab:red", angles="xy", scale_units="xy", scale=0.2)
+        ax.set_title(f"view {BAD_VIEW + 1} {label}: window disparities (arrows x5)\n"
                      f"median du = {np.median(dmap.disparity_px[:, 0]):+.2f} px")
         ax.set_xlim(40, 160)
         ax.set_ylim(160, 40)

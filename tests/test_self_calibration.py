@@ -130,3 +130,18 @@ def test_mart_is_refused_as_a_judge():
     _, cams, images = setup()
     with pytest.raises(ReconstructionError, match="order-independent"):
         self_calibrate(images, cams, GRID, SelfCalibrationSettings(method="mart"))
+
+
+@pytest.mark.slow  # about 45 s: five rounds of nine leave-one-out reconstructions
+def test_several_shifted_views_are_corrected_worst_first():
+    truth, cams, images = setup()
+    bad = list(cams)
+    for k, (du, dv) in {2: (1.5, 0.0), 5: (-2.0, 0.0), 8: (1.0, 1.5)}.items():
+        bad[k] = CorrectedCamera(cams[k], ImageCorrection.shift((200, 200), du, dv))
+    result = self_calibrate(images, bad, GRID)
+    for k, (cam, truth_cam) in enumerate(zip(result.cameras, cams, strict=True)):
+        error = np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max()
+        assert error < (0.2 if k in (2, 5, 8) else 0.05)
+        assert cam.record["disparity_after_uv_px"][0] < 0.2
+    q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
+    assert quality(reconstruct(images, result.cameras, GRID, progress=False), truth) > q_perfect - 0.01

@@ -47,7 +47,8 @@ GAUGES = ("similarity", "reference")
 MIN_WINDOWS_PER_TERM = 2
 MAX_GAUGE_POINTS = 3000
 SUPPORT_FRACTION = 0.2  # voxels above this fraction of the judge's maximum define the flame region
-ROBUST_FLOOR = 1.5  # robust residual scale floor, in window standard errors
+ROBUST_FLOOR = 1.5
+FLOOR_PERCENTILE = 25.0  # of the views' disparities: the judges' own floor  # robust residual scale floor, in window standard errors
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,7 @@ class SelfCalibrationSettings:
     tolerance_px: float = 0.05
     min_improvement: float = 0.1
     worst_fraction: float = 0.8
-    significance: float = 3.0
+    significance: float = 4.0
     gauge: str = "similarity"
     reference_view: int | None = None
     disparity: DisparitySettings = field(default_factory=DisparitySettings)
@@ -246,15 +247,16 @@ def self_calibrate(
             break
         # the judges' own inconsistency (a reconstruction from fewer views, artefacts) gives every view a
         # disparity floor, different along u and v (the flame may carry little structure along one axis);
-        # the median over views estimates it, and only views standing out of it are corrected, worst
-        # first (a bad view also disturbs its neighbours' judges), on the axes where they stand out
+        # a low quantile over views estimates it (bad views also disturb their neighbours' judges, so the
+        # median can be raised by a few bad views), and only views standing out of it are corrected,
+        # worst first, on the axes where they stand out
         axes = np.array([m.rms_axes_px() for m in maps])  # (views, 2)
-        floor = np.nanmedian(axes, axis=0)
+        floor = np.nanpercentile(axes, FLOOR_PERCENTILE, axis=0)
         limit = np.maximum(np.maximum(s.tolerance_px, s.worst_fraction * np.nanmax(axes, axis=0)),
                            s.significance * floor)
         chosen = (axes >= limit) & np.array([f is not None for f in fits])[:, None]
         if not chosen.any():
-            stop_reason = (f"no view stands out of the judges' disparity floor ({s.significance:g} x median: "
+            stop_reason = (f"no view stands out of the judges' disparity floor ({s.significance:g} x quartile: "
                            f"u {floor[0]:.3f} px, v {floor[1]:.3f} px)")
             break
         if rounds >= s.max_rounds:
