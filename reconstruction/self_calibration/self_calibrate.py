@@ -16,10 +16,16 @@ no particles, so we correlate images instead. Each round:
 4. **Gauge**: the common similarity motion of the corrections is removed
    (:mod:`reconstruction.self_calibration.gauge`), or a reference view is held fixed.
 
-Rounds repeat until every view's disparity is below ``tolerance_px`` or the mean disparity stops
-shrinking (by ``min_improvement``); a round that made the disparities grow is undone. The result holds
-the corrected cameras (:class:`CorrectedCamera`, each with a record of its correction), the disparity
-maps before and after, and the history.
+Only views that stand out are corrected, and only on the image axes (u, v) where they do: the judges
+have a disparity floor of their own (a reconstruction from fewer views reproduces a view imperfectly;
+on a flame with little structure along the burner axis, v reads 0.2-0.5 px with perfect cameras), and
+a bad view disturbs its neighbours' judges. Per axis, the floor is the lower quartile of the views'
+disparities; a view is corrected on an axis when its disparity there exceeds ``significance`` times
+the floor, ``worst_fraction`` of the worst view's, and ``tolerance_px``. Rounds repeat until no view
+stands out, every view is below ``tolerance_px``, the mean disparity stops shrinking (by
+``min_improvement``) or ``max_rounds``; a round that made the mean disparity grow is undone. The result
+holds the corrected cameras (:class:`CorrectedCamera`, each with a record of its correction), the
+disparity maps before and after, and the history.
 """
 
 from __future__ import annotations
