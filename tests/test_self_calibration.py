@@ -145,3 +145,38 @@ def test_several_shifted_views_are_corrected_worst_first():
         assert cam.record["disparity_after_uv_px"][0] < 0.2
     q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
     assert quality(reconstruct(images, result.cameras, GRID, progress=False), truth) > q_perfect - 0.01
+
+
+def test_a_joint_smart_judge_points_at_the_shifted_view():
+    _, cams, images = setup()
+    bad = list(cams)
+    bad[3] = CorrectedCamera(cams[3], ImageCorrection.shift((200, 200), -2.0, 0.0))
+    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(judge="joint", max_rounds=0))
+    assert int(np.argmax(result.history[0])) == 3
+    assert result.rounds == 0 and all(c.correction.is_identity for c in result.cameras)
+
+
+def test_cli_self_calibrate_writes_corrected_cameras(tmp_path, capsys):
+    from ctc.cli.main import main
+
+    grid = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=4)
+    cams = arc_cameras(5, 120.0, image_shape=(200, 200))
+    images = render(ConicalSheetPhantom().scaled(0.5).sample(grid), grid, cams)
+    io.write_input(tmp_path / io.INPUT_NAME, images, cams, grid)
+    assert main(["self-calibrate", str(tmp_path), "--max-rounds", "0"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert len(printed["views"]) == 5 and printed["rounds"] == 0
+    with h5py.File(tmp_path / io.RESULT_NAME, "r") as f:
+        cam = read_camera_h5(f["views/4/camera"])
+        assert json.loads(f.attrs["summary"])["rounds"] == 0
+        assert f["views/4/disparity_before/disparity_px"].attrs["units"].startswith("px")
+    np.testing.assert_allclose(cam.project(PROBE), cams[4].project(PROBE))
+
+
+def test_cli_refuses_a_campaign_without_input(tmp_path, capsys):
+    from ctc.cli.main import main
+
+    assert main(["self-calibrate", str(tmp_path / "missing")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+    assert main(["self-calibrate", str(tmp_path)]) == 2
+    assert io.INPUT_NAME in capsys.readouterr().err

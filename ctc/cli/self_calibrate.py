@@ -51,6 +51,6 @@ def run(args: argparse.Namespace) -> int:
     out = io.write_result(args.output or root / io.RESULT_NAME, result)
     summary = result.summary()
     print_json({"output": str(out), "rounds": summary["rounds"], "stop_reason": summary["stop_reason"],
-                "views": [{k: v[k] for k in ("view", "disparity_before_px", "disparity_after_px",
+                "views": [{k: v[k] for k in ("view", "disparity_before_px", "disparity_after_px", "disparity_after_uv_px",
                                               "change_max_px")} for v in summary["views"]]})
     return 0
