@@ -1,0 +1,182 @@
+"""Self-calibration: corrected cameras, disparity maps, gauge, and the loop on simulated views."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+
+import h5py
+import numpy as np
+import pytest
+import scipy.ndimage
+
+from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector, quality, reconstruct
+from reconstruction.camera_io import camera_from_json, read_camera_h5, write_camera_h5
+from reconstruction.errors import ReconstructionError
+from reconstruction.self_calibration import io
+from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection
+from reconstruction.self_calibration.disparity import DisparitySettings, measure_disparity
+from reconstruction.self_calibration.gauge import common_motion, projection_jacobians
+from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettings, self_calibrate
+from sim.render import render
+from tests.recon_setup import arc_cameras
+
+GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
+PROBE = np.array([[0.0, 0.0, 0.0], [1.5, 2.0, -1.0], [-2.0, -2.5, 1.5]])
+
+
+@cache
+def setup():
+    truth = ConicalSheetPhantom().scaled(0.5).sample(GRID)
+    cams = arc_cameras(9, 120.0, image_shape=(200, 200))
+    return truth, cams, render(truth, GRID, cams)
+
+
+def test_affine_correction_composes_exactly_into_the_rational_map():
+    cam = arc_cameras(3)[2]
+    corr = ImageCorrection(1, np.array([[1.5, -0.7], [0.4, -0.2], [0.3, 0.6]]), (200.0, 200.0), 200.0)
+    corrected = CorrectedCamera(cam, corr)
+    pts = np.random.default_rng(0).uniform(-6, 6, (50, 3))
+    np.testing.assert_allclose(corrected.as_rational().evaluate(pts), corrected.project(pts), atol=1e-9)
+    np.testing.assert_allclose(corr.invert(corr.apply(pts[:, :2] * 30 + 200)), pts[:, :2] * 30 + 200, atol=1e-6)
+
+
+def test_quadratic_correction_is_refitted_within_a_small_error():
+    cam = arc_cameras(3)[0]
+    corr = ImageCorrection(2, np.array([[0.5, 0], [0, 0], [0, 0], [1.0, 0.5], [0, -1.0], [0.3, 0]]),
+                           (200.0, 200.0), 200.0)
+    corrected = CorrectedCamera(cam, corr, fit_box_mm=[GRID.x_mm, GRID.y_mm, GRID.z_mm])
+    pts = np.random.default_rng(1).uniform(-3, 3, (50, 3))
+    assert np.abs(corrected.as_rational().evaluate(pts) - corrected.project(pts)).max() < 0.01
+    assert corrected.rational_error_px < 0.01
+
+
+def test_corrected_camera_round_trips_through_json_and_hdf5(tmp_path):
+    cam = CorrectedCamera(arc_cameras(3)[1], ImageCorrection.shift((400, 400), 1.25, -0.5),
+                          record={"disparity_before_px": 1.3})
+    again = camera_from_json(json.dumps(cam.to_dict()))
+    np.testing.assert_allclose(again.project(PROBE), cam.project(PROBE))
+    with h5py.File(tmp_path / "c.h5", "w") as f:
+        write_camera_h5(f.create_group("camera"), cam)
+    with h5py.File(tmp_path / "c.h5", "r") as f:
+        loaded = read_camera_h5(f["camera"])
+    np.testing.assert_allclose(loaded.project(PROBE), cam.project(PROBE))
+    assert loaded.record["disparity_before_px"] == 1.3
+
+
+@pytest.mark.parametrize("shift", [(2.7, -1.3), (-0.4, 0.25)])
+def test_disparity_of_a_shifted_image(shift):
+    rng = np.random.default_rng(2)
+    pattern = np.clip(scipy.ndimage.gaussian_filter(rng.random((160, 160)), 3) - 0.5, 0, None)
+    moved = scipy.ndimage.shift(pattern, (shift[1], shift[0]), order=3)
+    whole = measure_disparity(moved, pattern)
+    np.testing.assert_allclose(whole.disparity_px[0], shift, atol=0.01)
+    windows = measure_disparity(moved, pattern, DisparitySettings(window_px=32, step_px=16))
+    assert windows.n_windows > 20
+    np.testing.assert_allclose(np.median(windows.disparity_px, axis=0), shift, atol=0.05)
+
+
+def test_gauge_removes_a_common_translation_but_not_one_view_error():
+    cams = arc_cameras(7)
+    pts = np.random.default_rng(3).uniform(-3, 3, (200, 3))
+    jac = [projection_jacobians(c, pts) for c in cams]
+    motion = np.array([0.02, -0.03, 0.01])  # mm: every view sees the same world translation
+    disp = [j @ motion for j in jac]
+    disp[3] = disp[3] + np.array([1.0, 0.0])  # plus a real error of view 3
+    gauge, params, weights = common_motion(disp, jac, pts, np.ones(len(pts)), with_rotation_scale=False)
+    np.testing.assert_allclose(params, motion, atol=1e-6)
+    assert weights[3] == 0.0
+    np.testing.assert_allclose(disp[3] - gauge[3], np.broadcast_to([1.0, 0.0], (200, 2)), atol=1e-6)
+
+
+def test_a_shifted_last_view_is_found_and_corrected():
+    truth, cams, images = setup()
+    bad = list(cams)
+    bad[-1] = CorrectedCamera(cams[-1], ImageCorrection.shift((200, 200), 2.0, 0.0))
+    result = self_calibrate(images, bad, GRID)
+    assert result.history[0][-1] > 1.8  # the leave-one-out judge sees the whole error
+    record = result.cameras[-1].record
+    assert record["disparity_after_uv_px"][0] < 0.2
+    # v reads the judges' floor for this view, the same with perfect cameras (0.21 px), and is left alone
+    assert record["disparity_after_uv_px"][1] == pytest.approx(record["disparity_before_uv_px"][1], abs=0.02)
+    for cam, truth_cam in zip(result.cameras, cams, strict=True):  # u and v, good views held
+        assert np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max() < 0.05
+    q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
+    q_bad = quality(reconstruct(images, bad, GRID, progress=False), truth)
+    q_fixed = quality(reconstruct(images, result.cameras, GRID, progress=False), truth)
+    assert q_bad < q_perfect - 0.05
+    assert q_fixed > q_perfect - 0.01
+
+
+def test_error_free_views_keep_their_calibration():
+    truth, cams, images = setup()
+    result = self_calibrate(images, cams, GRID)
+    assert result.rounds == 0
+    for cam, truth_cam in zip(result.cameras, cams, strict=True):  # the last-processed view included
+        assert np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max() < 0.05
+
+
+def test_io_round_trip(tmp_path):
+    _, cams, images = setup()
+    path = io.write_input(tmp_path / io.INPUT_NAME, images, cams, GRID)
+    imgs, cameras, grid = io.read_input(path)
+    assert grid.shape == GRID.shape and len(cameras) == 9
+    np.testing.assert_allclose(imgs[4], images[4], rtol=1e-6)
+    assert isinstance(cameras[0], PinholeCamera)
+    assert Projector(cameras, grid).n_views == 9
+
+
+def test_mart_is_refused_as_a_judge():
+    _, cams, images = setup()
+    with pytest.raises(ReconstructionError, match="order-independent"):
+        self_calibrate(images, cams, GRID, SelfCalibrationSettings(method="mart"))
+
+
+@pytest.mark.slow  # about 45 s: five rounds of nine leave-one-out reconstructions
+def test_several_shifted_views_are_corrected_worst_first():
+    truth, cams, images = setup()
+    bad = list(cams)
+    for k, (du, dv) in {2: (1.5, 0.0), 5: (-2.0, 0.0), 8: (1.0, 1.5)}.items():
+        bad[k] = CorrectedCamera(cams[k], ImageCorrection.shift((200, 200), du, dv))
+    result = self_calibrate(images, bad, GRID)
+    for k, (cam, truth_cam) in enumerate(zip(result.cameras, cams, strict=True)):
+        error = np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max()
+        assert error < (0.2 if k in (2, 5, 8) else 0.05)
+        assert cam.record["disparity_after_uv_px"][0] < 0.2
+    q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
+    assert quality(reconstruct(images, result.cameras, GRID, progress=False), truth) > q_perfect - 0.01
+
+
+def test_a_joint_smart_judge_points_at_the_shifted_view():
+    _, cams, images = setup()
+    bad = list(cams)
+    bad[3] = CorrectedCamera(cams[3], ImageCorrection.shift((200, 200), -2.0, 0.0))
+    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(judge="joint", max_rounds=0))
+    assert int(np.argmax(result.history[0])) == 3
+    assert result.rounds == 0 and all(c.correction.is_identity for c in result.cameras)
+
+
+def test_cli_self_calibrate_writes_corrected_cameras(tmp_path, capsys):
+    from ctc.cli.main import main
+
+    grid = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=4)
+    cams = arc_cameras(5, 120.0, image_shape=(200, 200))
+    images = render(ConicalSheetPhantom().scaled(0.5).sample(grid), grid, cams)
+    io.write_input(tmp_path / io.INPUT_NAME, images, cams, grid)
+    assert main(["self-calibrate", str(tmp_path), "--max-rounds", "0"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert len(printed["views"]) == 5 and printed["rounds"] == 0
+    with h5py.File(tmp_path / io.RESULT_NAME, "r") as f:
+        cam = read_camera_h5(f["views/4/camera"])
+        assert json.loads(f.attrs["summary"])["rounds"] == 0
+        assert f["views/4/disparity_before/disparity_px"].attrs["units"].startswith("px")
+    np.testing.assert_allclose(cam.project(PROBE), cams[4].project(PROBE))
+
+
+def test_cli_refuses_a_campaign_without_input(tmp_path, capsys):
+    from ctc.cli.main import main
+
+    assert main(["self-calibrate", str(tmp_path / "missing")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+    assert main(["self-calibrate", str(tmp_path)]) == 2
+    assert io.INPUT_NAME in capsys.readouterr().err
