@@ -61,9 +61,9 @@ def test_explicit_levels_override_and_missing_levels_are_refused(runs, tmp_path)
                           flat_levels=list(range(1, 8)))
     assert inputs.response.level_units == "relative" and inputs.background is None
     bare = write_run(tmp_path / "flat.h5", "flat", camera().flat_stacks([1000.0], 2)[0])
-    with pytest.raises(ReconstructionInputError, match="intensifier_gate_width_s"):
+    with pytest.raises(ReconstructionInputError, match="do not all record their light level"):
         build_inputs(PreprocessConfig(), dark_run=runs["dark"], flat_runs=[bare] * 4)
-    with pytest.raises(ReconstructionInputError, match="3 levels given for 7"):
+    with pytest.raises(ReconstructionInputError, match="3 levels given for 7 flat levels"):
         build_inputs(PreprocessConfig(), dark_run=runs["dark"], flat_runs=runs["flats"], flat_levels=[1, 2, 3])
 
 
@@ -78,3 +78,20 @@ def test_wrong_kind_partial_run_and_flats_without_dark_are_refused(runs, tmp_pat
         raise RuntimeError("killed")
     with pytest.raises(RunFileError, match="aborted"):
         build_inputs(PreprocessConfig(), dark_run=partial)
+
+
+def test_one_flat_run_stepping_through_levels(runs, tmp_path):
+    """The sequencer may record all levels in one run, each frame's level in /camera/flat_level."""
+    stacks = camera().flat_stacks(LEVELS_COUNTS, 8)
+    path = tmp_path / "flat.h5"
+    with RunWriter(path, "flat", view_angle_deg=0.0) as run:
+        run.create_frames(*camera().shape, 12)
+        order = np.random.default_rng(1).permutation(len(LEVELS_COUNTS) * 8)  # levels in any order
+        frames, gates = np.concatenate(stacks)[order], np.repeat(GATE_S, 8)[order]
+        run.append_frames(frames)
+        run.write_dataset("camera/flat_level", gates, "s")
+    one = build_inputs(PreprocessConfig(), dark_run=runs["dark"], flat_runs=[path]).response
+    many = build_inputs(PreprocessConfig(), dark_run=runs["dark"], flat_runs=runs["flats"]).response
+    assert np.allclose(one.levels, GATE_S) and one.level_units == "s"
+    good = ~camera().bad_pixels
+    assert np.abs(one.gain - many.gain)[good].max() < 0.01

@@ -2,12 +2,13 @@
 
 - dark: the mean of a ``dark`` run (no light; same gate and rate as the flame runs);
 - background: the mean of a ``background`` run (rig hot, no flame), raw counts;
-- flats: one ``flat`` run per light level; each run's mean minus the dark is fitted by
+- flats: ``flat`` runs, one per light level or one stepping through levels (per-frame dataset
+  ``/camera/flat_level``); each level's mean minus the dark is fitted by
   :func:`~reconstruction.preprocess.response.fit_response`, leaving out pixels whose flat mean reaches
-  97 % of the camera's full scale (``/camera/frames`` attribute ``bit_depth``). A run's level is its ``/camera`` attribute
-  ``flat_level`` (relative light, e.g. from a calibrated source) if present, else
-  ``intensifier_gate_width_s`` (the light integrated by the gate grows linearly with its width, the
-  usual way to step an intensified camera through its range); or the caller gives ``levels``.
+  97 % of the camera's full scale (``/camera/frames`` attribute ``bit_depth``). A single-level run's
+  level is its ``/camera`` attribute ``flat_level`` (relative light, e.g. from a calibrated source) if
+  present, else ``intensifier_gate_width_s`` (the light integrated by the gate grows linearly with its
+  width, the usual way to step an intensified camera through its range); or the caller gives ``levels``.
 
 Every input records its run path, kind, frame count and checksum in ``sources``.
 """
@@ -17,10 +18,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from ctc.runfile import open_run
-from reconstruction.averaging import stream_bin_means
+from reconstruction.averaging import BinMeans, stream_bin_means
 from reconstruction.errors import ReconstructionInputError
 from reconstruction.preprocess.chain import CorrectionInputs
 from reconstruction.preprocess.config import PreprocessConfig
@@ -31,25 +33,56 @@ FULL_SCALE_FRACTION = 0.97
 """A flat pixel whose mean reaches this fraction of the camera's full scale is left out of its fit."""
 
 
+def _open_frames(f: h5py.File, path: str | Path, kind: str) -> h5py.Dataset:
+    actual = str(f.attrs.get("kind", ""))
+    if actual != kind:
+        raise ReconstructionInputError(f"{path} is a {actual!r} run; a {kind!r} run is needed here")
+    if "frames" not in f["camera"] or f["camera/frames"].shape[0] == 0:
+        raise ReconstructionInputError(f"{path} holds no /camera/frames")
+    return f["camera/frames"]
+
+
+def _source(path: str | Path, kind: str, means: BinMeans, frames: h5py.Dataset) -> dict:
+    return {
+        "path": str(path), "kind": kind, "frames": means.frames_read, "checksum": means.checksum,
+        "bit_depth": int(frames.attrs.get("bit_depth", 16)),
+    }
+
+
 def run_mean(path: str | Path, kind: str, chunk_frames: int = 256) -> tuple[np.ndarray, dict]:
     """Mean frame of the run at ``path`` (refused unless complete and of ``kind``) and its provenance."""
     with open_run(path) as f:
-        actual = str(f.attrs.get("kind", ""))
-        if actual != kind:
-            raise ReconstructionInputError(f"{path} is a {actual!r} run; a {kind!r} run is needed here")
-        if "frames" not in f["camera"]:
-            raise ReconstructionInputError(f"{path} has no /camera/frames")
-        frames = f["camera/frames"]
-        if frames.shape[0] == 0:
-            raise ReconstructionInputError(f"{path} holds no frames")
+        frames = _open_frames(f, path, kind)
         means = stream_bin_means(frames, chunk_frames=chunk_frames)
-        bit_depth = int(frames.attrs.get("bit_depth", 16))
-        levels = {attr: float(f["camera"].attrs[attr]) for attr, _ in LEVEL_ATTRS if attr in f["camera"].attrs}
-    source = {
-        "path": str(path), "kind": kind, "frames": means.frames_read, "checksum": means.checksum,
-        "bit_depth": bit_depth,
-    }
-    return means.mean, source | levels
+        return means.mean, _source(path, kind, means, frames)
+
+
+def flat_level_means(path: str | Path, chunk_frames: int = 256) -> tuple[np.ndarray, list, str, dict]:
+    """Mean image per light level of one ``flat`` run: ``(means (L, rows, cols), levels, units, source)``.
+
+    A run stepping through several levels has a per-frame dataset ``/camera/flat_level`` (attribute
+    ``units``); its frames are averaged per level in one streamed pass. A single-level run carries its
+    level as a ``/camera`` attribute (:data:`LEVEL_ATTRS`); without one its level is ``None``.
+    """
+    with open_run(path) as f:
+        frames = _open_frames(f, path, "flat")
+        camera = f["camera"]
+        if isinstance(camera.get("flat_level"), h5py.Dataset):
+            per_frame = camera["flat_level"][()]
+            if per_frame.shape != (frames.shape[0],):
+                raise ReconstructionInputError(
+                    f"{path}: /camera/flat_level has {per_frame.shape[0]} entries for {frames.shape[0]} frames"
+                )
+            levels, index = np.unique(per_frame, return_inverse=True)
+            means = stream_bin_means(frames, index, len(levels), chunk_frames)
+            units = str(camera["flat_level"].attrs.get("units", "relative"))
+            return means.bin_means, [float(v) for v in levels], units, _source(path, "flat", means, frames)
+        means = stream_bin_means(frames, chunk_frames=chunk_frames)
+        source = _source(path, "flat", means, frames)
+        for attr, units in LEVEL_ATTRS:
+            if attr in camera.attrs:
+                return means.mean[None], [float(camera.attrs[attr])], units, source
+        return means.mean[None], [None], "relative", source
 
 
 def flat_response(
@@ -60,32 +93,35 @@ def flat_response(
     degree: int = 3,
     chunk_frames: int = 256,
 ) -> tuple[IntensifierResponse, list[dict]]:
-    """Fit the intensifier response to one ``flat`` run per light level."""
-    means, sources, valid = [], [], []
+    """Fit the intensifier response to ``flat`` runs (one per level, or runs stepping through levels).
+
+    ``levels`` (one per level found, in run order) overrides the levels the runs record.
+    """
+    means, found, units, sources, valid = [], [], set(), [], []
     for path in paths:
-        mean, source = run_mean(path, "flat", chunk_frames)
-        means.append(mean - dark)
-        valid.append(mean < FULL_SCALE_FRACTION * (2 ** source["bit_depth"] - 1))
-        sources.append(source)
-    units = "relative"
+        run_means, run_levels, run_units, source = flat_level_means(path, chunk_frames)
+        means.extend(run_means - dark)
+        valid.extend(run_means < FULL_SCALE_FRACTION * (2 ** source["bit_depth"] - 1))
+        found.extend(run_levels)
+        units.add(run_units)
+        sources.append(source | {"levels": run_levels})
+    level_units = "relative"
     if levels is None:
-        levels, units = _levels_from_attrs(sources)
+        if None in found:
+            names = " or ".join(a for a, _ in LEVEL_ATTRS)
+            raise ReconstructionInputError(
+                f"flat runs do not all record their light level (/camera/flat_level or /camera attribute "
+                f"{names}): give the levels (levels=...)"
+            )
+        if len(units) > 1:
+            raise ReconstructionInputError(f"flat runs record their levels in different units: {sorted(units)}")
+        levels, level_units = found, units.pop()
     if len(levels) != len(means):
-        raise ReconstructionInputError(f"{len(levels)} levels given for {len(means)} flat runs")
+        raise ReconstructionInputError(f"{len(levels)} levels given for {len(means)} flat levels in the runs")
     response = fit_response(
-        np.stack(means), np.asarray(levels, float), degree=degree, level_units=units, valid=np.stack(valid)
+        np.stack(means), np.asarray(levels, float), degree=degree, level_units=level_units, valid=np.stack(valid)
     )
     return response, sources
-
-
-def _levels_from_attrs(sources: list[dict]) -> tuple[list[float], str]:
-    for attr, units in LEVEL_ATTRS:
-        if all(attr in s for s in sources):
-            return [s[attr] for s in sources], units
-    names = " or ".join(a for a, _ in LEVEL_ATTRS)
-    raise ReconstructionInputError(
-        f"flat runs do not all carry /camera attribute {names}: give the light levels (levels=...)"
-    )
 
 
 def build_inputs(
@@ -111,4 +147,3 @@ def build_inputs(
             flat_runs, dark, levels=flat_levels, degree=config.linearity_degree, chunk_frames=chunk_frames
         )
     return CorrectionInputs(dark=dark, background=background, response=response, sources=sources)
-
