@@ -18,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import PowerNorm  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -61,18 +62,28 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("docs/img/preprocess.png"))
     args = parser.parse_args()
     clean, raw, corrected, error = images()
-    fig, axes = plt.subplots(1, 3, figsize=(12, 4.4), constrained_layout=True)
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.4), constrained_layout=True,
+                             gridspec_kw={"width_ratios": [1, 1, 1, 1.3]})
     panels = (
         (raw, "raw (mean of 32 frames)"),
-        (corrected, f"corrected (RMS error {100 * error:.2f} % of max)"),
+        (corrected, f"corrected (RMS error {100 * error:.3f} % of max)"),
         (clean, "defect-free"),
     )
-    for ax, (image, title) in zip(axes, panels, strict=True):
-        shown = ax.imshow(image, cmap="inferno", vmin=0, vmax=3100)
+    norm = PowerNorm(gamma=0.35, vmin=0, vmax=3200)  # a low gamma shows the dark, glow and bad pixels
+    row = int(np.argmax(clean.max(axis=1)))
+    for ax, (image, title) in zip(axes[:3], panels, strict=True):
+        shown = ax.imshow(image, cmap="inferno", norm=norm)
+        ax.axhline(row, color="c", lw=0.6, ls=":")
         ax.set_title(title)
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.colorbar(shown, ax=axes, shrink=0.8, label="counts")
+    fig.colorbar(shown, ax=axes[:3], shrink=0.8, label="counts (gamma 0.35)")
+    for image, label, style in ((raw, "raw", "C0"), (corrected, "corrected", "C3"), (clean, "defect-free", "k:")):
+        axes[3].plot(image[row], style, label=label, lw=1.2)
+    axes[3].set_title(f"row {row}")
+    axes[3].set_xlabel("column (px)")
+    axes[3].set_ylabel("counts")
+    axes[3].legend()
     fig.suptitle("Reference phantom, view theta = 20 deg: dark, glow, vignetting, non-linearity, hot/dead pixels")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=90)
