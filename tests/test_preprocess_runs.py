@@ -4,9 +4,16 @@ import numpy as np
 import pytest
 
 from ctc.errors import RunFileError
+from ctc.layout import CampaignLayout
 from ctc.runfile import RunWriter
 from reconstruction.errors import ReconstructionInputError
-from reconstruction.preprocess import CorrectionChain, PreprocessConfig, build_inputs, corrected_bin_images
+from reconstruction.preprocess import (
+    CorrectionChain,
+    PreprocessConfig,
+    build_inputs,
+    corrected_bin_images,
+    view_inputs,
+)
 from tests.preprocess_setup import LEVELS_COUNTS, camera, flame_image, rms_fraction
 
 GATE_S = LEVELS_COUNTS / LEVELS_COUNTS.max() * 50e-6  # flats stepped by the intensifier gate width
@@ -80,10 +87,11 @@ def test_wrong_kind_partial_run_and_flats_without_dark_are_refused(runs, tmp_pat
         build_inputs(PreprocessConfig(), dark_run=partial)
 
 
-def test_one_flat_run_stepping_through_levels(runs, tmp_path):
+def test_one_flat_run_stepping_through_levels_in_a_campaign(runs, tmp_path):
     """The sequencer may record all levels in one run, each frame's level in /camera/flat_level."""
     stacks = camera().flat_stacks(LEVELS_COUNTS, 8)
-    path = tmp_path / "flat.h5"
+    layout = CampaignLayout(tmp_path)
+    path = layout.run_path(-30.0, "flat")
     with RunWriter(path, "flat", view_angle_deg=0.0) as run:
         run.create_frames(*camera().shape, 12)
         order = np.random.default_rng(1).permutation(len(LEVELS_COUNTS) * 8)  # levels in any order
@@ -95,3 +103,8 @@ def test_one_flat_run_stepping_through_levels(runs, tmp_path):
     assert np.allclose(one.levels, GATE_S) and one.level_units == "s"
     good = ~camera().bad_pixels
     assert np.abs(one.gain - many.gain)[good].max() < 0.01
+    write_run(layout.run_path(-30.0, "dark"), "dark", camera().dark_stack(32))
+    campaign = view_inputs(tmp_path, -30.0, PreprocessConfig())
+    assert campaign.background is None and campaign.sources["flat"][0]["path"] == str(path)
+    with pytest.raises(ReconstructionInputError, match="'background' is on but no background"):
+        CorrectionChain(PreprocessConfig(), campaign)

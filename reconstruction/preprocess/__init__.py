@@ -10,7 +10,13 @@ See ``docs/preprocessing.md``. Typical use in a pipeline::
 """
 
 from reconstruction.preprocess.bad_pixels import bad_from_response, hot_from_dark, repair
-from reconstruction.preprocess.builders import build_inputs, flat_response, run_mean
+from reconstruction.preprocess.builders import (
+    build_inputs,
+    flat_level_means,
+    flat_response,
+    run_mean,
+    view_inputs,
+)
 from reconstruction.preprocess.chain import CorrectedImages, CorrectionChain, CorrectionInputs
 from reconstruction.preprocess.config import STEP_ORDER, Crop, MaskRegion, PreprocessConfig
 from reconstruction.preprocess.kernels import correct_chunk
@@ -32,11 +38,13 @@ __all__ = [
     "correct_chunk",
     "corrected_bin_images",
     "fit_response",
+    "flat_level_means",
     "flat_response",
     "hot_from_dark",
     "region_pixels",
     "repair",
     "run_mean",
     "stream_corrected_means",
+    "view_inputs",
     "view_mask",
 ]

@@ -21,6 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ctc.layout import CampaignLayout
 from ctc.runfile import open_run
 from reconstruction.averaging import BinMeans, stream_bin_means
 from reconstruction.errors import ReconstructionInputError
@@ -147,3 +148,22 @@ def build_inputs(
             flat_runs, dark, levels=flat_levels, degree=config.linearity_degree, chunk_frames=chunk_frames
         )
     return CorrectionInputs(dark=dark, background=background, response=response, sources=sources)
+
+
+def view_inputs(
+    campaign_root: str | Path, view_angle_deg: float, config: PreprocessConfig, chunk_frames: int = 256
+) -> CorrectionInputs:
+    """Inputs from a campaign's ``dark.h5``, ``background.h5`` and ``flat.h5`` of one view (complete ones).
+
+    A run that is missing or not complete is not used; the chain then refuses the step that needs it.
+    """
+    layout = CampaignLayout(Path(campaign_root))
+
+    def complete(kind: str) -> Path | None:
+        return layout.run_path(view_angle_deg, kind) if layout.run_state(view_angle_deg, kind) == "complete" else None
+
+    flat = complete("flat")
+    return build_inputs(
+        config, dark_run=complete("dark"), background_run=complete("background"),
+        flat_runs=[flat] if flat is not None else [], chunk_frames=chunk_frames,
+    )
