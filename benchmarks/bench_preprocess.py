@@ -11,7 +11,8 @@ imported, not copied): two synthetic forced views of 640x400 12-bit frames. Meas
 The chain's calibration inputs come from ``sim.camera_defects`` (maps of a 400x640 camera, a
 response fitted to its flat stacks). Prints the rates, the ratio chain / raw (target >= 0.5) and the
 load average (the machine is shared); the three are interleaved ``--repeats`` times and the best rate
-of each counts.
+of each counts. The CPU time of the process (all threads) is printed too: on a loaded machine it is a
+steadier measure of each part's cost than the wall clock.
 
     python benchmarks/bench_preprocess.py [--gib-per-view 2] [--repeats 3] [--dir /tmp/ctc-bench-preprocess]
 """
@@ -99,17 +100,21 @@ def main() -> None:
         "phase average + chain": lambda: chain_phase_average(paths, chain),
     }
     best: dict[str, float] = {}
+    best_cpu: dict[str, float] = {}
     for repeat in range(args.repeats):  # interleaved, so a burst of load hits all three alike
         for name, run in runs.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             nbytes = run()
-            seconds = time.perf_counter() - t0
-            rate = nbytes / seconds / 1e6
+            seconds, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+            rate, cpu_rate = nbytes / seconds / 1e6, nbytes / cpu_s / 1e6
             best[name] = max(best.get(name, 0.0), rate)
-            print(f"  repeat {repeat + 1}: {name:22s} {rate:8.0f} MB/s ({seconds:.2f} s)")
-    print(f"best of {args.repeats}:")
+            best_cpu[name] = max(best_cpu.get(name, 0.0), cpu_rate)
+            print(f"  repeat {repeat + 1}: {name:22s} {rate:8.0f} MB/s ({seconds:.2f} s wall, {cpu_s:.2f} s CPU)")
+    print(f"best of {args.repeats} (wall clock; per CPU-second of this process, all threads):")
     for name, rate in best.items():
-        print(f"{name:22s} {rate:8.0f} MB/s")
+        print(f"{name:22s} {rate:8.0f} MB/s   {best_cpu[name]:8.0f} MB/CPU-s")
+    cpu_ratio = best_cpu["phase average + chain"] / best_cpu["raw h5py read"]
+    print(f"CPU-cost ratio (raw read CPU / chain CPU per byte) = {cpu_ratio:.2f}")
     timings = best
     raw = timings["raw h5py read"]
     print(f"ratio (phase average + chain / raw read) = {timings['phase average + chain'] / raw:.2f}  (target >= 0.5)")

@@ -19,7 +19,7 @@ from scipy import ndimage
 
 from reconstruction.preprocess.response import IntensifierResponse
 
-_NEIGHBOURS = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
+_OFFSETS = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
 
 
 def hot_from_dark(dark_mean: np.ndarray, hot_sigma: float) -> np.ndarray:
@@ -41,22 +41,29 @@ def bad_from_response(
 def repair(images: np.ndarray, bad: np.ndarray, max_passes: int = 8) -> np.ndarray:
     """Copy of ``images`` ((rows, cols) or (n, rows, cols)) with ``bad`` pixels set from good neighbours.
 
-    A pixel with no good neighbour after ``max_passes`` passes (a cluster wider than 16 px) keeps its
-    value.
+    Works on the bad pixels only (gathers of their 8 neighbours), so its cost does not grow with the
+    image. A pixel with no good neighbour after ``max_passes`` passes (a cluster wider than 16 px) keeps
+    its value.
     """
     out = np.array(images, dtype=np.float32, copy=True)
     todo = np.asarray(bad, dtype=bool).copy()
-    if not todo.any():
-        return out
-    kernel = _NEIGHBOURS if out.ndim == 2 else _NEIGHBOURS[None]
+    rows, cols = todo.shape
     for _ in range(max_passes):
-        good = (~todo).astype(np.float32)
-        count = ndimage.convolve(good, _NEIGHBOURS, mode="constant")
-        fill = todo & (count > 0)
+        r, c = np.nonzero(todo)
+        if r.size == 0:
+            break
+        total = np.zeros((*out.shape[:-2], r.size), np.float64)
+        count = np.zeros(r.size)
+        for dr, dc in _OFFSETS:
+            rr, cc = r + dr, c + dc
+            inside = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+            rr, cc = np.where(inside, rr, 0), np.where(inside, cc, 0)
+            use = inside & ~todo[rr, cc]
+            total += np.where(use, out[..., rr, cc], 0.0)
+            count += use
+        fill = count > 0
         if not fill.any():
             break
-        good_b = good if out.ndim == 2 else good[None]
-        total = ndimage.convolve(out * good_b, kernel, mode="constant")
-        out[..., fill] = total[..., fill] / count[fill]
-        todo &= ~fill
+        out[..., r[fill], c[fill]] = (total[..., fill] / count[fill]).astype(np.float32)
+        todo[r[fill], c[fill]] = False
     return out

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import h5py
@@ -207,7 +208,7 @@ class CorrectionChain:
         crop = self.config.crop
         return (0, 0) if crop is None else (crop.rows[0], crop.cols[0])
 
-    @property
+    @cached_property
     def mask(self) -> np.ndarray:
         """(rows', cols') True where the reconstruction may use a pixel (masks of this view, cropped)."""
         if self.shape is None:
