@@ -15,6 +15,7 @@ from reconstruction.preprocess import (
     IntensifierResponse,
     MaskRegion,
     PreprocessConfig,
+    corrected_bin_images,
     fit_response,
     hot_from_dark,
     repair,
@@ -152,6 +153,8 @@ def test_linear_chain_on_means_equals_the_chain_on_frames(raw_frames):
     assert chain.frame_steps == [] and "dark" in chain.image_steps
     on_mean = chain.correct_mean(raw.mean(axis=0)).images
     assert np.allclose(on_mean, chain.correct(raw).images.mean(axis=0), atol=0.05)
+    streamed, means = corrected_bin_images(raw, chain, chunk_frames=5)  # the plain stream_bin_means pass
+    assert np.allclose(streamed.images[0], on_mean, atol=1e-3) and means.checksum == stream_bin_means(raw).checksum
 
 
 def test_clip_raises_negatives_to_epsilon_never_zero():
