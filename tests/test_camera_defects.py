@@ -46,3 +46,15 @@ def test_no_defects_gives_the_image_back():
     cam = CameraDefects((20, 30), seed=0, params=none)
     image = np.random.default_rng(0).uniform(0, 4000, (20, 30))
     assert np.array_equal(cam.apply(image), np.rint(image).astype(np.uint16))
+
+
+def test_the_simulator_does_not_import_the_correction():
+    import ast
+    from pathlib import Path
+
+    import sim.camera_defects
+
+    tree = ast.parse(Path(sim.camera_defects.__file__).read_text())
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert not any(name and name.startswith("reconstruction") for name in imported)

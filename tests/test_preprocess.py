@@ -5,6 +5,8 @@ import json
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from reconstruction.averaging import stream_bin_means
@@ -255,3 +257,20 @@ def test_response_and_inputs_round_trip_through_hdf5(tmp_path):
         assert f["gain"].attrs["units"] == "1" and list(f["curvature"].attrs["units"]) == ["1/counts", "1/counts^2"]
     with pytest.raises(ReconstructionInputError, match="not an intensifier response"):
         IntensifierResponse.load(tmp_path / "inputs.h5")
+
+
+@settings(max_examples=20, deadline=None)
+@given(d1=st.floats(0.5, 2.0), d2=st.floats(0.0, 0.3), d3=st.floats(-0.05, 0.05))
+def test_fit_recovers_an_exact_cubic_inverse(d1, d2, d3):
+    """Counts whose levels follow L = d1 x + d2 x^2 + d3 x^3 exactly give back the curvature and a zero residual."""
+    x = np.linspace(0.1, 1.0, 6)[:, None, None] * np.array([[1000.0, 2000.0]])[None]  # two pixels
+    scale = np.array([[1000.0, 2000.0]])
+    u = x / scale  # each pixel in its own units: same inverse, different gains
+    levels = (d1 * u + d2 * u**2 + d3 * u**3)[:, 0, 0]
+    response = fit_response(x, levels)
+    c2 = d2 / d1 / scale
+    c3 = d3 / d1 / scale**2
+    assert np.allclose(response.curvature[0], c2, rtol=1e-4, atol=1e-12)
+    assert np.allclose(response.curvature[1], c3, rtol=1e-3, atol=1e-14)
+    assert np.allclose(response.gain[0, 1] / response.gain[0, 0], 2.0, rtol=1e-5)
+    assert np.nanmax(response.fit_residual) < 1e-6
