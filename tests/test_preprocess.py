@@ -274,3 +274,14 @@ def test_fit_recovers_an_exact_cubic_inverse(d1, d2, d3):
     assert np.allclose(response.curvature[1], c3, rtol=1e-3, atol=1e-14)
     assert np.allclose(response.gain[0, 1] / response.gain[0, 0], 2.0, rtol=1e-5)
     assert np.nanmax(response.fit_residual) < 1e-6
+
+
+def test_clipping_each_frame_would_bias_the_mean():
+    """Why the clip runs on the output: clipped before averaging, flame-free pixels gain a false glow."""
+    raw = camera().dark_stack(32)
+    chain = CorrectionChain(PreprocessConfig(background=False), inputs())  # dark frames: zero light
+    good = ~chain.bad_pixels
+    clip_then_mean = chain.correct(raw).images.mean(axis=0)  # every frame corrected and clipped
+    mean_then_clip = chain.image_stage(stream_corrected_means(raw, chain).mean).images
+    assert clip_then_mean[good].mean() > 0.6  # ~ read noise / sqrt(2 pi) = 0.8 counts of false glow
+    assert mean_then_clip[good].mean() < 0.25
