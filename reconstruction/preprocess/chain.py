@@ -17,8 +17,8 @@ Steps run in :data:`~reconstruction.preprocess.config.STEP_ORDER`. They split in
 The background image is the mean of a background run in raw counts; the chain carries it through the
 same steps as the data (frame stage on the mean, then dark/flat), so switching a step off keeps data
 and background in the same units. Running the frame stage on the background's mean instead of on each
-of its frames is exact up to second order in its temporal noise (a static glow: ``c2 var(x)``, below
-1e-4 counts here).
+of its frames is exact up to second order in its temporal noise (a static glow: ``c2 var(x)``, about
+1e-4 counts for the simulated camera).
 
 Masks are not applied to the pixel values: :attr:`CorrectionChain.mask` (True = use, cropped) goes to
 ``reconstruct(mask=...)``.
