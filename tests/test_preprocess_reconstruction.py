@@ -81,3 +81,25 @@ def test_reconstruction_quality_from_corrected_images():
     print(f"Q clean {q_clean:.4f}, corrected {q_corrected:.4f}, uncorrected {q_raw:.4f}, dark only {q_dark:.4f}")
     assert abs(q_corrected - q_clean) < 0.01
     assert q_clean - q_raw > 0.015 and q_clean - q_dark > 0.015
+
+
+def test_cropped_images_reconstruct_with_cropped_cameras():
+    """A crop that keeps the flame, with the cameras shifted by chain.crop_camera, reconstructs alike."""
+    from reconstruction import Projector
+
+    truth, cams, clean, *_ = setup()
+    config = PreprocessConfig(crop={"rows": [3, 93], "cols": [5, 91]}, dark=False, linearity=False, flat=False,
+                              background=False, hot_pixels=False)
+    chain = CorrectionChain(config, CorrectionInputs(dark=np.zeros(SHAPE)))
+    cropped = [chain.correct_mean(image).images for image in clean]
+    cropped_cams = [chain.crop_camera(cam) for cam in cams]
+    points = np.random.default_rng(0).uniform(-5, 5, (50, 3))
+    for cam, crop_cam in zip(cams, cropped_cams, strict=True):
+        assert crop_cam.image_shape == (90, 86)
+        assert np.allclose(crop_cam.project(points), cam.project(points) - [5, 3])
+        assert np.allclose(crop_cam.as_rational().evaluate(points), crop_cam.project(points), atol=1e-9)
+    full = Projector(cams, GRID).forward(truth)
+    assert np.allclose(Projector(cropped_cams, GRID).forward(truth)[0][5:-5, 5:-5], full[0][8:88, 10:86], atol=1e-3)
+    q_full = quality(reconstruct(clean, cams, GRID, iterations=5, progress=False), truth)
+    q_cropped = quality(reconstruct(cropped, cropped_cams, GRID, iterations=5, progress=False), truth)
+    assert abs(q_cropped - q_full) < 0.01

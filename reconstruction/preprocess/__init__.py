@@ -19,6 +19,7 @@ from reconstruction.preprocess.builders import (
 )
 from reconstruction.preprocess.chain import CorrectedImages, CorrectionChain, CorrectionInputs
 from reconstruction.preprocess.config import STEP_ORDER, Crop, MaskRegion, PreprocessConfig
+from reconstruction.preprocess.cropped_camera import CroppedCamera
 from reconstruction.preprocess.kernels import correct_chunk
 from reconstruction.preprocess.masks import region_pixels, view_mask
 from reconstruction.preprocess.response import IntensifierResponse, fit_response
@@ -30,6 +31,7 @@ __all__ = [
     "CorrectionChain",
     "CorrectionInputs",
     "Crop",
+    "CroppedCamera",
     "IntensifierResponse",
     "MaskRegion",
     "PreprocessConfig",

@@ -34,9 +34,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from reconstruction.camera import Camera
 from reconstruction.errors import ReconstructionInputError
 from reconstruction.preprocess.bad_pixels import bad_from_response, hot_from_dark, repair
 from reconstruction.preprocess.config import PreprocessConfig
+from reconstruction.preprocess.cropped_camera import CroppedCamera
 from reconstruction.preprocess.kernels import correct_chunk
 from reconstruction.preprocess.masks import view_mask
 from reconstruction.preprocess.response import IntensifierResponse
@@ -207,6 +209,13 @@ class CorrectionChain:
         """(row, col) of the cropped image's first pixel in the full sensor (shift cameras by it)."""
         crop = self.config.crop
         return (0, 0) if crop is None else (crop.rows[0], crop.cols[0])
+
+    def crop_camera(self, camera: Camera) -> Camera:
+        """``camera`` (calibrated on full-sensor images) made to match this chain's cropped images."""
+        crop = self.config.crop
+        if crop is None:
+            return camera
+        return CroppedCamera(camera, self.crop_offset_px, (crop.rows[1] - crop.rows[0], crop.cols[1] - crop.cols[0]))
 
     @cached_property
     def mask(self) -> np.ndarray:
