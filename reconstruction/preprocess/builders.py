@@ -1,0 +1,169 @@
+"""Correction inputs from the sequencer's dark, background and flat runs (``/camera/frames``, streamed).
+
+- dark: the mean of a ``dark`` run (no light; same gate and rate as the flame runs);
+- background: the mean of a ``background`` run (rig hot, no flame), raw counts;
+- flats: ``flat`` runs, one per light level or one stepping through levels (per-frame dataset
+  ``/camera/flat_level``); each level's mean minus the dark is fitted by
+  :func:`~reconstruction.preprocess.response.fit_response`, leaving out pixels whose flat mean reaches
+  97 % of the camera's full scale (``/camera/frames`` attribute ``bit_depth``). A single-level run's
+  level is its ``/camera`` attribute ``flat_level`` (relative light, e.g. from a calibrated source) if
+  present, else ``intensifier_gate_width_s`` (the light integrated by the gate grows linearly with its
+  width, the usual way to step an intensified camera through its range); or the caller gives ``levels``.
+
+Every input records its run path, kind, frame count and checksum in ``sources``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ctc.layout import CampaignLayout
+from ctc.runfile import open_run
+from reconstruction.averaging import BinMeans, stream_bin_means
+from reconstruction.errors import ReconstructionInputError
+from reconstruction.preprocess.chain import CorrectionInputs
+from reconstruction.preprocess.config import PreprocessConfig
+from reconstruction.preprocess.response import IntensifierResponse, fit_response
+
+LEVEL_ATTRS = (("flat_level", "relative"), ("intensifier_gate_width_s", "s"))
+FULL_SCALE_FRACTION = 0.97
+"""A flat pixel whose mean reaches this fraction of the camera's full scale is left out of its fit."""
+
+
+def _open_frames(f: h5py.File, path: str | Path, kind: str) -> h5py.Dataset:
+    actual = str(f.attrs.get("kind", ""))
+    if actual != kind:
+        raise ReconstructionInputError(f"{path} is a {actual!r} run; a {kind!r} run is needed here")
+    if "frames" not in f["camera"] or f["camera/frames"].shape[0] == 0:
+        raise ReconstructionInputError(f"{path} holds no /camera/frames")
+    return f["camera/frames"]
+
+
+def _source(path: str | Path, kind: str, means: BinMeans, frames: h5py.Dataset) -> dict:
+    return {
+        "path": str(path), "kind": kind, "frames": means.frames_read, "checksum": means.checksum,
+        "bit_depth": int(frames.attrs.get("bit_depth", 16)),
+    }
+
+
+def run_mean(path: str | Path, kind: str, chunk_frames: int = 256) -> tuple[np.ndarray, dict]:
+    """Mean frame of the run at ``path`` (refused unless complete and of ``kind``) and its provenance."""
+    with open_run(path) as f:
+        frames = _open_frames(f, path, kind)
+        means = stream_bin_means(frames, chunk_frames=chunk_frames)
+        return means.mean, _source(path, kind, means, frames)
+
+
+def flat_level_means(path: str | Path, chunk_frames: int = 256) -> tuple[np.ndarray, list, str, dict]:
+    """Mean image per light level of one ``flat`` run: ``(means (L, rows, cols), levels, units, source)``.
+
+    A run stepping through several levels has a per-frame dataset ``/camera/flat_level`` (attribute
+    ``units``); its frames are averaged per level in one streamed pass. A single-level run carries its
+    level as a ``/camera`` attribute (:data:`LEVEL_ATTRS`); without one its level is ``None``.
+    """
+    with open_run(path) as f:
+        frames = _open_frames(f, path, "flat")
+        camera = f["camera"]
+        if isinstance(camera.get("flat_level"), h5py.Dataset):
+            per_frame = camera["flat_level"][()]
+            if per_frame.shape != (frames.shape[0],):
+                raise ReconstructionInputError(
+                    f"{path}: /camera/flat_level has {per_frame.shape[0]} entries for {frames.shape[0]} frames"
+                )
+            levels, index = np.unique(per_frame, return_inverse=True)
+            means = stream_bin_means(frames, index, len(levels), chunk_frames)
+            units = str(camera["flat_level"].attrs.get("units", "relative"))
+            return means.bin_means, [float(v) for v in levels], units, _source(path, "flat", means, frames)
+        means = stream_bin_means(frames, chunk_frames=chunk_frames)
+        source = _source(path, "flat", means, frames)
+        for attr, units in LEVEL_ATTRS:
+            if attr in camera.attrs:
+                return means.mean[None], [float(camera.attrs[attr])], units, source
+        return means.mean[None], [None], "relative", source
+
+
+def flat_response(
+    paths: Sequence[str | Path],
+    dark: np.ndarray,
+    *,
+    levels: Sequence[float] | None = None,
+    degree: int = 3,
+    chunk_frames: int = 256,
+) -> tuple[IntensifierResponse, list[dict]]:
+    """Fit the intensifier response to ``flat`` runs (one per level, or runs stepping through levels).
+
+    ``levels`` (one per level found, in run order) overrides the levels the runs record.
+    """
+    means, found, units, sources, valid = [], [], set(), [], []
+    for path in paths:
+        run_means, run_levels, run_units, source = flat_level_means(path, chunk_frames)
+        means.extend(run_means - dark)
+        valid.extend(run_means < FULL_SCALE_FRACTION * (2 ** source["bit_depth"] - 1))
+        found.extend(run_levels)
+        units.add(run_units)
+        sources.append(source | {"levels": run_levels})
+    level_units = "relative"
+    if levels is None:
+        if None in found:
+            names = " or ".join(a for a, _ in LEVEL_ATTRS)
+            raise ReconstructionInputError(
+                f"flat runs do not all record their light level (/camera/flat_level or /camera attribute "
+                f"{names}): give the levels (levels=...)"
+            )
+        if len(units) > 1:
+            raise ReconstructionInputError(f"flat runs record their levels in different units: {sorted(units)}")
+        levels, level_units = found, units.pop()
+    if len(levels) != len(means):
+        raise ReconstructionInputError(f"{len(levels)} levels given for {len(means)} flat levels in the runs")
+    response = fit_response(
+        np.stack(means), np.asarray(levels, float), degree=degree, level_units=level_units, valid=np.stack(valid)
+    )
+    return response, sources
+
+
+def build_inputs(
+    config: PreprocessConfig,
+    *,
+    dark_run: str | Path | None = None,
+    background_run: str | Path | None = None,
+    flat_runs: Sequence[str | Path] = (),
+    flat_levels: Sequence[float] | None = None,
+    chunk_frames: int = 256,
+) -> CorrectionInputs:
+    """The inputs the enabled steps of ``config`` need, from the runs given (a missing one stays None)."""
+    sources: dict = {}
+    dark = background = response = None
+    if dark_run is not None:
+        dark, sources["dark"] = run_mean(dark_run, "dark", chunk_frames)
+    if background_run is not None:
+        background, sources["background"] = run_mean(background_run, "background", chunk_frames)
+    if flat_runs and (config.flat or config.linearity or config.hot_pixels):
+        if dark is None:
+            raise ReconstructionInputError("flat runs need a dark run (the response is fitted above dark)")
+        response, sources["flat"] = flat_response(
+            flat_runs, dark, levels=flat_levels, degree=config.linearity_degree, chunk_frames=chunk_frames
+        )
+    return CorrectionInputs(dark=dark, background=background, response=response, sources=sources)
+
+
+def view_inputs(
+    campaign_root: str | Path, view_angle_deg: float, config: PreprocessConfig, chunk_frames: int = 256
+) -> CorrectionInputs:
+    """Inputs from a campaign's ``dark.h5``, ``background.h5`` and ``flat.h5`` of one view (complete ones).
+
+    A run that is missing or not complete is not used; the chain then refuses the step that needs it.
+    """
+    layout = CampaignLayout(Path(campaign_root))
+
+    def complete(kind: str) -> Path | None:
+        return layout.run_path(view_angle_deg, kind) if layout.run_state(view_angle_deg, kind) == "complete" else None
+
+    flat = complete("flat")
+    return build_inputs(
+        config, dark_run=complete("dark"), background_run=complete("background"),
+        flat_runs=[flat] if flat is not None else [], chunk_frames=chunk_frames,
+    )
