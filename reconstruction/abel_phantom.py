@@ -21,12 +21,14 @@ with no external file.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import abel
 import numpy as np
 
 from reconstruction.errors import ReconstructionInputError
+from reconstruction.grid import Grid
 
 
 @dataclass(frozen=True)
@@ -188,3 +190,52 @@ def synthetic_side_image(
     emission = np.exp(-(((radius - cone) / sheet_mm) ** 2)) * envelope[:, None, None]
     image = emission.sum(axis=2) * (z[1] - z[0])
     return 255.0 * image / image.max(), base_row
+
+
+def load_side_image(path: str | Path) -> np.ndarray:
+    """A user's side image of a flame (PNG, or any format matplotlib reads) as a grey float64 array."""
+    import matplotlib.image
+
+    try:
+        image = matplotlib.image.imread(str(path))
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise ReconstructionInputError(f"cannot read the side image {str(path)!r}: {exc}") from None
+    return grey(image)
+
+
+def abel_phantom(
+    grid: Grid,
+    image: np.ndarray | None = None,
+    *,
+    px_per_mm: float = 10.0,
+    base_row: float | None = None,
+    base_y_mm: float = 0.0,
+    axis_col: float | None = None,
+    crop: tuple[slice, slice] | None = None,
+    threshold: float = 0.2,
+    axis_zero_mm: float = 0.5,
+    axis_x_mm: float = 0.0,
+    axis_z_mm: float = 0.0,
+) -> tuple[np.ndarray, CrossSection]:
+    """The Abel phantom of a side ``image`` on ``grid`` (float32 ``[ix, iy, iz]``) and its cross-section.
+
+    ``image`` defaults to :func:`synthetic_side_image` (and ``base_row`` to its base row). The image's
+    ``base_row`` is placed at world height ``base_y_mm`` and its symmetry axis on the vertical line
+    ``(axis_x_mm, axis_z_mm)``.
+    """
+    if image is None:
+        image, synthetic_base = synthetic_side_image(px_per_mm=px_per_mm)
+        base_row = synthetic_base if base_row is None else base_row
+    if base_row is None:
+        raise ReconstructionInputError("base_row: the image row at the flame's base is required for a user image")
+    section = cross_section(image, px_per_mm=px_per_mm, base_row=base_row, axis_col=axis_col, crop=crop,
+                            threshold=threshold, axis_zero_mm=axis_zero_mm)
+    placed = replace(section, y_mm=section.y_mm + base_y_mm)
+    volume = sweep_about_y(placed, grid.axis_mm(0), grid.axis_mm(1), grid.axis_mm(2),
+                           axis_x_mm=axis_x_mm, axis_z_mm=axis_z_mm)
+    if not volume.any():
+        raise ReconstructionInputError(
+            f"the Abel phantom does not intersect the grid y = {grid.y_mm} mm (base_y_mm = {base_y_mm}, "
+            f"image height {section.y_mm.max() - section.y_mm.min():.1f} mm)"
+        )
+    return volume, placed

@@ -1,0 +1,6 @@
+"""The phantom study (thesis chapter 3 and beyond): ``ctc phantom-study``; see docs/phantom-study.md."""
+
+from reconstruction.phantom_study.config import PRESETS, STUDIES, StudyConfig, load_study_config
+from reconstruction.phantom_study.runner import StudyResults, run_studies
+
+__all__ = ["PRESETS", "STUDIES", "StudyConfig", "StudyResults", "load_study_config", "run_studies"]
