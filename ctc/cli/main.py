@@ -8,10 +8,10 @@ import sys
 from collections.abc import Sequence
 
 import ctc
-from ctc.cli import campaign, demo, rig, selfcheck
+from ctc.cli import campaign, demo, phantom_study, rig, selfcheck
 from ctc.errors import CtcError
 
-SUBCOMMANDS = (selfcheck, demo, rig, campaign)
+SUBCOMMANDS = (selfcheck, demo, rig, campaign, phantom_study)
 """Modules with a ``register(subparsers)`` function; add a new subcommand module here."""
 
 

@@ -2,5 +2,7 @@
 
 from reconstruction.phantom_study.config import PRESETS, STUDIES, StudyConfig, load_study_config
 from reconstruction.phantom_study.runner import StudyResults, run_studies
+from reconstruction.phantom_study.study import StudyRun, run_phantom_study
 
-__all__ = ["PRESETS", "STUDIES", "StudyConfig", "StudyResults", "load_study_config", "run_studies"]
+__all__ = ["PRESETS", "STUDIES", "StudyConfig", "StudyResults", "StudyRun", "load_study_config",
+           "run_phantom_study", "run_studies"]
