@@ -239,3 +239,48 @@ def abel_phantom(
             f"image height {section.y_mm.max() - section.y_mm.min():.1f} mm)"
         )
     return volume, placed
+
+
+def render_check(
+    volume: np.ndarray,
+    grid: Grid,
+    image: np.ndarray,
+    *,
+    px_per_mm: float,
+    base_row: float,
+    base_y_mm: float = 0.0,
+    axis_col: float | None = None,
+    distance_mm: float = 1000.0,
+) -> float:
+    """Relative RMS difference between ``image`` and our renderer's view of the swept ``volume``.
+
+    A pinhole camera at ``distance_mm`` on +Z, scaled to ``px_per_mm`` at the axis and placed so that
+    the image's base row and axis column fall where the side image has them, renders the volume with
+    :func:`sim.render.render` (an independent forward model: trilinear supersampling, Gaussian spread);
+    the two are compared, scaled to the same maximum, on the pixels of the grid's footprint where the
+    image is above 20 % of its maximum (the thresholded wings are not in the phantom).
+    """
+    from reconstruction.pinhole import PinholeCamera
+    from sim.render import render
+
+    img = grey(image)
+    img = img - img.min()
+    if axis_col is None:
+        weights = img.sum(axis=0)
+        axis_col = float((weights * np.arange(img.shape[1])).sum() / weights.sum())
+    pitch_mm = 0.0025
+    camera = PinholeCamera.look_at(
+        (0.0, base_y_mm, distance_mm), (0.0, base_y_mm, 0.0), focal_length_mm=px_per_mm * distance_mm * pitch_mm,
+        pixel_pitch_mm=pitch_mm, image_shape=img.shape, principal_point_px=(axis_col, base_row),
+    )
+    rendered = render(volume, grid, [camera], sigma_px=0.5)[0].astype(np.float64)
+    footprint = np.zeros(img.shape, dtype=bool)
+    uv = camera.project(grid.corners_mm())
+    c0, r0 = np.clip(np.ceil(uv.min(axis=0)), 0, None).astype(int)
+    c1, r1 = np.floor(uv.max(axis=0)).astype(int) + 1
+    footprint[r0:r1, c0:c1] = True
+    mask = footprint & (img > 0.2 * img[footprint].max())
+    if not mask.any() or rendered[mask].max() <= 0:
+        raise ReconstructionInputError("render_check: the volume is not seen where the side image is bright")
+    scale = img[mask].max() / rendered[mask].max()
+    return float(np.sqrt(np.mean((rendered[mask] * scale - img[mask]) ** 2)) / img[mask].max())

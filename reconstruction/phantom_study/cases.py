@@ -87,8 +87,8 @@ def add_reflection(image: np.ndarray, fraction: float, rows: int, cols: int) -> 
     r_idx, c_idx = np.indices(out.shape)
     rc = float((positive * r_idx).sum() / total)
     cc = float((positive * c_idx).sum() / total)
-    r0 = int(round(rc - rows / 2.0))
-    c0 = int(round(cc - cols / 2.0))
+    r0 = int(np.floor(rc - (rows - 1) / 2.0 + 0.5))  # the strip's centre pixel (r0 + (rows-1)/2) nearest rc
+    c0 = int(np.floor(cc - (cols - 1) / 2.0 + 0.5))
     r0 = min(max(r0, 0), max(out.shape[0] - rows, 0))
     c0 = min(max(c0, 0), max(out.shape[1] - cols, 0))
     strip = out[r0:r0 + rows, c0:c0 + cols]
@@ -133,8 +133,9 @@ def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
     if key in cache:
         return cache[key]
     try:
-        from reconstruction.calibration import DualPlanePlate, PlatePlacement, calibrate_view
         from sim.plate import render_plate
+
+        from reconstruction.calibration import DualPlanePlate, PlatePlacement, calibrate_view
     except ImportError as exc:
         raise StudyError(
             "calibration_model: the pinhole-vs-polynomial study needs the polynomial camera and the plate "

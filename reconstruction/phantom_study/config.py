@@ -14,11 +14,13 @@ import copy
 from pathlib import Path
 from typing import Annotated, Literal
 
+import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, model_validator
 
 from ctc.config.base import Section
 from ctc.config.loader import parse_toml, read_text, validate
 
+MAX_SAMPLE_SPACING_PX = 1.2  # renderer sub-voxel spacing in the image; sigma 0.5 px fills gaps up to ~1 px
 Method = Literal["mart", "smart", "sart", "sirt"]
 PhantomName = Literal["abel", "conical", "tilted", "one_sided", "multi_lobe"]
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
@@ -235,6 +237,21 @@ class StudyConfig(Section):
     experiment: ExperimentStudy = Field(default_factory=ExperimentStudy)
 
     @model_validator(mode="after")
+    def _renders_without_holes(self) -> StudyConfig:
+        c, e = self.cameras, self.experiment
+        for name, px_per_mm in (("cameras", c.focal_length_mm / (c.distance_mm * c.pixel_pitch_mm)),
+                                ("experiment", e.px_per_mm)):
+            spacing_px = px_per_mm / (self.domain.voxels_per_mm * c.supersample)
+            if spacing_px > MAX_SAMPLE_SPACING_PX:
+                raise ValueError(
+                    f"cameras.supersample = {c.supersample}: the renderer's samples would lie {spacing_px:.2f} px "
+                    f"apart in the {name} images (more than {MAX_SAMPLE_SPACING_PX} px leaves holes); use at least "
+                    f"{int(np.ceil(px_per_mm / (self.domain.voxels_per_mm * MAX_SAMPLE_SPACING_PX)))} or more "
+                    "voxels_per_mm"
+                )
+        return self
+
+    @model_validator(mode="after")
     def _views_in_layouts(self) -> StudyConfig:
         for name, study, keys in (("reflection", self.reflection, ("other_views",)),
                                   ("shift", self.shift, ("views", "swap"))):
@@ -258,23 +275,27 @@ STUDIES = ("arc", "calibration_model", "reflection", "shift", "algorithms", "exp
 
 PRESETS: dict[str, dict] = {
     "full": {},
-    "quick": {
+    "quick": {  # the thesis set-up scaled down by 2: half the voxels and pixels per mm, same ratio
         "domain": {"voxels_per_mm": 4.0},
+        "cameras": {"pixel_pitch_mm": 0.005, "image_shape": [200, 200], "principal_point_px": [100.0, 100.0]},
         "arc": {"beta_deg": [60, 80, 100, 120, 140], "views": [3, 5, 9, 15, 19]},
         "calibration_model": {"layouts": [{"beta_deg": 100, "views": 5}, {"beta_deg": 140, "views": 15}]},
-        "reflection": {"fractions": [0.0, 0.25, 0.5], "mart_views": [1, 8, 11, 13, 15]},
+        "reflection": {"fractions": [0.0, 0.25, 0.5], "mart_views": [1, 8, 11, 13, 15], "strip_rows": 25,
+                       "strip_cols": 50},
         "shift": {"shift_px": [0.0, 1.0, 3.0], "views": [1, 8, 15]},
         "algorithms": {"phantoms": ["abel", "one_sided"], "iterations": [1, 5, 20], "relaxation": [0.5, 1.0]},
         "experiment": {"phantoms": ["abel", "tilted"]},
     },
     "smoke": {
-        "domain": {"voxels_per_mm": 2.5},
-        "cameras": {"supersample": 1},
+        "domain": {"voxels_per_mm": 3.0},
+        "cameras": {"pixel_pitch_mm": 1 / 150, "image_shape": [150, 150], "principal_point_px": [75.0, 75.0]},
         "arc": {"beta_deg": [60, 140], "views": [5, 9], "slices": [{"beta_deg": 60, "views": 5},
                                                                     {"beta_deg": 140, "views": 9}]},
         "calibration_model": {"enabled": False},
         "reflection": {"layout": {"beta_deg": 140, "views": 9}, "fractions": [0.0, 0.4], "mart_views": [1, 9],
-                       "other_views": [1, 9]},
+                       "other_views": [1, 9], "strip_rows": 19, "strip_cols": 38,
+                       "other_methods": ["smart", "sart", "sirt"], "other_iterations": {"smart": 10, "sart": 5,
+                                                                                         "sirt": 10}},
         "shift": {"layout": {"beta_deg": 140, "views": 9}, "shift_px": [0.0, 2.0], "views": [5, 9],
                   "swap": [5, 9]},
         "algorithms": {"phantoms": ["one_sided"], "methods": ["mart", "smart", "sart", "sirt"],

@@ -56,7 +56,7 @@ def _trend_lines(trends: list[Trend]) -> list[str]:
         "arc": "Q rises with beta far more than with Nc (fig. 3.1, 3.2)",
         "reflection_last_view": "a reflection in the last-processed MART view hurts most (fig. 3.5, 3.6)",
         "reflection_reorder": "processing the reflected view first instead helps (3.2 recommendation)",
-        "order_independent": "SMART/SIRT do not depend on the view order (6.2.4)",
+        "order_independent": "SMART/SIRT do not depend on the view order (6.2.4; SART is sequential)",
         "shift_reorder": "a calibration error hurts less when its view is not processed last (fig. 3.8)",
     }
     for t in trends:

@@ -11,8 +11,9 @@ tests can assert them:
 - ``reflection_reorder``: processing that view first instead (order reversed) recovers Q under MART.
 - ``shift_reorder``: a calibration shift in the last view costs less once that view is moved to the
   middle of the order (figure 3.8).
-- ``order_independent``: SMART and SIRT give the same Q whatever the order (to 1e-4); SART, view by
-  view like MART, is reported (its order effect should be far smaller than MART's).
+- ``order_independent``: SMART and SIRT, which update from all views at once, give the same Q whatever
+  the order (to 1e-4). SART (Andersen & Kak) updates view by view like MART, so it is order-dependent
+  by construction; its change is reported, not judged.
 """
 
 from __future__ import annotations
@@ -95,8 +96,6 @@ def order_independence(rows: list[dict]) -> Trend:
             changes[method] = backward - forward
     simultaneous = {m: d for m, d in changes.items() if m in ("smart", "sirt")}
     holds = bool(simultaneous) and all(abs(d) <= ORDER_TOLERANCE_Q for d in simultaneous.values())
-    if "sart" in changes and "mart" in changes:
-        holds = holds and abs(changes["sart"]) < abs(changes["mart"])
     detail = "; ".join(f"{m.upper()} {d:+.4f}" for m, d in changes.items())
     return Trend("order_independent", holds, f"Q change when the view order is reversed: {detail}",
                  {"changes": changes})
@@ -114,10 +113,9 @@ def shift_trends(rows: list[dict]) -> list[Trend]:
     clean = _q(rows, order=default, shift_px=0.0)
     drops = {r["shift_view"]: clean - r["Q"] for r in rows
              if r["order"] == default and r["shift_px"] == worst and r["shift_view"]}
-    out = [Trend("shift_reorder", q_swapped > q_default,
-                 f"{worst:g} px shift in view {last}: Q {q_default:.3f} processed last, {q_swapped:.3f} with "
-                 f"the order {swapped}", {"last": q_default, "swapped": q_swapped, "drops": drops})]
-    return out
+    return [Trend("shift_reorder", q_swapped > q_default,
+                  f"{worst:g} px shift in view {last}: Q {q_default:.3f} processed last, {q_swapped:.3f} with "
+                  f"the order {swapped}", {"last": q_default, "swapped": q_swapped, "drops": drops})]
 
 
 def all_trends(rows_by_study: dict[str, list[dict]]) -> list[Trend]:
