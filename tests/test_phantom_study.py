@@ -121,11 +121,11 @@ def test_polynomial_study_fails_clearly_without_the_calibration(tmp_path, monkey
 @pytest.mark.skipif(importlib.util.find_spec("reconstruction.polynomial") is None,
                     reason="reconstruction.polynomial (issue 5's calibration part) is not merged on this branch")
 def test_polynomial_cameras_reconstruct_as_well_as_pinhole(tmp_path):
-    cfg = load_study_config(preset="smoke")
+    cfg = load_study_config(preset="quick")  # the smoke images are too coarse for the plate's dots
     _scene(tmp_path, cfg, "abel", [0.0])
     pin = run_case(Case("calibration_model", "abel", 120.0, 5, "mart", 5, 1.0)).row
     poly = run_case(Case("calibration_model", "abel", 120.0, 5, "mart", 5, 1.0, camera_model="polynomial")).row
-    assert poly["calibration_rms_px_max"] < 0.2
+    assert poly["calibration_rms_px_max"] < 0.1 and poly["volume_rms_px_max"] < 0.2
     assert abs(poly["Q"] - pin["Q"]) < 0.02
 
 

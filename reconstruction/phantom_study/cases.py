@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import scipy.ndimage
 
-from reconstruction.errors import ReconstructionError
+from ctc.errors import CtcError
 from reconstruction.phantom_study.config import StudyConfig
 from reconstruction.phantom_study.errors import StudyError
 from reconstruction.phantom_study.scene import (
@@ -126,12 +126,8 @@ def _truth(phantom: str) -> np.ndarray:
     return cache[phantom]
 
 
-def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
-    """A polynomial camera fitted from a rendered dual-plane plate image of the true pinhole camera."""
-    key = (rig, round(float(angle_deg), 6))
-    cache = _STATE["cams"]
-    if key in cache:
-        return cache[key]
+def calibration_api():
+    """The plate calibration and plate renderer (issue 5's calibration part), or a clear :class:`StudyError`."""
     try:
         from sim.plate import render_plate
 
@@ -142,6 +138,16 @@ def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
             f"calibration (reconstruction.polynomial, reconstruction.calibration, sim.plate): {exc}. "
             "Set [calibration_model] enabled = false to run without it"
         ) from None
+    return DualPlanePlate, PlatePlacement, calibrate_view, render_plate
+
+
+def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
+    """A polynomial camera fitted from a rendered dual-plane plate image of the true pinhole camera."""
+    key = (rig, round(float(angle_deg), 6))
+    cache = _STATE["cams"]
+    if key in cache:
+        return cache[key]
+    DualPlanePlate, PlatePlacement, calibrate_view, render_plate = calibration_api()
     p = config.calibration_model.plate
     plate = DualPlanePlate(front_shape=p.front_shape, back_shape=p.back_shape, pitch_mm=p.pitch_mm,
                            plane_gap_mm=p.plane_gap_mm, dot_diameter_mm=p.dot_diameter_mm,
@@ -149,12 +155,21 @@ def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
     truth_camera = camera_at(rig_optics(config, rig), angle_deg)
     rng = np.random.default_rng(abs(int(angle_deg * 1e6)) % (2**32))
     image = render_plate(truth_camera, plate, PlatePlacement(), noise_std=p.noise_std, rng=rng)
+    # the operator's clicks on the origin dot and its two neighbours (thesis 2.1.6), here from the true camera
+    clicks = truth_camera.project(np.array([[0.0, 0.0, 0.0], [p.pitch_mm, 0.0, 0.0], [0.0, p.pitch_mm, 0.0]]))
     try:
         calibration = calibrate_view(image, plate, placements=PlatePlacement(), model="polynomial", order=p.order,
-                                     view=f"theta {angle_deg:+.1f} deg", view_angle_deg=float(angle_deg))
-    except ReconstructionError as exc:
+                                     view=f"theta {angle_deg:+.1f} deg", view_angle_deg=float(angle_deg),
+                                     origin_px=tuple(clicks[0]), x_neighbour_px=tuple(clicks[1]),
+                                     y_neighbour_px=tuple(clicks[2]))
+    except CtcError as exc:  # CalibrationError: too few dots, a rank-deficient fit
         raise StudyError(f"calibration_model: {exc}") from None
-    cache[key] = (calibration.camera, float(calibration.report.rms_px))
+    # accuracy where it matters: against the true camera on a 9^3 lattice filling the volume
+    d = config.domain
+    axes = [np.linspace(lo, hi, 9) for lo, hi in (d.x_mm, d.y_mm, d.z_mm)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    volume_error = np.linalg.norm(calibration.camera.project(points) - truth_camera.project(points), axis=1)
+    cache[key] = (calibration.camera, float(calibration.report.rms_px), float(np.sqrt(np.mean(volume_error**2))))
     return cache[key]
 
 
@@ -178,9 +193,10 @@ def run_case(case: Case) -> CaseResult:
            "relaxation": case.relaxation, "camera_model": case.camera_model, **dict(case.params)}
     if case.camera_model == "polynomial":
         fitted = [_fitted_camera(config, case.rig, a) for a in arc_angles_deg(case.beta_deg, case.views)]
-        cameras = [cam for cam, _ in fitted]
-        row["calibration_rms_px_mean"] = float(np.mean([rms for _, rms in fitted]))
-        row["calibration_rms_px_max"] = float(np.max([rms for _, rms in fitted]))
+        cameras = [cam for cam, _, _ in fitted]
+        row["calibration_rms_px_mean"] = float(np.mean([f[1] for f in fitted]))  # fit residual on the dots
+        row["calibration_rms_px_max"] = float(np.max([f[1] for f in fitted]))
+        row["volume_rms_px_max"] = float(np.max([f[2] for f in fitted]))  # against the true camera
     order = None if case.view_order is None else [v - 1 for v in case.view_order]
     volume = reconstruct(images, cameras, grid, method=case.method, iterations=case.iterations,
                          relaxation=case.relaxation, first_guess=config.reconstruction.first_guess,

@@ -143,7 +143,9 @@ class PlateSection(Section):
     pitch_mm: PositiveFloat = 1.5
     plane_gap_mm: PositiveFloat = 2.0
     dot_diameter_mm: PositiveFloat = 0.5
-    origin_marker_diameter_mm: PositiveFloat = 0.8
+    origin_marker_diameter_mm: PositiveFloat | None = Field(
+        None, description="None: no marker, the origin dot and two neighbours are given (as the thesis's operator)"
+    )
     noise_std: NonNegativeFloat = Field(1.0, description="Gaussian noise of the plate image, counts of 200")
     order: Annotated[int, Field(ge=1, le=3)] = 3
 
@@ -273,13 +275,18 @@ class StudyConfig(Section):
 
 STUDIES = ("arc", "calibration_model", "reflection", "shift", "algorithms", "experiment")
 
+# at the quick preset's 6 px/mm: dots of 6 px, and a plane gap that keeps the two lattices apart at 70 deg
+QUICK_PLATE = {"front_shape": [6, 6], "back_shape": [5, 5], "pitch_mm": 2.5, "dot_diameter_mm": 1.0,
+               "plane_gap_mm": 1.0}
+
 PRESETS: dict[str, dict] = {
     "full": {},
     "quick": {  # the thesis set-up scaled down by 2: half the voxels and pixels per mm, same ratio
         "domain": {"voxels_per_mm": 4.0},
         "cameras": {"pixel_pitch_mm": 0.005, "image_shape": [200, 200], "principal_point_px": [100.0, 100.0]},
         "arc": {"beta_deg": [60, 80, 100, 120, 140], "views": [3, 5, 9, 15, 19]},
-        "calibration_model": {"layouts": [{"beta_deg": 100, "views": 5}, {"beta_deg": 140, "views": 15}]},
+        "calibration_model": {"layouts": [{"beta_deg": 100, "views": 5}, {"beta_deg": 140, "views": 15}],
+                              "plate": QUICK_PLATE},
         "reflection": {"fractions": [0.0, 0.25, 0.5], "mart_views": [1, 8, 11, 13, 15], "strip_rows": 25,
                        "strip_cols": 50},
         "shift": {"shift_px": [0.0, 1.0, 3.0], "views": [1, 8, 15]},
@@ -291,7 +298,7 @@ PRESETS: dict[str, dict] = {
         "cameras": {"pixel_pitch_mm": 1 / 150, "image_shape": [150, 150], "principal_point_px": [75.0, 75.0]},
         "arc": {"beta_deg": [60, 140], "views": [5, 9], "slices": [{"beta_deg": 60, "views": 5},
                                                                     {"beta_deg": 140, "views": 9}]},
-        "calibration_model": {"enabled": False},
+        "calibration_model": {"enabled": False},  # plate dots too small to find at 5 px/mm
         "reflection": {"layout": {"beta_deg": 140, "views": 9}, "fractions": [0.0, 0.4], "mart_views": [1, 9],
                        "other_views": [1, 9], "strip_rows": 19, "strip_cols": 38,
                        "other_methods": ["smart", "sart", "sirt"], "other_iterations": {"smart": 10, "sart": 5,

@@ -34,19 +34,21 @@ def table_3_1(results: StudyResults) -> tuple[list[str], list[float]]:
     """Markdown rows of table 3.1 and the |ours - thesis| differences that could be formed."""
     cal = results.rows.get("calibration_model", [])
     arc = results.rows.get("arc", [])
-    lines = ["| beta | Nc | thesis Q poly | thesis Q pinhole | our Q poly | our Q pinhole | our calib. RMS (px) |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = ["| beta | Nc | thesis Q poly | thesis Q pinhole | our Q poly | our Q pinhole | our fit RMS (px) | "
+             "our volume RMS, worst view (px) |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     diffs = []
     for (b, n), (t_poly, t_pin) in THESIS_TABLE_3_1.items():
         poly = _lookup(cal, beta_deg=b, views=n, camera_model="polynomial")
         pin = _lookup(cal, beta_deg=b, views=n, camera_model="pinhole")
         if pin is None:
             pin = _lookup(arc, beta_deg=b, views=n)
-        rms = next((r.get("calibration_rms_px_mean") for r in cal if (r["beta_deg"], r["views"]) == (b, n)
-                    and r["camera_model"] == "polynomial"), None)
+        poly_row = next((r for r in cal if (r["beta_deg"], r["views"]) == (b, n)
+                         and r["camera_model"] == "polynomial"), {})
+        rms, vol = poly_row.get("calibration_rms_px_mean"), poly_row.get("volume_rms_px_max")
         diffs += [abs(q - t) for q, t in ((poly, t_poly), (pin, t_pin)) if q is not None]
         lines.append(f"| {b:g} | {n} | {t_poly:.3f} | {t_pin:.3f} | {_fmt(poly)} | {_fmt(pin)} | "
-                     f"{'-' if rms is None else f'{rms:.3f}'} |")
+                     f"{'-' if rms is None else f'{rms:.3f}'} | {'-' if vol is None else f'{vol:.3f}'} |")
     return lines, diffs
 
 

@@ -70,6 +70,8 @@ def run_studies(config: StudyConfig, out_dir: Path, progress: bool = True) -> St
     for stale in scene_dir.glob("*.npy"):
         stale.unlink()
     names = enabled_studies(config)
+    if "calibration_model" in names:
+        case_mod.calibration_api()  # fail before any work when the calibration is not available
     cases: list[Case] = [c for name in names for c in STUDY_CASES[name](config)]
     t0 = time.perf_counter()
     grid = study_grid(config)
