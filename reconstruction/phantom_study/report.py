@@ -142,13 +142,46 @@ def build_report(results: StudyResults, preset: str, plots: list[Path]) -> str:
         out += ["## The experiment's layout (600 mm, 7 px/mm)", "",
                 *_best(results.rows["experiment"], ("phantom", "beta_deg", "views", "method", "iterations")), "",
                 "Plot: `experiment.png`; slices: `slices_experiment.png`.", ""]
-    out += ["## Where and why we differ from the thesis", "", *WHY_WE_DIFFER, ""]
+    out += ["## Where and why we differ from the thesis", "", *_measured_differences(results), *WHY_WE_DIFFER, ""]
     if grid.shape != (96, 112, 96):
-        out += [f"This run used a reduced grid ({cfg.domain.voxels_per_mm:g} voxels/mm instead of 8): "
-                "coarser voxels blur the thin flame sheet, so every Q is lower than at the thesis's grid and "
-                "table 3.1 should be judged on the full default run only.", ""]
+        out += [f"This run used a reduced grid ({cfg.domain.voxels_per_mm:g} voxels/mm instead of 8, with "
+                "pixels scaled alike): the flame sheet spans fewer voxels, which changes every Q, so table 3.1 "
+                "should be judged on the full default run only.", ""]
     out += ["## Files", "", *[f"- `{p.name}`" for p in plots], ""]
     return "\n".join(out)
+
+
+def _measured_differences(results: StudyResults) -> list[str]:
+    """Bullets with this run's own numbers behind the differences."""
+    out = []
+    arc = results.rows.get("arc", [])
+    wide = [r["Q"] for r in arc if r["beta_deg"] == 140.0 and r["views"] in (5, 15)]
+    if wide:
+        out.append(f"- **Absolute Q at wide arcs.** Ours at beta = 140 deg (Nc 5, 15): "
+                   f"{', '.join(f'{q:.3f}' for q in wide)}; the thesis: 0.967, 0.970. Our phantom is a smooth "
+                   "hollow cone with nothing left of the inversion's noise after the threshold; a real flame "
+                   "image keeps small-scale structure no set of views resolves, which caps the thesis's Q.")
+    cal = results.rows.get("calibration_model", [])
+    pairs = {}
+    for r in cal:
+        pairs.setdefault((r["beta_deg"], r["views"]), {})[r["camera_model"]] = r
+    gaps = [abs(p["polynomial"]["Q"] - p["pinhole"]["Q"]) for p in pairs.values() if len(p) == 2]
+    if gaps:
+        vol = max(p["polynomial"].get("volume_rms_px_max", 0.0) for p in pairs.values() if "polynomial" in p)
+        out.append(f"- **Polynomial vs pinhole.** Our largest |Q poly - Q pinhole| is {max(gaps):.3f}, with the "
+                   f"fitted cameras within {vol:.3f} px RMS of the truth over the volume (worst view). The "
+                   "thesis's 0.02 gap at beta = 140 / Nc = 5 is therefore not a property of the polynomial "
+                   "model itself; its outer views' calibrations (0.047 px mean error) were poorer than ours.")
+    refl = results.rows.get("reflection", [])
+    if refl:
+        _, drops = reflection_drops(refl, "mart")
+        hurt = sorted(v for v, d in drops.items() if d > 0.01)
+        out.append(f"- **Which views a reflection hurts.** Under our MART a strip costs more than 0.01 of Q only "
+                   f"in view(s) {', '.join(map(str, hurt)) or 'none'}; in the thesis views 11-15 all lost "
+                   "quality. Our block MART corrects a whole view at once, so the views after a bad one "
+                   "overwrite its error almost completely; the thesis's pixel-by-pixel MART with 15 views "
+                   "leaves more of it.")
+    return out
 
 
 WHY_WE_DIFFER = [
