@@ -167,6 +167,7 @@ def test_smoke_run_writes_every_output(smoke):
     report = (out / "report.md").read_text()
     assert "| 140 | 15 | 0.957 | 0.970 |" in report  # the thesis's table 3.1 beside ours
     assert "Where and why we differ" in report and "**no**" not in report
+    assert not (out / "scene").exists()  # the rendered images are removed unless keep_scene = true
 
 
 def test_smoke_trends_hold(smoke):

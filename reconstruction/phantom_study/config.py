@@ -227,6 +227,7 @@ class StudyConfig(Section):
     """The whole phantom study."""
 
     workers: Annotated[int, Field(ge=0, le=64)] = Field(2, description="processes; 0 runs in this process")
+    keep_scene: bool = Field(False, description="keep the phantoms and rendered images (OUT/scene/*.npy)")
     domain: DomainSection = Field(default_factory=DomainSection)
     cameras: CamerasSection = Field(default_factory=CamerasSection)
     reconstruction: ReconstructionSection = Field(default_factory=ReconstructionSection)

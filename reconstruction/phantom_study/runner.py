@@ -5,13 +5,14 @@ Parallelism: independent cases run in a :class:`~concurrent.futures.ProcessPoolE
 one thread, so two workers fill the two cores without oversubscription. ``workers = 0`` runs every case
 in this process with numba's full thread count (useful for debugging). Rendering is spread the same
 way, one image per task, and the images are shared through ``.npy`` files in a scene directory
-(``OUT/scene``), which the outputs keep so a run can be inspected.
+(``OUT/scene``), removed at the end unless ``keep_scene = true``.
 """
 
 from __future__ import annotations
 
 import logging
 import multiprocessing
+import shutil
 import time
 from collections import defaultdict
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -96,6 +97,8 @@ def run_studies(config: StudyConfig, out_dir: Path, progress: bool = True) -> St
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+        if not config.keep_scene:
+            shutil.rmtree(scene_dir, ignore_errors=True)
     by_case = dict(zip(ordered, done, strict=True))
     grouped: dict[str, list[CaseResult]] = defaultdict(list)
     for k in range(len(cases)):
