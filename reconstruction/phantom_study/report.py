@@ -113,7 +113,15 @@ def build_report(results: StudyResults, preset: str, plots: list[Path]) -> str:
         out += ["## Arc width and view count (figures 3.1, 3.2, 3.3)", "",
                 f"Best Q {best['Q']:.3f} at beta {best['beta_deg']:g} deg / Nc {best['views']}; worst "
                 f"{worst['Q']:.3f} at beta {worst['beta_deg']:g} / Nc {worst['views']}. Plots: "
-                "`arc_q_vs_views.png`, `arc_q_vs_beta.png`; slices: `slices_arc.png`.", ""]
+                "`arc_q_vs_views.png`, `arc_q_vs_beta.png`; slices: `slices_arc.png`.", "",
+                "The view count of the best Q for each arc width (the thesis: a maximum at 5-8 views, and Q "
+                "falling with more views at narrow arcs):", "",
+                "| beta | best Nc | best Q | Q at the largest Nc |", "| ---: | ---: | ---: | ---: |"]
+        for b in sorted({r["beta_deg"] for r in rows}):
+            mine = sorted((r for r in rows if r["beta_deg"] == b), key=lambda r: r["views"])
+            top = max(mine, key=lambda r: r["Q"])
+            out.append(f"| {b:g} | {top['views']} | {top['Q']:.3f} | {mine[-1]['Q']:.3f} (Nc {mine[-1]['views']}) |")
+        out.append("")
     if "reflection" in results.rows:
         rows = results.rows["reflection"]
         out += ["## Reflection strip (figures 3.5, 3.6)", ""]
@@ -158,9 +166,10 @@ def _measured_differences(results: StudyResults) -> list[str]:
     wide = [r["Q"] for r in arc if r["beta_deg"] == 140.0 and r["views"] in (5, 15)]
     if wide:
         out.append(f"- **Absolute Q at wide arcs.** Ours at beta = 140 deg (Nc 5, 15): "
-                   f"{', '.join(f'{q:.3f}' for q in wide)}; the thesis: 0.967, 0.970. Our phantom is a smooth "
-                   "hollow cone with nothing left of the inversion's noise after the threshold; a real flame "
-                   "image keeps small-scale structure no set of views resolves, which caps the thesis's Q.")
+                   f"{', '.join(f'{q:.3f}' for q in wide)}; the thesis: 0.967, 0.970. Our default phantom comes from a "
+                   "smooth synthetic image (a hollow cone); the thesis's came from a photograph, whose inversion "
+                   "keeps small-scale structure and noise that no set of views resolves, which likely caps its "
+                   "Q. Rerun with `[phantoms.abel] image` set to a real flame image to compare like with like.")
     cal = results.rows.get("calibration_model", [])
     pairs = {}
     for r in cal:
