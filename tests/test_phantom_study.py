@@ -168,6 +168,8 @@ def test_smoke_run_writes_every_output(smoke):
     assert "| 140 | 15 | 0.957 | 0.970 |" in report  # the thesis's table 3.1 beside ours
     assert "Where and why we differ" in report and "**no**" not in report
     assert not (out / "scene").exists()  # the rendered images are removed unless keep_scene = true
+    # the complete configuration is written as a study file that reruns the same study
+    assert load_study_config(out / "study.toml") == load_study_config(preset="smoke")
 
 
 def test_smoke_trends_hold(smoke):

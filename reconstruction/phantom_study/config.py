@@ -75,7 +75,8 @@ class ConicalSection(Section):
 class AbelSection(Section):
     """The thesis's phantom: inverse Abel transform of a side image (default: our synthetic flame image)."""
 
-    image: str | None = Field(None, description="a side image file (PNG...); None: the synthetic image")
+    image: str | None = Field(None, description="a side image file (PNG...), relative to the study file; "
+                                                "None: the synthetic image")
     px_per_mm: PositiveFloat = 10.0
     base_row: float | None = Field(None, description="image row at the flame base (required for a file)")
     axis_col: float | None = Field(None, description="symmetry-axis column; None: the intensity centroid")
@@ -333,6 +334,9 @@ def load_study_config(path: str | Path | None = None, preset: str = "full") -> S
     if path is not None:
         source = str(path)
         data = parse_toml(read_text(path, "phantom study config"), source)
+        image = data.get("phantoms", {}).get("abel", {}).get("image")
+        if isinstance(image, str) and not Path(image).is_absolute():  # relative to the study file
+            data["phantoms"]["abel"]["image"] = str(Path(path).resolve().parent / image)
     return validate(StudyConfig, _merge(PRESETS[preset], data), source)
 
 

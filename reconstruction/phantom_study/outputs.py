@@ -3,12 +3,14 @@
 Plots are drawn with matplotlib's Agg backend (no display needed). File names:
 ``<study>.csv``; ``arc_q_vs_views.png`` (figure 3.1), ``arc_q_vs_beta.png`` (3.2),
 ``calibration_model.png`` (table 3.1), ``reflection.png`` (3.5, 3.6), ``shift.png`` (3.7, 3.8),
-``algorithms.png``, ``experiment.png``; ``slices_<study>.png`` (phantom vs reconstruction, like 2.7, 3.3).
+``algorithms.png``, ``experiment.png``; ``slices_<study>.png`` (phantom vs reconstruction, like 2.7, 3.3);
+``study.toml``, the run's complete configuration (``--config`` on it reruns the same study).
 """
 
 from __future__ import annotations
 
 import csv
+import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,7 +21,37 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from reconstruction.phantom_study.cases import CaseResult  # noqa: E402
+from reconstruction.phantom_study.config import StudyConfig  # noqa: E402
 from reconstruction.phantom_study.runner import StudyResults  # noqa: E402
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a valid TOML basic string
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items() if v is not None) + "}"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def to_toml(data: dict, prefix: str = "") -> str:
+    """``data`` (a config dump: tables, scalars, lists, inline tables) as TOML; ``None`` values are left out."""
+    scalars = [f"{k} = {_toml_value(v)}" for k, v in data.items() if v is not None and not isinstance(v, dict)]
+    tables = [to_toml(v, f"{prefix}{k}.") for k, v in data.items() if isinstance(v, dict)]
+    head = [f"[{prefix[:-1]}]"] if prefix and scalars else []
+    return "\n".join(part for part in ("\n".join(head + scalars), *tables) if part) + "\n"
+
+
+def write_config(path: Path, config: StudyConfig) -> Path:
+    """The run's complete configuration as a study file: ``--config`` on it reruns the same study."""
+    path.write_text("# the complete configuration of this phantom study run\n"
+                    + to_toml(config.model_dump(mode="json")), encoding="utf-8")
+    return path
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -180,7 +212,7 @@ PLOTS: dict[str, Callable[[list[dict], Path], list[Path]]] = {
 def write_outputs(results: StudyResults, out: Path) -> list[Path]:
     """Write every CSV and PNG of ``results`` into ``out``; returns the paths written."""
     out.mkdir(parents=True, exist_ok=True)
-    paths = []
+    paths = [write_config(out / "study.toml", results.config)]
     for name, rows in results.rows.items():
         path = out / f"{name}.csv"
         write_csv(path, rows)
