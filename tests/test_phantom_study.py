@@ -11,6 +11,7 @@ import pytest
 
 from ctc.cli.main import main
 from ctc.errors import ConfigError
+from reconstruction.errors import ReconstructionError
 from reconstruction.phantom_study import load_study_config
 from reconstruction.phantom_study.cases import Case, add_reflection, init_worker, run_case, shift_image
 from reconstruction.phantom_study.config import study_config_from_text
@@ -197,3 +198,22 @@ def test_smoke_trends_hold(smoke):
 
     trends = all_trends({"arc": arc, "reflection": refl, "shift": shift})
     assert trends and all(t.holds for t in trends), [t.detail for t in trends if not t.holds]
+
+
+def test_a_users_side_image_builds_the_abel_phantom(tmp_path):
+    import matplotlib.image
+
+    from reconstruction.phantom_study.scene import side_image
+
+    smoke = load_study_config(preset="smoke")
+    image, base_row = side_image(smoke)
+    matplotlib.image.imsave(tmp_path / "side.png", image, cmap="gray", vmin=0, vmax=image.max())
+    study = tmp_path / "study.toml"
+    study.write_text(f'[phantoms.abel]\nimage = "side.png"\nbase_row = {base_row}\n')
+    cfg = load_study_config(study, "smoke")
+    assert cfg.phantoms.abel.image == str(tmp_path / "side.png")
+    ours, theirs = phantom_volume(smoke, "abel"), phantom_volume(cfg, "abel")
+    assert np.corrcoef(ours.ravel(), theirs.ravel())[0, 1] > 0.98  # the same flame, through an 8-bit PNG
+    study.write_text('[phantoms.abel]\nimage = "missing.png"\nbase_row = 10\n')
+    with pytest.raises(ReconstructionError, match="cannot read the side image"):
+        phantom_volume(load_study_config(study, "smoke"), "abel")
