@@ -14,6 +14,7 @@ Errors a case can put in one view (views numbered 1..N as in the thesis):
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -175,6 +176,7 @@ def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
 
 def run_case(case: Case) -> CaseResult:
     """Evaluate one case in this process (the images come from the scene files; nothing is rendered)."""
+    start = time.perf_counter()
     config: StudyConfig = _STATE["config"]
     scene_dir: Path = _STATE["scene_dir"]
     grid = study_grid(config)
@@ -202,6 +204,7 @@ def run_case(case: Case) -> CaseResult:
                          relaxation=case.relaxation, first_guess=config.reconstruction.first_guess,
                          view_order=order, progress=False)
     row["Q"] = quality(volume, truth)
+    row["case_s"] = time.perf_counter() - start  # wall time of this case in its worker
     result = CaseResult(case, row)
     if case.keep_slice:
         j = int(np.argmin(np.abs(grid.axis_mm(1))))  # the XZ slice nearest Y = 0

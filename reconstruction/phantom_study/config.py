@@ -169,7 +169,7 @@ class ReflectionStudy(Section):
     layout: Layout = Field(default_factory=lambda: Layout(beta_deg=140, views=15))
     strip_rows: PositiveInt = 50
     strip_cols: PositiveInt = 100
-    fractions: list[Fraction] = Field(default_factory=lambda: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], min_length=2)
+    fractions: list[Fraction] = Field(default_factory=lambda: [0.0, 0.1, 0.25, 0.5], min_length=2)
     mart_views: list[PositiveInt] | Literal["all"] = Field(
         "all", description="1-based views that get the strip, one at a time, under MART"
     )
@@ -177,7 +177,7 @@ class ReflectionStudy(Section):
     other_views: list[PositiveInt] = Field(default_factory=lambda: [1, 8, 15],
                                            description="views given the strip under the other methods")
     other_iterations: dict[str, Annotated[int, Field(ge=1, le=500)]] = Field(
-        default_factory=lambda: {"smart": 20, "sart": 5, "sirt": 40},
+        default_factory=lambda: {"smart": 10, "sart": 5, "sirt": 20},
         description="iterations per other method (they converge at different rates)",
     )
 
@@ -202,9 +202,8 @@ class AlgorithmStudy(Section):
                                         min_length=1)
     layout: Layout = Field(default_factory=lambda: Layout(beta_deg=120, views=13))
     methods: list[Method] = Field(default_factory=lambda: ["mart", "smart", "sart", "sirt"], min_length=1)
-    iterations: list[Annotated[int, Field(ge=1, le=500)]] = Field(default_factory=lambda: [1, 2, 5, 10, 20],
-                                                                  min_length=1)
-    relaxation: list[Annotated[float, Field(gt=0.0, le=2.0)]] = Field(default_factory=lambda: [0.5, 1.0, 1.5],
+    iterations: list[Annotated[int, Field(ge=1, le=500)]] = Field(default_factory=lambda: [1, 5, 20], min_length=1)
+    relaxation: list[Annotated[float, Field(gt=0.0, le=2.0)]] = Field(default_factory=lambda: [0.5, 1.0],
                                                                       min_length=1)
 
 
@@ -221,7 +220,7 @@ class ExperimentStudy(Section):
     pixel_pitch_mm: PositiveFloat = Field(0.020, description="Photron SA1.1: 20 um pixels")
     image_shape: tuple[PositiveInt, PositiveInt] = Field((400, 640), description="(rows, cols)")
     methods: list[Method] = Field(default_factory=lambda: ["mart", "smart"], min_length=1)
-    smart_iterations: Annotated[int, Field(ge=1, le=500)] = 20
+    smart_iterations: Annotated[int, Field(ge=1, le=500)] = 10
 
 
 class StudyConfig(Section):
@@ -292,7 +291,7 @@ PRESETS: dict[str, dict] = {
         "reflection": {"fractions": [0.0, 0.25, 0.5], "mart_views": [1, 8, 11, 13, 15], "strip_rows": 25,
                        "strip_cols": 50},
         "shift": {"shift_px": [0.0, 1.0, 3.0], "views": [1, 8, 15]},
-        "algorithms": {"phantoms": ["abel", "one_sided"], "iterations": [1, 5, 20], "relaxation": [0.5, 1.0]},
+        "algorithms": {"phantoms": ["abel", "one_sided"]},
         "experiment": {"phantoms": ["abel", "tilted"]},
     },
     "smoke": {
