@@ -179,8 +179,8 @@ def _measured_differences(results: StudyResults) -> list[str]:
         vol = max(p["polynomial"].get("volume_rms_px_max", 0.0) for p in pairs.values() if "polynomial" in p)
         out.append(f"- **Polynomial vs pinhole.** Our largest |Q poly - Q pinhole| is {max(gaps):.3f}, with the "
                    f"fitted cameras within {vol:.3f} px RMS of the truth over the volume (worst view). The "
-                   "thesis's 0.02 gap at beta = 140 / Nc = 5 is therefore not a property of the polynomial "
-                   "model itself; its outer views' calibrations (0.047 px mean error) were poorer than ours.")
+                   "thesis's one clear gap (0.945 vs 0.967 at beta = 140 / Nc = 5) is not reproduced: with "
+                   "calibrations this accurate the model choice does not change Q, as the thesis concluded.")
     refl = results.rows.get("reflection", [])
     if refl:
         _, drops = reflection_drops(refl, "mart")
@@ -188,34 +188,31 @@ def _measured_differences(results: StudyResults) -> list[str]:
         out.append(f"- **Which views a reflection hurts.** Under our MART a strip costs more than 0.01 of Q only "
                    f"in view(s) {', '.join(map(str, hurt)) or 'none'}; in the thesis views 11-15 all lost "
                    "quality. Our block MART corrects a whole view at once, so the views after a bad one "
-                   "overwrite its error almost completely; the thesis's pixel-by-pixel MART with 15 views "
-                   "leaves more of it.")
+                   "likely overwrite its error more completely than the thesis's pixel-by-pixel MART did.")
     return out
 
 
 WHY_WE_DIFFER = [
     "- **Phantom.** The thesis inverted a photograph of its own flame; ours inverts a synthetic side image "
-    "of a hollow conical sheet made by our code (or the user's image, `[phantoms.abel] image`). Q depends "
-    "on the shape: a thin sheet, far from the axis, is harder to reconstruct from few views than a thick "
-    "one, so absolute values move by a few hundredths while the trends stay.",
+    "of a hollow conical sheet made by our code unless `[phantoms.abel] image` names a real one. Absolute Q "
+    "depends on the shape (a thin sheet far from the axis is harder to see from few views than a thick one), "
+    "the trends much less.",
     "- **MART form.** We run the block MART (all pixels of one view at once, a weighted geometric mean of "
-    "their corrections, `reconstruction.mart`); the thesis updated pixel by pixel. The block form corrects "
-    "less per sweep where rays overlap, so after the same 5 iterations it is a little further from "
-    "convergence, and its order effect is the same in kind (a view processed last leaves the strongest "
-    "imprint).",
+    "their corrections, `reconstruction.mart`); the thesis updated pixel by pixel. The order effect is the "
+    "same in kind (the view processed last leaves the strongest imprint), its reach over the earlier views "
+    "differs (above).",
     "- **Forward models.** Images are rendered by `sim.render` (trilinear supersampling at twice the voxel "
     "density, a 2D Gaussian of 0.5 px integrated over pixels) and reconstructed with the projector's box "
-    "footprint weights: deliberately different operators, as the thesis's generated images and "
-    "its MART weights were; the thesis does not state its exact discretisation, so the size of this model "
-    "error is not the same as theirs.",
+    "footprint weights: deliberately different operators, as the thesis's generated images and its MART "
+    "weights were; the thesis does not state its discretisation, so its model error is not ours.",
     "- **Axisymmetric phantoms are rendered once** (the theta = 0 image serves every view, exact for an "
-    "axisymmetric flame and arc cameras; it changed Q by 2e-4 in a check), which removes the small "
+    "axisymmetric flame and arc cameras; it changed Q by 2e-4 in a 13-view check), which removes the small "
     "view-to-view voxelisation differences the thesis's images had.",
-    "- **Polynomial cameras** are fitted to dots found in rendered dual-plane plate images (scaled to the "
-    "phantom: pitch, dot size in `[calibration_model.plate]`), cubic in X and Y and linear in Z (two "
-    "plate planes). The thesis reports 0.010-0.047 px mean calibration errors; ours are in the table. "
-    "Differences of this size move Q by less than 0.01 in both studies, so the thesis's 0.02 gap at "
-    "beta = 140 / Nc = 5 is not a property of the polynomial model.",
+    "- **Polynomial cameras** are fitted to dots found in rendered dual-plane plate images (at phantom scale, "
+    "`[calibration_model.plate]`), cubic in X and Y and linear in Z (two plate planes), with the origin dot "
+    "and its neighbours given as the thesis's operator clicked them. The thesis reports 0.010-0.047 px mean "
+    "calibration errors; our fit RMS on the dots and our error against the true camera over the volume are "
+    "in the table.",
     "- **Noise-free data.** Like the thesis, the default renders add no noise (`[cameras] noise`), so the "
     "order effects come from the model error and the injected errors only.",
 ]
