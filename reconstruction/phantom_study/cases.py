@@ -130,9 +130,8 @@ def _truth(phantom: str) -> np.ndarray:
 def calibration_api():
     """The plate calibration and plate renderer (issue 5's calibration part), or a clear :class:`StudyError`."""
     try:
-        from sim.plate import render_plate
-
         from reconstruction.calibration import DualPlanePlate, PlatePlacement, calibrate_view
+        from sim.plate import render_plate
     except ImportError as exc:
         raise StudyError(
             "calibration_model: the pinhole-vs-polynomial study needs the polynomial camera and the plate "
