@@ -100,16 +100,20 @@ class PlateFrameTable:
         p = np.asarray(points_mm, dtype=np.float64)
         local = (p - np.asarray(self.placement.origin_mm)) @ self.placement.rotation
         idx = (local - self._lo) / self._step
-        inside = np.all((idx >= 1) & (idx <= self._n - 2), axis=1)
-        inside[inside] = map_coordinates(self._bad, idx[inside].T, order=1) == 0
-        out = np.empty((len(p), 2))
+        in_box = np.all((idx >= 1) & (idx <= self._n - 2), axis=1)
+        out = np.full((len(p), 2), OFF_IMAGE_PX)
         for k in range(2):
-            out[inside, k] = map_coordinates(self._uv[k], idx[inside].T, order=3, mode="nearest")
-        if not inside.all():
-            out[~inside] = self.camera.project(p[~inside])
-        # no ray through the glass (grazing incidence): put the point far off the image, where the
-        # renderer drops it (it cannot handle NaN)
-        out[~np.isfinite(out)] = OFF_IMAGE_PX
+            out[in_box, k] = map_coordinates(self._uv[k], idx[in_box].T, order=3, mode="nearest")
+        near_bad = np.zeros(len(p), dtype=bool)
+        near_bad[in_box] = map_coordinates(self._bad, idx[in_box].T, order=1) > 0
+        exact = ~in_box | near_bad
+        if exact.any():
+            uv = self.camera.project(p[exact])
+            # where no ray gets through (grazing incidence) keep the table's smooth continuation inside
+            # the box (the renderer needs finite, smooth projections), or put the point far off the image
+            keep = np.all(np.isfinite(uv), axis=1)
+            rows = np.flatnonzero(exact)
+            out[rows[keep]] = uv[keep]
         return out
 
 
