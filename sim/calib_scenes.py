@@ -117,6 +117,29 @@ class PlateFrameTable:
         return out
 
 
+class ClippedPlate:
+    """A plate whose dots outside the enclosure's inner surface are missing (the plate is cut to fit).
+
+    A 100 mm plate turned about the vertical, or moved towards the camera in a traverse, would reach
+    through the glass; on the rig it cannot. The renderer sees only the dots inside ``inner radius -
+    dot radius`` (everything else delegates to ``plate``, which still identifies the dots).
+    """
+
+    def __init__(self, plate: DualPlanePlate, enclosure: Enclosure | None) -> None:
+        self.plate = plate
+        self.enclosure = enclosure
+
+    def __getattr__(self, name: str):
+        return getattr(self.plate, name)
+
+    def dots(self, placement: PlatePlacement | None = None):
+        dots = self.plate.dots(placement)
+        if self.enclosure is None:
+            return dots
+        inside = self.enclosure.radius_of(dots.world_mm) < self.enclosure.inner_radius_mm - dots.diameter_mm / 2
+        return dots.select(inside)
+
+
 def dot_blur_sigma_px(camera, plate: DualPlanePlate, placement: PlatePlacement) -> np.ndarray:
     """Gaussian defocus sigma (px) of every dot of ``plate`` from the camera's thin lens."""
     blur = BLUR_DIAMETER_TO_SIGMA * camera.blur_diameter_px(plate.dots(placement).world_mm)
@@ -139,6 +162,7 @@ def render_view(
     ``illumination``: the gradient (and half of it as vignetting) of an uneven lighting field; 0 for even
     light. ``defocus``: blur each dot by the thin-lens blur at its position.
     """
+    plate = ClippedPlate(plate, getattr(camera, "enclosure", None))
     table = PlateFrameTable(camera, plate, placement)
     blur = dot_blur_sigma_px(camera, plate, placement) if defocus else 0.0
     light = (
@@ -196,6 +220,7 @@ def repositioning_set(
     rng = np.random.default_rng(seed)
     nominal = nominal or PlatePlacement()
     depth = sigma_mm if sigma_depth_mm is None else sigma_depth_mm
+    plate = ClippedPlate(plate, getattr(camera, "enclosure", None))
     table = PlateFrameTable(camera, plate, nominal, depth_mm=3.0 + 5 * depth)
     base_blur = dot_blur_sigma_px(camera, plate, nominal) if defocus else 0.0
     light = (
