@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import binary_dilation, distance_transform_edt, map_coordinates
+from scipy.ndimage import binary_dilation, distance_transform_edt, map_coordinates, spline_filter
 
 from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
 from sim.optics import Enclosure, RefractedCamera, ThinLens, hinge_pinhole
@@ -90,7 +90,7 @@ class PlateFrameTable:
             uv = uv[tuple(nearest)]
         self._bad = binary_dilation(bad, iterations=2).astype(np.float64)
         self._n = n
-        self._uv = [uv[..., k] for k in range(2)]
+        self._uv = [spline_filter(uv[..., k], order=3, mode="nearest") for k in range(2)]  # once
 
     @property
     def image_shape(self) -> tuple[int, int]:
@@ -103,7 +103,7 @@ class PlateFrameTable:
         in_box = np.all((idx >= 1) & (idx <= self._n - 2), axis=1)
         out = np.full((len(p), 2), OFF_IMAGE_PX)
         for k in range(2):
-            out[in_box, k] = map_coordinates(self._uv[k], idx[in_box].T, order=3, mode="nearest")
+            out[in_box, k] = map_coordinates(self._uv[k], idx[in_box].T, order=3, mode="nearest", prefilter=False)
         near_bad = np.zeros(len(p), dtype=bool)
         near_bad[in_box] = map_coordinates(self._bad, idx[in_box].T, order=1) > 0
         exact = ~in_box | near_bad

@@ -1,5 +1,7 @@
 """Refraction map, polynomial orders and the blur measure on simulated plates (issue 11)."""
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -53,10 +55,15 @@ def test_displacement_needs_common_dots():
         displacement_map(with_glass, empty, 0.0)
 
 
-def _uniform_blur(theta, sigma):
+@functools.cache
+def _table(theta):
     cam = rig_camera(theta, **SMALL)
     plate = ClippedPlate(PLATE, cam.enclosure)
-    table = PlateFrameTable(cam, plate, MAIN)
+    return plate, PlateFrameTable(cam, plate, MAIN)
+
+
+def _uniform_blur(theta, sigma):
+    plate, table = _table(theta)
     return render_plate(table, plate, MAIN, supersample=2, blur_sigma_px=sigma, noise_std=2.0,
                         rng=np.random.default_rng(0))
 
