@@ -28,6 +28,8 @@ from sim.plate import render_plate, uneven_illumination
 
 CALIBRATION_WAVELENGTH_NM = 550.0  # visible light of the plate's lamp
 OFF_IMAGE_PX = -1.0e6
+SPLINE_MARGIN_STEPS = 4
+SPLINE_PAD = 12  # as scipy.ndimage pads before its spline prefilter in mode 'nearest'
 BLUR_DIAMETER_TO_SIGMA = 0.25  # a uniform blur disc of diameter c has a per-axis std of c / 4
 
 
@@ -75,8 +77,10 @@ class PlateFrameTable:
         self.camera = camera
         self.placement = placement
         local = plate.dots(placement).local_mm
-        lo = local.min(axis=0) - [margin_mm, margin_mm, depth_mm]
-        hi = local.max(axis=0) + [margin_mm, margin_mm, depth_mm]
+        # at least SPLINE_MARGIN_STEPS nodes beyond the dots on every side: the spline's edge conditions
+        # distort the first nodes (with 5 nodes in depth the dots were 0.14 px off at 30 degrees)
+        pad = np.maximum([margin_mm, margin_mm, depth_mm], SPLINE_MARGIN_STEPS * step_mm)
+        lo, hi = local.min(axis=0) - pad, local.max(axis=0) + pad
         n = np.maximum(np.ceil((hi - lo) / step_mm).astype(int) + 1, 4)
         self._lo, self._step = lo, (hi - lo) / (n - 1)
         axes = [lo[k] + self._step[k] * np.arange(n[k]) for k in range(3)]
@@ -90,7 +94,10 @@ class PlateFrameTable:
             uv = uv[tuple(nearest)]
         self._bad = binary_dilation(bad, iterations=2).astype(np.float64)
         self._n = n
-        self._uv = [spline_filter(uv[..., k], order=3, mode="nearest") for k in range(2)]  # once
+        # spline coefficients computed once, padded as map_coordinates(mode="nearest") pads internally
+        self._uv = [
+            spline_filter(np.pad(uv[..., k], SPLINE_PAD, mode="edge"), order=3, mode="nearest") for k in range(2)
+        ]
 
     @property
     def image_shape(self) -> tuple[int, int]:
@@ -103,7 +110,9 @@ class PlateFrameTable:
         in_box = np.all((idx >= 1) & (idx <= self._n - 2), axis=1)
         out = np.full((len(p), 2), OFF_IMAGE_PX)
         for k in range(2):
-            out[in_box, k] = map_coordinates(self._uv[k], idx[in_box].T, order=3, mode="nearest", prefilter=False)
+            out[in_box, k] = map_coordinates(
+                self._uv[k], idx[in_box].T + SPLINE_PAD, order=3, mode="nearest", prefilter=False
+            )
         near_bad = np.zeros(len(p), dtype=bool)
         near_bad[in_box] = map_coordinates(self._bad, idx[in_box].T, order=1) > 0
         exact = ~in_box | near_bad
