@@ -48,3 +48,30 @@ def test_two_orientation_task_is_checked(tmp_path, capsys):
                     'turned_yaw_deg = 40.0\nturned = ["x.npy"]\n')
     assert main(["calib", "two-orientation", str(task), "--out", str(tmp_path / "o")]) == 2
     assert "no link view sees that orientation" in capsys.readouterr().err
+
+
+def test_repeatability_from_calibration_run_files(tmp_path, capsys):
+    """Run files (kind calibration_repeat): each run's mean frame is one placement; PNG works too."""
+    import cv2
+
+    from ctc.runfile import RunWriter
+
+    sim = tmp_path / "sim"
+    assert main(["calib", "simulate", "repeatability", "--images", "3", "--out", str(sim)]) == 0
+    capsys.readouterr()
+    runs = []
+    rng = np.random.default_rng(0)
+    for k, path in enumerate(sorted(sim.glob("*.npy"))):
+        image = np.load(path)
+        run = tmp_path / f"repeat_{k}.h5"
+        with RunWriter(run, "calibration_repeat", view_angle_deg=0.0) as w:
+            w.create_frames(*image.shape, 12)
+            frames = np.clip(np.round(image * 10 + rng.normal(0, 5, (4, *image.shape))), 0, 4095)
+            w.append_frames(frames.astype(np.uint16), np.arange(4) * 0.01)
+        runs.append(str(run))
+    png = tmp_path / "extra.png"
+    cv2.imwrite(str(png), np.clip(np.load(sorted(sim.glob("*.npy"))[0]), 0, 255).astype(np.uint8))
+    assert main(["calib", "repeatability", *runs, "--out", str(tmp_path / "out")]) == 0
+    assert _json(capsys)["images"] == 3
+    assert main(["calib", "blur", str(png), "--out", str(tmp_path / "blur")]) == 0
+    assert _json(capsys)["images"][0]["dots"] >= 20
