@@ -77,6 +77,8 @@ class PlateFrameTable:
         self.camera = camera
         self.placement = placement
         local = plate.dots(placement).local_mm
+        if len(local) == 0:
+            raise ValueError(f"no dot of the plate at {placement} lies inside the enclosure")
         # at least SPLINE_MARGIN_STEPS nodes beyond the dots on every side: the spline's edge conditions
         # distort the first nodes (with 5 nodes in depth the dots were 0.14 px off at 30 degrees)
         pad = np.maximum([margin_mm, margin_mm, depth_mm], SPLINE_MARGIN_STEPS * step_mm)

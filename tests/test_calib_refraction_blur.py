@@ -89,3 +89,27 @@ def test_too_blurred_view_predicted_to_fail():
     m = sharpness_map(_uniform_blur(70.0, 8.0))
     assert m.predicted_to_fail
     assert not sharpness_map(_uniform_blur(0.0, 1.0)).predicted_to_fail
+
+
+@pytest.mark.parametrize("f_number", [2.8, 8.0])
+def test_depth_of_field_from_a_traverse(f_number):
+    from reconstruction.calib_diagnostics.depth_of_field import fit_depth_of_field, predict_view
+    from sim.calib_scenes import dot_blur_sigma_px, traverse_placements
+
+    cam = rig_camera(0.0, f_number=f_number, **SMALL)
+    offsets = [-30.0, -20.0, -10.0, 0.0, 10.0]
+    dof = fit_depth_of_field([render_view(cam, PLATE, p) for p in traverse_placements(MAIN, offsets)], offsets)
+    true_k = np.mean(dot_blur_sigma_px(cam, PLATE, MAIN.shifted((0, 0, 20))) - dot_blur_sigma_px(cam, PLATE, MAIN)) / 20
+    assert dof.k_px_per_mm == pytest.approx(true_k, rel=0.15)
+    assert abs(dof.focus_mm) < 5.0  # focused on the burner axis
+    # the plate facing theta = 0 seen from 70 degrees: its ends leave the depth of field at f/2.8 only
+    wide = rig_camera(70.0, f_number=f_number, **SMALL)
+    plate = ClippedPlate(PLATE, wide.enclosure)
+    dots = plate.dots(MAIN)
+    uv = wide.project(dots.world_mm)
+    seen = np.all(np.isfinite(uv), axis=1) & (uv[:, 0] >= 0) & (uv[:, 0] < 320) & (uv[:, 1] >= 0) & (uv[:, 1] < 200)
+    pred = predict_view(dof, uv[seen], dots.local_mm[seen, 0], 1.25 * 5.0, 70.0)
+    if f_number == 2.8:
+        assert pred.resolvable < 0.75 * pred.dots_in_view
+    else:
+        assert pred.resolvable == pred.dots_in_view

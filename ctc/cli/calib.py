@@ -51,6 +51,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = sub.add_parser("blur", help="blur of every dot (edge-spread sigma) and which views will fail")
     p.add_argument("inputs", nargs="+", type=Path, metavar="IMAGE_OR_RUN")
     p.add_argument("--dark-dots", action="store_true", help="dark dots on a bright plate")
+    p.add_argument("--traverse-mm", type=float, nargs="+", default=None,
+                   help="the images are a traverse: the plate's offset (mm, along the view) in each; fits the "
+                   "depth of field")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=run_blur)
 
@@ -132,7 +135,18 @@ def run_blur(args: argparse.Namespace) -> int:
     images = load_images(args.inputs)
     maps = [sharpness_map(im.image, dots_bright=not args.dark_dots, name=im.name) for im in images]
     files = blur_outputs(maps, args.out, images[0].image.shape)
-    print_json({"images": [m.summary() for m in maps], "files": [str(f) for f in files]})
+    result = {"images": [m.summary() for m in maps]}
+    if args.traverse_mm is not None:
+        from reconstruction.calib_diagnostics.depth_of_field import fit_depth_of_field
+        from reconstruction.calib_diagnostics.report import dof_outputs
+
+        if len(args.traverse_mm) != len(images):
+            raise ConfigError(f"--traverse-mm has {len(args.traverse_mm)} offsets for {len(images)} images")
+        dof = fit_depth_of_field([im.image for im in images], args.traverse_mm, dots_bright=not args.dark_dots)
+        files += dof_outputs(dof, args.out)
+        result["depth_of_field"] = {"sigma0_px": dof.sigma0_px, "k_px_per_mm": dof.k_px_per_mm,
+                                    "focus_mm": dof.focus_mm}
+    print_json({**result, "files": [str(f) for f in files]})
     return 0
 
 
@@ -220,10 +234,16 @@ def run_simulate(args: argparse.Namespace) -> int:
         off = rs.offsets_mm()
         truth = {**sim, "sigma_x_mm": float(off[:, 0].std(ddof=1)), "sigma_y_mm": float(off[:, 1].std(ddof=1)),
                  "offsets_mm": off.tolist()}
-    elif args.what in ("refraction", "blur"):
+    elif args.what == "blur":
+        offsets = [-30.0, -20.0, -10.0, 0.0, 10.0]  # +20 would put the plate's middle outside the glass
+        cam = rig_camera(0.0, **SMALL_SENSOR)
+        for d, p in zip(offsets, traverse_placements(main, offsets), strict=True):
+            save(f"traverse_{d:+03.0f}mm.npy", render_view(cam, plate, p, rng=np.random.default_rng(args.seed)))
+        truth = {**sim, "traverse_mm": offsets}
+    elif args.what == "refraction":
         angles = (0.0, 30.0, 70.0)
         for a in angles:
-            for enclosure in (True, False) if args.what == "refraction" else (True,):
+            for enclosure in (True, False):
                 cam = rig_camera(a, enclosure=enclosure, **SMALL_SENSOR)
                 tag = "with" if enclosure else "without"
                 save(f"theta{a:+03.0f}_{tag}.npy", render_view(cam, plate, main, rng=np.random.default_rng(args.seed)))

@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from reconstruction.calib_diagnostics.depth_of_field import DepthOfField  # noqa: E402
 from reconstruction.calib_diagnostics.refraction import DisplacementMap, OrderResidual  # noqa: E402
 from reconstruction.calib_diagnostics.repeatability import RepeatabilityResult  # noqa: E402
 from reconstruction.calib_diagnostics.sharpness import SharpnessMap  # noqa: E402
@@ -203,3 +204,26 @@ def blur_outputs(maps: Sequence[SharpnessMap], out: Path, image_shape) -> list[P
                      f"{s['sigma_px_max']:.2f} | {'will fail' if s['predicted_to_fail'] else 'ok'} |")
     files.append(write_summary(out / "blur.md", "Depth of field: blur of the calibration dots", lines))
     return files
+
+
+def dof_outputs(dof: DepthOfField, out: Path) -> list[Path]:
+    """Blur against depth of a traverse, with the fitted thin-lens curve."""
+    files = [write_csv(out / "depth_of_field.csv", ["offset_mm", "median_edge_sigma_px", "fitted_sigma_px"],
+                       [(float(d), float(s), float(dof.sigma_at(d))) for d, s in zip(dof.offsets_mm, dof.sigma_px,
+                                                                                    strict=True)])]
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.plot(dof.offsets_mm, dof.sigma_px, "o", label="median edge sigma")
+    d = np.linspace(dof.offsets_mm.min(), dof.offsets_mm.max(), 100)
+    ax.plot(d, dof.sigma_at(d), "-", label=f"sqrt(s0^2 + (k (d - d0))^2), k = {dof.k_px_per_mm:.3f} px/mm")
+    ax.set_xlabel("plate offset along the view (mm)")
+    ax.set_ylabel("blur sigma (px)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "depth_of_field.png", dpi=120)
+    plt.close(fig)
+    files.append(out / "depth_of_field.png")
+    with open(out / "blur.md", "a") as f:
+        f.write(f"\nDepth of field from the traverse: in-focus blur {dof.sigma0_px:.2f} px, growing "
+                f"{dof.k_px_per_mm:.4f} px per mm off focus (focus at {dof.focus_mm:+.1f} mm); the blur stays "
+                f"below 2 px over {dof.depth_of_field_mm(2.0):.0f} mm.\n")
+    return files + [out / "blur.md"]
