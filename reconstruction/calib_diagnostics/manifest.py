@@ -37,6 +37,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from ctc.config.loader import parse_toml, read_text, validate
+from ctc.errors import ConfigError
 
 
 class ViewEntry(BaseModel):
@@ -61,8 +62,6 @@ def load_task(path: str | Path) -> TwoOrientationTask:
     """Read and check a two-orientation task file."""
     path = Path(path)
     task = validate(TwoOrientationTask, parse_toml(read_text(path, "task file"), str(path)), str(path))
-    from ctc.errors import ConfigError
-
     n = len(task.traverse_mm)
     for k, v in enumerate(task.view):
         where = f"{path}: view[{k}] (theta = {v.view_angle_deg:+g})"
