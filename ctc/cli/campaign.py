@@ -1,4 +1,4 @@
-"""``ctc campaign status``: the state of every planned run of a campaign."""
+"""``ctc campaign status`` (the state of every planned run) and ``ctc campaign run`` (record every view)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from pathlib import Path
 
 from acquisition.plan import load_plan
 from acquisition.status import campaign_status, pending_runs
+from ctc.cli.acquire import acquisition_for, add_acquire_options
 from ctc.cli.common import print_json
 
 
@@ -19,6 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     status.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     status.set_defaults(func=run_status)
+    run = actions.add_parser("run", help="record every view in order (resume: complete runs are skipped)")
+    add_acquire_options(run)
+    run.set_defaults(func=run_campaign)
 
 
 def run_status(args: argparse.Namespace) -> int:
@@ -41,4 +45,14 @@ def run_status(args: argparse.Namespace) -> int:
         print(f"{v.angle_deg:>+8.1f}  {cells}")
     done = sum(v.complete for v in status)
     print(f"{done} of {len(status)} views complete; {len(pending_runs(status))} runs to record")
+    return 0
+
+
+def run_campaign(args: argparse.Namespace) -> int:
+    views = []
+    with acquisition_for(args) as acquisition:
+        for view in acquisition.plan.views:
+            result = acquisition.run_view(view)
+            views.append({"angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped})
+    print_json({"campaign": acquisition.plan.name, "views": views})
     return 0

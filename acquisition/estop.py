@@ -1,0 +1,122 @@
+"""The emergency stop: fuel first, air left on, every step tried whatever the others did.
+
+Order (issue 7, HAZOP in design.md):
+
+1. close the fuel solenoid (stop its heartbeat) and set every fuel MFC to zero;
+2. forcing outputs off;
+3. air at the purge setpoint (``safety.purge_air_slpm``, split over the air MFCs by full scale);
+4. camera recording stopped;
+5. the current run file closed as ``aborted``.
+
+Each step is logged with its outcome; a step that raises is logged and the next one runs. The stop is
+idempotent and thread-safe: an interlock thread and a second Ctrl-C may both call it; the second call
+waits for the first and returns its result.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from acquisition.devices import RigDevices
+from ctc.clock import Clock
+from ctc.config import RigConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class StopStep:
+    """One step of a stop: what, when (clock time) and whether it worked."""
+
+    name: str
+    time_s: float
+    ok: bool
+    error: str = ""
+
+
+@dataclass
+class StopReport:
+    """What an emergency stop did."""
+
+    reason: str
+    trip_time_s: float
+    steps: list[StopStep] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(step.ok for step in self.steps)
+
+    def step(self, name: str) -> StopStep:
+        return next(s for s in self.steps if s.name == name)
+
+
+def purge_setpoints(rig: RigConfig) -> dict[str, float]:
+    """``safety.purge_air_slpm`` split over the air MFCs in proportion to their full scales."""
+    air = rig.mfc_units("air")
+    scale = sum(unit.full_scale_slpm for unit in air.values())
+    return {name: rig.safety.purge_air_slpm * unit.full_scale_slpm / scale for name, unit in air.items()}
+
+
+def _stop_camera(camera: object) -> None:
+    stop = getattr(camera, "stop", None)
+    if stop is None:
+        raise NotImplementedError("the camera interface has no stop(); the recording ends by itself")
+    stop()
+
+
+class EmergencyStop:
+    """Callable emergency stop for one rig; ``abort_run`` closes the current run file (if any)."""
+
+    def __init__(self, rig: RigConfig, devices: RigDevices, clock: Clock) -> None:
+        self.rig = rig
+        self.devices = devices
+        self.clock = clock
+        self.abort_run: Callable[[str], None] | None = None
+        """Set by the recorder while a run file is open: marks it ``aborted`` with the reason."""
+        self.report: StopReport | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def tripped(self) -> bool:
+        return self.report is not None
+
+    def reset(self) -> None:
+        """Forget an earlier stop (a new view starts from a safe, verified state)."""
+        with self._lock:
+            self.report = None
+
+    def __call__(self, reason: str) -> StopReport:
+        with self._lock:
+            if self.report is not None:
+                return self.report
+            report = StopReport(reason, self.clock.now())
+            self.report = report
+            log.critical("EMERGENCY STOP: %s", reason)
+            devices = self.devices
+            self._try(report, "fuel solenoid closed", devices.solenoid.close)
+            for name in self.rig.mfc_units("fuel"):
+                self._try(report, f"fuel {name} setpoint zero", devices.mfcs[name].set_flow_slpm, 0.0)
+            if devices.forcing is not None:
+                self._try(report, "forcing outputs off", devices.forcing.outputs_off)
+            for name, flow in purge_setpoints(self.rig).items():
+                self._try(
+                    report, f"air {name} at purge {flow:.1f} SLPM", devices.mfcs[name].set_flow_slpm, flow
+                )
+            if devices.camera is not None:
+                self._try(report, "camera recording stopped", _stop_camera, devices.camera)
+            if self.abort_run is not None:
+                self._try(report, "run file closed as aborted", self.abort_run, f"emergency stop: {reason}")
+            return report
+
+    def _try(self, report: StopReport, name: str, action: Callable[..., object], *args: object) -> None:
+        try:
+            action(*args)
+        except Exception as exc:  # a failing step must not block the ones after it
+            report.steps.append(StopStep(name, self.clock.now(), False, f"{type(exc).__name__}: {exc}"))
+            log.error("emergency stop: %s FAILED: %s", name, exc)
+        else:
+            report.steps.append(StopStep(name, self.clock.now(), True))
+            log.warning("emergency stop: %s", name)

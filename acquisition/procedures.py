@@ -1,0 +1,177 @@
+"""The rig procedures as code (design.md, thesis attachment E): start-up, cool-down, extinguish, shutdown.
+
+- :func:`start_up`: air on and verified at its setpoint; the interlocks armed; the solenoid's heartbeat
+  started and the fuel set (refused unless the air flowing allows it); the flame confirmed within
+  ``safety.ignition_timeout_s`` of opening the fuel (by the flame sensor where the rig has one, and by
+  the operator), otherwise the fuel is shut and :class:`IgnitionError` raised.
+- :func:`extinguish`: fuel setpoint zero and solenoid closed, air left as it is; the fuel is verified
+  off before the interlocks are disarmed.
+- :func:`cool_down`: air at the purge setpoint with a countdown (``safety.cool_down_s``).
+- :func:`shutdown`: extinguish, cool down with air on, then air off.
+- :func:`safe_stop`: what a first Ctrl-C or a failed step runs when the emergency stop has not: fuel
+  off, forcing off, air left at purge to cool the rig (each step tried whatever the others do).
+- :func:`ensure_hot_time`: a cool-down break (extinguish, cool down, start up again) when the next hot
+  step would pass ``safety.hot_run_max_s``.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from acquisition.estop import purge_setpoints
+from acquisition.flows import set_air, set_fuel
+from acquisition.session import Session
+from ctc.errors import SafetyError
+
+log = logging.getLogger(__name__)
+
+AIR_SETTLE_TIMEOUT_S = 10.0
+FUEL_OFF_TIMEOUT_S = 5.0
+FLAME_POLL_S = 0.1
+
+
+class IgnitionError(SafetyError):
+    """The flame was not confirmed within the ignition timeout; the fuel has been shut."""
+
+
+def air_on(s: Session) -> None:
+    """Set the air to the operating point and wait until every air MFC reads its setpoint."""
+    s.step("air on")
+    air = {name: s.setpoints.mfc_slpm[name] for name in s.rig.mfc_units("air")}
+    s.monitor.expect(air)
+    flows = set_air(s.rig, s.setpoints, s.devices.mfcs, s.clock, timeout_s=AIR_SETTLE_TIMEOUT_S)
+    log.info("air verified at setpoint: %s", {n: round(f, 2) for n, f in flows.items()})
+
+
+def fuel_on(s: Session) -> float:
+    """Arm the interlocks, open the solenoid (heartbeat) and set the fuel; returns the clock time."""
+    s.step("fuel on")
+    s.monitor.arm()
+    s.devices.solenoid.open()
+    opened = s.clock.now()
+    s.monitor.expect({name: s.setpoints.mfc_slpm[name] for name in s.rig.mfc_units("fuel")})
+    set_fuel(s.rig, s.setpoints, s.devices.mfcs)
+    return opened
+
+
+def ignite(s: Session, fuel_opened_s: float) -> None:
+    """Confirm the flame within ``safety.ignition_timeout_s`` of opening the fuel, else shut the fuel."""
+    s.step("ignite")
+    timeout = s.rig.safety.ignition_timeout_s
+    deadline = fuel_opened_s + timeout
+    sensor = s.devices.flame
+    lit: bool | None = None
+    if sensor is not None:
+        sensor.ignite()
+        while (lit := sensor.flame_lit()) is False and s.clock.now() < deadline:
+            s.wait(FLAME_POLL_S)
+            sensor.ignite()
+    if lit is False:
+        extinguish(s)
+        raise IgnitionError(
+            f"the flame did not light within {timeout:g} s of opening the fuel (safety.ignition_timeout_s)"
+        )
+    confirmed = s.ask("confirm the flame is lit", default=True)
+    late = s.clock.now() - fuel_opened_s
+    if not confirmed or late > timeout:
+        extinguish(s)
+        why = "the operator did not confirm it" if not confirmed else f"confirmed only after {late:.1f} s"
+        raise IgnitionError(f"flame not confirmed within {timeout:g} s of opening the fuel: {why}; fuel shut")
+    s.monitor.flame_on(True)
+    log.info("flame lit %.1f s after opening the fuel", late)
+
+
+def start_up(s: Session) -> None:
+    """Air on and verified, fuel on, flame confirmed."""
+    air_on(s)
+    ignite(s, fuel_on(s))
+
+
+def extinguish(s: Session) -> None:
+    """Fuel off (setpoint zero, solenoid closed), air left on; disarm once the fuel reads off."""
+    s.step("extinguish")
+    fuel = list(s.rig.mfc_units("fuel"))
+    s.monitor.expect({name: 0.0 for name in fuel})
+    for name in fuel:
+        s.devices.mfcs[name].set_flow_slpm(0.0)
+    s.devices.solenoid.close()
+    s.monitor.flame_on(False)
+    threshold = 0.01 * sum(s.rig.mfc[n].full_scale_slpm for n in fuel)
+    deadline = s.clock.now() + FUEL_OFF_TIMEOUT_S
+    while sum(s.devices.mfcs[n].read().mass_flow_slpm for n in fuel) > threshold:
+        if s.clock.now() > deadline:
+            raise SafetyError(
+                f"fuel still reads above {threshold:.2f} SLPM {FUEL_OFF_TIMEOUT_S:g} s after shut-off"
+            )
+        s.wait(0.1)
+    s.monitor.disarm()
+    log.info("fuel off and verified")
+
+
+def air_at_purge(s: Session) -> None:
+    """Every air MFC at its share of ``safety.purge_air_slpm``."""
+    purge = purge_setpoints(s.rig)
+    s.monitor.expect(purge)
+    for name, flow in purge.items():
+        s.devices.mfcs[name].set_flow_slpm(flow)
+
+
+def cool_down(s: Session, duration_s: float | None = None) -> None:
+    """Air at purge for ``duration_s`` (default ``safety.cool_down_s``), with a countdown."""
+    duration = s.rig.safety.cool_down_s if duration_s is None else duration_s
+    s.step("cool down")
+    air_at_purge(s)
+    s.wait(duration, desc="cool-down, air on")
+
+
+def shutdown(s: Session) -> None:
+    """Fuel first, air kept on while cooling, then air off."""
+    extinguish(s)
+    cool_down(s)
+    s.step("air off")
+    for name in s.rig.mfc_units("air"):
+        s.devices.mfcs[name].set_flow_slpm(0.0)
+    log.info("shutdown complete: fuel and air off")
+
+
+def ensure_hot_time(s: Session, needed_s: float) -> None:
+    """A cool-down break first when ``needed_s`` more seconds of flame would pass the hot-run limit."""
+    limit = s.rig.safety.hot_run_max_s
+    if needed_s > limit:
+        raise SafetyError(f"a hot step of {needed_s:.0f} s exceeds safety.hot_run_max_s = {limit:g} s")
+    if s.monitor.hot_elapsed_s() + needed_s > limit:
+        log.info(
+            "hot for %.0f s; a cool-down break before the next %.0f s", s.monitor.hot_elapsed_s(), needed_s
+        )
+        extinguish(s)
+        cool_down(s)
+        start_up(s)
+
+
+def safe_stop(s: Session, reason: str) -> None:
+    """Fuel off, forcing off, air at purge, every step tried; nothing if the emergency stop already ran."""
+    if s.estop.tripped:
+        return
+    log.warning("safe stop: %s", reason)
+    steps = [
+        (
+            "fuel setpoint zero",
+            lambda: [s.devices.mfcs[n].set_flow_slpm(0.0) for n in s.rig.mfc_units("fuel")],
+        ),
+        ("fuel solenoid closed", s.devices.solenoid.close),
+    ]
+    if s.devices.forcing is not None:
+        steps.append(("forcing outputs off", s.devices.forcing.outputs_off))
+    steps.append(("air at purge", lambda: air_at_purge(s)))
+    failed = []
+    for name, action in steps:
+        try:
+            action()
+        except Exception as exc:  # every step is tried
+            failed.append(f"{name}: {exc}")
+            log.error("safe stop: %s FAILED: %s", name, exc)
+    s.monitor.flame_on(False)
+    if failed:
+        s.estop(f"safe stop incomplete ({'; '.join(failed)})")
+    else:
+        s.monitor.disarm()

@@ -1,0 +1,279 @@
+"""Recording one run: frames streamed from the camera, pressure and exposure pulses from the DAQ, into
+one run file, with the MFC readings and the forcing setting logged alongside.
+
+Synchronised runs (unforced, forced) follow the sync plan (``instruments/camera/sync.py``): camera and
+DAQ start on one TTL edge, and the DAQ records the camera's exposure pulses on ``daq.exposure_channel``
+next to the pressures (``/daq/pressure_pa`` (samples, sensors) and ``/daq/exposure_v``). Runs without
+pressure (calibration, dark, background) trigger the camera in software.
+
+After the download the frames are checked: the camera must deliver the requested count (else the run
+fails), and the exposure pulses are matched to the frames (``reconstruction.frame_times``); dropped or
+extra frames are written to ``/camera/timing`` and ``/camera`` attributes and logged as a warning
+event (the run stays complete: the frames it holds are good and their times are known).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from acquisition.forcing_setup import ForcingSetting
+from acquisition.mfc_log import MfcLog
+from acquisition.session import Session
+from ctc.config import RigConfig
+from ctc.errors import CtcError
+from ctc.kulite import pressure_from_volts
+from ctc.runfile import RunWriter
+from instruments.camera.interface import Camera
+from instruments.camera.settings import CameraSettings, DeviceLists, check_device_lists
+from instruments.camera.sync import camera_run_attrs, sync_plan
+from instruments.mfc import MFCReading
+from reconstruction.frame_times import describe, frame_timing, write_frame_timing
+
+log = logging.getLogger(__name__)
+
+DAQ_MARGIN_S = 0.05
+"""Pressure recorded beyond the last frame, s."""
+DAQ_BLOCK_S = 0.1
+COUNTER = "ctr0"
+TRIGGER_PULSE_S = 1e-3
+CHUNK_BYTES = 16 * 2**20
+"""Largest download chunk: frames are streamed, never held in memory beyond this."""
+
+
+class RecordingError(CtcError):
+    """The camera or DAQ did not deliver the run as requested."""
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """What one run records."""
+
+    kind: str
+    frames: int
+    frame_rate_hz: float
+    resolution: tuple[int, int]
+    """(cols, rows)."""
+    bit_depth: int
+    shutter_s: float | None = None
+    pressure_sample_rate_hz: float | None = None
+    """None: no DAQ (software-triggered camera)."""
+    pressure_channels: tuple[str, ...] = ()
+
+
+def choose_shutter_s(request: RunRequest, lists: DeviceLists) -> float:
+    """The plan's shutter, or the longest listed exposure at most half a frame period.
+
+    Half a period leaves the exposure pulse a low phase between frames, so the DAQ sees every edge.
+    """
+    if request.shutter_s is not None:
+        return request.shutter_s
+    candidates = [f for f in lists.shutter_fps if f >= 2 * request.frame_rate_hz]
+    if not candidates:
+        raise RecordingError(
+            f"{request.kind}: no camera shutter of at most half the frame period at {request.frame_rate_hz:g} Hz; "
+            "set camera.shutter_s in the plan"
+        )
+    return 1.0 / min(candidates)
+
+
+def camera_settings(rig: RigConfig, request: RunRequest, lists: DeviceLists) -> CameraSettings:
+    """The camera settings of ``request``, checked against what the connected camera lists."""
+    cols, rows = request.resolution
+    synced = request.pressure_sample_rate_hz is not None
+    settings = CameraSettings(
+        frame_rate_hz=request.frame_rate_hz,
+        shutter_s=choose_shutter_s(request, lists),
+        cols=cols,
+        rows=rows,
+        bit_depth=request.bit_depth,
+        frame_count=request.frames,
+        trigger_source=sync_plan(rig).camera_trigger_source if synced else "software",
+    )
+    check_device_lists(settings, lists)
+    return settings
+
+
+def record_forcing(writer: RunWriter, setting: ForcingSetting | None) -> None:
+    """The forcing setting of the run in ``/forcing`` (attributes and a per-channel table)."""
+    if setting is None:
+        writer.set_attrs("forcing", enabled=False)
+        return
+    channels = sorted(setting.channels)
+    writer.set_attrs(
+        "forcing",
+        enabled=True,
+        freq_hz=setting.freq_hz,
+        spin_ratio=setting.spin_ratio,
+        amplitude_pa=setting.amplitude_pa,
+        converged=setting.converged,
+        source=setting.source,
+    )
+    writer.write_dataset("forcing/channel", np.asarray(channels, dtype=np.int64), "1")
+    writer.write_dataset("forcing/amplitude_vpp", np.asarray([setting.channels[c][0] for c in channels]), "V")
+    writer.write_dataset("forcing/phase_deg", np.asarray([setting.channels[c][1] for c in channels]), "deg")
+
+
+def _poll_mfcs(s: Session, mfc_log: MfcLog) -> None:
+    readings: dict[str, MFCReading | None] = {}
+    for name, mfc in s.devices.mfcs.items():
+        try:
+            readings[name] = mfc.read()
+        except Exception as exc:  # the run log records the gap; the interlocks judge communication
+            log.warning("mfc.%s poll for the run log failed: %s", name, exc)
+            readings[name] = None
+    mfc_log.add(s.clock.now(), readings)
+
+
+def record_run(s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcLog) -> None:
+    """Record ``request`` into ``writer`` (an open run file); the caller completes or aborts it."""
+    camera = s.devices.camera
+    if camera is None:
+        raise RecordingError(f"{request.kind}: the rig has no camera")
+    rig = s.rig
+    synced = request.pressure_sample_rate_hz is not None
+    if synced and s.devices.daq is None:
+        raise RecordingError(f"{request.kind}: pressure requested but the rig has no DAQ")
+    settings = camera_settings(rig, request, camera.device_lists())
+    cols, rows = request.resolution
+    s.step(f"{request.kind}: configure the camera")
+    camera.configure(settings)
+    writer.create_frames(rows, cols, request.bit_depth)
+    writer.set_attrs("camera", **camera_run_attrs(settings, rig), requested_frames=request.frames)
+    _poll_mfcs(s, mfc_log)
+    if synced:
+        _record_synced(s, writer, request, camera, settings, mfc_log)
+    else:
+        s.step(f"{request.kind}: record")
+        camera.arm()
+        camera.trigger()
+    s.step(f"{request.kind}: download frames")
+    camera.wait_recorded(timeout_s=settings.duration_s + 10.0)
+    _download(s, writer, camera, settings, rig.camera.readout_chunk_frames)
+    _poll_mfcs(s, mfc_log)
+    mfc_log.drain_into(writer)
+    _check_frames(writer, request, synced)
+
+
+def _record_synced(
+    s: Session,
+    writer: RunWriter,
+    request: RunRequest,
+    camera: Camera,
+    settings: CameraSettings,
+    mfc_log: MfcLog,
+) -> None:
+    rig, daq = s.rig, s.devices.daq
+    assert daq is not None
+    sensors = [next(x for x in rig.sensors if x.name == name) for name in request.pressure_channels]
+    channels = [x.channel for x in sensors] + [rig.daq.exposure_channel]
+    rate = float(request.pressure_sample_rate_hz or rig.daq.sample_rate_hz)
+    total = math.ceil((settings.duration_s + DAQ_MARGIN_S) * rate)
+    timing = daq.configure(
+        channels,
+        rate,
+        samples_per_channel=total,
+        start_trigger=rig.daq.start_trigger,
+        range_v=rig.daq.range_v,
+    )
+    total = math.ceil((settings.duration_s + DAQ_MARGIN_S) * timing.sample_rate_hz)
+    writer.set_attrs(
+        "daq",
+        **timing.as_attrs(),
+        sensors=[x.name for x in sensors],
+        sensor_azimuths_deg=[x.azimuth_deg for x in sensors],
+        gain_correction=[x.gain_correction for x in sensors],
+        phase_correction_deg=[x.phase_correction_deg for x in sensors],
+    )
+    block = max(2, int(DAQ_BLOCK_S * timing.sample_rate_hz))
+    writer.create_growing("daq/pressure_pa", (len(sensors),), np.float64, "Pa", chunk_rows=block)
+    writer.create_growing("daq/exposure_v", (), np.float64, "V", chunk_rows=block)
+    s.step(f"{request.kind}: record")
+    if sync_plan(rig).master == "daq":
+        camera.arm()
+        daq.start()
+        daq.pulse(COUNTER, high_time_s=TRIGGER_PULSE_S, terminal=rig.daq.start_trigger)
+    else:
+        daq.start()
+        camera.arm()
+        camera.trigger()
+    done = 0
+    with tqdm(
+        total=total,
+        desc=f"{request.kind} recording",
+        unit="sample",
+        unit_scale=True,
+        disable=None if s.progress else True,
+    ) as bar:
+        try:
+            while done < total:
+                s.checkpoint()
+                n = min(block, total - done)
+                volts = daq.read(n, timeout_s=10.0 + n / timing.sample_rate_hz)
+                pressure = np.stack(
+                    [
+                        pressure_from_volts(
+                            volts[i],
+                            zero_v=x.zero_v,
+                            amplifier_gain=x.amplifier_gain,
+                            sensitivity_mv_per_pa=x.sensitivity_mv_per_pa,
+                        )
+                        * x.gain_correction
+                        for i, x in enumerate(sensors)
+                    ],
+                    axis=1,
+                )
+                writer.append("daq/pressure_pa", pressure)
+                writer.append("daq/exposure_v", volts[-1])
+                if pressure.size:
+                    s.monitor.report_pressure_amplitude(
+                        float(np.max(np.abs(pressure - pressure.mean(axis=0))))
+                    )
+                mfc_log.drain_into(writer)
+                done += n
+                bar.update(n)
+        finally:
+            daq.stop()
+    s.checkpoint()
+
+
+def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, chunk: int) -> None:
+    chunk = max(1, min(chunk, CHUNK_BYTES // (2 * settings.rows * settings.cols)))
+    with tqdm(
+        total=settings.frame_count, desc="download", unit="frame", disable=None if s.progress else True
+    ) as bar:
+
+        def sink(frames: np.ndarray) -> None:
+            s.checkpoint()
+            writer.append_frames(frames)
+            bar.update(len(frames))
+
+        camera.download(sink, chunk_frames=chunk)
+
+
+def _check_frames(writer: RunWriter, request: RunRequest, synced: bool) -> None:
+    got = int(writer.file["camera/frames"].shape[0])
+    writer.set_attrs("camera", recorded_frames=got)
+    if got != request.frames:
+        raise RecordingError(f"{request.kind}: the camera delivered {got} frames, {request.frames} requested")
+    if not synced:
+        return
+    times, flags, report = frame_timing(writer.file)
+    write_frame_timing(writer.file, times, flags, report)
+    writer.append("camera/frame_time_s", times)
+    writer.set_attrs(
+        "camera",
+        dropped_frames=len(report.dropped_slots),
+        extra_pulses=report.extra_pulses,
+        frames_without_pulse=report.unmatched_frames,
+    )
+    summary = describe(report)
+    if report.ok:
+        writer.log_event(f"frames checked against the exposure pulses: {summary}")
+    else:
+        writer.log_event(f"frame check: {summary}", level="warning")
+        log.warning("%s: %s", request.kind, summary)

@@ -1,0 +1,312 @@
+"""One sitting per camera view: every run the view needs, in order, safely, never losing a run.
+
+For each view (:meth:`Acquisition.run_view`):
+
+1. prompt "move the camera to THETA deg and lock the hinge";
+2. cold runs: calibration ("insert the calibration plate"), the repeat calibration after repositioning
+   the plate, "remove the plate"; dark ("cap the lens" / "uncap the lens"); background;
+3. hot runs: start-up (air verified, fuel, flame confirmed), unforced, then forced (forcing set from the
+   saved setting or tuned hot first, outputs off after the run), with cool-down breaks whenever the next
+   hot step would pass the hot-run limit; then the shutdown (fuel first, air on while cooling, air off).
+
+Runs already complete are skipped (resume); partial or aborted ones are recorded again from the
+start; a complete run is overwritten only with ``overwrite=True``. Any exception trips the emergency
+stop (the current run file is closed as ``aborted``); a first Ctrl-C runs the safe stop instead (fuel
+off, air at purge) and closes the file as ``aborted``; a second one stops at once.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from acquisition.devices import RigDevices
+from acquisition.estop import EmergencyStop
+from acquisition.flows import compute_setpoints
+from acquisition.forcing_setup import (
+    ForcingSetting,
+    NominalTuner,
+    Tuner,
+    TuneRequest,
+    apply_setting,
+    load_setting,
+    save_setting,
+)
+from acquisition.interlocks import InterlockMonitor
+from acquisition.interrupts import OperatorInterrupt, OperatorStop
+from acquisition.mfc_log import MfcLog
+from acquisition.plan import CampaignPlan, View
+from acquisition.procedures import IgnitionError, ensure_hot_time, safe_stop, shutdown, start_up
+from acquisition.prompts import PromptAborted, Prompter
+from acquisition.recording import DAQ_MARGIN_S, RunRequest, camera_settings, record_forcing, record_run
+from acquisition.session import Session
+from ctc.clock import Clock
+from ctc.config import RigConfig
+from ctc.config.writer import dump_toml
+from ctc.errors import ConfigError
+from ctc.layout import CampaignLayout, view_dir_name
+from ctc.runfile import RunWriter
+
+log = logging.getLogger(__name__)
+
+COLD_KINDS = ("calibration", "calibration_repeat", "dark", "background")
+HOT_KINDS = ("unforced", "forced")
+HOT_STEP_MARGIN_S = 5.0
+"""Flame time allowed per hot run beyond its recording (arming, download while the flame burns)."""
+TUNE_ALLOWANCE_S = 20.0
+"""Flame time allowed for a hot re-tune."""
+
+
+@dataclass
+class ViewResult:
+    """What a view's sitting did: the state of each run afterwards."""
+
+    angle_deg: float
+    runs: dict[str, str] = field(default_factory=dict)
+    skipped: list[str] = field(default_factory=list)
+
+
+class Acquisition:
+    """Records the views of one campaign plan on one rig (its devices already open)."""
+
+    def __init__(
+        self,
+        plan: CampaignPlan,
+        plan_dir: Path,
+        rig: RigConfig,
+        devices: RigDevices,
+        clock: Clock,
+        prompter: Prompter,
+        *,
+        rig_toml: str = "",
+        overwrite: bool = False,
+        tuner: Callable[[Session], Tuner] | None = None,
+        on_step: Callable[[str], None] | None = None,
+        progress: bool = True,
+        interlock_period_s: float = 0.1,
+    ) -> None:
+        self.plan = plan
+        self.plan_dir = Path(plan_dir)
+        self.layout = CampaignLayout(self.plan_dir)
+        self.rig = rig
+        self.devices = devices
+        self.clock = clock
+        self.prompter = prompter
+        self.rig_toml = rig_toml
+        self.overwrite = overwrite
+        self.tuner = tuner or (lambda s: NominalTuner(s.rig, s.devices.forcing))
+        self.on_step = on_step
+        self.progress = progress
+        self.interlock_period_s = interlock_period_s
+        self.setpoints = compute_setpoints(rig, plan.flow.velocity_m_s, plan.flow.phi)
+        self.session: Session | None = None
+
+    # -- planning -------------------------------------------------------------------------------
+    def todo(self, view: View) -> list[str]:
+        """Run kinds of ``view`` still to record (all of them with ``overwrite``)."""
+        kinds = self.plan.runs_of(view)
+        if self.overwrite:
+            return kinds
+        return [k for k in kinds if self.layout.run_state(view.angle_deg, k) != "complete"]
+
+    def view(self, angle_deg: float) -> View:
+        for view in self.plan.views:
+            if abs(view.angle_deg - angle_deg) < 0.05:
+                return view
+        angles = ", ".join(f"{v.angle_deg:g}" for v in self.plan.views)
+        raise ConfigError(f"--view-angle-deg {angle_deg:g}: the plan's views are {angles}")
+
+    def check_devices(self) -> None:
+        """Every run's camera settings against the connected camera's own lists (no state changes)."""
+        camera = self.devices.camera
+        if camera is None:
+            raise ConfigError("the rig has no camera")
+        lists = camera.device_lists()
+        kinds = dict.fromkeys(k for v in self.plan.views for k in self.plan.runs_of(v))
+        for kind in kinds:
+            camera_settings(self.rig, self._request(kind), lists)
+
+    def _session(self) -> Session:
+        estop = EmergencyStop(self.rig, self.devices, self.clock)
+        mfc_log = MfcLog()
+        monitor = InterlockMonitor(
+            self.rig,
+            self.devices.mfcs,
+            self.clock,
+            estop,
+            period_s=self.interlock_period_s,
+            on_readings=mfc_log.add,
+        )
+        session = Session(
+            self.rig,
+            self.devices,
+            self.clock,
+            monitor,
+            estop,
+            self.prompter,
+            OperatorInterrupt(estop),
+            self.setpoints,
+            on_step=self.on_step,
+            progress=self.progress,
+            mfc_log=mfc_log,
+        )
+        return session
+
+    # -- a view -----------------------------------------------------------------------------------
+    def run_view(self, view: View) -> ViewResult:
+        """Record every run of ``view`` still to record (see the module docstring)."""
+        result = ViewResult(view.angle_deg)
+        kinds = self.plan.runs_of(view)
+        todo = self.todo(view)
+        result.skipped = [k for k in kinds if k not in todo]
+        for kind in result.skipped:
+            log.info("view %+.1f: %s is complete, skipped", view.angle_deg, kind)
+        if todo:
+            s = self.session = self._session()
+            try:
+                with s.interrupt:
+                    self._sitting(s, view, todo)
+            finally:
+                s.monitor.close()
+        result.runs = {k: self.layout.run_state(view.angle_deg, k) for k in kinds}
+        return result
+
+    def _sitting(self, s: Session, view: View, todo: list[str]) -> None:
+        angle = view.angle_deg
+        try:
+            s.step(f"view {angle:+.1f}: start")
+            self._need(s, f"move the camera to {angle:g} deg and lock the hinge")
+            cold = [k for k in COLD_KINDS if k in todo]
+            for kind in cold:
+                if kind == "calibration":
+                    self._need(s, "insert the calibration plate")
+                elif kind == "calibration_repeat":
+                    self._need(s, "remove the plate and insert it again with the repositioning device")
+                elif kind == "dark":
+                    self._need(s, "cap the lens")
+                self._record(s, view, kind)
+                if kind == "dark":
+                    self._need(s, "uncap the lens")
+                if kind.startswith("calibration") and not any(
+                    k.startswith("calibration") for k in cold[cold.index(kind) + 1 :]
+                ):
+                    self._need(s, "remove the plate")
+            hot = [k for k in HOT_KINDS if k in todo]
+            if hot:
+                start_up(s)
+                for kind in hot:
+                    self._record(s, view, kind)
+                shutdown(s)
+        except (OperatorStop, IgnitionError, PromptAborted) as exc:
+            safe_stop(s, f"{type(exc).__name__}: {exc}")
+            raise
+        except BaseException as exc:
+            if not s.estop.tripped:
+                s.estop(f"{type(exc).__name__}: {exc}")
+            raise
+
+    def _need(self, s: Session, message: str) -> None:
+        if not s.ask(message, default=True):
+            raise PromptAborted(f"{message!r} not done: aborted")
+
+    # -- a run ----------------------------------------------------------------------------------
+    def _request(self, kind: str) -> RunRequest:
+        plan = self.plan
+        common = {
+            "resolution": tuple(plan.camera.resolution),
+            "bit_depth": plan.camera.bit_depth,
+            "shutter_s": plan.camera.shutter_s,
+        }
+        if kind.startswith("calibration"):
+            return RunRequest(kind, plan.calibration.images, plan.calibration.frame_rate_hz, **common)
+        if kind in ("dark", "background"):
+            section = getattr(plan, kind)
+            return RunRequest(kind, section.frames, section.frame_rate_hz, **common)
+        if kind == "unforced":
+            return RunRequest(
+                kind,
+                plan.unforced.frames,
+                plan.unforced.frame_rate_hz,
+                pressure_sample_rate_hz=plan.forced.pressure_sample_rate_hz,
+                pressure_channels=tuple(plan.forced.pressure_channels),
+                **common,
+            )
+        return RunRequest(
+            kind,
+            plan.forced.frames,
+            plan.forced.frame_rate_hz,
+            pressure_sample_rate_hz=plan.forced.pressure_sample_rate_hz,
+            pressure_channels=tuple(plan.forced.pressure_channels),
+            **common,
+        )
+
+    def _run_toml(self, view: View, kind: str) -> str:
+        section = "calibration" if kind.startswith("calibration") else kind
+        data = {
+            "campaign": self.plan.name,
+            "view_angle_deg": view.angle_deg,
+            "kind": kind,
+            "flow": self.plan.flow.model_dump(mode="json"),
+            "camera": self.plan.camera.model_dump(mode="json", exclude_none=True),
+            section: getattr(self.plan, section).model_dump(mode="json", exclude_none=True),
+        }
+        return dump_toml(data)
+
+    def _record(self, s: Session, view: View, kind: str) -> None:
+        request = self._request(kind)
+        if kind in HOT_KINDS:
+            needed = request.frames / request.frame_rate_hz + DAQ_MARGIN_S + HOT_STEP_MARGIN_S
+            if kind == "forced":
+                needed += TUNE_ALLOWANCE_S
+            ensure_hot_time(s, needed)
+        setting = self._forcing(s, view) if kind == "forced" else None
+        s.step(f"{kind}: open the run file")
+        path = self.layout.run_path(view.angle_deg, kind)
+        with RunWriter(
+            path,
+            kind,
+            view_angle_deg=view.angle_deg,
+            rig_toml=self.rig_toml,
+            run_toml=self._run_toml(view, kind),
+            overwrite=self.overwrite,
+        ) as writer:
+            s.estop.abort_run = writer.abort
+            try:
+                record_forcing(writer, setting)
+                record_run(s, writer, request, s.mfc_log)
+                s.step(f"{kind}: close the run file")
+            except BaseException as exc:
+                if isinstance(exc, (OperatorStop, PromptAborted)):
+                    safe_stop(s, f"{type(exc).__name__}: {exc}")
+                elif not s.estop.tripped:
+                    s.estop(f"{kind} run failed: {type(exc).__name__}: {exc}")
+                raise
+            finally:
+                s.estop.abort_run = None
+        if setting is not None and s.devices.forcing is not None:
+            s.step("forcing off")
+            s.devices.forcing.outputs_off()
+
+    def _forcing(self, s: Session, view: View) -> ForcingSetting:
+        forced = self.plan.forced
+        if s.devices.forcing is None:
+            raise ConfigError("forced run: the rig has no forcing device (fgen)")
+        saved = None
+        if forced.setting is not None:
+            path = Path(forced.setting)
+            saved = load_setting(path if path.is_absolute() else self.plan_dir / path)
+        if saved is not None and not (forced.retune_hot and forced.target_spin_ratio is not None):
+            s.step("forced: apply the saved forcing setting")
+            apply_setting(s.devices.forcing, saved)
+            return saved
+        s.step("forced: tune the forcing hot")
+        assert forced.target_spin_ratio is not None
+        request = TuneRequest(forced.target_spin_ratio, forced.amplitude_pa, forced.freq_hz, saved)
+        setting = self.tuner(s)(request)
+        out = save_setting(setting, self.layout.tuning_dir / f"setting_{view_dir_name(view.angle_deg)}.json")
+        log.info(
+            "forcing setting saved to %s (SR %.3f, converged %s)", out, setting.spin_ratio, setting.converged
+        )
+        return setting

@@ -1,0 +1,92 @@
+"""``ctc acquire --config campaign.toml --view-angle-deg -30``: record one view of a campaign.
+
+Also the shared machinery of ``ctc campaign run``: the rig is chosen by ``--rig``/``--sim`` or the
+plan's ``rig`` key; the plan is checked against the rig before any device is touched; ``--yes``
+(answer every prompt with its default) is refused unless every device is simulated.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from acquisition.campaign_log import campaign_log
+from acquisition.plan import CampaignPlan, check_plan_against_rig, load_plan, resolve_rig_path
+from acquisition.prompts import AutoPrompter, ConsolePrompter, Prompter
+from acquisition.sequencer import Acquisition
+from ctc.cli.common import add_rig_options, print_json, resolve_rig
+from ctc.cli.live import rig_clock
+from ctc.cli.rig_session import rig_devices
+from ctc.config import RigConfig, default_sim_rig_path, load_rig
+from ctc.config.loader import read_text
+from ctc.errors import ConfigError, SafetyError
+from ctc.layout import CampaignLayout
+
+
+def add_acquire_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared by ``ctc acquire`` and ``ctc campaign run``."""
+    parser.add_argument(
+        "--config", type=Path, required=True, metavar="campaign.toml", help="the campaign plan"
+    )
+    add_rig_options(parser, required=False)
+    parser.add_argument(
+        "--yes", action="store_true", help="answer every prompt with its default (simulated rigs only)"
+    )
+    parser.add_argument("--overwrite", action="store_true", help="record complete runs again (default: skip)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("acquire", help="record one view of a campaign")
+    add_acquire_options(parser)
+    parser.add_argument("--view-angle-deg", type=float, required=True, help="the view to record")
+    parser.set_defaults(func=run_acquire)
+
+
+def choose_rig(args: argparse.Namespace, plan: CampaignPlan) -> tuple[RigConfig, str]:
+    """The rig and its TOML text: ``--rig``/``--sim``, else the plan's ``rig`` key."""
+    if getattr(args, "sim", False) or getattr(args, "rig", None) is not None:
+        path = default_sim_rig_path() if args.sim else Path(args.rig)
+        return resolve_rig(args), read_text(path, "rig file")
+    path = resolve_rig_path(plan, args.config)
+    if path is None:
+        raise ConfigError(f'{args.config}: the plan names no rig: add rig = "RIG.toml", or use --rig / --sim')
+    return load_rig(path), read_text(path, "rig file")
+
+
+@contextmanager
+def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
+    """Plan checked, rig opened, campaign log on: an :class:`Acquisition` ready to record."""
+    plan = load_plan(args.config)
+    rig, rig_toml = choose_rig(args, plan)
+    check_plan_against_rig(plan, rig, str(args.config))
+    if args.yes and not rig.is_simulated:
+        raise SafetyError(
+            "--yes is refused on a real rig (it has no [sim] table): a hot rig is watched at all times"
+        )
+    prompter: Prompter = AutoPrompter() if args.yes else ConsolePrompter()
+    clock = rig_clock(rig)
+    layout = CampaignLayout(args.config.parent)
+    with campaign_log(layout.log_path), rig_devices(rig, clock) as (live, devices):
+        acquisition = Acquisition(
+            plan,
+            args.config.parent,
+            live,
+            devices,
+            clock,
+            prompter,
+            rig_toml=rig_toml,
+            overwrite=args.overwrite,
+            progress=not args.no_progress,
+        )
+        acquisition.check_devices()
+        yield acquisition
+
+
+def run_acquire(args: argparse.Namespace) -> int:
+    with acquisition_for(args) as acquisition:
+        result = acquisition.run_view(acquisition.view(args.view_angle_deg))
+    print_json({"view_angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped})
+    return 0
