@@ -128,7 +128,8 @@ class Acquisition:
         for kind in kinds:
             camera_settings(self.rig, self._request(kind), lists)
 
-    def _session(self) -> Session:
+    def new_session(self) -> Session:
+        """A fresh session (interlocks, emergency stop, Ctrl-C handler) for one sitting."""
         estop = EmergencyStop(self.rig, self.devices, self.clock)
         mfc_log = MfcLog()
         monitor = InterlockMonitor(
@@ -164,7 +165,7 @@ class Acquisition:
         for kind in result.skipped:
             log.info("view %+.1f: %s is complete, skipped", view.angle_deg, kind)
         if todo:
-            s = self.session = self._session()
+            s = self.session = self.new_session()
             try:
                 with s.interrupt:
                     self._sitting(s, view, todo)

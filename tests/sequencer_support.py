@@ -1,0 +1,100 @@
+"""Shared pieces of the sequencer tests: a fast simulated rig, small plans, the in-process simulator."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from acquisition.devices import RigDevices, logged_devices
+from acquisition.plan import CampaignPlan
+from acquisition.prompts import AutoPrompter
+from acquisition.sequencer import Acquisition
+from ctc.cli.rig_session import open_devices
+from ctc.clock import ScaledClock
+from ctc.config import RigConfig, default_sim_rig
+from ctc.config.loader import validate
+from ctc.config.writer import dump_toml
+from sim.serve import SimServices, serving
+
+CLOCK_SPEED = 10.0
+
+PLAN_TOML = """
+name = "test"
+views = [{views}]
+[camera]
+resolution = [256, 256]
+[calibration]
+images = 3
+[unforced]
+frames = 10
+frame_rate_hz = 100
+[forced]
+frames = 100
+frame_rate_hz = 10000
+"""
+
+
+def fast_rig(**safety: Any) -> RigConfig:
+    """The default simulated rig with short cool-downs (and ``safety`` overrides)."""
+    data = default_sim_rig().model_dump(mode="json", exclude_none=True)
+    data["safety"].update({"cool_down_s": 0.5, "hot_run_max_s": 60.0, **safety})
+    data["sim"]["clock_speed"] = CLOCK_SPEED
+    return validate(RigConfig, data, "<fast test rig>")
+
+
+def rig_toml(rig: RigConfig) -> str:
+    return dump_toml(rig.model_dump(mode="json", exclude_none=True))
+
+
+def write_plan(folder: Path, angles: list[float], extra: str = "") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    views = ", ".join(f"{{angle_deg = {a}}}" for a in angles)
+    path = folder / "campaign.toml"
+    path.write_text(PLAN_TOML.format(views=views) + extra, encoding="utf-8")
+    return path
+
+
+@dataclass
+class SimBench:
+    """A running simulated rig with its devices open, as an acquisition sees them."""
+
+    services: SimServices
+    rig: RigConfig
+    devices: RigDevices
+    clock: ScaledClock
+
+    @property
+    def model(self):
+        return self.services.model
+
+    def device(self, name: str):
+        return self.services.devices[name]
+
+    def acquisition(self, plan: CampaignPlan, folder: Path, **options: Any) -> Acquisition:
+        return Acquisition(
+            plan, folder, self.rig, self.devices, self.clock, options.pop("prompter", AutoPrompter()),
+            rig_toml=rig_toml(self.rig), progress=False, **options,
+        )
+
+
+@contextmanager
+def sim_bench(rig: RigConfig | None = None) -> Iterator[SimBench]:
+    """The simulated rig served in this process (wire level) and every device opened on it."""
+    rig = rig or fast_rig()
+    clock = ScaledClock(rig.sim.clock_speed)
+    with serving(rig, clock) as services, ExitStack() as stack:
+        devices = logged_devices(open_devices(services.rig, clock, stack))
+        yield SimBench(services, services.rig, devices, clock)
+
+
+def wait_until(bench: SimBench, condition, timeout_s: float = 5.0) -> float:
+    """Sleep on the bench clock until ``condition()``; returns the clock time it held (AssertionError if never)."""
+    deadline = bench.clock.now() + timeout_s
+    while bench.clock.now() < deadline:
+        if condition():
+            return bench.clock.now()
+        bench.clock.sleep(0.01)
+    raise AssertionError(f"condition not met within {timeout_s} s of simulated time")

@@ -1,0 +1,143 @@
+"""Rig procedures on the wire-level simulated rig: start-up, ignition timeout, cool-down break, shutdown,
+the emergency stop's order and its robustness to a failing step."""
+
+from __future__ import annotations
+
+import pytest
+from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
+
+from acquisition.plan import load_plan
+from acquisition.procedures import IgnitionError, ensure_hot_time, extinguish, shutdown, start_up
+from acquisition.session import EmergencyStopped
+
+
+class ScriptedOperator:
+    """An operator who answers prompts from a script (default: the prompt's default)."""
+
+    def __init__(self, answers: dict[str, bool] | None = None, delay_s: float = 0.0, clock=None) -> None:
+        self.answers = answers or {}
+        self.delay_s = delay_s
+        self.clock = clock
+        self.asked: list[str] = []
+
+    def ask(self, message: str, *, default: bool = True) -> bool:
+        self.asked.append(message)
+        if self.delay_s:
+            self.clock.sleep(self.delay_s)
+        return self.answers.get(message, default)
+
+
+@pytest.fixture(scope="module")
+def bench():
+    with sim_bench(fast_rig(hot_run_max_s=8.0)) as b:
+        yield b
+
+
+def session(bench, tmp_path, **options):
+    plan = load_plan(write_plan(tmp_path, [0.0]))
+    acq = bench.acquisition(plan, tmp_path, **options)
+    return acq.new_session()
+
+
+def test_start_up_lights_the_flame_and_shutdown_ends_with_everything_off(bench, tmp_path):
+    s = session(bench, tmp_path)
+    model = bench.model
+    try:
+        start_up(s)
+        assert model.flame_lit and model.solenoid_open()
+        assert model.air_slpm() == pytest.approx(s.setpoints.air_slpm, rel=0.05)
+        assert s.steps[:3] == ["air on", "fuel on", "ignite"]
+        shutdown(s)
+    finally:
+        s.monitor.close()
+    assert s.steps[-3:] == ["extinguish", "cool down", "air off"]
+    assert model.flows["fuel"].setpoint_slpm == 0.0
+    wait_until(bench, lambda: not model.solenoid_open() and model.air_slpm() < 1.0)
+    assert not model.flame_lit and s.estop.report is None
+
+
+def test_air_is_verified_before_fuel_flows(bench, tmp_path):
+    s = session(bench, tmp_path)
+    dropouts = bench.model.relay.dropouts
+    bench.model.flows["air1"].max_flow_fraction = 0.3  # the air MFC cannot reach its setpoint
+    try:
+        with pytest.raises(Exception, match="air did not reach its setpoint"):
+            start_up(s)
+    finally:
+        bench.model.flows["air1"].max_flow_fraction = 1.25
+        s.monitor.close()
+    assert "fuel on" not in s.steps
+    assert bench.model.relay.dropouts == dropouts and not bench.model.solenoid_open()
+    assert bench.model.fuel_slpm() < 1e-6
+
+
+def test_flame_not_confirmed_in_time_shuts_the_fuel(bench, tmp_path):
+    operator = ScriptedOperator(delay_s=6.0, clock=bench.clock)  # answers after the 5 s timeout
+    s = session(bench, tmp_path, prompter=operator)
+    try:
+        with pytest.raises(IgnitionError, match="within 5 s"):
+            start_up(s)
+    finally:
+        s.monitor.close()
+    assert "confirm the flame is lit" in operator.asked
+    assert s.steps[-1] == "extinguish"
+    assert bench.model.flows["fuel"].setpoint_slpm == 0.0
+    wait_until(bench, lambda: not bench.model.solenoid_open())
+    assert bench.model.air_slpm() > 100.0  # air kept on
+
+
+def test_operator_saying_no_to_the_flame_shuts_the_fuel(bench, tmp_path):
+    s = session(bench, tmp_path, prompter=ScriptedOperator({"confirm the flame is lit": False}))
+    try:
+        with pytest.raises(IgnitionError, match="did not confirm"):
+            start_up(s)
+    finally:
+        s.monitor.close()
+    assert bench.model.flows["fuel"].setpoint_slpm == 0.0
+
+
+def test_hot_run_limit_forces_a_cool_down_break_with_air_on(bench, tmp_path):
+    s = session(bench, tmp_path)
+    try:
+        start_up(s)
+        s.wait(4.0)
+        ensure_hot_time(s, 5.0)  # 4 + 5 > 8 s: break first
+        assert s.steps[-5:] == ["extinguish", "cool down", "air on", "fuel on", "ignite"]
+        assert s.monitor.hot_elapsed_s() < 1.0
+        ensure_hot_time(s, 5.0)  # now it fits
+        assert s.steps[-1] == "ignite"
+        extinguish(s)
+    finally:
+        s.monitor.close()
+
+
+def test_emergency_stop_order_and_a_failing_step_does_not_block_the_others(tmp_path):
+    with sim_bench() as bench:
+        _emergency_stop_order(bench, tmp_path)
+
+
+def _emergency_stop_order(bench, tmp_path):
+    s = session(bench, tmp_path)
+    fgen = bench.device("fgen")
+    try:
+        start_up(s)
+        aborted: list[str] = []
+        s.estop.abort_run = aborted.append
+        fgen.close()  # the generator's link dies: its step fails, the later ones still run
+        report = s.estop("test stop")
+        with pytest.raises(EmergencyStopped, match="test stop"):
+            s.checkpoint()
+    finally:
+        s.monitor.close()
+    names = [step.name for step in report.steps]
+    assert names[0] == "fuel solenoid closed" and names[1] == "fuel fuel setpoint zero"
+    assert names[2] == "forcing outputs off" and not report.step("forcing outputs off").ok
+    assert names[3].startswith("air air1 at purge") and names[4].startswith("air air2 at purge")
+    assert names[5] == "camera recording stopped"
+    assert names[6] == "run file closed as aborted" and report.step("run file closed as aborted").ok
+    assert aborted == ["emergency stop: test stop"]
+    assert report.steps[1].time_s - report.trip_time_s <= 0.5
+    assert bench.model.flows["fuel"].setpoint_slpm == 0.0
+    wait_until(bench, lambda: not bench.model.solenoid_open())
+    wait_until(bench, lambda: abs(bench.model.air_slpm() - 100.0) < 5.0)  # air left on at purge
+    assert s.estop("again") is report  # idempotent
