@@ -78,15 +78,17 @@ class EmergencyStop:
         """Set by the recorder while a run file is open: marks it ``aborted`` with the reason."""
         self.report: StopReport | None = None
         self._lock = threading.Lock()
+        self._done = threading.Event()
 
     @property
     def tripped(self) -> bool:
         return self.report is not None
 
-    def reset(self) -> None:
-        """Forget an earlier stop (a new view starts from a safe, verified state)."""
-        with self._lock:
-            self.report = None
+    def wait(self, timeout_s: float = 30.0) -> StopReport | None:
+        """Block (real time) until a stop that has begun has run all its steps; returns its report."""
+        if self.report is not None:
+            self._done.wait(timeout_s)
+        return self.report
 
     def __call__(self, reason: str) -> StopReport:
         with self._lock:
@@ -109,6 +111,7 @@ class EmergencyStop:
                 self._try(report, "camera recording stopped", _stop_camera, devices.camera)
             if self.abort_run is not None:
                 self._try(report, "run file closed as aborted", self.abort_run, f"emergency stop: {reason}")
+            self._done.set()
             return report
 
     def _try(self, report: StopReport, name: str, action: Callable[..., object], *args: object) -> None:

@@ -57,6 +57,7 @@ class Session:
         """Raise if the emergency stop ran or the operator asked to stop."""
         report = self.estop.report
         if report is not None:
+            self.estop.wait()  # its steps may still run in the interlock thread
             raise EmergencyStopped(f"emergency stop: {report.reason}")
         self.interrupt.check()
 

@@ -37,11 +37,11 @@ frame_rate_hz = 10000
 """
 
 
-def fast_rig(**safety: Any) -> RigConfig:
+def fast_rig(clock_speed: float = CLOCK_SPEED, **safety: Any) -> RigConfig:
     """The default simulated rig with short cool-downs (and ``safety`` overrides)."""
     data = default_sim_rig().model_dump(mode="json", exclude_none=True)
     data["safety"].update({"cool_down_s": 0.5, "hot_run_max_s": 60.0, **safety})
-    data["sim"]["clock_speed"] = CLOCK_SPEED
+    data["sim"]["clock_speed"] = clock_speed
     return validate(RigConfig, data, "<fast test rig>")
 
 
