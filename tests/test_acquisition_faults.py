@@ -1,0 +1,148 @@
+"""Faults injected while a view records, on the wire-level simulated rig: an MFC stops answering, an
+MFC replies garbage, the air cannot reach its setpoint, the DAQ overruns, the camera drops frames, the
+forcing overdrives the chamber. Finished runs stay complete; the current one is aborted with the reason."""
+
+from __future__ import annotations
+
+import h5py
+import pytest
+from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
+
+from acquisition.plan import load_plan
+from ctc.errors import CtcError
+from ctc.layout import CampaignLayout
+from ctc.runfile import inspect_run, open_run, partial_path
+
+BUS = "alicat:sim://alicat"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    with sim_bench(fast_rig()) as b:
+        yield b
+
+
+def run_view(bench, tmp_path, hook=None, prompter=None):
+    plan = load_plan(write_plan(tmp_path, [-30.0]))
+    options = {"on_step": hook} if hook else {}
+    if prompter is not None:
+        options["prompter"] = prompter
+    acq = bench.acquisition(plan, tmp_path, **options)
+    return acq, acq.run_view(plan.views[0])
+
+
+def at_step(name, action):
+    def hook(step):
+        if step == name:
+            action()
+
+    return hook
+
+
+def assert_safe(bench):
+    model = bench.model
+    wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25 and model.air_slpm() > 50, 5.0)
+
+
+def aborted_reason(tmp_path, kind=None):
+    """The abort reason of the one aborted run (of ``kind`` if given); every earlier run is complete."""
+    layout = CampaignLayout(tmp_path)
+    order = ["calibration", "unforced", "forced"]
+    states = {k: layout.run_state(-30.0, k) for k in order}
+    aborted = [k for k, state in states.items() if state == "aborted"]
+    assert len(aborted) == 1, states
+    if kind is not None:
+        assert aborted == [kind], states
+    before = order[: order.index(aborted[0])]
+    assert all(states[k] == "complete" for k in before), states
+    for k in before:
+        with open_run(layout.run_path(-30.0, k)) as f:
+            assert f["camera/frames"].shape[0] > 0
+    return inspect_run(partial_path(layout.run_path(-30.0, aborted[0]))).attrs["abort_reason"]
+
+
+@pytest.fixture(autouse=True)
+def clean(bench):
+    yield
+    bench.device(BUS).clear_faults()
+    bench.device("camera").drop_slots([])
+    for flow in bench.model.flows.values():
+        flow.max_flow_fraction = 1.25
+
+
+def test_a_clean_view_records_every_run_complete(bench, tmp_path):
+    _, result = run_view(bench, tmp_path)
+    assert result.runs == {"calibration": "complete", "unforced": "complete", "forced": "complete"}
+    layout = CampaignLayout(tmp_path)
+    with open_run(layout.run_path(-30.0, "forced")) as f:
+        assert f["camera/frames"].shape == (100, 256, 256)
+        assert f["daq/pressure_pa"].shape[1] == 3 and f["daq/exposure_v"].shape[0] == f["daq/pressure_pa"].shape[0]
+        assert f["camera"].attrs["dropped_frames"] == 0
+        assert f["camera/timing"].attrs["source"] == "exposure_pulses"
+        assert f["forcing"].attrs["enabled"] and f["forcing/amplitude_vpp"].shape == (4,)
+        assert f["mfc/fuel"].shape[0] > 0 and f["mfc/fuel"][:, 1].max() > 20.0
+    log = layout.log_path.read_text() if layout.log_path.exists() else ""
+    assert log == ""  # the campaign log belongs to the CLI; the library logs through logging
+
+
+def test_mfc_stops_answering_mid_run(bench, tmp_path):
+    hook = at_step("unforced: record", lambda: bench.device(BUS).inject("C", "silence", count=None))
+    with pytest.raises(CtcError, match="lost communication with mfc.fuel"):
+        run_view(bench, tmp_path, hook)
+    assert "lost communication with mfc.fuel" in aborted_reason(tmp_path)
+    bench.device(BUS).clear_faults()
+    assert_safe(bench)
+
+
+def test_mfc_replies_garbage_mid_run(bench, tmp_path):
+    hook = at_step("forced: record", lambda: bench.device(BUS).inject("B", "garbled", count=None))
+    with pytest.raises(CtcError, match="lost communication with mfc.air2"):
+        run_view(bench, tmp_path, hook)
+    assert "mfc.air2" in aborted_reason(tmp_path, "forced")
+    bench.device(BUS).clear_faults()
+    assert_safe(bench)
+
+
+def test_air_cannot_reach_its_setpoint(bench, tmp_path):
+    dropouts = bench.model.relay.dropouts
+
+    def sticky_air():
+        bench.model.flows["air1"].max_flow_fraction = 0.3
+
+    with pytest.raises(CtcError, match="air did not reach its setpoint"):
+        run_view(bench, tmp_path, at_step("air on", sticky_air))
+    layout = CampaignLayout(tmp_path)
+    assert layout.run_state(-30.0, "calibration") == "complete"
+    assert layout.run_state(-30.0, "unforced") == "missing"
+    assert bench.model.relay.dropouts == dropouts and not bench.model.solenoid_open()  # fuel never opened
+
+
+def test_daq_overrun(bench, tmp_path):
+    hook = at_step("forced: record", bench.device("daq").inject_fifo_overflow)
+    with pytest.raises(CtcError, match="FIFO overflow"):
+        run_view(bench, tmp_path, hook)
+    assert "DaqOverrunError" in aborted_reason(tmp_path, "forced")
+    assert_safe(bench)
+
+
+def test_camera_drops_frames_and_the_file_says_so(bench, tmp_path):
+    hook = at_step("forced: configure the camera", lambda: bench.device("camera").drop_slots([5, 17]))
+    _, result = run_view(bench, tmp_path, hook)
+    assert result.runs["forced"] == "complete"
+    with h5py.File(CampaignLayout(tmp_path).run_path(-30.0, "forced")) as f:
+        assert f["camera/frames"].shape[0] == 100
+        assert f["camera"].attrs["dropped_frames"] == 2
+        assert list(f["camera/timing"].attrs["dropped_slots"]) == [5, 17]
+        levels = [x.decode() for x in f["events/level"][...]]
+        messages = [x.decode() for x in f["events/message"][...]]
+        assert any(level == "warning" and "2 dropped slots" in m for level, m in zip(levels, messages))
+
+
+def test_pressure_above_the_limit_trips_during_the_forced_run(tmp_path):
+    with sim_bench(fast_rig(max_pressure_amplitude_pa=250.0)) as bench:
+        with pytest.raises(CtcError, match="pressure amplitude"):
+            run_view(bench, tmp_path)
+        assert "above the limit 250 Pa" in aborted_reason(tmp_path, "forced")
+        outputs = bench.device("fgen").outputs()
+        assert not any(o.output_on for o in outputs.values())  # forcing off
+        assert_safe(bench)
