@@ -194,6 +194,14 @@ def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "ca
                 f"forced.pressure_sample_rate_hz = {plan.forced.pressure_sample_rate_hz:g}: "
                 f"above the DAQ's {rig.daq.sample_rate_hz:g}"
             )
+    for key in ("unforced", "forced"):
+        run = runs[key]
+        duration_s = run.frames / run.frame_rate_hz
+        if run.enabled and duration_s > rig.safety.hot_run_max_s:
+            problems.append(
+                f"{key}.frames = {run.frames}: {duration_s:g} s at {run.frame_rate_hz:g} Hz is longer than the "
+                f"hot-run limit safety.hot_run_max_s = {rig.safety.hot_run_max_s:g} s"
+            )
     if problems:
         raise ConfigError("\n".join(f"{source}: {p}" for p in problems))
 

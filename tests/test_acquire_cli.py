@@ -1,0 +1,86 @@
+"""``ctc acquire`` and ``ctc campaign run``: bad plans refused before any device is touched, ``--yes``
+refused on a real rig, one view recorded, resume skips complete runs, ``--overwrite`` redoes them."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from sequencer_support import PLAN_TOML, fast_rig, rig_toml, sim_bench, wait_until, write_plan
+
+from ctc.cli.main import main
+from ctc.config import default_sim_rig
+from ctc.config.writer import dump_toml
+from ctc.layout import CampaignLayout
+
+BUS = "alicat:sim://alicat"
+GOOD = PLAN_TOML.format(views="{angle_deg = -30.0}")
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """A running simulated rig and a rig file pointing at its live endpoints."""
+    with sim_bench(fast_rig()) as bench:
+        path = tmp_path_factory.mktemp("rig") / "live.toml"
+        path.write_text(rig_toml(bench.rig), encoding="utf-8")
+        yield bench, path
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda t: t.replace("frames = 10\n", "framez = 10\n"), "unknown key 'unforced.framez'"),
+        (lambda t: t.replace("frames = 10\n", "frames = -10\n"), "unforced.frames = -10"),
+        (lambda t: t.replace("angle_deg = -30.0", "angle_deg = -80.0"), "views[0].angle_deg = -80.0: outside the hinge"),
+        (lambda t: t.replace("frame_rate_hz = 100\n", "frame_rate_hz = 123\n"), "unforced.frame_rate_hz = 123"),
+        (lambda t: t + "pressure_channels = []\n", "forced: a forced run needs pressure_channels"),
+    ],
+    ids=["unknown-key", "negative-frames", "angle-outside-hinge", "frame-rate", "forced-without-pressure"],
+)
+def test_bad_plans_are_refused_before_any_device_is_touched(live, tmp_path, capsys, edit, expected):
+    bench, rig = live
+    plan = tmp_path / "campaign.toml"
+    plan.write_text(edit(GOOD), encoding="utf-8")
+    sent = len(bench.device(BUS).commands)
+    code = main(["acquire", "--config", str(plan), "--rig", str(rig), "--yes", "--view-angle-deg", "-30"])
+    assert code == 2
+    assert expected in capsys.readouterr().err
+    assert len(bench.device(BUS).commands) == sent  # not one byte to the MFCs
+    assert bench.device("camera").status() == "LIVE" and bench.device("daq").status()["configured"] is None
+    assert not CampaignLayout(tmp_path).view_dir(-30.0).exists()
+
+
+def test_yes_is_refused_on_a_real_rig(tmp_path, capsys):
+    data = default_sim_rig().model_dump(mode="json", exclude_none=True)
+    del data["sim"]
+    rig = tmp_path / "real.toml"
+    rig.write_text(dump_toml(data), encoding="utf-8")
+    plan = write_plan(tmp_path, [-30.0])
+    assert main(["campaign", "run", "--config", str(plan), "--rig", str(rig), "--yes"]) == 2
+    assert "--yes is refused on a real rig" in capsys.readouterr().err
+
+
+def test_one_view_then_resume_then_overwrite(live, tmp_path, capsys):
+    bench, rig = live
+    plan = write_plan(tmp_path, [-30.0, 0.0])
+    argv = ["acquire", "--config", str(plan), "--rig", str(rig), "--yes", "--no-progress", "--view-angle-deg", "-30"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["runs"] == {"calibration": "complete", "unforced": "complete", "forced": "complete"}
+    layout = CampaignLayout(tmp_path)
+    forced = layout.run_path(-30.0, "forced")
+    stamp = forced.stat().st_mtime_ns
+    log = layout.log_path.read_text()
+    for line in ("step: fuel on", "mfc.fuel.set_flow_slpm(", "camera.configure(", "daq.pulse(", "fgen.set_channel("):
+        assert line in log
+    assert main(argv) == 0  # resume: nothing left to record
+    assert json.loads(capsys.readouterr().out)["skipped"] == ["calibration", "unforced", "forced"]
+    assert forced.stat().st_mtime_ns == stamp
+    assert main([*argv, "--overwrite"]) == 0
+    capsys.readouterr()
+    assert forced.stat().st_mtime_ns != stamp
+    assert main(["campaign", "status", "--config", str(plan), "--json"]) == 0
+    status = json.loads(capsys.readouterr().out)
+    assert status["views"][0]["runs"]["forced"] == "complete"
+    assert status["pending"] == [{"angle_deg": 0.0, "kind": k} for k in ("calibration", "unforced", "forced")]
+    wait_until(bench, lambda: bench.model.air_slpm() < 1.0 and not bench.model.solenoid_open())  # shut down
