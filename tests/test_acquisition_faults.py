@@ -135,7 +135,7 @@ def test_camera_drops_frames_and_the_file_says_so(bench, tmp_path):
         assert list(f["camera/timing"].attrs["dropped_slots"]) == [5, 17]
         levels = [x.decode() for x in f["events/level"][...]]
         messages = [x.decode() for x in f["events/message"][...]]
-        assert any(level == "warning" and "2 dropped slots" in m for level, m in zip(levels, messages))
+        assert any(level == "warning" and "2 dropped slots" in m for level, m in zip(levels, messages, strict=True))
 
 
 def test_pressure_above_the_limit_trips_during_the_forced_run(tmp_path):
