@@ -169,6 +169,7 @@ class Acquisition:
             try:
                 with s.interrupt:
                     self._sitting(s, view, todo)
+                s.interrupt.check()  # a Ctrl-C during the last step: the view is done, the campaign stops
             finally:
                 s.monitor.close()
         result.runs = {k: self.layout.run_state(view.angle_deg, k) for k in kinds}
