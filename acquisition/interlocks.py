@@ -12,7 +12,7 @@ open until the fuel is verified off, and trips when (limits from the rig's ``[sa
 - ``communication``: ``max_failed_polls`` polls of one MFC in a row failed;
 - ``pressure``: the pressure amplitude reported by the recorder exceeds ``max_pressure_amplitude_pa``
   (driver overdrive);
-- ``hot_run``: the flame has burnt longer than ``hot_run_max_s`` without a cool-down;
+- ``hot_run``: the flame has burnt longer than ``hot_run_max_s`` since the last cool-down break;
 - ``exception``: the check itself raised.
 
 Fuel "can flow" from :meth:`InterlockMonitor.arm` (before the solenoid opens) to :meth:`disarm`
@@ -73,6 +73,7 @@ class InterlockMonitor:
         self._off_since: dict[str, float] = {}
         self._phi_off_since: float | None = None
         self._flame_since: float | None = None
+        self._hot_before_s = 0.0
         self._pressure_amplitude_pa = 0.0
         self._armed = threading.Event()
         self._stop = threading.Event()
@@ -91,14 +92,32 @@ class InterlockMonitor:
             self._phi_off_since = None
 
     def flame_on(self, lit: bool) -> None:
-        """The flame is lit (starts the hot-run timer) or out (stops it)."""
+        """The flame is lit (the hot-run timer runs) or out (it pauses until the next cool-down)."""
         with self._lock:
-            self._flame_since = (self._flame_since or self.clock.now()) if lit else None
+            now = self.clock.now()
+            if lit and self._flame_since is None:
+                self._flame_since = now
+            elif not lit and self._flame_since is not None:
+                self._hot_before_s += now - self._flame_since
+                self._flame_since = None
+
+    @property
+    def flame_lit(self) -> bool:
+        """True between the confirmed ignition and the extinguish."""
+        return self._flame_since is not None
+
+    def cooled(self) -> None:
+        """A cool-down break has ended: the hot-run timer starts again from zero."""
+        with self._lock:
+            self._hot_before_s = 0.0
+            if self._flame_since is not None:
+                self._flame_since = self.clock.now()
 
     def hot_elapsed_s(self) -> float:
-        """How long the flame has burnt since it was lit (0 when out)."""
+        """Flame time since the last cool-down break (all flames since then, the current one included)."""
         with self._lock:
-            return 0.0 if self._flame_since is None else self.clock.now() - self._flame_since
+            current = 0.0 if self._flame_since is None else self.clock.now() - self._flame_since
+            return self._hot_before_s + current
 
     def report_pressure_amplitude(self, amplitude_pa: float) -> None:
         """The latest pressure amplitude measured (from the recorder's DAQ blocks)."""
@@ -228,7 +247,7 @@ class InterlockMonitor:
                 "(safety.max_pressure_amplitude_pa)",
             )
         hot = self.hot_elapsed_s()
-        if hot > safety.hot_run_max_s:
+        if self.flame_lit and hot > safety.hot_run_max_s:
             return self._trip(
                 "hot_run",
                 f"flame burning {hot:.0f} s, longer than the hot-run limit {safety.hot_run_max_s:g} s "

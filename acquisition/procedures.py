@@ -10,8 +10,10 @@
 - :func:`shutdown`: extinguish, cool down with air on, then air off.
 - :func:`safe_stop`: what a first Ctrl-C or a failed step runs when the emergency stop has not: fuel
   off, forcing off, air left at purge to cool the rig (each step tried whatever the others do).
-- :func:`ensure_hot_time`: a cool-down break (extinguish, cool down, start up again) when the next hot
-  step would pass ``safety.hot_run_max_s``.
+- :func:`ensure_hot_time`: the flame lit for the next hot step, with a cool-down break first (extinguish,
+  cool down, start up again) when the step would pass ``safety.hot_run_max_s`` since the last break;
+  :func:`guard_hot_time` puts the flame out near the limit while the frames download (they are safe in
+  the camera's memory).
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ log = logging.getLogger(__name__)
 AIR_SETTLE_TIMEOUT_S = 10.0
 FUEL_OFF_TIMEOUT_S = 5.0
 FLAME_POLL_S = 0.1
+HOT_GUARD_MARGIN_S = 5.0
+"""The flame is put out this long before the hot-run limit when nothing needs it (a download)."""
 
 
 class IgnitionError(SafetyError):
@@ -122,6 +126,7 @@ def cool_down(s: Session, duration_s: float | None = None) -> None:
     s.step("cool down")
     air_at_purge(s)
     s.wait(duration, desc="cool-down, air on")
+    s.monitor.cooled()
 
 
 def shutdown(s: Session) -> None:
@@ -135,7 +140,11 @@ def shutdown(s: Session) -> None:
 
 
 def ensure_hot_time(s: Session, needed_s: float) -> None:
-    """A cool-down break first when ``needed_s`` more seconds of flame would pass the hot-run limit."""
+    """Make sure the flame burns and ``needed_s`` more seconds of it stay within the hot-run limit.
+
+    When they would not: extinguish (if lit), a cool-down break, then start up again. When the flame is
+    out (after an earlier run's guard put it out), start up.
+    """
     limit = s.rig.safety.hot_run_max_s
     if needed_s > limit:
         raise SafetyError(f"a hot step of {needed_s:.0f} s exceeds safety.hot_run_max_s = {limit:g} s")
@@ -143,9 +152,20 @@ def ensure_hot_time(s: Session, needed_s: float) -> None:
         log.info(
             "hot for %.0f s; a cool-down break before the next %.0f s", s.monitor.hot_elapsed_s(), needed_s
         )
-        extinguish(s)
+        if s.monitor.flame_lit:
+            extinguish(s)
         cool_down(s)
+    if not s.monitor.flame_lit:
         start_up(s)
+
+
+def guard_hot_time(s: Session) -> None:
+    """Put the flame out when the hot-run limit is near (while frames download from camera memory)."""
+    if s.monitor.flame_lit and s.monitor.hot_elapsed_s() > s.rig.safety.hot_run_max_s - HOT_GUARD_MARGIN_S:
+        log.warning(
+            "hot-run limit near (%.0f s): extinguishing; the download goes on", s.monitor.hot_elapsed_s()
+        )
+        extinguish(s)
 
 
 def safe_stop(s: Session, reason: str) -> None:

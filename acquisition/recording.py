@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from acquisition.forcing_setup import ForcingSetting
 from acquisition.mfc_log import MfcLog
+from acquisition.procedures import guard_hot_time
 from acquisition.session import Session
 from ctc.config import RigConfig
 from ctc.errors import CtcError
@@ -249,6 +250,7 @@ def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSet
 
         def sink(frames: np.ndarray) -> None:
             s.checkpoint()
+            guard_hot_time(s)
             writer.append_frames(frames)
             bar.update(len(frames))
 

@@ -38,7 +38,7 @@ from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt, OperatorStop
 from acquisition.mfc_log import MfcLog
 from acquisition.plan import CampaignPlan, View
-from acquisition.procedures import IgnitionError, ensure_hot_time, safe_stop, shutdown, start_up
+from acquisition.procedures import IgnitionError, ensure_hot_time, safe_stop, shutdown
 from acquisition.prompts import PromptAborted, Prompter
 from acquisition.recording import DAQ_MARGIN_S, RunRequest, camera_settings, record_forcing, record_run
 from acquisition.session import Session
@@ -197,9 +197,8 @@ class Acquisition:
                     self._need(s, "remove the plate")
             hot = [k for k in HOT_KINDS if k in todo]
             if hot:
-                start_up(s)
                 for kind in hot:
-                    self._record(s, view, kind)
+                    self._record(s, view, kind)  # lights the flame first (ensure_hot_time)
                 shutdown(s)
         except (OperatorStop, IgnitionError, PromptAborted) as exc:
             safe_stop(s, f"{type(exc).__name__}: {exc}")

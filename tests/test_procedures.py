@@ -7,7 +7,14 @@ import pytest
 from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
 
 from acquisition.plan import load_plan
-from acquisition.procedures import IgnitionError, ensure_hot_time, extinguish, shutdown, start_up
+from acquisition.procedures import (
+    IgnitionError,
+    ensure_hot_time,
+    extinguish,
+    guard_hot_time,
+    shutdown,
+    start_up,
+)
 from acquisition.session import EmergencyStopped
 
 
@@ -106,6 +113,25 @@ def test_hot_run_limit_forces_a_cool_down_break_with_air_on(bench, tmp_path):
         assert s.monitor.hot_elapsed_s() < 1.0
         ensure_hot_time(s, 5.0)  # now it fits
         assert s.steps[-1] == "ignite"
+        extinguish(s)
+    finally:
+        s.monitor.close()
+
+
+def test_flame_put_out_near_the_limit_and_hot_time_counted_until_a_cool_down(bench, tmp_path):
+    s = session(bench, tmp_path)  # hot_run_max_s = 8, guard margin 5 s
+    try:
+        start_up(s)
+        s.wait(3.5)
+        guard_hot_time(s)  # what a long download does near the limit
+        assert s.steps[-1] == "extinguish" and not bench.model.flame_lit
+        paused = s.monitor.hot_elapsed_s()
+        assert 3.4 < paused < 5.0
+        ensure_hot_time(s, 1.0)  # fits: lit again without a break
+        assert s.steps[-3:] == ["air on", "fuel on", "ignite"] and "cool down" not in s.steps
+        ensure_hot_time(s, 6.0)  # the earlier flame still counts: break first
+        assert s.steps[-5:] == ["extinguish", "cool down", "air on", "fuel on", "ignite"]
+        assert s.monitor.hot_elapsed_s() < 1.0
         extinguish(s)
     finally:
         s.monitor.close()
