@@ -42,7 +42,7 @@ DAQ_MARGIN_S = 0.05
 DAQ_BLOCK_S = 0.1
 COUNTER = "ctr0"
 TRIGGER_PULSE_S = 1e-3
-CHUNK_BYTES = 16 * 2**20
+CHUNK_BYTES = 4 * 2**20
 """Largest download chunk: frames are streamed, never held in memory beyond this."""
 
 

@@ -82,11 +82,59 @@ class SpeakerField:
         return p
 
 
+class DarkFrameBank:
+    """Dark frames (offset + read noise) drawn once per image shape and replayed in a fixed order.
+
+    Rendering fresh noise for every frame holds the simulator's interpreter for long stretches while a
+    large recording downloads, which delays the other simulated devices (the relay's heartbeat); a bank
+    costs a copy per frame. The flame renderer replaces this source where flames are wanted.
+    """
+
+    def __init__(self, size: int = 16, offset_counts: float = 40.0, noise_counts: float = 3.0, seed: int = 0):
+        self.size = size
+        self.offset_counts = offset_counts
+        self.noise_counts = noise_counts
+        self.seed = seed
+        self.shape: tuple[int, int] | None = None
+        self._bank: np.ndarray | None = None
+        self._next = 0
+
+    def for_shape(self, shape: tuple[int, int]) -> DarkFrameBank:
+        if self.shape != shape:
+            rng = np.random.default_rng(self.seed)
+            noise = rng.normal(self.offset_counts, self.noise_counts, size=(self.size, *shape))
+            self._bank = np.clip(np.rint(noise), 0, 4095).astype(np.uint16)
+            self.shape = shape
+        return self
+
+    def __call__(self, times_s: np.ndarray) -> np.ndarray:
+        assert self._bank is not None
+        index = (self._next + np.arange(len(times_s))) % self.size
+        self._next = int(index[-1] + 1) if len(index) else self._next
+        return self._bank[index]
+
+
+class BankedCamera(SimCamera):
+    """The simulated camera with :class:`DarkFrameBank` frames sized to the configured resolution."""
+
+    def __init__(self, clock, seed: int = 0) -> None:
+        self.bank = DarkFrameBank(seed=seed)
+        super().__init__(clock, self._frames, seed=seed)
+        self._shape: tuple[int, int] = (0, 0)
+
+    def configure(self, settings: dict[str, Any]) -> None:
+        super().configure(settings)
+        self._shape = (int(settings["rows"]), int(settings["cols"]))
+
+    def _frames(self, times_s: np.ndarray) -> np.ndarray:
+        return self.bank.for_shape(self._shape)(times_s)
+
+
 def start_camera(ctx: serve.ServeContext) -> None:
     """The simulated camera on the simulator link, for ``camera.endpoint = "sim://..."``."""
     if ctx.rig.camera.backend != "sim" or not serve.is_sim_endpoint(ctx.rig.camera.endpoint):
         return
-    camera = SimCamera(ctx.model.clock, seed=ctx.rig.sim.seed if ctx.rig.sim else 0)
+    camera = BankedCamera(ctx.model.clock, seed=ctx.rig.sim.seed if ctx.rig.sim else 0)
     serve_camera(ctx.link, camera)
     ctx.devices["camera"] = camera
     host, port = ctx.link.address
