@@ -84,3 +84,21 @@ def test_one_view_then_resume_then_overwrite(live, tmp_path, capsys):
     assert status["views"][0]["runs"]["forced"] == "complete"
     assert status["pending"] == [{"angle_deg": 0.0, "kind": k} for k in ("calibration", "unforced", "forced")]
     wait_until(bench, lambda: bench.model.air_slpm() < 1.0 and not bench.model.solenoid_open())  # shut down
+
+
+def test_console_prompts_have_a_default_and_a_way_to_abort():
+    import io
+
+    from acquisition.prompts import ConsolePrompter, PromptAborted
+
+    out = io.StringIO()
+    prompter = ConsolePrompter(io.StringIO("\nn\nmaybe\ny\na\n"), out)
+    assert prompter.ask("insert the calibration plate") is True  # Enter: the default
+    assert prompter.ask("confirm the flame is lit") is False
+    assert prompter.ask("remove the plate", default=False) is True  # 'maybe' is asked again
+    assert "answer y (yes), n (no) or a (abort)" in out.getvalue()
+    with pytest.raises(PromptAborted, match="aborted by the operator"):
+        prompter.ask("cap the lens")
+    with pytest.raises(PromptAborted, match="end of input"):
+        prompter.ask("uncap the lens")
+    assert ">>> insert the calibration plate [Y/n/a=abort]" in out.getvalue()

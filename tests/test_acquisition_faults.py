@@ -4,7 +4,10 @@ forcing overdrives the chamber. Finished runs stay complete; the current one is 
 
 from __future__ import annotations
 
+import math
+
 import h5py
+import numpy as np
 import pytest
 from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
 
@@ -146,3 +149,22 @@ def test_pressure_above_the_limit_trips_during_the_forced_run(tmp_path):
         outputs = bench.device("fgen").outputs()
         assert not any(o.output_on for o in outputs.values())  # forcing off
         assert_safe(bench)
+
+
+def test_pressure_recorder_for_tuning_reads_the_driven_field(bench):
+    from acquisition.forcing_setup import ForcingSetting, apply_setting
+    from acquisition.pressure_recorder import DaqPressureRecorder
+
+    amplitudes: list[float] = []
+    recorder = DaqPressureRecorder(bench.rig, bench.devices.daq, on_amplitude=amplitudes.append)
+    assert recorder.sensor_angles_deg == [0.0, 120.0, 240.0]
+    apply_setting(bench.devices.forcing, ForcingSetting(955.0, {1: (1.0, 0.0), 3: (1.0, 180.0)}))
+    try:
+        pressure, rate = recorder.record(0.05)
+    finally:
+        bench.devices.forcing.outputs_off()
+    assert rate == 51200.0 and pressure.shape == (math.ceil(0.05 * rate), 3)
+    # speakers 1 and 3 (45 and 225 deg) in anti-phase: a standing mode, 400 Pa/Vpp at the speaker axis
+    expected = 400.0 * abs(math.cos(math.radians(45.0)))
+    assert np.max(np.abs(pressure[:, 0])) == pytest.approx(expected, rel=0.02)
+    assert amplitudes and amplitudes[0] == pytest.approx(np.max(np.abs(pressure - pressure.mean(axis=0))))
