@@ -4,7 +4,7 @@ A plan names its rig (``rig = "RIG.toml"``, relative to the plan; or ``--rig``/`
 line), the views (angles in degrees) and the runs each view records. Defaults are the thesis's: 50
 calibration images; unforced 1000 frames at 100 Hz; forced 20000 frames at 10 kHz with pressure at
 51.2 kHz. :func:`check_plan_against_rig` checks the plan against the rig's camera capability table and
-hinge range before any device is touched.
+hinge range, the DAQ, the hot-run limit and the flow limits before any device is touched.
 
 The campaign directory is the folder holding the plan (``CAMPAIGN/campaign.toml``; see
 :mod:`ctc.layout`).
@@ -17,10 +17,11 @@ from typing import Literal
 
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
+from acquisition.flows import compute_setpoints
 from ctc.config import RigConfig
 from ctc.config.base import Section
 from ctc.config.loader import parse_toml, read_text, validate
-from ctc.errors import ConfigError
+from ctc.errors import ConfigError, SafetyError
 
 
 class PlateSpec(Section):
@@ -202,6 +203,10 @@ def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "ca
                 f"{key}.frames = {run.frames}: {duration_s:g} s at {run.frame_rate_hz:g} Hz is longer than the "
                 f"hot-run limit safety.hot_run_max_s = {rig.safety.hot_run_max_s:g} s"
             )
+    try:
+        compute_setpoints(rig, plan.flow.velocity_m_s, plan.flow.phi)
+    except SafetyError as exc:
+        problems.append(f"flow (velocity_m_s = {plan.flow.velocity_m_s:g}, phi = {plan.flow.phi:g}): {exc}")
     if problems:
         raise ConfigError("\n".join(f"{source}: {p}" for p in problems))
 

@@ -31,11 +31,32 @@ def live(tmp_path_factory):
     [
         (lambda t: t.replace("frames = 10\n", "framez = 10\n"), "unknown key 'unforced.framez'"),
         (lambda t: t.replace("frames = 10\n", "frames = -10\n"), "unforced.frames = -10"),
-        (lambda t: t.replace("angle_deg = -30.0", "angle_deg = -80.0"), "views[0].angle_deg = -80.0: outside the hinge"),
-        (lambda t: t.replace("frame_rate_hz = 100\n", "frame_rate_hz = 123\n"), "unforced.frame_rate_hz = 123"),
+        (
+            lambda t: t.replace("angle_deg = -30.0", "angle_deg = -80.0"),
+            "views[0].angle_deg = -80.0: outside the hinge",
+        ),
+        (
+            lambda t: t.replace("frame_rate_hz = 100\n", "frame_rate_hz = 123\n"),
+            "unforced.frame_rate_hz = 123",
+        ),
         (lambda t: t + "pressure_channels = []\n", "forced: a forced run needs pressure_channels"),
+        (lambda t: t + "[flow]\nphi = 1.6\n", "flow (velocity_m_s = 18, phi = 1.6): equivalence ratio"),
+        (
+            lambda t: t.replace("frames = 100\n", "frames = 21000\nframe_rate_hz = 100\n", 1).replace(
+                "frame_rate_hz = 10000\n", ""
+            ),
+            "forced.frames = 21000: 210 s at 100 Hz is longer than the hot-run",
+        ),
     ],
-    ids=["unknown-key", "negative-frames", "angle-outside-hinge", "frame-rate", "forced-without-pressure"],
+    ids=[
+        "unknown-key",
+        "negative-frames",
+        "angle-outside-hinge",
+        "frame-rate",
+        "forced-without-pressure",
+        "phi-outside-band",
+        "hot-run-too-long",
+    ],
 )
 def test_bad_plans_are_refused_before_any_device_is_touched(live, tmp_path, capsys, edit, expected):
     bench, rig = live
@@ -63,7 +84,17 @@ def test_yes_is_refused_on_a_real_rig(tmp_path, capsys):
 def test_one_view_then_resume_then_overwrite(live, tmp_path, capsys):
     bench, rig = live
     plan = write_plan(tmp_path, [-30.0, 0.0])
-    argv = ["acquire", "--config", str(plan), "--rig", str(rig), "--yes", "--no-progress", "--view-angle-deg", "-30"]
+    argv = [
+        "acquire",
+        "--config",
+        str(plan),
+        "--rig",
+        str(rig),
+        "--yes",
+        "--no-progress",
+        "--view-angle-deg",
+        "-30",
+    ]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["runs"] == {"calibration": "complete", "unforced": "complete", "forced": "complete"}
@@ -71,7 +102,13 @@ def test_one_view_then_resume_then_overwrite(live, tmp_path, capsys):
     forced = layout.run_path(-30.0, "forced")
     stamp = forced.stat().st_mtime_ns
     log = layout.log_path.read_text()
-    for line in ("step: fuel on", "mfc.fuel.set_flow_slpm(", "camera.configure(", "daq.pulse(", "fgen.set_channel("):
+    for line in (
+        "step: fuel on",
+        "mfc.fuel.set_flow_slpm(",
+        "camera.configure(",
+        "daq.pulse(",
+        "fgen.set_channel(",
+    ):
         assert line in log
     assert main(argv) == 0  # resume: nothing left to record
     assert json.loads(capsys.readouterr().out)["skipped"] == ["calibration", "unforced", "forced"]
