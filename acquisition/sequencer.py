@@ -53,6 +53,13 @@ log = logging.getLogger(__name__)
 
 COLD_KINDS = ("calibration", "calibration_repeat", "dark", "background")
 HOT_KINDS = ("unforced", "forced")
+PROMPT_BEFORE = {
+    "calibration": "insert the calibration plate",
+    "calibration_repeat": "remove the plate and insert it again with the repositioning device",
+    "dark": "cap the lens",
+}
+"""What the operator's hands do before a cold run."""
+PROMPT_AFTER = {"dark": "uncap the lens"}
 HOT_STEP_MARGIN_S = 5.0
 """Flame time allowed per hot run beyond its recording (arming, download while the flame burns)."""
 TUNE_ALLOWANCE_S = 20.0
@@ -181,19 +188,14 @@ class Acquisition:
             s.step(f"view {angle:+.1f}: start")
             self._need(s, f"move the camera to {angle:g} deg and lock the hinge")
             cold = [k for k in COLD_KINDS if k in todo]
+            last_calibration = next((k for k in reversed(cold) if k.startswith("calibration")), None)
             for kind in cold:
-                if kind == "calibration":
-                    self._need(s, "insert the calibration plate")
-                elif kind == "calibration_repeat":
-                    self._need(s, "remove the plate and insert it again with the repositioning device")
-                elif kind == "dark":
-                    self._need(s, "cap the lens")
+                if kind in PROMPT_BEFORE:
+                    self._need(s, PROMPT_BEFORE[kind])
                 self._record(s, view, kind)
-                if kind == "dark":
-                    self._need(s, "uncap the lens")
-                if kind.startswith("calibration") and not any(
-                    k.startswith("calibration") for k in cold[cold.index(kind) + 1 :]
-                ):
+                if kind in PROMPT_AFTER:
+                    self._need(s, PROMPT_AFTER[kind])
+                if kind == last_calibration:
                     self._need(s, "remove the plate")
             hot = [k for k in HOT_KINDS if k in todo]
             if hot:

@@ -168,3 +168,45 @@ def test_pressure_recorder_for_tuning_reads_the_driven_field(bench):
     expected = 400.0 * abs(math.cos(math.radians(45.0)))
     assert np.max(np.abs(pressure[:, 0])) == pytest.approx(expected, rel=0.02)
     assert amplitudes and amplitudes[0] == pytest.approx(np.max(np.abs(pressure - pressure.mean(axis=0))))
+
+
+def test_every_run_kind_with_its_prompts_in_order(bench, tmp_path):
+    from sequencer_support import PLAN_TOML
+
+    from acquisition.prompts import AutoPrompter
+
+    text = PLAN_TOML.format(views="{angle_deg = 20.0}").replace("images = 3", "images = 3\nrepeat = true")
+    text += "[dark]\nenabled = true\nframes = 3\n[background]\nenabled = true\nframes = 3\n"
+    (tmp_path / "campaign.toml").write_text(text, encoding="utf-8")
+    plan = load_plan(tmp_path / "campaign.toml")
+    operator = AutoPrompter()
+    result = bench.acquisition(plan, tmp_path, prompter=operator).run_view(plan.views[0])
+    assert set(result.runs.values()) == {"complete"} and len(result.runs) == 6
+    assert operator.asked == [
+        "move the camera to 20 deg and lock the hinge",
+        "insert the calibration plate",
+        "remove the plate and insert it again with the repositioning device",
+        "remove the plate",
+        "cap the lens",
+        "uncap the lens",
+        "confirm the flame is lit",
+    ]
+    with open_run(CampaignLayout(tmp_path).run_path(20.0, "dark")) as f:
+        assert f["camera/frames"].shape == (3, 256, 256) and "daq/pressure_pa" not in f
+
+
+def test_forced_run_with_a_saved_setting_and_no_retune(bench, tmp_path):
+    from acquisition.forcing_setup import ForcingSetting, save_setting
+
+    saved = ForcingSetting(955.0, {1: (0.6, 0.0), 2: (0.6, 90.0), 3: (0.6, 180.0), 4: (0.6, 270.0)}, spin_ratio=0.9)
+    save_setting(saved, tmp_path / "cold.json")
+    # the plan text ends in its [forced] table: these keys go there
+    plan = load_plan(write_plan(tmp_path, [-30.0], 'setting = "cold.json"\nretune_hot = false\n'))
+    result = bench.acquisition(plan, tmp_path).run_view(plan.views[0])
+    assert result.runs["forced"] == "complete"
+    with open_run(CampaignLayout(tmp_path).run_path(-30.0, "forced")) as f:
+        assert f["forcing"].attrs["source"] == str(tmp_path / "cold.json")
+        assert list(f["forcing/amplitude_vpp"][...]) == [0.6] * 4
+        assert list(f["forcing/phase_deg"][...]) == [0.0, 90.0, 180.0, 270.0]
+        assert f["forcing"].attrs["spin_ratio"] == 0.9
+    assert not any(o.output_on for o in bench.device("fgen").outputs().values())
