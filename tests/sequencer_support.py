@@ -37,10 +37,16 @@ frame_rate_hz = 10000
 """
 
 
-def fast_rig(clock_speed: float = CLOCK_SPEED, **safety: Any) -> RigConfig:
-    """The default simulated rig with short cool-downs (and ``safety`` overrides)."""
+def fast_rig(clock_speed: float = CLOCK_SPEED, watchdog_timeout_s: float = 1.0, **safety: Any) -> RigConfig:
+    """The default simulated rig with short cool-downs (and ``safety`` overrides).
+
+    Simulated time runs ``clock_speed`` times faster than real time, so the relay's watchdog is
+    ``watchdog_timeout_s / clock_speed`` real seconds: 1 s keeps 100 ms of real time for the heartbeat
+    thread on a loaded two-core machine (the interlock tests use the rig's 0.5 s on a slower clock).
+    """
     data = default_sim_rig().model_dump(mode="json", exclude_none=True)
     data["safety"].update({"cool_down_s": 0.5, "hot_run_max_s": 60.0, **safety})
+    data["solenoid"]["watchdog_timeout_s"] = watchdog_timeout_s
     data["sim"]["clock_speed"] = clock_speed
     return validate(RigConfig, data, "<fast test rig>")
 

@@ -25,13 +25,12 @@ def bench():
         yield b
 
 
-def run_view(bench, tmp_path, hook=None, prompter=None):
+def run_view(bench, tmp_path, hook=None, acq=None):
     plan = load_plan(write_plan(tmp_path, [-30.0]))
-    options = {"on_step": hook} if hook else {}
-    if prompter is not None:
-        options["prompter"] = prompter
-    acq = bench.acquisition(plan, tmp_path, **options)
-    return acq, acq.run_view(plan.views[0])
+    acquisition = bench.acquisition(plan, tmp_path, **({"on_step": hook} if hook else {}))
+    if acq is not None:
+        acq.append(acquisition)
+    return acquisition, acquisition.run_view(plan.views[0])
 
 
 def at_step(name, action):
@@ -42,9 +41,24 @@ def at_step(name, action):
     return hook
 
 
+def fault_until_trip(bench, name, action):
+    """At step ``name``: inject the fault, then hold the sequence until the interlocks trip on it (so the
+    trip lands in the run being recorded, whatever the wire timeouts cost in real time)."""
+    acq: list = []
+
+    def hook(step):
+        if step == name:
+            action()
+            wait_until(bench, lambda: acq[0].session.estop.tripped, 60.0)
+
+    return hook, acq
+
+
 def assert_safe(bench):
     model = bench.model
-    wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25 and model.air_slpm() > 50, 5.0)
+    wait_until(
+        bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25 and model.air_slpm() > 50, 5.0
+    )
 
 
 def aborted_reason(tmp_path, kind=None):
@@ -79,7 +93,10 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
     layout = CampaignLayout(tmp_path)
     with open_run(layout.run_path(-30.0, "forced")) as f:
         assert f["camera/frames"].shape == (100, 256, 256)
-        assert f["daq/pressure_pa"].shape[1] == 3 and f["daq/exposure_v"].shape[0] == f["daq/pressure_pa"].shape[0]
+        assert (
+            f["daq/pressure_pa"].shape[1] == 3
+            and f["daq/exposure_v"].shape[0] == f["daq/pressure_pa"].shape[0]
+        )
         assert f["camera"].attrs["dropped_frames"] == 0
         assert f["camera/timing"].attrs["source"] == "exposure_pulses"
         assert f["forcing"].attrs["enabled"] and f["forcing/amplitude_vpp"].shape == (4,)
@@ -89,25 +106,29 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
 
 
 def test_mfc_stops_answering_mid_run(bench, tmp_path):
-    hook = at_step("unforced: record", lambda: bench.device(BUS).inject("C", "silence", count=None))
+    hook, acq = fault_until_trip(
+        bench, "unforced: record", lambda: bench.device(BUS).inject("C", "silence", count=None)
+    )
     with pytest.raises(CtcError, match="lost communication with mfc.fuel"):
-        run_view(bench, tmp_path, hook)
-    assert "lost communication with mfc.fuel" in aborted_reason(tmp_path)
+        run_view(bench, tmp_path, hook, acq=acq)
+    assert "lost communication with mfc.fuel" in aborted_reason(tmp_path, "unforced")
     bench.device(BUS).clear_faults()
     assert_safe(bench)
 
 
 def test_mfc_replies_garbage_mid_run(bench, tmp_path):
-    hook = at_step("forced: record", lambda: bench.device(BUS).inject("B", "garbled", count=None))
+    hook, acq = fault_until_trip(
+        bench, "forced: record", lambda: bench.device(BUS).inject("B", "garbled", count=None)
+    )
     with pytest.raises(CtcError, match="lost communication with mfc.air2"):
-        run_view(bench, tmp_path, hook)
+        run_view(bench, tmp_path, hook, acq=acq)
     assert "mfc.air2" in aborted_reason(tmp_path, "forced")
     bench.device(BUS).clear_faults()
     assert_safe(bench)
 
 
 def test_air_cannot_reach_its_setpoint(bench, tmp_path):
-    dropouts = bench.model.relay.dropouts
+    edge = bench.model.relay.last_rising_s
 
     def sticky_air():
         bench.model.flows["air1"].max_flow_fraction = 0.3
@@ -117,7 +138,7 @@ def test_air_cannot_reach_its_setpoint(bench, tmp_path):
     layout = CampaignLayout(tmp_path)
     assert layout.run_state(-30.0, "calibration") == "complete"
     assert layout.run_state(-30.0, "unforced") == "missing"
-    assert bench.model.relay.dropouts == dropouts and not bench.model.solenoid_open()  # fuel never opened
+    assert bench.model.relay.last_rising_s == edge and not bench.model.solenoid_open()  # fuel never opened
 
 
 def test_daq_overrun(bench, tmp_path):
@@ -138,7 +159,9 @@ def test_camera_drops_frames_and_the_file_says_so(bench, tmp_path):
         assert list(f["camera/timing"].attrs["dropped_slots"]) == [5, 17]
         levels = [x.decode() for x in f["events/level"][...]]
         messages = [x.decode() for x in f["events/message"][...]]
-        assert any(level == "warning" and "2 dropped slots" in m for level, m in zip(levels, messages, strict=True))
+        assert any(
+            level == "warning" and "2 dropped slots" in m for level, m in zip(levels, messages, strict=True)
+        )
 
 
 def test_pressure_above_the_limit_trips_during_the_forced_run(tmp_path):
@@ -198,7 +221,9 @@ def test_every_run_kind_with_its_prompts_in_order(bench, tmp_path):
 def test_forced_run_with_a_saved_setting_and_no_retune(bench, tmp_path):
     from acquisition.forcing_setup import ForcingSetting, save_setting
 
-    saved = ForcingSetting(955.0, {1: (0.6, 0.0), 2: (0.6, 90.0), 3: (0.6, 180.0), 4: (0.6, 270.0)}, spin_ratio=0.9)
+    saved = ForcingSetting(
+        955.0, {1: (0.6, 0.0), 2: (0.6, 90.0), 3: (0.6, 180.0), 4: (0.6, 270.0)}, spin_ratio=0.9
+    )
     save_setting(saved, tmp_path / "cold.json")
     # the plan text ends in its [forced] table: these keys go there
     plan = load_plan(write_plan(tmp_path, [-30.0], 'setting = "cold.json"\nretune_hot = false\n'))

@@ -145,7 +145,7 @@ def test_fifteen_view_campaign_killed_mid_view_resumes_with_nothing_lost(tmp_pat
     plan = tmp_path / "campaign.toml"
     plan.write_text(CAMPAIGN.format(views=", ".join(f"{{angle_deg = {a}}}" for a in angles)), encoding="utf-8")
     rig = tmp_path / "rig.toml"  # sim:// endpoints: the campaign process serves the simulated rig itself
-    rig.write_text(rig_toml(fast_rig(clock_speed=20.0)), encoding="utf-8")
+    rig.write_text(rig_toml(fast_rig()), encoding="utf-8")
     layout = CampaignLayout(tmp_path)
     args = ["campaign", "run", "--config", str(plan), "--rig", str(rig), "--yes", "--no-progress"]
     process = ctc(*args)

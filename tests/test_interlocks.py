@@ -16,7 +16,7 @@ BUS = "alicat:sim://alicat"
 @pytest.fixture(scope="module")
 def bench():
     # a slow clock: the 0.5 s deadline is 125 ms of real time for the threads on a loaded machine
-    with sim_bench(fast_rig(clock_speed=4.0, hot_run_max_s=10.0)) as b:
+    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=0.5, hot_run_max_s=10.0)) as b:
         yield b
 
 

@@ -65,7 +65,7 @@ def test_start_up_lights_the_flame_and_shutdown_ends_with_everything_off(bench, 
 
 def test_air_is_verified_before_fuel_flows(bench, tmp_path):
     s = session(bench, tmp_path)
-    dropouts = bench.model.relay.dropouts
+    edge = bench.model.relay.last_rising_s
     bench.model.flows["air1"].max_flow_fraction = 0.3  # the air MFC cannot reach its setpoint
     try:
         with pytest.raises(Exception, match="air did not reach its setpoint"):
@@ -74,7 +74,7 @@ def test_air_is_verified_before_fuel_flows(bench, tmp_path):
         bench.model.flows["air1"].max_flow_fraction = 1.25
         s.monitor.close()
     assert "fuel on" not in s.steps
-    assert bench.model.relay.dropouts == dropouts and not bench.model.solenoid_open()
+    assert bench.model.relay.last_rising_s == edge and not bench.model.solenoid_open()  # never opened
     assert bench.model.fuel_slpm() < 1e-6
 
 
