@@ -139,3 +139,17 @@ def test_console_prompts_have_a_default_and_a_way_to_abort():
     with pytest.raises(PromptAborted, match="end of input"):
         prompter.ask("uncap the lens")
     assert ">>> insert the calibration plate [Y/n/a=abort]" in out.getvalue()
+
+
+def test_the_plan_names_its_rig(tmp_path, capsys):
+    data = default_sim_rig().model_dump(mode="json", exclude_none=True)
+    del data["sim"]
+    (tmp_path / "rigs").mkdir()
+    (tmp_path / "rigs" / "lab.toml").write_text(dump_toml(data), encoding="utf-8")
+    plan = write_plan(tmp_path, [-30.0])
+    plan.write_text('rig = "rigs/lab.toml"\n' + plan.read_text(), encoding="utf-8")
+    assert main(["acquire", "--config", str(plan), "--yes", "--view-angle-deg", "-30"]) == 2
+    assert "--yes is refused on a real rig" in capsys.readouterr().err  # the plan's rig was the one loaded
+    plan.write_text(plan.read_text().replace('rig = "rigs/lab.toml"\n', ""), encoding="utf-8")
+    assert main(["acquire", "--config", str(plan), "--yes", "--view-angle-deg", "-30"]) == 2
+    assert "the plan names no rig" in capsys.readouterr().err
