@@ -1,76 +1,74 @@
-"""Pressures recorded on demand (no trigger) through the Kulite chain: what forcing tuning measures.
+"""Pressure records in pascals from the DAQ: the :class:`~acquisition.protocols.PressureRecorder` of a rig.
 
-:class:`DaqPressureRecorder` fits the tuner's ``PressureRecorder`` protocol (``sensor_angles_deg``,
-``record(duration_s) -> (pressure_pa (samples, sensors), sample_rate_hz)``). Each record's amplitude
-also goes to ``on_amplitude`` (the pressure interlock), so a tuning that overdrives the drivers trips
-like a recording would.
+:class:`DaqPressureRecorder` records the Kulite sensors' channels as one acquisition per record
+(configure continuous, start, read the record's samples, stop), at the rate the device coerces the
+request to, and converts the volts with the configured chain (:class:`instruments.kulite.KuliteChain`:
+sensitivity, zero, amplifier gain, per-sensor gain and phase corrections). It works with any
+:class:`instruments.daq.PressureDaq` backend. ``ctc tune-forcing`` and the sequencer's hot tuning use
+it; each record's amplitude (:func:`peak_amplitude_pa`) also goes to ``on_amplitude`` (the sequencer's
+pressure interlock), so a tuning that overdrives the drivers trips like a recording would.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Sequence
+import logging
+from collections.abc import Callable
 
 import numpy as np
 
-from ctc.config import RigConfig
-from ctc.kulite import pressure_from_volts
-from instruments.daq.base import PressureDaq
+from instruments.daq import PressureDaq
+from instruments.kulite import KuliteChain
+
+log = logging.getLogger(__name__)
+
+READ_MARGIN_S = 10.0
+"""Real seconds a read may take beyond the record's own length (wire timeouts stay real)."""
+
+
+def peak_amplitude_pa(pressure_pa: np.ndarray) -> float:
+    """The largest excursion of any sensor from its mean, Pa (``pressure_pa`` is (samples, sensors))."""
+    if pressure_pa.size == 0:
+        return 0.0
+    return float(np.max(np.abs(pressure_pa - pressure_pa.mean(axis=0))))
 
 
 class DaqPressureRecorder:
-    """Record the rig's pressure sensors now, in pascals."""
+    """Records ``chain``'s sensors on ``daq``; ``record(duration_s) -> (pressure_pa (samples, sensors), rate)``."""
 
     def __init__(
         self,
-        rig: RigConfig,
         daq: PressureDaq,
-        sensors: Sequence[str] | None = None,
+        chain: KuliteChain,
+        sample_rate_hz: float,
         *,
-        sample_rate_hz: float | None = None,
+        range_v: float = 5.0,
         on_amplitude: Callable[[float], None] | None = None,
     ) -> None:
-        names = list(sensors) if sensors is not None else [s.name for s in rig.sensors]
-        by_name = {s.name: s for s in rig.sensors}
-        self.sensors = [by_name[name] for name in names]
-        self.rig = rig
         self.daq = daq
-        self.sample_rate_hz = sample_rate_hz or rig.daq.sample_rate_hz
+        self.chain = chain
+        self.sample_rate_hz = float(sample_rate_hz)
+        self.range_v = float(range_v)
         self.on_amplitude = on_amplitude
 
     @property
     def sensor_angles_deg(self) -> list[float]:
-        return [s.azimuth_deg for s in self.sensors]
+        return [float(a) for a in self.chain.azimuths_deg]
 
     def record(self, duration_s: float) -> tuple[np.ndarray, float]:
-        channels = [s.channel for s in self.sensors]
-        n = max(2, math.ceil(duration_s * self.sample_rate_hz))
+        """Record ``duration_s`` seconds from now, at the device's actual rate."""
+        channels = self.chain.channels
+        # continuous, so that the record is sized by the rate the device actually took
         timing = self.daq.configure(
-            channels, self.sample_rate_hz, samples_per_channel=n, range_v=self.rig.daq.range_v
+            channels, self.sample_rate_hz, samples_per_channel=None, range_v=self.range_v
         )
-        n = max(2, math.ceil(duration_s * timing.sample_rate_hz))
-        if n != timing.samples_per_channel:
-            timing = self.daq.configure(
-                channels, timing.sample_rate_hz, samples_per_channel=n, range_v=self.rig.daq.range_v
-            )
+        n = max(2, int(round(duration_s * timing.sample_rate_hz)))
         self.daq.start()
         try:
-            volts = self.daq.read(n, timeout_s=10.0 + duration_s)
+            volts = self.daq.read(n, timeout_s=duration_s + READ_MARGIN_S)
         finally:
             self.daq.stop()
-        pressure = np.stack(
-            [
-                pressure_from_volts(
-                    volts[i],
-                    zero_v=s.zero_v,
-                    amplifier_gain=s.amplifier_gain,
-                    sensitivity_mv_per_pa=s.sensitivity_mv_per_pa,
-                )
-                * s.gain_correction
-                for i, s in enumerate(self.sensors)
-            ],
-            axis=1,
-        )
-        if self.on_amplitude is not None and pressure.size:
-            self.on_amplitude(float(np.max(np.abs(pressure - pressure.mean(axis=0)))))
+        log.debug("recorded %d samples of %s at %.1f Hz", n, list(channels), timing.sample_rate_hz)
+        pressure = self.chain.pressures_pa(volts, channels)
+        if self.on_amplitude is not None:
+            self.on_amplitude(peak_amplitude_pa(pressure))
         return pressure, timing.sample_rate_hz

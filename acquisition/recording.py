@@ -3,8 +3,12 @@ one run file, with the MFC readings and the forcing setting logged alongside.
 
 Synchronised runs (unforced, forced) follow the sync plan (``instruments/camera/sync.py``): camera and
 DAQ start on one TTL edge, and the DAQ records the camera's exposure pulses on ``daq.exposure_channel``
-next to the pressures (``/daq/pressure_pa`` (samples, sensors) and ``/daq/exposure_v``). Runs without
-pressure (calibration, dark, background) trigger the camera in software.
+next to the pressures. The sensors' volts stream into ``/daq/pressure_v`` (samples, sensors) block by
+block (each block's amplitude goes to the pressure interlock); when the record is complete the whole of
+it is converted through the Kulite chain (:class:`instruments.kulite.KuliteChain`, gain and phase
+corrections) into ``/daq/pressure_pa``, as :class:`acquisition.pressure_recorder.DaqPressureRecorder`
+converts a tuning's records. Runs without pressure (calibration, dark, background) trigger the camera
+in software.
 
 After the download the frames are checked: the camera must deliver the requested count (else the run
 fails), and the exposure pulses are matched to the frames (``reconstruction.frame_times``); dropped or
@@ -21,17 +25,18 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from acquisition.forcing_setup import ForcingSetting
+from acquisition.forcing_setting import ForcingSetting
 from acquisition.mfc_log import MfcLog
+from acquisition.pressure_recorder import peak_amplitude_pa
 from acquisition.procedures import guard_hot_time
 from acquisition.session import Session
 from ctc.config import RigConfig
 from ctc.errors import CtcError
-from ctc.kulite import pressure_from_volts
 from ctc.runfile import RunWriter
 from instruments.camera.interface import Camera
 from instruments.camera.settings import CameraSettings, DeviceLists, check_device_lists
 from instruments.camera.sync import camera_run_attrs, sync_plan
+from instruments.kulite import KuliteChain
 from instruments.mfc import MFCReading
 from reconstruction.frame_times import describe, frame_timing, write_frame_timing
 
@@ -99,24 +104,29 @@ def camera_settings(rig: RigConfig, request: RunRequest, lists: DeviceLists) -> 
     return settings
 
 
-def record_forcing(writer: RunWriter, setting: ForcingSetting | None) -> None:
-    """The forcing setting of the run in ``/forcing`` (attributes and a per-channel table)."""
+def record_forcing(writer: RunWriter, setting: ForcingSetting | None, source: str = "") -> None:
+    """The forcing setting of the run in ``/forcing`` (attributes and a per-channel table); ``source``
+    says where it came from (a saved file, the hot tuning)."""
     if setting is None:
         writer.set_attrs("forcing", enabled=False)
         return
-    channels = sorted(setting.channels)
+    channels = sorted(setting.channels, key=lambda ch: ch.channel)
     writer.set_attrs(
         "forcing",
         enabled=True,
         freq_hz=setting.freq_hz,
+        target_sr=setting.target_sr,
+        target_amplitude_pa=setting.target_amplitude_pa,
         spin_ratio=setting.spin_ratio,
         amplitude_pa=setting.amplitude_pa,
         converged=setting.converged,
-        source=setting.source,
+        condition=setting.condition,
+        tuned_utc=setting.tuned_utc,
+        source=source,
     )
-    writer.write_dataset("forcing/channel", np.asarray(channels, dtype=np.int64), "1")
-    writer.write_dataset("forcing/amplitude_vpp", np.asarray([setting.channels[c][0] for c in channels]), "V")
-    writer.write_dataset("forcing/phase_deg", np.asarray([setting.channels[c][1] for c in channels]), "deg")
+    writer.write_dataset("forcing/channel", np.asarray([ch.channel for ch in channels], dtype=np.int64), "1")
+    writer.write_dataset("forcing/amplitude_vpp", np.asarray([ch.amplitude_vpp for ch in channels]), "V")
+    writer.write_dataset("forcing/phase_deg", np.asarray([ch.phase_deg for ch in channels]), "deg")
 
 
 def _poll_mfcs(s: Session, mfc_log: MfcLog) -> None:
@@ -170,8 +180,8 @@ def _record_synced(
 ) -> None:
     rig, daq = s.rig, s.devices.daq
     assert daq is not None
-    sensors = [next(x for x in rig.sensors if x.name == name) for name in request.pressure_channels]
-    channels = [x.channel for x in sensors] + [rig.daq.exposure_channel]
+    chain = KuliteChain([next(x for x in rig.sensors if x.name == name) for name in request.pressure_channels])
+    channels = [*chain.channels, rig.daq.exposure_channel]
     rate = float(request.pressure_sample_rate_hz or rig.daq.sample_rate_hz)
     total = math.ceil((settings.duration_s + DAQ_MARGIN_S) * rate)
     timing = daq.configure(
@@ -185,13 +195,13 @@ def _record_synced(
     writer.set_attrs(
         "daq",
         **timing.as_attrs(),
-        sensors=[x.name for x in sensors],
-        sensor_azimuths_deg=[x.azimuth_deg for x in sensors],
-        gain_correction=[x.gain_correction for x in sensors],
-        phase_correction_deg=[x.phase_correction_deg for x in sensors],
+        sensor_names=list(chain.names),
+        sensor_angles_deg=chain.azimuths_deg,
+        gain_correction=[x.gain_correction for x in chain.sensors],
+        phase_correction_deg=[x.phase_correction_deg for x in chain.sensors],
     )
     block = max(2, int(DAQ_BLOCK_S * timing.sample_rate_hz))
-    writer.create_growing("daq/pressure_pa", (len(sensors),), np.float64, "Pa", chunk_rows=block)
+    writer.create_growing("daq/pressure_v", (len(chain.sensors),), np.float64, "V", chunk_rows=block)
     writer.create_growing("daq/exposure_v", (), np.float64, "V", chunk_rows=block)
     s.step(f"{request.kind}: record")
     if sync_plan(rig).master == "daq":
@@ -215,31 +225,20 @@ def _record_synced(
                 s.checkpoint()
                 n = min(block, total - done)
                 volts = daq.read(n, timeout_s=10.0 + n / timing.sample_rate_hz)
-                pressure = np.stack(
-                    [
-                        pressure_from_volts(
-                            volts[i],
-                            zero_v=x.zero_v,
-                            amplifier_gain=x.amplifier_gain,
-                            sensitivity_mv_per_pa=x.sensitivity_mv_per_pa,
-                        )
-                        * x.gain_correction
-                        for i, x in enumerate(sensors)
-                    ],
-                    axis=1,
-                )
-                writer.append("daq/pressure_pa", pressure)
+                writer.append("daq/pressure_v", volts[:-1].T)
                 writer.append("daq/exposure_v", volts[-1])
-                if pressure.size:
-                    s.monitor.report_pressure_amplitude(
-                        float(np.max(np.abs(pressure - pressure.mean(axis=0))))
-                    )
+                s.monitor.report_pressure_amplitude(peak_amplitude_pa(chain.pressures_pa(volts, channels)))
                 mfc_log.drain_into(writer)
                 done += n
                 bar.update(n)
         finally:
             daq.stop()
     s.checkpoint()
+    # the whole record through the chain at once: the phase corrections need whole records
+    volts = writer.file["daq/pressure_v"][...].T
+    writer.write_dataset(
+        "daq/pressure_pa", chain.pressures_pa(volts, chain.channels), "Pa", sensor_names=list(chain.names)
+    )
 
 
 def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, chunk: int) -> None:

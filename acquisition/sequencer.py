@@ -25,15 +25,8 @@ from pathlib import Path
 from acquisition.devices import RigDevices
 from acquisition.estop import EmergencyStop
 from acquisition.flows import compute_setpoints
-from acquisition.forcing_setup import (
-    ForcingSetting,
-    NominalTuner,
-    Tuner,
-    TuneRequest,
-    apply_setting,
-    load_setting,
-    save_setting,
-)
+from acquisition.forcing_setting import ForcingSetting, apply_setting, load_setting, save_setting
+from acquisition.hot_tuning import ClosedLoopTuner, Tuner
 from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt, OperatorStop
 from acquisition.mfc_log import MfcLog
@@ -42,6 +35,7 @@ from acquisition.procedures import IgnitionError, ensure_hot_time, safe_stop, sh
 from acquisition.prompts import PromptAborted, Prompter
 from acquisition.recording import DAQ_MARGIN_S, RunRequest, camera_settings, record_forcing, record_run
 from acquisition.session import Session
+from acquisition.tuning import TuningTarget
 from ctc.clock import Clock
 from ctc.config import RigConfig
 from ctc.config.writer import dump_toml
@@ -103,7 +97,7 @@ class Acquisition:
         self.prompter = prompter
         self.rig_toml = rig_toml
         self.overwrite = overwrite
-        self.tuner = tuner or (lambda s: NominalTuner(s.rig, s.devices.forcing))
+        self.tuner = tuner or ClosedLoopTuner
         self.on_step = on_step
         self.progress = progress
         self.interlock_period_s = interlock_period_s
@@ -264,7 +258,7 @@ class Acquisition:
             if kind == "forced":
                 needed += TUNE_ALLOWANCE_S
             ensure_hot_time(s, needed)
-        setting = self._forcing(s, view) if kind == "forced" else None
+        forcing = self._forcing(s, view) if kind == "forced" else None
         s.step(f"{kind}: open the run file")
         path = self.layout.run_path(view.angle_deg, kind)
         with RunWriter(
@@ -277,7 +271,7 @@ class Acquisition:
         ) as writer:
             s.estop.abort_run = writer.abort
             try:
-                record_forcing(writer, setting)
+                record_forcing(writer, *(forcing or (None, "")))
                 record_run(s, writer, request, s.mfc_log)
                 s.step(f"{kind}: close the run file")
             except BaseException as exc:
@@ -288,28 +282,50 @@ class Acquisition:
                 raise
             finally:
                 s.estop.abort_run = None
-        if setting is not None and s.devices.forcing is not None:
+        if forcing is not None and s.devices.forcing is not None:
             s.step("forcing off")
             s.devices.forcing.outputs_off()
 
-    def _forcing(self, s: Session, view: View) -> ForcingSetting:
+    def _forcing(self, s: Session, view: View) -> tuple[ForcingSetting, str]:
+        """The forcing of the forced run, applied: ``(setting, where it came from)``.
+
+        A saved setting is applied as is with ``retune_hot = false``; otherwise the forcing is tuned
+        with the flame lit, to the saved setting's own target or else to the plan's
+        (``target_spin_ratio``, ``amplitude_pa``, ``freq_hz``), and the result saved in ``tuning/``.
+        """
         forced = self.plan.forced
         if s.devices.forcing is None:
             raise ConfigError("forced run: the rig has no forcing device (fgen)")
         saved = None
         if forced.setting is not None:
             path = Path(forced.setting)
-            saved = load_setting(path if path.is_absolute() else self.plan_dir / path)
-        if saved is not None and not (forced.retune_hot and forced.target_spin_ratio is not None):
-            s.step("forced: apply the saved forcing setting")
-            apply_setting(s.devices.forcing, saved)
-            return saved
+            path = path if path.is_absolute() else self.plan_dir / path
+            saved = load_setting(path)
+            if not forced.retune_hot:
+                s.step("forced: apply the saved forcing setting")
+                apply_setting(s.devices.forcing, saved)
+                return saved, f"saved setting {path}"
+            target = TuningTarget(saved.target_sr, saved.target_amplitude_pa, saved.freq_hz)
+        else:
+            assert forced.target_spin_ratio is not None  # the plan's validator
+            target = TuningTarget(forced.target_spin_ratio, forced.amplitude_pa, forced.freq_hz)
         s.step("forced: tune the forcing hot")
-        assert forced.target_spin_ratio is not None
-        request = TuneRequest(forced.target_spin_ratio, forced.amplitude_pa, forced.freq_hz, saved)
-        setting = self.tuner(s)(request)
-        out = save_setting(setting, self.layout.tuning_dir / f"setting_{view_dir_name(view.angle_deg)}.json")
+        name = view_dir_name(view.angle_deg)
+        with RunWriter(
+            self.layout.tuning_dir / f"hot_{name}.h5",
+            "tuning",
+            view_angle_deg=view.angle_deg,
+            rig_toml=self.rig_toml,
+            run_toml=self._run_toml(view, "forced"),
+            overwrite=True,  # the tuning of this view's forced run; a rerun tunes again
+        ) as writer:
+            s.estop.abort_run = writer.abort
+            try:
+                setting = self.tuner(s)(target, writer)
+            finally:
+                s.estop.abort_run = None
+        out = save_setting(self.layout.tuning_dir / f"setting_{name}.toml", setting)
         log.info(
             "forcing setting saved to %s (SR %.3f, converged %s)", out, setting.spin_ratio, setting.converged
         )
-        return setting
+        return setting, f"tuned hot ({out.relative_to(self.plan_dir)})"

@@ -77,7 +77,14 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
     return Check("run files", ok, f"states after a complete and an aborted run: {states}")
 
 
-CHECKS: list[Callable[[RigConfig, Path], Check]] = [check_config, check_clock, check_run_files]
+def check_flow_control(rig: RigConfig, workdir: Path) -> Check:
+    """Flow control on the simulated rig (see :mod:`acquisition.flow_check`)."""
+    from acquisition.flow_check import check_flow_control as check
+
+    return check(rig, workdir)
+
+
+CHECKS: list[Callable[[RigConfig, Path], Check]] = [check_config, check_clock, check_run_files, check_flow_control]
 
 
 def run_selfcheck(rig: RigConfig, workdir: Path | None = None) -> list[Check]:
@@ -99,3 +106,9 @@ def run_selfcheck(rig: RigConfig, workdir: Path | None = None) -> list[Check]:
 def as_dict(results: list[Check]) -> dict[str, object]:
     """JSON-ready summary."""
     return {"ok": all(r.ok for r in results), "checks": [asdict(r) for r in results]}
+
+
+# The forcing hardware checks import ``Check`` from this module, so they are added after it exists.
+from ctc.selfcheck_forcing import FORCING_CHECKS  # noqa: E402
+
+CHECKS += FORCING_CHECKS

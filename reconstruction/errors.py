@@ -1,11 +1,14 @@
-"""Errors of the reconstruction layer (user-facing: the CLI prints them as one line)."""
+"""Errors raised by the reconstruction: bad grids, images, cameras or options."""
 
 from ctc.errors import CtcError
 
 
 class ReconstructionError(CtcError):
-    """Reconstruction inputs or results are inconsistent."""
+    """The reconstruction cannot run with the given grid, images, cameras or options.
+
+    The message names the offending input, its value and what is allowed.
+    """
 
 
 class ReconstructionInputError(ReconstructionError, ValueError):
-    """An input array, camera or grid is unusable (the message names it and what is allowed)."""
+    """An input array (pressure, frames, image) is unusable (the message names it and what is allowed)."""

@@ -31,6 +31,7 @@ Simlink methods (params -> result; binary payloads little-endian):
 ``camera.read``              {first, count} -> payload uint16 (count, rows, cols)
 ``camera.exposures``         -> {"gate_s": shutter}, payload float64 exposure start times
 ``camera.drop_slots``        {"slots": [k, ...]}: exposure slots the camera will miss
+``camera.stop``              end a recording now (back to LIVE; frames exposed so far stay in memory)
 ===========================  ==============================================================
 """
 
@@ -168,7 +169,29 @@ class SimCamera:
                     raise RuntimeError(f"PDC error 14: camera mode error (status {current})")
             elif status != "LIVE":
                 raise RuntimeError(f"PDC error 5: illegal status {status!r}")
+            elif current in ("RECREADY", "REC"):
+                self._end_recording()
             self._status = status
+
+    def stop(self) -> None:
+        """``PDC_SetStatus(LIVE)`` during a recording: it ends now (see :meth:`_end_recording`)."""
+        self.set_status("LIVE")
+
+    def _end_recording(self) -> None:
+        """Keep only the frames whose exposure has ended by now; an armed camera forgets its arming."""
+        rec = self._recording
+        if rec is None:
+            return
+        if self._status == "RECREADY":
+            self._recording = None
+            return
+        done = rec.exposure_start_s + float(rec.settings["shutter_s"]) <= self._clock.now()
+        if not done.any():
+            self._recording = None
+            return
+        rec.slots = rec.slots[done]
+        rec.exposure_start_s = rec.exposure_start_s[done]
+        log.info("sim camera stopped: %d frames kept", len(rec.slots))
 
     def configure(self, settings: dict[str, Any]) -> None:
         lists = self.lists
@@ -231,6 +254,12 @@ class SimCamera:
             raise RuntimeError(f"PDC error 111: only in PLAYBACK with data (status {self._status})")
         return self._recording
 
+    @property
+    def frame_shape(self) -> tuple[int, int] | None:
+        """``(rows, cols)`` of the configured recording (``None`` before :meth:`configure`)."""
+        settings = self._settings
+        return None if settings is None else (int(settings["rows"]), int(settings["cols"]))
+
     def frame_info(self) -> dict[str, int]:
         rec = self._require_playback()
         n = len(rec.slots)
@@ -263,7 +292,9 @@ class SimCamera:
         if frames.shape != (count, *shape):
             raise RuntimeError(f"frame source returned {frames.shape}, camera is set to {(count, *shape)}")
         limit = 2 ** int(rec.settings["bit_depth"]) - 1
-        return np.clip(frames, 0, limit).astype(np.uint16)
+        if frames.dtype == np.uint16 and int(frames.max(initial=0)) <= limit:
+            return frames
+        return np.clip(frames, 0, limit).astype(np.uint16)  # the ADC saturates
 
 
 def serve_camera(server: SimLinkServer, camera: SimCamera) -> None:
@@ -285,7 +316,8 @@ def serve_camera(server: SimLinkServer, camera: SimCamera) -> None:
 
     def read(params: dict, payload: bytes) -> tuple[Any, bytes]:
         frames = camera.read(int(params["first"]), int(params["count"]))
-        return {"shape": list(frames.shape)}, frames.astype("<u2").tobytes()
+        data = memoryview(np.ascontiguousarray(frames, dtype="<u2")).cast("B")  # no extra copy
+        return {"shape": list(frames.shape)}, data
 
     def exposures(params: dict, payload: bytes) -> tuple[Any, bytes]:
         starts, gate_s = camera.exposures()
@@ -302,6 +334,27 @@ def serve_camera(server: SimLinkServer, camera: SimCamera) -> None:
         "camera.read": read,
         "camera.exposures": exposures,
         "camera.drop_slots": lambda p, b: (camera.drop_slots(p.get("slots", [])), b""),
+        "camera.stop": lambda p, b: (camera.stop(), b""),
     }
     for name, handler in methods.items():
         server.register(name, handler)
+
+
+def start_sim_camera(
+    clock: Clock,
+    frame_source: FrameSource | None = None,
+    *,
+    server: SimLinkServer | None = None,
+    **options: Any,
+) -> tuple[SimLinkServer, SimCamera, str]:
+    """Start (or reuse) a loopback simlink server with a simulated camera on it.
+
+    Returns the server, the camera logic object (for the simulated DAQ to trigger it and read its
+    exposure pulses) and the endpoint ``tcp://127.0.0.1:PORT`` to give to ``camera.endpoint``.
+    """
+    camera = SimCamera(clock, frame_source, **options)
+    if server is None:
+        server = SimLinkServer().start()
+    serve_camera(server, camera)
+    host, port = server.address
+    return server, camera, f"tcp://{host}:{port}"

@@ -43,8 +43,9 @@ class FlowChannel:
     ``d(flow)/dt = (target - flow) / tau_s``, integrated exactly between two evaluation times
     (``flow += (target - flow) * (1 - exp(-dt / tau_s))``). The target is the setpoint, except when the
     valve is held: ``hold = "closed"`` drives it to zero, ``hold = "position"`` freezes the present flow.
-    A closed upstream valve (``supply_open() -> False``, the fuel solenoid) stops the flow whatever the
-    valve does. The valve can pass at most ``max_flow_fraction`` of full scale. Readings carry Gaussian
+    A shut-off valve in the line (``supply_closed_since(t)``: the fuel solenoid) stops the flow at the
+    moment it closes, whatever the controller's valve does: the flow follows its lag up to that moment
+    and is zero from then on (no lag: nothing passes a closed valve), until the valve opens again. The valve can pass at most ``max_flow_fraction`` of full scale. Readings carry Gaussian
     noise of ``noise_fraction`` of full scale (evaluated per reading, not integrated). The totalizer
     integrates the noise-free mass flow, in standard litres.
     """
@@ -53,10 +54,11 @@ class FlowChannel:
     gas: str
     full_scale_slpm: float
     controller: bool = True
-    tau_s: float = 0.3
+    tau_s: float = 0.1
     noise_fraction: float = 2e-4
     max_flow_fraction: float = 1.25
-    supply_open: Callable[[float], bool] | None = None
+    supply_closed_since: Callable[[float], float | None] | None = None
+    """``t -> None`` while the line's shut-off valve is open at ``t``, else the time it closed."""
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     setpoint_slpm: float = 0.0
     hold: str = "none"
@@ -70,21 +72,30 @@ class FlowChannel:
         if self._t_s is None:
             self._t_s = t_s
             return
-        dt = t_s - self._t_s
-        if dt <= 0:
+        if t_s <= self._t_s:
             return
-        target = self._target(t_s)
-        start = self.flow_slpm
-        self.flow_slpm = target + (start - target) * math.exp(-dt / self.tau_s)
-        # the exact integral of the first-order response over dt, for the totalizer
-        self.totalizer_sl += (
-            target * dt + (start - target) * self.tau_s * (1 - math.exp(-dt / self.tau_s))
-        ) / 60.0
+        closed_s = self.supply_closed_since(t_s) if self.supply_closed_since is not None else None
+        if closed_s is None:
+            self._follow(t_s)
+            return
+        self._follow(min(max(closed_s, self._t_s), t_s))  # the flow until the valve closed
+        self.flow_slpm = 0.0
         self._t_s = t_s
 
-    def _target(self, t_s: float) -> float:
-        if self.supply_open is not None and not self.supply_open(t_s):
-            return 0.0
+    def _follow(self, t_s: float) -> None:
+        """The first-order response to the target from the last evaluation to ``t_s``."""
+        dt = t_s - self._t_s
+        if dt > 0:
+            target = self._target()
+            start = self.flow_slpm
+            self.flow_slpm = target + (start - target) * math.exp(-dt / self.tau_s)
+            # the exact integral of the first-order response over dt, for the totalizer
+            self.totalizer_sl += (
+                target * dt + (start - target) * self.tau_s * (1 - math.exp(-dt / self.tau_s))
+            ) / 60.0
+        self._t_s = t_s
+
+    def _target(self) -> float:
         if not self.controller:
             return self.setpoint_slpm  # a meter measures whatever the rig pushes through it
         if self.hold == "closed":
@@ -139,6 +150,12 @@ class WatchdogRelay:
         """True while the relay is energised (the solenoid lets fuel through)."""
         self._update(t_s)
         return self._was_open
+
+    def closed_since(self, t_s: float) -> float | None:
+        """``None`` while energised at ``t_s``; else when it dropped out (``-inf``: never energised)."""
+        if self.is_open(t_s):
+            return None
+        return -math.inf if self.last_rising_s is None else self.last_rising_s + self.timeout_s
 
     def _update(self, t_s: float) -> None:
         open_now = self.last_rising_s is not None and t_s - self.last_rising_s <= self.timeout_s
@@ -219,7 +236,7 @@ class SimRig:
         seeds = np.random.SeedSequence(base_seed).spawn(len(rig.mfc) + 1)
         self.relay = WatchdogRelay(timeout_s=rig.solenoid.watchdog_timeout_s)
         self.flows: dict[str, FlowChannel] = {}
-        tau_s = rig.sim.mfc_tau_s if rig.sim else 0.3
+        tau_s = rig.sim.mfc_tau_s if rig.sim else 0.1
         for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
             self.flows[name] = FlowChannel(
                 name=name,
@@ -227,7 +244,7 @@ class SimRig:
                 full_scale_slpm=unit.full_scale_slpm,
                 controller=unit.controller,
                 tau_s=tau_s,
-                supply_open=self.relay.is_open if unit.role == "fuel" else None,
+                supply_closed_since=self.relay.closed_since if unit.role == "fuel" else None,
                 rng=np.random.default_rng(child),
             )
         area_m2 = rig.burners.open_count * rig.burners.annular_area_mm2 * 1e-6
@@ -238,6 +255,10 @@ class SimRig:
             reference_pressure_psia=rig.reference_conditions.pressure_psia,
         )
         self._submodels: list[object] = []
+        self.frame_source: Callable[[np.ndarray, tuple[int, int]], np.ndarray] | None = None
+        """What the simulated camera sees: ``frame_source(times_s, (rows, cols)) -> uint16 (n, rows, cols)``
+        at each exposure centre (``sim.serve`` installs :class:`sim.flame_frames.SyntheticFlameFrames`;
+        replace it to plug in another renderer). ``None``: dark frames."""
 
     def add_submodel(self, name: str, model: object) -> None:
         """Attach another physics object as ``self.<name>``; its ``advance(t_s)`` runs with the rig's."""
@@ -272,7 +293,7 @@ class SimRig:
             return self._role_flow("air")
 
     def fuel_slpm(self) -> float:
-        """Total true fuel flow now, SLPM (zero while the solenoid is closed, once the line empties)."""
+        """Total true fuel flow now, SLPM (zero from the moment the solenoid closes)."""
         with self.lock:
             self.advance()
             return self._role_flow("fuel")

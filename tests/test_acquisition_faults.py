@@ -4,17 +4,17 @@ forcing overdrives the chamber. Finished runs stay complete; the current one is 
 
 from __future__ import annotations
 
-import math
-
 import h5py
-import numpy as np
 import pytest
 from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
 
+from acquisition.forcing_setting import ChannelSetting, ForcingSetting, apply_setting, save_setting
 from acquisition.plan import load_plan
+from acquisition.pressure_recorder import DaqPressureRecorder, peak_amplitude_pa
 from ctc.errors import CtcError
 from ctc.layout import CampaignLayout
 from ctc.runfile import inspect_run, open_run, partial_path
+from instruments.kulite import KuliteChain
 
 BUS = "alicat:sim://alicat"
 
@@ -100,7 +100,12 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
         assert f["camera"].attrs["dropped_frames"] == 0
         assert f["camera/timing"].attrs["source"] == "exposure_pulses"
         assert f["forcing"].attrs["enabled"] and f["forcing/amplitude_vpp"].shape == (4,)
+        # tuned with the flame lit, to the plan's target (SR 1, 400 Pa)
+        forcing = f["forcing"].attrs
+        assert forcing["condition"] == "hot" and forcing["source"] == "tuned hot (tuning/setting_view_-030.0.toml)"
+        assert forcing["converged"] and abs(forcing["spin_ratio"] - 1.0) <= 0.03
         assert f["mfc/fuel"].shape[0] > 0 and f["mfc/fuel"][:, 1].max() > 20.0
+    assert inspect_run(layout.tuning_dir / "hot_view_-030.0.h5").status == "complete"
     log = layout.log_path.read_text() if layout.log_path.exists() else ""
     assert log == ""  # the campaign log belongs to the CLI; the library logs through logging
 
@@ -164,33 +169,64 @@ def test_camera_drops_frames_and_the_file_says_so(bench, tmp_path):
         )
 
 
-def test_pressure_above_the_limit_trips_during_the_forced_run(tmp_path):
+def test_pressure_above_the_limit_trips_during_the_hot_tuning(tmp_path):
+    # the target (400 Pa) is above the limit: a tuning record overdrives the chamber before the run
     with sim_bench(fast_rig(max_pressure_amplitude_pa=250.0)) as bench:
         with pytest.raises(CtcError, match="pressure amplitude"):
             run_view(bench, tmp_path)
-        assert "above the limit 250 Pa" in aborted_reason(tmp_path, "forced")
-        outputs = bench.device("fgen").outputs()
-        assert not any(o.output_on for o in outputs.values())  # forcing off
+        layout = CampaignLayout(tmp_path)
+        assert layout.run_state(-30.0, "unforced") == "complete"
+        assert layout.run_state(-30.0, "forced") == "missing"
+        tuning = inspect_run(partial_path(layout.tuning_dir / "hot_view_-030.0.h5"))
+        assert tuning.status == "aborted" and "above the limit 250 Pa" in tuning.attrs["abort_reason"]
+        assert not any(o.output_on for o in bench.device("tga1244").outputs().values())  # forcing off
         assert_safe(bench)
 
 
-def test_pressure_recorder_for_tuning_reads_the_driven_field(bench):
-    from acquisition.forcing_setup import ForcingSetting, apply_setting
-    from acquisition.pressure_recorder import DaqPressureRecorder
+def test_pressure_above_the_limit_trips_during_the_forced_run(tmp_path):
+    loud = saved_setting(2.0)  # every channel at the 2 Vpp limit: far above the 150 Pa limit
+    save_setting(tmp_path / "loud.toml", loud)
+    plan = load_plan(write_plan(tmp_path, [-30.0], 'setting = "loud.toml"\nretune_hot = false\n'))
+    with sim_bench(fast_rig(max_pressure_amplitude_pa=150.0)) as bench:
+        with pytest.raises(CtcError, match="pressure amplitude"):
+            bench.acquisition(plan, tmp_path).run_view(plan.views[0])
+        assert "above the limit 150 Pa" in aborted_reason(tmp_path, "forced")
+        assert not any(o.output_on for o in bench.device("tga1244").outputs().values())
+        assert_safe(bench)
 
+
+def saved_setting(vpp: float, spin_ratio: float = 0.9) -> ForcingSetting:
+    return ForcingSetting(
+        freq_hz=955.0,
+        target_sr=1.0,
+        target_amplitude_pa=400.0,
+        spin_ratio=spin_ratio,
+        amplitude_pa=390.0,
+        converged=True,
+        condition="cold",
+        channels=[
+            ChannelSetting(channel=c, amplitude_vpp=vpp, phase_deg=p)
+            for c, p in zip((1, 2, 3, 4), (0.0, 90.0, 180.0, -90.0), strict=True)
+        ],
+    )
+
+
+def test_pressure_recorder_feeds_the_interlock_and_reads_the_driven_field(bench):
     amplitudes: list[float] = []
-    recorder = DaqPressureRecorder(bench.rig, bench.devices.daq, on_amplitude=amplitudes.append)
+    rig = bench.rig
+    recorder = DaqPressureRecorder(
+        bench.devices.daq, KuliteChain(rig.sensors), 51200.0, range_v=rig.daq.range_v, on_amplitude=amplitudes.append
+    )
     assert recorder.sensor_angles_deg == [0.0, 120.0, 240.0]
-    apply_setting(bench.devices.forcing, ForcingSetting(955.0, {1: (1.0, 0.0), 3: (1.0, 180.0)}))
+    quiet, _ = recorder.record(0.05)
+    apply_setting(bench.devices.forcing, saved_setting(1.0))
     try:
         pressure, rate = recorder.record(0.05)
     finally:
         bench.devices.forcing.outputs_off()
-    assert rate == 51200.0 and pressure.shape == (math.ceil(0.05 * rate), 3)
-    # speakers 1 and 3 (45 and 225 deg) in anti-phase: a standing mode, 400 Pa/Vpp at the speaker axis
-    expected = 400.0 * abs(math.cos(math.radians(45.0)))
-    assert np.max(np.abs(pressure[:, 0])) == pytest.approx(expected, rel=0.02)
-    assert amplitudes and amplitudes[0] == pytest.approx(np.max(np.abs(pressure - pressure.mean(axis=0))))
+    assert rate == 51200.0 and pressure.shape == (round(0.05 * rate), 3)
+    assert amplitudes == [peak_amplitude_pa(quiet), peak_amplitude_pa(pressure)]
+    assert amplitudes[1] > 10 * amplitudes[0]  # the forcing drives the chamber, well above the noise
 
 
 def test_every_run_kind_with_its_prompts_in_order(bench, tmp_path):
@@ -219,19 +255,15 @@ def test_every_run_kind_with_its_prompts_in_order(bench, tmp_path):
 
 
 def test_forced_run_with_a_saved_setting_and_no_retune(bench, tmp_path):
-    from acquisition.forcing_setup import ForcingSetting, save_setting
-
-    saved = ForcingSetting(
-        955.0, {1: (0.6, 0.0), 2: (0.6, 90.0), 3: (0.6, 180.0), 4: (0.6, 270.0)}, spin_ratio=0.9
-    )
-    save_setting(saved, tmp_path / "cold.json")
+    save_setting(tmp_path / "cold.toml", saved_setting(0.6))
     # the plan text ends in its [forced] table: these keys go there
-    plan = load_plan(write_plan(tmp_path, [-30.0], 'setting = "cold.json"\nretune_hot = false\n'))
+    plan = load_plan(write_plan(tmp_path, [-30.0], 'setting = "cold.toml"\nretune_hot = false\n'))
     result = bench.acquisition(plan, tmp_path).run_view(plan.views[0])
     assert result.runs["forced"] == "complete"
     with open_run(CampaignLayout(tmp_path).run_path(-30.0, "forced")) as f:
-        assert f["forcing"].attrs["source"] == str(tmp_path / "cold.json")
+        assert f["forcing"].attrs["source"] == f"saved setting {tmp_path / 'cold.toml'}"
         assert list(f["forcing/amplitude_vpp"][...]) == [0.6] * 4
-        assert list(f["forcing/phase_deg"][...]) == [0.0, 90.0, 180.0, 270.0]
-        assert f["forcing"].attrs["spin_ratio"] == 0.9
-    assert not any(o.output_on for o in bench.device("fgen").outputs().values())
+        assert list(f["forcing/phase_deg"][...]) == [0.0, 90.0, 180.0, -90.0]
+        assert f["forcing"].attrs["spin_ratio"] == 0.9 and f["forcing"].attrs["condition"] == "cold"
+    assert not (CampaignLayout(tmp_path).tuning_dir / "hot_view_-030.0.h5").exists()  # not re-tuned
+    assert not any(o.output_on for o in bench.device("tga1244").outputs().values())

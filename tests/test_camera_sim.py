@@ -131,7 +131,49 @@ def test_external_trigger_at_a_given_time(rig):
     assert int(frames[0][0, 0, 0]) == expected
 
 
+def test_stop_ends_a_recording_and_keeps_the_frames_exposed(rig):
+    clock, sim, camera, server = rig
+    camera.configure(CameraSettings(**{**SETTINGS.__dict__, "frame_count": 1000}))  # 0.1 s recording
+    camera.arm()
+    camera.trigger()
+    clock.advance(0.00203)  # 21 exposures begun, 20 of them over (50 us gates)
+    assert camera.status() == "REC"
+    camera.stop()
+    assert camera.status() == "LIVE" and sim.status() == "LIVE"
+    starts, _ = sim.exposures()
+    assert len(starts) == 20  # the exposure pulses end with the recording
+    clock.advance(1.0)
+    assert len(sim.exposures()[0]) == 20
+    sim.set_status("PLAYBACK")
+    assert sim.frame_info()["recorded"] == 20
+    # an armed camera stops waiting for its trigger: a later edge starts nothing
+    sim.set_status("LIVE")
+    camera.arm()
+    camera.stop()
+    sim.trigger()
+    assert camera.status() == "LIVE" and len(sim.exposures()[0]) == 0
+
+
 def test_endpoint_parsing():
     assert parse_endpoint("tcp://127.0.0.1:5005") == ("127.0.0.1", 5005)
     with pytest.raises(CameraError, match="expected tcp://HOST:PORT"):
         parse_endpoint("sim://camera")
+
+
+def test_open_camera_by_config(sim_rig):
+    from instruments.camera import open_camera
+    from sim.camera_server import start_sim_camera
+
+    clock = ManualClock()
+    server, sim, endpoint = start_sim_camera(clock)
+    try:
+        camera = open_camera(sim_rig.camera, clock=clock, endpoint=endpoint)
+        assert camera.device_lists().max_bit_depth == 12
+        camera.close()
+        with pytest.raises(CameraError, match="expected tcp://HOST:PORT"):
+            open_camera(sim_rig.camera, clock=clock)  # sim://camera must be resolved by the CLI
+        sim_rig.camera.backend = "photron"
+        with pytest.raises(CameraError, match="PDC SDK"):
+            open_camera(sim_rig.camera)
+    finally:
+        server.close()

@@ -16,6 +16,12 @@ from acquisition.procedures import (
     start_up,
 )
 from acquisition.session import EmergencyStopped
+from instruments.camera.settings import CameraSettings
+
+LONG_RECORDING = CameraSettings(
+    frame_rate_hz=100, shutter_s=1 / 250, cols=256, rows=256, bit_depth=12, frame_count=1000,
+    trigger_mode="start", trigger_source="software",
+)
 
 
 class ScriptedOperator:
@@ -144,11 +150,15 @@ def test_emergency_stop_order_and_a_failing_step_does_not_block_the_others(tmp_p
 
 def _emergency_stop_order(bench, tmp_path):
     s = session(bench, tmp_path)
-    fgen = bench.device("fgen")
+    fgen = bench.device("tga1244")
     try:
         start_up(s)
         aborted: list[str] = []
         s.estop.abort_run = aborted.append
+        camera = s.devices.camera
+        camera.configure(LONG_RECORDING)
+        camera.arm()
+        camera.trigger()  # a 10 s recording is running when the stop comes
         fgen.close()  # the generator's link dies: its step fails, the later ones still run
         report = s.estop("test stop")
         with pytest.raises(EmergencyStopped, match="test stop"):
@@ -159,7 +169,12 @@ def _emergency_stop_order(bench, tmp_path):
     assert names[0] == "fuel solenoid closed" and names[1] == "fuel fuel setpoint zero"
     assert names[2] == "forcing outputs off" and not report.step("forcing outputs off").ok
     assert names[3].startswith("air air1 at purge") and names[4].startswith("air air2 at purge")
-    assert names[5] == "camera recording stopped"
+    assert names[5] == "camera recording stopped" and report.step("camera recording stopped").ok
+    sim_camera = bench.device("camera")
+    exposed = len(sim_camera.exposures()[0])
+    assert sim_camera.status() == "LIVE" and 0 < exposed < 1000
+    bench.clock.sleep(0.5)
+    assert len(sim_camera.exposures()[0]) == exposed  # the recording ended with the stop
     assert names[6] == "run file closed as aborted" and report.step("run file closed as aborted").ok
     assert aborted == ["emergency stop: test stop"]
     assert report.steps[1].time_s - report.trip_time_s <= 0.5

@@ -5,13 +5,15 @@ from __future__ import annotations
 import time
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from ctc.config.forcing import Fgen, FgenCommands, FgenLimits
 from instruments.forcing import Forcing
 from instruments.tga1244 import TGA1244, FgenError, FgenLimitError, FgenNoReplyError, FgenRejectedError
 from sim.tga1244 import ERR_OUT_OF_RANGE, ERR_UNKNOWN_COMMAND, TGA1244Emulator
 
-FAST = {"probe_timeout_s": 0.1, "timeout_s": 0.5}
+FAST = {"probe_timeout_s": 0.3, "timeout_s": 1.0}  # real seconds; generous for a loaded machine
 
 
 @pytest.fixture
@@ -215,6 +217,8 @@ def test_unverified_settings_cap_the_amplitude():
         assert emu.received == []
         device.set_channel(1, amplitude_vpp=0.4)
         assert emu.outputs()[1].amplitude_vpp == 0.4
+        device.outputs_off()
+        assert not device.confirm_outputs_off()  # OUTPUT? unanswered: off cannot be confirmed
         device.close()
 
 
@@ -272,3 +276,67 @@ def test_host_without_flow_control_overflows_the_queue():
         time.sleep(0.5)
         port.close()
         assert emu.bytes_lost > 0
+
+
+def test_driver_turns_on_xon_xoff_and_serial_settings(emulator):
+    device = TGA1244.open(Fgen(**FAST), emulator.resource_name)
+    assert emulator.host_honours_xoff
+    assert device._resource.baud_rate == 9600
+    device.close()
+
+
+def test_gpib_resource_gets_no_serial_settings(mocker):
+    manager = mocker.patch("pyvisa.ResourceManager")
+    TGA1244.open(Fgen(), "GPIB0::5::INSTR", configure=False)
+    manager.assert_called_once_with("@py")
+    manager.return_value.open_resource.assert_called_once_with(
+        "GPIB0::5::INSTR", write_termination="\n", read_termination="\r\n", timeout=2000
+    )
+
+
+@pytest.mark.parametrize(
+    "line", [b"wavfreq 955\n", b"  WAVFREQ   955  \n", b"WaVfReQ955\n", b"SETUPCH1 ; WAVFREQ 9 55\n"]
+)
+def test_emulator_ignores_case_and_white_space(emulator, line):
+    import serial
+
+    with serial.Serial(emulator.port, 9600, xonxoff=True, timeout=1.0) as port:
+        port.write(line + b"EER?\n")
+        assert port.readline() == b"0\r\n"
+    assert emulator.outputs()[1].freq_hz == 955.0
+
+
+def test_emulator_rejects_white_space_inside_a_mnemonic(emulator):
+    import serial
+
+    with serial.Serial(emulator.port, 9600, xonxoff=True, timeout=1.0) as port:
+        port.write(b"WAV FREQ 955\nEER?\n")
+        assert port.readline() == f"{ERR_UNKNOWN_COMMAND}\r\n".encode()
+    assert emulator.outputs()[1].freq_hz == 1000.0
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(1, 4),
+            st.one_of(st.none(), st.floats(10.0, 5000.0)),
+            st.one_of(st.none(), st.floats(0.01, 2.0)),
+            st.one_of(st.none(), st.floats(-360.0, 360.0)),
+        ),
+        min_size=1,
+        max_size=8,
+    )
+)
+def test_any_sequence_of_settings_lands_on_the_right_channels(fgen, emulator, operations):
+    for channel, freq_hz, amplitude_vpp, phase_deg in operations:
+        fgen.set_channel(channel, freq_hz=freq_hz, amplitude_vpp=amplitude_vpp, phase_deg=phase_deg)
+    outputs = emulator.outputs()
+    for channel in (1, 2, 3, 4):
+        record = fgen.setting(channel)
+        if record.freq_hz is not None:
+            assert outputs[channel].freq_hz == pytest.approx(record.freq_hz, rel=1e-6)
+        if record.amplitude_vpp is not None:
+            assert outputs[channel].amplitude_vpp == pytest.approx(record.amplitude_vpp, rel=1e-6)
+        if record.phase_deg is not None:
+            assert outputs[channel].phase_deg == pytest.approx(record.phase_deg, rel=1e-6, abs=1e-6)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, PositiveFloat, field_validator
 
+from ctc.config.acoustics_sim import AcousticsSim
 from ctc.config.base import Section
 
 ALICAT_DIALECTS = ("10v20", "5v12")
@@ -14,7 +15,11 @@ class Sim(Section):
     """Simulated-rig settings. A rig file with this section is a simulated rig."""
 
     seed: int = Field(2018, ge=0, description="seed of every random choice of the simulator")
-    clock_speed: PositiveFloat = Field(20.0, description="simulated seconds per real second")
+    clock_speed: PositiveFloat = Field(
+        10.0,
+        description="simulated seconds per real second (the relay's watchdog runs in simulated time: keep "
+        "solenoid.watchdog_timeout_s / clock_speed at 0.1 s of real time or more)",
+    )
     link: str = Field(
         "sim://simlink",
         description="simulator link (SimLinkServer) of devices without a wire of their own: 'host:port' of a "
@@ -24,7 +29,14 @@ class Sim(Section):
         default_factory=dict,
         description="firmware dialect the emulator speaks per MFC name (default '10v20')",
     )
-    mfc_tau_s: PositiveFloat = Field(0.3, description="time constant of the simulated MFC valves, s")
+    mfc_tau_s: PositiveFloat = Field(
+        0.1, description="time constant of the simulated MFC valves, s (Alicat: ~100 ms control response)"
+    )
+    chamber_hot: bool = Field(
+        False,
+        description="the simulated chamber's acoustics are hot (burning) whether or not the simulated flame "
+        "is lit: forcing can be tuned hot without lighting it (`ctc tune-forcing --sim --hot` sets it)",
+    )
 
     @field_validator("alicat_firmware")
     @classmethod
@@ -42,3 +54,4 @@ class Sim(Section):
             if not sep or not host or not port.isdigit():
                 raise ValueError("expected 'host:port' or 'sim://...'")
         return value
+    acoustics: AcousticsSim = Field(default_factory=AcousticsSim)

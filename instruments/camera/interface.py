@@ -8,6 +8,9 @@ The life of a recording::
     info = camera.wait_recorded(timeout_s=...)
     camera.download(writer.append_frames, chunk_frames=256)   # streamed, never all frames in memory
 
+``stop()`` ends a recording at once (the emergency stop): the camera goes back to LIVE; whatever
+it recorded before stays in its memory, an armed camera no longer waits for its trigger.
+
 ``download`` hands the sink chunks of frames shaped ``(n, rows, cols)``, dtype uint16, in recording
 order; the sink is any callable taking such an array (``RunWriter.append_frames`` is one).
 """
@@ -79,6 +82,10 @@ class Camera(Protocol):
 
     def download(self, sink: FrameSink, chunk_frames: int = 256) -> int:
         """Read the recorded frames out in chunks into ``sink``; returns the number of frames."""
+        ...
+
+    def stop(self) -> None:
+        """End any recording now and return to LIVE (an armed camera stops waiting for its trigger)."""
         ...
 
     def close(self) -> None:

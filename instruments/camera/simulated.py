@@ -128,9 +128,14 @@ class SimulatedCamera:
                 raise CameraError(
                     f"simulated camera sent {len(payload)} bytes for {count} frames, expected {expected}"
                 )
-            sink(np.frombuffer(payload, dtype="<u2").reshape(count, *shape).astype(np.uint16))
+            sink(np.frombuffer(payload, dtype="<u2").reshape(count, *shape).astype(np.uint16, copy=False))
             done += count
         return done
+
+    def stop(self) -> None:
+        """End any recording now (``camera.stop``); the camera returns to LIVE."""
+        self._call("camera.stop")
+        self._recording = None
 
     def close(self) -> None:
         try:
