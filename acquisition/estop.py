@@ -60,13 +60,6 @@ def purge_setpoints(rig: RigConfig) -> dict[str, float]:
     return {name: rig.safety.purge_air_slpm * unit.full_scale_slpm / scale for name, unit in air.items()}
 
 
-def _stop_camera(camera: object) -> None:
-    stop = getattr(camera, "stop", None)
-    if stop is None:
-        raise NotImplementedError("the camera interface has no stop(); the recording ends by itself")
-    stop()
-
-
 class EmergencyStop:
     """Callable emergency stop for one rig; ``abort_run`` closes the current run file (if any)."""
 
@@ -108,7 +101,7 @@ class EmergencyStop:
                     report, f"air {name} at purge {flow:.1f} SLPM", devices.mfcs[name].set_flow_slpm, flow
                 )
             if devices.camera is not None:
-                self._try(report, "camera recording stopped", _stop_camera, devices.camera)
+                self._try(report, "camera recording stopped", devices.camera.stop)
             if self.abort_run is not None:
                 self._try(report, "run file closed as aborted", self.abort_run, f"emergency stop: {reason}")
             self._done.set()

@@ -8,10 +8,12 @@ import json
 import pytest
 from sequencer_support import PLAN_TOML, fast_rig, rig_toml, sim_bench, wait_until, write_plan
 
+from acquisition.forcing_setting import load_setting
 from ctc.cli.main import main
 from ctc.config import default_sim_rig
 from ctc.config.writer import dump_toml
 from ctc.layout import CampaignLayout
+from ctc.runfile import inspect_run, open_run
 
 BUS = "alicat:sim://alicat"
 GOOD = PLAN_TOML.format(views="{angle_deg = -30.0}")
@@ -153,3 +155,27 @@ def test_the_plan_names_its_rig(tmp_path, capsys):
     plan.write_text(plan.read_text().replace('rig = "rigs/lab.toml"\n', ""), encoding="utf-8")
     assert main(["acquire", "--config", str(plan), "--yes", "--view-angle-deg", "-30"]) == 2
     assert "the plan names no rig" in capsys.readouterr().err
+
+
+def test_campaign_run_end_to_end_on_the_in_process_simulated_rig(tmp_path, capsys):
+    """``ctc campaign run --yes`` with a plan naming a simulated rig file (``sim://`` endpoints: the
+    command starts the simulator itself, as ``--sim`` does; the file only shortens the cool-down)."""
+    (tmp_path / "rig.toml").write_text(rig_toml(fast_rig()), encoding="utf-8")
+    plan = write_plan(tmp_path, [-30.0, 30.0])
+    plan.write_text('rig = "rig.toml"\n' + plan.read_text(), encoding="utf-8")
+    assert main(["campaign", "run", "--config", str(plan), "--yes", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [v["angle_deg"] for v in out["views"]] == [-30.0, 30.0]
+    assert all(set(v["runs"].values()) == {"complete"} for v in out["views"])
+    assert main(["campaign", "status", "--config", str(plan), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["pending"] == []
+    layout = CampaignLayout(tmp_path)
+    for angle in (-30.0, 30.0):
+        with open_run(layout.run_path(angle, "forced")) as f:
+            assert f.attrs["view_angle_deg"] == angle and f["camera/frames"].shape == (100, 256, 256)
+            assert f["daq/pressure_pa"].shape[1] == 3 and f["camera"].attrs["dropped_frames"] == 0
+            assert f["forcing"].attrs["condition"] == "hot"
+        assert inspect_run(layout.tuning_dir / f"hot_view_{angle:+06.1f}.h5").status == "complete"
+        assert load_setting(layout.tuning_dir / f"setting_view_{angle:+06.1f}.toml").condition == "hot"
+    log = layout.log_path.read_text()
+    assert log.count("step: view ") == 2 and log.count("shutdown complete") == 2

@@ -1,5 +1,9 @@
 """Every interlock trips the emergency stop with its reason, and the fuel is off within 0.5 s of
-simulated time, on the wire-level simulated rig (faults injected in the emulators and the rig model)."""
+simulated time, on the wire-level simulated rig (faults injected in the emulators and the rig model).
+
+"Off" is the physical fuel flow of the rig model: the solenoid cuts it to exactly zero when its relay
+drops out (``tests/test_rig_model.py``), a watchdog time after the last heartbeat edge; the bench's
+relay has a 0.4 s watchdog, so that happens within 0.5 s of any trip whatever the fuel MFC does."""
 
 from __future__ import annotations
 
@@ -15,8 +19,8 @@ BUS = "alicat:sim://alicat"
 
 @pytest.fixture(scope="module")
 def bench():
-    # a slow clock: the 0.5 s deadline is 125 ms of real time for the threads on a loaded machine
-    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=0.5, hot_run_max_s=10.0)) as b:
+    # a slow clock: the 0.4 s watchdog is 100 ms of real time for the heartbeat on a loaded machine
+    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=0.4, hot_run_max_s=10.0)) as b:
         yield b
 
 
@@ -92,10 +96,11 @@ def test_interlock_trips_and_fuel_is_off_within_half_a_second(bench, tmp_path, f
     else:
         assert zero.ok and zero.time_s - report.trip_time_s <= 0.5
         assert model.flows["fuel"].setpoint_slpm == 0.0
-    # the heartbeat stops at once (at most one more edge): the relay drops out its watchdog time later
+    # the heartbeat stops at once (at most one more edge): the relay drops out its watchdog time later,
+    # and from that moment no fuel flows (the solenoid is in the fuel line)
     wait_until(bench, lambda: not model.solenoid_open(), 1.0)
-    solenoid = bench.rig.solenoid
-    dropout_s = model.relay.last_rising_s + model.relay.timeout_s
-    assert dropout_s - report.trip_time_s <= solenoid.watchdog_timeout_s + solenoid.heartbeat_period_s
-    wait_until(bench, lambda: model.fuel_slpm() < 0.25 and model.air_slpm() > 50.0, 3.0)
+    dropout_s = model.relay.closed_since(model.now())
+    assert dropout_s - report.trip_time_s <= 0.5
+    assert model.fuel_slpm() == 0.0 and model.flows["fuel"].flow_slpm == 0.0
+    wait_until(bench, lambda: model.air_slpm() > 50.0, 3.0)  # air left on to purge
     assert not model.flame_lit
