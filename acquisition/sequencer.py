@@ -218,22 +218,14 @@ class Acquisition:
         }
         if kind.startswith("calibration"):
             return RunRequest(kind, plan.calibration.images, plan.calibration.frame_rate_hz, **common)
+        section = getattr(plan, kind)  # dark, background, unforced, forced
         if kind in ("dark", "background"):
-            section = getattr(plan, kind)
             return RunRequest(kind, section.frames, section.frame_rate_hz, **common)
-        if kind == "unforced":
-            return RunRequest(
-                kind,
-                plan.unforced.frames,
-                plan.unforced.frame_rate_hz,
-                pressure_sample_rate_hz=plan.forced.pressure_sample_rate_hz,
-                pressure_channels=tuple(plan.forced.pressure_channels),
-                **common,
-            )
+        # hot runs record the pressures too (the forced run's channels and rate), for the frame times
         return RunRequest(
             kind,
-            plan.forced.frames,
-            plan.forced.frame_rate_hz,
+            section.frames,
+            section.frame_rate_hz,
             pressure_sample_rate_hz=plan.forced.pressure_sample_rate_hz,
             pressure_channels=tuple(plan.forced.pressure_channels),
             **common,

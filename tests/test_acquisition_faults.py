@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import h5py
 import pytest
-from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
+from sequencer_support import PLAN_TOML, fast_rig, sim_bench, wait_until, write_plan
 
 from acquisition.forcing_setting import ChannelSetting, ForcingSetting, apply_setting, save_setting
 from acquisition.plan import load_plan
@@ -110,24 +110,16 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
     assert log == ""  # the campaign log belongs to the CLI; the library logs through logging
 
 
-def test_mfc_stops_answering_mid_run(bench, tmp_path):
-    hook, acq = fault_until_trip(
-        bench, "unforced: record", lambda: bench.device(BUS).inject("C", "silence", count=None)
-    )
-    with pytest.raises(CtcError, match="lost communication with mfc.fuel"):
+@pytest.mark.parametrize(
+    ("step", "unit", "fault", "name", "kind"),
+    [("unforced: record", "C", "silence", "fuel", "unforced"), ("forced: record", "B", "garbled", "air2", "forced")],
+    ids=["mfc-stops-answering", "mfc-replies-garbage"],
+)
+def test_mfc_fault_mid_run(bench, tmp_path, step, unit, fault, name, kind):
+    hook, acq = fault_until_trip(bench, step, lambda: bench.device(BUS).inject(unit, fault, count=None))
+    with pytest.raises(CtcError, match=f"lost communication with mfc.{name}"):
         run_view(bench, tmp_path, hook, acq=acq)
-    assert "lost communication with mfc.fuel" in aborted_reason(tmp_path, "unforced")
-    bench.device(BUS).clear_faults()
-    assert_safe(bench)
-
-
-def test_mfc_replies_garbage_mid_run(bench, tmp_path):
-    hook, acq = fault_until_trip(
-        bench, "forced: record", lambda: bench.device(BUS).inject("B", "garbled", count=None)
-    )
-    with pytest.raises(CtcError, match="lost communication with mfc.air2"):
-        run_view(bench, tmp_path, hook, acq=acq)
-    assert "mfc.air2" in aborted_reason(tmp_path, "forced")
+    assert f"lost communication with mfc.{name}" in aborted_reason(tmp_path, kind)
     bench.device(BUS).clear_faults()
     assert_safe(bench)
 
@@ -230,8 +222,6 @@ def test_pressure_recorder_feeds_the_interlock_and_reads_the_driven_field(bench)
 
 
 def test_every_run_kind_with_its_prompts_in_order(bench, tmp_path):
-    from sequencer_support import PLAN_TOML
-
     from acquisition.prompts import AutoPrompter
 
     text = PLAN_TOML.format(views="{angle_deg = 20.0}").replace("images = 3", "images = 3\nrepeat = true")
@@ -267,3 +257,21 @@ def test_forced_run_with_a_saved_setting_and_no_retune(bench, tmp_path):
         assert f["forcing"].attrs["spin_ratio"] == 0.9 and f["forcing"].attrs["condition"] == "cold"
     assert not (CampaignLayout(tmp_path).tuning_dir / "hot_view_-030.0.h5").exists()  # not re-tuned
     assert not any(o.output_on for o in bench.device("tga1244").outputs().values())
+
+
+def test_saved_cold_setting_is_re_tuned_hot_to_its_own_target(bench, tmp_path):
+    cold = saved_setting(0.6).model_copy(update={"target_sr": 0.5, "target_amplitude_pa": 300.0})
+    save_setting(tmp_path / "cold.toml", cold)
+    text = PLAN_TOML.format(views='{angle_deg = 10.0, runs = ["forced"]}') + 'setting = "cold.toml"\n'
+    (tmp_path / "campaign.toml").write_text(text, encoding="utf-8")
+    plan = load_plan(tmp_path / "campaign.toml")
+    result = bench.acquisition(plan, tmp_path).run_view(plan.views[0])
+    assert result.runs == {"forced": "complete"}
+    layout = CampaignLayout(tmp_path)
+    with open_run(layout.run_path(10.0, "forced")) as f:
+        forcing = f["forcing"].attrs
+        assert forcing["condition"] == "hot" and forcing["converged"]
+        assert forcing["target_sr"] == 0.5 and forcing["target_amplitude_pa"] == 300.0
+        assert abs(forcing["spin_ratio"] - 0.5) <= 0.03 and abs(forcing["amplitude_pa"] - 300.0) <= 15.0
+    with open_run(layout.tuning_dir / "hot_view_+010.0.h5") as f:
+        assert f["forcing"].attrs["target_sr"] == 0.5 and f.attrs["view_angle_deg"] == 10.0
