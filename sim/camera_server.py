@@ -134,9 +134,13 @@ class SimCamera:
         lists: SimCameraLists | None = None,
         trigger_delay_s: float = 0.0,
         seed: int = 0,
+        on_trigger: Callable[[float], object] | None = None,
     ) -> None:
         self._clock = clock
         self._source = frame_source
+        self.on_trigger = on_trigger
+        """Called with the time of every trigger edge the camera receives: what its trigger output
+        (``camera.start_out_port``) drives, the DAQ's start trigger when ``sync_master = "camera"``."""
         self.lists = lists or SimCameraLists()
         self.trigger_delay_s = trigger_delay_s
         """Time from the trigger edge to the start of the first exposure (camera latency)."""
@@ -235,12 +239,14 @@ class SimCamera:
 
     def trigger(self, time_s: float | None = None) -> None:
         """The trigger edge (software or TTL) at ``time_s`` on the simulated clock (default: now)."""
+        t0 = self._clock.now() if time_s is None else float(time_s)
+        if self.on_trigger is not None:
+            self.on_trigger(t0)
         with self._lock:
             if self._status != "RECREADY" or self._settings is None:
                 return  # like the real camera: a trigger outside RECREADY is ignored
             n = int(self._settings["frame_count"])
             slots = [k for k in range(n + len(self._drop_slots)) if k not in self._drop_slots][:n]
-            t0 = self._clock.now() if time_s is None else float(time_s)
             rate = float(self._settings["frame_rate_hz"])
             rec = _Recording(self._settings, t0, np.asarray(slots, dtype=np.int64))
             rec.exposure_start_s = t0 + self.trigger_delay_s + rec.slots / rate

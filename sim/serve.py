@@ -264,15 +264,7 @@ def start_daq(ctx: ServeContext) -> None:
     daq.register(ctx.link, prefix="daq")
     ctx.devices["daq"] = daq
     if camera is not None and rig.camera.sync_master == "camera":
-
-        def camera_trigger(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
-            t_s = params.get("time_s")
-            t_s = model.clock.now() if t_s is None else float(t_s)
-            camera.trigger(t_s)
-            daq.fire_trigger(t_s)  # the camera's trigger output is wired to the DAQ's start trigger
-            return None, b""
-
-        ctx.link.register("camera.trigger", camera_trigger)
+        camera.on_trigger = daq.fire_trigger  # the camera's trigger output is wired to the DAQ's start trigger
     host, port = ctx.link.address
     ctx.set("daq.endpoint", f"{host}:{port}")
 

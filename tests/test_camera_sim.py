@@ -177,3 +177,20 @@ def test_open_camera_by_config(sim_rig):
             open_camera(sim_rig.camera)
     finally:
         server.close()
+
+
+def test_camera_master_trigger_starts_the_daq(sim_rig):
+    """``sync_master = "camera"``: the camera's trigger output fires the DAQ's start trigger."""
+    from ctc.clock import ScaledClock
+    from sim.serve import serving
+
+    rig = sim_rig.model_copy(update={"camera": sim_rig.camera.model_copy(update={"sync_master": "camera"})})
+    with serving(rig, ScaledClock(10.0)) as services:
+        daq, camera = services.devices["daq"], services.devices["camera"]
+        daq.configure(["ai0"], 51200.0, 512, rig.daq.start_trigger)
+        daq.start()
+        assert daq.status()["trigger_time_s"] is None  # armed, waiting for its trigger
+        client = SimLinkClient(*services.link.address)
+        client.call("camera.trigger", {"time_s": 12.5})
+        client.close()
+        assert daq.status()["trigger_time_s"] == 12.5 and camera.on_trigger == daq.fire_trigger
