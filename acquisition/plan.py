@@ -82,10 +82,16 @@ class ForcedRun(Section):
         default_factory=lambda: ["P1", "P2", "P3"], description="sensor names recorded with the frames"
     )
     freq_hz: PositiveFloat = 955.0
-    target_spin_ratio: float | None = Field(1.0, ge=-1.0, le=1.0, description="tune to this first")
+    target_spin_ratio: float | None = Field(
+        1.0, ge=-1.0, le=1.0, description="tuned to with the flame lit before the run (without a setting)"
+    )
     amplitude_pa: PositiveFloat = 400.0
-    setting: str | None = Field(None, description="a saved tuned forcing setting (file) instead of a target")
-    retune_hot: bool = True
+    setting: str | None = Field(
+        None,
+        description="a saved forcing setting (TOML from `ctc tune-forcing`, relative to the plan); it is "
+        "re-tuned hot to its own target unless retune_hot = false",
+    )
+    retune_hot: bool = Field(True, description="tune again with the flame lit (false: apply the setting as is)")
 
     @model_validator(mode="after")
     def _forcing_source(self) -> ForcedRun:
