@@ -4,7 +4,7 @@ A plan names its rig (``rig = "RIG.toml"``, relative to the plan; or ``--rig``/`
 line), the views (angles in degrees) and the runs each view records. Defaults are the thesis's: 50
 calibration images; unforced 1000 frames at 100 Hz; forced 20000 frames at 10 kHz with pressure at
 51.2 kHz. :func:`check_plan_against_rig` checks the plan against the rig's camera capability table and
-hinge range before any device is touched.
+hinge range, the DAQ, the hot-run limit and the flow limits before any device is touched.
 
 The campaign directory is the folder holding the plan (``CAMPAIGN/campaign.toml``; see
 :mod:`ctc.layout`).
@@ -17,10 +17,11 @@ from typing import Literal
 
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
+from acquisition.flows import compute_setpoints
 from ctc.config import RigConfig
 from ctc.config.base import Section
 from ctc.config.loader import parse_toml, read_text, validate
-from ctc.errors import ConfigError
+from ctc.errors import ConfigError, SafetyError
 
 
 class PlateSpec(Section):
@@ -81,10 +82,16 @@ class ForcedRun(Section):
         default_factory=lambda: ["P1", "P2", "P3"], description="sensor names recorded with the frames"
     )
     freq_hz: PositiveFloat = 955.0
-    target_spin_ratio: float | None = Field(1.0, ge=-1.0, le=1.0, description="tune to this first")
+    target_spin_ratio: float | None = Field(
+        1.0, ge=-1.0, le=1.0, description="tuned to with the flame lit before the run (without a setting)"
+    )
     amplitude_pa: PositiveFloat = 400.0
-    setting: str | None = Field(None, description="a saved tuned forcing setting (file) instead of a target")
-    retune_hot: bool = True
+    setting: str | None = Field(
+        None,
+        description="a saved forcing setting (TOML from `ctc tune-forcing`, relative to the plan); it is "
+        "re-tuned hot to its own target unless retune_hot = false",
+    )
+    retune_hot: bool = Field(True, description="tune again with the flame lit (false: apply the setting as is)")
 
     @model_validator(mode="after")
     def _forcing_source(self) -> ForcedRun:
@@ -194,6 +201,18 @@ def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "ca
                 f"forced.pressure_sample_rate_hz = {plan.forced.pressure_sample_rate_hz:g}: "
                 f"above the DAQ's {rig.daq.sample_rate_hz:g}"
             )
+    for key in ("unforced", "forced"):
+        run = runs[key]
+        duration_s = run.frames / run.frame_rate_hz
+        if run.enabled and duration_s > rig.safety.hot_run_max_s:
+            problems.append(
+                f"{key}.frames = {run.frames}: {duration_s:g} s at {run.frame_rate_hz:g} Hz is longer than the "
+                f"hot-run limit safety.hot_run_max_s = {rig.safety.hot_run_max_s:g} s"
+            )
+    try:
+        compute_setpoints(rig, plan.flow.velocity_m_s, plan.flow.phi)
+    except SafetyError as exc:
+        problems.append(f"flow (velocity_m_s = {plan.flow.velocity_m_s:g}, phi = {plan.flow.phi:g}): {exc}")
     if problems:
         raise ConfigError("\n".join(f"{source}: {p}" for p in problems))
 

@@ -50,6 +50,8 @@ class KuliteChain:
         if not sensors:
             raise ConfigError("sensors: at least one pressure sensor is needed")
         self.sensors = tuple(sensors)
+        if any(s.phase_correction_deg for s in self.sensors):
+            import scipy.signal  # noqa: F401  (now, not in the middle of a recording)
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -31,6 +31,7 @@ Simlink methods (params -> result; binary payloads little-endian):
 ``camera.read``              {first, count} -> payload uint16 (count, rows, cols)
 ``camera.exposures``         -> {"gate_s": shutter}, payload float64 exposure start times
 ``camera.drop_slots``        {"slots": [k, ...]}: exposure slots the camera will miss
+``camera.stop``              end a recording now (back to LIVE; frames exposed so far stay in memory)
 ===========================  ==============================================================
 """
 
@@ -133,9 +134,13 @@ class SimCamera:
         lists: SimCameraLists | None = None,
         trigger_delay_s: float = 0.0,
         seed: int = 0,
+        on_trigger: Callable[[float], object] | None = None,
     ) -> None:
         self._clock = clock
         self._source = frame_source
+        self.on_trigger = on_trigger
+        """Called with the time of every trigger edge the camera receives: what its trigger output
+        (``camera.start_out_port``) drives, the DAQ's start trigger when ``sync_master = "camera"``."""
         self.lists = lists or SimCameraLists()
         self.trigger_delay_s = trigger_delay_s
         """Time from the trigger edge to the start of the first exposure (camera latency)."""
@@ -168,7 +173,29 @@ class SimCamera:
                     raise RuntimeError(f"PDC error 14: camera mode error (status {current})")
             elif status != "LIVE":
                 raise RuntimeError(f"PDC error 5: illegal status {status!r}")
+            elif current in ("RECREADY", "REC"):
+                self._end_recording()
             self._status = status
+
+    def stop(self) -> None:
+        """``PDC_SetStatus(LIVE)`` during a recording: it ends now (see :meth:`_end_recording`)."""
+        self.set_status("LIVE")
+
+    def _end_recording(self) -> None:
+        """Keep only the frames whose exposure has ended by now; an armed camera forgets its arming."""
+        rec = self._recording
+        if rec is None:
+            return
+        if self._status == "RECREADY":
+            self._recording = None
+            return
+        done = rec.exposure_start_s + float(rec.settings["shutter_s"]) <= self._clock.now()
+        if not done.any():
+            self._recording = None
+            return
+        rec.slots = rec.slots[done]
+        rec.exposure_start_s = rec.exposure_start_s[done]
+        log.info("sim camera stopped: %d frames kept", len(rec.slots))
 
     def configure(self, settings: dict[str, Any]) -> None:
         lists = self.lists
@@ -212,12 +239,14 @@ class SimCamera:
 
     def trigger(self, time_s: float | None = None) -> None:
         """The trigger edge (software or TTL) at ``time_s`` on the simulated clock (default: now)."""
+        t0 = self._clock.now() if time_s is None else float(time_s)
+        if self.on_trigger is not None:
+            self.on_trigger(t0)
         with self._lock:
             if self._status != "RECREADY" or self._settings is None:
                 return  # like the real camera: a trigger outside RECREADY is ignored
             n = int(self._settings["frame_count"])
             slots = [k for k in range(n + len(self._drop_slots)) if k not in self._drop_slots][:n]
-            t0 = self._clock.now() if time_s is None else float(time_s)
             rate = float(self._settings["frame_rate_hz"])
             rec = _Recording(self._settings, t0, np.asarray(slots, dtype=np.int64))
             rec.exposure_start_s = t0 + self.trigger_delay_s + rec.slots / rate
@@ -311,6 +340,7 @@ def serve_camera(server: SimLinkServer, camera: SimCamera) -> None:
         "camera.read": read,
         "camera.exposures": exposures,
         "camera.drop_slots": lambda p, b: (camera.drop_slots(p.get("slots", [])), b""),
+        "camera.stop": lambda p, b: (camera.stop(), b""),
     }
     for name, handler in methods.items():
         server.register(name, handler)

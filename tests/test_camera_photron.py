@@ -244,6 +244,25 @@ def test_trigger_mode_changed_only_in_live(mocker):
     assert seen == [pdc.STATUS_LIVE]
 
 
+def test_stop_ends_a_recording_with_set_status_live(mocker):
+    fake = FakePdc(mocker, recording_polls=1000)  # a long recording, still running when the stop comes
+    camera = _camera(fake)
+    camera.connect()
+    camera.configure(SETTINGS)
+    camera.arm()
+    camera.trigger()
+    camera.status()  # the trigger arrived: REC
+    assert fake.status == pdc.STATUS_REC
+    camera.stop()
+    calls = [(n, a) for n, a in fake.calls() if n != "PDC_GetStatus"]
+    assert calls[-3:] == [
+        ("PDC_SetRecReady", (7,)),
+        ("PDC_TriggerIn", (7,)),
+        ("PDC_SetStatus", (7, pdc.STATUS_LIVE)),
+    ]
+    assert fake.status == pdc.STATUS_LIVE
+
+
 def test_manual_mode_external_trigger_and_camera_master(mocker):
     fake = FakePdc(mocker)
     camera = _camera(fake, sync_master="camera", trigger_edge="falling", trigger_in_port=2, start_out_port=3)

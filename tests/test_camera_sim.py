@@ -131,6 +131,29 @@ def test_external_trigger_at_a_given_time(rig):
     assert int(frames[0][0, 0, 0]) == expected
 
 
+def test_stop_ends_a_recording_and_keeps_the_frames_exposed(rig):
+    clock, sim, camera, server = rig
+    camera.configure(CameraSettings(**{**SETTINGS.__dict__, "frame_count": 1000}))  # 0.1 s recording
+    camera.arm()
+    camera.trigger()
+    clock.advance(0.00203)  # 21 exposures begun, 20 of them over (50 us gates)
+    assert camera.status() == "REC"
+    camera.stop()
+    assert camera.status() == "LIVE" and sim.status() == "LIVE"
+    starts, _ = sim.exposures()
+    assert len(starts) == 20  # the exposure pulses end with the recording
+    clock.advance(1.0)
+    assert len(sim.exposures()[0]) == 20
+    sim.set_status("PLAYBACK")
+    assert sim.frame_info()["recorded"] == 20
+    # an armed camera stops waiting for its trigger: a later edge starts nothing
+    sim.set_status("LIVE")
+    camera.arm()
+    camera.stop()
+    sim.trigger()
+    assert camera.status() == "LIVE" and len(sim.exposures()[0]) == 0
+
+
 def test_endpoint_parsing():
     assert parse_endpoint("tcp://127.0.0.1:5005") == ("127.0.0.1", 5005)
     with pytest.raises(CameraError, match="expected tcp://HOST:PORT"):
@@ -154,3 +177,20 @@ def test_open_camera_by_config(sim_rig):
             open_camera(sim_rig.camera)
     finally:
         server.close()
+
+
+def test_camera_master_trigger_starts_the_daq(sim_rig):
+    """``sync_master = "camera"``: the camera's trigger output fires the DAQ's start trigger."""
+    from ctc.clock import ScaledClock
+    from sim.serve import serving
+
+    rig = sim_rig.model_copy(update={"camera": sim_rig.camera.model_copy(update={"sync_master": "camera"})})
+    with serving(rig, ScaledClock(10.0)) as services:
+        daq, camera = services.devices["daq"], services.devices["camera"]
+        daq.configure(["ai0"], 51200.0, 512, rig.daq.start_trigger)
+        daq.start()
+        assert daq.status()["trigger_time_s"] is None  # armed, waiting for its trigger
+        client = SimLinkClient(*services.link.address)
+        client.call("camera.trigger", {"time_s": 12.5})
+        client.close()
+        assert daq.status()["trigger_time_s"] == 12.5 and camera.on_trigger == daq.fire_trigger

@@ -66,7 +66,7 @@ def test_gas_names_are_case_insensitive_and_canonicalised():
             "bad.toml: daq: sample_rate_hz = 100.0 is outside 1651.6..51200",
         ),
         (('unit_id = "C"', 'unit_id = "c"'), "mfc.fuel.unit_id = 'c'"),
-        (("heartbeat_period_s = 0.1", "heartbeat_period_s = 0.9"), "must be shorter than watchdog"),
+        (("heartbeat_period_s = 0.1", "heartbeat_period_s = 1.5"), "must be shorter than watchdog"),
         (('name = "P3"', 'name = "P2"'), "sensor names repeat"),
         (("channels = [1, 2, 3, 4]", "channels = [1, 2, 3, 5]"), "each must be a distinct fgen channel 1..4"),
     ],

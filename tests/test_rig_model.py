@@ -53,8 +53,32 @@ def test_fuel_flows_only_through_an_energised_relay(model):
     assert model.solenoid_open() and model.fuel_slpm() == pytest.approx(25.0, rel=1e-3)
     model.clock.advance(model.relay.timeout_s + 0.01)  # heartbeat stops
     assert not model.solenoid_open() and model.relay.dropouts == 1
-    model.clock.advance(5.0)
-    assert model.fuel_slpm() == pytest.approx(0.0, abs=1e-3)
+    assert model.fuel_slpm() == 0.0  # the solenoid is in the fuel line: no lag
+
+
+def test_closed_solenoid_cuts_the_fuel_at_the_drop_out_not_through_the_valve_lag(model):
+    fuel = model.flows["fuel"]
+    fuel.tau_s = 1.0  # a slow controller valve: its lag would take seconds
+    fuel.set_setpoint(model.now(), 20.0)
+    for _ in range(100):
+        model.write_heartbeat(True)
+        model.clock.advance(0.05)
+        model.write_heartbeat(False)
+        model.clock.advance(0.05)
+    assert model.fuel_slpm() == pytest.approx(20.0, rel=1e-3)
+    last_edge = model.relay.last_rising_s
+    total_before = fuel.totalizer_sl
+    model.clock.advance(5.0)  # no heartbeat: the relay dropped out at last_edge + timeout
+    assert model.fuel_slpm() == 0.0
+    dropout = last_edge + model.relay.timeout_s
+    assert model.relay.closed_since(model.now()) == pytest.approx(dropout)
+    # the totalizer counts the fuel that flowed until the drop-out (the setpoint never changed), no more
+    flowed_sl = 20.0 * (dropout - (model.now() - 5.0)) / 60.0
+    assert fuel.totalizer_sl - total_before == pytest.approx(flowed_sl, rel=1e-3)
+    fuel.set_setpoint(model.now(), 0.0)  # once opened again the flow starts from zero
+    model.write_heartbeat(True)
+    model.clock.advance(0.05)
+    assert 0.0 <= model.fuel_slpm() < 1e-9
 
 
 def test_combustion_figures_and_flame(model):
@@ -63,7 +87,7 @@ def test_combustion_figures_and_flame(model):
     model.clock.advance(10.0)
     assert not model.ignite()  # no fuel
     model.flows["fuel"].flow_slpm = 24.96  # as if the solenoid were open
-    model.flows["fuel"].supply_open = None
+    model.flows["fuel"].supply_closed_since = None
     model.flows["fuel"].set_setpoint(model.now(), 24.96)
     assert model.phi() == pytest.approx(0.95, rel=0.01)
     assert model.bulk_velocity_m_s() == pytest.approx(18.0, rel=0.01)

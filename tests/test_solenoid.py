@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture
 def live(sim_rig):
-    """The default simulated rig in real time (watchdog 0.5 s, heartbeat 0.1 s)."""
+    """The default simulated rig in real time (watchdog 1 s, heartbeat 0.1 s)."""
     with running_sim_rig(sim_rig, SystemClock()) as (rig, model):
         yield rig, model
 
@@ -42,11 +42,11 @@ def test_heartbeat_holds_the_relay_and_close_drops_it(live):
     assert not model.solenoid_open()
     solenoid.open()
     _wait(model.solenoid_open, 0.5)
-    time.sleep(1.0)  # twice the watchdog time: the heartbeat keeps it energised
+    time.sleep(1.5 * rig.solenoid.watchdog_timeout_s)  # longer than the watchdog: the heartbeat holds it
     assert model.solenoid_open() and model.relay.dropouts == 0 and solenoid.is_open
     solenoid.close()
     assert not solenoid.is_open
-    elapsed = _wait(lambda: not model.solenoid_open(), 1.0)
+    elapsed = _wait(lambda: not model.solenoid_open(), 2.0)
     assert elapsed <= rig.solenoid.watchdog_timeout_s + 0.05
     line.close()
 
@@ -61,7 +61,7 @@ def test_close_works_after_the_heartbeat_died(live):
     _wait(lambda: not solenoid.is_open, 1.0)
     assert isinstance(solenoid.fault, DigitalLineError)
     solenoid.close()  # must not raise although the line is gone
-    _wait(lambda: not model.solenoid_open(), 1.0)
+    _wait(lambda: not model.solenoid_open(), 2.0)
 
 
 def test_wrong_line_name_is_an_error(live):

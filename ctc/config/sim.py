@@ -17,7 +17,11 @@ class Sim(Section):
     """Simulated-rig settings. A rig file with this section is a simulated rig."""
 
     seed: int = Field(2018, ge=0, description="seed of every random choice of the simulator")
-    clock_speed: PositiveFloat = Field(20.0, description="simulated seconds per real second")
+    clock_speed: PositiveFloat = Field(
+        10.0,
+        description="simulated seconds per real second (the relay's watchdog runs in simulated time: keep "
+        "solenoid.watchdog_timeout_s / clock_speed at 0.1 s of real time or more)",
+    )
     link: str = Field(
         "sim://simlink",
         description="simulator link (SimLinkServer) of devices without a wire of their own: 'host:port' of a "

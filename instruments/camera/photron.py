@@ -289,6 +289,11 @@ class PhotronCamera:
             )
         self._call("PDC_TriggerIn", self.device_no)
 
+    def stop(self) -> None:
+        """``PDC_SetStatus(LIVE)``: ends a recording (or an armed wait for the trigger) at once."""
+        self._set_status(pdc.STATUS_LIVE)
+        log.info("Photron camera: recording stopped (LIVE)")
+
     def wait_recorded(self, timeout_s: float) -> RecordingInfo:
         """Poll until the recording ends, then switch to PLAYBACK and read the memory's frame info."""
         settings = self._require_settings()

@@ -132,6 +132,11 @@ class SimulatedCamera:
             done += count
         return done
 
+    def stop(self) -> None:
+        """End any recording now (``camera.stop``); the camera returns to LIVE."""
+        self._call("camera.stop")
+        self._recording = None
+
     def close(self) -> None:
         try:
             if self.status() != "LIVE":
