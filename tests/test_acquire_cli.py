@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from sequencer_support import PLAN_TOML, fast_rig, rig_toml, sim_bench, wait_until, write_plan
 
@@ -179,3 +180,12 @@ def test_campaign_run_end_to_end_on_the_in_process_simulated_rig(tmp_path, capsy
         assert load_setting(layout.tuning_dir / f"setting_view_{angle:+06.1f}.toml").condition == "hot"
     log = layout.log_path.read_text()
     assert log.count("step: view ") == 2 and log.count("shutdown complete") == 2
+    # --yes hands the prompts to the simulated operator: the plate was inserted for the calibration
+    # runs (bright dots on a dark plate) and the camera moved to each view angle (the images differ)
+    plates = []
+    for angle in (-30.0, 30.0):
+        with open_run(layout.run_path(angle, "calibration")) as f:
+            mean = f["camera/frames"][...].mean(axis=0)
+        assert np.percentile(mean, 99) > 4 * max(np.median(mean), 1.0)
+        plates.append(mean)
+    assert not np.allclose(plates[0], plates[1], rtol=0.05, atol=5.0)

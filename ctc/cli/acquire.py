@@ -2,19 +2,20 @@
 
 Also the shared machinery of ``ctc campaign run``: the rig is chosen by ``--rig``/``--sim`` or the
 plan's ``rig`` key; the plan is checked against the rig before any device is touched; ``--yes``
-(answer every prompt with its default) is refused unless every device is simulated.
+hands the prompts to the simulated operator (``sim.operator``: it moves the simulated camera and
+plate as the prompts ask, and answers with the default) and is refused unless every device is simulated.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from acquisition.campaign_log import campaign_log
 from acquisition.plan import CampaignPlan, check_plan_against_rig, load_plan, resolve_rig_path
-from acquisition.prompts import AutoPrompter, ConsolePrompter, Prompter
+from acquisition.prompts import ConsolePrompter, Prompter
 from acquisition.sequencer import Acquisition
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
 from ctc.cli.live import rig_clock
@@ -23,6 +24,7 @@ from ctc.config import RigConfig, default_sim_rig_path, load_rig
 from ctc.config.loader import read_text
 from ctc.errors import ConfigError, SafetyError
 from ctc.layout import CampaignLayout
+from sim.operator import SimulatedOperator
 
 
 def add_acquire_options(parser: argparse.ArgumentParser) -> None:
@@ -32,7 +34,7 @@ def add_acquire_options(parser: argparse.ArgumentParser) -> None:
     )
     add_rig_options(parser, required=False)
     parser.add_argument(
-        "--yes", action="store_true", help="answer every prompt with its default (simulated rigs only)"
+        "--yes", action="store_true", help="unattended: the simulated operator does every prompt (simulated rigs only)"
     )
     parser.add_argument("--overwrite", action="store_true", help="record complete runs again (default: skip)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -66,10 +68,16 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
         raise SafetyError(
             "--yes is refused on a real rig (it has no [sim] table): a hot rig is watched at all times"
         )
-    prompter: Prompter = AutoPrompter() if args.yes else ConsolePrompter()
     clock = rig_clock(rig)
     layout = CampaignLayout(args.config.parent)
-    with campaign_log(layout.log_path), rig_devices(rig, clock) as (live, devices):
+    with ExitStack() as stack:
+        stack.enter_context(campaign_log(layout.log_path))
+        live, devices = stack.enter_context(rig_devices(rig, clock))
+        prompter: Prompter = ConsolePrompter()
+        if args.yes:  # the simulated operator's hands move the simulated camera and plate
+            operator = SimulatedOperator.connect(live.sim.link)
+            stack.callback(operator.close)
+            prompter = operator
         acquisition = Acquisition(
             plan,
             args.config.parent,
