@@ -121,6 +121,8 @@ class _Recording:
     slots: np.ndarray
     """Exposure slot index of each stored frame."""
     exposure_start_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    captured: Callable[[int, int], np.ndarray] | None = None
+    """``render(first, count)`` of frames whose scene was taken when they were exposed (see ``capture``)."""
 
 
 class SimCamera:
@@ -135,9 +137,13 @@ class SimCamera:
         trigger_delay_s: float = 0.0,
         seed: int = 0,
         on_trigger: Callable[[float], object] | None = None,
+        capture: Callable[[np.ndarray], Callable[[int, int], np.ndarray] | None] | None = None,
     ) -> None:
         self._clock = clock
         self._source = frame_source
+        self._capture = capture
+        """Optional: called at the trigger with the frames' exposure centre times; returns the recording's
+        ``render(first, count)`` (the scene as it is when exposed), or None to render at readout."""
         self.on_trigger = on_trigger
         """Called with the time of every trigger edge the camera receives: what its trigger output
         (``camera.start_out_port``) drives, the DAQ's start trigger when ``sync_master = "camera"``."""
@@ -250,6 +256,8 @@ class SimCamera:
             rate = float(self._settings["frame_rate_hz"])
             rec = _Recording(self._settings, t0, np.asarray(slots, dtype=np.int64))
             rec.exposure_start_s = t0 + self.trigger_delay_s + rec.slots / rate
+            if self._capture is not None:
+                rec.captured = self._capture(rec.exposure_start_s + float(self._settings["shutter_s"]) / 2)
             self._recording = rec
             self._status = "REC"
             log.debug("sim camera triggered at %.6f s: %d frames", t0, n)
@@ -293,8 +301,11 @@ class SimCamera:
             raise RuntimeError(f"PDC error 13: frames {first}..{first + count - 1} outside 0..{n - 1}")
         times = self.frame_centre_times_s()[first : first + count]
         shape = (int(rec.settings["rows"]), int(rec.settings["cols"]))
-        source = self._source or DarkFrames(shape, seed=self._seed + first)
-        frames = np.asarray(source(times))
+        if rec.captured is not None:
+            frames = np.asarray(rec.captured(first, count))
+        else:
+            source = self._source or DarkFrames(shape, seed=self._seed + first)
+            frames = np.asarray(source(times))
         if frames.shape != (count, *shape):
             raise RuntimeError(f"frame source returned {frames.shape}, camera is set to {(count, *shape)}")
         limit = 2 ** int(rec.settings["bit_depth"]) - 1

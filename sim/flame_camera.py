@@ -428,6 +428,8 @@ class FlameFrames:
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
         self._images: dict[tuple, np.ndarray] = {}
+        self.cached_views = 4
+        """How many (view, frame shape, frequency) sets of basis images are kept rendered."""
         self.truth_log: list[TruthRecord] = []
         """Every lit frame served, in order: the simulator's truth, for scoring reconstructions."""
 
@@ -448,7 +450,7 @@ class FlameFrames:
                 camera = tabulated(view_camera(self.rig, view_angle_deg, shape))
                 basis = self.flame.basis(self.grid, freq_hz)
                 images = render_basis(basis, self.grid, camera, reflection_fraction=self.reflection_fraction)
-                if len(self._images) >= 4:
+                if len(self._images) >= self.cached_views:
                     self._images.pop(next(iter(self._images)))
                 self._images[key] = images * self.counts_per_emission
             return self._images[key]
@@ -459,15 +461,32 @@ class FlameFrames:
         images = self.basis_images(self.view_angle_deg(), shape, freq)
         return images[0] + np.tensordot(coeffs.astype(np.float32), images[1:], axes=1)
 
-    def __call__(self, times_s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    def capture(self, times_s: np.ndarray, shape: tuple[int, int]) -> Callable[[int, int], np.ndarray]:
+        """Expose frames at ``times_s`` now; returns ``render(first, count)`` for the readout.
+
+        The flame's state (lit or not, the coefficients, the view angle) is taken when the frames are
+        exposed, as on a real camera: a flame put out while the frames download does not darken them.
+        """
         shape = (int(shape[0]), int(shape[1]))
         t = np.asarray(times_s, dtype=np.float64).reshape(-1)
-        if not self.flame_lit():
-            dark = np.zeros((N_BASIS, *shape), np.float32)
-            return frames_from_basis(dark, np.zeros((t.size, N_BASIS - 1)), self.noise, self._rng)
-        coeffs, freq = self.coefficients(t)
+        lit = self.flame_lit()
+        coeffs, freq = self.coefficients(t) if lit else (np.zeros((t.size, N_BASIS - 1)), 0.0)
         angle = self.view_angle_deg()
-        images = self.basis_images(angle, shape, freq)
-        with self._lock:
-            self.truth_log.append(TruthRecord(angle, t.copy(), coeffs, freq))
-            return frames_from_basis(images, coeffs, self.noise, self._rng)
+        if lit:
+            with self._lock:
+                self.truth_log.append(TruthRecord(angle, t.copy(), coeffs, freq))
+
+        def render(first: int, count: int) -> np.ndarray:
+            if lit:
+                images = self.basis_images(angle, shape, freq)
+            else:
+                images = np.zeros((N_BASIS, *shape), np.float32)
+            with self._lock:
+                return frames_from_basis(images, coeffs[first : first + count], self.noise, self._rng)
+
+        return render
+
+    def __call__(self, times_s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """Frames exposed at ``times_s`` and read out at once."""
+        t = np.asarray(times_s, dtype=np.float64).reshape(-1)
+        return self.capture(t, shape)(0, t.size)

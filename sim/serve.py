@@ -251,7 +251,14 @@ def start_camera(ctx: ServeContext) -> None:
             return dark(times_s)
         return model.frame_source(times_s, shape)
 
-    camera = SimCamera(model.clock, frames, seed=ctx.rig.sim.seed)
+    def capture(times_s: np.ndarray):
+        """The flame as it is at the exposures (frames downloaded later must not see a later flame)."""
+        source = model.frame_source
+        if stand.plate.inserted or not hasattr(source, "capture"):
+            return None
+        return source.capture(times_s, camera.frame_shape)
+
+    camera = SimCamera(model.clock, frames, seed=ctx.rig.sim.seed, capture=capture)
     serve_camera(ctx.link, camera)
     register_camera_stand(ctx.link, stand)
     ctx.devices["camera"] = camera

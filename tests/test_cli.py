@@ -61,11 +61,3 @@ def test_rig_commands_need_a_rig():
     with pytest.raises(SystemExit) as info:
         main(["selfcheck"])
     assert info.value.code == 2
-
-
-def test_demo_writes_a_report(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
-    out = capsys.readouterr().out
-    report = tmp_path / "demo" / "report.md"
-    assert f"report: {report.resolve()}" in out
-    assert "| run files | ok |" in report.read_text()

@@ -144,3 +144,19 @@ def test_optional_self_reflection_adds_a_fainter_mirrored_flame():
     # seen from +40 degrees, the mirror image 40 mm behind the flame appears shifted sideways
     shift = (extra.sum(axis=0) @ cols) / extra.sum() - (plain.sum(axis=0) @ cols) / plain.sum()
     assert abs(shift) > 5.0
+
+
+def test_frames_show_the_flame_as_it_was_when_exposed_not_when_read_out():
+    acoustics = _forced_acoustics()
+    state = {"lit": True, "angle": 30.0}
+    frames = FlameFrames(RIG, acoustics, lambda: state["lit"], lambda: state["angle"], noise=None)
+    t = 0.2 + np.arange(6) / 10000.0
+    render = frames.capture(t, (40, 64))
+    state["lit"], state["angle"] = False, -30.0  # the flame is put out and the camera moved before readout
+    late = render(0, 6).astype(float)
+    assert late.shape == (6, 40, 64)
+    state["lit"], state["angle"] = True, 30.0
+    now = frames(t, (40, 64)).astype(float)
+    np.testing.assert_allclose(late, now, atol=1.0)  # the same scene: lit, at 30 deg
+    assert late.max() > 500
+    assert [r.view_angle_deg for r in frames.truth_log] == [30.0, 30.0]  # one record per exposure batch

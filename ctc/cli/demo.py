@@ -1,7 +1,9 @@
-"""``ctc demo``: the main job on the embedded simulated rig.
+"""``ctc demo [--out DIR] [--full | --smoke]``: a whole simulated CTC campaign in one command.
 
-For now it runs the self-check of the simulated rig and writes ``report.md``; it grows into the full
-simulated campaign (record, process, report) as the parts land.
+It starts the simulated rig with its devices on real endpoints, tunes the forcing, records a campaign
+of 13 views over 120 degrees (calibration, unforced, forced) at reduced frame counts, processes it
+(calibration, phase averaging into 12 bins, mean and phase reconstructions at 4 voxels/mm), scores the
+reconstructions against the simulator's true flame and writes ``report.md``.
 """
 
 from __future__ import annotations
@@ -9,27 +11,29 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ctc.config import default_sim_rig
-from ctc.selfcheck import run_selfcheck
+from ctc.demo.preset import PRESETS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("demo", help="run the main job on the embedded simulated rig")
-    parser.add_argument(
-        "--out", type=Path, default=Path("ctc-demo"), help="output folder (default ./ctc-demo)"
-    )
+    parser = subparsers.add_parser("demo", help="a whole simulated campaign: record, process, report")
+    parser.add_argument("--out", type=Path, default=Path("ctc-demo"), help="output folder (default ./ctc-demo)")
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--full", action="store_true",
+                      help="the thesis-scale campaign (15 views, full frame counts, 8 voxels/mm; ~160 GB)")  # fmt: skip
+    size.add_argument("--smoke", action="store_true", help="a tiny campaign (seconds; for the tests)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    rig = default_sim_rig()
-    args.out.mkdir(parents=True, exist_ok=True)
-    results = run_selfcheck(rig)
-    lines = [f"# ctc demo: {rig.name}", "", "| check | result | detail |", "| --- | --- | --- |"]
-    lines += [f"| {r.name} | {'ok' if r.ok else 'FAILED'} | {r.detail} |" for r in results]
-    report = args.out / "report.md"
-    report.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    for r in results:
-        print(f"{'ok    ' if r.ok else 'FAILED'} {r.name}: {r.detail}")
+    from ctc.demo.report import write_report
+    from ctc.demo.run import run_demo
+
+    preset = PRESETS["full" if args.full else "smoke" if args.smoke else "default"]
+    print(f"ctc demo ({preset.name}): {len(preset.views_deg)} views over {preset.arc_deg:.0f} deg into {args.out}")
+    outcome = run_demo(preset, args.out, progress=not args.no_progress)
+    report = write_report(outcome)
+    q = [x for x in outcome.scores.q_bins if x == x]
+    print(f"Q mean volume {outcome.scores.q_mean:.3f}; phase volumes {min(q):.3f}..{max(q):.3f}")
     print(f"report: {report.resolve()}")
-    return 0 if all(r.ok for r in results) else 1
+    return 0

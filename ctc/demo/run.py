@@ -1,0 +1,182 @@
+"""Run the demo: start the simulated rig, tune, record a campaign, process it, score it, report.
+
+Everything goes through the same code a real campaign uses: the drivers on the simulator's real
+endpoints (pseudo-terminals, loopback), the sequencer with its procedures and interlocks, the
+pipeline. Only three things are the simulator's: the rig it starts, the simulated operator that does
+the prompts' manual steps (``sim.operator``), and the true flame the reconstructions are scored on.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from acquisition.campaign_log import campaign_log
+from acquisition.plan import CampaignPlan
+from acquisition.sequencer import Acquisition
+from acquisition.tuning import TuningOptions, TuningResult, TuningTarget, drive_groups, tune_forcing
+from acquisition.tuning_log import TuningRunLog
+from ctc.cli.live import rig_clock
+from ctc.cli.rig_session import rig_devices
+from ctc.cli.tune import forcing_devices
+from ctc.config import RigConfig, default_sim_rig
+from ctc.config.writer import dump_toml
+from ctc.demo.preset import DemoPreset
+from ctc.demo.scoring import Scores, score
+from ctc.errors import CtcError
+from ctc.layout import CampaignLayout
+from ctc.runfile import RunWriter
+from reconstruction.pipeline import ProcessResult, process_campaign
+from reconstruction.pipeline.config import ProcessConfig
+from sim.flame_camera import PlateState
+from sim.operator import SimulatedOperator
+from sim.serve import running_sim_rig
+
+log = logging.getLogger(__name__)
+
+FORCING_FREQ_HZ = 955.0
+
+
+class DemoDiskError(CtcError):
+    """Not enough free disk for the chosen preset."""
+
+
+@dataclass
+class DemoOutcome:
+    """What the demo did, for the report."""
+
+    preset: DemoPreset
+    out: Path
+    campaign_dir: Path
+    cold_tuning: TuningResult
+    processed: ProcessResult
+    scores: Scores
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def check_disk(preset: DemoPreset, out: Path) -> None:
+    """Refuse, with the numbers, when the output folder's disk cannot hold the campaign."""
+    out.mkdir(parents=True, exist_ok=True)
+    free_gb = shutil.disk_usage(out).free / 1e9
+    if free_gb < preset.disk_needed_gb:
+        raise DemoDiskError(
+            f"the {preset.name} demo needs about {preset.disk_needed_gb:.0f} GB of free disk in {out}; "
+            f"it has {free_gb:.1f} GB"
+        )
+
+
+DEMO_COOL_DOWN_S = 30.0
+"""The demo's simulated rig cools down for 30 s between views (the embedded rig keeps the thesis's 10
+minutes): simulated time costs real time, and a simulated rig does not get hot."""
+
+
+def demo_rig(preset: DemoPreset) -> RigConfig:
+    """The embedded simulated rig with the rendered flame as the camera's frame source."""
+    rig = default_sim_rig()
+    sim = rig.sim.model_copy(
+        update={"frame_source": "flame", "flame_voxels_per_mm": preset.frame_source_voxels_per_mm}
+    )
+    safety = rig.safety.model_copy(update={"cool_down_s": DEMO_COOL_DOWN_S})
+    return rig.model_copy(update={"sim": sim, "safety": safety})
+
+
+def prerender(model, preset: DemoPreset, shape: tuple[int, int]) -> None:
+    """Render the simulated camera's basis images of every view before any fuel flows.
+
+    The renderer holds the interpreter for seconds; done during a hot run it could starve the
+    solenoid's heartbeat thread, and the watchdog would (rightly) cut the fuel.
+    """
+    frames = model.frame_source
+    frames.cached_views = 2 * len(preset.views_deg)
+    for angle in preset.views_deg:
+        for freq in (0.0, FORCING_FREQ_HZ):
+            frames.basis_images(angle, shape, freq)
+
+
+def demo_plan(preset: DemoPreset) -> CampaignPlan:
+    """The campaign: every view records calibration, unforced and forced runs at the preset's counts."""
+    return CampaignPlan.model_validate(
+        {
+            "name": f"ctc demo ({preset.name})",
+            "views": [{"angle_deg": a} for a in preset.views_deg],
+            "camera": {"resolution": [640, 400], "bit_depth": 12},
+            "calibration": {"images": preset.calibration_images},
+            "unforced": {"frames": preset.unforced_frames, "frame_rate_hz": 100.0},
+            "forced": {
+                "frames": preset.forced_frames,
+                "frame_rate_hz": 10000.0,
+                "pressure_sample_rate_hz": 51200.0,
+                "freq_hz": FORCING_FREQ_HZ,
+                "target_spin_ratio": preset.target_spin_ratio,
+                "amplitude_pa": preset.amplitude_pa,
+            },
+        }
+    )
+
+
+def process_config(preset: DemoPreset) -> ProcessConfig:
+    """The pipeline's settings for the demo (the experiment's volume at the preset's resolution)."""
+    return ProcessConfig.model_validate(
+        {
+            "phase": {"bins": preset.phases, "freq_hz": FORCING_FREQ_HZ},
+            "grid": {"voxels_per_mm": preset.voxels_per_mm},
+            # where the simulated operator puts the plate, as the repositioning device does on the rig
+            "calibration": {"placement_origin_mm": list(PlateState().placement.origin_mm)},
+            "reconstruction": {"iterations": preset.iterations, "smooth_sigma_voxels": 1.0},
+        }
+    )
+
+
+def _tune_cold(live: RigConfig, clock, layout: CampaignLayout, preset: DemoPreset, rig_toml: str) -> TuningResult:
+    target = TuningTarget(preset.target_spin_ratio, preset.amplitude_pa, FORCING_FREQ_HZ)
+    with forcing_devices(live) as (output, recorder):
+        options = TuningOptions(max_amplitude_vpp=min(live.fgen.limits.max_amplitude_vpp, output.amplitude_limit_vpp))
+        with RunWriter(layout.tuning_dir / "cold.h5", "tuning", rig_toml=rig_toml, overwrite=True) as writer:
+            result = tune_forcing(output, recorder, drive_groups(live.speakers), target, clock, options,
+                                  TuningRunLog(writer))  # fmt: skip
+        output.outputs_off()
+    return result
+
+
+def run_demo(preset: DemoPreset, out: Path, *, progress: bool = True) -> DemoOutcome:
+    """Record, process and score a simulated campaign in ``out``; returns what the report needs."""
+    check_disk(preset, out)
+    rig = demo_rig(preset)
+    rig_toml = dump_toml(rig.model_dump(mode="json", exclude_none=True))
+    plan = demo_plan(preset)
+    campaign_dir = out / "campaign"
+    campaign_dir.mkdir(parents=True, exist_ok=True)
+    (campaign_dir / "campaign.toml").write_text(
+        dump_toml(plan.model_dump(mode="json", exclude_none=True)), encoding="utf-8"
+    )
+    layout = CampaignLayout(campaign_dir)
+    timings: dict[str, float] = {}
+    clock = rig_clock(rig)
+    t0 = time.perf_counter()
+    with running_sim_rig(rig, clock) as (live, model), campaign_log(layout.log_path):
+        prerender(model, preset, (400, 640))
+        timings["prerender"] = time.perf_counter() - t0
+        cold = _tune_cold(live, clock, layout, preset, rig_toml)
+        timings["tune cold"] = time.perf_counter() - t0 - timings["prerender"]
+        log.info("cold tuning: SR %.3f, %.0f Pa, converged %s", cold.spin_ratio, cold.amplitude_pa, cold.converged)
+        operator = SimulatedOperator.connect(live.sim.link)
+        with rig_devices(live, clock) as (session_rig, devices):
+            acquisition = Acquisition(plan, campaign_dir, session_rig, devices, clock, operator,
+                                      rig_toml=rig_toml, progress=progress)  # fmt: skip
+            acquisition.check_devices()
+            for view in plan.views:
+                log.info("demo: recording view %+.0f deg", view.angle_deg)
+                acquisition.run_view(view)
+        operator.close()
+        truth_log = list(model.frame_source.truth_log)
+        flame = model.frame_source.flame
+    timings["record"] = time.perf_counter() - t0 - timings["tune cold"] - timings["prerender"]
+    t1 = time.perf_counter()
+    processed = process_campaign(campaign_dir, out / "processed", process_config(preset))
+    timings["process"] = time.perf_counter() - t1
+    scores = score(processed.results_path, truth_log, flame)
+    timings["total"] = time.perf_counter() - t0
+    return DemoOutcome(preset, out, campaign_dir, cold, processed, scores, timings)
