@@ -15,6 +15,7 @@ value, its pixel and its frame order, not on the chunking; :func:`frames_checksu
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -60,14 +61,16 @@ def _digest(hashes: np.ndarray) -> str:
     return "fnv1a-pixel64:" + hashlib.blake2b(hashes.astype("<u8").tobytes(), digest_size=20).hexdigest()
 
 
-def stream_bin_means(
-    frames: Any, bin_index: np.ndarray | None = None, n_bins: int = 1, chunk_frames: int = 256
-) -> BinMeans:
-    """Mean and per-bin mean images of ``frames`` (an h5py dataset or array shaped (N, rows, cols)).
+Kernel = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+"""``kernel(chunk (n, rows, cols) uint16, bins (n,), sums (n_bins, rows, cols), hashes (rows, cols))``:
+adds each frame to its bin's sum and folds its raw values into the checksum, in place."""
 
-    ``bin_index`` gives each frame's bin (0..n_bins-1, or -1 to leave it out); ``None`` puts every
-    frame in bin 0.
-    """
+
+def stream_binned(
+    frames: Any, bin_index: np.ndarray | None, n_bins: int, chunk_frames: int, kernel: Kernel
+) -> BinMeans:
+    """The streaming pass shared by every binned average: checks, double-buffered reads, ``kernel``
+    summing one chunk while the next is read, then the means and the checksum."""
     if frames.ndim != 3:
         raise ReconstructionInputError(f"frames must be shaped (N, rows, cols), got {frames.shape}")
     n, rows, cols = frames.shape
@@ -92,7 +95,7 @@ def stream_bin_means(
                 buf[...] = frames[start:stop]
             if pending is not None:
                 pending.result()
-            pending = worker.submit(_accumulate, buf, bins[start:stop], sums, hashes)
+            pending = worker.submit(kernel, buf, bins[start:stop], sums, hashes)
         if pending is not None:
             pending.result()
     counts = np.bincount(bins[bins >= 0], minlength=n_bins)
@@ -101,6 +104,17 @@ def stream_bin_means(
     used = int(counts.sum())
     mean = sums.sum(axis=0) / used if used else np.full((rows, cols), np.nan)
     return BinMeans(mean, bin_means, counts, n, _digest(hashes))
+
+
+def stream_bin_means(
+    frames: Any, bin_index: np.ndarray | None = None, n_bins: int = 1, chunk_frames: int = 256
+) -> BinMeans:
+    """Mean and per-bin mean images of ``frames`` (an h5py dataset or array shaped (N, rows, cols)).
+
+    ``bin_index`` gives each frame's bin (0..n_bins-1, or -1 to leave it out); ``None`` puts every
+    frame in bin 0.
+    """
+    return stream_binned(frames, bin_index, n_bins, chunk_frames, _accumulate)
 
 
 def frames_checksum(frames: np.ndarray) -> str:
