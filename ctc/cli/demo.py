@@ -9,6 +9,7 @@ reconstructions against the simulator's true flame and writes ``report.md``.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ctc.demo.preset import PRESETS
@@ -33,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"ctc demo ({preset.name}): {len(preset.views_deg)} views over {preset.arc_deg:.0f} deg into {args.out}")
     outcome = run_demo(preset, args.out, progress=not args.no_progress)
     report = write_report(outcome)
-    q = [x for x in outcome.scores.q_bins if x == x]
+    q = [x for x in outcome.scores.q_bins if not math.isnan(x)]  # empty bins are NaN
     print(f"Q mean volume {outcome.scores.q_mean:.3f}; phase volumes {min(q):.3f}..{max(q):.3f}")
     print(f"report: {report.resolve()}")
     return 0
