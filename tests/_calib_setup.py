@@ -3,24 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from recon_setup import phantom_camera  # noqa: F401  (re-exported for the calibration tests)
 
 from reconstruction.calibration import volume_points
 from reconstruction.pinhole import PinholeCamera
 
 # thesis 2.1 / design.md: 1000 mm, f = 30 mm, 1 x 1 mm sensor (2.5 um pixels), 400 x 400 px, pp (200, 200)
 PHANTOM_VOLUME_POINTS = volume_points((-6.0, 6.0), (-7.0, 7.0), (-6.0, 6.0), 7)
-
-
-def phantom_camera(theta_deg: float) -> PinholeCamera:
-    t = np.radians(theta_deg)
-    return PinholeCamera.look_at(
-        (1000 * np.sin(t), 0.0, 1000 * np.cos(t)),
-        (0.0, 0.0, 0.0),
-        focal_length_mm=30.0,
-        pixel_pitch_mm=0.0025,
-        image_shape=(400, 400),
-        principal_point_px=(200.0, 200.0),
-    )
 
 
 def experiment_camera(theta_deg: float, aim_y_mm: float = 25.0) -> PinholeCamera:
