@@ -15,6 +15,7 @@ pixels by the image centre and half-size) so that the least-squares problem is w
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,7 +26,8 @@ from reconstruction.robust import irls_lstsq
 
 Z_LEVEL_TOLERANCE_MM = 1e-3
 MAX_ORDER = 5  # orders above MAX_DEGREE (3) serve calibration diagnostics only: no RationalMap
-MAX_Z_ORDER = 2  # Soloff's model; a cubic Z term is never worth its noise for a thin volume
+MAX_Z_ORDER = 3  # a cubic Z term needs >= 4 plate levels (a traverse of the plate, or two orientations)
+DEFAULT_MAX_Z_ORDER = 2  # Soloff's model: the default never picks a cubic Z term (measured: it adds noise)
 RANK_TOLERANCE = 1e-9
 MIN_RESIDUAL_SCALE_PX = 0.02  # below this a residual is measurement precision, never an outlier
 
@@ -57,6 +59,106 @@ def _basis(points_n: np.ndarray, terms: Sequence[tuple[int, int, int]]) -> np.nd
     for e in range(1, max_exp + 1):
         powers[:, e] = powers[:, e - 1] * points_n.T
     return np.stack([powers[0, a] * powers[1, b] * powers[2, c] for a, b, c in terms], axis=1)
+
+
+def raw_mm_coefficients(
+    terms: Sequence[tuple[int, int, int]],
+    coeffs: np.ndarray,
+    centre_mm: np.ndarray,
+    scale_mm: np.ndarray,
+) -> list[np.ndarray]:
+    """A polynomial over normalised coordinates ``(p - centre) / scale`` as (4, 4, 4) coefficient arrays
+    over raw-mm monomials ``x^a y^b z^c``, one per column of ``coeffs`` (P, K) (binomial expansion).
+
+    The exponents of ``terms`` must be at most :data:`~reconstruction.camera.MAX_DEGREE` on every axis.
+    """
+    size = MAX_DEGREE + 1
+    axis_powers = []
+    for k in range(3):  # ((x - c) / s)^e as polynomials in raw x, zero-padded to degree 3
+        base = np.array([-centre_mm[k], 1.0]) / scale_mm[k]
+        rows = np.zeros((size, size))
+        for e in range(size):
+            poly = np.polynomial.polynomial.polypow(base, e)
+            rows[e, : poly.size] = poly
+        axis_powers.append(rows)
+    coeffs = np.asarray(coeffs, dtype=np.float64).reshape(len(terms), -1)
+    out = [np.zeros((size,) * 3) for _ in range(coeffs.shape[1])]
+    for (a, b, c), row in zip(terms, coeffs, strict=True):
+        block = np.einsum("i,j,k->ijk", axis_powers[0][a], axis_powers[1][b], axis_powers[2][c])
+        for arr, coef in zip(out, row, strict=True):
+            arr += coef * block
+    return out
+
+
+def checked_points(world_mm: np.ndarray, image_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Calibration points as float arrays (N, 3) mm and (N, 2) px; ``ValueError`` if misshaped or not finite."""
+    world = np.asarray(world_mm, dtype=np.float64)
+    image = np.asarray(image_px, dtype=np.float64)
+    if world.ndim != 2 or world.shape[1] != 3 or image.shape != (world.shape[0], 2):
+        raise ValueError(f"world_mm must be (N, 3) and image_px (N, 2), got {world.shape}, {image.shape}")
+    if not (np.all(np.isfinite(world)) and np.all(np.isfinite(image))):
+        raise ValueError("world_mm and image_px must be finite")
+    return world, image
+
+
+@dataclass(frozen=True)
+class NormalisedDesign:
+    """The monomials a fit uses and their design matrix over the normalised points."""
+
+    z_order: int
+    terms: list[tuple[int, int, int]]
+    centre_mm: np.ndarray
+    scale_mm: np.ndarray
+    matrix: np.ndarray  # (N, len(terms))
+
+
+def normalised_design(
+    world: np.ndarray, order: int, z_order: int | None, *, model: str = "polynomial camera"
+) -> NormalisedDesign:
+    """Choose and check the terms of a polynomial of ``order`` in the points ``world`` (N, 3) mm.
+
+    ``z_order=None`` picks the largest Z degree up to ``min(order - 1, levels - 1, DEFAULT_MAX_Z_ORDER)``
+    that the points determine; an explicit ``z_order`` is checked against the number of distinct Z
+    levels. Raises :class:`CalibrationError` (naming ``model``) if the design would be rank-deficient.
+    """
+    if not 1 <= order <= MAX_ORDER:
+        raise CalibrationError(f"{model} order = {order} is outside the allowed range 1..{MAX_ORDER}")
+    levels = distinct_levels(world[:, 2])
+    if z_order is None:
+        # the largest Z degree the data determine: at most levels - 1, and less when the plate is
+        # tilted (its planes are not Z = const, so many Z values but few independent ones)
+        candidates = range(min(order - 1 if order > 1 else 1, len(levels) - 1, DEFAULT_MAX_Z_ORDER), -1, -1)
+    elif z_order > len(levels) - 1:
+        shown = ", ".join(f"{z:g}" for z in levels[:6]) + (", ..." if len(levels) > 6 else "")
+        raise CalibrationError(
+            f"z_order = {z_order} needs at least {z_order + 1} distinct Z levels of calibration points, "
+            f"the data have {len(levels)} (Z = {shown} mm): a Z^{z_order} term would be "
+            f"rank-deficient; place the plate at more Z positions or use z_order <= {len(levels) - 1}"
+        )
+    elif not 0 <= z_order <= min(order, MAX_Z_ORDER):
+        raise CalibrationError(f"z_order = {z_order} is outside the allowed range 0..{min(order, MAX_Z_ORDER)}")
+    else:
+        candidates = [z_order]
+    centre = 0.5 * (world.min(axis=0) + world.max(axis=0))
+    scale = 0.5 * (world.max(axis=0) - world.min(axis=0))
+    scale[scale <= 0] = 1.0
+    for z_order in candidates:
+        terms = monomial_terms(order, z_order)
+        if world.shape[0] < len(terms):
+            raise CalibrationError(
+                f"a {model} of order {order} (z_order {z_order}) has {len(terms)} coefficients "
+                f"per image axis but only {world.shape[0]} points were given"
+            )
+        design = _basis((world - centre) / scale, terms)
+        singular = np.linalg.svd(design, compute_uv=False)
+        rank = int(np.count_nonzero(singular > RANK_TOLERANCE * singular[0]))
+        if rank == len(terms):
+            return NormalisedDesign(z_order, terms, centre, scale, design)
+    raise CalibrationError(
+        f"the calibration points determine only {rank} of the {len(terms)} coefficients of a "
+        f"{model} of order {order} (z_order {z_order}): the points do not spread over "
+        f"enough distinct X, Y (and Z) values for this model; lower the order or add points"
+    )
 
 
 class PolynomialCamera:
@@ -124,53 +226,9 @@ class PolynomialCamera:
         residuals are in ``camera.fit_report``. Raises :class:`CalibrationError` if the fit would be
         rank-deficient.
         """
-        world = np.asarray(world_mm, dtype=np.float64)
-        image = np.asarray(image_px, dtype=np.float64)
-        if world.ndim != 2 or world.shape[1] != 3 or image.shape != (world.shape[0], 2):
-            raise ValueError(f"world_mm must be (N, 3) and image_px (N, 2), got {world.shape}, {image.shape}")
-        if not (np.all(np.isfinite(world)) and np.all(np.isfinite(image))):
-            raise ValueError("world_mm and image_px must be finite")
-        if not 1 <= order <= MAX_ORDER:
-            raise CalibrationError(f"polynomial order = {order} is outside the allowed range 1..{MAX_ORDER}")
-        levels = distinct_levels(world[:, 2])
-        if z_order is None:
-            # the largest Z degree the data determine: at most levels - 1, and less when the plate is
-            # tilted (its planes are not Z = const, so many Z values but few independent ones)
-            candidates = range(min(order - 1 if order > 1 else 1, len(levels) - 1, MAX_Z_ORDER), -1, -1)
-        elif z_order > len(levels) - 1:
-            shown = ", ".join(f"{z:g}" for z in levels[:6]) + (", ..." if len(levels) > 6 else "")
-            raise CalibrationError(
-                f"z_order = {z_order} needs at least {z_order + 1} distinct Z levels of calibration points, "
-                f"the data have {len(levels)} (Z = {shown} mm): a Z^{z_order} term would be "
-                f"rank-deficient; place the plate at more Z positions or use z_order <= {len(levels) - 1}"
-            )
-        elif not 0 <= z_order <= min(order, MAX_Z_ORDER):
-            raise CalibrationError(
-                f"z_order = {z_order} is outside the allowed range 0..{min(order, MAX_Z_ORDER)}"
-            )
-        else:
-            candidates = [z_order]
-        centre = 0.5 * (world.min(axis=0) + world.max(axis=0))
-        scale = 0.5 * (world.max(axis=0) - world.min(axis=0))
-        scale[scale <= 0] = 1.0
-        for z_order in candidates:
-            terms = monomial_terms(order, z_order)
-            if world.shape[0] < len(terms):
-                raise CalibrationError(
-                    f"a polynomial camera of order {order} (z_order {z_order}) has {len(terms)} coefficients "
-                    f"per image axis but only {world.shape[0]} points were given"
-                )
-            design = _basis((world - centre) / scale, terms)
-            singular = np.linalg.svd(design, compute_uv=False)
-            rank = int(np.count_nonzero(singular > RANK_TOLERANCE * singular[0]))
-            if rank == len(terms):
-                break
-            if z_order == candidates[-1]:
-                raise CalibrationError(
-                    f"the calibration points determine only {rank} of the {len(terms)} coefficients of a "
-                    f"polynomial camera of order {order} (z_order {z_order}): the points do not spread over "
-                    f"enough distinct X, Y (and Z) values for this model; lower the order or add points"
-                )
+        world, image = checked_points(world_mm, image_px)
+        design = normalised_design(world, order, z_order)
+        z_order, terms, centre, scale = design.z_order, design.terms, design.centre_mm, design.scale_mm
         cam = cls(
             image_shape=image_shape,
             order=order,
@@ -180,7 +238,7 @@ class PolynomialCamera:
             world_scale_mm=scale,
         )
         targets = (image - cam.image_centre_px) / cam.image_scale_px
-        coeffs, weights = irls_lstsq(design, targets, min_scale=MIN_RESIDUAL_SCALE_PX / cam.image_scale_px)
+        coeffs, weights = irls_lstsq(design.matrix, targets, min_scale=MIN_RESIDUAL_SCALE_PX / cam.image_scale_px)
         cam.coeffs = coeffs
         cam.fit_report = FitReport(residuals_px=image - cam.project(world), weights=weights)
         cam.fit_summary = cam.fit_report.summary()
@@ -209,25 +267,12 @@ class PolynomialCamera:
                 f"a polynomial camera of order {self.order} has no RationalMap (the projector takes order <= "
                 f"{MAX_DEGREE}); refit with order={MAX_DEGREE}"
             )
-        size = MAX_DEGREE + 1
-        axis_powers = []
-        for k in range(3):  # ((x - c) / s)^e as polynomials in raw x, zero-padded to degree 3
-            base = np.array([-self.world_centre_mm[k], 1.0]) / self.world_scale_mm[k]
-            rows = np.zeros((size, size))
-            for e in range(size):
-                poly = np.polynomial.polynomial.polypow(base, e)
-                rows[e, : poly.size] = poly
-            axis_powers.append(rows)
-        cu, cv = np.zeros((size,) * 3), np.zeros((size,) * 3)
-        for (a, b, c), (bu, bv) in zip(self.terms, self.coeffs, strict=True):
-            block = np.einsum("i,j,k->ijk", axis_powers[0][a], axis_powers[1][b], axis_powers[2][c])
-            cu += bu * block
-            cv += bv * block
+        cu, cv = raw_mm_coefficients(self.terms, self.coeffs, self.world_centre_mm, self.world_scale_mm)
         cu *= self.image_scale_px
         cv *= self.image_scale_px
         cu[0, 0, 0] += self.image_centre_px[0]
         cv[0, 0, 0] += self.image_centre_px[1]
-        cw = np.zeros((size,) * 3)
+        cw = np.zeros((MAX_DEGREE + 1,) * 3)
         cw[0, 0, 0] = 1.0
         return RationalMap(cu, cv, cw)
 
