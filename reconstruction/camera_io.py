@@ -20,6 +20,7 @@ from reconstruction.camera import Camera
 from reconstruction.camera_errors import CameraFileError
 from reconstruction.pinhole import PinholeCamera
 from reconstruction.polynomial import PolynomialCamera
+from reconstruction.rational_camera import RationalCamera
 from reconstruction.two_plane import TwoPlaneCamera
 
 FORMAT = "annular-ctc camera"
@@ -31,10 +32,18 @@ def _corrected_from_dict(data: dict) -> Camera:
     return CorrectedCamera.from_dict(data)
 
 
+def _framed_from_dict(data: dict) -> Camera:
+    from reconstruction.calib_diagnostics.framed import FramedCamera  # imports this module
+
+    return FramedCamera.from_dict(data)
+
+
 CAMERA_MODELS: dict[str, Callable[[dict], Camera]] = {
     "corrected": _corrected_from_dict,
+    "framed": _framed_from_dict,
     "pinhole": PinholeCamera.from_dict,
     "polynomial": PolynomialCamera.from_dict,
+    "rational": RationalCamera.from_dict,
     "two_plane": TwoPlaneCamera.from_dict,
 }
 
@@ -43,6 +52,8 @@ UNITS = {
     "image_shape": "px (rows, cols)",
     "coeffs": "normalised px per normalised monomial (u, v columns; see terms)",
     "terms": "exponents (a, b, c) of x^a y^b z^c",
+    "denominator_coeffs": "1 per normalised monomial (the denominator's constant term is 1)",
+    "denominator_terms": "exponents (a, b, c) of x^a y^b z^c",
     "guess_matrix": "px per mm (affine world -> image start for the inversion)",
 }
 

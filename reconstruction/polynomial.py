@@ -4,7 +4,8 @@ Soloff, Adrian & Liu (1997) map a world point ``(X, Y, Z)`` (mm) to a pixel ``(u
 polynomials. Ours have every monomial ``X^a Y^b Z^c`` with total degree ``a + b + c <= order`` (3: cubic
 in X and Y) and ``c <= z_order``. A calibration plate only fixes the dependence on Z at the Z levels it
 occupies, so ``z_order`` is at most *levels - 1*: a dual-plane plate (two levels) gives a model linear
-in Z; a quadratic Z term needs the plate at three or more positions. A fit that would be
+in Z; a quadratic Z term needs three levels and a cubic one four (the plate at two or more positions of
+a traverse; the default takes the largest degree the levels allow, up to 3). A fit that would be
 rank-deficient is refused (:class:`~reconstruction.camera_errors.CalibrationError`) with the cause.
 
 Coordinates are normalised internally (world points by the centre and half-range of the fitted data,
@@ -27,7 +28,6 @@ from reconstruction.robust import irls_lstsq
 Z_LEVEL_TOLERANCE_MM = 1e-3
 MAX_ORDER = 5  # orders above MAX_DEGREE (3) serve calibration diagnostics only: no RationalMap
 MAX_Z_ORDER = 3  # a cubic Z term needs >= 4 plate levels (a traverse of the plate, or two orientations)
-DEFAULT_MAX_Z_ORDER = 2  # Soloff's model: the default never picks a cubic Z term (measured: it adds noise)
 RANK_TOLERANCE = 1e-9
 MIN_RESIDUAL_SCALE_PX = 0.02  # below this a residual is measurement precision, never an outlier
 
@@ -52,7 +52,7 @@ def distinct_levels(values: np.ndarray, tolerance: float = Z_LEVEL_TOLERANCE_MM)
     return s[starts]
 
 
-def _basis(points_n: np.ndarray, terms: Sequence[tuple[int, int, int]]) -> np.ndarray:
+def monomial_basis(points_n: np.ndarray, terms: Sequence[tuple[int, int, int]]) -> np.ndarray:
     """Design matrix (N, P) of normalised points."""
     max_exp = max(max(t) for t in terms)
     powers = np.ones((3, max_exp + 1, points_n.shape[0]))
@@ -113,13 +113,19 @@ class NormalisedDesign:
 
 
 def normalised_design(
-    world: np.ndarray, order: int, z_order: int | None, *, model: str = "polynomial camera"
+    world: np.ndarray,
+    order: int,
+    z_order: int | None,
+    *,
+    model: str = "polynomial camera",
+    default_max_z_order: int = MAX_Z_ORDER,
 ) -> NormalisedDesign:
     """Choose and check the terms of a polynomial of ``order`` in the points ``world`` (N, 3) mm.
 
-    ``z_order=None`` picks the largest Z degree up to ``min(order - 1, levels - 1, DEFAULT_MAX_Z_ORDER)``
-    that the points determine; an explicit ``z_order`` is checked against the number of distinct Z
-    levels. Raises :class:`CalibrationError` (naming ``model``) if the design would be rank-deficient.
+    ``z_order=None`` picks the largest Z degree up to ``min(order, levels - 1, default_max_z_order)``
+    that the points determine (*levels*: distinct Z values); an explicit ``z_order`` is checked against
+    the number of levels. Raises :class:`CalibrationError` (naming ``model``) if the design would be
+    rank-deficient.
     """
     if not 1 <= order <= MAX_ORDER:
         raise CalibrationError(f"{model} order = {order} is outside the allowed range 1..{MAX_ORDER}")
@@ -127,7 +133,7 @@ def normalised_design(
     if z_order is None:
         # the largest Z degree the data determine: at most levels - 1, and less when the plate is
         # tilted (its planes are not Z = const, so many Z values but few independent ones)
-        candidates = range(min(order - 1 if order > 1 else 1, len(levels) - 1, DEFAULT_MAX_Z_ORDER), -1, -1)
+        candidates = range(min(order, len(levels) - 1, default_max_z_order), -1, -1)
     elif z_order > len(levels) - 1:
         shown = ", ".join(f"{z:g}" for z in levels[:6]) + (", ..." if len(levels) > 6 else "")
         raise CalibrationError(
@@ -149,7 +155,7 @@ def normalised_design(
                 f"a {model} of order {order} (z_order {z_order}) has {len(terms)} coefficients "
                 f"per image axis but only {world.shape[0]} points were given"
             )
-        design = _basis((world - centre) / scale, terms)
+        design = monomial_basis((world - centre) / scale, terms)
         singular = np.linalg.svd(design, compute_uv=False)
         rank = int(np.count_nonzero(singular > RANK_TOLERANCE * singular[0]))
         if rank == len(terms):
@@ -219,9 +225,10 @@ class PolynomialCamera:
     ) -> PolynomialCamera:
         """Fit the model to world points (N, 3) mm and their pixel positions (N, 2) by robust least squares.
 
-        ``z_order`` defaults to the largest degree up to ``min(order - 1, levels - 1, 2)`` (*levels*: the
+        ``z_order`` defaults to the largest degree up to ``min(order, levels - 1, 3)`` (*levels*: the
         number of distinct Z values in ``world_mm``) that the points determine (a tilted plate has many Z
-        values but its two planes still determine only a linear Z dependence). Outliers are
+        values but its two planes still determine only a linear Z dependence): a plate traverse of three
+        positions (six levels) gives a full cubic. Outliers are
         down-weighted (Tukey bisquare IRLS, as MATLAB's ``robustfit`` that the thesis used); the
         residuals are in ``camera.fit_report``. Raises :class:`CalibrationError` if the fit would be
         rank-deficient.
@@ -253,7 +260,7 @@ class PolynomialCamera:
         p = np.asarray(points_mm, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] != 3:
             raise ValueError(f"points_mm must be shaped (N, 3), got {p.shape}")
-        design = _basis((p - self.world_centre_mm) / self.world_scale_mm, self.terms)
+        design = monomial_basis((p - self.world_centre_mm) / self.world_scale_mm, self.terms)
         return self.image_centre_px + self.image_scale_px * (design @ self.coeffs)
 
     def as_rational(self) -> RationalMap:

@@ -37,18 +37,29 @@ def test_fit_to_pinhole_points_is_a_camera_and_accurate_near_the_plate() -> None
 def test_z_order_grows_with_the_number_of_plate_positions() -> None:
     truth = phantom_camera(60.0)
     two = plate_points([0.0, -2.0])
-    three = plate_points([-6.0, -8.0, 0.0, -2.0, 6.0, 4.0])
-    linear = PolynomialCamera.fit(two, truth.project(two), truth.image_shape)
-    quadratic = PolynomialCamera.fit(three, truth.project(three), truth.image_shape)
-    assert (linear.z_order, quadratic.z_order) == (1, 2)
+    three = plate_points([-6.0, 0.0, 6.0])
+    six = plate_points([-6.0, -8.0, 0.0, -2.0, 6.0, 4.0])  # a three-position traverse of the dual plate
+    fits = [PolynomialCamera.fit(w, truth.project(w), truth.image_shape) for w in (two, three, six)]
+    assert [c.z_order for c in fits] == [1, 2, 3]
     err = [
         np.sqrt(
             np.mean(np.sum((c.project(PHANTOM_VOLUME_POINTS) - truth.project(PHANTOM_VOLUME_POINTS)) ** 2, 1))
         )
-        for c in (linear, quadratic)
+        for c in fits
     ]
-    # a linear Z model cannot follow the perspective's Z^2 term at the volume's +-6 mm faces
-    assert err[1] < 0.01 < err[0] < 0.2
+    # a linear Z model cannot follow the perspective's Z^2 term at the volume's +-6 mm faces; the cubic
+    # follows its Z^3 term too
+    assert err[2] < err[1] < 0.01 < err[0] < 0.2
+
+
+def test_cubic_z_needs_four_levels() -> None:
+    truth = phantom_camera(30.0)
+    three = plate_points([-6.0, 0.0, 6.0])
+    with pytest.raises(CalibrationError, match=r"z_order = 3 needs at least 4 distinct Z levels.*have 3"):
+        PolynomialCamera.fit(three, truth.project(three), truth.image_shape, z_order=3)
+    with pytest.raises(CalibrationError, match=r"z_order = 4 is outside the allowed range 0..3"):
+        four = plate_points([-6.0, -2.0, 2.0, 6.0, 8.0])
+        PolynomialCamera.fit(four, truth.project(four), truth.image_shape, order=5, z_order=4)
 
 
 def test_quadratic_z_on_two_levels_is_refused_naming_the_cause() -> None:

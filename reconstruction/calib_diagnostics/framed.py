@@ -45,18 +45,17 @@ class PlatePose:
         return {"rotation": self.rotation.tolist(), "origin_mm": self.origin_mm.tolist()}
 
 
-def _monomials(points: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
-    terms = [(a, b, c) for a in range(4) for b in range(4) for c in range(4) if a + b + c <= MAX_DEGREE]
-    cols = [points[:, 0] ** a * points[:, 1] ** b * points[:, 2] ** c for a, b, c in terms]
-    return np.stack(cols, axis=1), terms
+def _total_degree_terms() -> list[tuple[int, int, int]]:
+    return [(a, b, c) for a in range(4) for b in range(4) for c in range(4) if a + b + c <= MAX_DEGREE]
 
 
 class FramedCamera:
     """``local`` (a camera whose world is a plate's frame) seen from the global frame via ``pose``.
 
-    A polynomial in a rotated frame is a polynomial of the same total degree in the global one, so
-    :meth:`as_rational` is exact for a local polynomial of order <= 3 with ``cw = 1``: its coefficients
-    are solved from projections at 40 points around the pose (20 unknowns per axis).
+    A polynomial in a rotated and shifted frame is a polynomial of the same total degree in the global
+    one, so :meth:`as_rational` is exact for a local rational map (polynomial or rational camera) whose
+    numerators and denominator have total degree <= 3: each of the three polynomials is solved from its
+    values at 60 points around the pose (20 unknowns each).
     """
 
     def __init__(self, local, pose: PlatePose) -> None:
@@ -72,19 +71,39 @@ class FramedCamera:
 
     def as_rational(self) -> RationalMap:
         local_map = self.local.as_rational()
-        if not np.allclose(local_map.cw.ravel()[1:], 0.0) or getattr(self.local, "order", 99) > MAX_DEGREE:
-            raise ValueError("FramedCamera.as_rational needs a local polynomial camera of order <= 3")
-        rng = np.random.default_rng(0)
-        pts = self.pose.origin_mm + rng.uniform(-30.0, 30.0, (60, 3))
-        design, terms = _monomials(pts)
-        uv = self.project(pts)
-        coeffs = np.linalg.lstsq(design, uv, rcond=None)[0]
-        cu, cv = np.zeros((4, 4, 4)), np.zeros((4, 4, 4))
-        for (a, b, c), (bu, bv) in zip(terms, coeffs, strict=True):
-            cu[a, b, c], cv[a, b, c] = bu, bv
-        cw = np.zeros((4, 4, 4))
-        cw[0, 0, 0] = 1.0
-        return RationalMap(cu, cv, cw)
+        terms = _total_degree_terms()
+        parts = (local_map.cu, local_map.cv, local_map.cw)
+        mask = np.zeros((4, 4, 4), dtype=bool)
+        for t in terms:
+            mask[t] = True
+        if any(np.any(part[~mask] != 0.0) for part in parts):
+            raise ValueError("FramedCamera.as_rational needs a local camera of total degree <= 3")
+        pts = self.pose.origin_mm + np.random.default_rng(0).uniform(-30.0, 30.0, (60, 3))
+        local = self.pose.to_local(pts)
+        design = np.stack([pts[:, 0] ** a * pts[:, 1] ** b * pts[:, 2] ** c for a, b, c in terms], axis=1)
+        local_design = np.stack(
+            [local[:, 0] ** a * local[:, 1] ** b * local[:, 2] ** c for a, b, c in terms], axis=1
+        )
+        values = np.stack([local_design @ np.array([part[t] for t in terms]) for part in parts], axis=1)
+        coeffs = np.linalg.lstsq(design, values, rcond=None)[0]
+        out = [np.zeros((4, 4, 4)) for _ in parts]
+        for t, row in zip(terms, coeffs, strict=True):
+            for arr, value in zip(out, row, strict=True):
+                arr[t] = value
+        return RationalMap(*out)
 
     def to_dict(self) -> dict:
         return {"model": "framed", "local": self.local.to_dict(), "pose": self.pose.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> FramedCamera:
+        from reconstruction.camera_io import camera_from_dict
+
+        if data.get("model") != "framed":
+            raise ValueError(f"not a framed camera: model = {data.get('model')!r}")
+        pose = data["pose"]
+        rotation = np.asarray(pose["rotation"], dtype=np.float64)
+        if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-9):
+            raise ValueError("framed camera: pose.rotation must be a 3x3 rotation matrix")
+        return cls(camera_from_dict(data["local"], "framed camera local"), PlatePose(rotation,
+                   np.asarray(pose["origin_mm"], dtype=np.float64).reshape(3)))

@@ -4,6 +4,7 @@
 plate = "design-dual-plane"
 main_origin_mm = [0.0, 25.0, 0.0]   # the main orientation's design placement (defines the global frame)
 traverse_mm = [-10.0, 0.0, 10.0]    # plate offsets along its normal, one per image of every list
+model = "rational"                  # camera model of every view: "rational" (default) or "polynomial"
 
 [[view]]
 view_angle_deg = 20.0
@@ -54,6 +55,7 @@ class TwoOrientationTask(BaseModel):
     plate: str = "design-dual-plane"
     main_origin_mm: tuple[float, float, float] = (0.0, 25.0, 0.0)
     traverse_mm: list[float] = [0.0]
+    model: Literal["rational", "polynomial"] = "rational"
     view: list[ViewEntry]
     simulation: dict | None = None  # written by `ctc calib simulate two-orientation`: the truth
 

@@ -36,6 +36,8 @@ from reconstruction.calibration.view import PlateObservation, ViewCalibration, f
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.polynomial import monomial_terms
 
+DEFAULT_MODEL = "rational"  # the polynomial cannot follow the refraction at +-70 degrees (docs/calibration-diagnostics.md)
+
 
 @dataclass(frozen=True)
 class LinkFit:
@@ -86,13 +88,15 @@ def link_joint(
     nominal: PlatePlacement,
     *,
     order: int = 3,
+    model: str = DEFAULT_MODEL,
     view: str = "link",
 ) -> tuple[LinkFit, ViewCalibration]:
     """Fit the link view's camera and the turned plate's pose together (see the module docstring).
 
     ``main``: observations of the main orientation (world = global). ``turned``: observations of the
     turned plate identified in its own frame (``dots.world_mm`` in the plate frame, a traverse moving
-    along its local z). Returns the link fit and the link view's calibration on both orientations.
+    along its local z). Returns the link fit and the link view's calibration (``model``) on both
+    orientations.
     """
     main, turned = list(main), list(turned)
     if not main or not turned:
@@ -122,7 +126,7 @@ def link_joint(
                          o.image_px, o.detected, o.parallax_pitch)
         for o in turned
     ]
-    cal = fit_camera(main + framed, image_shape, model="polynomial", order=order, z_order=2, view=view)
+    cal = fit_camera(main + framed, image_shape, model=model, order=order, z_order=2, view=view)
     res = np.linalg.norm(cal.camera.project(pose.to_global(l_turn)) - i_turn, axis=1)
     return LinkFit(pose, res, len(l_turn)), cal
 
@@ -192,13 +196,14 @@ def calibrate_turned_view(
     pose: PlatePose,
     *,
     order: int = 3,
+    model: str = DEFAULT_MODEL,
     view: str = "view",
 ) -> ViewCalibration:
     """Fit a wide view on the turned plate in its own frame; the camera is framed by ``pose``."""
-    cal = fit_camera(observations, image_shape, model="polynomial", order=order, view=view)
+    cal = fit_camera(observations, image_shape, model=model, order=order, view=view)
     return ViewCalibration(
         view=cal.view,
-        model="framed-polynomial",
+        model=f"framed-{model}",
         camera=FramedCamera(cal.camera, pose),
         report=cal.report,
         observations=cal.observations,
@@ -223,12 +228,13 @@ def calibrate_wide_view(
     main_images: Sequence[np.ndarray] = (),
     main_placements: Sequence[PlatePlacement] = (),
     order: int = 3,
+    model: str = DEFAULT_MODEL,
     view: str = "wide",
 ) -> ViewCalibration:
     """Calibrate a wide view on the turned plate (plate frame, framed by ``pose``), then, if images of
     the main orientation are given, identify its dots by prediction (:func:`observe_predicted`) and fit
-    one polynomial (quadratic in Z) to both orientations in the global frame."""
-    first = calibrate_turned_view(list(turned), image_shape, pose, order=order, view=view)
+    one camera (``model``, numerators quadratic in Z) to both orientations in the global frame."""
+    first = calibrate_turned_view(list(turned), image_shape, pose, order=order, model=model, view=view)
     main_obs = []
     for k, (image, placement) in enumerate(zip(main_images, main_placements, strict=True)):
         try:
@@ -239,5 +245,5 @@ def calibrate_wide_view(
             main_obs.append(obs)
     if not main_obs:
         return first
-    return fit_camera(main_obs + to_global(turned, pose), image_shape, model="polynomial", order=order,
+    return fit_camera(main_obs + to_global(turned, pose), image_shape, model=model, order=order,
                       z_order=2, view=view)

@@ -52,11 +52,11 @@ def run_task(task: TwoOrientationTask, base: Path) -> TaskResult:
     for v in task.view:
         if v.role == "main":
             obs = main_obs(v)
-            calibrations[v.view_angle_deg] = fit_camera(obs, _shape(v, base),
+            calibrations[v.view_angle_deg] = fit_camera(obs, _shape(v, base), model=task.model,
                                                         view=f"theta={v.view_angle_deg:+g}")
         elif v.role == "link":
             nominal = PlatePlacement(tuple(task.main_origin_mm), v.turned_yaw_deg)
-            fit, cal = link_joint(main_obs(v), turned_obs(v), _shape(v, base), nominal,
+            fit, cal = link_joint(main_obs(v), turned_obs(v), _shape(v, base), nominal, model=task.model,
                                   view=f"theta={v.view_angle_deg:+g}")
             links[v.turned_yaw_deg] = (v.view_angle_deg, fit)
             calibrations[v.view_angle_deg] = cal
@@ -67,13 +67,14 @@ def run_task(task: TwoOrientationTask, base: Path) -> TaskResult:
         main_images = images(v.main) if v.main else []
         calibrations[v.view_angle_deg] = calibrate_wide_view(
             turned_obs(v), _shape(v, base), pose, plate=plate, main_images=main_images,
-            main_placements=main_pl if main_images else [], view=f"theta={v.view_angle_deg:+g}")
+            main_placements=main_pl if main_images else [], model=task.model, view=f"theta={v.view_angle_deg:+g}")
         if main_images:
             try:
                 obs = [observe_plate(im, plate, p, view=f"theta={v.view_angle_deg:+g} main {k}",
                                      view_angle_deg=v.view_angle_deg)
                        for k, (im, p) in enumerate(zip(main_images, main_pl, strict=True))]
-                single[v.view_angle_deg] = fit_camera(obs, _shape(v, base), view=f"theta={v.view_angle_deg:+g}")
+                single[v.view_angle_deg] = fit_camera(obs, _shape(v, base), model=task.model,
+                                                      view=f"theta={v.view_angle_deg:+g}")
             except CalibrationError as exc:
                 single[v.view_angle_deg] = str(exc)
     return TaskResult(calibrations, links, single)

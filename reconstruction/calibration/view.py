@@ -14,11 +14,13 @@ from reconstruction.calibration.plate import PLANE_NAMES, DualPlanePlate, PlateD
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.fit_report import FitReport
 from reconstruction.polynomial import PolynomialCamera, monomial_terms
+from reconstruction.rational_camera import RationalCamera, denominator_terms
 from reconstruction.two_plane import TwoPlaneCamera
 
-MODELS = ("polynomial", "pinhole", "two_plane")
+MODELS = ("polynomial", "rational", "pinhole", "two_plane")
 MIN_DOTS_PER_PLANE = 10  # a cubic in X and Y has 10 coefficients per Z level
 MIN_PLANES = 2  # a 3D camera needs the dots on at least two depths
+RATIONAL_DENOMINATOR_ORDER = 2  # measured best at +-70 degrees through the glass (docs/calibration-diagnostics.md)
 
 
 @dataclass(frozen=True)
@@ -123,8 +125,9 @@ def fit_camera(
     z_order: int | None = None,
     view: str = "view",
 ) -> ViewCalibration:
-    """Fit ``model`` (``polynomial``, ``pinhole`` or the thesis's ``two_plane``) to the identified dots
-    of one or more images of the same view."""
+    """Fit ``model`` (``polynomial``, ``rational``, ``pinhole`` or the thesis's ``two_plane``) to the
+    identified dots of one or more images of the same view (``z_order``: polynomial and rational
+    numerators; the rational camera's denominator is quadratic, see :mod:`reconstruction.rational_camera`)."""
     if model not in MODELS:
         raise CalibrationError(f"view {view!r}: model = {model!r} is not one of {MODELS}")
     observations = tuple(observations)
@@ -147,15 +150,22 @@ def fit_camera(
             f"view {view!r}: too few identified plate dots ({counts}); a 3D calibration needs at least "
             f"{MIN_DOTS_PER_PLANE} dots on each of {MIN_PLANES} planes"
         )
-    if model == "polynomial":
-        n_terms = len(monomial_terms(order, 1 if z_order is None else z_order))
+    if model in ("polynomial", "rational"):
+        z = 1 if z_order is None else z_order
+        n_terms = len(monomial_terms(order, z))
+        if model == "rational":
+            n_terms += len(denominator_terms(min(RATIONAL_DENOMINATOR_ORDER, order), z))
         if world.shape[0] < 2 * n_terms:
             raise CalibrationError(
-                f"view {view!r}: {world.shape[0]} identified dots ({counts}); a polynomial camera of order "
+                f"view {view!r}: {world.shape[0]} identified dots ({counts}); a {model} camera of order "
                 f"{order} needs at least {2 * n_terms} (twice its {n_terms} coefficients per axis)"
             )
         try:
-            camera = PolynomialCamera.fit(world, image, image_shape, order, z_order=z_order)
+            if model == "polynomial":
+                camera = PolynomialCamera.fit(world, image, image_shape, order, z_order=z_order)
+            else:
+                camera = RationalCamera.fit(world, image, image_shape, order, z_order=z_order,
+                                            denominator_order=min(RATIONAL_DENOMINATOR_ORDER, order))
         except CalibrationError as exc:
             raise CalibrationError(f"view {view!r}: {exc}") from None
         report = camera.fit_report
