@@ -233,7 +233,7 @@ def calibrate_wide_view(
 ) -> ViewCalibration:
     """Calibrate a wide view on the turned plate (plate frame, framed by ``pose``), then, if images of
     the main orientation are given, identify its dots by prediction (:func:`observe_predicted`) and fit
-    one camera (``model``, numerators quadratic in Z) to both orientations in the global frame."""
+    one camera (``model``; its default Z degree) to both orientations in the global frame."""
     first = calibrate_turned_view(list(turned), image_shape, pose, order=order, model=model, view=view)
     main_obs = []
     for k, (image, placement) in enumerate(zip(main_images, main_placements, strict=True)):
@@ -245,5 +245,4 @@ def calibrate_wide_view(
             main_obs.append(obs)
     if not main_obs:
         return first
-    return fit_camera(main_obs + to_global(turned, pose), image_shape, model=model, order=order,
-                      z_order=2, view=view)
+    return fit_camera(main_obs + to_global(turned, pose), image_shape, model=model, order=order, view=view)
