@@ -15,6 +15,7 @@ from reconstruction.calib_diagnostics.two_orientation import (
 from reconstruction.calibration import PLATES, PlatePlacement, calibrate_view, observe_plate
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.polynomial import PolynomialCamera
+from reconstruction.rational_camera import RationalCamera
 from sim.calib_scenes import render_view, rig_camera, traverse_placements
 
 PLATE = PLATES["design-dual-plane"]
@@ -40,7 +41,7 @@ def rig():
     wide_cal = calibrate_wide_view(t_wide, wide.image_shape, fit.pose, plate=PLATE, main_images=wide_main,
                                    main_placements=main, view="theta=+70")
     mid_cal = calibrate_view([render_view(mid, PLATE, p) for p in main], PLATE, placements=main,
-                             view_angle_deg=30.0)
+                             view_angle_deg=30.0, model="rational")
     return {"link": link, "wide": wide, "mid": mid, "fit": fit, "link_cal": link_cal, "wide_cal": wide_cal,
             "mid_cal": mid_cal, "wide_main": wide_main, "main": main}
 
@@ -53,30 +54,41 @@ def test_link_pose_found_through_the_link_view(rig):
     assert volume_accuracy(rig["link_cal"].camera, rig["link"]).rms_px < 0.03
 
 
-def test_single_orientation_fails_or_is_several_times_worse_at_70_degrees(rig):
+def test_two_orientation_brings_70_degrees_within_15x_of_30_degrees(rig):
+    """Issue 11's criterion, in the global frame on the reconstruction volume (measured: 0.019 against 0.017 px)."""
+    assert rig["wide_cal"].model == "rational"
+    wide = volume_accuracy(rig["wide_cal"].camera, rig["wide"]).rms_px
     mid = volume_accuracy(rig["mid_cal"].camera, rig["mid"]).rms_px
+    assert wide < 1.5 * mid
+
+
+def test_single_orientation_fails_or_is_worse_at_70_degrees(rig):
+    mid = volume_accuracy(rig["mid_cal"].camera, rig["mid"]).rms_px
+    two = volume_accuracy(rig["wide_cal"].camera, rig["wide"]).rms_px
     try:
-        single = calibrate_view(rig["wide_main"], PLATE, placements=rig["main"], view_angle_deg=70.0)
+        single = {model: calibrate_view(rig["wide_main"], PLATE, placements=rig["main"], view_angle_deg=70.0,
+                                        model=model).camera for model in ("polynomial", "rational")}
     except CalibrationError:
         return
-    # measured with a 3-position traverse: 0.18 px at +70 against 0.034 px at +30
-    assert volume_accuracy(single.camera, rig["wide"]).rms_px > 3.0 * mid
+    # measured with a 3-position traverse: the polynomial 0.12 px, the rational model 0.032 px, against
+    # 0.017 px at +30: the polynomial is several times worse, the rational one outside the 1.5x bound
+    assert volume_accuracy(single["polynomial"], rig["wide"]).rms_px > 3.0 * mid
+    assert volume_accuracy(single["rational"], rig["wide"]).rms_px > max(1.5 * mid, 1.3 * two)
 
 
-def test_two_orientation_reaches_the_polynomial_model_limit_at_70_degrees(rig):
-    wide = volume_accuracy(rig["wide_cal"].camera, rig["wide"]).rms_px
-    # the best the projector's polynomial (order 3, quadratic in Z) can do at +70 through the glass:
-    # fitted to the exact projection of the volume itself (0.18 px; 0.010 px at +30)
-    limit = volume_accuracy(reference_calibration(70.0), rig["wide"]).rms_px
-    assert wide < 1.2 * limit
-    assert volume_accuracy(reference_calibration(30.0), rig["mid"]).rms_px < 0.1 * limit
+def test_rational_model_limit_at_70_degrees_is_far_below_the_polynomial(rig):
+    """Fitted to the exact projection of the volume: what the model itself can do through the glass."""
+    limit = {model: volume_accuracy(reference_calibration(70.0, model), rig["wide"]).rms_px
+             for model in ("polynomial", "rational")}
+    assert limit["rational"] < 0.01 < 0.1 < limit["polynomial"]  # measured 0.003 and 0.18 px
 
 
-def test_framed_camera_rational_form_matches_projection(rig):
-    pts = np.random.default_rng(1).uniform([-20, 0, -20], [20, 50, 20], (50, 3))
-    local = PolynomialCamera.fit(
-        pts, rig["link"].project(pts), rig["link"].image_shape, 3, z_order=2
-    )
+@pytest.mark.parametrize("model", [PolynomialCamera, RationalCamera])
+def test_framed_camera_rational_form_matches_projection(rig, model):
+    pts = np.random.default_rng(1).uniform([-20, 0, -20], [20, 50, 20], (120, 3))
+    enclosure = rig["link"].enclosure
+    pts = pts[enclosure.radius_of(pts) < enclosure.inner_radius_mm - 2.0]  # the glass is a discontinuity
+    local = model.fit(pts, rig["link"].project(pts), rig["link"].image_shape, 3, z_order=2)
     pose = PlatePose.from_placement(TURNED_TRUE)
     framed = FramedCamera(local, pose)
     rm = framed.as_rational()
