@@ -14,6 +14,7 @@ from reconstruction.calib_diagnostics.two_orientation import (
 )
 from reconstruction.calibration import PLATES, PlatePlacement, calibrate_view, observe_plate
 from reconstruction.camera_errors import CalibrationError
+from reconstruction.camera_io import camera_from_dict
 from reconstruction.polynomial import PolynomialCamera
 from reconstruction.rational_camera import RationalCamera
 from sim.calib_scenes import render_view, rig_camera, traverse_placements
@@ -99,3 +100,4 @@ def test_framed_camera_rational_form_matches_projection(rig, model):
     u = np.einsum("abc,abcn->n", rm.cu, mono) / np.einsum("abc,abcn->n", rm.cw, mono)
     v = np.einsum("abc,abcn->n", rm.cv, mono) / np.einsum("abc,abcn->n", rm.cw, mono)
     assert np.max(np.abs(np.stack([u, v], 1) - framed.project(q))) < 1e-6
+    assert np.array_equal(camera_from_dict(framed.to_dict()).project(q), framed.project(q))  # camera_io
