@@ -48,6 +48,7 @@ from reconstruction.robust import bisquare_weights, residual_scale
 
 MODEL = "rational"
 DEFAULT_MAX_Z_ORDER = 2  # the denominator carries the depth: a cubic Z numerator measured no better
+DEFAULT_DENOMINATOR_ORDER = 2  # measured best at +-70 degrees through the glass (docs/calibration-diagnostics.md)
 ROBUST_ROUNDS = 5
 MIN_DENOMINATOR = 0.05  # of its value 1 at the centre of the calibrated region: no pole among the points
 HULL_SAMPLES = 4000  # points on segments between calibration points where the denominator is checked
@@ -126,23 +127,36 @@ class RationalCamera:
         order: int = 3,
         *,
         z_order: int | None = None,
-        denominator_order: int = 2,
+        denominator_order: int | None = None,
     ) -> RationalCamera:
         """Fit to world points (N, 3) mm and their pixels (N, 2): linear start, robust refinement.
 
-        ``z_order`` (the numerators' Z degree) defaults as for the polynomial camera but at most 2. Raises
+        ``z_order`` (the numerators' Z degree) defaults as for the polynomial camera but at most 2;
+        ``denominator_order`` defaults to 2, or 1 where the points do not determine a quadratic
+        denominator without a pole (one plate position of a near-pinhole view: measured). Raises
         :class:`CalibrationError` if the points do not determine the model or its denominator has a pole
-        over the calibrated region.
+        among them.
         """
         world, image = checked_points(world_mm, image_px)
         if not 1 <= order <= MAX_DEGREE:
             raise CalibrationError(f"rational camera order = {order} is outside the allowed range 1..{MAX_DEGREE}")
-        if not 1 <= denominator_order <= order:
+        if denominator_order is not None and not 1 <= denominator_order <= order:
             raise CalibrationError(
                 f"rational camera denominator_order = {denominator_order} is outside the allowed range 1..{order}"
             )
         design = normalised_design(world, order, z_order, model="rational camera",
                                    default_max_z_order=DEFAULT_MAX_Z_ORDER)
+        if denominator_order is not None:
+            return cls._fit(world, image, image_shape, order, design, denominator_order)
+        try:
+            return cls._fit(world, image, image_shape, order, design, min(DEFAULT_DENOMINATOR_ORDER, order))
+        except CalibrationError:
+            if order == 1:
+                raise
+            return cls._fit(world, image, image_shape, order, design, 1)
+
+    @classmethod
+    def _fit(cls, world, image, image_shape, order: int, design, denominator_order: int) -> RationalCamera:
         cam = cls(
             image_shape=image_shape,
             order=order,

@@ -49,7 +49,8 @@ def test_fit_follows_a_distorted_perspective(traverse_fit) -> None:
 def test_a_linear_denominator_holds_a_pinhole_exactly() -> None:
     truth = phantom_camera(-60.0)
     world = plate_points([0.0, -2.0])
-    cam = RationalCamera.fit(world, truth.project(world), truth.image_shape, denominator_order=1)
+    cam = RationalCamera.fit(world, truth.project(world), truth.image_shape)
+    assert cam.denominator_order == 1  # the default: a quadratic one is not determined here (see below)
     err = np.abs(cam.project(PHANTOM_VOLUME_POINTS) - truth.project(PHANTOM_VOLUME_POINTS))
     assert np.max(err) < 1e-6  # outside the plate's two planes too: the perspective division is exact
 

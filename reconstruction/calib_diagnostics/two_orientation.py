@@ -11,10 +11,18 @@ face the wide views, and link the turned orientation to the main one through a v
    orientations, and the pose minimises the residuals (soft-L1, from the nominal turn; variable
    projection). Fitting the pose through a camera calibrated on the main plate alone instead extrapolates
    that camera to the turned plate's depths (tested: 0.7-0.9 mm pose errors).
+   The link view's own camera is then fitted (``model``) to both orientations.
 2. Each **wide view** is fitted on the turned plate *in that plate's own frame* (its planes are z = 0 and
-   z = -gap there, so the Z-degree rule of the polynomial model holds; fitted in global coordinates a
-   turned plate leaves the Z dependence undetermined) and used in the global frame through the pose
-   (:class:`~reconstruction.calib_diagnostics.framed.FramedCamera`).
+   z = -gap there, so the Z-degree rule holds; fitted in global coordinates a turned plate leaves the Z
+   dependence undetermined) and used in the global frame through the pose
+   (:class:`~reconstruction.calib_diagnostics.framed.FramedCamera`). With images of the main
+   orientation, their dots are identified by that camera's prediction and one camera is fitted to both
+   orientations in the global frame.
+
+The camera model defaults to the rational polynomial camera
+(:class:`~reconstruction.rational_camera.RationalCamera`): at +-70 degrees through the glass the
+polynomial cannot follow the refraction (0.18 px at best, fitted to the exact projection; the rational
+model 0.003 px), which is what kept the wide views 4-5x worse than +-30 before.
 
 The link's quality: the turned plate's reprojection residual in the link view, and (simulation) the
 pose's error against the true placement, as the displacement of the plate's dots (mm).

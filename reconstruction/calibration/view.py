@@ -14,13 +14,12 @@ from reconstruction.calibration.plate import PLANE_NAMES, DualPlanePlate, PlateD
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.fit_report import FitReport
 from reconstruction.polynomial import PolynomialCamera, monomial_terms
-from reconstruction.rational_camera import RationalCamera, denominator_terms
+from reconstruction.rational_camera import DEFAULT_DENOMINATOR_ORDER, RationalCamera, denominator_terms
 from reconstruction.two_plane import TwoPlaneCamera
 
 MODELS = ("polynomial", "rational", "pinhole", "two_plane")
 MIN_DOTS_PER_PLANE = 10  # a cubic in X and Y has 10 coefficients per Z level
 MIN_PLANES = 2  # a 3D camera needs the dots on at least two depths
-RATIONAL_DENOMINATOR_ORDER = 2  # measured best at +-70 degrees through the glass (docs/calibration-diagnostics.md)
 
 
 @dataclass(frozen=True)
@@ -127,7 +126,8 @@ def fit_camera(
 ) -> ViewCalibration:
     """Fit ``model`` (``polynomial``, ``rational``, ``pinhole`` or the thesis's ``two_plane``) to the
     identified dots of one or more images of the same view (``z_order``: polynomial and rational
-    numerators; the rational camera's denominator is quadratic, see :mod:`reconstruction.rational_camera`)."""
+    numerators; the rational camera's denominator is quadratic where the points determine it, else linear:
+    see :mod:`reconstruction.rational_camera`)."""
     if model not in MODELS:
         raise CalibrationError(f"view {view!r}: model = {model!r} is not one of {MODELS}")
     observations = tuple(observations)
@@ -154,7 +154,7 @@ def fit_camera(
         z = 1 if z_order is None else z_order
         n_terms = len(monomial_terms(order, z))
         if model == "rational":
-            n_terms += len(denominator_terms(min(RATIONAL_DENOMINATOR_ORDER, order), z))
+            n_terms += len(denominator_terms(min(DEFAULT_DENOMINATOR_ORDER, order), z))
         if world.shape[0] < 2 * n_terms:
             raise CalibrationError(
                 f"view {view!r}: {world.shape[0]} identified dots ({counts}); a {model} camera of order "
@@ -164,8 +164,7 @@ def fit_camera(
             if model == "polynomial":
                 camera = PolynomialCamera.fit(world, image, image_shape, order, z_order=z_order)
             else:
-                camera = RationalCamera.fit(world, image, image_shape, order, z_order=z_order,
-                                            denominator_order=min(RATIONAL_DENOMINATOR_ORDER, order))
+                camera = RationalCamera.fit(world, image, image_shape, order, z_order=z_order)
         except CalibrationError as exc:
             raise CalibrationError(f"view {view!r}: {exc}") from None
         report = camera.fit_report
