@@ -4,8 +4,8 @@ Soloff, Adrian & Liu (1997) map a world point ``(X, Y, Z)`` (mm) to a pixel ``(u
 polynomials. Ours have every monomial ``X^a Y^b Z^c`` with total degree ``a + b + c <= order`` (3: cubic
 in X and Y) and ``c <= z_order``. A calibration plate only fixes the dependence on Z at the Z levels it
 occupies, so ``z_order`` is at most *levels - 1*: a dual-plane plate (two levels) gives a model linear
-in Z; a quadratic Z term needs three levels and a cubic one four (the plate at two or more positions of
-a traverse; the default takes the largest degree the levels allow, up to 3). A fit that would be
+in Z; a quadratic Z term needs three levels (the plate at two or more positions of a traverse; the
+default stops there, Soloff's model) and a cubic one, when asked for, four. A fit that would be
 rank-deficient is refused (:class:`~reconstruction.camera_errors.CalibrationError`) with the cause.
 
 Coordinates are normalised internally (world points by the centre and half-range of the fitted data,
@@ -28,6 +28,7 @@ from reconstruction.robust import irls_lstsq
 Z_LEVEL_TOLERANCE_MM = 1e-3
 MAX_ORDER = 5  # orders above MAX_DEGREE (3) serve calibration diagnostics only: no RationalMap
 MAX_Z_ORDER = 3  # a cubic Z term needs >= 4 plate levels (a traverse of the plate, or two orientations)
+DEFAULT_MAX_Z_ORDER = 2  # Soloff's; the cubic Z term is opt-in (measured: better in some views, worse in others)
 RANK_TOLERANCE = 1e-9
 MIN_RESIDUAL_SCALE_PX = 0.02  # below this a residual is measurement precision, never an outlier
 
@@ -113,19 +114,14 @@ class NormalisedDesign:
 
 
 def normalised_design(
-    world: np.ndarray,
-    order: int,
-    z_order: int | None,
-    *,
-    model: str = "polynomial camera",
-    default_max_z_order: int = MAX_Z_ORDER,
+    world: np.ndarray, order: int, z_order: int | None, *, model: str = "polynomial camera"
 ) -> NormalisedDesign:
     """Choose and check the terms of a polynomial of ``order`` in the points ``world`` (N, 3) mm.
 
-    ``z_order=None`` picks the largest Z degree up to ``min(order, levels - 1, default_max_z_order)``
-    that the points determine (*levels*: distinct Z values); an explicit ``z_order`` is checked against
-    the number of levels. Raises :class:`CalibrationError` (naming ``model``) if the design would be
-    rank-deficient.
+    ``z_order=None`` picks the largest Z degree up to ``min(order - 1, levels - 1, DEFAULT_MAX_Z_ORDER)``
+    (at least 1) that the points determine (*levels*: distinct Z values); an explicit ``z_order`` (up
+    to 3) is checked against the number of levels. Raises :class:`CalibrationError` (naming ``model``)
+    if the design would be rank-deficient.
     """
     if not 1 <= order <= MAX_ORDER:
         raise CalibrationError(f"{model} order = {order} is outside the allowed range 1..{MAX_ORDER}")
@@ -133,7 +129,7 @@ def normalised_design(
     if z_order is None:
         # the largest Z degree the data determine: at most levels - 1, and less when the plate is
         # tilted (its planes are not Z = const, so many Z values but few independent ones)
-        candidates = range(min(order, len(levels) - 1, default_max_z_order), -1, -1)
+        candidates = range(min(max(order - 1, 1), len(levels) - 1, DEFAULT_MAX_Z_ORDER), -1, -1)
     elif z_order > len(levels) - 1:
         shown = ", ".join(f"{z:g}" for z in levels[:6]) + (", ..." if len(levels) > 6 else "")
         raise CalibrationError(
@@ -225,10 +221,10 @@ class PolynomialCamera:
     ) -> PolynomialCamera:
         """Fit the model to world points (N, 3) mm and their pixel positions (N, 2) by robust least squares.
 
-        ``z_order`` defaults to the largest degree up to ``min(order, levels - 1, 3)`` (*levels*: the
+        ``z_order`` defaults to the largest degree up to ``min(order - 1, levels - 1, 2)`` (*levels*: the
         number of distinct Z values in ``world_mm``) that the points determine (a tilted plate has many Z
-        values but its two planes still determine only a linear Z dependence): a plate traverse of three
-        positions (six levels) gives a full cubic. Outliers are
+        values but its two planes still determine only a linear Z dependence). ``z_order=3`` (a full
+        cubic) needs four levels and is only used when asked for. Outliers are
         down-weighted (Tukey bisquare IRLS, as MATLAB's ``robustfit`` that the thesis used); the
         residuals are in ``camera.fit_report``. Raises :class:`CalibrationError` if the fit would be
         rank-deficient.

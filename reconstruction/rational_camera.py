@@ -47,7 +47,6 @@ from reconstruction.polynomial import (
 from reconstruction.robust import bisquare_weights, residual_scale
 
 MODEL = "rational"
-DEFAULT_MAX_Z_ORDER = 2  # the denominator carries the depth: a cubic Z numerator measured no better
 DEFAULT_DENOMINATOR_ORDER = 2  # measured best at +-70 degrees through the glass (docs/calibration-diagnostics.md)
 ROBUST_ROUNDS = 5
 MIN_DENOMINATOR = 0.05  # of its value 1 at the centre of the calibrated region: no pole among the points
@@ -131,7 +130,8 @@ class RationalCamera:
     ) -> RationalCamera:
         """Fit to world points (N, 3) mm and their pixels (N, 2): linear start, robust refinement.
 
-        ``z_order`` (the numerators' Z degree) defaults as for the polynomial camera but at most 2;
+        ``z_order`` (the numerators' Z degree) defaults as for the polynomial camera (at most 2: a cubic Z
+        numerator measured no better, the denominator carries the depth);
         ``denominator_order`` defaults to 2, or 1 where the points do not determine a quadratic
         denominator without a pole (one plate position of a near-pinhole view: measured). Raises
         :class:`CalibrationError` if the points do not determine the model or its denominator has a pole
@@ -144,8 +144,7 @@ class RationalCamera:
             raise CalibrationError(
                 f"rational camera denominator_order = {denominator_order} is outside the allowed range 1..{order}"
             )
-        design = normalised_design(world, order, z_order, model="rational camera",
-                                   default_max_z_order=DEFAULT_MAX_Z_ORDER)
+        design = normalised_design(world, order, z_order, model="rational camera")
         if denominator_order is not None:
             return cls._fit(world, image, image_shape, order, design, denominator_order)
         try:

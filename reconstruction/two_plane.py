@@ -177,7 +177,7 @@ class TwoPlaneCamera:
         axes = [np.linspace(lo[k], hi[k], 11) for k in range(2)]
         axes.append(np.linspace(lo[2] - RATIONAL_Z_EXTENSION * gap, hi[2] + RATIONAL_Z_EXTENSION * gap, 7))
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        approx = PolynomialCamera.fit(grid, self.project(grid), self.image_shape, order=3, z_order=2)
+        approx = PolynomialCamera.fit(grid, self.project(grid), self.image_shape, order=3)
         self.rational_error_px = float(
             np.max(np.linalg.norm(approx.project(grid) - self.project(grid), axis=1))
         )

@@ -71,7 +71,7 @@ def test_single_orientation_fails_or_is_worse_at_70_degrees(rig):
                                         model=model).camera for model in ("polynomial", "rational")}
     except CalibrationError:
         return
-    # measured with a 3-position traverse: the polynomial 0.12 px, the rational model 0.032 px, against
+    # measured with a 3-position traverse: the polynomial 0.18 px, the rational model 0.032 px, against
     # 0.017 px at +30: the polynomial is several times worse, the rational one outside the 1.5x bound
     assert volume_accuracy(single["polynomial"], rig["wide"]).rms_px > 3.0 * mid
     assert volume_accuracy(single["rational"], rig["wide"]).rms_px > max(1.5 * mid, 1.3 * two)

@@ -58,12 +58,12 @@ def test_phantom_setup_views_over_120_degrees(theta_deg: float) -> None:
     assert reprojection_error(pinhole.camera, truth, PHANTOM_VOLUME_POINTS).rms_px < 0.05
 
 
-def test_plate_traverse_allows_cubic_z_and_removes_the_extrapolation_error() -> None:
+def test_plate_traverse_allows_quadratic_z_and_removes_the_extrapolation_error() -> None:
     truth = phantom_camera(60.0)
     placements = [PlatePlacement((0.0, 0.0, z)) for z in (-5.0, 0.0, 5.0)]
     images = [mean_image(truth, PHANTOM_PLATE, p, seed=k) for k, p in enumerate(placements)]
     cal = calibrate_view(images, PHANTOM_PLATE, placements=placements, view="theta=+60 traverse")
-    assert cal.camera.z_order == 3 and len(cal.observations) == 3  # six Z levels: a full cubic
+    assert cal.camera.z_order == 2 and len(cal.observations) == 3
     assert_identities_right(cal, truth)
     assert reprojection_error(cal.camera, truth, PHANTOM_VOLUME_POINTS).rms_px < 0.05
 
@@ -172,7 +172,7 @@ def test_plate_turned_to_face_a_wide_view_and_a_two_orientation_fit() -> None:
         view_angle_deg=70.0,
     ).observations[0]
     both = fit_camera([main, cal.observations[0]], truth.image_shape, view="theta=+70 both")
-    assert both.camera.z_order == 3  # two orientations give many distinct Z levels
+    assert both.camera.z_order == 2  # two orientations give many distinct Z levels
     assert_identities_right(both, truth)
     near = volume_points((-20.0, 20.0), (5.0, 45.0), (-10.0, 10.0), 7)
     assert reprojection_error(both.camera, truth, near).rms_px < 0.2
