@@ -41,7 +41,9 @@ STEPS = (-10.0, 0.0, 10.0)
 MAIN = PlatePlacement((0.0, 25.0, 0.0))
 
 
-def calibrate_wide(sign: float, turned_yaw_deg: float = 40.0, link_deg: float = 20.0, model: str = "rational"):
+def calibrate_wide(
+    sign: float, turned_yaw_deg: float = 40.0, link_deg: float = 20.0, model: str = "rational"
+):
     """Two-orientation calibration of the view at ``70 * sign`` and, for comparison, its single one."""
     yaw, link, wide = turned_yaw_deg * sign, link_deg * sign, 70.0 * sign
     true_turned = PlatePlacement((0.6 * sign, 25.4, -0.5), yaw + 0.7 * sign)

@@ -34,6 +34,7 @@ from reconstruction.polynomial import PolynomialCamera
 from reconstruction.postprocess import scale_to_max, smooth
 from reconstruction.projector import Projector
 from reconstruction.quality import quality
+from reconstruction.rational_camera import RationalCamera
 from reconstruction.reconstruct import METHODS, reconstruct
 from reconstruction.two_plane import TwoPlaneCamera
 
@@ -50,6 +51,7 @@ __all__ = [
     "PlatePlacement",
     "PolynomialCamera",
     "Projector",
+    "RationalCamera",
     "RationalMap",
     "ReconstructionError",
     "TwoPlaneCamera",

@@ -28,7 +28,7 @@ from reconstruction.robust import irls_lstsq
 Z_LEVEL_TOLERANCE_MM = 1e-3
 MAX_ORDER = 5  # orders above MAX_DEGREE (3) serve calibration diagnostics only: no RationalMap
 MAX_Z_ORDER = 3  # a cubic Z term needs >= 4 plate levels (a traverse of the plate, or two orientations)
-DEFAULT_MAX_Z_ORDER = 2  # Soloff's; the cubic Z term is opt-in (measured: better in some views, worse in others)
+DEFAULT_MAX_Z_ORDER = 2  # Soloff's; a cubic Z term is opt-in (better in some views, worse in others)
 RANK_TOLERANCE = 1e-9
 MIN_RESIDUAL_SCALE_PX = 0.02  # below this a residual is measurement precision, never an outlier
 
@@ -92,7 +92,7 @@ def raw_mm_coefficients(
 
 
 def checked_points(world_mm: np.ndarray, image_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Calibration points as float arrays (N, 3) mm and (N, 2) px; ``ValueError`` if misshaped or not finite."""
+    """Calibration points as float arrays (N, 3) mm and (N, 2) px; ``ValueError`` if misshaped or infinite."""
     world = np.asarray(world_mm, dtype=np.float64)
     image = np.asarray(image_px, dtype=np.float64)
     if world.ndim != 2 or world.shape[1] != 3 or image.shape != (world.shape[0], 2):
@@ -138,7 +138,8 @@ def normalised_design(
             f"rank-deficient; place the plate at more Z positions or use z_order <= {len(levels) - 1}"
         )
     elif not 0 <= z_order <= min(order, MAX_Z_ORDER):
-        raise CalibrationError(f"z_order = {z_order} is outside the allowed range 0..{min(order, MAX_Z_ORDER)}")
+        allowed = min(order, MAX_Z_ORDER)
+        raise CalibrationError(f"z_order = {z_order} is outside the allowed range 0..{allowed}")
     else:
         candidates = [z_order]
     centre = 0.5 * (world.min(axis=0) + world.max(axis=0))
@@ -241,7 +242,8 @@ class PolynomialCamera:
             world_scale_mm=scale,
         )
         targets = (image - cam.image_centre_px) / cam.image_scale_px
-        coeffs, weights = irls_lstsq(design.matrix, targets, min_scale=MIN_RESIDUAL_SCALE_PX / cam.image_scale_px)
+        min_scale = MIN_RESIDUAL_SCALE_PX / cam.image_scale_px
+        coeffs, weights = irls_lstsq(design.matrix, targets, min_scale=min_scale)
         cam.coeffs = coeffs
         cam.fit_report = FitReport(residuals_px=image - cam.project(world), weights=weights)
         cam.fit_summary = cam.fit_report.summary()

@@ -47,7 +47,7 @@ from reconstruction.polynomial import (
 from reconstruction.robust import bisquare_weights, residual_scale
 
 MODEL = "rational"
-DEFAULT_DENOMINATOR_ORDER = 2  # measured best at +-70 degrees through the glass (docs/calibration-diagnostics.md)
+DEFAULT_DENOMINATOR_ORDER = 2  # measured best at +-70 degrees through the glass (calibration-diagnostics.md)
 ROBUST_ROUNDS = 5
 MIN_DENOMINATOR = 0.05  # of its value 1 at the centre of the calibrated region: no pole among the points
 HULL_SAMPLES = 4000  # points on segments between calibration points where the denominator is checked
@@ -139,10 +139,13 @@ class RationalCamera:
         """
         world, image = checked_points(world_mm, image_px)
         if not 1 <= order <= MAX_DEGREE:
-            raise CalibrationError(f"rational camera order = {order} is outside the allowed range 1..{MAX_DEGREE}")
+            raise CalibrationError(
+                f"rational camera order = {order} is outside the allowed range 1..{MAX_DEGREE}"
+            )
         if denominator_order is not None and not 1 <= denominator_order <= order:
             raise CalibrationError(
-                f"rational camera denominator_order = {denominator_order} is outside the allowed range 1..{order}"
+                f"rational camera denominator_order = {denominator_order} is outside the allowed range "
+                f"1..{order}"
             )
         design = normalised_design(world, order, z_order, model="rational camera")
         if denominator_order is not None:

@@ -56,7 +56,8 @@ def test_link_pose_found_through_the_link_view(rig):
 
 
 def test_two_orientation_brings_70_degrees_within_15x_of_30_degrees(rig):
-    """Issue 11's criterion, in the global frame on the reconstruction volume (measured: 0.019 against 0.017 px)."""
+    """Issue 11's criterion, in the global frame on the reconstruction volume (measured: 0.019 against
+    0.017 px)."""
     assert rig["wide_cal"].model == "rational"
     wide = volume_accuracy(rig["wide_cal"].camera, rig["wide"]).rms_px
     mid = volume_accuracy(rig["mid_cal"].camera, rig["mid"]).rms_px

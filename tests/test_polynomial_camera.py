@@ -41,7 +41,7 @@ def test_z_order_grows_with_the_number_of_plate_positions() -> None:
     six = plate_points([-6.0, -8.0, 0.0, -2.0, 6.0, 4.0])  # a three-position traverse of the dual plate
     fits = [PolynomialCamera.fit(w, truth.project(w), truth.image_shape) for w in (two, three, six)]
     assert [c.z_order for c in fits] == [1, 2, 2]  # the default stops at Soloff's quadratic
-    fits[2] = PolynomialCamera.fit(six, truth.project(six), truth.image_shape, z_order=3)  # four levels or more
+    fits[2] = PolynomialCamera.fit(six, truth.project(six), truth.image_shape, z_order=3)  # >= 4 levels
     err = [
         np.sqrt(
             np.mean(np.sum((c.project(PHANTOM_VOLUME_POINTS) - truth.project(PHANTOM_VOLUME_POINTS)) ** 2, 1))

@@ -8,7 +8,11 @@ import pytest
 from _calib_setup import PHANTOM_VOLUME_POINTS, phantom_camera
 
 from reconstruction import Grid, Projector
-from reconstruction.calib_diagnostics.accuracy import RECONSTRUCTION_VOLUME_MM, volume_accuracy
+from reconstruction.calib_diagnostics.accuracy import (
+    RECONSTRUCTION_VOLUME_MM,
+    accuracy_points,
+    volume_accuracy,
+)
 from reconstruction.calibration import volume_points
 from reconstruction.camera import Camera
 from reconstruction.camera_errors import CalibrationError
@@ -115,7 +119,10 @@ def test_model_limit_through_the_glass_at_70_degrees() -> None:
     ok = np.all(np.isfinite(uv), axis=1)
     fit = RationalCamera.fit(pts[ok], uv[ok], cam.image_shape)
     assert volume_accuracy(fit, cam).rms_px < 0.01  # the polynomial: 0.18 px
-    assert fit.lowest_denominator(*zip(*RECONSTRUCTION_VOLUME_MM, strict=True)) < fit.lowest_denominator_between(pts)
+    # no pole where the flame can be (the projector drops voxels with a denominator <= 0) ...
+    assert fit.lowest_denominator_between(accuracy_points(cam)[0]) > 0.05
+    # ... though beyond the glass the denominator follows the grazing refraction through zero
+    assert fit.lowest_denominator(*zip(*RECONSTRUCTION_VOLUME_MM, strict=True)) < 0.0
 
 
 def test_projector_is_adjoint_with_rational_cameras() -> None:
@@ -129,7 +136,8 @@ def test_projector_is_adjoint_with_rational_cameras() -> None:
     rng = np.random.default_rng(1)
     x = rng.random(grid.shape, dtype=np.float32)
     y = [rng.random(tuple(shape), dtype=np.float32) for shape in projector.shapes]
-    lhs = sum(float(np.dot(a.ravel().astype(np.float64), b.ravel())) for a, b in zip(projector.forward(x), y, strict=True))
+    ax = projector.forward(x)
+    lhs = sum(float(np.dot(a.ravel().astype(np.float64), b.ravel())) for a, b in zip(ax, y, strict=True))
     rhs = float(np.dot(x.ravel().astype(np.float64), projector.back(y).ravel()))
     assert abs(lhs - rhs) < 1e-5 * abs(lhs)
     assert all(np.sum(image) > 0 for image in projector.forward(np.ones(grid.shape, dtype=np.float32)))

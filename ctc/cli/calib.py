@@ -281,8 +281,8 @@ def _task_toml(steps, views, truth) -> str:
     def value(v):
         return json.dumps(v)
 
-    lines = ['plate = "design-dual-plane"', "main_origin_mm = [0.0, 25.0, 0.0]", f"traverse_mm = {value(steps)}",
-             'model = "rational"', ""]
+    lines = ['plate = "design-dual-plane"', "main_origin_mm = [0.0, 25.0, 0.0]",
+             f"traverse_mm = {value(steps)}", 'model = "rational"', ""]
     for v in views:
         lines.append("[[view]]")
         lines += [f"{k} = {value(x)}" for k, x in v.items()]

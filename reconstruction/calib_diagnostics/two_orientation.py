@@ -44,7 +44,8 @@ from reconstruction.calibration.view import PlateObservation, ViewCalibration, f
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.polynomial import monomial_terms
 
-DEFAULT_MODEL = "rational"  # the polynomial cannot follow the refraction at +-70 degrees (docs/calibration-diagnostics.md)
+# the polynomial cannot follow the refraction at +-70 degrees (docs/calibration-diagnostics.md)
+DEFAULT_MODEL = "rational"
 
 
 @dataclass(frozen=True)

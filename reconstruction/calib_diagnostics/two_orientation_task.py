@@ -67,7 +67,8 @@ def run_task(task: TwoOrientationTask, base: Path) -> TaskResult:
         main_images = images(v.main) if v.main else []
         calibrations[v.view_angle_deg] = calibrate_wide_view(
             turned_obs(v), _shape(v, base), pose, plate=plate, main_images=main_images,
-            main_placements=main_pl if main_images else [], model=task.model, view=f"theta={v.view_angle_deg:+g}")
+            main_placements=main_pl if main_images else [], model=task.model,
+            view=f"theta={v.view_angle_deg:+g}")
         if main_images:
             try:
                 obs = [observe_plate(im, plate, p, view=f"theta={v.view_angle_deg:+g} main {k}",
