@@ -1,7 +1,7 @@
 """The rational polynomial camera (RPC): image coordinates as ratios of polynomials of the world point.
 
-Photogrammetry's rational function model (Tao & Hu 2001; Hartley & Saxena 1997 for close range) maps a
-world point ``(X, Y, Z)`` (mm) to a pixel by::
+Photogrammetry's rational function model (Hartley & Saxena 1997; Tao & Hu 2001) maps a world point
+``(X, Y, Z)`` (mm) to a pixel by::
 
     u = P_u(X, Y, Z) / P_w(X, Y, Z),    v = P_v(X, Y, Z) / P_w(X, Y, Z)
 
@@ -9,8 +9,8 @@ with numerators ``P_u, P_v`` of total degree ``order`` (3) and a common denomina
 degree ``denominator_order`` whose constant term is 1. A pinhole is the case ``order = 1``,
 ``denominator_order = 1``; the Soloff polynomial the case without denominator. The denominator carries
 the perspective division that a polynomial can only approximate by its Z terms; the numerators the
-lens and refraction distortion. It fits the projector's (4, 4, 4) :class:`~reconstruction.camera.RationalMap`
-exactly. The Z degree of the numerators follows the same rule as the polynomial camera (at most
+lens and refraction distortion. It fits the projector's (4, 4, 4)
+:class:`~reconstruction.camera.RationalMap` exactly. The Z degree of the numerators follows the same rule as the polynomial camera (at most
 *levels - 1* for a plate at *levels* distinct Z values), that of the denominator at most the same.
 
 Fit (:meth:`RationalCamera.fit`): in normalised coordinates (as the polynomial camera), the linear
@@ -38,6 +38,7 @@ from reconstruction.polynomial import (
     MAX_Z_ORDER,
     MIN_RESIDUAL_SCALE_PX,
     RANK_TOLERANCE,
+    NormalisedDesign,
     checked_points,
     monomial_basis,
     monomial_terms,
@@ -158,7 +159,15 @@ class RationalCamera:
             return cls._fit(world, image, image_shape, order, design, 1)
 
     @classmethod
-    def _fit(cls, world, image, image_shape, order: int, design, denominator_order: int) -> RationalCamera:
+    def _fit(
+        cls,
+        world: np.ndarray,
+        image: np.ndarray,
+        image_shape: Sequence[int],
+        order: int,
+        design: NormalisedDesign,
+        denominator_order: int,
+    ) -> RationalCamera:
         cam = cls(
             image_shape=image_shape,
             order=order,
