@@ -10,8 +10,9 @@ degree ``denominator_order`` whose constant term is 1. A pinhole is the case ``o
 ``denominator_order = 1``; the Soloff polynomial the case without denominator. The denominator carries
 the perspective division that a polynomial can only approximate by its Z terms; the numerators the
 lens and refraction distortion. It fits the projector's (4, 4, 4)
-:class:`~reconstruction.camera.RationalMap` exactly. The Z degree of the numerators follows the same rule as the polynomial camera (at most
-*levels - 1* for a plate at *levels* distinct Z values), that of the denominator at most the same.
+:class:`~reconstruction.camera.RationalMap` exactly. The Z degree of the numerators follows the rule of
+the polynomial camera (at most *levels - 1* for a plate at *levels* distinct Z values, by default at
+most 2), that of the denominator at most the same.
 
 Fit (:meth:`RationalCamera.fit`): in normalised coordinates (as the polynomial camera), the linear
 "DLT" problem ``P_u - u (P_w - 1) = u`` and the same in v, one joint least-squares system, gives the
