@@ -11,10 +11,18 @@ face the wide views, and link the turned orientation to the main one through a v
    orientations, and the pose minimises the residuals (soft-L1, from the nominal turn; variable
    projection). Fitting the pose through a camera calibrated on the main plate alone instead extrapolates
    that camera to the turned plate's depths (tested: 0.7-0.9 mm pose errors).
+   The link view's own camera is then fitted (``model``) to both orientations.
 2. Each **wide view** is fitted on the turned plate *in that plate's own frame* (its planes are z = 0 and
-   z = -gap there, so the Z-degree rule of the polynomial model holds; fitted in global coordinates a
-   turned plate leaves the Z dependence undetermined) and used in the global frame through the pose
-   (:class:`~reconstruction.calib_diagnostics.framed.FramedCamera`).
+   z = -gap there, so the Z-degree rule holds; fitted in global coordinates a turned plate leaves the Z
+   dependence undetermined) and used in the global frame through the pose
+   (:class:`~reconstruction.calib_diagnostics.framed.FramedCamera`). With images of the main
+   orientation, their dots are identified by that camera's prediction and one camera is fitted to both
+   orientations in the global frame.
+
+The camera model defaults to the rational polynomial camera
+(:class:`~reconstruction.rational_camera.RationalCamera`): at +-70 degrees through the glass the
+polynomial cannot follow the refraction (0.18 px at best, fitted to the exact projection; the rational
+model 0.003 px), which is what kept the wide views 4-5x worse than +-30 before.
 
 The link's quality: the turned plate's reprojection residual in the link view, and (simulation) the
 pose's error against the true placement, as the displacement of the plate's dots (mm).
@@ -35,6 +43,9 @@ from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
 from reconstruction.calibration.view import PlateObservation, ViewCalibration, fit_camera, observe_plate
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.polynomial import monomial_terms
+
+# the polynomial cannot follow the refraction at +-70 degrees (docs/calibration-diagnostics.md)
+DEFAULT_MODEL = "rational"
 
 
 @dataclass(frozen=True)
@@ -86,13 +97,15 @@ def link_joint(
     nominal: PlatePlacement,
     *,
     order: int = 3,
+    model: str = DEFAULT_MODEL,
     view: str = "link",
 ) -> tuple[LinkFit, ViewCalibration]:
     """Fit the link view's camera and the turned plate's pose together (see the module docstring).
 
     ``main``: observations of the main orientation (world = global). ``turned``: observations of the
     turned plate identified in its own frame (``dots.world_mm`` in the plate frame, a traverse moving
-    along its local z). Returns the link fit and the link view's calibration on both orientations.
+    along its local z). Returns the link fit and the link view's calibration (``model``) on both
+    orientations.
     """
     main, turned = list(main), list(turned)
     if not main or not turned:
@@ -122,7 +135,7 @@ def link_joint(
                          o.image_px, o.detected, o.parallax_pitch)
         for o in turned
     ]
-    cal = fit_camera(main + framed, image_shape, model="polynomial", order=order, z_order=2, view=view)
+    cal = fit_camera(main + framed, image_shape, model=model, order=order, z_order=2, view=view)
     res = np.linalg.norm(cal.camera.project(pose.to_global(l_turn)) - i_turn, axis=1)
     return LinkFit(pose, res, len(l_turn)), cal
 
@@ -192,13 +205,14 @@ def calibrate_turned_view(
     pose: PlatePose,
     *,
     order: int = 3,
+    model: str = DEFAULT_MODEL,
     view: str = "view",
 ) -> ViewCalibration:
     """Fit a wide view on the turned plate in its own frame; the camera is framed by ``pose``."""
-    cal = fit_camera(observations, image_shape, model="polynomial", order=order, view=view)
+    cal = fit_camera(observations, image_shape, model=model, order=order, view=view)
     return ViewCalibration(
         view=cal.view,
-        model="framed-polynomial",
+        model=f"framed-{model}",
         camera=FramedCamera(cal.camera, pose),
         report=cal.report,
         observations=cal.observations,
@@ -223,12 +237,13 @@ def calibrate_wide_view(
     main_images: Sequence[np.ndarray] = (),
     main_placements: Sequence[PlatePlacement] = (),
     order: int = 3,
+    model: str = DEFAULT_MODEL,
     view: str = "wide",
 ) -> ViewCalibration:
     """Calibrate a wide view on the turned plate (plate frame, framed by ``pose``), then, if images of
     the main orientation are given, identify its dots by prediction (:func:`observe_predicted`) and fit
-    one polynomial (quadratic in Z) to both orientations in the global frame."""
-    first = calibrate_turned_view(list(turned), image_shape, pose, order=order, view=view)
+    one camera (``model``; its default Z degree) to both orientations in the global frame."""
+    first = calibrate_turned_view(list(turned), image_shape, pose, order=order, model=model, view=view)
     main_obs = []
     for k, (image, placement) in enumerate(zip(main_images, main_placements, strict=True)):
         try:
@@ -239,5 +254,4 @@ def calibrate_wide_view(
             main_obs.append(obs)
     if not main_obs:
         return first
-    return fit_camera(main_obs + to_global(turned, pose), image_shape, model="polynomial", order=order,
-                      z_order=2, view=view)
+    return fit_camera(main_obs + to_global(turned, pose), image_shape, model=model, order=order, view=view)
