@@ -31,8 +31,15 @@ def _corrected_from_dict(data: dict) -> Camera:
     return CorrectedCamera.from_dict(data)
 
 
+def _cropped_from_dict(data: dict) -> Camera:
+    from reconstruction.preprocess.cropped_camera import CroppedCamera  # imports this module
+
+    return CroppedCamera.from_dict(data)
+
+
 CAMERA_MODELS: dict[str, Callable[[dict], Camera]] = {
     "corrected": _corrected_from_dict,
+    "cropped": _cropped_from_dict,
     "pinhole": PinholeCamera.from_dict,
     "polynomial": PolynomialCamera.from_dict,
     "two_plane": TwoPlaneCamera.from_dict,

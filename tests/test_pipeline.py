@@ -119,9 +119,12 @@ def test_streaming_averages_match_an_in_memory_reference(processed, campaign):
     avg = average_view(30.0, str(path), _config().to_toml(), None)
     with open_run(path) as run:
         frames = run["camera/frames"][...].astype(np.float64)
+    # no dark, background or flat runs: of the chain only the clip to 0.01 counts runs (float32 images)
+    assert avg.preprocess["image_steps"] == ["clip"] and avg.preprocess["frame_steps"] == []
     for k in range(12):
-        np.testing.assert_allclose(avg.bin_means[k], frames[avg.bin_index == k].mean(axis=0), rtol=1e-12)
-    np.testing.assert_allclose(avg.mean, frames[avg.bin_index >= 0].mean(axis=0), rtol=1e-12)
+        reference = np.maximum(frames[avg.bin_index == k].mean(axis=0), 0.01)
+        np.testing.assert_allclose(avg.bin_means[k], reference, rtol=1e-6)
+    np.testing.assert_allclose(avg.mean, np.maximum(frames[avg.bin_index >= 0].mean(axis=0), 0.01), rtol=1e-6)
     assert avg.counts.sum() == (avg.bin_index >= 0).sum() and not avg.reused
 
 

@@ -27,6 +27,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_v
 
 from ctc.config.base import Section
 from ctc.config.loader import parse_toml, read_text, validate
+from reconstruction.preprocess.config import STEP_INPUTS, PreprocessConfig
 
 METHODS = ("mart", "smart", "sart", "sirt")
 
@@ -123,6 +124,18 @@ class ProcessConfig(Section):
     averaging: AveragingSection = Field(default_factory=AveragingSection)
     views: ViewsSection = Field(default_factory=ViewsSection)
     output: OutputSection = Field(default_factory=OutputSection)
+    preprocess: PreprocessConfig = Field(
+        default_factory=PreprocessConfig.auto,
+        description="the image correction chain (docs/preprocessing.md); a step left out is on when the view "
+        "has its run (dark.h5, background.h5, flat.h5), a step set true must have it, false switches it off",
+    )
+
+    @field_validator("preprocess", mode="before")
+    @classmethod
+    def _auto_steps(cls, value: Any) -> Any:
+        if isinstance(value, dict):
+            return {step: None for step in STEP_INPUTS} | value
+        return value
 
     @field_validator("grid")
     @classmethod
@@ -193,4 +206,6 @@ def _toml_value(value: Any) -> str:
         return json.dumps(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):  # an inline table (e.g. each of preprocess.masks)
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items() if v is not None) + "}"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -101,8 +101,8 @@ def process_campaign(
     for view, result in zip(todo, results, strict=True):
         if isinstance(result, CtcError):
             skipped.append(Skip(view.angle_deg, str(result)))
-        elif result.mean.shape != by_angle[view.angle_deg].image_shape:
-            skipped.append(Skip(view.angle_deg, f"forced frames {result.mean.shape} differ in size from the "
+        elif tuple(result.raw_shape) != by_angle[view.angle_deg].image_shape:
+            skipped.append(Skip(view.angle_deg, f"forced frames {tuple(result.raw_shape)} differ in size from the "
                                 f"calibration images {by_angle[view.angle_deg].image_shape}"))  # fmt: skip
         else:
             averages.append(result)
@@ -113,7 +113,8 @@ def process_campaign(
         )
     for s in skipped:
         log.warning("view %+.1f deg not used: %s", s.angle_deg, s.reason)
-    used = [by_angle[a.angle_deg] for a in averages]
+    # each view's camera matched to its corrected (cropped) images
+    used = [replace(by_angle[a.angle_deg], camera=a.view_camera(by_angle[a.angle_deg].camera)) for a in averages]
     reused = [f"average {view_dir_name(a.angle_deg)}" for a in averages if a.reused]
     computed = [f"average {view_dir_name(a.angle_deg)}" for a in averages if not a.reused]
 
@@ -136,10 +137,11 @@ def process_campaign(
             log.warning("bin %d (%s) not reconstructed: no frames in views %s", k, labels[k], missing)
             continue
         pieces.append((f"bin{k:02d}", [a.bin_means[k] * image_scale for a in averages]))
+    masks, image_keys = [a.mask for a in averages], [a.image_key for a in averages]
     calls = []
     for label, images in pieces:
-        key = volume_key(label, checksums, cam_dicts, image_scale, config)
-        calls.append((label, images, cam_dicts, toml, str(cache_dir / f"volume_{label}-{key}.h5")))
+        key = volume_key(label, checksums, cam_dicts, image_scale, config, image_keys)
+        calls.append((label, images, cam_dicts, toml, str(cache_dir / f"volume_{label}-{key}.h5"), masks))
     volumes = _run_tasks(client, reconstruct_piece, calls)
     for (label, _), result in zip(pieces, volumes, strict=True):
         if isinstance(result, CtcError):

@@ -11,7 +11,8 @@
     /cameras/view_+00.0  each used view's camera (reconstruction.camera_io), attrs rms_px, max_px, n_points;
                          residuals_px: each dot's fit residual
     /views               angle_deg, counts (views, bins), n_frames, n_ill_defined, freq_hz, delay_deg,
-                         checksum; attrs skipped_json; /views/phases/view_*: phase_deg, bin_index per frame
+                         checksum; attrs skipped_json; /views/phases/view_*: phase_deg, bin_index per frame;
+                         /views/preprocess/view_*: attr preprocess (the correction chain, JSON), mask (bool)
     /modes               per view: a_plus_pa, a_minus_pa, spin_ratio, amplitude_pa, nodal_drift_rad_s;
                          /modes/series/view_*: time_s, spin_ratio, nodal_angle_deg
     /symmetry            left, right: heat release (sum over X < 0 and X > 0) of each bin volume
@@ -87,6 +88,9 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
             p = views.create_group(f"phases/{view_dir_name(a.angle_deg)}")
             _dataset(p, "phase_deg", a.phase_deg, "deg")
             _dataset(p, "bin_index", a.bin_index, "1")
+            chain = views.create_group(f"preprocess/{view_dir_name(a.angle_deg)}")
+            chain.attrs["preprocess"] = json.dumps(a.preprocess, sort_keys=True)
+            _dataset(chain, "mask", a.mask, "1 (True = pixel used)")
         modes = f.create_group("modes")
         for key, units in (("a_plus_pa", "Pa"), ("a_minus_pa", "Pa"), ("spin_ratio", "1"),
                            ("amplitude_pa", "Pa"), ("nodal_drift_rad_s", "rad/s")):  # fmt: skip

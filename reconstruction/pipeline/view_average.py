@@ -1,25 +1,33 @@
-"""One view's share of the pipeline (a Dask task): frame phases, streaming bin means, mode analysis.
+"""One view's share of the pipeline (a Dask task): frame phases, corrected streaming bin means, mode analysis.
 
-:func:`average_view` reads a forced run once for the pressures and exposure pulses and once, in
-chunks, for the frames (:func:`~reconstruction.averaging.stream_bin_means`: mean, per-bin means and
-the input checksum in one pass). The result is cached in the output folder, keyed by the run file's
-identity and the ``phase`` and ``averaging`` config, so a resumed run does not read the frames again.
+:func:`average_view` builds the view's correction chain (``[preprocess]``, from the view's ``dark.h5``,
+``background.h5`` and ``flat.h5``: :func:`~reconstruction.preprocess.view_inputs`), reads the forced
+run once for the pressures and exposure pulses and once, in chunks, for the frames
+(:func:`~reconstruction.preprocess.stream_corrected_means`: the chain's per-frame steps fused into the
+streaming mean, per-bin means and the raw frames' checksum in one pass), then finishes the means
+with the chain's image stage (flat, background, bad pixels, clip, crop). The result carries the
+view's mask and crop, so the reconstruction gets matching cameras and masks. It is cached in the
+output folder, keyed by the run file's identity, the ``phase`` and ``averaging`` config and the chain
+(its decided config and the checksums of its input runs), so a resumed run does not read the frames
+again and a changed step or calibration run recomputes.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ctc.runfile import open_run
-from reconstruction.averaging import stream_bin_means
 from reconstruction.pipeline import cache
 from reconstruction.pipeline.config import ProcessConfig, config_from_toml
 from reconstruction.pipeline.view_phase import run_phases
+from reconstruction.preprocess import CorrectionChain, CroppedCamera, stream_corrected_means, view_inputs
 
 log = logging.getLogger(__name__)
 
@@ -33,9 +41,15 @@ class ViewAverage:
 
     angle_deg: float
     mean: np.ndarray
-    """(rows, cols) mean of the frames with a defined phase."""
+    """(rows', cols') corrected (and cropped) mean of the frames with a defined phase."""
     bin_means: np.ndarray
-    """(n_bins, rows, cols), NaN for an empty bin."""
+    """(n_bins, rows', cols') corrected, NaN for an empty bin."""
+    mask: np.ndarray
+    """(rows', cols') bool: True where the reconstruction uses a pixel (the view's masks, cropped)."""
+    raw_shape: np.ndarray
+    """(rows, cols) of the recorded frames (the calibration images' shape)."""
+    crop_offset_px: np.ndarray
+    """(row, col) of the corrected images' first pixel in the recorded frames."""
     counts: np.ndarray
     n_frames: int
     n_ill_defined: int
@@ -53,23 +67,47 @@ class ViewAverage:
     """(samples, sensors): the first ``SNIPPET_CYCLES`` cycles, for the figure."""
     sample_rate_hz: float
     sensor_names: list[str] = field(default_factory=list)
+    preprocess: dict = field(default_factory=dict)
+    """``CorrectionChain.to_dict()`` of the chain that made the images."""
     reused: bool = False
 
-    ARRAYS = ("mean", "bin_means", "counts", "phase_deg", "bin_index", "mode_time_s", "spin_ratio_series",
-              "nodal_angle_series_deg", "pressure_snippet_pa")  # fmt: skip
+    ARRAYS = ("mean", "bin_means", "mask", "raw_shape", "crop_offset_px", "counts", "phase_deg", "bin_index",
+              "mode_time_s", "spin_ratio_series", "nodal_angle_series_deg", "pressure_snippet_pa")  # fmt: skip
     SCALARS = ("angle_deg", "n_frames", "n_ill_defined", "checksum", "freq_hz", "delay_deg", "sample_rate_hz")
 
+    @property
+    def image_key(self) -> str:
+        """What the corrected images and mask depend on: the raw checksum, the chain and the mask."""
+        mask_digest = hashlib.blake2b(np.packbits(self.mask).tobytes(), digest_size=8).hexdigest()
+        return cache.make_key(self.checksum, self.preprocess, list(self.mask.shape), mask_digest)
 
-def view_cache_path(cache_dir: Path, angle_deg: float, forced_path: Path, config: ProcessConfig) -> Path:
-    key = cache.make_key(cache.file_identity(forced_path), config.digest("phase", "averaging"))
+    def view_camera(self, camera: Any) -> Any:
+        """``camera`` (calibrated on the recorded frames) matched to this view's cropped images."""
+        if tuple(self.mean.shape) == tuple(self.raw_shape):
+            return camera
+        return CroppedCamera(camera, tuple(self.crop_offset_px), tuple(self.mean.shape))
+
+
+def view_cache_path(
+    cache_dir: Path, angle_deg: float, forced_path: Path, config: ProcessConfig, chain: CorrectionChain
+) -> Path:
+    key = cache.make_key(cache.file_identity(forced_path), config.digest("phase", "averaging"), chain.to_dict())
     return cache_dir / f"view_{angle_deg:+06.1f}-{key}.h5"
 
 
+def view_chain(angle_deg: float, forced_path: Path, config: ProcessConfig) -> CorrectionChain:
+    """The view's correction chain from the runs next to its forced run (``[preprocess]``)."""
+    campaign_root = forced_path.parent.parent  # CAMPAIGN/view_XXX/forced.h5 (ctc.layout)
+    inputs = view_inputs(campaign_root, angle_deg, config.preprocess, config.averaging.chunk_frames)
+    return CorrectionChain(config.preprocess, inputs, view_angle_deg=angle_deg)
+
+
 def average_view(angle_deg: float, forced_path: str, config_toml: str, cache_dir: str | None) -> ViewAverage:
-    """Phases, bin means, checksum and mode analysis of one view's forced run (cached)."""
+    """Phases, corrected bin means, mask, checksum and mode analysis of one view's forced run (cached)."""
     config = config_from_toml(config_toml)
     path = Path(forced_path)
-    target = view_cache_path(Path(cache_dir), angle_deg, path, config) if cache_dir else None
+    chain = view_chain(angle_deg, path, config)
+    target = view_cache_path(Path(cache_dir), angle_deg, path, config, chain) if cache_dir else None
     hit = cache.cached(target)
     if hit is not None:
         with hit:
@@ -78,14 +116,20 @@ def average_view(angle_deg: float, forced_path: str, config_toml: str, cache_dir
     source = str(path)
     with open_run(path) as f:
         vp = run_phases(f, config.phase, source)
-        means = stream_bin_means(f["camera/frames"], vp.bin_index, vp.n_bins, config.averaging.chunk_frames)
+        frames = f["camera/frames"]
+        raw_shape = np.asarray(frames.shape[1:], dtype=np.int64)
+        means = stream_corrected_means(frames, chain, vp.bin_index, vp.n_bins, config.averaging.chunk_frames)
         snippet = f["daq/pressure_pa"][: int(SNIPPET_CYCLES * f["daq"].attrs["sample_rate_hz"] / vp.freq_hz)]
         names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["daq"].attrs["sensor_names"]]
         rate = float(f["daq"].attrs["sample_rate_hz"])
+    bins = chain.image_stage(means.bin_means)
     result = ViewAverage(
         angle_deg=float(angle_deg),
-        mean=means.mean,
-        bin_means=means.bin_means,
+        mean=chain.image_stage(means.mean).images,
+        bin_means=bins.images,
+        mask=np.asarray(bins.mask, dtype=bool),
+        raw_shape=raw_shape,
+        crop_offset_px=np.asarray(chain.crop_offset_px, dtype=np.int64),
         counts=means.counts,
         n_frames=means.frames_read,
         n_ill_defined=int((vp.bin_index < 0).sum()),
@@ -101,9 +145,11 @@ def average_view(angle_deg: float, forced_path: str, config_toml: str, cache_dir
         pressure_snippet_pa=np.asarray(snippet, dtype=np.float32),
         sample_rate_hz=rate,
         sensor_names=names,
+        preprocess=bins.chain,
     )
-    log.info("view %+.1f deg: %d frames, %d ill-defined, counts %s", angle_deg, result.n_frames,
-             result.n_ill_defined, result.counts.tolist())  # fmt: skip
+    log.info("view %+.1f deg: %d frames, %d ill-defined, counts %s, preprocess %s + %s", angle_deg,
+             result.n_frames, result.n_ill_defined, result.counts.tolist(), chain.frame_steps,
+             chain.image_steps)  # fmt: skip
     if target is not None:
         with cache.writing(target) as out:
             for name in ViewAverage.ARRAYS:
@@ -112,6 +158,7 @@ def average_view(angle_deg: float, forced_path: str, config_toml: str, cache_dir
                 out.attrs[name] = getattr(result, name)
             out.attrs["mode_json"] = json.dumps(result.mode)
             out.attrs["sensor_names_json"] = json.dumps(result.sensor_names)
+            out.attrs.update(chain.attrs())
     return result
 
 
@@ -124,4 +171,5 @@ def _load(f) -> ViewAverage:
     for name in ("angle_deg", "freq_hz", "delay_deg", "sample_rate_hz"):
         scalars[name] = float(scalars[name])
     return ViewAverage(**arrays, **scalars, mode=json.loads(f.attrs["mode_json"]),
-                       sensor_names=json.loads(f.attrs["sensor_names_json"]), reused=True)  # fmt: skip
+                       sensor_names=json.loads(f.attrs["sensor_names_json"]),
+                       preprocess=json.loads(f.attrs["preprocess"]), reused=True)  # fmt: skip

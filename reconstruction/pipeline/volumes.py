@@ -28,14 +28,23 @@ def grid_of(config: ProcessConfig) -> Grid:
     return Grid(tuple(g.x_mm), tuple(g.y_mm), tuple(g.z_mm), voxels_per_mm=g.voxels_per_mm)
 
 
-def volume_key(label: str, checksums: list[str], cameras: list[dict], scale: float, config: ProcessConfig) -> str:
-    return cache.make_key(label, checksums, cameras, repr(scale), config.digest("grid", "reconstruction"))
+def volume_key(
+    label: str, checksums: list[str], cameras: list[dict], scale: float, config: ProcessConfig,
+    image_keys: list[str] = (),
+) -> str:
+    """The cache key of one volume; ``image_keys``: each view's ``ViewAverage.image_key`` (chain, mask)."""
+    return cache.make_key(label, checksums, cameras, repr(scale), config.digest("grid", "reconstruction"),
+                          list(image_keys))  # fmt: skip
 
 
 def reconstruct_piece(
-    label: str, images: list[np.ndarray], cameras: list[dict], config_toml: str, cache_path: str | None
+    label: str, images: list[np.ndarray], cameras: list[dict], config_toml: str, cache_path: str | None,
+    masks: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, bool]:
-    """The smoothed volume (float32) of one piece, and whether it came from the cache."""
+    """The smoothed volume (float32) of one piece, and whether it came from the cache.
+
+    ``masks``: one bool image per view, True where a pixel is used (None, or all True: every pixel).
+    """
     target = Path(cache_path) if cache_path else None
     hit = cache.cached(target)
     if hit is not None:
@@ -51,6 +60,7 @@ def reconstruct_piece(
         method=r.method,
         iterations=r.iterations,
         relaxation=r.relaxation,
+        mask=None if masks is None or all(np.all(m) for m in masks) else [np.asarray(m, bool) for m in masks],
         progress=False,
     )
     volume = smooth(volume, r.smooth_sigma_voxels)

@@ -134,16 +134,27 @@ def build_inputs(
     flat_levels: Sequence[float] | None = None,
     chunk_frames: int = 256,
 ) -> CorrectionInputs:
-    """The inputs the enabled steps of ``config`` need, from the runs given (a missing one stays None)."""
+    """The inputs the enabled steps of ``config`` need, from the runs given (a missing one stays None).
+
+    The response is fitted when a step that uses it is on or auto; flat runs without a dark run are an
+    error when such a step is on, and are not used when those steps are only auto.
+    """
     sources: dict = {}
     dark = background = response = None
     if dark_run is not None:
         dark, sources["dark"] = run_mean(dark_run, "dark", chunk_frames)
     if background_run is not None:
         background, sources["background"] = run_mean(background_run, "background", chunk_frames)
-    if flat_runs and (config.flat or config.linearity or config.hot_pixels):
-        if dark is None:
-            raise ReconstructionInputError("flat runs need a dark run (the response is fitted above dark)")
+    users = [s for s in ("linearity", "flat", "hot_pixels") if getattr(config, s) is not False]
+    if flat_runs and users and dark is None:
+        required = [s for s in users if getattr(config, s) is True]
+        if required:
+            raise ReconstructionInputError(
+                f"flat runs need a dark run (the response is fitted above dark): measure one or set "
+                f"{', '.join(f'{s} = false' for s in required)}"
+            )
+        flat_runs = ()
+    if flat_runs and users:
         response, sources["flat"] = flat_response(
             flat_runs, dark, levels=flat_levels, degree=config.linearity_degree, chunk_frames=chunk_frames
         )

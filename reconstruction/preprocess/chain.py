@@ -103,12 +103,16 @@ class CorrectionChain:
     """A :class:`PreprocessConfig` bound to its :class:`CorrectionInputs` for one view.
 
     Refuses, naming the step, an enabled step whose input is missing, and inputs of different shapes.
+    An auto step (``None``) is decided here: on when ``inputs`` hold what it needs
+    (:meth:`PreprocessConfig.resolved`); ``config`` is the decided config, ``requested`` the one given.
     """
 
     def __init__(
         self, config: PreprocessConfig, inputs: CorrectionInputs, *, view_angle_deg: float | None = None
     ) -> None:
-        self.config = config
+        available = {name for name in ("dark", "background", "response") if getattr(inputs, name) is not None}
+        self.requested = config
+        config = self.config = config.resolved(available)
         self.inputs = inputs
         self.view_angle_deg = view_angle_deg
         needs = {"dark": "dark", "linearity": "response", "flat": "response", "background": "background"}
@@ -174,7 +178,8 @@ class CorrectionChain:
             out = repair(out, self.bad_pixels)
         if self.config.clip:
             np.maximum(out, np.float32(self.config.clip_epsilon_counts), out=out)
-        return CorrectedImages(self._crop(out), self.mask, self.to_dict())
+        mask = self.mask if self.shape is not None else self.mask_for(images.shape[-2:])
+        return CorrectedImages(self._crop(out), mask, self.to_dict())
 
     def correct(self, frames: np.ndarray) -> CorrectedImages:
         """Every step, frame by frame: raw (n, rows, cols) -> corrected float32 frames."""
@@ -222,7 +227,11 @@ class CorrectionChain:
         """(rows', cols') True where the reconstruction may use a pixel (masks of this view, cropped)."""
         if self.shape is None:
             raise ReconstructionInputError("the chain has no inputs, so it does not know the image shape")
-        return self._crop(view_mask(self.config.masks, self.shape, self.view_angle_deg))
+        return self.mask_for(self.shape)
+
+    def mask_for(self, shape: tuple[int, int]) -> np.ndarray:
+        """The (cropped) mask of full-sensor images of ``shape`` (a chain without inputs knows no shape)."""
+        return self._crop(view_mask(self.config.masks, tuple(shape), self.view_angle_deg))
 
     def _crop(self, image: np.ndarray) -> np.ndarray:
         crop = self.config.crop
@@ -247,9 +256,11 @@ class CorrectionChain:
 
     # -- record ----------------------------------------------------------------------------------
     def to_dict(self) -> dict:
-        """What was done: config, steps per stage, view, crop offset, inputs' provenance."""
+        """What was done: config (auto steps decided), as requested, steps per stage, view, crop offset,
+        inputs' provenance."""
         return {
             "config": self.config.to_dict(),
+            "requested": self.requested.to_dict(),
             "frame_steps": list(self.frame_steps),
             "image_steps": list(self.image_steps),
             "masks_applied": bool(self.config.masks),

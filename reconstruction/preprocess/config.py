@@ -3,6 +3,12 @@
 A :class:`PreprocessConfig` is a strict config section (unknown keys refused) that a campaign file can
 hold as a ``[preprocess]`` table; :meth:`PreprocessConfig.to_dict` is what every processed output
 records. Every step can be switched off for comparison.
+
+A step that needs a measured input (:data:`STEP_INPUTS`) may also be ``None``, "auto": on when its input
+was measured, off when not (:meth:`PreprocessConfig.resolved`). The library's own default is ``True``
+(strict: a missing input is an error naming the step); the campaign pipeline's ``[preprocess]`` table
+defaults every such step to auto (:meth:`PreprocessConfig.auto`), so that a step written ``true`` is
+required and one left out runs whenever the view has its run.
 """
 
 from __future__ import annotations
@@ -16,6 +22,15 @@ from ctc.config.base import Section
 
 STEP_ORDER = ("dark", "linearity", "flat", "background", "hot_pixels", "clip", "crop", "masks")
 """The order the steps run in (a switched-off step is skipped)."""
+
+STEP_INPUTS = {
+    "dark": ("dark",),
+    "linearity": ("response",),
+    "flat": ("response",),
+    "background": ("background",),
+    "hot_pixels": ("dark", "response"),
+}
+"""The inputs each switchable step uses (``hot_pixels``: either of them) and that ``None`` (auto) looks for."""
 
 
 class Crop(Section):
@@ -58,11 +73,17 @@ class MaskRegion(Section):
 class PreprocessConfig(Section):
     """Which corrections run (in :data:`STEP_ORDER`) and their parameters."""
 
-    dark: bool = Field(True, description="subtract the mean dark frame")
-    linearity: bool = Field(True, description="per-pixel linearity correction (runs per frame)")
-    flat: bool = Field(True, description="divide by the intensifier gain map")
-    background: bool = Field(True, description="subtract the background (glow) image, in corrected units")
-    hot_pixels: bool = Field(True, description="replace hot/dead pixels by the mean of good neighbours")
+    dark: bool | None = Field(True, description="subtract the mean dark frame (None: when measured)")
+    linearity: bool | None = Field(
+        True, description="per-pixel linearity correction, runs per frame (None: when a flat run was measured)"
+    )
+    flat: bool | None = Field(True, description="divide by the intensifier gain map (None: when measured)")
+    background: bool | None = Field(
+        True, description="subtract the background (glow) image, in corrected units (None: when measured)"
+    )
+    hot_pixels: bool | None = Field(
+        True, description="replace hot/dead pixels by the mean of good neighbours (None: when dark or flat measured)"
+    )
     clip: bool = Field(True, description="raise values below clip_epsilon_counts to it (never to zero)")
     clip_epsilon_counts: PositiveFloat = Field(
         0.01, description="floor of the corrected image, counts: small but > 0 so MART never sees ln(0)"
@@ -79,11 +100,26 @@ class PreprocessConfig(Section):
     crop: Crop | None = None
     masks: list[MaskRegion] = Field(default_factory=list)
 
+    @classmethod
+    def auto(cls, **fields: object) -> PreprocessConfig:
+        """A config whose input-needing steps not given in ``fields`` are auto (``None``)."""
+        return cls(**{step: None for step in STEP_INPUTS} | fields)
+
+    def resolved(self, available: set[str] | frozenset[str]) -> PreprocessConfig:
+        """A copy with every auto (``None``) step decided: on when one of its inputs is in ``available``."""
+        update = {
+            step: any(name in available for name in names)
+            for step, names in STEP_INPUTS.items()
+            if getattr(self, step) is None
+        }
+        return self.model_copy(update=update) if update else self
+
     def enabled_steps(self) -> list[str]:
-        """The steps that run, in order."""
+        """The steps that run, in order (an auto step counts as off until :meth:`resolved`)."""
         on = {
-            "dark": self.dark, "linearity": self.linearity, "flat": self.flat, "background": self.background,
-            "hot_pixels": self.hot_pixels, "clip": self.clip, "crop": self.crop is not None,
+            "dark": self.dark is True, "linearity": self.linearity is True, "flat": self.flat is True,
+            "background": self.background is True, "hot_pixels": self.hot_pixels is True, "clip": self.clip,
+            "crop": self.crop is not None,
             "masks": bool(self.masks),
         }
         return [step for step in STEP_ORDER if on[step]]

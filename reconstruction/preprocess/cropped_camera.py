@@ -39,3 +39,11 @@ class CroppedCamera:
             "model": "cropped", "base": self.base.to_dict(), "offset_px": list(self.offset_px),
             "image_shape": list(self._shape),
         }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> CroppedCamera:
+        """The inverse of :meth:`to_dict` (the base camera through ``reconstruction.camera_io``)."""
+        from reconstruction.camera_io import camera_from_dict
+
+        return cls(camera_from_dict(data["base"], "cropped camera's base"), tuple(data["offset_px"]),
+                   tuple(data["image_shape"]))  # fmt: skip
