@@ -56,11 +56,51 @@ class CalibrationRun(Section):
 
 
 class FramesRun(Section):
-    """A run of flame-free frames (dark: lens capped; background: rig hot, flame out)."""
+    """A run of flame-free frames (dark: lens capped; background: flame out, the lens sees the burner)."""
 
     enabled: bool = False
     frames: PositiveInt = 100
     frame_rate_hz: PositiveFloat = 100.0
+
+
+class FlatRun(Section):
+    """Intensifier flat fields: a diffuser and a flat-field source in front of the lens, stepped through
+    light levels by the intensifier gate (the camera's exposure output gates it, so each level is a
+    shutter setting; the light integrated grows linearly with the gate)."""
+
+    enabled: bool = False
+    scope: Literal["campaign", "view"] = Field(
+        "campaign",
+        description="campaign: one flat run (CAMPAIGN/flat.h5) in the first sitting, used by every view; "
+        "view: one per view (view_XXX/flat.h5)",
+    )
+    frames_per_level: PositiveInt = Field(
+        64, description="frames averaged per level: the intensifier's shot noise sets the gain map's noise"
+    )
+    frame_rate_hz: PositiveFloat = 1000.0
+    gate_widths_s: list[PositiveFloat] = Field(
+        default_factory=lambda: [1 / 20000, 1 / 10000, 1 / 5000, 1 / 3000, 1 / 2000, 1 / 1000],
+        min_length=2,
+        description="one level per gate width (camera shutter), each at most one frame period; the levels "
+        "should span the flame's counts (the response is fitted to them)",
+    )
+
+    @model_validator(mode="after")
+    def _gates(self) -> FlatRun:
+        if len(set(self.gate_widths_s)) != len(self.gate_widths_s):
+            raise ValueError(f"gate_widths_s = {self.gate_widths_s}: the levels must differ")
+        longest = max(self.gate_widths_s)
+        if longest * self.frame_rate_hz > 1.0 + 1e-9:
+            raise ValueError(
+                f"gate_widths_s: {longest:g} s is longer than the frame period at frame_rate_hz = "
+                f"{self.frame_rate_hz:g} Hz"
+            )
+        return self
+
+    @property
+    def frames(self) -> int:
+        """Frames of the whole run (every level)."""
+        return self.frames_per_level * len(self.gate_widths_s)
 
 
 class UnforcedRun(Section):
@@ -114,7 +154,8 @@ class View(Section):
 
     angle_deg: float
     runs: (
-        list[Literal["calibration", "calibration_repeat", "dark", "background", "unforced", "forced"]] | None
+        list[Literal["calibration", "calibration_repeat", "dark", "background", "flat", "unforced", "forced"]]
+        | None
     ) = None
 
 
@@ -129,6 +170,7 @@ class CampaignPlan(Section):
     calibration: CalibrationRun = Field(default_factory=CalibrationRun)
     dark: FramesRun = Field(default_factory=FramesRun)
     background: FramesRun = Field(default_factory=FramesRun)
+    flat: FlatRun = Field(default_factory=FlatRun)
     unforced: UnforcedRun = Field(default_factory=UnforcedRun)
     forced: ForcedRun = Field(default_factory=ForcedRun)
 
@@ -139,12 +181,16 @@ class CampaignPlan(Section):
             raise ValueError(f"views repeat an angle: {angles}")
         return self
 
+    def run_view_angle_deg(self, view: View, kind: str) -> float | None:
+        """The view angle a run of ``kind`` is filed under for ``view`` (``None``: the campaign's own)."""
+        return None if kind == "flat" and self.flat.scope == "campaign" else view.angle_deg
+
     def runs_of(self, view: View) -> list[str]:
         """Run kinds this view records, in the order they are recorded."""
         enabled = ["calibration"]
         if self.calibration.repeat:
             enabled.append("calibration_repeat")
-        enabled += [k for k in ("dark", "background") if getattr(self, k).enabled]
+        enabled += [k for k in ("dark", "background", "flat") if getattr(self, k).enabled]
         enabled += [k for k in ("unforced", "forced") if getattr(self, k).enabled]
         return [k for k in enabled if view.runs is None or k in view.runs]
 
@@ -176,6 +222,7 @@ def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "ca
         "calibration": plan.calibration,
         "dark": plan.dark,
         "background": plan.background,
+        "flat": plan.flat,
         "unforced": plan.unforced,
         "forced": plan.forced,
     }
@@ -191,6 +238,16 @@ def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "ca
         if frames > caps.max_frames:
             name = "images" if key == "calibration" else "frames"
             problems.append(f"{key}.{name} = {frames}: the camera memory holds at most {caps.max_frames}")
+    if plan.flat.enabled:
+        if rig.intensifier.gate_source != "camera_exposure":
+            problems.append(
+                f"flat.enabled: the flat levels are stepped by the intensifier gate, but intensifier.gate_source "
+                f"= {rig.intensifier.gate_source!r} (the gate does not follow the camera's shutter)"
+            )
+        short = [g for g in plan.flat.gate_widths_s if g < caps.min_shutter_s]
+        if short:
+            problems.append(f"flat.gate_widths_s = {short}: shorter than the camera's min_shutter_s = "
+                            f"{caps.min_shutter_s:g} s")  # fmt: skip
     if plan.forced.enabled:
         sensors = {s.name for s in rig.sensors}
         missing = [c for c in plan.forced.pressure_channels if c not in sensors]

@@ -7,8 +7,8 @@ next to the pressures. The sensors' volts stream into ``/daq/pressure_v`` (sampl
 block (each block's amplitude goes to the pressure interlock); when the record is complete the whole of
 it is converted through the Kulite chain (:class:`instruments.kulite.KuliteChain`, gain and phase
 corrections) into ``/daq/pressure_pa``, as :class:`acquisition.pressure_recorder.DaqPressureRecorder`
-converts a tuning's records. Runs without pressure (calibration, dark, background) trigger the camera
-in software.
+converts a tuning's records. Runs without pressure (calibration, dark, background, flat) trigger the
+camera in software; a flat run is one recording per light level (:func:`record_flat_run`).
 
 After the download the frames are checked: the camera must deliver the requested count (else the run
 fails), and the exposure pulses are matched to the frames (``reconstruction.frame_times``); dropped or
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from tqdm import tqdm
@@ -162,12 +162,51 @@ def record_run(s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcL
         s.step(f"{request.kind}: record")
         camera.arm()
         camera.trigger()
-    s.step(f"{request.kind}: download frames")
-    camera.wait_recorded(timeout_s=settings.duration_s + 10.0)
-    _download(s, writer, camera, settings, rig.camera.readout_chunk_frames)
+    _download_recorded(s, writer, camera, settings, request.kind)
     _poll_mfcs(s, mfc_log)
     mfc_log.drain_into(writer)
     _check_frames(writer, request, synced)
+
+
+def record_flat_run(s: Session, writer: RunWriter, levels: list[RunRequest], mfc_log: MfcLog) -> None:
+    """A flat-field run: one software-triggered recording per light level (``levels``: one request per
+    gate width), appended into one run file, with the level of every frame in ``/camera/flat_level``
+    (the intensifier gate width, ``units = "s"``) as ``reconstruction.preprocess`` reads it."""
+    camera = s.devices.camera
+    if camera is None:
+        raise RecordingError("flat: the rig has no camera")
+    rig, lists = s.rig, camera.device_lists()
+    first = levels[0]
+    cols, rows = first.resolution
+    writer.create_frames(rows, cols, first.bit_depth)
+    per_frame: list[float] = []
+    gates: list[float] = []
+    for k, request in enumerate(levels):
+        settings = camera_settings(rig, request, lists)
+        attrs = camera_run_attrs(settings, rig)
+        gate_s = float(attrs["intensifier_gate_width_s"])
+        s.step(f"flat: level {k + 1} of {len(levels)}, gate {gate_s * 1e6:g} us: configure and record")
+        camera.configure(settings)
+        _poll_mfcs(s, mfc_log)
+        camera.arm()
+        camera.trigger()
+        _download_recorded(s, writer, camera, settings, "flat")
+        per_frame += [gate_s] * request.frames
+        gates.append(gate_s)
+    total = sum(r.frames for r in levels)
+    writer.set_attrs("camera", **attrs, requested_frames=total, flat_gate_widths_s=gates,
+                     frames_per_level=first.frames)  # fmt: skip
+    writer.write_dataset("camera/flat_level", np.asarray(per_frame), "s",
+                         description="intensifier gate width of each frame: the relative light level")  # fmt: skip
+    _poll_mfcs(s, mfc_log)
+    mfc_log.drain_into(writer)
+    _check_frames(writer, replace(first, frames=total), synced=False)
+
+
+def _download_recorded(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, kind: str) -> None:
+    s.step(f"{kind}: download frames")
+    camera.wait_recorded(timeout_s=settings.duration_s + 10.0)
+    _download(s, writer, camera, settings, s.rig.camera.readout_chunk_frames)
 
 
 def _record_synced(

@@ -4,7 +4,9 @@ For each view (:meth:`Acquisition.run_view`):
 
 1. prompt "move the camera to THETA deg and lock the hinge";
 2. cold runs: calibration ("insert the calibration plate"), the repeat calibration after repositioning
-   the plate, "remove the plate"; dark ("cap the lens" / "uncap the lens"); background;
+   the plate, "remove the plate"; dark ("cap the lens" / "uncap the lens"); background; flat ("place the
+   diffuser in front of the lens and light the flat-field source", one recording per gate width, "switch
+   off the flat-field source and remove the diffuser");
 3. hot runs: start-up (air verified, fuel, flame confirmed), unforced, then forced (forcing set from the
    saved setting or tuned hot first, outputs off after the run), with cool-down breaks whenever the next
    hot step would pass the hot-run limit; then the shutdown (fuel first, air on while cooling, air off).
@@ -33,7 +35,14 @@ from acquisition.mfc_log import MfcLog
 from acquisition.plan import CampaignPlan, View
 from acquisition.procedures import IgnitionError, ensure_hot_time, safe_stop, shutdown
 from acquisition.prompts import PromptAborted, Prompter
-from acquisition.recording import DAQ_MARGIN_S, RunRequest, camera_settings, record_forcing, record_run
+from acquisition.recording import (
+    DAQ_MARGIN_S,
+    RunRequest,
+    camera_settings,
+    record_flat_run,
+    record_forcing,
+    record_run,
+)
 from acquisition.session import Session
 from acquisition.tuning import TuningTarget
 from ctc.clock import Clock
@@ -45,15 +54,16 @@ from ctc.runfile import RunWriter
 
 log = logging.getLogger(__name__)
 
-COLD_KINDS = ("calibration", "calibration_repeat", "dark", "background")
+COLD_KINDS = ("calibration", "calibration_repeat", "dark", "background", "flat")
 HOT_KINDS = ("unforced", "forced")
 PROMPT_BEFORE = {
     "calibration": "insert the calibration plate",
     "calibration_repeat": "remove the plate and insert it again with the repositioning device",
     "dark": "cap the lens",
+    "flat": "place the diffuser in front of the lens and light the flat-field source",
 }
 """What the operator's hands do before a cold run."""
-PROMPT_AFTER = {"dark": "uncap the lens"}
+PROMPT_AFTER = {"dark": "uncap the lens", "flat": "switch off the flat-field source and remove the diffuser"}
 HOT_STEP_MARGIN_S = 5.0
 """Flame time allowed per hot run beyond its recording (arming, download while the flame burns)."""
 TUNE_ALLOWANCE_S = 20.0
@@ -110,7 +120,10 @@ class Acquisition:
         kinds = self.plan.runs_of(view)
         if self.overwrite:
             return kinds
-        return [k for k in kinds if self.layout.run_state(view.angle_deg, k) != "complete"]
+        return [k for k in kinds if self._state(view, k) != "complete"]
+
+    def _state(self, view: View, kind: str) -> str:
+        return self.layout.run_state(self.plan.run_view_angle_deg(view, kind), kind)
 
     def view(self, angle_deg: float) -> View:
         for view in self.plan.views:
@@ -127,7 +140,8 @@ class Acquisition:
         lists = camera.device_lists()
         kinds = dict.fromkeys(k for v in self.plan.views for k in self.plan.runs_of(v))
         for kind in kinds:
-            camera_settings(self.rig, self._request(kind), lists)
+            for request in self._flat_requests() if kind == "flat" else [self._request(kind)]:
+                camera_settings(self.rig, request, lists)
 
     def new_session(self) -> Session:
         """A fresh session (interlocks, emergency stop, Ctrl-C handler) for one sitting."""
@@ -173,7 +187,7 @@ class Acquisition:
                 s.interrupt.check()  # a Ctrl-C during the last step: the view is done, the campaign stops
             finally:
                 s.monitor.close()
-        result.runs = {k: self.layout.run_state(view.angle_deg, k) for k in kinds}
+        result.runs = {k: self._state(view, k) for k in kinds}
         return result
 
     def _sitting(self, s: Session, view: View, todo: list[str]) -> None:
@@ -231,6 +245,15 @@ class Acquisition:
             **common,
         )
 
+    def _flat_requests(self) -> list[RunRequest]:
+        """One software-triggered recording per flat level (the gate width is the shutter)."""
+        plan, flat = self.plan, self.plan.flat
+        return [
+            RunRequest("flat", flat.frames_per_level, flat.frame_rate_hz, tuple(plan.camera.resolution),
+                       plan.camera.bit_depth, shutter_s=gate_s)  # fmt: skip
+            for gate_s in flat.gate_widths_s
+        ]
+
     def _run_toml(self, view: View, kind: str) -> str:
         section = "calibration" if kind.startswith("calibration") else kind
         data = {
@@ -244,7 +267,7 @@ class Acquisition:
         return dump_toml(data)
 
     def _record(self, s: Session, view: View, kind: str) -> None:
-        request = self._request(kind)
+        request = self._request(kind) if kind != "flat" else None
         if kind in HOT_KINDS:
             needed = request.frames / request.frame_rate_hz + DAQ_MARGIN_S + HOT_STEP_MARGIN_S
             if kind == "forced":
@@ -252,11 +275,12 @@ class Acquisition:
             ensure_hot_time(s, needed)
         forcing = self._forcing(s, view) if kind == "forced" else None
         s.step(f"{kind}: open the run file")
-        path = self.layout.run_path(view.angle_deg, kind)
+        angle = self.plan.run_view_angle_deg(view, kind)
+        path = self.layout.run_path(angle, kind)
         with RunWriter(
             path,
             kind,
-            view_angle_deg=view.angle_deg,
+            view_angle_deg=angle,
             rig_toml=self.rig_toml,
             run_toml=self._run_toml(view, kind),
             overwrite=self.overwrite,
@@ -264,7 +288,10 @@ class Acquisition:
             s.estop.abort_run = writer.abort
             try:
                 record_forcing(writer, *(forcing or (None, "")))
-                record_run(s, writer, request, s.mfc_log)
+                if kind == "flat":
+                    record_flat_run(s, writer, self._flat_requests(), s.mfc_log)
+                else:
+                    record_run(s, writer, request, s.mfc_log)
                 s.step(f"{kind}: close the run file")
             except BaseException as exc:
                 if isinstance(exc, (OperatorStop, PromptAborted)):

@@ -26,7 +26,8 @@ def campaign_status(plan: CampaignPlan, root: str | Path) -> list[ViewStatus]:
     layout = CampaignLayout(Path(root))
     return [
         ViewStatus(
-            view.angle_deg, {kind: layout.run_state(view.angle_deg, kind) for kind in plan.runs_of(view)}
+            view.angle_deg,
+            {kind: layout.run_state(plan.run_view_angle_deg(view, kind), kind) for kind in plan.runs_of(view)},
         )
         for view in plan.views
     ]

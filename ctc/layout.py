@@ -9,6 +9,8 @@
         calibration.h5           one run file per run kind (ctc.runfile.RUN_KINDS)
         unforced.h5
         forced.h5.partial        a run being written, or one that crashed / was aborted
+      flat.h5                    a campaign-level run (the flat fields: a property of camera and
+                                 intensifier, recorded once; ``run_path(None, "flat")``)
       tuning/forcing.h5          forcing-tuning runs
 """
 
@@ -52,13 +54,14 @@ class CampaignLayout:
     def view_dir(self, view_angle_deg: float) -> Path:
         return self.root / view_dir_name(view_angle_deg)
 
-    def run_path(self, view_angle_deg: float, kind: str) -> Path:
-        """Final path of the run ``kind`` of a view."""
+    def run_path(self, view_angle_deg: float | None, kind: str) -> Path:
+        """Final path of the run ``kind`` of a view (``None``: of the whole campaign, in its root)."""
         if kind not in RUN_KINDS:
             raise ValueError(f"run kind {kind!r} is not one of {', '.join(RUN_KINDS)}")
-        return self.view_dir(view_angle_deg) / f"{kind}.h5"
+        folder = self.root if view_angle_deg is None else self.view_dir(view_angle_deg)
+        return folder / f"{kind}.h5"
 
-    def run_state(self, view_angle_deg: float, kind: str) -> str:
+    def run_state(self, view_angle_deg: float | None, kind: str) -> str:
         """``complete``, ``partial``, ``aborted`` or ``missing``."""
         final = self.run_path(view_angle_deg, kind)
         if final.exists():

@@ -94,6 +94,8 @@ class CameraDefects:
         self.dead = np.zeros(self.shape, bool)
         self.dead.flat[order[n_hot : n_hot + n_dead]] = True
         self.hot_level = np.where(self.hot, rng.uniform(*p.hot_level_counts, size=self.shape), 0.0)
+        self._live_gain = np.where(self.dead, 0.0, self.gain)
+        self._inverse_saturation = 1.0 / self.saturation
 
     @property
     def bad_pixels(self) -> np.ndarray:
@@ -107,19 +109,24 @@ class CameraDefects:
 
     def apply(self, images: np.ndarray, *, glow: bool = True, noise: bool = True) -> np.ndarray:
         """Raw uint16 frames of defect-free ``images`` ((rows, cols) or (n, rows, cols), counts)."""
-        light = np.asarray(images, dtype=np.float64)
+        light = np.array(images, dtype=np.float64)  # a copy: worked on in place (the camera's frame rate)
         if light.shape[-2:] != self.shape:
             raise ValueError(f"images are {light.shape[-2:]}, the camera is {self.shape}")
         if glow:
-            light = light + self.glow
-        counts = self.dark + np.where(self.dead, 0.0, self.response(light))
-        hot = np.broadcast_to(self.hot_level, counts.shape)
+            light += self.glow
+        light *= self._live_gain  # y = G S (dead pixels: no response)
+        counts = np.divide(light, 1.0 + light * self._inverse_saturation)  # R(y) = y / (1 + y / s)
+        counts += self.dark
         if noise:
-            counts = counts + self.params.read_noise_counts * self._rng.standard_normal(counts.shape)
-            hot = hot + self.params.hot_flicker_counts * self._rng.standard_normal(counts.shape)
-        counts = np.where(self.hot, hot, counts)
+            counts += self.params.read_noise_counts * self._rng.standard_normal(counts.shape)
+        hot = counts[..., self.hot]
+        hot[...] = self.hot_level[self.hot]
+        if noise:
+            hot += self.params.hot_flicker_counts * self._rng.standard_normal(hot.shape)
+        counts[..., self.hot] = hot
         limit = 2**self.params.bit_depth - 1
-        return np.clip(np.rint(counts), 0, limit).astype(np.uint16)
+        np.rint(counts, out=counts)
+        return np.clip(counts, 0, limit, out=counts).astype(np.uint16)
 
     def dark_stack(self, n_frames: int) -> np.ndarray:
         """(n, rows, cols) dark frames (no light, no glow)."""

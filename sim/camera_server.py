@@ -269,6 +269,12 @@ class SimCamera:
         return self._recording
 
     @property
+    def settings(self) -> dict[str, Any] | None:
+        """The configured recording settings (a copy; ``None`` before :meth:`configure`)."""
+        settings = self._settings
+        return None if settings is None else dict(settings)
+
+    @property
     def frame_shape(self) -> tuple[int, int] | None:
         """``(rows, cols)`` of the configured recording (``None`` before :meth:`configure`)."""
         settings = self._settings

@@ -17,8 +17,8 @@
   images weighted by the flame's coefficients at the frame's time (exact for every phase and nodal-line
   orientation, one pass per frame), through the intensifier noise and the 12-bit ADC.
 - :class:`CameraStand`: where the operator put the camera (the hinge angle; the real camera is moved by
-  hand, so the simulator takes it over the simulator link) and whether the calibration plate is in the
-  burner; :class:`PlateFrames` renders the plate at 550 nm with uneven lighting and depth-dependent
+  hand, so the simulator takes it over the simulator link), whether the calibration plate is in the
+  burner, the lens cap is on, or the diffuser and the flat-field source are in front of the lens; :class:`PlateFrames` renders the plate at 550 nm with uneven lighting and depth-dependent
   defocus through the same optics when it is.
 """
 
@@ -277,6 +277,10 @@ class CameraStand:
         self._lock = threading.Lock()
         self._angle = 0.0
         self.plate = PlateState()
+        self.lens_capped = False
+        """The lens cap is on (dark runs): no light reaches the sensor."""
+        self.flat_field = False
+        """The diffuser is in front of the lens and the flat-field source is lit (flat runs)."""
         self.set_view_angle(view_angle_deg)
 
     @property

@@ -31,7 +31,8 @@ class IntensifierNoise:
     def apply(self, signal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         electrons = rng.poisson(np.maximum(signal, 0.0) / self.counts_per_photoelectron)
         counts = electrons * self.counts_per_photoelectron + self.dark_counts
-        counts = counts + rng.normal(0.0, self.read_noise_counts, size=signal.shape)
+        if self.read_noise_counts > 0:
+            counts = counts + rng.normal(0.0, self.read_noise_counts, size=signal.shape)
         return np.clip(np.rint(counts), 0, 2**self.bit_depth - 1).astype(np.uint16)
 
 

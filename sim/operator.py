@@ -1,10 +1,12 @@
 """The simulated operator: answers the sequencer's prompts by doing what they ask on the simulated rig.
 
 On the real rig the prompts ("move the camera to -30 deg and lock the hinge", "insert the calibration
-plate", "remove the plate", ...) are done by hand. On a simulated rig, ``--yes`` hands them to this
-operator, which acts through the simulator link (``camera.set_view_angle``, ``rig.plate``) the way the
-operator's hands would, so that a campaign recorded unattended on the simulator has its views at the
-right angles and real plate images in its calibration runs. Prompts it does not know are answered with
+plate", "remove the plate", "cap the lens", "place the diffuser in front of the lens and light the
+flat-field source", ...) are done by hand. On a simulated rig, ``--yes`` hands them to this operator,
+which acts through the simulator link (``camera.set_view_angle``, ``rig.plate``, ``camera.lens_cap``,
+``rig.flat_field``) the way the operator's hands would, so that a campaign recorded unattended on the
+simulator has its views at the right angles, real plate images in its calibration runs, dark frames
+with the lens capped and flat fields of the flat-field source. Prompts it does not know are answered with
 their default. It fits the sequencer's ``Prompter`` protocol (``ask(message, *, default) -> bool``).
 """
 
@@ -44,6 +46,14 @@ class SimulatedOperator:
             self.link.call("rig.plate", {"inserted": True})
         elif message.startswith("remove the plate"):
             self.link.call("rig.plate", {"inserted": False})
+        elif message.startswith("cap the lens"):
+            self.link.call("camera.lens_cap", {"capped": True})
+        elif message.startswith("uncap the lens"):
+            self.link.call("camera.lens_cap", {"capped": False})
+        elif message.startswith("place the diffuser"):
+            self.link.call("rig.flat_field", {"on": True})
+        elif message.startswith("switch off the flat-field source"):
+            self.link.call("rig.flat_field", {"on": False})
         log.info("simulated operator: %r done, answered %s", message, "yes" if default else "no")
         return default
 

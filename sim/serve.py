@@ -31,13 +31,14 @@ from ctc.simlink import SimLinkServer
 from sim.alicat_modbus import AlicatModbusServer, ModbusUnit
 from sim.alicat_serial import DIALECTS, AlicatBus, EmulatedUnit
 from sim.annulus import AnnulusAcoustics
-from sim.camera_server import DarkFrames, SimCamera, serve_camera
+from sim.camera_server import SimCamera, serve_camera
 from sim.daq import SimDaq
 from sim.exposure_pulses import exposure_voltage
 from sim.flame import FlameAcoustics
 from sim.flame_camera import CameraStand, FlameFrames, PlateFrames
 from sim.flame_frames import SyntheticFlameFrames
 from sim.rig_model import SimRig
+from sim.sensor import SimSensor
 from sim.tga1244 import TGA1244Emulator
 
 log = logging.getLogger(__name__)
@@ -188,6 +189,7 @@ def start_acoustics(ctx: ServeContext) -> None:
 
         raise ConfigError(f"sim.view_angle_deg = {rig.sim.view_angle_deg}: {exc}") from exc
     model.add_submodel("camera_stand", stand)
+    sensor = ctx.devices["sensor"] = SimSensor(rig.sim.camera_defects, rig.sim.seed)
     if rig.sim.frame_source == "flame":
         model.frame_source = FlameFrames(
             rig,
@@ -196,6 +198,7 @@ def start_acoustics(ctx: ServeContext) -> None:
             lambda: stand.view_angle_deg,
             voxels_per_mm=rig.sim.flame_voxels_per_mm,
             reflection_fraction=rig.sim.flame_reflection_fraction,
+            noise=sensor.light_noise,
             seed=rig.sim.seed,
         )
     else:
@@ -203,6 +206,7 @@ def start_acoustics(ctx: ServeContext) -> None:
             acoustics,
             lambda: model.flame_lit,
             flame_azimuth_deg=rig.burners.azimuths_deg[0],
+            noise=sensor.light_noise,
             seed=rig.sim.seed,
         )
     model.advance()
@@ -226,39 +230,51 @@ def start_tga1244(ctx: ServeContext) -> None:
 
 def start_camera(ctx: ServeContext) -> None:
     """The simulated camera on the simulator link (``camera.*``), seeing ``model.frame_source``, or the
-    calibration plate through the same optics while it is inserted (``model.camera_stand``).
+    calibration plate through the same optics while it is inserted (``model.camera_stand``); nothing
+    with the lens capped; the flat-field source's uniform light (``sim.flat_field_counts_per_s`` times
+    the intensifier gate) with the diffuser in front. What the sensor records from that light is
+    :class:`sim.sensor.SimSensor`'s (the camera defects with ``sim.camera_defects``; calibration-plate
+    images are visible light and keep their own noise model).
 
     Simulator-only methods (the operator's hands; no driver calls them): ``camera.set_view_angle
     {angle_deg}`` and ``camera.view_angle`` (the hinge angle, moved by hand on the rig), ``rig.plate
-    {inserted?, origin_mm?, yaw_deg?}`` (insert, remove or move the plate; returns the state).
+    {inserted?, origin_mm?, yaw_deg?}`` (insert, remove or move the plate; returns the state),
+    ``camera.lens_cap {capped}`` and ``rig.flat_field {on}`` (diffuser and flat-field source).
     """
     config = ctx.rig.camera
     if config.backend != "sim" or not is_sim_endpoint(config.endpoint):
         return
-    model = ctx.model
+    model, rig = ctx.model, ctx.rig
     stand: CameraStand = model.camera_stand
-    plate_frames = PlateFrames(ctx.rig, seed=ctx.rig.sim.seed)
+    sensor: SimSensor = ctx.devices["sensor"]
+    plate_frames = PlateFrames(rig, seed=rig.sim.seed)
     camera: SimCamera
-    dark = DarkFrames((1, 1), seed=ctx.rig.sim.seed)
+
+    def gate_s() -> float:
+        if rig.intensifier.gate_source == "camera_exposure":
+            return float(camera.settings["shutter_s"])
+        return rig.intensifier.gate_width_us * 1e-6
 
     def frames(times_s: np.ndarray) -> np.ndarray:
         shape = camera.frame_shape
         plate = stand.plate
         if plate.inserted:
             return plate_frames(times_s, shape, stand.view_angle_deg, plate)
-        if model.frame_source is None:
-            dark.shape = shape
-            return dark(times_s)
-        return model.frame_source(times_s, shape)
+        if stand.lens_capped or model.frame_source is None:
+            return sensor.dark(len(times_s), shape)
+        if stand.flat_field:
+            return sensor.uniform(len(times_s), shape, rig.sim.flat_field_counts_per_s * gate_s())
+        return sensor.record(model.frame_source(times_s, shape))
 
     def capture(times_s: np.ndarray):
         """The flame as it is at the exposures (frames downloaded later must not see a later flame)."""
         source = model.frame_source
-        if stand.plate.inserted or not hasattr(source, "capture"):
+        if stand.plate.inserted or stand.lens_capped or stand.flat_field or not hasattr(source, "capture"):
             return None
-        return source.capture(times_s, camera.frame_shape)
+        render = source.capture(times_s, camera.frame_shape)
+        return lambda first, count: sensor.record(render(first, count))
 
-    camera = SimCamera(model.clock, frames, seed=ctx.rig.sim.seed, capture=capture)
+    camera = SimCamera(model.clock, frames, seed=rig.sim.seed, capture=capture)
     serve_camera(ctx.link, camera)
     register_camera_stand(ctx.link, stand)
     ctx.devices["camera"] = camera
@@ -287,6 +303,16 @@ def register_camera_stand(link: SimLinkServer, stand: CameraStand) -> None:
         stand.set_plate(params.get("inserted"), None if origin is None else tuple(origin), params.get("yaw_deg"))
         return plate_state(), b""
 
+    def lens_cap(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+        stand.lens_capped = bool(params["capped"])
+        return {"capped": stand.lens_capped}, b""
+
+    def flat_field(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+        stand.flat_field = bool(params["on"])
+        return {"on": stand.flat_field}, b""
+
+    link.register("camera.lens_cap", lens_cap)
+    link.register("rig.flat_field", flat_field)
     link.register("camera.set_view_angle", set_view_angle)
     link.register("camera.view_angle", lambda p, b: ({"angle_deg": stand.view_angle_deg}, b""))
     link.register("rig.plate", set_plate)

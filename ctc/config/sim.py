@@ -58,6 +58,17 @@ class Sim(Section):
         0.0, description="hinge angle the simulated camera starts at (then set over the link: "
         "camera.set_view_angle); the real camera is moved by hand",
     )
+    camera_defects: bool = Field(
+        False,
+        description="the simulated camera adds the defects of an intensified camera (sim.camera_defects, "
+        "drawn from seed): dark offset and fixed patterns, background glow, gain map, per-pixel "
+        "non-linearity, hot and dead pixels; its dark, background and flat runs carry what removes them",
+    )
+    flat_field_counts_per_s: PositiveFloat = Field(
+        3.3e6,
+        description="light of the simulated flat-field source behind the diffuser, defect-free counts per "
+        "second of intensifier gate (3300 counts at a 1 ms gate)",
+    )
 
     @field_validator("alicat_firmware")
     @classmethod

@@ -166,14 +166,16 @@ def view_inputs(
 ) -> CorrectionInputs:
     """Inputs from a campaign's ``dark.h5``, ``background.h5`` and ``flat.h5`` of one view (complete ones).
 
-    A run that is missing or not complete is not used; the chain then refuses the step that needs it.
+    The flat fields are a property of camera and intensifier: without a ``flat.h5`` of its own, a view
+    uses the campaign's (``CAMPAIGN/flat.h5``, recorded once). A run that is missing or not complete is
+    not used; the chain then refuses a step that is on and needs it (an auto step stays off).
     """
     layout = CampaignLayout(Path(campaign_root))
 
-    def complete(kind: str) -> Path | None:
-        return layout.run_path(view_angle_deg, kind) if layout.run_state(view_angle_deg, kind) == "complete" else None
+    def complete(kind: str, angle: float | None = view_angle_deg) -> Path | None:
+        return layout.run_path(angle, kind) if layout.run_state(angle, kind) == "complete" else None
 
-    flat = complete("flat")
+    flat = complete("flat") or complete("flat", None)
     return build_inputs(
         config, dark_run=complete("dark"), background_run=complete("background"),
         flat_runs=[flat] if flat is not None else [], chunk_frames=chunk_frames,
