@@ -179,6 +179,7 @@ def record_flat_run(s: Session, writer: RunWriter, levels: list[RunRequest], mfc
     first = levels[0]
     cols, rows = first.resolution
     writer.create_frames(rows, cols, first.bit_depth)
+    _poll_mfcs(s, mfc_log)
     per_frame: list[float] = []
     gates: list[float] = []
     for k, request in enumerate(levels):
@@ -187,7 +188,6 @@ def record_flat_run(s: Session, writer: RunWriter, levels: list[RunRequest], mfc
         gate_s = float(attrs["intensifier_gate_width_s"])
         s.step(f"flat: level {k + 1} of {len(levels)}, gate {gate_s * 1e6:g} us: configure and record")
         camera.configure(settings)
-        _poll_mfcs(s, mfc_log)
         camera.arm()
         camera.trigger()
         _download_recorded(s, writer, camera, settings, "flat")

@@ -27,7 +27,29 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
+
+
+@numba.njit(cache=True, parallel=True)
+def _raw_counts(light, glow, gain, inverse_saturation, dark, read, noisy, hot_index, hot_level, flicker, limit,
+                out):  # pragma: no cover - compiled  # fmt: skip
+    """out[k] = clip(rint(dark + R(gain (light[k] + glow)) + read[k]), 0, limit); hot pixels := their level
+    + flicker: the model of the module docstring, one pass per frame."""
+    rows, cols = light.shape[1], light.shape[2]
+    for k in numba.prange(light.shape[0]):
+        for r in range(rows):
+            for c in range(cols):
+                y = gain[r, c] * (light[k, r, c] + glow[r, c])
+                value = dark[r, c] + y / (1.0 + y * inverse_saturation[r, c])
+                if noisy:
+                    value += read[k, r, c]
+                value = np.rint(value)
+                out[k, r, c] = 0 if value < 0 else (limit if value > limit else np.uint16(value))
+        flat = out[k].reshape(rows * cols)
+        for j in range(hot_index.size):
+            value = np.rint(hot_level[j] + flicker[k, j])
+            flat[hot_index[j]] = 0 if value < 0 else (limit if value > limit else np.uint16(value))
 
 
 @dataclass(frozen=True)
@@ -96,6 +118,8 @@ class CameraDefects:
         self.hot_level = np.where(self.hot, rng.uniform(*p.hot_level_counts, size=self.shape), 0.0)
         self._live_gain = np.where(self.dead, 0.0, self.gain)
         self._inverse_saturation = 1.0 / self.saturation
+        self._hot_index = np.flatnonzero(self.hot)
+        self._hot_level_flat = self.hot_level.ravel()[self._hot_index]
 
     @property
     def bad_pixels(self) -> np.ndarray:
@@ -109,24 +133,21 @@ class CameraDefects:
 
     def apply(self, images: np.ndarray, *, glow: bool = True, noise: bool = True) -> np.ndarray:
         """Raw uint16 frames of defect-free ``images`` ((rows, cols) or (n, rows, cols), counts)."""
-        light = np.array(images, dtype=np.float64)  # a copy: worked on in place (the camera's frame rate)
+        light = np.asarray(images)
         if light.shape[-2:] != self.shape:
             raise ValueError(f"images are {light.shape[-2:]}, the camera is {self.shape}")
-        if glow:
-            light += self.glow
-        light *= self._live_gain  # y = G S (dead pixels: no response)
-        counts = np.divide(light, 1.0 + light * self._inverse_saturation)  # R(y) = y / (1 + y / s)
-        counts += self.dark
-        if noise:
-            counts += self.params.read_noise_counts * self._rng.standard_normal(counts.shape)
-        hot = counts[..., self.hot]
-        hot[...] = self.hot_level[self.hot]
-        if noise:
-            hot += self.params.hot_flicker_counts * self._rng.standard_normal(hot.shape)
-        counts[..., self.hot] = hot
-        limit = 2**self.params.bit_depth - 1
-        np.rint(counts, out=counts)
-        return np.clip(counts, 0, limit, out=counts).astype(np.uint16)
+        frames = light.reshape(-1, *self.shape)
+        p = self.params
+        read = (p.read_noise_counts * self._rng.standard_normal(frames.shape) if noise
+                else np.zeros((1, 1, 1)))  # fmt: skip
+        n_hot = int(self.hot.sum())
+        flicker = (p.hot_flicker_counts * self._rng.standard_normal((len(frames), n_hot)) if noise
+                   else np.zeros((len(frames), n_hot)))  # fmt: skip
+        out = np.empty(frames.shape, np.uint16)
+        _raw_counts(frames, self.glow if glow else np.zeros(self.shape), self._live_gain, self._inverse_saturation,
+                    self.dark, read, noise, self._hot_index, self._hot_level_flat, flicker,
+                    float(2**p.bit_depth - 1), out)  # fmt: skip
+        return out.reshape(light.shape)
 
     def dark_stack(self, n_frames: int) -> np.ndarray:
         """(n, rows, cols) dark frames (no light, no glow)."""

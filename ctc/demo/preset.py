@@ -23,6 +23,10 @@ class DemoPreset:
     iterations: int = 5
     frame_source_voxels_per_mm: float = 2.0
     disk_needed_gb: float = 1.0
+    dark_frames: int = 32
+    """Per view: dark frames (lens capped) and background frames (flame out)."""
+    flat_frames_per_level: int = 64
+    """The campaign's flat run: frames at each of its six gate widths."""
 
     @property
     def arc_deg(self) -> float:
@@ -40,11 +44,13 @@ PRESETS: dict[str, DemoPreset] = {
     ),
     "smoke": DemoPreset(
         "smoke", (-60.0, 0.0, 60.0), calibration_images=2, unforced_frames=20, forced_frames=240,
-        voxels_per_mm=1.5, phases=6, iterations=3, frame_source_voxels_per_mm=1.0,
+        voxels_per_mm=1.5, phases=6, iterations=3, frame_source_voxels_per_mm=1.0, dark_frames=8,
+        flat_frames_per_level=8,
     ),
     "full": DemoPreset(
         "full", _views(-70, 70, 10), calibration_images=50, unforced_frames=1000, forced_frames=20000,
-        voxels_per_mm=8.0, frame_source_voxels_per_mm=4.0, disk_needed_gb=160.0,
+        voxels_per_mm=8.0, frame_source_voxels_per_mm=4.0, disk_needed_gb=160.0, dark_frames=100,
+        flat_frames_per_level=200,
     ),
 }
 """``default`` (13 views over 120 degrees, reduced frame counts, 4 voxels/mm: minutes), ``smoke`` (for the

@@ -36,6 +36,53 @@ def measured_spin_ratio(results_path: Path) -> tuple[list[float], list[float]]:
         return list(f["views/angle_deg"][...]), list(f["modes/spin_ratio"][...])
 
 
+def view_chains(results_path: Path) -> dict[str, dict]:
+    """The correction chain of each view used (``/views/preprocess/view_*`` of the results file)."""
+    with h5py.File(results_path, "r") as f:
+        group = f["views/preprocess"]
+        names = [view_dir_name(float(a)) for a in f["views/angle_deg"][...]]
+        return {name: json.loads(group[name].attrs["preprocess"]) for name in names}
+
+
+def _chain_lines(outcome: DemoOutcome) -> list[str]:
+    chains = view_chains(outcome.processed.results_path)
+    first = next(iter(chains.values()))
+    steps = first["frame_steps"] + first["image_steps"]
+    lines = [
+        "## Image correction",
+        "",
+        "The simulated camera adds the defects of an intensified camera (dark offset and fixed patterns, "
+        "background glow, intensifier gain map and per-pixel non-linearity, hot and dead pixels); each view's "
+        "dark and background runs and the campaign's flat run (six gate widths) remove them "
+        "(docs/preprocessing.md).",
+        "",
+        f"Chain: per frame {', '.join(first['frame_steps']) or 'nothing'}; on the bin means "
+        f"{', '.join(first['image_steps']) or 'nothing'}.",
+        "",
+        "| view | steps | bad pixels repaired | dark run | background run | flat run |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, chain in chains.items():
+        sources = chain["sources"]
+        flat = sources.get("flat", [{}])
+        runs = [_rel(Path(sources[k]["path"]), outcome.campaign_dir) if k in sources else "-"
+                for k in ("dark", "background")]  # fmt: skip
+        flat_run = _rel(Path(flat[0]["path"]), outcome.campaign_dir) if flat and "path" in flat[0] else "-"
+        same = "as above" if chain["frame_steps"] + chain["image_steps"] == steps else ", ".join(
+            chain["frame_steps"] + chain["image_steps"])
+        lines.append(f"| {name} | {same} | {chain['bad_pixels_repaired']} | {runs[0]} | {runs[1]} | {flat_run} |")
+    if outcome.uncorrected is not None:
+        raw = outcome.uncorrected[1]
+        q_raw = [q for q in raw.q_bins if not math.isnan(q)]
+        q = [q for q in outcome.scores.q_bins if not math.isnan(q)]
+        lines += ["", "The same campaign processed without the corrections (`[preprocess]` dark, linearity, flat, "
+                  "background, hot_pixels = false):", "", "| processing | Q mean volume | Q phase volumes (mean) |",
+                  "| --- | --- | --- |",
+                  f"| corrected | {outcome.scores.q_mean:.3f} | {np.mean(q):.3f} |",
+                  f"| uncorrected | {raw.q_mean:.3f} | {np.mean(q_raw):.3f} |"]  # fmt: skip
+    return lines + [""]
+
+
 def write_report(outcome: DemoOutcome) -> Path:
     """Write ``report.md`` (and the tuning plot) in the demo's output folder; returns its path."""
     out, preset, processed, scores = outcome.out, outcome.preset, outcome.processed, outcome.scores
@@ -67,6 +114,7 @@ def write_report(outcome: DemoOutcome) -> Path:
         f"| Q of the phase volumes | min {min(q_bins):.3f}, mean {np.mean(q_bins):.3f}, max {max(q_bins):.3f} |",
         "| time | " + ", ".join(f"{k} {v:.0f} s" for k, v in outcome.timings_s.items()) + " |",
         "",
+        *_chain_lines(outcome),
         "## Forcing tuning",
         "",
         f"Cold chamber, before the campaign: {'converged' if cold.converged else 'NOT converged'} in "

@@ -31,6 +31,7 @@ from ctc.layout import CampaignLayout
 from ctc.runfile import RunWriter
 from reconstruction.pipeline import ProcessResult, process_campaign
 from reconstruction.pipeline.config import ProcessConfig
+from reconstruction.preprocess.config import STEP_INPUTS
 from sim.flame_camera import PlateState
 from sim.operator import SimulatedOperator
 from sim.serve import running_sim_rig
@@ -55,6 +56,8 @@ class DemoOutcome:
     processed: ProcessResult
     scores: Scores
     timings_s: dict[str, float] = field(default_factory=dict)
+    uncorrected: tuple[ProcessResult, Scores] | None = None
+    """The same campaign processed without image correction (``--compare-uncorrected``)."""
 
 
 def check_disk(preset: DemoPreset, out: Path) -> None:
@@ -74,11 +77,13 @@ minutes): simulated time costs real time, and a simulated rig does not get hot."
 
 
 def demo_rig(preset: DemoPreset) -> RigConfig:
-    """The embedded simulated rig with the rendered flame as the camera's frame source."""
+    """The embedded simulated rig with the rendered flame as the camera's frame source, seen through a
+    camera with every defect of an intensified camera (``sim.camera_defects``)."""
     rig = default_sim_rig()
     sim = rig.sim.model_copy(
-        update={"frame_source": "flame", "flame_voxels_per_mm": preset.frame_source_voxels_per_mm}
-    )
+        update={"frame_source": "flame", "flame_voxels_per_mm": preset.frame_source_voxels_per_mm,
+                "camera_defects": True}
+    )  # fmt: skip
     safety = rig.safety.model_copy(update={"cool_down_s": DEMO_COOL_DOWN_S})
     return rig.model_copy(update={"sim": sim, "safety": safety})
 
@@ -97,13 +102,17 @@ def prerender(model, preset: DemoPreset, shape: tuple[int, int]) -> None:
 
 
 def demo_plan(preset: DemoPreset) -> CampaignPlan:
-    """The campaign: every view records calibration, unforced and forced runs at the preset's counts."""
+    """The campaign: every view records calibration, dark, background, unforced and forced runs at the
+    preset's counts; the first view's sitting also records the campaign's flat run."""
     return CampaignPlan.model_validate(
         {
             "name": f"ctc demo ({preset.name})",
             "views": [{"angle_deg": a} for a in preset.views_deg],
             "camera": {"resolution": [640, 400], "bit_depth": 12},
             "calibration": {"images": preset.calibration_images},
+            "dark": {"enabled": True, "frames": preset.dark_frames, "frame_rate_hz": 100.0},
+            "background": {"enabled": True, "frames": preset.dark_frames, "frame_rate_hz": 100.0},
+            "flat": {"enabled": True, "frames_per_level": preset.flat_frames_per_level},
             "unforced": {"frames": preset.unforced_frames, "frame_rate_hz": 100.0},
             "forced": {
                 "frames": preset.forced_frames,
@@ -117,10 +126,17 @@ def demo_plan(preset: DemoPreset) -> CampaignPlan:
     )
 
 
-def process_config(preset: DemoPreset) -> ProcessConfig:
-    """The pipeline's settings for the demo (the experiment's volume at the preset's resolution)."""
+UNCORRECTED = {step: False for step in STEP_INPUTS}
+"""``[preprocess]`` with every correction that needs a measured input off (the comparison)."""
+
+
+def process_config(preset: DemoPreset, preprocess: dict | None = None) -> ProcessConfig:
+    """The pipeline's settings for the demo (the experiment's volume at the preset's resolution); the
+    correction chain is the pipeline's default (every step whose run was recorded) unless ``preprocess``
+    (a ``[preprocess]`` table) says otherwise."""
     return ProcessConfig.model_validate(
         {
+            "preprocess": preprocess or {},
             "phase": {"bins": preset.phases, "freq_hz": FORCING_FREQ_HZ},
             "grid": {"voxels_per_mm": preset.voxels_per_mm},
             # where the simulated operator puts the plate, as the repositioning device does on the rig
@@ -141,8 +157,14 @@ def _tune_cold(live: RigConfig, clock, layout: CampaignLayout, preset: DemoPrese
     return result
 
 
-def run_demo(preset: DemoPreset, out: Path, *, progress: bool = True) -> DemoOutcome:
-    """Record, process and score a simulated campaign in ``out``; returns what the report needs."""
+def run_demo(
+    preset: DemoPreset, out: Path, *, progress: bool = True, compare_uncorrected: bool = False
+) -> DemoOutcome:
+    """Record, process and score a simulated campaign in ``out``; returns what the report needs.
+
+    ``compare_uncorrected``: process and score the same campaign a second time with the image
+    corrections off (``out/processed_uncorrected``), to show what the correction chain is worth.
+    """
     check_disk(preset, out)
     rig = demo_rig(preset)
     rig_toml = dump_toml(rig.model_dump(mode="json", exclude_none=True))
@@ -178,5 +200,11 @@ def run_demo(preset: DemoPreset, out: Path, *, progress: bool = True) -> DemoOut
     processed = process_campaign(campaign_dir, out / "processed", process_config(preset))
     timings["process"] = time.perf_counter() - t1
     scores = score(processed.results_path, truth_log, flame)
+    uncorrected = None
+    if compare_uncorrected:
+        t2 = time.perf_counter()
+        raw = process_campaign(campaign_dir, out / "processed_uncorrected", process_config(preset, UNCORRECTED))
+        uncorrected = (raw, score(raw.results_path, truth_log, flame))
+        timings["process uncorrected"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0
-    return DemoOutcome(preset, out, campaign_dir, cold, processed, scores, timings)
+    return DemoOutcome(preset, out, campaign_dir, cold, processed, scores, timings, uncorrected)
