@@ -15,6 +15,12 @@ in ``(1, cos phi, sin phi)``, so a frame is exactly ``R0 + cos(phi) Rc + sin(phi
 components rendered once per view by :func:`sim.render.render`, and the truth averaged over any set of
 frames is ``V0 + mean(cos) Vc + mean(sin) Vs`` (:meth:`SyntheticCampaign.truth`).
 
+Camera defects (``camera_defects = True``): the forced frames go through one
+:class:`sim.camera_defects.CameraDefects` camera (seeded by ``seed``; its own random stream, so the
+light of every frame is the same as without defects), and every view gets a ``dark.h5`` and a
+``background.h5`` run, the campaign one ``flat.h5`` stepped through ``flat_gates_s`` with the level of
+every frame in ``/camera/flat_level`` (s): what the correction chain needs (docs/preprocessing.md).
+
 The acoustics. Two counter-rotating waves with a turning nodal line, in design.md's convention:
 ``p_k(t) = Re{(a+ e^{-i Omega t} e^{i theta_k} + a- e^{i Omega t} e^{-i theta_k}) e^{-i omega t}}``. The
 true phase of sensor k is ``omega t - arg(c_k(t))`` (the analytic phase of ``p_k``), and the flame's is
@@ -35,6 +41,7 @@ from reconstruction.calibration import DualPlanePlate, PlatePlacement
 from reconstruction.grid import Grid
 from reconstruction.phantoms import ConicalSheetPhantom
 from reconstruction.pinhole import PinholeCamera
+from sim.camera_defects import CameraDefects
 from sim.exposure_pulses import exposure_voltage
 from sim.plate import render_plate
 from sim.render import render
@@ -80,6 +87,12 @@ class SyntheticCampaign:
     )  # fmt: skip
     calibration_frames: int = 4
     seed: int = 1
+    camera_defects: bool = False
+    dark_frames: int = 32
+    flat_frames_per_level: int = 32
+    flat_gates_s: tuple[float, ...] = (5e-5, 1e-4, 2e-4, 3.333e-4, 5e-4, 1e-3)
+    flat_counts_per_s: float = 3.3e6
+    """Flat-field light, defect-free counts per second of gate (3300 counts at the longest gate)."""
 
     # -- geometry --------------------------------------------------------------------------------
     def camera(self, theta_deg: float) -> PinholeCamera:
@@ -174,10 +187,16 @@ class SyntheticCampaign:
         rendered = [render(v, grid, cameras, supersample=1) for v in components]  # [component][view]
         gain = self.peak_counts / max(float((r0 + np.hypot(rc, rs)).max())
                                       for r0, rc, rs in zip(*rendered, strict=True))  # fmt: skip
+        defects = CameraDefects(self.image_shape, seed=self.seed) if self.camera_defects else None
+        if defects is not None:
+            self._write_flat(layout, defects)
         for index, theta in enumerate(self.views_deg):
             self._write_calibration(layout, theta, cameras[index], rng)
             images = [gain * rendered[c][index] for c in range(3)]
-            self._write_forced(layout, index, theta, images, rng)
+            self._write_forced(layout, index, theta, images, rng, defects)
+            if defects is not None:
+                for kind, stack in (("dark", defects.dark_stack), ("background", defects.background_stack)):
+                    self._write_frames(layout.run_path(theta, kind), kind, theta, stack(self.dark_frames))
         (layout.root / "process.toml").write_text(self.process_toml(), encoding="utf-8")
         return layout
 
@@ -191,7 +210,26 @@ class SyntheticCampaign:
                                      rng=rng, dot_level=2000.0, plate_level=200.0)  # fmt: skip
                 run.append_frames(np.clip(np.rint(image), 0, 4095).astype(np.uint16))
 
-    def _write_forced(self, layout: CampaignLayout, index: int, theta: float, images, rng) -> None:
+    def _write_frames(self, path: Path, kind: str, theta: float | None, frames: np.ndarray, **datasets) -> None:
+        with RunWriter(path, kind, view_angle_deg=theta, overwrite=True) as run:
+            run.create_frames(*self.image_shape, 12, frame_rate_hz=100.0, shutter_s=self.gate_s, trigger_time_s=0.0)
+            run.append_frames(frames)
+            for name, (data, units) in datasets.items():
+                run.write_dataset(f"camera/{name}", data, units)
+
+    def _write_flat(self, layout: CampaignLayout, defects: CameraDefects) -> None:
+        """The campaign's flat run: uniform light with shot noise at each gate width."""
+        rng = np.random.default_rng(self.seed + 2)
+        n = self.flat_frames_per_level
+        stacks, levels = [], []
+        for gate_s in self.flat_gates_s:
+            light = rng.poisson(self.flat_counts_per_s * gate_s, size=(n, *self.image_shape))
+            stacks.append(defects.apply(light, glow=False))
+            levels += [gate_s] * n
+        self._write_frames(layout.run_path(None, "flat"), "flat", None, np.concatenate(stacks),
+                           flat_level=(np.asarray(levels), "s"))  # fmt: skip
+
+    def _write_forced(self, layout: CampaignLayout, index: int, theta: float, images, rng, defects=None) -> None:
         fs = self.sample_rate_hz
         starts = self.exposure_starts_s(index)
         centres = self.true_frame_times_s(index)
@@ -213,7 +251,7 @@ class SyntheticCampaign:
                 mean = (images[0][None] + np.cos(ph)[:, None, None] * images[1][None]
                         + np.sin(ph)[:, None, None] * images[2][None])  # fmt: skip
                 frames = np.clip(rng.poisson(np.clip(mean, 0, None)), 0, 4095).astype(np.uint16)
-                run.append_frames(frames, nominal[start : start + 64])
+                run.append_frames(frames if defects is None else defects.apply(frames), nominal[start : start + 64])
             run.write_dataset("daq/pressure_pa", pressure, "Pa")
             run.write_dataset("daq/exposure_v", exposure, "V")
             run.set_attrs("daq", sample_rate_hz=fs, filter_delay_samples=self.filter_delay_samples,
