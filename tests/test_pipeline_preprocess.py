@@ -12,7 +12,7 @@ import pytest
 
 from ctc.errors import CtcError
 from reconstruction.pipeline import config_from_toml, process_campaign
-from reconstruction.pipeline.view_average import average_view
+from reconstruction.pipeline.view_average import average_view, view_cache_path, view_chain
 from reconstruction.pipeline.volumes import grid_of
 from reconstruction.quality import quality
 from sim.synthetic_campaign import SyntheticCampaign
@@ -89,6 +89,10 @@ def test_results_record_each_views_chain(processed):
 
 def test_switching_a_step_off_recomputes_and_crop_and_masks_reach_the_reconstruction(campaigns, processed):
     _, defects = campaigns
+    forced = defects / "view_+000.0" / "forced.h5"
+    keys = {view_cache_path(out_dir, 0.0, forced, c, view_chain(0.0, forced, c))
+            for out_dir in [processed["corrected"][0]] for c in (_config(), _config("flat = false"))}  # fmt: skip
+    assert len(keys) == 2  # the view's cache key holds the chain
     out, first = processed["corrected"]
     again = process_campaign(defects, out, _config())
     assert not any(c.startswith("average") for c in again.computed)  # same chain: every average reused

@@ -169,7 +169,19 @@ def load_process_config(path: str | Path | None) -> ProcessConfig:
     """Read and validate a processing config; ``None`` gives the defaults."""
     if path is None:
         return ProcessConfig()
-    return validate(ProcessConfig, parse_toml(read_text(path, "processing config"), str(path)), str(path))
+    config = validate(ProcessConfig, parse_toml(read_text(path, "processing config"), str(path)), str(path))
+    return masks_relative_to(config, Path(path).parent)
+
+
+def masks_relative_to(config: ProcessConfig, folder: Path) -> ProcessConfig:
+    """``config`` with every relative ``[[preprocess.masks]]`` ``image_file`` made relative to ``folder``
+    (the config file's), so that tasks running elsewhere find it."""
+    masks = [
+        m.model_copy(update={"image_file": str((folder / m.image_file).resolve())})
+        if m.image_file is not None and not Path(m.image_file).is_absolute() else m
+        for m in config.preprocess.masks
+    ]
+    return config.model_copy(update={"preprocess": config.preprocess.model_copy(update={"masks": masks})})
 
 
 def config_from_toml(text: str, source: str = "<processing config>") -> ProcessConfig:
