@@ -91,7 +91,10 @@ class ViewAverage:
 def view_cache_path(
     cache_dir: Path, angle_deg: float, forced_path: Path, config: ProcessConfig, chain: CorrectionChain
 ) -> Path:
-    key = cache.make_key(cache.file_identity(forced_path), config.digest("phase", "averaging"), chain.to_dict())
+    mask_files = [cache.file_identity(Path(m.image_file)) for m in chain.config.masks
+                  if m.image_file is not None and Path(m.image_file).exists()]  # fmt: skip
+    key = cache.make_key(cache.file_identity(forced_path), config.digest("phase", "averaging"), chain.to_dict(),
+                         mask_files)  # fmt: skip
     return cache_dir / f"view_{angle_deg:+06.1f}-{key}.h5"
 
 
