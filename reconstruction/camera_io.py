@@ -8,6 +8,7 @@ builds the camera through its model's ``from_dict``.
 
 from __future__ import annotations
 
+import importlib
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -26,21 +27,25 @@ from reconstruction.two_plane import TwoPlaneCamera
 FORMAT = "annular-ctc camera"
 FORMAT_VERSION = "1"
 
-def _corrected_from_dict(data: dict) -> Camera:
-    from reconstruction.self_calibration.correction import CorrectedCamera  # imports this module
+# models whose modules import this one: loaded on first use
+_LAZY_MODELS = {
+    "corrected": ("reconstruction.self_calibration.correction", "CorrectedCamera"),
+    "cropped": ("reconstruction.preprocess.cropped_camera", "CroppedCamera"),
+    "framed": ("reconstruction.calib_diagnostics.framed", "FramedCamera"),
+}
 
-    return CorrectedCamera.from_dict(data)
 
+def _lazy_from_dict(model: str) -> Callable[[dict], Camera]:
+    module, name = _LAZY_MODELS[model]
 
-def _framed_from_dict(data: dict) -> Camera:
-    from reconstruction.calib_diagnostics.framed import FramedCamera  # imports this module
+    def from_dict(data: dict) -> Camera:
+        return getattr(importlib.import_module(module), name).from_dict(data)
 
-    return FramedCamera.from_dict(data)
+    return from_dict
 
 
 CAMERA_MODELS: dict[str, Callable[[dict], Camera]] = {
-    "corrected": _corrected_from_dict,
-    "framed": _framed_from_dict,
+    **{model: _lazy_from_dict(model) for model in _LAZY_MODELS},
     "pinhole": PinholeCamera.from_dict,
     "polynomial": PolynomialCamera.from_dict,
     "rational": RationalCamera.from_dict,

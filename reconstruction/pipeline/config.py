@@ -27,6 +27,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_v
 
 from ctc.config.base import Section
 from ctc.config.loader import parse_toml, read_text, validate
+from reconstruction.preprocess.config import STEP_INPUTS, PreprocessConfig
 
 METHODS = ("mart", "smart", "sart", "sirt")
 
@@ -123,6 +124,18 @@ class ProcessConfig(Section):
     averaging: AveragingSection = Field(default_factory=AveragingSection)
     views: ViewsSection = Field(default_factory=ViewsSection)
     output: OutputSection = Field(default_factory=OutputSection)
+    preprocess: PreprocessConfig = Field(
+        default_factory=PreprocessConfig.auto,
+        description="the image correction chain (docs/preprocessing.md); a step left out is on when the view "
+        "has its run (dark.h5, background.h5, flat.h5), a step set true must have it, false switches it off",
+    )
+
+    @field_validator("preprocess", mode="before")
+    @classmethod
+    def _auto_steps(cls, value: Any) -> Any:
+        if isinstance(value, dict):
+            return {step: None for step in STEP_INPUTS} | value
+        return value
 
     @field_validator("grid")
     @classmethod
@@ -156,7 +169,19 @@ def load_process_config(path: str | Path | None) -> ProcessConfig:
     """Read and validate a processing config; ``None`` gives the defaults."""
     if path is None:
         return ProcessConfig()
-    return validate(ProcessConfig, parse_toml(read_text(path, "processing config"), str(path)), str(path))
+    config = validate(ProcessConfig, parse_toml(read_text(path, "processing config"), str(path)), str(path))
+    return masks_relative_to(config, Path(path).parent)
+
+
+def masks_relative_to(config: ProcessConfig, folder: Path) -> ProcessConfig:
+    """``config`` with every relative ``[[preprocess.masks]]`` ``image_file`` made relative to ``folder``
+    (the config file's), so that tasks running elsewhere find it."""
+    masks = [
+        m.model_copy(update={"image_file": str((folder / m.image_file).resolve())})
+        if m.image_file is not None and not Path(m.image_file).is_absolute() else m
+        for m in config.preprocess.masks
+    ]
+    return config.model_copy(update={"preprocess": config.preprocess.model_copy(update={"masks": masks})})
 
 
 def config_from_toml(text: str, source: str = "<processing config>") -> ProcessConfig:
@@ -193,4 +218,6 @@ def _toml_value(value: Any) -> str:
         return json.dumps(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):  # an inline table (e.g. each of preprocess.masks)
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items() if v is not None) + "}"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")

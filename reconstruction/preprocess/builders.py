@@ -134,16 +134,27 @@ def build_inputs(
     flat_levels: Sequence[float] | None = None,
     chunk_frames: int = 256,
 ) -> CorrectionInputs:
-    """The inputs the enabled steps of ``config`` need, from the runs given (a missing one stays None)."""
+    """The inputs the enabled steps of ``config`` need, from the runs given (a missing one stays None).
+
+    The response is fitted when a step that uses it is on or auto; flat runs without a dark run are an
+    error when such a step is on, and are not used when those steps are only auto.
+    """
     sources: dict = {}
     dark = background = response = None
     if dark_run is not None:
         dark, sources["dark"] = run_mean(dark_run, "dark", chunk_frames)
     if background_run is not None:
         background, sources["background"] = run_mean(background_run, "background", chunk_frames)
-    if flat_runs and (config.flat or config.linearity or config.hot_pixels):
-        if dark is None:
-            raise ReconstructionInputError("flat runs need a dark run (the response is fitted above dark)")
+    users = [s for s in ("linearity", "flat", "hot_pixels") if getattr(config, s) is not False]
+    if flat_runs and users and dark is None:
+        required = [s for s in users if getattr(config, s) is True]
+        if required:
+            raise ReconstructionInputError(
+                f"flat runs need a dark run (the response is fitted above dark): measure one or set "
+                f"{', '.join(f'{s} = false' for s in required)}"
+            )
+        flat_runs = ()
+    if flat_runs and users:
         response, sources["flat"] = flat_response(
             flat_runs, dark, levels=flat_levels, degree=config.linearity_degree, chunk_frames=chunk_frames
         )
@@ -155,14 +166,16 @@ def view_inputs(
 ) -> CorrectionInputs:
     """Inputs from a campaign's ``dark.h5``, ``background.h5`` and ``flat.h5`` of one view (complete ones).
 
-    A run that is missing or not complete is not used; the chain then refuses the step that needs it.
+    The flat fields are a property of camera and intensifier: without a ``flat.h5`` of its own, a view
+    uses the campaign's (``CAMPAIGN/flat.h5``, recorded once). A run that is missing or not complete is
+    not used; the chain then refuses a step that is on and needs it (an auto step stays off).
     """
     layout = CampaignLayout(Path(campaign_root))
 
-    def complete(kind: str) -> Path | None:
-        return layout.run_path(view_angle_deg, kind) if layout.run_state(view_angle_deg, kind) == "complete" else None
+    def complete(kind: str, angle: float | None = view_angle_deg) -> Path | None:
+        return layout.run_path(angle, kind) if layout.run_state(angle, kind) == "complete" else None
 
-    flat = complete("flat")
+    flat = complete("flat") or complete("flat", None)
     return build_inputs(
         config, dark_run=complete("dark"), background_run=complete("background"),
         flat_runs=[flat] if flat is not None else [], chunk_frames=chunk_frames,
