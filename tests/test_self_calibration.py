@@ -83,7 +83,7 @@ def test_gauge_removes_a_common_translation_but_not_one_view_error():
     motion = np.array([0.02, -0.03, 0.01])  # mm: every view sees the same world translation
     disp = [j @ motion for j in jac]
     disp[3] = disp[3] + np.array([1.0, 0.0])  # plus a real error of view 3
-    gauge, params, weights = common_motion(disp, jac, pts, np.ones(len(pts)), with_rotation_scale=False)
+    gauge, params, weights = common_motion(disp, jac, pts, np.ones(len(pts)), motion="translation")
     np.testing.assert_allclose(params, motion, atol=1e-6)
     assert weights[3] == 0.0
     np.testing.assert_allclose(disp[3] - gauge[3], np.broadcast_to([1.0, 0.0], (200, 2)), atol=1e-6)

@@ -37,22 +37,36 @@ def projection_jacobians(camera: Camera, points_mm: np.ndarray) -> np.ndarray:
     return jac
 
 
-def motion_basis(points_mm: np.ndarray, centre_mm: np.ndarray, with_rotation_scale: bool) -> np.ndarray:
-    """World displacement per unit motion parameter, (N, 3, P): translation (3), rotation (3), scale (1)."""
+MOTIONS = ("translation", "similarity", "affine")
+
+
+def motion_basis(points_mm: np.ndarray, centre_mm: np.ndarray, motion: str) -> np.ndarray:
+    """World displacement per unit motion parameter, (N, 3, P).
+
+    ``translation``: 3 parameters; ``similarity``: + rotation (3) and scale (1); ``affine``: translation
+    and the full 3 x 3 linear map about ``centre_mm`` (12).
+    """
+    if motion not in MOTIONS:
+        raise ValueError(f"motion = {motion!r}: must be one of {', '.join(MOTIONS)}")
     r = points_mm - centre_mm
     n = points_mm.shape[0]
     cols = [np.broadcast_to(np.eye(3)[:, k], (n, 3)) for k in range(3)]
-    if with_rotation_scale:
+    if motion == "similarity":
         for k in range(3):
-            axis = np.eye(3)[k]
-            cols.append(np.cross(axis, r))
+            cols.append(np.cross(np.eye(3)[k], r))
         cols.append(r)
+    elif motion == "affine":
+        for row in range(3):
+            for col in range(3):
+                column = np.zeros((n, 3))
+                column[:, row] = r[:, col]
+                cols.append(column)
     return np.stack(cols, axis=2)
 
 
 def common_motion(displacements_px: Sequence[np.ndarray], jacobians: Sequence[np.ndarray],
                   points_mm: np.ndarray, point_weights: np.ndarray,
-                  with_rotation_scale: bool = True) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+                  motion: str = "similarity") -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     """The part of per-view displacements that a common world motion explains.
 
     ``displacements_px[k]`` (N, 2): view k's correction at the projections of ``points_mm`` (N, 3);
@@ -61,7 +75,7 @@ def common_motion(displacements_px: Sequence[np.ndarray], jacobians: Sequence[np
     """
     w = np.asarray(point_weights, dtype=np.float64)
     w = w / w.sum()
-    basis = motion_basis(points_mm, np.average(points_mm, axis=0, weights=w), with_rotation_scale)
+    basis = motion_basis(points_mm, np.average(points_mm, axis=0, weights=w), motion)
     rows = [np.einsum("nij,njp->nip", jac, basis) for jac in jacobians]  # (N, 2, P) per view
     view_w = np.ones(len(rows))
     params = np.zeros(basis.shape[2])

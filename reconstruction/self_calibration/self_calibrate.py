@@ -44,40 +44,57 @@ from reconstruction.reconstruct import reconstruct
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection, correction_terms
 from reconstruction.self_calibration.disparity import DisparityMap, DisparitySettings, measure_disparity
 from reconstruction.self_calibration.gauge import common_motion, projection_jacobians
+from reconstruction.self_calibration.registration import register_warp, warp_difference
 
 log = logging.getLogger(__name__)
 
 JUDGES = ("leave_one_out", "joint")
+MEASUREMENTS = ("warp", "windows")
 JUDGE_METHODS = ("smart", "sirt")
 GAUGES = ("similarity", "reference")
 MIN_WINDOWS_PER_TERM = 2
 MAX_GAUGE_POINTS = 3000
 SUPPORT_FRACTION = 0.2  # voxels above this fraction of the judge's maximum define the flame region
-ROBUST_FLOOR = 1.5
-FLOOR_PERCENTILE = 25.0  # of the views' disparities: the judges' own floor  # robust residual scale floor, in window standard errors
+ROBUST_FLOOR = 1.5  # robust residual scale floor, in window standard errors
+FLOOR_PERCENTILE = 25.0  # of the views' disparities: the judges' own floor
+WARP_SAMPLE_STEP_PX = 4  # lattice on which a fitted warp is sampled into a disparity map
+WARP_SAMPLE_STD_PX = 0.1  # nominal standard error given to those samples (they are exact values of the warp)
 
 
 @dataclass(frozen=True)
 class SelfCalibrationSettings:
     """Options of :func:`self_calibrate` (defaults ours; see docs/self-calibration.md)."""
 
-    correction_order: int = 0  # 0 shift, 1 affine (exact in the projector), 2 quadratic (refitted)
+    correction_order: int = 1  # 0 shift, 1 affine (exact in the projector), 2 quadratic (refitted)
+    # the shift stage (the last one; the only one for correction_order = 0)
     judge: str = "leave_one_out"
     method: str = "smart"
     iterations: int = 10
+    tolerance_px: float = 0.15
+    worst_fraction: float = 0.9
+    # the warp stage (first, for correction_order >= 1)
+    warp_judge: str = "joint"
+    warp_iterations: int = 30
+    warp_tolerance_px: float = 0.1
+    warp_worst_fraction: float = 1.0  # one view per round: a joint judge spreads one view's error
+    measurement: str = "warp"  # global parametric registration; "windows": windowed disparities
+    bias_correction: bool = True  # subtract the judges' own warp on self-consistent synthetic images
+    bias_iterations: int = 60  # of the all-view reconstruction whose reprojections are those images
     relaxation: float = 1.0
-    max_rounds: int = 6
-    tolerance_px: float = 0.05
+    max_rounds: int = 12
     min_improvement: float = 0.1
-    worst_fraction: float = 0.8
-    significance: float = 4.0
+    significance: float = 2.0
     gauge: str = "similarity"
     reference_view: int | None = None
     disparity: DisparitySettings = field(default_factory=DisparitySettings)
 
     def check(self, n_views: int) -> None:
-        if self.judge not in JUDGES:
-            raise ReconstructionError(f"judge = {self.judge!r}: must be one of {', '.join(JUDGES)}")
+        if self.measurement not in MEASUREMENTS:
+            raise ReconstructionError(
+                f"measurement = {self.measurement!r}: must be one of {', '.join(MEASUREMENTS)}")
+        for name in ("judge", "warp_judge"):
+            if getattr(self, name) not in JUDGES:
+                raise ReconstructionError(f"{name} = {getattr(self, name)!r}: must be one of {', '.join(JUDGES)}")
         if self.method not in JUDGE_METHODS:
             raise ReconstructionError(
                 f"method = {self.method!r}: the judging reconstruction must be order-independent, one of "
@@ -97,6 +114,18 @@ class SelfCalibrationSettings:
             raise ReconstructionError(f"max_rounds = {self.max_rounds!r}: must be an integer >= 0")
         if not self.tolerance_px >= 0:
             raise ReconstructionError(f"tolerance_px = {self.tolerance_px!r}: must be >= 0")
+
+    def stages(self) -> list[SelfCalibrationSettings]:
+        """The settings of each stage. For ``correction_order`` >= 1 the full correction first, judged by
+        ``warp_judge`` (a joint reconstruction: its disparities of a distorted view are spread less onto
+        the others than a leave-one-out judge's), one view per round; then the shifts, judged by ``judge``
+        (leave-one-out: it sees a view's whole shift, which a joint judge partly absorbs)."""
+        shifts = replace(self, correction_order=0)
+        if self.correction_order == 0:
+            return [shifts]
+        warps = replace(self, judge=self.warp_judge, iterations=self.warp_iterations,
+                        tolerance_px=self.warp_tolerance_px, worst_fraction=self.warp_worst_fraction)
+        return [warps, shifts]
 
     def to_dict(self) -> dict:
         data = {k: v for k, v in self.__dict__.items() if k != "disparity"}
@@ -122,13 +151,15 @@ class SelfCalibrationResult:
     stop_reason: str
     settings: SelfCalibrationSettings
     gauge_params: list[list[float]] = field(default_factory=list)
+    round_orders: list[int] = field(default_factory=list)
 
     def summary(self) -> dict:
         views = []
         for k, cam in enumerate(self.cameras):
             views.append({"view": k, **cam.record})
         return {"rounds": self.rounds, "stop_reason": self.stop_reason,
-                "disparity_history_px": self.history, "views": views, "settings": self.settings.to_dict()}
+                "disparity_history_px": self.history,
+                "history_orders": self.round_orders, "views": views, "settings": self.settings.to_dict()}
 
 
 def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings):
@@ -146,6 +177,46 @@ def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings):
         reprojections.append(Projector([cameras[k]], grid).forward(volume)[0])
         support += volume / n
     return reprojections, support
+
+
+def judge_bias(images, cameras, grid, s: SelfCalibrationSettings) -> list[ImageCorrection]:
+    """The warp the judges find on images that agree with ``cameras`` by construction.
+
+    The reprojections of one all-view reconstruction (``s.method``, ``s.bias_iterations``) are
+    consistent with the cameras, so whatever warp the identical judge procedure (judges, registration)
+    measures on them is the procedure's own bias for this geometry and this object: a reconstruction
+    from fewer views over a limited angle reprojects the flame slightly magnified or shrunk (up to about
+    0.6 px at the flame's edge on the test phantom).
+    """
+    volume = reconstruct(images, cameras, grid, method=s.method, iterations=s.bias_iterations,
+                         relaxation=s.relaxation, progress=False)
+    synthetic = list(Projector(cameras, grid).forward(volume))
+    reprojections, _ = judge_reprojections(synthetic, cameras, grid, s)
+    return [register_warp(synthetic[k], reprojections[k], s.correction_order,
+                          s.disparity.max_shift_px).warp for k in range(len(cameras))]
+
+
+def judge_warps(images, reprojections, cameras, grid, s: SelfCalibrationSettings) -> list[ImageCorrection]:
+    """Per view, the warp from its judge's reprojection to its image, less the judges' bias."""
+    warps = [register_warp(images[k], reprojections[k], s.correction_order, s.disparity.max_shift_px).warp
+             for k in range(len(cameras))]
+    if not s.bias_correction:
+        return warps
+    bias = judge_bias(images, cameras, grid, s)
+    return [warp_difference(w, b) for w, b in zip(warps, bias, strict=True)]
+
+
+def warp_map(image: np.ndarray, warp: ImageCorrection) -> DisparityMap:
+    """A fitted warp sampled on a lattice over the flame (pixels above ``SUPPORT_FRACTION`` of the image's
+    maximum): the disparity map of the warp measurement (uniform weights, nominal covariance)."""
+    rows, cols = image.shape
+    vv, uu = np.mgrid[WARP_SAMPLE_STEP_PX // 2: rows: WARP_SAMPLE_STEP_PX,
+                      WARP_SAMPLE_STEP_PX // 2: cols: WARP_SAMPLE_STEP_PX]
+    inside = image[vv, uu] > SUPPORT_FRACTION * float(image.max())
+    centres = np.stack([uu[inside], vv[inside]], axis=1).astype(np.float64)
+    m = centres.shape[0]
+    cov = np.broadcast_to(WARP_SAMPLE_STD_PX**2 * np.eye(2), (m, 2, 2)).copy()
+    return DisparityMap(centres, warp.displacement(centres), cov, np.ones(m), np.ones(m))
 
 
 def _flame_points(volume: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
@@ -231,61 +302,65 @@ def self_calibrate(
     def corrected(corrs):
         return [CorrectedCamera(cam, c, box) for cam, c in zip(cameras, corrs, strict=True)]
 
-    def measure(corrs):
+    def measure(corrs, st: SelfCalibrationSettings):
         cams = corrected(corrs)
-        reprojections, support = judge_reprojections(images, cams, grid, s)
-        maps = [measure_disparity(images[k], reprojections[k], s.disparity) for k in range(n)]
-        fits = [_fit_total(corrs[k], maps[k], s.correction_order) for k in range(n)]
+        reprojections, support = judge_reprojections(images, cams, grid, st)
+        if st.measurement == "windows":
+            maps = [measure_disparity(images[k], reprojections[k], st.disparity) for k in range(n)]
+        else:
+            warps = judge_warps(images, reprojections, cams, grid, st)
+            maps = [warp_map(images[k], warps[k]) for k in range(n)]
+        fits = [_fit_total(corrs[k], maps[k], st.correction_order) for k in range(n)]
         maps = [m if f is None else m.with_weights(f[1]) for m, f in zip(maps, fits, strict=True)]
         return maps, fits, support
 
-    maps, fits, support = measure(corrections)
+    stages = s.stages()
+    stage = 0
+    maps, fits, support = measure(corrections, stages[0])
     before = maps
     history = [[m.rms_px() for m in maps]]
+    round_orders = [stages[0].correction_order]
     gauge_params: list[list[float]] = []
     if progress:
         progress(0, history[-1])
     rounds, stop_reason = 0, f"max_rounds = {s.max_rounds} reached"
     while True:
-        rms = np.array(history[-1])
-        if np.nanmax(rms) < s.tolerance_px:
-            stop_reason = f"every view's disparity below tolerance {s.tolerance_px} px"
+        st = stages[stage]
+        reason = _stage_stop(history[-1], maps, fits, st)
+        if reason is None and rounds >= s.max_rounds:
             break
-        # the judges' own inconsistency (a reconstruction from fewer views, artefacts) gives every view a
-        # disparity floor, different along u and v (the flame may carry little structure along one axis);
-        # a low quantile over views estimates it (bad views also disturb their neighbours' judges, so the
-        # median can be raised by a few bad views), and only views standing out of it are corrected,
-        # worst first, on the axes where they stand out
-        axes = np.array([m.rms_axes_px() for m in maps])  # (views, 2)
-        floor = np.nanpercentile(axes, FLOOR_PERCENTILE, axis=0)
-        limit = np.maximum(np.maximum(s.tolerance_px, s.worst_fraction * np.nanmax(axes, axis=0)),
-                           s.significance * floor)
-        chosen = (axes >= limit) & np.array([f is not None for f in fits])[:, None]
-        if not chosen.any():
-            stop_reason = (f"no view stands out of the judges' disparity floor ({s.significance:g} x quartile: "
-                           f"u {floor[0]:.3f} px, v {floor[1]:.3f} px)")
+        if reason is None:
+            chosen = _chosen_axes(maps, fits, st)
+            proposed = [_take_axes(c, fits[k][0], chosen[k]) if chosen[k].any() else c
+                        for k, c in enumerate(corrections)]
+            points, weights = _flame_points(support, grid)
+            proposed, params = _fix_gauge(cameras, proposed, points, weights, st)
+            new_maps, new_fits, new_support = measure(proposed, st)
+            new_rms = [m.rms_px() for m in new_maps]
+            if progress:
+                progress(rounds + 1, new_rms)
+            old_mean, new_mean = float(np.nanmean(history[-1])), float(np.nanmean(new_rms))
+            if new_mean > old_mean:
+                reason = f"round {rounds + 1} made the disparity grow ({old_mean:.3f} -> {new_mean:.3f} px): undone"
+            else:
+                corrections, maps, fits, support = proposed, new_maps, new_fits, new_support
+                history.append(new_rms)
+                round_orders.append(st.correction_order)
+                gauge_params.append(params)
+                rounds += 1
+                if new_mean > (1.0 - s.min_improvement) * old_mean and np.nanmax(new_rms) >= st.tolerance_px:
+                    reason = f"disparity stopped shrinking ({old_mean:.3f} -> {new_mean:.3f} px)"
+        if reason is None:
+            continue
+        stop_reason = f"order {st.correction_order}: {reason}"
+        if stage + 1 == len(stages) or rounds >= s.max_rounds:
             break
-        if rounds >= s.max_rounds:
-            break
-        proposed = [_take_axes(c, fits[k][0], chosen[k]) if chosen[k].any() else c
-                    for k, c in enumerate(corrections)]
-        points, weights = _flame_points(support, grid)
-        proposed, params = _fix_gauge(cameras, proposed, points, weights, s)
-        new_maps, new_fits, new_support = measure(proposed)
-        new_rms = [m.rms_px() for m in new_maps]
+        stage += 1  # the next, finer stage starts from a fresh measurement with its own judge
+        maps, fits, support = measure(corrections, stages[stage])
+        history.append([m.rms_px() for m in maps])
+        round_orders.append(stages[stage].correction_order)
         if progress:
-            progress(rounds + 1, new_rms)
-        old_mean, new_mean = float(np.nanmean(rms)), float(np.nanmean(new_rms))
-        if new_mean > old_mean:
-            stop_reason = f"round {rounds + 1} made the disparity grow ({old_mean:.3f} -> {new_mean:.3f} px): undone"
-            break
-        corrections, maps, fits, support = proposed, new_maps, new_fits, new_support
-        history.append(new_rms)
-        gauge_params.append(params)
-        rounds += 1
-        if new_mean > (1.0 - s.min_improvement) * old_mean and np.nanmax(new_rms) >= s.tolerance_px:
-            stop_reason = f"disparity stopped shrinking ({old_mean:.3f} -> {new_mean:.3f} px)"
-            break
+            progress(rounds, history[-1])
     log.info("self-calibration: %d rounds, %s", rounds, stop_reason)
     points, weights = _flame_points(support, grid)
     result_cams = corrected(corrections)
@@ -306,7 +381,33 @@ def self_calibrate(
             "change_rms_px": float(np.sqrt(np.average(change**2, weights=weights))),
             "stop_reason": stop_reason,
         }
-    return SelfCalibrationResult(result_cams, before, maps, history, rounds, stop_reason, s, gauge_params)
+    return SelfCalibrationResult(result_cams, before, maps, history, rounds, stop_reason, s, gauge_params,
+                                 round_orders)
+
+
+def _stage_stop(rms, maps, fits, st: SelfCalibrationSettings) -> str | None:
+    """Why the current stage is done (None: it goes on)."""
+    if np.nanmax(rms) < st.tolerance_px:
+        return f"every view's disparity below tolerance {st.tolerance_px} px"
+    if not _chosen_axes(maps, fits, st).any():
+        floor = np.nanpercentile(np.array([m.rms_axes_px() for m in maps]), FLOOR_PERCENTILE, axis=0)
+        return (f"no view stands out (tolerance {st.tolerance_px} px, {st.worst_fraction:g} x the worst view, "
+                f"{st.significance:g} x the quartile: u {floor[0]:.3f} px, v {floor[1]:.3f} px)")
+    return None
+
+
+def _chosen_axes(maps, fits, st: SelfCalibrationSettings) -> np.ndarray:
+    """(views, 2) the axes (u, v) on which each view stands out and is corrected.
+
+    The judges' own inconsistency gives every view a disparity floor, and a bad view disturbs its
+    neighbours' judges; a low quantile over the views estimates the floor, and only views standing out
+    of it, worst first, are corrected, on the axes where they stand out.
+    """
+    axes = np.array([m.rms_axes_px() for m in maps])  # (views, 2)
+    floor = np.nanpercentile(axes, FLOOR_PERCENTILE, axis=0)
+    limit = np.maximum(np.maximum(st.tolerance_px, st.worst_fraction * np.nanmax(axes, axis=0)),
+                       st.significance * floor)
+    return (axes >= limit) & np.array([f is not None for f in fits])[:, None]
 
 
 def _take_axes(current: ImageCorrection, fitted: ImageCorrection, axes: np.ndarray) -> ImageCorrection:
@@ -329,7 +430,7 @@ def _fix_gauge(cameras, corrections, points, weights, s: SelfCalibrationSettings
     displacements = [c.displacement(uv) for c, uv in zip(corrections, base_uv, strict=True)]
     jacobians = [projection_jacobians(cam, points) for cam in cameras]
     gauge, params, _ = common_motion(displacements, jacobians, points, weights,
-                                     with_rotation_scale=s.correction_order >= 1)
+                                     motion="affine" if s.correction_order >= 1 else "translation")
     fixed = []
     sw = np.sqrt(weights / weights.sum())[:, None]
     for c, uv, d, g in zip(corrections, base_uv, displacements, gauge, strict=True):
