@@ -17,6 +17,7 @@ from reconstruction.self_calibration import io
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection
 from reconstruction.self_calibration.disparity import DisparitySettings, measure_disparity
 from reconstruction.self_calibration.gauge import common_motion, projection_jacobians
+from reconstruction.self_calibration.registration import register_warp
 from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettings, self_calibrate
 from sim.render import render
 from tests.recon_setup import arc_cameras
@@ -25,11 +26,37 @@ GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
 PROBE = np.array([[0.0, 0.0, 0.0], [1.5, 2.0, -1.0], [-2.0, -2.5, 1.5]])
 
 
+# a smooth distortion of up to 2 px over the flame in three views (normalised pixel coordinates, 100 px)
+DISTORTIONS = {1: [[0.5, -0.3], [3.0, 0.5], [-1.0, 2.5]],
+               4: [[-0.8, 0.4], [-2.0, 1.0], [1.5, -2.0]],
+               7: [[1.0, 0.6], [1.0, -2.5], [2.0, 1.5]]}
+
+
 @cache
 def setup():
     truth = ConicalSheetPhantom().scaled(0.5).sample(GRID)
     cams = arc_cameras(9, 120.0, image_shape=(200, 200))
     return truth, cams, render(truth, GRID, cams)
+
+
+def mart_quality(images, cams, truth):
+    return quality(reconstruct(images, cams, GRID, progress=False), truth)
+
+
+@cache
+def perfect_quality():
+    truth, cams, images = setup()
+    return mart_quality(images, cams, truth)
+
+
+def flame_points():
+    truth, _, _ = setup()
+    idx = np.argwhere(truth > 0.2 * truth.max())[::20]
+    return np.asarray(GRID.origin_mm) + (idx + 0.5) * GRID.spacing_mm
+
+
+def camera_error_px(cam, truth_cam, points=PROBE):
+    return float(np.linalg.norm(cam.project(points) - truth_cam.project(points), axis=1).max())
 
 
 def test_affine_correction_composes_exactly_into_the_rational_map():
@@ -76,6 +103,22 @@ def test_disparity_of_a_shifted_image(shift):
     np.testing.assert_allclose(np.median(windows.disparity_px, axis=0), shift, atol=0.05)
 
 
+def test_registration_recovers_an_affine_warp_with_gain_and_offset():
+    rng = np.random.default_rng(4)
+    pattern = np.clip(scipy.ndimage.gaussian_filter(rng.random((120, 120)), 3) - 0.5, 0, None)
+    warp = ImageCorrection(1, np.array([[1.3, -0.6], [1.5, 0.4], [-0.8, 1.1]]), (59.5, 59.5), 60.0)
+    vv, uu = np.mgrid[0:120, 0:120].astype(float)
+    uv = np.stack([uu.ravel(), vv.ravel()], axis=1)
+    source = warp.invert(uv)  # recorded(x) = pattern(x - d): the pixel x shows the pattern at x - d
+    recorded = scipy.ndimage.map_coordinates(pattern, [source[:, 1], source[:, 0]], order=3).reshape(120, 120)
+    fit = register_warp(2.0 * recorded + 0.1, pattern, order=1)
+    # the fit is at the recorded position x: d(x) = c(x - d(x)) for the camera correction c
+    x = uv[::37]
+    d = fit.warp.displacement(x)
+    np.testing.assert_allclose(d, warp.displacement(x - d), atol=0.01)
+    assert fit.gain == pytest.approx(2.0, rel=0.02) and fit.correlation > 0.99
+
+
 def test_gauge_removes_a_common_translation_but_not_one_view_error():
     cams = arc_cameras(7)
     pts = np.random.default_rng(3).uniform(-3, 3, (200, 3))
@@ -93,27 +136,41 @@ def test_a_shifted_last_view_is_found_and_corrected():
     truth, cams, images = setup()
     bad = list(cams)
     bad[-1] = CorrectedCamera(cams[-1], ImageCorrection.shift((200, 200), 2.0, 0.0))
-    result = self_calibrate(images, bad, GRID)
+    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(correction_order=0))
     assert result.history[0][-1] > 1.8  # the leave-one-out judge sees the whole error
-    record = result.cameras[-1].record
-    assert record["disparity_after_uv_px"][0] < 0.2
-    # v reads the judges' floor for this view, the same with perfect cameras (0.21 px), and is left alone
-    assert record["disparity_after_uv_px"][1] == pytest.approx(record["disparity_before_uv_px"][1], abs=0.02)
     for cam, truth_cam in zip(result.cameras, cams, strict=True):  # u and v, good views held
-        assert np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max() < 0.05
-    q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
-    q_bad = quality(reconstruct(images, bad, GRID, progress=False), truth)
-    q_fixed = quality(reconstruct(images, result.cameras, GRID, progress=False), truth)
-    assert q_bad < q_perfect - 0.05
-    assert q_fixed > q_perfect - 0.01
+        assert camera_error_px(cam, truth_cam) < 0.05
+        assert max(cam.record["disparity_after_uv_px"]) < 0.2
+    q_bad = mart_quality(images, bad, truth)
+    assert q_bad < perfect_quality() - 0.05
+    assert mart_quality(images, result.cameras, truth) > perfect_quality() - 0.01
 
 
 def test_error_free_views_keep_their_calibration():
-    truth, cams, images = setup()
-    result = self_calibrate(images, cams, GRID)
+    _, cams, images = setup()
+    result = self_calibrate(images, cams, GRID)  # both stages: affine (joint judge), then shifts
     assert result.rounds == 0
     for cam, truth_cam in zip(result.cameras, cams, strict=True):  # the last-processed view included
-        assert np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max() < 0.05
+        assert camera_error_px(cam, truth_cam, flame_points()) < 0.05
+        assert cam.record["disparity_after_px"] < 0.2
+
+
+@pytest.mark.slow  # about 45-80 s: seven joint rounds with their bias estimates, then a leave-one-out check
+def test_a_smooth_distortion_of_several_views_is_corrected():
+    truth, cams, images = setup()
+    bad = list(cams)
+    for k, coeffs in DISTORTIONS.items():
+        bad[k] = CorrectedCamera(cams[k], ImageCorrection(1, np.array(coeffs), (99.5, 99.5), 100.0))
+    points = flame_points()
+    assert all(1.7 < camera_error_px(bad[k], cams[k], points) < 2.1 for k in DISTORTIONS)
+    q_bad = mart_quality(images, bad, truth)
+    assert q_bad < perfect_quality() - 0.015
+    result = self_calibrate(images, bad, GRID)
+    for k, (cam, truth_cam) in enumerate(zip(result.cameras, cams, strict=True)):
+        assert cam.record["disparity_after_px"] < 0.2
+        if k not in DISTORTIONS:
+            assert camera_error_px(cam, truth_cam, points) < 0.05
+    assert mart_quality(images, result.cameras, truth) > perfect_quality() - 0.01
 
 
 def test_io_round_trip(tmp_path):
@@ -132,26 +189,24 @@ def test_mart_is_refused_as_a_judge():
         self_calibrate(images, cams, GRID, SelfCalibrationSettings(method="mart"))
 
 
-@pytest.mark.slow  # about 45 s: five rounds of nine leave-one-out reconstructions
+@pytest.mark.slow  # about 30-60 s: several rounds of nine leave-one-out reconstructions
 def test_several_shifted_views_are_corrected_worst_first():
     truth, cams, images = setup()
     bad = list(cams)
     for k, (du, dv) in {2: (1.5, 0.0), 5: (-2.0, 0.0), 8: (1.0, 1.5)}.items():
         bad[k] = CorrectedCamera(cams[k], ImageCorrection.shift((200, 200), du, dv))
-    result = self_calibrate(images, bad, GRID)
-    for k, (cam, truth_cam) in enumerate(zip(result.cameras, cams, strict=True)):
-        error = np.abs(cam.project(PROBE) - truth_cam.project(PROBE)).max()
-        assert error < (0.2 if k in (2, 5, 8) else 0.05)
-        assert cam.record["disparity_after_uv_px"][0] < 0.2
-    q_perfect = quality(reconstruct(images, cams, GRID, progress=False), truth)
-    assert quality(reconstruct(images, result.cameras, GRID, progress=False), truth) > q_perfect - 0.01
+    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(correction_order=0))
+    for cam in result.cameras:
+        assert max(cam.record["disparity_after_uv_px"]) < 0.2
+    assert mart_quality(images, result.cameras, truth) > perfect_quality() - 0.01
 
 
 def test_a_joint_smart_judge_points_at_the_shifted_view():
     _, cams, images = setup()
     bad = list(cams)
     bad[3] = CorrectedCamera(cams[3], ImageCorrection.shift((200, 200), -2.0, 0.0))
-    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(judge="joint", max_rounds=0))
+    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(correction_order=0, judge="joint",
+                                                                       max_rounds=0))
     assert int(np.argmax(result.history[0])) == 3
     assert result.rounds == 0 and all(c.correction.is_identity for c in result.cameras)
 

@@ -213,10 +213,12 @@ def warp_map(image: np.ndarray, warp: ImageCorrection) -> DisparityMap:
     vv, uu = np.mgrid[WARP_SAMPLE_STEP_PX // 2: rows: WARP_SAMPLE_STEP_PX,
                       WARP_SAMPLE_STEP_PX // 2: cols: WARP_SAMPLE_STEP_PX]
     inside = image[vv, uu] > SUPPORT_FRACTION * float(image.max())
-    centres = np.stack([uu[inside], vv[inside]], axis=1).astype(np.float64)
-    m = centres.shape[0]
+    recorded_uv = np.stack([uu[inside], vv[inside]], axis=1).astype(np.float64)
+    disparity = warp.displacement(recorded_uv)
+    m = recorded_uv.shape[0]
     cov = np.broadcast_to(WARP_SAMPLE_STD_PX**2 * np.eye(2), (m, 2, 2)).copy()
-    return DisparityMap(centres, warp.displacement(centres), cov, np.ones(m), np.ones(m))
+    # a map's centres are reprojected (current-camera) positions: the recorded x came from x - d(x)
+    return DisparityMap(recorded_uv - disparity, disparity, cov, np.ones(m), np.ones(m))
 
 
 def _flame_points(volume: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
