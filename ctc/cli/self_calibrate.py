@@ -13,19 +13,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "self-calibrate",
         help="volume self-calibration of the views from the mean flame images",
-        description="Reads CAMPAIGN_DIR/self_calibration_input.h5 (/views/<k>/mean_image and a camera "
-                    "JSON attribute per view), corrects each view's camera from the disparities between "
-                    "its image and the reprojection of a reconstruction made without it, and writes "
-                    "CAMPAIGN_DIR/self_calibration.h5 (corrected cameras, disparity maps, summary).")
+        description="Corrects each view's camera from the disparities between its mean image and the "
+                    "reprojection of reconstructions that were not pulled towards it, and writes the corrected "
+                    "cameras, the disparity maps and a summary (self_calibration.h5). Input: a processed "
+                    "campaign's results file (--results OUT/results.h5, or CAMPAIGN_DIR/results.h5), else "
+                    "CAMPAIGN_DIR/self_calibration_input.h5 (/views/<k>/mean_image and a camera JSON "
+                    "attribute per view).")
     p.add_argument("campaign_dir", type=Path, metavar="CAMPAIGN_DIR")
-    p.add_argument("--input", type=Path, default=None, help="input file (default CAMPAIGN_DIR/%(default)s)")
+    p.add_argument("--results", type=Path, default=None,
+                   help="a results.h5 of `ctc process` (mean images, cameras, grid)")
+    p.add_argument("--input", type=Path, default=None,
+                   help="a stand-alone input file (default CAMPAIGN_DIR/self_calibration_input.h5)")
     p.add_argument("--output", type=Path, default=None, help="result file (default CAMPAIGN_DIR/self_calibration.h5)")
     p.add_argument("--voxels-per-mm", type=float, default=None,
-                   help="grid resolution (default: the input file's, else 4)")
-    p.add_argument("--correction-order", type=int, default=0, choices=(0, 1, 2),
-                   help="0 shift, 1 affine, 2 quadratic image correction per view")
-    p.add_argument("--max-rounds", type=int, default=6)
-    p.add_argument("--tolerance-px", type=float, default=None, help="stop when every view is below this")
+                   help="grid resolution (default: the input file's, else 4; for a results file 4)")
+    p.add_argument("--correction-order", type=int, default=1, choices=(0, 1, 2),
+                   help="0 shift, 1 affine (default), 2 quadratic image correction per view")
+    p.add_argument("--max-rounds", type=int, default=12)
+    p.add_argument("--tolerance-px", type=float, default=None,
+                   help="shift stage: views below this are left alone (default 0.15)")
     p.set_defaults(func=run)
 
 
@@ -39,11 +45,18 @@ def run(args: argparse.Namespace) -> int:
     root = args.campaign_dir
     if not root.is_dir():
         raise ConfigError(f"CAMPAIGN_DIR = {str(root)!r} is not a directory")
-    images, cameras, grid = io.read_input(args.input or root / io.INPUT_NAME)
-    if grid is None:  # the campaign's reconstruction volume (design.md), coarse
-        grid = Grid(x_mm=(-20, 20), y_mm=(0, 50), z_mm=(-20, 20), voxels_per_mm=args.voxels_per_mm or 4)
-    elif args.voxels_per_mm:
-        grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm)
+    results = args.results
+    if results is None and args.input is None and not (root / io.INPUT_NAME).exists() and (root / "results.h5").exists():
+        results = root / "results.h5"
+    if results is not None:
+        images, cameras, grid, _ = io.read_results(results)
+        grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm or 4)
+    else:
+        images, cameras, grid = io.read_input(args.input or root / io.INPUT_NAME)
+        if grid is None:  # the campaign's reconstruction volume (design.md), coarse
+            grid = Grid(x_mm=(-20, 20), y_mm=(0, 50), z_mm=(-20, 20), voxels_per_mm=args.voxels_per_mm or 4)
+        elif args.voxels_per_mm:
+            grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm)
     settings = SelfCalibrationSettings(correction_order=args.correction_order, max_rounds=args.max_rounds)
     if args.tolerance_px is not None:
         settings = replace(settings, tolerance_px=args.tolerance_px)

@@ -112,6 +112,21 @@ class OutputSection(Section):
     figures: bool = Field(True, description="write the PNG figures")
 
 
+class SelfCalibrationSection(Section):
+    """Volume self-calibration of the views from their mean images before the reconstructions
+    (docs/self-calibration.md); the corrected cameras are used for every volume and stored."""
+
+    enabled: bool = Field(False, description="correct the calibrated cameras from the mean images")
+    voxels_per_mm: PositiveFloat = Field(
+        5.0, le=100.0, description="resolution of the judging reconstructions over the grid box; a voxel "
+        "should project to at most about 1.5 px (coarser judges see disparities of their own)"
+    )
+    correction_order: int = Field(1, ge=0, le=2, description="0 shift, 1 affine, 2 quadratic per view")
+    max_rounds: int = Field(12, ge=0, le=100)
+    tolerance_px: PositiveFloat = Field(0.15, description="shift stage: views below this are left alone")
+    warp_tolerance_px: PositiveFloat = Field(0.1, description="warp stage: views below this are left alone")
+
+
 class ProcessConfig(Section):
     """The whole processing configuration."""
 
@@ -123,6 +138,7 @@ class ProcessConfig(Section):
     averaging: AveragingSection = Field(default_factory=AveragingSection)
     views: ViewsSection = Field(default_factory=ViewsSection)
     output: OutputSection = Field(default_factory=OutputSection)
+    self_calibration: SelfCalibrationSection = Field(default_factory=SelfCalibrationSection)
 
     @field_validator("grid")
     @classmethod

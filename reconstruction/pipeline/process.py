@@ -26,6 +26,7 @@ from reconstruction.pipeline.config import ProcessConfig
 from reconstruction.pipeline.errors import PipelineError
 from reconstruction.pipeline.inputs import Skip, discover_views
 from reconstruction.pipeline.results import write_results
+from reconstruction.pipeline.self_calibration_step import self_calibrate_views, write_to_results
 from reconstruction.pipeline.view_average import ViewAverage, average_view
 from reconstruction.pipeline.volumes import grid_of, reconstruct_piece, volume_key
 
@@ -125,6 +126,7 @@ def process_campaign(
     nodal = config.phase.nodal_bins
     labels = [f"phase {k // nodal * 360 / config.phase.bins:.0f} deg" + (f", nodal {k % nodal}" if nodal > 1 else "")
               for k in range(n_bins)]  # fmt: skip
+    used, self_calibration = self_calibrate_views(used, averages, image_scale, config, cache_dir)
     cam_dicts = [c.camera.to_dict() for c in used]
     checksums = [a.checksum for a in averages]
     pieces = [("mean", [a.mean * image_scale for a in averages])]
@@ -166,6 +168,7 @@ def process_campaign(
         cameras=used, averages=averages, skipped=[s.to_dict() for s in skipped], image_scale=image_scale,
         volume_scale=volume_scale, left=left, right=right, computed=computed, reused=reused,
     )  # fmt: skip
+    write_to_results(results_path, averages, self_calibration)
     figs = []
     if config.output.figures:
         ref = averages[len(averages) // 2]

@@ -1,7 +1,8 @@
-"""Files of the self-calibration: its input layout and its result file.
+"""Files of the self-calibration: its inputs and its result file.
 
-Input (``self_calibration_input.h5`` in a campaign directory, until the campaign pipeline's output is
-read directly)::
+Input: a processed campaign's ``results.h5`` (``ctc process``: mean images, cameras, grid; see
+:func:`read_results`), or the stand-alone layout ``self_calibration_input.h5`` (tests, simulations, a
+hand-made campaign)::
 
     /views/<k>/mean_image     float (rows, cols), the mean image of view k (counts)
     /views/<k>              attrs: camera = the camera's to_dict() as JSON text, view_angle_deg (optional)
@@ -24,7 +25,7 @@ import h5py
 import numpy as np
 
 from reconstruction.camera import Camera
-from reconstruction.camera_io import camera_from_json, write_camera_h5
+from reconstruction.camera_io import camera_from_json, read_camera_h5, write_camera_h5
 from reconstruction.errors import ReconstructionError
 from reconstruction.grid import Grid
 from reconstruction.self_calibration.self_calibrate import SelfCalibrationResult
@@ -80,12 +81,45 @@ def write_result(path: str | Path, result: SelfCalibrationResult) -> Path:
     """Store the corrected cameras, the disparity maps and the summary."""
     path = Path(path)
     with h5py.File(path, "w") as f:
-        f.attrs["summary"] = json.dumps(result.summary())
-        for k, cam in enumerate(result.cameras):
-            g = f.create_group(f"views/{k}")
-            write_camera_h5(g.create_group("camera"), cam)
-            for name, dmap in (("disparity_before", result.before[k]), ("disparity_after", result.after[k])):
-                d = g.create_group(name)
-                for key, values in dmap.to_dict().items():
-                    d.create_dataset(key, data=np.asarray(values, dtype=np.float64)).attrs["units"] = UNITS[key]
+        write_result_into(f, result)
     return path
+
+
+def write_result_into(f: h5py.Group, result: SelfCalibrationResult) -> None:
+    """The result layout (attribute ``summary``, ``views/<k>/...``) inside an open file or group."""
+    f.attrs["summary"] = json.dumps(result.summary())
+    for k, cam in enumerate(result.cameras):
+        g = f.create_group(f"views/{k}")
+        write_camera_h5(g.create_group("camera"), cam)
+        for name, dmap in (("disparity_before", result.before[k]), ("disparity_after", result.after[k])):
+            d = g.create_group(name)
+            for key, values in dmap.to_dict().items():
+                d.create_dataset(key, data=np.asarray(values, dtype=np.float64)).attrs["units"] = UNITS[key]
+
+
+def read_results(path: str | Path) -> tuple[list[np.ndarray], list[Camera], Grid, list[float]]:
+    """(mean images, cameras, grid, view angles) of a processed campaign's ``results.h5`` (``ctc process``).
+
+    The images are ``/views/<view>/mean_image`` times the file's ``image_scale_factor`` (the scaling the
+    reconstructions used), the cameras ``/cameras/<view>`` (the self-corrected ones if the pipeline
+    self-calibrated), the grid ``/grid``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ReconstructionError(f"{path}: no results file")
+    with h5py.File(path, "r") as f:
+        if "cameras" not in f or "grid" not in f:
+            raise ReconstructionError(f"{path}: not a campaign results file (no /cameras or /grid)")
+        names = sorted(f["cameras"], key=lambda name: float(f["cameras"][name].attrs["view_angle_deg"]))
+        missing = [n for n in names if f"views/{n}/mean_image" not in f]
+        if missing:
+            raise ReconstructionError(f"{path}: no mean image for {', '.join(missing)} (/views/<view>/mean_image; "
+                                      "files from before the pipeline stored them: process the campaign again)")
+        scale = float(f.attrs.get("image_scale_factor", 1.0))
+        images = [f[f"views/{n}/mean_image"][()].astype(np.float64) * scale for n in names]
+        cameras = [read_camera_h5(f["cameras"][n]) for n in names]
+        angles = [float(f["cameras"][n].attrs["view_angle_deg"]) for n in names]
+        g = f["grid"].attrs
+        grid = Grid(x_mm=tuple(g["x_mm"]), y_mm=tuple(g["y_mm"]), z_mm=tuple(g["z_mm"]),
+                    voxels_per_mm=float(g["voxels_per_mm"]))
+    return images, cameras, grid, angles
