@@ -94,9 +94,10 @@ def test_cli_corrects_a_shifted_view_of_a_processed_campaign(processed, tmp_path
     assert main(["self-calibrate", str(tmp_path), "--results", str(results), "--correction-order", "0",
                  "--voxels-per-mm", str(VPM)]) == 0
     printed = json.loads(capsys.readouterr().out)
-    print(printed)
     assert printed["rounds"] >= 1
     with h5py.File(tmp_path / "self_calibration.h5", "r") as f:
         for k, theta in enumerate(SIM.views_deg):
             cam = read_camera_h5(f[f"views/{k}/camera"])
-            assert np.abs(cam.project(PROBE) - SIM.camera(theta).project(PROBE)).max() < 0.1
+            error = np.abs(cam.project(PROBE) - SIM.camera(theta).project(PROBE)).max()
+            # 1.5 px found; with five views the judges' v floor of the middle view is about 0.15 px
+            assert error < (0.2 if theta == 0.0 else 0.05)

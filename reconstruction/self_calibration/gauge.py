@@ -77,18 +77,23 @@ def common_motion(displacements_px: Sequence[np.ndarray], jacobians: Sequence[np
     w = w / w.sum()
     basis = motion_basis(points_mm, np.average(points_mm, axis=0, weights=w), motion)
     rows = [np.einsum("nij,njp->nip", jac, basis) for jac in jacobians]  # (N, 2, P) per view
-    view_w = np.ones(len(rows))
     params = np.zeros(basis.shape[2])
+
+    def view_weights(p):
+        residual = np.array([np.sqrt(np.sum(w[:, None] * (d - r @ p) ** 2))
+                             for d, r in zip(displacements_px, rows, strict=True)])
+        return bisquare_weights(residual, max(float(np.median(residual)) / 0.6745, GAUGE_FLOOR_PX))
+
+    # the weights start from "no common motion": with few views, a least-squares start would let one
+    # corrected view's shift be explained by a world translation and spread over all views
+    view_w = view_weights(params)
     for _ in range(GAUGE_ITERATIONS):
         a = np.concatenate([(r * np.sqrt(w * vw)[:, None, None]).reshape(-1, r.shape[2])
                             for r, vw in zip(rows, view_w, strict=True)])
         b = np.concatenate([(d * np.sqrt(w * vw)[:, None]).ravel()
                             for d, vw in zip(displacements_px, view_w, strict=True)])
         new = np.linalg.lstsq(a, b, rcond=None)[0]
-        residual = np.array([np.sqrt(np.sum(w[:, None] * (d - r @ new) ** 2))
-                             for d, r in zip(displacements_px, rows, strict=True)])
-        scale = max(float(np.median(residual)) / 0.6745, GAUGE_FLOOR_PX)
-        view_w = bisquare_weights(residual, scale)
+        view_w = view_weights(new)
         done = np.allclose(new, params, atol=1e-9)
         params = new
         if done:

@@ -83,7 +83,7 @@ class SelfCalibrationSettings:
     relaxation: float = 1.0
     max_rounds: int = 12
     min_improvement: float = 0.1
-    significance: float = 2.0
+    significance: float = 0.0  # x the quartile of the views (0: off; the bias subtraction replaces it)
     gauge: str = "similarity"
     reference_view: int | None = None
     disparity: DisparitySettings = field(default_factory=DisparitySettings)
@@ -312,7 +312,9 @@ def self_calibrate(
         else:
             warps = judge_warps(images, reprojections, cams, grid, st)
             maps = [warp_map(images[k], warps[k]) for k in range(n)]
-        fits = [_fit_total(corrs[k], maps[k], st.correction_order) for k in range(n)]
+        # the total correction keeps the full order: a shift stage's constant disparity is added to the
+        # current affine/quadratic correction, which it must not reset
+        fits = [_fit_total(corrs[k], maps[k], s.correction_order) for k in range(n)]
         maps = [m if f is None else m.with_weights(f[1]) for m, f in zip(maps, fits, strict=True)]
         return maps, fits, support
 
@@ -326,6 +328,7 @@ def self_calibrate(
     if progress:
         progress(0, history[-1])
     rounds, stop_reason = 0, f"max_rounds = {s.max_rounds} reached"
+    gains = _Gains(n)
     while True:
         st = stages[stage]
         reason = _stage_stop(history[-1], maps, fits, st)
@@ -333,7 +336,9 @@ def self_calibrate(
             break
         if reason is None:
             chosen = _chosen_axes(maps, fits, st)
-            proposed = [_take_axes(c, fits[k][0], chosen[k]) if chosen[k].any() else c
+            measured = [None if f is None else f[0].coeffs - c.coeffs for f, c in zip(fits, corrections, strict=True)]
+            steps = gains.steps(measured, chosen)
+            proposed = [_take_axes(c, replace(c, coeffs=c.coeffs + steps[k]), chosen[k]) if chosen[k].any() else c
                         for k, c in enumerate(corrections)]
             points, weights = _flame_points(support, grid)
             proposed, params = _fix_gauge(cameras, proposed, points, weights, st)
@@ -345,6 +350,7 @@ def self_calibrate(
             if new_mean > old_mean:
                 reason = f"round {rounds + 1} made the disparity grow ({old_mean:.3f} -> {new_mean:.3f} px): undone"
             else:
+                gains.applied([p.coeffs - c.coeffs for p, c in zip(proposed, corrections, strict=True)], chosen)
                 corrections, maps, fits, support = proposed, new_maps, new_fits, new_support
                 history.append(new_rms)
                 round_orders.append(st.correction_order)
@@ -357,7 +363,8 @@ def self_calibrate(
         stop_reason = f"order {st.correction_order}: {reason}"
         if stage + 1 == len(stages) or rounds >= s.max_rounds:
             break
-        stage += 1  # the next, finer stage starts from a fresh measurement with its own judge
+        stage += 1  # the next stage starts from a fresh measurement with its own judge
+        gains = _Gains(n)
         maps, fits, support = measure(corrections, stages[stage])
         history.append([m.rms_px() for m in maps])
         round_orders.append(stages[stage].correction_order)
@@ -385,6 +392,44 @@ def self_calibrate(
         }
     return SelfCalibrationResult(result_cams, before, maps, history, rounds, stop_reason, s, gauge_params,
                                  round_orders)
+
+
+GAIN_RANGE = (0.5, 2.5)
+
+
+class _Gains:
+    """Per view, how strongly its measured disparity responds to its own correction (secant estimate).
+
+    A judge can read a view's error amplified or damped: with few views, a leave-one-out judge of an
+    end view extrapolates and read a 1.5 px shift as 2.8 px. If the last round applied the step ``s`` to
+    a view and its measured correction went from ``m0`` to ``m1``, the response is ``g = (m0 - m1) . s /
+    |s|^2`` (1 for a faithful judge), and the next step is ``m1 / g`` (g clipped to GAIN_RANGE).
+    """
+
+    def __init__(self, n: int) -> None:
+        self.gain = np.ones(n)
+        self.last_step: list[np.ndarray | None] = [None] * n
+        self.last_measured: list[np.ndarray | None] = [None] * n
+        self.measured: list[np.ndarray | None] = [None] * n
+
+    def steps(self, measured: list[np.ndarray | None], chosen: np.ndarray) -> list[np.ndarray]:
+        out = []
+        for k, m in enumerate(measured):
+            if m is None:
+                out.append(None)
+                continue
+            s, m0 = self.last_step[k], self.last_measured[k]
+            if s is not None and m0 is not None and np.sum(s**2) > 1e-12:
+                self.gain[k] = float(np.clip(np.sum((m0 - m) * s) / np.sum(s**2), *GAIN_RANGE))
+            out.append(m / self.gain[k])
+        self.measured = [None if m is None else m * np.asarray(c, dtype=float)[None, :]
+                         for m, c in zip(measured, chosen, strict=True)]
+        return out
+
+    def applied(self, steps: list[np.ndarray], chosen: np.ndarray) -> None:
+        """Record the steps the accepted round applied (after the gauge) and what they answered."""
+        self.last_step = [st if c.any() else None for st, c in zip(steps, chosen, strict=True)]
+        self.last_measured = [m if c.any() else None for m, c in zip(self.measured, chosen, strict=True)]
 
 
 def _stage_stop(rms, maps, fits, st: SelfCalibrationSettings) -> str | None:
