@@ -1,11 +1,12 @@
-"""Figures of docs/self-calibration.md: a disparity map before/after, and Q against injected error.
+"""Figures and numbers of docs/self-calibration.md: Q against injected error with and without
+self-calibration (the thesis's figure 3.7 with the fix), and a disparity map before/after.
 
-The thesis's figure 3.7 (Q against a calibration shift of one view) with the fix added: the reduced
-test set-up (half-scale reference phantom, 48 x 56 x 48 voxels, 9 pinhole views over 120 degrees,
-200 x 200 px, images by sim.render), view 8 (the last one MART processes) shifted in u by 0..3 px,
-reconstructed by MART (5 iterations) with the shifted cameras and with the self-calibrated ones.
+Set-up (the tests'): half-scale reference phantom, 48 x 56 x 48 voxels, 9 pinhole views over 120 deg,
+200 x 200 px, images by sim.render; Q of MART (5 iterations) against the phantom. Two kinds of error:
+a uniform u shift of view 9 (the last one MART processes) of 0..3 px, and a smooth (affine) distortion of
+views 2, 5 and 8 scaled to at most 0..2 px over the flame. Self-calibration with the default settings.
 
-    python benchmarks/self_calibration_figures.py      # about 3-4 minutes on two shared cores
+    python benchmarks/self_calibration_figures.py      # about 10 minutes on two shared cores
 """
 
 from __future__ import annotations
@@ -25,28 +26,56 @@ sys.path.insert(0, str(ROOT))
 
 from reconstruction import ConicalSheetPhantom, Grid, quality, reconstruct  # noqa: E402
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection  # noqa: E402
-from reconstruction.self_calibration.disparity import DisparitySettings, measure_disparity  # noqa: E402
-from reconstruction.self_calibration.self_calibrate import (  # noqa: E402
-    judge_reprojections,
-    self_calibrate,
-)
+from reconstruction.self_calibration.self_calibrate import self_calibrate  # noqa: E402
 from sim.render import render  # noqa: E402
 from tests.recon_setup import arc_cameras  # noqa: E402
 
 GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
-SHIFTS_PX = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
-BAD_VIEW = 8
-MAP_WINDOWS = DisparitySettings(window_px=32, step_px=16, min_signal_fraction=0.15)
-
-
-def shifted(cams, shift_px):
-    out = list(cams)
-    out[BAD_VIEW] = CorrectedCamera(cams[BAD_VIEW], ImageCorrection.shift(cams[BAD_VIEW].image_shape, shift_px, 0.0))
-    return out
+SHIFTS_PX = (0.0, 0.5, 1.0, 2.0, 3.0)
+SHIFTED_VIEW = 8
+# the tests' distortion (tests/test_self_calibration.py): up to 1.7-2.1 px over the flame at scale 1
+DISTORTIONS = {1: [[0.5, -0.3], [3.0, 0.5], [-1.0, 2.5]],
+               4: [[-0.8, 0.4], [-2.0, 1.0], [1.5, -2.0]],
+               7: [[1.0, 0.6], [1.0, -2.5], [2.0, 1.5]]}
+DISTORTION_SCALES = (0.0, 0.5, 1.0)
+MAP_VIEW = 7
 
 
 def q_of(images, cams, truth):
     return quality(reconstruct(images, cams, GRID, method="mart", iterations=5, progress=False), truth)
+
+
+def shifted(cams, shift_px):
+    out = list(cams)
+    out[SHIFTED_VIEW] = CorrectedCamera(cams[SHIFTED_VIEW], ImageCorrection.shift(cams[SHIFTED_VIEW].image_shape,
+                                                                                    shift_px, 0.0))
+    return out
+
+
+def distorted(cams, scale):
+    out = list(cams)
+    for k, coeffs in DISTORTIONS.items():
+        out[k] = CorrectedCamera(cams[k], ImageCorrection(1, scale * np.array(coeffs), (99.5, 99.5), 100.0))
+    return out
+
+
+def camera_errors(cams, truth_cams, points):
+    return [float(np.linalg.norm(c.project(points) - t.project(points), axis=1).max())
+            for c, t in zip(cams, truth_cams, strict=True)]
+
+
+def run_case(label, images, bad, cams, truth, points):
+    t0 = time.perf_counter()
+    result = self_calibrate(images, bad, GRID)
+    elapsed = time.perf_counter() - t0
+    q_bad, q_fixed = q_of(images, bad, truth), q_of(images, result.cameras, truth)
+    before = camera_errors(bad, cams, points)
+    after = camera_errors(result.cameras, cams, points)
+    print(f"{label}: Q {q_bad:.4f} -> {q_fixed:.4f}; {result.rounds} rounds, {elapsed:.0f} s; {result.stop_reason}")
+    print(f"    camera error over the flame (max px) before {np.round(before, 2).tolist()}")
+    print(f"    after {np.round(after, 3).tolist()}")
+    print(f"    disparity after (px) {np.round([c.record['disparity_after_px'] for c in result.cameras], 3).tolist()}")
+    return q_bad, q_fixed, result, max(before)
 
 
 def main() -> None:
@@ -55,53 +84,51 @@ def main() -> None:
     truth = ConicalSheetPhantom().scaled(0.5).sample(GRID)
     cams = arc_cameras(9, 120.0, image_shape=(200, 200))
     images = render(truth, GRID, cams)
+    idx = np.argwhere(truth > 0.2 * truth.max())[::20]
+    points = np.asarray(GRID.origin_mm) + (idx + 0.5) * GRID.spacing_mm
     q_perfect = q_of(images, cams, truth)
     print(f"Q with perfect cameras: {q_perfect:.4f}")
-    rows, results = [], {}
+    shift_rows, smooth_rows, smooth_results = [], [], {}
     for shift in SHIFTS_PX:
-        bad = shifted(cams, shift)
-        t0 = time.perf_counter()
-        result = self_calibrate(images, bad, GRID)
-        elapsed = time.perf_counter() - t0
-        q_bad, q_fixed = q_of(images, bad, truth), q_of(images, result.cameras, truth)
-        results[shift] = result
-        err = result.cameras[BAD_VIEW].project(np.zeros((1, 3))) - cams[BAD_VIEW].project(np.zeros((1, 3)))
-        rows.append((shift, q_bad, q_fixed))
-        print(f"shift {shift:3.1f} px: Q {q_bad:.4f} -> {q_fixed:.4f} (rounds {result.rounds}, {elapsed:.0f} s); "
-              f"view {BAD_VIEW} disparity {result.history[0][BAD_VIEW]:.3f} -> {result.history[-1][BAD_VIEW]:.3f} px, "
-              f"camera error left {np.round(err[0], 3).tolist()} px; {result.stop_reason}")
+        q_bad, q_fixed, _, _ = run_case(f"shift {shift:.1f} px of view {SHIFTED_VIEW + 1}", images,
+                                        shifted(cams, shift), cams, truth, points)
+        shift_rows.append((shift, q_bad, q_fixed))
+    for scale in DISTORTION_SCALES:
+        q_bad, q_fixed, result, worst = run_case(f"smooth distortion x{scale:.1f} of views 2, 5, 8", images,
+                                                 distorted(cams, scale), cams, truth, points)
+        smooth_rows.append((worst, q_bad, q_fixed))
+        smooth_results[scale] = result
 
-    rows = np.array(rows)
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    fig, ax = plt.subplots(figsize=(6, 4))
     ax.axhline(q_perfect, color="0.6", ls=":", label="perfect cameras")
-    ax.plot(rows[:, 0], rows[:, 1], "o-", label=f"view {BAD_VIEW + 1} shifted (MART, last view)")
-    ax.plot(rows[:, 0], rows[:, 2], "s-", label="after self-calibration")
-    ax.set_xlabel("calibration shift of one view (px)")
-    ax.set_ylabel("Q")
+    for rows, name, marker in ((np.array(shift_rows), f"shift of view {SHIFTED_VIEW + 1}", "o"),
+                               (np.array(smooth_rows), "smooth distortion of views 2, 5, 8", "^")):
+        line, = ax.plot(rows[:, 0], rows[:, 1], marker + "--", label=f"{name}")
+        ax.plot(rows[:, 0], rows[:, 2], marker + "-", color=line.get_color(), label=f"{name}, self-calibrated")
+    ax.set_xlabel("injected calibration error (px, largest over the flame)")
+    ax.set_ylabel("Q (MART, 5 iterations)")
     ax.set_title("Thesis fig. 3.7 with self-calibration (9 views, 120 deg)")
-    ax.legend(loc="lower left")
+    ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(out_dir / "self-calibration-q.png", dpi=120)
 
-    # disparity map of the shifted view (windows of 32 px), before and after, for a 2 px shift
-    result = results[2.0]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 4))
-    for ax, label, cameras in ((axes[0], "before", shifted(cams, 2.0)), (axes[1], "after", result.cameras)):
-        reprojections, _ = judge_reprojections(images, cameras, GRID, result.settings)
-        dmap = measure_disparity(images[BAD_VIEW], reprojections[BAD_VIEW], MAP_WINDOWS)
-        ax.imshow(images[BAD_VIEW], cmap="gray")
-        ax.quiver(dmap.centres_px[:, 0], dmap.centres_px[:, 1], dmap.disparity_px[:, 0], -dmap.disparity_px[:, 1],
-                  color="tab:red", angles="xy", scale_units="xy", scale=0.2)
-        ax.set_title(f"view {BAD_VIEW + 1} {label}: window disparities (arrows x5)\n"
-                     f"median du = {np.median(dmap.disparity_px[:, 0]):+.2f} px")
+    result = smooth_results[1.0]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    for ax, label, dmap in ((axes[0], "before", result.before[MAP_VIEW]), (axes[1], "after", result.after[MAP_VIEW])):
+        ax.imshow(images[MAP_VIEW], cmap="gray")
+        d = dmap.disparity_px
+        ax.quiver(dmap.centres_px[:, 0], dmap.centres_px[:, 1], d[:, 0], -d[:, 1], color="tab:red",
+                  angles="xy", scale_units="xy", scale=0.1)
+        ax.set_title(f"view {MAP_VIEW + 1} {label}: disparity (arrows x10)\n"
+                     f"RMS {dmap.rms_px():.2f} px, largest {np.linalg.norm(d, axis=1).max():.2f} px")
         ax.set_xlim(40, 160)
         ax.set_ylim(160, 40)
     k = np.arange(len(cams))
-    axes[2].bar(k - 0.2, result.history[0], 0.4, label="before")
-    axes[2].bar(k + 0.2, result.history[-1], 0.4, label="after")
+    axes[2].bar(k - 0.2, [c.record["disparity_before_px"] for c in result.cameras], 0.4, label="before")
+    axes[2].bar(k + 0.2, [c.record["disparity_after_px"] for c in result.cameras], 0.4, label="after")
     axes[2].set_xticks(k, [str(i + 1) for i in k])
-    axes[2].set_xlabel("view")
-    axes[2].set_ylabel("disparity (px, whole image, leave-one-out)")
+    axes[2].set_xlabel("view (2, 5, 8 distorted)")
+    axes[2].set_ylabel("disparity RMS over the flame (px)")
     axes[2].legend()
     fig.tight_layout()
     fig.savefig(out_dir / "self-calibration-disparity.png", dpi=110)

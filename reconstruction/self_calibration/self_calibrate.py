@@ -1,31 +1,33 @@
 """Volume self-calibration of the views from the flame images themselves.
 
 Tomographic PIV corrects its mapping functions from particle disparities (Wieneke 2008); a flame has
-no particles, so we correlate images instead. Each round:
+no particles, so we register images instead. Each round:
 
-1. **Judge**: for every view ``k`` a reconstruction that was not pulled towards view ``k``: by default
-   one made without it (leave-one-out, SMART); ``judge="joint"`` uses one order-independent
-   reconstruction of all views (SMART or SIRT; cheaper, but each view then judges itself a little,
-   so disparities are underestimated by roughly ``1 / N`` and more rounds are needed). MART is refused
-   as a judge: it makes the volume agree with the view it processed last.
-2. **Disparity**: the judge is reprojected into view ``k`` and compared with the recorded image window
-   by window (:mod:`reconstruction.self_calibration.disparity`), with a confidence per window.
-3. **Correction**: a smooth image-plane correction per view (:class:`ImageCorrection`: shift, affine
-   or quadratic) is fitted to the disparities, weighted by confidence, with outlier windows rejected
-   (Tukey bisquare IRLS, :func:`reconstruction.robust.irls_lstsq`).
-4. **Gauge**: the common similarity motion of the corrections is removed
-   (:mod:`reconstruction.self_calibration.gauge`), or a reference view is held fixed.
+1. **Judge**: for every view ``k`` a reconstruction that was not pulled towards view ``k``: one made
+   without it (``leave_one_out``, SMART) or one order-independent reconstruction of all views (``joint``,
+   SMART or SIRT). MART is refused as a judge: it makes the volume agree with the view it processed last.
+2. **Warp**: the judge's reprojection into view ``k`` is registered to the recorded image by one global
+   parametric fit (:mod:`.registration`: shift, affine or quadratic warp with gain and offset), or,
+   with ``measurement="windows"``, window by window (:mod:`.disparity`).
+3. **Judges' bias**: the same judges and registration are run on the reprojections of one all-view
+   reconstruction, images consistent with the cameras by construction; the warp found there is the
+   procedure's own bias for this geometry and flame (a limited-angle reconstruction reprojects slightly
+   magnified or shrunk) and is subtracted.
+4. **Correction**: views that stand out (above ``tolerance_px`` and ``worst_fraction`` of the worst view,
+   per image axis) get the measured warp added to their correction, divided by a secant estimate of how
+   strongly their measurement answers their own correction (:class:`_Gains`).
+5. **Gauge**: the common world motion of the corrections (translation for shifts, a full affine motion
+   of the world for affine corrections, which affine image corrections cannot observe either) is removed
+   with robust weights per view (:mod:`.gauge`), or a reference view is held fixed.
 
-Only views that stand out are corrected, and only on the image axes (u, v) where they do: the judges
-have a disparity floor of their own (a reconstruction from fewer views reproduces a view imperfectly;
-on a flame with little structure along the burner axis, v reads 0.2-0.5 px with perfect cameras), and
-a bad view disturbs its neighbours' judges. Per axis, the floor is the lower quartile of the views'
-disparities; a view is corrected on an axis when its disparity there exceeds ``significance`` times
-the floor, ``worst_fraction`` of the worst view's, and ``tolerance_px``. Rounds repeat until no view
-stands out, every view is below ``tolerance_px``, the mean disparity stops shrinking (by
-``min_improvement``) or ``max_rounds``; a round that made the mean disparity grow is undone. The result
-holds the corrected cameras (:class:`CorrectedCamera`, each with a record of its correction), the
-disparity maps before and after, and the history.
+Two stages for ``correction_order >= 1`` (:meth:`SelfCalibrationSettings.stages`): the full warp first,
+judged jointly (a joint judge spreads a distorted view's error onto the others less than leave-one-out
+judges do), one view per round; then the shifts, judged leave-one-out (a joint judge partly absorbs a
+view's shift, a leave-one-out one sees all of it). A stage ends when every view is below its tolerance,
+no view stands out, the mean disparity stops shrinking by ``min_improvement``; a round that made the mean
+disparity grow is undone; ``max_rounds`` counts all rounds. The result holds the corrected cameras
+(:class:`CorrectedCamera`, each with a record of its correction), the disparity maps before and after,
+and the history.
 """
 
 from __future__ import annotations
@@ -70,7 +72,8 @@ class SelfCalibrationSettings:
     judge: str = "leave_one_out"
     method: str = "smart"
     iterations: int = 10
-    tolerance_px: float = 0.15
+    tolerance_px: float = 0.15  # along v (the burner axis: little structure, the judges' floor is higher)
+    tolerance_u_px: float = 0.05  # along u (the flame's edges fix it; the floor is 0.001-0.03 px)
     worst_fraction: float = 0.9
     # the warp stage (first, for correction_order >= 1)
     warp_judge: str = "joint"
@@ -112,8 +115,13 @@ class SelfCalibrationSettings:
             raise ReconstructionError(f"{n_views} views: leave-one-out self-calibration needs at least 3")
         if not (isinstance(self.max_rounds, int) and self.max_rounds >= 0):
             raise ReconstructionError(f"max_rounds = {self.max_rounds!r}: must be an integer >= 0")
-        if not self.tolerance_px >= 0:
-            raise ReconstructionError(f"tolerance_px = {self.tolerance_px!r}: must be >= 0")
+        for name in ("tolerance_px", "tolerance_u_px", "warp_tolerance_px"):
+            if not getattr(self, name) >= 0:
+                raise ReconstructionError(f"{name} = {getattr(self, name)!r}: must be >= 0")
+
+    @property
+    def tolerances_uv_px(self) -> np.ndarray:
+        return np.array([self.tolerance_u_px, self.tolerance_px])
 
     def stages(self) -> list[SelfCalibrationSettings]:
         """The settings of each stage. For ``correction_order`` >= 1 the full correction first, judged by
@@ -124,7 +132,8 @@ class SelfCalibrationSettings:
         if self.correction_order == 0:
             return [shifts]
         warps = replace(self, judge=self.warp_judge, iterations=self.warp_iterations,
-                        tolerance_px=self.warp_tolerance_px, worst_fraction=self.warp_worst_fraction)
+                        tolerance_px=self.warp_tolerance_px, tolerance_u_px=self.warp_tolerance_px,
+                        worst_fraction=self.warp_worst_fraction)
         return [warps, shifts]
 
     def to_dict(self) -> dict:
@@ -331,7 +340,7 @@ def self_calibrate(
     gains = _Gains(n)
     while True:
         st = stages[stage]
-        reason = _stage_stop(history[-1], maps, fits, st)
+        reason = _stage_stop(maps, fits, st)
         if reason is None and rounds >= s.max_rounds:
             break
         if reason is None:
@@ -356,7 +365,7 @@ def self_calibrate(
                 round_orders.append(st.correction_order)
                 gauge_params.append(params)
                 rounds += 1
-                if new_mean > (1.0 - s.min_improvement) * old_mean and np.nanmax(new_rms) >= st.tolerance_px:
+                if new_mean > (1.0 - s.min_improvement) * old_mean and not _below_tolerance(maps, st):
                     reason = f"disparity stopped shrinking ({old_mean:.3f} -> {new_mean:.3f} px)"
         if reason is None:
             continue
@@ -432,15 +441,20 @@ class _Gains:
         self.last_measured = [m if c.any() else None for m, c in zip(self.measured, chosen, strict=True)]
 
 
-def _stage_stop(rms, maps, fits, st: SelfCalibrationSettings) -> str | None:
+def _stage_stop(maps, fits, st: SelfCalibrationSettings) -> str | None:
     """Why the current stage is done (None: it goes on)."""
-    if np.nanmax(rms) < st.tolerance_px:
-        return f"every view's disparity below tolerance {st.tolerance_px} px"
+    if _below_tolerance(maps, st):
+        return f"every view's disparity below tolerance (u {st.tolerance_u_px}, v {st.tolerance_px} px)"
     if not _chosen_axes(maps, fits, st).any():
         floor = np.nanpercentile(np.array([m.rms_axes_px() for m in maps]), FLOOR_PERCENTILE, axis=0)
-        return (f"no view stands out (tolerance {st.tolerance_px} px, {st.worst_fraction:g} x the worst view, "
+        return (f"no view stands out ({st.worst_fraction:g} x the worst view, "
                 f"{st.significance:g} x the quartile: u {floor[0]:.3f} px, v {floor[1]:.3f} px)")
     return None
+
+
+def _below_tolerance(maps, st: SelfCalibrationSettings) -> bool:
+    axes = np.array([m.rms_axes_px() for m in maps])
+    return bool(np.all(np.nan_to_num(axes, nan=0.0) < st.tolerances_uv_px))
 
 
 def _chosen_axes(maps, fits, st: SelfCalibrationSettings) -> np.ndarray:
@@ -452,7 +466,7 @@ def _chosen_axes(maps, fits, st: SelfCalibrationSettings) -> np.ndarray:
     """
     axes = np.array([m.rms_axes_px() for m in maps])  # (views, 2)
     floor = np.nanpercentile(axes, FLOOR_PERCENTILE, axis=0)
-    limit = np.maximum(np.maximum(st.tolerance_px, st.worst_fraction * np.nanmax(axes, axis=0)),
+    limit = np.maximum(np.maximum(st.tolerances_uv_px, st.worst_fraction * np.nanmax(axes, axis=0)),
                        st.significance * floor)
     return (axes >= limit) & np.array([f is not None for f in fits])[:, None]
 
