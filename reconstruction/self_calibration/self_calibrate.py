@@ -73,7 +73,8 @@ class SelfCalibrationSettings:
     method: str = "smart"
     iterations: int = 10
     tolerance_px: float = 0.15  # along v (the burner axis: little structure, the judges' floor is higher)
-    tolerance_u_px: float = 0.05  # along u (the flame's edges fix it; the floor is 0.001-0.03 px)
+    tolerance_u_px: float = 0.15  # along u
+    stop_when_ambiguous: bool = False  # end the stage when two views stand out together on one axis
     worst_fraction: float = 0.9
     # the warp stage (first, for correction_order >= 1)
     warp_judge: str = "joint"
@@ -124,17 +125,22 @@ class SelfCalibrationSettings:
         return np.array([self.tolerance_u_px, self.tolerance_px])
 
     def stages(self) -> list[SelfCalibrationSettings]:
-        """The settings of each stage. For ``correction_order`` >= 1 the full correction first, judged by
-        ``warp_judge`` (a joint reconstruction: its disparities of a distorted view are spread less onto
-        the others than a leave-one-out judge's), one view per round; then the shifts, judged by ``judge``
-        (leave-one-out: it sees a view's whole shift, which a joint judge partly absorbs)."""
+        """The settings of each stage.
+
+        ``correction_order`` 0: one stage of shifts, judged by ``judge`` (leave-one-out: it sees a view's
+        whole shift, which a joint judge partly absorbs). ``correction_order`` >= 1: (1) shifts, judged
+        leave-one-out, for as long as a single view stands out (a shifted view is found and corrected
+        exactly; when two stand out together, as a distorted view and its neighbour do, the judges cannot
+        tell them apart); (2) the full correction judged by ``warp_judge`` (a joint reconstruction: it
+        spreads a distorted view's error onto the others less), one view per round; (3) shifts again.
+        """
         shifts = replace(self, correction_order=0)
         if self.correction_order == 0:
             return [shifts]
         warps = replace(self, judge=self.warp_judge, iterations=self.warp_iterations,
                         tolerance_px=self.warp_tolerance_px, tolerance_u_px=self.warp_tolerance_px,
                         worst_fraction=self.warp_worst_fraction)
-        return [warps, shifts]
+        return [replace(shifts, stop_when_ambiguous=True), warps, shifts]
 
     def to_dict(self) -> dict:
         data = {k: v for k, v in self.__dict__.items() if k != "disparity"}
@@ -445,7 +451,12 @@ def _stage_stop(maps, fits, st: SelfCalibrationSettings) -> str | None:
     """Why the current stage is done (None: it goes on)."""
     if _below_tolerance(maps, st):
         return f"every view's disparity below tolerance (u {st.tolerance_u_px}, v {st.tolerance_px} px)"
-    if not _chosen_axes(maps, fits, st).any():
+    chosen = _chosen_axes(maps, fits, st)
+    rms = np.array([m.rms_px() for m in maps])
+    together = np.flatnonzero(rms >= st.worst_fraction * np.nanmax(rms))
+    if st.stop_when_ambiguous and chosen.any() and len(together) > 1:
+        return f"views {together.tolist()} stand out together: left to the next stage"
+    if not chosen.any():
         floor = np.nanpercentile(np.array([m.rms_axes_px() for m in maps]), FLOOR_PERCENTILE, axis=0)
         return (f"no view stands out ({st.worst_fraction:g} x the worst view, "
                 f"{st.significance:g} x the quartile: u {floor[0]:.3f} px, v {floor[1]:.3f} px)")
