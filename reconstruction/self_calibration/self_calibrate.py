@@ -319,13 +319,13 @@ def self_calibrate(
     def corrected(corrs):
         return [CorrectedCamera(cam, c, box) for cam, c in zip(cameras, corrs, strict=True)]
 
-    measured: dict[tuple, tuple] = {}  # a stage that changed nothing is not measured again
+    measurements: dict[tuple, tuple] = {}  # a stage that changed nothing is not measured again
 
     def measure(corrs, st: SelfCalibrationSettings):
         key = (st.judge, st.iterations, st.correction_order, tuple(c.coeffs.tobytes() for c in corrs))
-        if key not in measured:
-            measured[key] = measure_once(corrs, st)
-        return measured[key]
+        if key not in measurements:
+            measurements[key] = measure_once(corrs, st)
+        return measurements[key]
 
     def measure_once(corrs, st: SelfCalibrationSettings):
         cams = corrected(corrs)
