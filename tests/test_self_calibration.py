@@ -155,7 +155,7 @@ def test_error_free_views_keep_their_calibration():
         assert cam.record["disparity_after_px"] < 0.2
 
 
-@pytest.mark.slow  # about 45-80 s: seven joint rounds with their bias estimates, then a leave-one-out check
+@pytest.mark.slow  # 25-50 s: a leave-one-out round, six joint rounds with their bias estimates, a check
 def test_a_smooth_distortion_of_several_views_is_corrected():
     truth, cams, images = setup()
     bad = list(cams)
