@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
             grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm)
     settings = SelfCalibrationSettings(correction_order=args.correction_order, max_rounds=args.max_rounds)
     if args.tolerance_px is not None:
-        settings = replace(settings, tolerance_px=args.tolerance_px)
+        settings = replace(settings, tolerance_px=args.tolerance_px, tolerance_u_px=args.tolerance_px)
     result = self_calibrate(images, cameras, grid, settings)
     out = io.write_result(args.output or root / io.RESULT_NAME, result)
     summary = result.summary()

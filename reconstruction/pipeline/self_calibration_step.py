@@ -44,7 +44,8 @@ GROUP = "self_calibration"
 def settings_of(config: ProcessConfig) -> SelfCalibrationSettings:
     sc = config.self_calibration
     return SelfCalibrationSettings(correction_order=sc.correction_order, max_rounds=sc.max_rounds,
-                                   tolerance_px=sc.tolerance_px, warp_tolerance_px=sc.warp_tolerance_px)
+                                   tolerance_px=sc.tolerance_px, tolerance_u_px=sc.tolerance_px,
+                                   warp_tolerance_px=sc.warp_tolerance_px)
 
 
 def judging_grid(config: ProcessConfig) -> Grid:

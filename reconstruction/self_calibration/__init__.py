@@ -2,6 +2,7 @@
 
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection
 from reconstruction.self_calibration.disparity import DisparityMap, DisparitySettings, measure_disparity
+from reconstruction.self_calibration.registration import WarpFit, register_warp
 from reconstruction.self_calibration.self_calibrate import (
     SelfCalibrationResult,
     SelfCalibrationSettings,
@@ -16,7 +17,9 @@ __all__ = [
     "ImageCorrection",
     "SelfCalibrationResult",
     "SelfCalibrationSettings",
+    "WarpFit",
     "judge_reprojections",
     "measure_disparity",
+    "register_warp",
     "self_calibrate",
 ]

@@ -102,7 +102,7 @@ class DisparityMap:
                 ("centres_px", "disparity_px", "covariance_px2", "correlation", "weight")}
 
 
-def _global_shift(recorded: np.ndarray, reprojected: np.ndarray, max_shift_px: float) -> np.ndarray:
+def integer_shift(recorded: np.ndarray, reprojected: np.ndarray, max_shift_px: float) -> np.ndarray:
     """Integer (du, dv) maximising the cross-correlation of the two images within ``max_shift_px``."""
     a = recorded - recorded.mean()
     b = reprojected - reprojected.mean()
@@ -174,7 +174,7 @@ def measure_disparity(recorded: np.ndarray, reprojected: np.ndarray,
         hv = hu = min(s.window_px, rows, cols) // 2
         step_v = step_u = s.step_px
     margin = int(np.ceil(s.max_shift_px)) + 3
-    start = _global_shift(rec, rep, s.max_shift_px)
+    start = integer_shift(rec, rep, s.max_shift_px)
     pad = margin + max(hv, hu)
     padded = np.pad(rep, pad, mode="edge")
     taper = np.outer(scipy.signal.windows.hann(2 * hv + 2)[1:-1], scipy.signal.windows.hann(2 * hu + 2)[1:-1])

@@ -26,7 +26,7 @@ import numpy as np
 import scipy.ndimage
 
 from reconstruction.self_calibration.correction import ImageCorrection, correction_terms
-from reconstruction.self_calibration.disparity import _global_shift
+from reconstruction.self_calibration.disparity import integer_shift
 
 GN_MAX_STEPS = 30
 GN_TOLERANCE_PX = 1e-4
@@ -63,7 +63,7 @@ def register_warp(recorded: np.ndarray, reprojected: np.ndarray, order: int = 1,
     basis = warp.basis(uv)
     n_terms = basis.shape[1]
     coeffs = np.zeros((n_terms, 2))
-    coeffs[0] = _global_shift(rec, rep, max_shift_px)
+    coeffs[0] = integer_shift(rec, rep, max_shift_px)
     spline = scipy.ndimage.spline_filter(rep, order=3)
     y = rec[vv, uu]
     steps = 0
