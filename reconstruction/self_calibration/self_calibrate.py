@@ -59,6 +59,7 @@ MAX_GAUGE_POINTS = 3000
 SUPPORT_FRACTION = 0.2  # voxels above this fraction of the judge's maximum define the flame region
 ROBUST_FLOOR = 1.5  # robust residual scale floor, in window standard errors
 FLOOR_PERCENTILE = 25.0  # of the views' disparities: the judges' own floor
+MAX_JUDGE_VOXEL_PX = 1.6  # 1.5 px measured good; 2.7 px judges moved good cameras by 0.1-0.3 px (docs/self-calibration.md)
 WARP_SAMPLE_STEP_PX = 4  # lattice on which a fitted warp is sampled into a disparity map
 WARP_SAMPLE_STD_PX = 0.1  # nominal standard error given to those samples (they are exact values of the warp)
 
@@ -194,6 +195,13 @@ def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings):
     return reprojections, support
 
 
+def judge_voxel_px(cameras, grid: Grid) -> float:
+    """The largest size (px) a voxel of ``grid`` projects to in any view, at the grid's centre."""
+    centre = np.array([[np.mean(grid.x_mm), np.mean(grid.y_mm), np.mean(grid.z_mm)]])
+    return float(max(grid.spacing_mm * np.linalg.norm(projection_jacobians(cam, centre)[0], axis=1).max()
+                     for cam in cameras))
+
+
 def judge_bias(images, cameras, grid, s: SelfCalibrationSettings) -> list[ImageCorrection]:
     """The warp the judges find on images that agree with ``cameras`` by construction.
 
@@ -314,6 +322,11 @@ def self_calibrate(
     images = [np.asarray(im, dtype=np.float64) for im in images]
     n = len(cameras)
     box = np.array([grid.x_mm, grid.y_mm, grid.z_mm], dtype=np.float64)
+    voxel_px = judge_voxel_px(cameras, grid)
+    if voxel_px > MAX_JUDGE_VOXEL_PX:
+        log.warning("self-calibration: the judging voxels project to %.2f px (> %.1f px): the judges read "
+                    "disparities of their own and may move good cameras; use a finer grid", voxel_px,
+                    MAX_JUDGE_VOXEL_PX)
     corrections = [ImageCorrection.identity(cam.image_shape, s.correction_order) for cam in cameras]
 
     def corrected(corrs):
