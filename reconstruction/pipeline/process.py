@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,7 @@ from reconstruction.pipeline.config import ProcessConfig
 from reconstruction.pipeline.errors import PipelineError
 from reconstruction.pipeline.inputs import Skip, discover_views
 from reconstruction.pipeline.results import write_results
+from reconstruction.pipeline.self_calibration_step import self_calibrate_views, write_to_results
 from reconstruction.pipeline.view_average import ViewAverage, average_view
 from reconstruction.pipeline.volumes import grid_of, reconstruct_piece, volume_key
 
@@ -126,6 +128,7 @@ def process_campaign(
     nodal = config.phase.nodal_bins
     labels = [f"phase {k // nodal * 360 / config.phase.bins:.0f} deg" + (f", nodal {k % nodal}" if nodal > 1 else "")
               for k in range(n_bins)]  # fmt: skip
+    used, self_calibration = self_calibrate_views(used, averages, image_scale, config, cache_dir)
     cam_dicts = [c.camera.to_dict() for c in used]
     checksums = [a.checksum for a in averages]
     pieces = [("mean", [a.mean * image_scale for a in averages])]
@@ -167,6 +170,7 @@ def process_campaign(
         bin_labels=labels, phase_centres_deg=centres, nodal_bins=nodal, reconstructed=reconstructed,
         cameras=used, averages=averages, skipped=[s.to_dict() for s in skipped], image_scale=image_scale,
         volume_scale=volume_scale, left=left, right=right, computed=computed, reused=reused,
+        extend=None if self_calibration is None else partial(write_to_results, self_calibration=self_calibration),
     )  # fmt: skip
     figs = []
     if config.output.figures:

@@ -22,6 +22,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,8 +48,13 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
                   bins: np.ndarray, bin_labels: list[str], phase_centres_deg: np.ndarray, nodal_bins: int,
                   reconstructed: np.ndarray, cameras: list, averages: list, skipped: list[dict],
                   image_scale: float, volume_scale: float, left: np.ndarray, right: np.ndarray,
-                  computed: list[str], reused: list[str]) -> Path:  # fmt: skip
-    """Write the results file (replacing an earlier one atomically)."""
+                  computed: list[str], reused: list[str],
+                  extend: Callable[[h5py.File], None] | None = None) -> Path:  # fmt: skip
+    """Write the results file (replacing an earlier one atomically).
+
+    ``extend(f)``, if given, adds further groups to the open file before it replaces the earlier one, so
+    the results file is always whole.
+    """
     angles = [a.angle_deg for a in averages]
     tmp = path.with_name(path.name + ".partial")
     with h5py.File(tmp, "w") as f:
@@ -88,6 +94,8 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
             p = views.create_group(f"phases/{view_dir_name(a.angle_deg)}")
             _dataset(p, "phase_deg", a.phase_deg, "deg")
             _dataset(p, "bin_index", a.bin_index, "1")
+            _dataset(views, f"{view_dir_name(a.angle_deg)}/mean_image", np.asarray(a.mean, np.float32),
+                     "counts (before the condition's image scale factor)")
             chain = views.create_group(f"preprocess/{view_dir_name(a.angle_deg)}")
             chain.attrs["preprocess"] = json.dumps(a.preprocess, sort_keys=True)
             _dataset(chain, "mask", a.mask, "1 (True = pixel used)")
@@ -107,5 +115,7 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
         prov["package_version"], prov["config_toml"] = ctc.__version__, config_toml
         prov["input_checksums_json"] = json.dumps({view_dir_name(a.angle_deg): a.checksum for a in averages})
         prov["computed_json"], prov["reused_json"] = json.dumps(computed), json.dumps(reused)
+        if extend is not None:
+            extend(f)
     tmp.replace(path)
     return path
