@@ -23,6 +23,7 @@ import numpy as np
 from reconstruction.camera import MAX_DEGREE, RationalMap
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.fit_report import FitReport
+from reconstruction.normalised_frame import NormalisedFrame
 from reconstruction.robust import irls_lstsq
 
 Z_LEVEL_TOLERANCE_MM = 1e-3
@@ -164,7 +165,7 @@ def normalised_design(
     )
 
 
-class PolynomialCamera:
+class PolynomialCamera(NormalisedFrame):
     """A world -> image polynomial camera (Soloff et al. 1997).
 
     Usually made by :meth:`fit`. ``coeffs`` is (P, 2): the u and v coefficients of ``terms`` over the
@@ -184,9 +185,7 @@ class PolynomialCamera:
         fit_report: FitReport | None = None,
         fit_summary: dict | None = None,
     ) -> None:
-        rows, cols = (int(n) for n in image_shape)
-        if rows <= 0 or cols <= 0:
-            raise ValueError(f"image_shape must be positive (rows, cols), got {tuple(image_shape)}")
+        self._set_frame(image_shape, world_centre_mm, world_scale_mm, fit_report, fit_summary)
         if not 1 <= order <= MAX_ORDER:
             raise ValueError(f"order must be 1..{MAX_ORDER}, got {order}")
         if not 0 <= z_order <= min(order, MAX_Z_ORDER):
@@ -195,19 +194,9 @@ class PolynomialCamera:
         coeffs = np.asarray(coeffs, dtype=np.float64)
         if coeffs.shape != (len(self.terms), 2) or not np.all(np.isfinite(coeffs)):
             raise ValueError(f"coeffs must be finite, shaped ({len(self.terms)}, 2), got {coeffs.shape}")
-        scale = np.asarray(world_scale_mm, dtype=np.float64)
-        if scale.shape != (3,) or np.any(scale <= 0):
-            raise ValueError(f"world_scale_mm must be 3 positive numbers, got {world_scale_mm}")
-        self._image_shape = (rows, cols)
         self.order = int(order)
         self.z_order = int(z_order)
         self.coeffs = coeffs
-        self.world_centre_mm = np.asarray(world_centre_mm, dtype=np.float64).reshape(3)
-        self.world_scale_mm = scale
-        self.image_centre_px = np.array([(cols - 1) / 2.0, (rows - 1) / 2.0])
-        self.image_scale_px = max(rows, cols) / 2.0
-        self.fit_report = fit_report
-        self.fit_summary = fit_report.summary() if fit_report is not None else fit_summary
 
     # ----------------------------------------------------------------------------------------- fit
     @classmethod
@@ -250,16 +239,8 @@ class PolynomialCamera:
         return cam
 
     # ------------------------------------------------------------------------------- Camera protocol
-    @property
-    def image_shape(self) -> tuple[int, int]:
-        return self._image_shape
-
     def project(self, points_mm: np.ndarray) -> np.ndarray:
-        p = np.asarray(points_mm, dtype=np.float64)
-        if p.ndim != 2 or p.shape[1] != 3:
-            raise ValueError(f"points_mm must be shaped (N, 3), got {p.shape}")
-        design = monomial_basis((p - self.world_centre_mm) / self.world_scale_mm, self.terms)
-        return self.image_centre_px + self.image_scale_px * (design @ self.coeffs)
+        return self.pixels(monomial_basis(self.normalised_points(points_mm), self.terms) @ self.coeffs)
 
     def as_rational(self) -> RationalMap:
         """Coefficients over raw-mm monomials (normalisation expanded); ``cw = 1``.
@@ -285,13 +266,11 @@ class PolynomialCamera:
     def to_dict(self) -> dict:
         data = {
             "model": "polynomial",
-            "image_shape": list(self.image_shape),
             "order": self.order,
             "z_order": self.z_order,
             "terms": [list(t) for t in self.terms],
             "coeffs": self.coeffs.tolist(),
-            "world_centre_mm": self.world_centre_mm.tolist(),
-            "world_scale_mm": self.world_scale_mm.tolist(),
+            **self.frame_dict(),
         }
         if self.fit_summary is not None:
             data["fit"] = dict(self.fit_summary)

@@ -35,6 +35,7 @@ from scipy.optimize import least_squares
 from reconstruction.camera import MAX_DEGREE, RationalMap
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.fit_report import FitReport
+from reconstruction.normalised_frame import NormalisedFrame
 from reconstruction.polynomial import (
     MAX_Z_ORDER,
     MIN_RESIDUAL_SCALE_PX,
@@ -60,7 +61,7 @@ def denominator_terms(denominator_order: int, z_order: int) -> list[tuple[int, i
     return monomial_terms(denominator_order, min(z_order, denominator_order))[1:]
 
 
-class RationalCamera:
+class RationalCamera(NormalisedFrame):
     """A world -> image rational polynomial camera (see the module docstring).
 
     ``coeffs`` (P, 2) are the u and v numerator coefficients of ``terms``, ``denominator_coeffs`` (Q,) the
@@ -83,9 +84,7 @@ class RationalCamera:
         fit_report: FitReport | None = None,
         fit_summary: dict | None = None,
     ) -> None:
-        rows, cols = (int(n) for n in image_shape)
-        if rows <= 0 or cols <= 0:
-            raise ValueError(f"image_shape must be positive (rows, cols), got {tuple(image_shape)}")
+        self._set_frame(image_shape, world_centre_mm, world_scale_mm, fit_report, fit_summary)
         if not 1 <= order <= MAX_DEGREE:
             raise ValueError(f"order must be 1..{MAX_DEGREE}, got {order}")
         if not 0 <= z_order <= min(order, MAX_Z_ORDER):
@@ -102,21 +101,11 @@ class RationalCamera:
             raise ValueError(
                 f"denominator_coeffs must be {len(self.denominator_terms)} finite numbers, got {den.shape}"
             )
-        scale = np.asarray(world_scale_mm, dtype=np.float64)
-        if scale.shape != (3,) or np.any(scale <= 0):
-            raise ValueError(f"world_scale_mm must be 3 positive numbers, got {world_scale_mm}")
-        self._image_shape = (rows, cols)
         self.order = int(order)
         self.z_order = int(z_order)
         self.denominator_order = int(denominator_order)
         self.coeffs = coeffs
         self.denominator_coeffs = den
-        self.world_centre_mm = np.asarray(world_centre_mm, dtype=np.float64).reshape(3)
-        self.world_scale_mm = scale
-        self.image_centre_px = np.array([(cols - 1) / 2.0, (rows - 1) / 2.0])
-        self.image_scale_px = max(rows, cols) / 2.0
-        self.fit_report = fit_report
-        self.fit_summary = fit_report.summary() if fit_report is not None else fit_summary
 
     # ----------------------------------------------------------------------------------------- fit
     @classmethod
@@ -239,7 +228,7 @@ class RationalCamera:
         """
         axes = [np.linspace(lo, hi, points_per_axis) for lo, hi in zip(lo_mm, hi_mm, strict=True)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        return float(np.min(self._denominator((grid - self.world_centre_mm) / self.world_scale_mm)))
+        return float(np.min(self._denominator(self.normalised_points(grid))))
 
     def lowest_denominator_between(self, points_mm: np.ndarray, samples: int = HULL_SAMPLES) -> float:
         """The smallest denominator at ``points_mm`` and on random segments between them (a sample of
@@ -249,7 +238,7 @@ class RationalCamera:
         a, b = rng.integers(0, len(p), (2, samples))
         t = rng.uniform(0.0, 1.0, (samples, 1))
         q = np.vstack([p, p[a] + t * (p[b] - p[a])])
-        return float(np.min(self._denominator((q - self.world_centre_mm) / self.world_scale_mm)))
+        return float(np.min(self._denominator(self.normalised_points(q))))
 
     def _denominator(self, points_n: np.ndarray) -> np.ndarray:
         if not self.denominator_terms:
@@ -257,17 +246,9 @@ class RationalCamera:
         return 1.0 + monomial_basis(points_n, self.denominator_terms) @ self.denominator_coeffs
 
     # ------------------------------------------------------------------------------- Camera protocol
-    @property
-    def image_shape(self) -> tuple[int, int]:
-        return self._image_shape
-
     def project(self, points_mm: np.ndarray) -> np.ndarray:
-        p = np.asarray(points_mm, dtype=np.float64)
-        if p.ndim != 2 or p.shape[1] != 3:
-            raise ValueError(f"points_mm must be shaped (N, 3), got {p.shape}")
-        pn = (p - self.world_centre_mm) / self.world_scale_mm
-        uv = monomial_basis(pn, self.terms) @ self.coeffs / self._denominator(pn)[:, None]
-        return self.image_centre_px + self.image_scale_px * uv
+        pn = self.normalised_points(points_mm)
+        return self.pixels(monomial_basis(pn, self.terms) @ self.coeffs / self._denominator(pn)[:, None])
 
     def as_rational(self) -> RationalMap:
         """Numerators and denominator over raw-mm monomials (normalisation expanded): exact."""
@@ -286,7 +267,6 @@ class RationalCamera:
     def to_dict(self) -> dict:
         data = {
             "model": MODEL,
-            "image_shape": list(self.image_shape),
             "order": self.order,
             "z_order": self.z_order,
             "denominator_order": self.denominator_order,
@@ -294,8 +274,7 @@ class RationalCamera:
             "coeffs": self.coeffs.tolist(),
             "denominator_terms": [list(t) for t in self.denominator_terms],
             "denominator_coeffs": self.denominator_coeffs.tolist(),
-            "world_centre_mm": self.world_centre_mm.tolist(),
-            "world_scale_mm": self.world_scale_mm.tolist(),
+            **self.frame_dict(),
         }
         if self.fit_summary is not None:
             data["fit"] = dict(self.fit_summary)
