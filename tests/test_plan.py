@@ -93,3 +93,16 @@ def test_status_and_resume_order(tmp_path, capsys):
     assert out["views"][0]["runs"]["unforced"] == "aborted" and len(out["pending"]) == 7
     assert main(["campaign", "status", "--config", str(path)]) == 0
     assert "0 of 3 views complete; 7 runs to record" in capsys.readouterr().out
+
+
+def test_a_campaign_level_flat_is_pending_once_and_done_for_every_view(tmp_path):
+    plan = load_plan(_plan(tmp_path, PLAN + "\n[flat]\nenabled = true\n"))
+    status = campaign_status(plan, tmp_path)
+    assert [v.runs.get("flat") for v in status] == ["missing", "missing", None]  # view 3 lists its runs
+    flats = [entry for entry in pending_runs(status) if entry[1] == "flat"]
+    assert flats == [(-30.0, "flat")]
+    with RunWriter(CampaignLayout(tmp_path).run_path(None, "flat"), "flat"):
+        pass
+    status = campaign_status(plan, tmp_path)
+    assert [v.runs.get("flat") for v in status] == ["complete", "complete", None]
+    assert not [entry for entry in pending_runs(status) if entry[1] == "flat"]
