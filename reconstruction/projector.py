@@ -28,6 +28,7 @@ carry no weight.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 
 import numba
@@ -38,6 +39,8 @@ from reconstruction import projector_kernels as K
 from reconstruction.camera import Camera
 from reconstruction.errors import ReconstructionError
 from reconstruction.grid import Grid
+
+log = logging.getLogger(__name__)
 
 
 class Projector:
@@ -205,4 +208,12 @@ def _check_sees_volume(index: int, camera: Camera, grid: Grid, n: int = 9) -> No
         raise ReconstructionError(
             f"camera {index} sees none of the volume x={grid.x_mm}, y={grid.y_mm}, z={grid.z_mm} mm: "
             f"no part of the grid projects into its {cols}x{rows} px image"
+        )
+    behind = int(np.count_nonzero(w <= 0))
+    if behind:
+        log.warning(
+            "camera %d (%s): its denominator is <= 0 at %d of %d lattice points of the volume x=%s, y=%s, "
+            "z=%s mm; those voxels count as behind the camera and are not seen (a rational camera's pole "
+            "inside the grid, or the camera inside the volume): shrink the grid or recalibrate",
+            index, type(camera).__name__, behind, w.size, grid.x_mm, grid.y_mm, grid.z_mm,
         )

@@ -141,6 +141,19 @@ def test_camera_that_sees_none_of_the_volume_is_refused():
             Projector([arc_cameras(1)[0], cam], GRID64)
 
 
+def test_part_of_the_volume_behind_a_camera_is_warned_about(caplog):
+    inside = PinholeCamera.look_at((0, 0, 2), (0, 0, 1000), focal_length_mm=5, pixel_pitch_mm=0.01,
+                                   image_shape=(400, 400))  # in the grid, looking away from most of it
+    with caplog.at_level("WARNING", logger="reconstruction.projector"):
+        Projector([arc_cameras(1)[0], inside], GRID64)
+    warned = [r.getMessage() for r in caplog.records]
+    assert len(warned) == 1 and warned[0].startswith("camera 1 (PinholeCamera): its denominator is <= 0")
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="reconstruction.projector"):
+        Projector(arc_cameras(3), GRID64)
+    assert not caplog.records
+
+
 def test_bad_projector_inputs():
     cams = arc_cameras(2)
     with pytest.raises(ReconstructionError, match="cameras is empty"):
