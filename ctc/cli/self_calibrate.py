@@ -16,9 +16,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Corrects each view's camera from the disparities between its mean image and the "
                     "reprojection of reconstructions that were not pulled towards it, and writes the corrected "
                     "cameras, the disparity maps and a summary (self_calibration.h5). Input: a processed "
-                    "campaign's results file (--results OUT/results.h5, or CAMPAIGN_DIR/results.h5), else "
-                    "CAMPAIGN_DIR/self_calibration_input.h5 (/views/<k>/mean_image and a camera JSON "
-                    "attribute per view).")
+                    "campaign's results file (--results OUT/results.h5; found by itself as CAMPAIGN_DIR/results.h5 "
+                    "or CAMPAIGN_DIR/processed/results.h5, the default output of `ctc process`), or a "
+                    "stand-alone input CAMPAIGN_DIR/self_calibration_input.h5 (/views/<k>/mean_image and a "
+                    "camera JSON attribute per view), which is used first when it exists.")
     p.add_argument("campaign_dir", type=Path, metavar="CAMPAIGN_DIR")
     p.add_argument("--results", type=Path, default=None,
                    help="a results.h5 of `ctc process` (mean images, cameras, grid)")
@@ -46,8 +47,8 @@ def run(args: argparse.Namespace) -> int:
     if not root.is_dir():
         raise ConfigError(f"CAMPAIGN_DIR = {str(root)!r} is not a directory")
     results = args.results
-    if results is None and args.input is None and not (root / io.INPUT_NAME).exists() and (root / "results.h5").exists():
-        results = root / "results.h5"
+    if results is None and args.input is None and not (root / io.INPUT_NAME).exists():
+        results = next((p for p in (root / "results.h5", root / "processed" / "results.h5") if p.exists()), None)
     if results is not None:
         images, cameras, grid, _ = io.read_results(results)
         grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm or 4)
