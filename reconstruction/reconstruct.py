@@ -7,7 +7,7 @@ Definitions of the updates are in :mod:`reconstruction.mart`, :mod:`reconstructi
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -39,6 +39,7 @@ def reconstruct(
     view_order: Sequence[int] | None = None,
     mask: Sequence[np.ndarray] | None = None,
     progress: bool = True,
+    on_iteration: Callable[[int, np.ndarray], None] | None = None,
 ) -> np.ndarray:
     """Reconstruct the emission volume (float32, ``grid.shape``, indexed ``[ix, iy, iz]``).
 
@@ -50,6 +51,8 @@ def reconstruct(
       SMART and SIRT use all views at once and ignore it.
     - ``mask``: optional boolean image per camera, True where a pixel counts.
     - ``progress``: show a tqdm progress bar.
+    - ``on_iteration(done, volume)``: called after each iteration with the number done and the volume
+      (updated in place afterwards: copy it to keep it), e.g. to keep intermediate states of one run.
     """
     if method not in METHODS:
         raise ReconstructionError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
@@ -82,7 +85,7 @@ def reconstruct(
     with tqdm(total=total, desc=method.upper(), unit="view" if per_view else "it",
               disable=not progress) as bar:
         rows = row_sums(projector) if method in ("sart", "sirt") else None
-        for _ in range(iterations):
+        for done in range(1, iterations + 1):
             if method == "mart":
                 mart_sweep(projector, volume, stack, positive, relaxation, order, on_view=bar.update)
             elif method == "smart":
@@ -94,6 +97,8 @@ def reconstruct(
             else:
                 sirt_iteration(projector, volume, stack, projector.valid, rows, relaxation)
                 bar.update()
+            if on_iteration is not None:
+                on_iteration(done, volume)
     return volume
 
 

@@ -178,12 +178,16 @@ class SelfCalibrationResult:
                 "history_orders": self.round_orders, "views": views, "settings": self.settings.to_dict()}
 
 
-def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings):
-    """(reprojection of a judge into every view, a volume for the flame region)."""
+def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings, joint_volume=None):
+    """(reprojection of a judge into every view, a volume for the flame region).
+
+    ``joint_volume``: the joint judge's reconstruction if already made (``s.method``, ``s.iterations``
+    iterations of all views), e.g. an intermediate state of the bias reconstruction (:class:`_AllViews`).
+    """
     options = dict(method=s.method, iterations=s.iterations, relaxation=s.relaxation, progress=False)
     n = len(cameras)
     if s.judge == "joint":
-        volume = reconstruct(images, cameras, grid, **options)
+        volume = reconstruct(images, cameras, grid, **options) if joint_volume is None else joint_volume
         return Projector(cameras, grid).forward(volume), volume
     reprojections = []
     support = grid.zeros()
@@ -202,30 +206,33 @@ def judge_voxel_px(cameras, grid: Grid) -> float:
                      for cam in cameras))
 
 
-def judge_bias(images, cameras, grid, s: SelfCalibrationSettings) -> list[ImageCorrection]:
+def judge_bias(images, cameras, grid, s: SelfCalibrationSettings, volume=None) -> list[ImageCorrection]:
     """The warp the judges find on images that agree with ``cameras`` by construction.
 
-    The reprojections of one all-view reconstruction (``s.method``, ``s.bias_iterations``) are
-    consistent with the cameras, so whatever warp the identical judge procedure (judges, registration)
-    measures on them is the procedure's own bias for this geometry and this object: a reconstruction
-    from fewer views over a limited angle reprojects the flame slightly magnified or shrunk (up to about
-    0.6 px at the flame's edge on the test phantom).
+    The reprojections of one all-view reconstruction (``s.method``, ``s.bias_iterations``; ``volume``
+    if already made) are consistent with the cameras, so whatever warp the identical judge procedure
+    (judges, registration) measures on them is the procedure's own bias for this geometry and this
+    object: a reconstruction from fewer views over a limited angle reprojects the flame slightly
+    magnified or shrunk (up to about 0.6 px at the flame's edge on the test phantom).
     """
-    volume = reconstruct(images, cameras, grid, method=s.method, iterations=s.bias_iterations,
-                         relaxation=s.relaxation, progress=False)
+    if volume is None:
+        volume = reconstruct(images, cameras, grid, method=s.method, iterations=s.bias_iterations,
+                             relaxation=s.relaxation, progress=False)
     synthetic = list(Projector(cameras, grid).forward(volume))
     reprojections, _ = judge_reprojections(synthetic, cameras, grid, s)
     return [register_warp(synthetic[k], reprojections[k], s.correction_order,
                           s.disparity.max_shift_px).warp for k in range(len(cameras))]
 
 
-def judge_warps(images, reprojections, cameras, grid, s: SelfCalibrationSettings) -> list[ImageCorrection]:
-    """Per view, the warp from its judge's reprojection to its image, less the judges' bias."""
+def judge_warps(images, reprojections, cameras, grid, s: SelfCalibrationSettings,
+                bias_volume=None) -> list[ImageCorrection]:
+    """Per view, the warp from its judge's reprojection to its image, less the judges' bias
+    (``bias_volume``: the all-view reconstruction of :func:`judge_bias`, if already made)."""
     warps = [register_warp(images[k], reprojections[k], s.correction_order, s.disparity.max_shift_px).warp
              for k in range(len(cameras))]
     if not s.bias_correction:
         return warps
-    bias = judge_bias(images, cameras, grid, s)
+    bias = judge_bias(images, cameras, grid, s, bias_volume)
     return [warp_difference(w, b) for w, b in zip(warps, bias, strict=True)]
 
 
@@ -340,13 +347,20 @@ def self_calibrate(
             measurements[key] = measure_once(corrs, st)
         return measurements[key]
 
+    stages = s.stages()
+    all_views = _AllViews(images, grid, s, [st.iterations for st in stages if st.judge == "joint"])
+
     def measure_once(corrs, st: SelfCalibrationSettings):
         cams = corrected(corrs)
-        reprojections, support = judge_reprojections(images, cams, grid, st)
+        bias_volume, joint_volume = None, None
+        if st.measurement == "warp" and st.bias_correction:
+            bias_volume, snapshots = all_views.get(corrs, cams)
+            joint_volume = snapshots.get(st.iterations) if st.judge == "joint" else None
+        reprojections, support = judge_reprojections(images, cams, grid, st, joint_volume)
         if st.measurement == "windows":
             maps = [measure_disparity(images[k], reprojections[k], st.disparity) for k in range(n)]
         else:
-            warps = judge_warps(images, reprojections, cams, grid, st)
+            warps = judge_warps(images, reprojections, cams, grid, st, bias_volume)
             maps = [warp_map(images[k], warps[k]) for k in range(n)]
         # the total correction keeps the full order: a shift stage's constant disparity is added to the
         # current affine/quadratic correction, which it must not reset
@@ -354,7 +368,6 @@ def self_calibrate(
         maps = [m if f is None else m.with_weights(f[1]) for m, f in zip(maps, fits, strict=True)]
         return maps, fits, support
 
-    stages = s.stages()
     stage = 0
     maps, fits, support = measure(corrections, stages[0])
     before = maps
@@ -428,6 +441,39 @@ def self_calibrate(
         }
     return SelfCalibrationResult(result_cams, before, maps, history, rounds, stop_reason, s, gauge_params,
                                  round_orders)
+
+
+class _AllViews:
+    """The all-view reconstruction of the judges' bias (:func:`judge_bias`), one per set of corrections.
+
+    Every stage measured at the same corrections needs the same one, and the joint judge (the same
+    method, relaxation and first guess, fewer iterations) is one of its intermediate states: both are
+    made once (kept at each iteration count in ``joint_iterations``) instead of once per measurement.
+    """
+
+    def __init__(self, images, grid: Grid, s: SelfCalibrationSettings, joint_iterations: Sequence[int]):
+        self.images, self.grid, self.s = images, grid, s
+        self.keep = {i for i in joint_iterations if i <= s.bias_iterations}
+        self.made: dict[tuple, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
+
+    def get(self, corrections, cameras) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        """(the bias reconstruction, {iterations: intermediate state}) for these corrections."""
+        key = tuple(c.coeffs.tobytes() for c in corrections)
+        if key not in self.made:
+            snapshots: dict[int, np.ndarray] = {}
+
+            def keep(done: int, volume: np.ndarray) -> None:
+                if done in self.keep:
+                    snapshots[done] = volume.copy()
+
+            s = self.s
+            volume = reconstruct(self.images, cameras, self.grid, method=s.method, iterations=s.bias_iterations,
+                                 relaxation=s.relaxation, progress=False, on_iteration=keep)
+            if 0 in self.keep:
+                snapshots[0] = reconstruct(self.images, cameras, self.grid, method=s.method, iterations=0,
+                                           relaxation=s.relaxation, progress=False)
+            self.made[key] = volume, snapshots
+        return self.made[key]
 
 
 GAIN_RANGE = (0.5, 2.5)
