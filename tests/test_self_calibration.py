@@ -22,20 +22,26 @@ from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettin
 from sim.render import render
 from tests.recon_setup import arc_cameras
 
-GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
+# The tests' set-up: the half-scale reference phantom seen by 9 views over 120 degrees at 9 px/mm
+# (150 x 150 px), judged on its own 6 voxels/mm grid (voxels of 1.5 px, as the docs' 8 voxels/mm at
+# 12 px/mm, 2.4 times fewer of them). docs/self-calibration.md "Tests" has its numbers.
+GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=6)
+SHAPE = (150, 150)
+DISTANCE_MM = 4000.0 / 3.0  # f = 30 mm, 2.5 um pixels: 9 px/mm at the axis
 PROBE = np.array([[0.0, 0.0, 0.0], [1.5, 2.0, -1.0], [-2.0, -2.5, 1.5]])
 
 
-# a smooth distortion of up to 2 px over the flame in three views (normalised pixel coordinates, 100 px)
+# a smooth distortion of up to 2 px over the flame in three views (normalised pixel coordinates, 75 px)
 DISTORTIONS = {1: [[0.5, -0.3], [3.0, 0.5], [-1.0, 2.5]],
                4: [[-0.8, 0.4], [-2.0, 1.0], [1.5, -2.0]],
                7: [[1.0, 0.6], [1.0, -2.5], [2.0, 1.5]]}
+SHIFT_PX = 2.0  # of the last view (the one MART processes last), along u
 
 
 @cache
 def setup():
     truth = ConicalSheetPhantom().scaled(0.5).sample(GRID)
-    cams = arc_cameras(9, 120.0, image_shape=(200, 200))
+    cams = arc_cameras(9, 120.0, DISTANCE_MM, image_shape=SHAPE)
     return truth, cams, render(truth, GRID, cams)
 
 
@@ -49,6 +55,7 @@ def perfect_quality():
     return mart_quality(images, cams, truth)
 
 
+@cache
 def flame_points():
     truth, _, _ = setup()
     idx = np.argwhere(truth > 0.2 * truth.max())[::20]
@@ -57,6 +64,37 @@ def flame_points():
 
 def camera_error_px(cam, truth_cam, points=PROBE):
     return float(np.linalg.norm(cam.project(points) - truth_cam.project(points), axis=1).max())
+
+
+def shifted_cameras():
+    _, cams, _ = setup()
+    return cams[:-1] + [CorrectedCamera(cams[-1], ImageCorrection.shift(SHAPE, SHIFT_PX, 0.0))]
+
+
+def distorted_cameras():
+    _, cams, _ = setup()
+    centre = (SHAPE[1] / 2 - 0.5, SHAPE[0] / 2 - 0.5)
+    return [CorrectedCamera(cam, ImageCorrection(1, np.array(DISTORTIONS[k]), centre, SHAPE[0] / 2))
+            if k in DISTORTIONS else cam for k, cam in enumerate(cams)]
+
+
+# one self-calibration (default settings) per kind of error, asserted by several tests
+@pytest.fixture(scope="module")
+def shifted():
+    _, _, images = setup()
+    return self_calibrate(images, shifted_cameras(), GRID)
+
+
+@pytest.fixture(scope="module")
+def distorted():
+    _, _, images = setup()
+    return self_calibrate(images, distorted_cameras(), GRID)
+
+
+@pytest.fixture(scope="module")
+def error_free():
+    _, cams, images = setup()
+    return self_calibrate(images, cams, GRID)
 
 
 def test_affine_correction_composes_exactly_into_the_rational_map():
@@ -132,45 +170,50 @@ def test_gauge_removes_a_common_translation_but_not_one_view_error():
     np.testing.assert_allclose(disp[3] - gauge[3], np.broadcast_to([1.0, 0.0], (200, 2)), atol=1e-6)
 
 
-def test_a_shifted_last_view_is_found_and_corrected():
+def test_the_injected_errors_cost_quality():
     truth, cams, images = setup()
-    bad = list(cams)
-    bad[-1] = CorrectedCamera(cams[-1], ImageCorrection.shift((200, 200), 2.0, 0.0))
-    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(correction_order=0))
-    assert result.history[0][-1] > 1.8  # the leave-one-out judge sees the whole error
-    for cam, truth_cam in zip(result.cameras, cams, strict=True):  # u and v, good views held
-        assert camera_error_px(cam, truth_cam) < 0.05
+    points = flame_points()
+    assert camera_error_px(shifted_cameras()[-1], cams[-1], points) == pytest.approx(SHIFT_PX)
+    assert mart_quality(images, shifted_cameras(), truth) < perfect_quality() - 0.05
+    distorted = distorted_cameras()
+    assert all(1.7 < camera_error_px(distorted[k], cams[k], points) < 2.1 for k in DISTORTIONS)
+    assert mart_quality(images, distorted, truth) < perfect_quality() - 0.015
+
+
+def test_a_shifted_last_view_is_found_and_corrected(shifted):
+    _, cams, _ = setup()
+    assert shifted.history[0][-1] > 1.8  # the leave-one-out judge sees the whole error
+    for cam in shifted.cameras:  # u and v
         assert max(cam.record["disparity_after_uv_px"]) < 0.2
-    q_bad = mart_quality(images, bad, truth)
-    assert q_bad < perfect_quality() - 0.05
+    for cam, truth_cam in zip(shifted.cameras[:-1], cams[:-1], strict=True):  # good views held
+        assert camera_error_px(cam, truth_cam) < 0.05
+    # corrected from 2 px; what is left reads below the shift stage's tolerance (0.15 px) and is kept
+    assert camera_error_px(shifted.cameras[-1], cams[-1]) < 0.2
+
+
+def test_a_smooth_distortion_of_several_views_is_corrected(distorted):
+    _, cams, _ = setup()
+    for k, (cam, truth_cam) in enumerate(zip(distorted.cameras, cams, strict=True)):
+        assert cam.record["disparity_after_px"] < 0.2
+        if k in DISTORTIONS:
+            assert camera_error_px(cam, truth_cam, flame_points()) < 0.5  # from 1.7-2.1 px
+        else:
+            assert camera_error_px(cam, truth_cam, flame_points()) < 0.05
+
+
+@pytest.mark.parametrize("case", ["shifted", "distorted"])
+def test_self_calibration_restores_the_quality_of_perfect_cameras(case, request):
+    truth, _, images = setup()
+    result = request.getfixturevalue(case)
     assert mart_quality(images, result.cameras, truth) > perfect_quality() - 0.01
 
 
-def test_error_free_views_keep_their_calibration():
-    _, cams, images = setup()
-    result = self_calibrate(images, cams, GRID)  # both stages: affine (joint judge), then shifts
-    assert result.rounds == 0
-    for cam, truth_cam in zip(result.cameras, cams, strict=True):  # the last-processed view included
+def test_error_free_views_keep_their_calibration(error_free):
+    _, cams, _ = setup()
+    assert error_free.rounds == 0  # all three stages measured, none corrected
+    for cam, truth_cam in zip(error_free.cameras, cams, strict=True):  # the last-processed view included
         assert camera_error_px(cam, truth_cam, flame_points()) < 0.05
         assert cam.record["disparity_after_px"] < 0.2
-
-
-@pytest.mark.slow  # 25-50 s: a leave-one-out round, six joint rounds with their bias estimates, a check
-def test_a_smooth_distortion_of_several_views_is_corrected():
-    truth, cams, images = setup()
-    bad = list(cams)
-    for k, coeffs in DISTORTIONS.items():
-        bad[k] = CorrectedCamera(cams[k], ImageCorrection(1, np.array(coeffs), (99.5, 99.5), 100.0))
-    points = flame_points()
-    assert all(1.7 < camera_error_px(bad[k], cams[k], points) < 2.1 for k in DISTORTIONS)
-    q_bad = mart_quality(images, bad, truth)
-    assert q_bad < perfect_quality() - 0.015
-    result = self_calibrate(images, bad, GRID)
-    for k, (cam, truth_cam) in enumerate(zip(result.cameras, cams, strict=True)):
-        assert cam.record["disparity_after_px"] < 0.2
-        if k not in DISTORTIONS:
-            assert camera_error_px(cam, truth_cam, points) < 0.05
-    assert mart_quality(images, result.cameras, truth) > perfect_quality() - 0.01
 
 
 def test_io_round_trip(tmp_path):
@@ -194,7 +237,7 @@ def test_several_shifted_views_are_corrected_worst_first():
     truth, cams, images = setup()
     bad = list(cams)
     for k, (du, dv) in {2: (1.5, 0.0), 5: (-2.0, 0.0), 8: (1.0, 1.5)}.items():
-        bad[k] = CorrectedCamera(cams[k], ImageCorrection.shift((200, 200), du, dv))
+        bad[k] = CorrectedCamera(cams[k], ImageCorrection.shift(SHAPE, du, dv))
     result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(correction_order=0))
     for cam in result.cameras:
         assert max(cam.record["disparity_after_uv_px"]) < 0.2
@@ -204,7 +247,7 @@ def test_several_shifted_views_are_corrected_worst_first():
 def test_a_joint_smart_judge_points_at_the_shifted_view():
     _, cams, images = setup()
     bad = list(cams)
-    bad[3] = CorrectedCamera(cams[3], ImageCorrection.shift((200, 200), -2.0, 0.0))
+    bad[3] = CorrectedCamera(cams[3], ImageCorrection.shift(SHAPE, -2.0, 0.0))
     result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(correction_order=0, judge="joint",
                                                                        max_rounds=0))
     assert int(np.argmax(result.history[0])) == 3
