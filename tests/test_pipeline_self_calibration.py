@@ -24,6 +24,7 @@ PROBE = np.array([[0.0, 5.0, 0.0], [3.0, 12.0, -2.0]])
 def _config(enabled: bool):
     text = SIM.process_toml().replace("voxels_per_mm = 2.0", "voxels_per_mm = 1.5")
     text += f"\n[self_calibration]\nenabled = {str(enabled).lower()}\nvoxels_per_mm = {VPM}\n"
+    text += "\n[output]\nfigures = false\n"  # 2.4 s of matplotlib per run; the figures have their own tests
     return config_from_toml(text)
 
 
@@ -79,6 +80,8 @@ def test_cli_self_calibrates_a_processed_campaign(processed, capsys):
         assert isinstance(read_camera_h5(f["views/0/camera"]), CorrectedCamera)
 
 
+@pytest.mark.slow  # 9 s: three leave-one-out measurements on 60^3 voxels; a shift is corrected in the
+# fast suite by tests/test_self_calibration.py (both criteria), the CLI on this campaign is tested above
 def test_cli_corrects_a_shifted_view_of_a_processed_campaign(processed, tmp_path, capsys):
     _, out, result = processed
     results = tmp_path / "results.h5"
