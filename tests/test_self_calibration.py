@@ -226,13 +226,25 @@ def test_io_round_trip(tmp_path):
     assert Projector(cameras, grid).n_views == 9
 
 
+def test_an_intermediate_state_of_smart_is_the_shorter_reconstruction():
+    # the joint judge is taken from the bias reconstruction (reconstruct(on_iteration=)): it must be the same
+    _, cams, images = setup()
+    kept = {}
+    longer = reconstruct(images, cams, GRID, method="smart", iterations=5, progress=False,
+                         on_iteration=lambda done, volume: kept.setdefault(done, volume.copy()))
+    assert sorted(kept) == [1, 2, 3, 4, 5]
+    np.testing.assert_array_equal(kept[3], reconstruct(images, cams, GRID, method="smart", iterations=3,
+                                                       progress=False))
+    np.testing.assert_array_equal(kept[5], longer)
+
+
 def test_mart_is_refused_as_a_judge():
     _, cams, images = setup()
     with pytest.raises(ReconstructionError, match="order-independent"):
         self_calibrate(images, cams, GRID, SelfCalibrationSettings(method="mart"))
 
 
-@pytest.mark.slow  # about 30-60 s: several rounds of nine leave-one-out reconstructions
+@pytest.mark.slow  # 8 s: several rounds of nine leave-one-out reconstructions; (a) covers one shifted view
 def test_several_shifted_views_are_corrected_worst_first():
     truth, cams, images = setup()
     bad = list(cams)
