@@ -453,11 +453,12 @@ class _AllViews:
 
     def __init__(self, images, grid: Grid, s: SelfCalibrationSettings, joint_iterations: Sequence[int]):
         self.images, self.grid, self.s = images, grid, s
-        self.keep = {i for i in joint_iterations if i <= s.bias_iterations}
+        self.keep = set(joint_iterations)
         self.made: dict[tuple, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
 
     def get(self, corrections, cameras) -> tuple[np.ndarray, dict[int, np.ndarray]]:
-        """(the bias reconstruction, {iterations: intermediate state}) for these corrections."""
+        """(the bias reconstruction, {iterations: intermediate state}) for these corrections; a joint
+        judge of more iterations than the bias reconstruction (or of none) finds no state and is made apart."""
         key = tuple(c.coeffs.tobytes() for c in corrections)
         if key not in self.made:
             snapshots: dict[int, np.ndarray] = {}
@@ -469,9 +470,6 @@ class _AllViews:
             s = self.s
             volume = reconstruct(self.images, cameras, self.grid, method=s.method, iterations=s.bias_iterations,
                                  relaxation=s.relaxation, progress=False, on_iteration=keep)
-            if 0 in self.keep:
-                snapshots[0] = reconstruct(self.images, cameras, self.grid, method=s.method, iterations=0,
-                                           relaxation=s.relaxation, progress=False)
             self.made[key] = volume, snapshots
         return self.made[key]
 
