@@ -80,6 +80,15 @@ def test_cli_self_calibrates_a_processed_campaign(processed, capsys):
         assert isinstance(read_camera_h5(f["views/0/camera"]), CorrectedCamera)
 
 
+def test_cli_finds_the_results_in_the_default_output_folder_of_ctc_process(processed, tmp_path, capsys):
+    _, _, result = processed
+    (tmp_path / "processed").mkdir()
+    (tmp_path / "processed" / "results.h5").write_bytes(result.results_path.read_bytes())
+    assert main(["self-calibrate", str(tmp_path), "--max-rounds", "0", "--voxels-per-mm", "1.5"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["views"]) == len(SIM.views_deg)
+    assert (tmp_path / "self_calibration.h5").exists()
+
+
 @pytest.mark.slow  # 9 s: three leave-one-out measurements on 60^3 voxels; a shift is corrected in the
 # fast suite by tests/test_self_calibration.py (both criteria), the CLI on this campaign is tested above
 def test_cli_corrects_a_shifted_view_of_a_processed_campaign(processed, tmp_path, capsys):
