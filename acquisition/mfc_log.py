@@ -36,7 +36,9 @@ class MfcLog:
             rows, self._rows = self._rows, {}
         for name, values in rows.items():
             path = f"mfc/{name}"
-            if path not in writer.file:
+            with writer.locked() as f:
+                missing = path not in f
+            if missing:
                 writer.create_growing(
                     path,
                     (3,),

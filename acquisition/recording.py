@@ -274,7 +274,8 @@ def _record_synced(
             daq.stop()
     s.checkpoint()
     # the whole record through the chain at once: the phase corrections need whole records
-    volts = writer.file["daq/pressure_v"][...].T
+    with writer.locked() as f:
+        volts = f["daq/pressure_v"][...].T
     writer.write_dataset(
         "daq/pressure_pa", chain.pressures_pa(volts, chain.channels), "Pa", sensor_names=list(chain.names)
     )
@@ -296,14 +297,16 @@ def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSet
 
 
 def _check_frames(writer: RunWriter, request: RunRequest, synced: bool) -> None:
-    got = int(writer.file["camera/frames"].shape[0])
+    with writer.locked() as f:
+        got = int(f["camera/frames"].shape[0])
     writer.set_attrs("camera", recorded_frames=got)
     if got != request.frames:
         raise RecordingError(f"{request.kind}: the camera delivered {got} frames, {request.frames} requested")
     if not synced:
         return
-    times, flags, report = frame_timing(writer.file)
-    write_frame_timing(writer.file, times, flags, report)
+    with writer.locked() as f:
+        times, flags, report = frame_timing(f)
+        write_frame_timing(f, times, flags, report)
     writer.append("camera/frame_time_s", times)
     writer.set_attrs(
         "camera",

@@ -15,9 +15,11 @@ The schema is described in ``docs/run-file.md``. The rules that keep data safe:
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -63,6 +65,17 @@ class RunExistsError(RunFileError):
     """A complete run already exists at the target path."""
 
 
+def _locked(method: Callable) -> Callable:
+    """Run a writer method under the writer's lock (an emergency stop may close the run from its thread)."""
+
+    @functools.wraps(method)
+    def wrapper(self: RunWriter, *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
 class RunWriter:
     """Write one run file crash-safely. Use as a context manager.
 
@@ -103,6 +116,8 @@ class RunWriter:
         if self.path.exists() and not overwrite:
             raise RunExistsError(f"{self.path} is a complete run; refusing to overwrite it (use overwrite)")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.RLock()
+        self._closed_as = ""
         if self.partial.exists():
             log.info("rewriting partial run %s from the start", self.partial)
             self.partial.unlink()
@@ -143,12 +158,22 @@ class RunWriter:
 
     @property
     def file(self) -> h5py.File:
-        """The open HDF5 file (for groups and attributes not covered by the helpers)."""
+        """The open HDF5 file (for groups and attributes not covered by the helpers).
+
+        Hold :meth:`locked` around reads of it that another thread's emergency stop could interrupt.
+        """
         if self._file is None:
-            raise RunFileError(f"{self.partial} is already closed")
+            raise RunFileError(f"{self.partial} is already closed{self._closed_as}")
         return self._file
 
+    @contextmanager
+    def locked(self) -> Iterator[h5py.File]:
+        """The open file, with the writer's lock held (no emergency stop closes it meanwhile)."""
+        with self._lock:
+            yield self.file
+
     # -- writing ---------------------------------------------------------------------------------
+    @_locked
     def write_dataset(self, name: str, data: Any, units: str, **attrs: Any) -> h5py.Dataset:
         """Write a whole dataset at ``name`` (e.g. ``"daq/pressure_pa"``) with its ``units``."""
         dset = self.file.create_dataset(name, data=data)
@@ -158,6 +183,7 @@ class RunWriter:
         self.file.flush()
         return dset
 
+    @_locked
     def create_growing(
         self, name: str, row_shape: tuple[int, ...], dtype: Any, units: str, chunk_rows: int = 1, **attrs: Any
     ) -> h5py.Dataset:
@@ -174,6 +200,7 @@ class RunWriter:
             dset.attrs[key] = value
         return dset
 
+    @_locked
     def create_frames(self, rows: int, cols: int, bit_depth: int, **settings: Any) -> h5py.Dataset:
         """Create ``/camera/frames`` (N, rows, cols) uint16 and ``/camera/frame_time_s``."""
         if bit_depth not in (8, 12, 16):
@@ -185,6 +212,7 @@ class RunWriter:
         self.file.flush()
         return frames
 
+    @_locked
     def append(self, name: str, rows: Any) -> None:
         """Append ``rows`` to the extendable dataset ``name`` and flush."""
         dset = self.file[name]
@@ -196,6 +224,7 @@ class RunWriter:
         dset[start:] = rows
         self.file.flush()
 
+    @_locked
     def append_frames(self, frames: Any, frame_time_s: Any | None = None) -> None:
         """Append a chunk of frames (n, rows, cols) and, optionally, their times in seconds."""
         frames = np.asarray(frames)
@@ -208,6 +237,7 @@ class RunWriter:
         if frame_time_s is not None:
             self.append("camera/frame_time_s", np.atleast_1d(frame_time_s))
 
+    @_locked
     def set_attrs(self, group: str, **attrs: Any) -> None:
         """Set attributes on ``group`` (``"/"`` for the root)."""
         target = self.file[group].attrs
@@ -215,6 +245,7 @@ class RunWriter:
             target[key] = value
         self.file.flush()
 
+    @_locked
     def log_event(self, message: str, level: str = "info") -> None:
         """Append a line to ``/events`` (UTC time, level, message)."""
         events = self.file["events"]
@@ -224,12 +255,14 @@ class RunWriter:
             events[key][n] = value
         self.file.flush()
 
+    @_locked
     def begin_streaming(self) -> None:
         """Enter SWMR mode (when requested): from now on only appends to existing datasets."""
         if self._swmr:
             self.file.swmr_mode = True
 
     # -- ending ----------------------------------------------------------------------------------
+    @_locked
     def complete(self) -> Path:
         """Mark the run complete and move it to its final name; returns the final path."""
         self._finish("complete", "")
@@ -239,6 +272,7 @@ class RunWriter:
         log.info("run complete: %s", self.path)
         return self.path
 
+    @_locked
     def abort(self, reason: str) -> Path:
         """Mark the run aborted (it stays at the ``.partial`` name); returns its path."""
         self._finish("aborted", reason)
@@ -261,6 +295,7 @@ class RunWriter:
         file.flush()
         file.close()
         self._file = None
+        self._closed_as = f" (closed as {status}{': ' + reason if reason else ''})"
 
 
 def _fsync_file(path: Path) -> None:

@@ -195,3 +195,33 @@ def test_campaign_layout(tmp_path):
     assert set(RUN_KINDS) >= set(layout.runs(-30.0))
     with pytest.raises(ValueError, match="run kind"):
         layout.run_path(0.0, "hot")
+
+
+def test_an_emergency_stop_thread_closing_the_run_never_races_the_writer(tmp_path):
+    import threading
+
+    writer = RunWriter(tmp_path / "forced.h5", "forced", view_angle_deg=0.0)
+    writer.create_growing("daq/pressure_v", (4,), np.float64, "V")
+    stop = threading.Event()
+    errors: list[BaseException] = []
+
+    def write() -> None:
+        try:
+            while not stop.is_set():
+                writer.append("daq/pressure_v", np.ones((64, 4)))
+                writer.log_event("chunk")
+        except BaseException as exc:  # noqa: BLE001 - the test inspects what the writer raised
+            errors.append(exc)
+
+    thread = threading.Thread(target=write)
+    thread.start()
+    threading.Event().wait(0.2)
+    writer.abort("emergency stop: interlock pressure")  # from this thread, while the other writes
+    thread.join(5)
+    stop.set()
+    assert len(errors) == 1 and isinstance(errors[0], RunFileError)
+    assert "closed as aborted: emergency stop: interlock pressure" in str(errors[0])
+    info = inspect_run(tmp_path / "forced.h5.partial")
+    assert info.status == "aborted" and info.readable
+    with h5py.File(tmp_path / "forced.h5.partial", "r") as f:
+        assert f["daq/pressure_v"].shape[0] % 64 == 0 and f["daq/pressure_v"].shape[0] > 0
