@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+
+import numpy as np
 
 from ctc.cli.common import print_json
 from ctc.errors import ConfigError
@@ -61,7 +64,11 @@ def run(args: argparse.Namespace) -> int:
     settings = SelfCalibrationSettings(correction_order=args.correction_order, max_rounds=args.max_rounds)
     if args.tolerance_px is not None:
         settings = replace(settings, tolerance_px=args.tolerance_px, tolerance_u_px=args.tolerance_px)
-    result = self_calibrate(images, cameras, grid, settings)
+    def report(round_: int, rms_px: list[float]) -> None:  # stdout carries the JSON; progress goes to stderr
+        print(f"self-calibration round {round_}: disparity RMS mean {np.nanmean(rms_px):.3f} px, "
+              f"worst {np.nanmax(rms_px):.3f} px", file=sys.stderr, flush=True)
+
+    result = self_calibrate(images, cameras, grid, settings, progress=report)
     out = io.write_result(args.output or root / io.RESULT_NAME, result)
     summary = result.summary()
     print_json({"output": str(out), "rounds": summary["rounds"], "stop_reason": summary["stop_reason"],
