@@ -11,6 +11,7 @@ import pytest
 from pipeline_setup import write_forced
 
 from ctc.cli.main import main
+from ctc.errors import CtcError
 from ctc.layout import CampaignLayout, view_dir_name
 from ctc.runfile import open_run
 from reconstruction.averaging import frames_checksum
@@ -202,3 +203,41 @@ def test_cli_process_prints_a_summary_and_reuses_the_cache(processed, campaign, 
     assert "does not exist" in capsys.readouterr().err
     assert main(["process", str(campaign), "--phases", "0", "--serial"]) == 2
     assert "--phases = 0: must be in 1..360" in capsys.readouterr().err
+
+
+def test_a_view_takes_its_camera_from_a_file_without_calibration_runs(campaign, tmp_path):
+    from reconstruction.camera_io import read_camera_h5, save_camera_json
+    from reconstruction.pipeline.config import load_process_config
+
+    root = tmp_path / "campaign"
+    layout, source = CampaignLayout(root), CampaignLayout(campaign)
+    for theta in SIM.views_deg:
+        layout.view_dir(theta).mkdir(parents=True)
+        os.symlink(source.run_path(theta, "forced"), layout.run_path(theta, "forced"))
+        if theta != 60.0:  # +60 has no calibration run: its camera comes from a file
+            os.symlink(source.run_path(theta, "calibration"), layout.run_path(theta, "calibration"))
+    (tmp_path / "cams").mkdir()
+    save_camera_json(SIM.camera(60.0), tmp_path / "cams" / "theta+60.json")
+    text = _config(output="figures = false").to_toml().replace(
+        "camera_files = []",
+        'camera_files = [{view_angle_deg = 60.0, file = "cams/theta+60.json"},\n'
+        '                {view_angle_deg = -60.0, file = "cams/missing.json"}]',
+    )
+    (tmp_path / "process.toml").write_text(text)
+    config = load_process_config(tmp_path / "process.toml")  # the file names resolve against its folder
+    config.phase.bins = 2
+    config.reconstruction.iterations = 1
+    result = process_campaign(root, tmp_path / "out", config)
+    assert result.views_used_deg == [-30.0, 0.0, 30.0, 60.0]
+    assert "camera file" in {s.angle_deg: s.reason for s in result.skipped}[-60.0]
+    probe = np.array([[0.0, 20.0, 0.0], [5.0, 30.0, -5.0]])
+    with h5py.File(result.results_path) as f:
+        stored = read_camera_h5(f[f"cameras/{view_dir_name(60.0)}"])
+        np.testing.assert_allclose(stored.project(probe), SIM.camera(60.0).project(probe), atol=1e-9)
+        assert np.isnan(f[f"cameras/{view_dir_name(60.0)}"].attrs["rms_px"])
+
+
+def test_two_camera_files_for_one_view_are_refused():
+    with pytest.raises(CtcError, match="view_angle_deg = 30 has more than one camera file"):
+        config_from_toml('[[calibration.camera_files]]\nview_angle_deg = 30\nfile = "a.json"\n'
+                         '[[calibration.camera_files]]\nview_angle_deg = 30.0\nfile = "b.json"\n')

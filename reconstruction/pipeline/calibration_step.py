@@ -4,6 +4,11 @@ The mean image of each calibration run of a view (``calibration``, and ``calibra
 present, the plate at the same placement) goes into one fit. A view whose calibration fails, whose
 RMS residual exceeds ``calibration.residual_limit_px``, or whose images differ in size from its forced
 frames is dropped with a message saying which and why (the thesis dropped its two outermost views).
+
+A view listed in ``[[calibration.camera_files]]`` takes its camera from that file instead (for
+example a wide view calibrated on the turned plate by ``ctc calib two-orientation``, already in the
+global frame); its residuals are the file's fit summary when it has one (NaN otherwise), and the residual
+limit applies to them.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import numpy as np
 from ctc.errors import CtcError
 from reconstruction.calibration import DualPlanePlate, PlatePlacement, calibrate_view, plate_by_name
 from reconstruction.calibration.runs import mean_calibration_image
+from reconstruction.camera_io import load_camera_json
 from reconstruction.pipeline.config import CalibrationSection
 from reconstruction.pipeline.inputs import Skip, ViewInputs
 
@@ -49,6 +55,19 @@ def calibrate_views(views: list[ViewInputs], cfg: CalibrationSection) -> tuple[l
     kept: list[ViewCamera] = []
     dropped: list[Skip] = []
     for view in views:
+        stored = cfg.camera_file_for(view.angle_deg)
+        if stored is not None:
+            try:
+                cam = _stored_camera(view.angle_deg, stored)
+            except CtcError as exc:
+                dropped.append(Skip(view.angle_deg, f"camera file: {exc}"))
+                continue
+            if cam.rms_px > cfg.residual_limit_px:  # NaN (no fit summary) passes
+                dropped.append(Skip(view.angle_deg, f"camera file {stored}: RMS fit residual {cam.rms_px:.3f} px "
+                                    f"exceeds calibration.residual_limit_px = {cfg.residual_limit_px:g}"))  # fmt: skip
+            else:
+                kept.append(cam)
+            continue
         try:
             means = [mean_calibration_image(p) for p in view.calibration_paths]
             cal = calibrate_view([m.image for m in means], plate, placements=[placement] * len(means),
@@ -68,3 +87,12 @@ def calibrate_views(views: list[ViewInputs], cfg: CalibrationSection) -> tuple[l
     for skip in dropped:
         log.warning("view %+.1f deg dropped: %s", skip.angle_deg, skip.reason)
     return kept, dropped
+
+
+def _stored_camera(angle_deg: float, path: str) -> ViewCamera:
+    """A view's camera read from a camera JSON file, with the residuals its fit summary records."""
+    camera = load_camera_json(path)
+    fit = getattr(camera, "fit_summary", None) or {}
+    log.info("view %+.1f deg: camera from %s (%s)", angle_deg, path, type(camera).__name__)
+    return ViewCamera(angle_deg, camera, float(fit.get("rms_px", np.nan)), float(fit.get("max_px", np.nan)),
+                      int(fit.get("n_points", 0)), tuple(camera.image_shape), np.zeros(0))  # fmt: skip

@@ -80,8 +80,15 @@ class ScalingSection(Section):
     images_max: float = Field(100.0, ge=0.0, description="0 = no scaling")
 
 
+class CameraFile(Section):
+    """A view's camera from a file instead of its calibration runs (e.g. ``ctc calib two-orientation``)."""
+
+    view_angle_deg: float = Field(ge=-180.0, le=180.0)
+    file: str = Field(description="a camera JSON file (reconstruction.camera_io; relative to this config file)")
+
+
 class CalibrationSection(Section):
-    """Camera calibration per view from its calibration run(s)."""
+    """Camera calibration per view from its calibration run(s), or from a camera file."""
 
     plate: str = Field("design-dual-plane", description="a named plate (reconstruction.calibration.PLATES)")
     plate_spec: dict[str, Any] | None = Field(None, description="an inline plate (DualPlanePlate fields)")
@@ -89,6 +96,24 @@ class CalibrationSection(Section):
     model: Literal["polynomial", "pinhole", "two_plane"] = "polynomial"
     order: int = Field(3, ge=1, le=3)
     residual_limit_px: PositiveFloat = Field(0.5, description="views whose RMS fit residual exceeds it are dropped")
+    camera_files: list[CameraFile] = Field(
+        default_factory=list,
+        description="[[calibration.camera_files]] tables: these views use the stored camera (no calibration "
+        "runs needed), e.g. the wide views of a two-orientation calibration",
+    )
+
+    @field_validator("camera_files")
+    @classmethod
+    def _one_file_per_view(cls, files: list[CameraFile]) -> list[CameraFile]:
+        angles = [f.view_angle_deg for f in files]
+        for k, a in enumerate(angles):
+            if any(abs(a - b) < 0.05 for b in angles[:k]):
+                raise ValueError(f"view_angle_deg = {a:g} has more than one camera file")
+        return files
+
+    def camera_file_for(self, angle_deg: float) -> str | None:
+        """The camera file given for the view at ``angle_deg`` (None: calibrate from its runs)."""
+        return next((f.file for f in self.camera_files if abs(f.view_angle_deg - angle_deg) < 0.05), None)
 
 
 class AveragingSection(Section):
@@ -186,18 +211,23 @@ def load_process_config(path: str | Path | None) -> ProcessConfig:
     if path is None:
         return ProcessConfig()
     config = validate(ProcessConfig, parse_toml(read_text(path, "processing config"), str(path)), str(path))
-    return masks_relative_to(config, Path(path).parent)
+    return files_relative_to(config, Path(path).parent)
 
 
-def masks_relative_to(config: ProcessConfig, folder: Path) -> ProcessConfig:
-    """``config`` with every relative ``[[preprocess.masks]]`` ``image_file`` made relative to ``folder``
-    (the config file's), so that tasks running elsewhere find it."""
-    masks = [
-        m.model_copy(update={"image_file": str((folder / m.image_file).resolve())})
-        if m.image_file is not None and not Path(m.image_file).is_absolute() else m
-        for m in config.preprocess.masks
-    ]
-    return config.model_copy(update={"preprocess": config.preprocess.model_copy(update={"masks": masks})})
+def files_relative_to(config: ProcessConfig, folder: Path) -> ProcessConfig:
+    """``config`` with every relative file it names (``[[preprocess.masks]]`` ``image_file``,
+    ``[[calibration.camera_files]]`` ``file``) made relative to ``folder`` (the config file's), so that
+    tasks running elsewhere find them."""
+
+    def resolved(name: str | None) -> str | None:
+        return name if name is None or Path(name).is_absolute() else str((folder / name).resolve())
+
+    masks = [m.model_copy(update={"image_file": resolved(m.image_file)}) for m in config.preprocess.masks]
+    files = [f.model_copy(update={"file": resolved(f.file)}) for f in config.calibration.camera_files]
+    return config.model_copy(update={
+        "preprocess": config.preprocess.model_copy(update={"masks": masks}),
+        "calibration": config.calibration.model_copy(update={"camera_files": files}),
+    })  # fmt: skip
 
 
 def config_from_toml(text: str, source: str = "<processing config>") -> ProcessConfig:

@@ -8,6 +8,7 @@ reason (the pipeline goes on with the others); a campaign with fewer usable view
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,8 +50,12 @@ class Skip:
         return {"view_angle_deg": self.angle_deg, "reason": self.reason}
 
 
-def discover_views(root: str | Path, views: ViewsSection) -> tuple[list[ViewInputs], list[Skip]]:
-    """The views of the campaign at ``root`` that have the runs needed, and those skipped with reasons."""
+def discover_views(root: str | Path, views: ViewsSection, camera_file_deg: Sequence[float] = ()
+                   ) -> tuple[list[ViewInputs], list[Skip]]:
+    """The views of the campaign at ``root`` that have the runs needed, and those skipped with reasons.
+
+    A view in ``camera_file_deg`` (its camera given by a file) needs no calibration run.
+    """
     layout = CampaignLayout(Path(root))
     if not layout.root.is_dir():
         raise PipelineError(f"campaign directory {str(root)!r} does not exist")
@@ -71,7 +76,7 @@ def discover_views(root: str | Path, views: ViewsSection) -> tuple[list[ViewInpu
         calibrations = tuple(
             layout.run_path(angle, kind) for kind in CALIBRATION_KINDS if layout.run_state(angle, kind) == "complete"
         )
-        if not calibrations:
+        if not calibrations and not any(abs(angle - a) < 0.05 for a in camera_file_deg):
             states = {kind: layout.run_state(angle, kind) for kind in CALIBRATION_KINDS}
             skips.append(Skip(angle, f"no calibration images (calibration runs: {states})"))
             continue

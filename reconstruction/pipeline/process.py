@@ -92,7 +92,8 @@ def process_campaign(
     out.mkdir(parents=True, exist_ok=True)
     cache_dir = out / "cache"
     toml = config.to_toml()
-    views, skipped = discover_views(campaign_dir, config.views)
+    views, skipped = discover_views(campaign_dir, config.views,
+                                    [f.view_angle_deg for f in config.calibration.camera_files])
     cameras, dropped = calibrate_views(views, config.calibration)
     skipped += dropped
     by_angle = {c.angle_deg: c for c in cameras}
