@@ -100,6 +100,25 @@ def peak_memory_mib(paths: list[Path], limit: int) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def write_views(directory: Path, gib_per_view: float) -> tuple[list[Path], int]:
+    """Write the two synthetic forced views (``gib_per_view`` each) into ``directory``; refuse (exit) when
+    the disk has too little room. Returns their paths and the frames per view."""
+    n_frames = int(gib_per_view * 2**30 / (ROWS * COLS * 2))
+    need = 2 * n_frames * ROWS * COLS * 2 * 1.05
+    directory.mkdir(parents=True, exist_ok=True)
+    free = shutil.disk_usage(directory).free
+    if free < need:
+        sys.exit(f"refusing: needs {need / 2**30:.1f} GiB free in {directory}, has {free / 2**30:.1f} GiB")
+    paths = [directory / "view_a" / "forced.h5", directory / "view_b" / "forced.h5"]
+    t0 = time.perf_counter()
+    for seed, path in enumerate(paths):
+        write_view(path, n_frames, seed)
+    print(
+        f"wrote 2 views x {n_frames} frames ({need / 1.05 / 2**30:.2f} GiB) in {time.perf_counter() - t0:.1f} s"
+    )
+    return paths, n_frames
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -108,19 +127,7 @@ def main() -> None:
     parser.add_argument("--dir", type=Path, default=Path("/tmp/ctc-bench-phase"))
     parser.add_argument("--keep", action="store_true", help="keep the files")
     args = parser.parse_args()
-    n_frames = int(args.gib_per_view * 2**30 / (ROWS * COLS * 2))
-    need = 2 * n_frames * ROWS * COLS * 2 * 1.05
-    args.dir.mkdir(parents=True, exist_ok=True)
-    free = shutil.disk_usage(args.dir).free
-    if free < need:
-        sys.exit(f"refusing: needs {need / 2**30:.1f} GiB free in {args.dir}, has {free / 2**30:.1f} GiB")
-    paths = [args.dir / "view_a" / "forced.h5", args.dir / "view_b" / "forced.h5"]
-    t0 = time.perf_counter()
-    for seed, path in enumerate(paths):
-        write_view(path, n_frames, seed)
-    print(
-        f"wrote 2 views x {n_frames} frames ({need / 1.05 / 2**30:.2f} GiB) in {time.perf_counter() - t0:.1f} s"
-    )
+    paths, n_frames = write_views(args.dir, args.gib_per_view)
     raw_read(paths)  # warm-up: page cache
     stream_bin_means(np.zeros((2, 4, 4), np.uint16))  # warm-up: load the compiled kernel
     t0 = time.perf_counter()

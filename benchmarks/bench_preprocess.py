@@ -31,7 +31,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.bench_phase_average import CHUNK, COLS, FS, ROWS, F, phase_average, raw_read, write_view  # noqa: E402
+from benchmarks.bench_phase_average import (  # noqa: E402
+    CHUNK,
+    COLS,
+    FS,
+    ROWS,
+    F,
+    phase_average,
+    raw_read,
+    write_views,
+)
 from reconstruction.averaging import stream_bin_means  # noqa: E402
 from reconstruction.phase import frame_phases  # noqa: E402
 from reconstruction.preprocess import (  # noqa: E402
@@ -76,17 +85,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best rate counts")
     parser.add_argument("--keep", action="store_true", help="keep the files")
     args = parser.parse_args()
-    n_frames = int(args.gib_per_view * 2**30 / (ROWS * COLS * 2))
-    need = 2 * n_frames * ROWS * COLS * 2 * 1.05
-    args.dir.mkdir(parents=True, exist_ok=True)
-    free = shutil.disk_usage(args.dir).free
-    if free < need:
-        sys.exit(f"refusing: needs {need / 2**30:.1f} GiB free in {args.dir}, has {free / 2**30:.1f} GiB")
-    paths = [args.dir / "view_a" / "forced.h5", args.dir / "view_b" / "forced.h5"]
-    t0 = time.perf_counter()
-    for seed, path in enumerate(paths):
-        write_view(path, n_frames, seed)
-    print(f"wrote 2 views x {n_frames} frames ({need / 1.05 / 2**30:.2f} GiB) in {time.perf_counter() - t0:.1f} s")
+    paths, _ = write_views(args.dir, args.gib_per_view)
     chain = chain_for_benchmark()
     print(f"chain: frame steps {chain.frame_steps}, image steps {chain.image_steps}, "
           f"{int(chain.bad_pixels.sum())} bad pixels")
