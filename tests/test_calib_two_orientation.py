@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from benchmarks.bench_calib_rescue import reference_calibration
+from benchmarks.bench_calib_rescue import MAIN, PLATE, SMALL, STEPS, reference_calibration
 from reconstruction.calib_diagnostics.accuracy import volume_accuracy
 from reconstruction.calib_diagnostics.framed import FramedCamera, PlatePose
 from reconstruction.calib_diagnostics.two_orientation import (
@@ -12,17 +12,13 @@ from reconstruction.calib_diagnostics.two_orientation import (
     link_joint,
     observe_turned,
 )
-from reconstruction.calibration import PLATES, PlatePlacement, calibrate_view, observe_plate
+from reconstruction.calibration import PlatePlacement, calibrate_view, observe_plate
 from reconstruction.camera_errors import CalibrationError
 from reconstruction.camera_io import camera_from_dict
 from reconstruction.polynomial import PolynomialCamera
 from reconstruction.rational_camera import RationalCamera
 from sim.calib_scenes import render_view, rig_camera, traverse_placements
 
-PLATE = PLATES["design-dual-plane"]
-SMALL = {"pixel_pitch_mm": 0.04, "image_shape": (200, 320)}
-STEPS = (-10.0, 0.0, 10.0)
-MAIN = PlatePlacement((0.0, 25.0, 0.0))
 TURNED_NOMINAL = PlatePlacement((0.0, 25.0, 0.0), 40.0)
 TURNED_TRUE = PlatePlacement((0.6, 25.4, -0.5), 40.7)  # the operator's turn is not exact
 
