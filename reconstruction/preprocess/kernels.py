@@ -15,6 +15,13 @@ import numpy as np
 from reconstruction.averaging import FNV_PRIME
 
 
+@numba.njit(inline="always", cache=True)
+def _corrected(raw, dark, c2, c3):  # pragma: no cover - compiled
+    """One pixel: ``x (1 + c2 x + c3 x^2)`` with ``x = raw - dark`` (float32)."""
+    x = np.float32(raw) - dark
+    return x * (np.float32(1.0) + x * (c2 + x * c3))
+
+
 @numba.njit(parallel=True, cache=True, nogil=True)
 def correct_chunk(chunk, dark, c2, c3, out):  # pragma: no cover - compiled
     """``out[f] = (chunk[f] - dark) (1 + c2 (chunk[f] - dark) + c3 (chunk[f] - dark)^2)`` for every frame."""
@@ -22,8 +29,7 @@ def correct_chunk(chunk, dark, c2, c3, out):  # pragma: no cover - compiled
     for r in numba.prange(rows):
         for f in range(n):
             for c in range(cols):
-                x = np.float32(chunk[f, r, c]) - dark[r, c]
-                out[f, r, c] = x * (np.float32(1.0) + x * (c2[r, c] + x * c3[r, c]))
+                out[f, r, c] = _corrected(chunk[f, r, c], dark[r, c], c2[r, c], c3[r, c])
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
@@ -37,5 +43,4 @@ def accumulate_corrected(chunk, bins, dark, c2, c3, sums, hashes):  # pragma: no
                 v = chunk[f, r, c]
                 hashes[r, c] = (hashes[r, c] ^ numba.uint64(v)) * FNV_PRIME
                 if b >= 0:
-                    x = np.float32(v) - dark[r, c]
-                    sums[b, r, c] += x * (np.float32(1.0) + x * (c2[r, c] + x * c3[r, c]))
+                    sums[b, r, c] += _corrected(v, dark[r, c], c2[r, c], c3[r, c])
