@@ -131,7 +131,6 @@ def process_campaign(
               for k in range(n_bins)]  # fmt: skip
     used, self_calibration = self_calibrate_views(used, averages, image_scale, config, cache_dir)
     cam_dicts = [c.camera.to_dict() for c in used]
-    checksums = [a.checksum for a in averages]
     pieces = [("mean", [a.mean * image_scale for a in averages])]
     empty = []
     for k in range(n_bins):
@@ -144,7 +143,7 @@ def process_campaign(
     masks, image_keys = [a.mask for a in averages], [a.image_key for a in averages]
     calls = []
     for label, images in pieces:
-        key = volume_key(label, checksums, cam_dicts, image_scale, config, image_keys)
+        key = volume_key(label, image_keys, cam_dicts, image_scale, config)
         calls.append((label, images, cam_dicts, toml, str(cache_dir / f"volume_{label}-{key}.h5"), masks))
     volumes = _run_tasks(client, reconstruct_piece, calls)
     for (label, _), result in zip(pieces, volumes, strict=True):

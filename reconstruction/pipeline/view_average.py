@@ -3,7 +3,7 @@
 :func:`average_view` builds the view's correction chain (``[preprocess]``, from the view's ``dark.h5``,
 ``background.h5`` and ``flat.h5``: :func:`~reconstruction.preprocess.view_inputs`), reads the forced
 run once for the pressures and exposure pulses and once, in chunks, for the frames
-(:func:`~reconstruction.preprocess.stream_corrected_means`: the chain's per-frame steps fused into the
+(:func:`~reconstruction.preprocess.corrected_bin_images`: the chain's per-frame steps fused into the
 streaming mean, per-bin means and the raw frames' checksum in one pass), then finishes the means
 with the chain's image stage (flat, background, bad pixels, clip, crop). The result carries the
 view's mask and crop, so the reconstruction gets matching cameras and masks. It is cached in the
@@ -27,7 +27,7 @@ from ctc.runfile import open_run
 from reconstruction.pipeline import cache
 from reconstruction.pipeline.config import ProcessConfig, config_from_toml
 from reconstruction.pipeline.view_phase import run_phases
-from reconstruction.preprocess import CorrectionChain, CroppedCamera, stream_corrected_means, view_inputs
+from reconstruction.preprocess import CorrectionChain, CroppedCamera, corrected_bin_images, view_inputs
 
 log = logging.getLogger(__name__)
 
@@ -121,11 +121,10 @@ def average_view(angle_deg: float, forced_path: str, config_toml: str, cache_dir
         vp = run_phases(f, config.phase, source)
         frames = f["camera/frames"]
         raw_shape = np.asarray(frames.shape[1:], dtype=np.int64)
-        means = stream_corrected_means(frames, chain, vp.bin_index, vp.n_bins, config.averaging.chunk_frames)
+        bins, means = corrected_bin_images(frames, chain, vp.bin_index, vp.n_bins, config.averaging.chunk_frames)
         snippet = f["daq/pressure_pa"][: int(SNIPPET_CYCLES * f["daq"].attrs["sample_rate_hz"] / vp.freq_hz)]
         names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["daq"].attrs["sensor_names"]]
         rate = float(f["daq"].attrs["sample_rate_hz"])
-    bins = chain.image_stage(means.bin_means)
     result = ViewAverage(
         angle_deg=float(angle_deg),
         mean=chain.image_stage(means.mean).images,

@@ -28,13 +28,10 @@ def grid_of(config: ProcessConfig) -> Grid:
     return Grid(tuple(g.x_mm), tuple(g.y_mm), tuple(g.z_mm), voxels_per_mm=g.voxels_per_mm)
 
 
-def volume_key(
-    label: str, checksums: list[str], cameras: list[dict], scale: float, config: ProcessConfig,
-    image_keys: list[str] = (),
-) -> str:
-    """The cache key of one volume; ``image_keys``: each view's ``ViewAverage.image_key`` (chain, mask)."""
-    return cache.make_key(label, checksums, cameras, repr(scale), config.digest("grid", "reconstruction"),
-                          list(image_keys))  # fmt: skip
+def volume_key(label: str, image_keys: list[str], cameras: list[dict], scale: float, config: ProcessConfig) -> str:
+    """The cache key of one volume; ``image_keys``: each view's ``ViewAverage.image_key`` (its raw frames'
+    checksum, the correction chain and the mask)."""
+    return cache.make_key(label, list(image_keys), cameras, repr(scale), config.digest("grid", "reconstruction"))
 
 
 def reconstruct_piece(
