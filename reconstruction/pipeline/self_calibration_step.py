@@ -5,8 +5,9 @@ through :func:`reconstruction.self_calibration.self_calibrate` on the configured
 ``self_calibration.voxels_per_mm`` (coarser than the final grid), and the corrected cameras
 (``CorrectedCamera``: base = the calibrated camera, record = the correction's history) replace the
 calibrated ones for the mean and every phase volume, so the volume cache keys follow them. The result is
-cached in ``OUT/cache/self_calibration-KEY.h5`` (key: the views' input checksums, their cameras, the
-image scale and the ``grid`` and ``self_calibration`` config) and copied into the results file::
+cached in ``OUT/cache/self_calibration-KEY.h5`` (key: the views' image keys (raw checksum, correction
+chain, mask), their cameras, the image scale and the ``grid`` and ``self_calibration`` config) and copied
+into the results file::
 
     /self_calibration            attrs summary (JSON), views_deg
     /self_calibration/views/<k>/camera, disparity_before/..., disparity_after/...   (k: index of the view)
@@ -26,11 +27,11 @@ from pathlib import Path
 import h5py
 
 from reconstruction.camera_io import read_camera_h5
-from reconstruction.grid import Grid
 from reconstruction.pipeline import cache
 from reconstruction.pipeline.calibration_step import ViewCamera
 from reconstruction.pipeline.config import ProcessConfig
 from reconstruction.pipeline.view_average import ViewAverage
+from reconstruction.pipeline.volumes import grid_of
 from reconstruction.self_calibration import io
 from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettings, self_calibrate
 
@@ -46,27 +47,21 @@ def settings_of(config: ProcessConfig) -> SelfCalibrationSettings:
                                    warp_tolerance_px=sc.warp_tolerance_px)
 
 
-def judging_grid(config: ProcessConfig) -> Grid:
-    g = config.grid
-    return Grid(tuple(g.x_mm), tuple(g.y_mm), tuple(g.z_mm), voxels_per_mm=config.self_calibration.voxels_per_mm)
-
-
 def self_calibrate_views(used: list[ViewCamera], averages: list[ViewAverage], image_scale: float,
                          config: ProcessConfig, cache_dir: Path) -> tuple[list[ViewCamera], Path | None]:
     """The views with self-calibrated cameras and the cached result file (unchanged and None when off)."""
     if not config.self_calibration.enabled:
         return used, None
-    key = cache.make_key("self_calibration", [a.checksum for a in averages], [u.camera.to_dict() for u in used],
+    key = cache.make_key("self_calibration", [a.image_key for a in averages], [u.camera.to_dict() for u in used],
                          repr(image_scale), config.digest("grid", "self_calibration"))
     target = Path(cache_dir) / f"self_calibration-{key}.h5"
     hit = cache.cached(target)
     if hit is None:
         result = self_calibrate([a.mean * image_scale for a in averages], [u.camera for u in used],
-                                judging_grid(config), settings_of(config))
+                                grid_of(config, config.self_calibration.voxels_per_mm), settings_of(config))
         with cache.writing(target) as f:
             io.write_result_into(f, result)
             f.attrs["views_deg"] = [u.angle_deg for u in used]
-        log.info("self-calibration: %d rounds, %s", result.rounds, result.stop_reason)
         cameras = result.cameras
     else:
         with hit:

@@ -23,9 +23,10 @@ from reconstruction.reconstruct import reconstruct
 log = logging.getLogger(__name__)
 
 
-def grid_of(config: ProcessConfig) -> Grid:
+def grid_of(config: ProcessConfig, voxels_per_mm: float | None = None) -> Grid:
+    """The ``[grid]`` box at its resolution, or at ``voxels_per_mm`` (e.g. the self-calibration's)."""
     g = config.grid
-    return Grid(tuple(g.x_mm), tuple(g.y_mm), tuple(g.z_mm), voxels_per_mm=g.voxels_per_mm)
+    return Grid(tuple(g.x_mm), tuple(g.y_mm), tuple(g.z_mm), voxels_per_mm=voxels_per_mm or g.voxels_per_mm)
 
 
 def volume_key(label: str, image_keys: list[str], cameras: list[dict], scale: float, config: ProcessConfig) -> str:
