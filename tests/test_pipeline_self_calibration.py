@@ -70,6 +70,15 @@ def test_a_second_run_reuses_the_self_calibration(processed):
             np.testing.assert_allclose(read_camera_h5(f[f"cameras/{view_dir_name(theta)}"]).project(PROBE), proj)
 
 
+
+def test_a_changed_correction_chain_self_calibrates_again(processed, tmp_path):
+    root, out, _ = processed
+    before = set((out / "cache").glob("self_calibration-*.h5"))
+    config = _config(True)
+    config.preprocess.clip_epsilon_counts = 0.02  # other mean images: the old result must not be reused
+    process_campaign(root, out, config)
+    assert len(set((out / "cache").glob("self_calibration-*.h5")) - before) == 1
+
 def test_cli_self_calibrates_a_processed_campaign(processed, capsys):
     _, out, _ = processed
     assert main(["self-calibrate", str(out), "--max-rounds", "0", "--voxels-per-mm", "1.5"]) == 0
