@@ -159,14 +159,20 @@ def _window_fit(rec: np.ndarray, patch: np.ndarray, margin: int, start: np.ndarr
     return d, cov_d, corr
 
 
-def measure_disparity(recorded: np.ndarray, reprojected: np.ndarray,
-                      settings: DisparitySettings | None = None) -> DisparityMap:
-    """The disparity map of one view: ``recorded`` image against the ``reprojected`` reconstruction."""
-    s = settings or DisparitySettings()
+def image_pair(recorded: np.ndarray, reprojected: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded and reprojected images as float64, refused unless their shapes agree."""
     rec = np.asarray(recorded, dtype=np.float64)
     rep = np.asarray(reprojected, dtype=np.float64)
     if rec.shape != rep.shape:
         raise ValueError(f"recorded {rec.shape} and reprojected {rep.shape} images differ in shape")
+    return rec, rep
+
+
+def measure_disparity(recorded: np.ndarray, reprojected: np.ndarray,
+                      settings: DisparitySettings | None = None) -> DisparityMap:
+    """The disparity map of one view: ``recorded`` image against the ``reprojected`` reconstruction."""
+    s = settings or DisparitySettings()
+    rec, rep = image_pair(recorded, reprojected)
     rows, cols = rec.shape
     if s.window_px == 0:  # one window: the whole image
         hv, hu, step_v, step_u = rows // 2, cols // 2, rows, cols

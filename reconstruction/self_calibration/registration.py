@@ -26,7 +26,7 @@ import numpy as np
 import scipy.ndimage
 
 from reconstruction.self_calibration.correction import ImageCorrection, correction_terms
-from reconstruction.self_calibration.disparity import integer_shift
+from reconstruction.self_calibration.disparity import image_pair, integer_shift
 
 GN_MAX_STEPS = 30
 GN_TOLERANCE_PX = 1e-4
@@ -50,10 +50,7 @@ class WarpFit:
 def register_warp(recorded: np.ndarray, reprojected: np.ndarray, order: int = 1,
                   max_shift_px: float = 6.0) -> WarpFit:
     """Fit ``recorded(x) = g reprojected(x - d(x)) + b`` with ``d`` polynomial of total degree ``order``."""
-    rec = np.asarray(recorded, dtype=np.float64)
-    rep = np.asarray(reprojected, dtype=np.float64)
-    if rec.shape != rep.shape:
-        raise ValueError(f"recorded {rec.shape} and reprojected {rep.shape} images differ in shape")
+    rec, rep = image_pair(recorded, reprojected)
     rows, cols = rec.shape
     support = (rec > SUPPORT_FRACTION * max(rec.max(), 1e-300)) | (rep > SUPPORT_FRACTION * max(rep.max(), 1e-300))
     support = scipy.ndimage.binary_dilation(support, iterations=SUPPORT_DILATION_PX + int(np.ceil(max_shift_px)))
