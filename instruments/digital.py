@@ -1,8 +1,8 @@
 """Digital output lines: the small interface the fuel solenoid's heartbeat is built on.
 
-Backends: :class:`SimLinkDigitalLine` drives the simulated relay of ``ctc sim serve`` through the
-simulator link (method ``digital.write``); the DAQ backend (nidaqmx) adds its own line class with the
-same two methods.
+Backends (``solenoid.backend``): ``sim``, :class:`SimLinkDigitalLine`, drives the simulated relay of
+``ctc sim serve`` through the simulator link (method ``digital.write``); ``nidaqmx`` opens the line in
+its own DAQmx task (:class:`instruments.daq.nidaqmx_backend.NidaqmxDigitalLine`, same two methods).
 """
 
 from __future__ import annotations
@@ -74,8 +74,14 @@ def _sim_line(rig: RigConfig) -> DigitalLine:
     return SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
 
 
-LINE_BACKENDS: dict[str, Callable[[RigConfig], DigitalLine]] = {"sim": _sim_line}
-"""How to open the solenoid's heartbeat line per ``solenoid.backend``; the DAQ part adds ``nidaqmx``."""
+def _nidaqmx_line(rig: RigConfig) -> DigitalLine:
+    from instruments.daq.nidaqmx_backend import open_digital_line  # nidaqmx is an optional extra
+
+    return open_digital_line(rig.solenoid.line)
+
+
+LINE_BACKENDS: dict[str, Callable[[RigConfig], DigitalLine]] = {"sim": _sim_line, "nidaqmx": _nidaqmx_line}
+"""How to open the solenoid's heartbeat line per ``solenoid.backend`` (every value the schema allows)."""
 
 
 def open_solenoid_line(rig: RigConfig) -> DigitalLine:

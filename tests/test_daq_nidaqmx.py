@@ -2,70 +2,65 @@
 
 from __future__ import annotations
 
-import enum
 import sys
 import types
+from unittest.mock import create_autospec
 
+import nidaqmx as nidaqmx_package
+import nidaqmx.stream_readers as stream_readers
 import numpy as np
 import pytest
+from nidaqmx.constants import AcquisitionType, DigitalWidthUnits, Edge
+from nidaqmx.task import InStream, Timing
+from nidaqmx.task.channels import AIChannel, COChannel
+from nidaqmx.task.collections import AIChannelCollection, COChannelCollection, DOChannelCollection
+from nidaqmx.task.triggering import StartTrigger, Triggers
 
 from instruments.daq import DaqError, DaqOverrunError, DaqTimeoutError, DaqUnavailableError, PressureDaq
 from instruments.daq.nidaqmx_backend import CONTINUOUS_BUFFER_S, NidaqmxDaq
 
 
-class AcquisitionType(enum.Enum):
-    FINITE = 10178
-    CONTINUOUS = 10123
-
-
-class Edge(enum.Enum):
-    RISING = 10280
-    FALLING = 10171
-
-
-class DigitalWidthUnits(enum.Enum):
-    SAMPLE_CLOCK_PERIODS = 10286
-    SECONDS = 10364
-
-
-class FakeDaqError(Exception):
-    """Stands in for ``nidaqmx.errors.DaqError`` (message, error_code)."""
-
-    def __init__(self, message: str, error_code: int) -> None:
-        super().__init__(message)
-        self.error_code = error_code
+def _double(cls, **attributes):
+    """An autospec of a real nidaqmx class: a call or attribute the real API lacks fails the test."""
+    double = create_autospec(cls, instance=True, spec_set=True)
+    for name, value in attributes.items():
+        setattr(double, name, value)
+    return double
 
 
 @pytest.fixture
 def nidaqmx(mocker):
-    """A stand-in ``nidaqmx`` package whose Task and reader are mocks we can inspect."""
-    package = types.ModuleType("nidaqmx")
-    constants = types.ModuleType("nidaqmx.constants")
-    constants.AcquisitionType, constants.Edge, constants.DigitalWidthUnits = (
-        AcquisitionType,
-        Edge,
-        DigitalWidthUnits,
+    """The real ``nidaqmx`` package with its Task, reader and Device replaced by autospecced doubles.
+
+    Properties of ``Task`` are not followed by ``create_autospec``, so each one the driver uses is an
+    autospec of the class the real property returns.
+    """
+    ai_all = _double(AIChannel)
+    ai_all.ai_filter_delay = 0.0015
+    co_channel = _double(COChannel)
+    timing = _double(Timing)
+    timing.samp_clk_rate = 25600.0  # what the device coerced the request to
+    task = _double(
+        nidaqmx_package.Task,
+        ai_channels=_double(AIChannelCollection),
+        do_channels=_double(DOChannelCollection),
+        co_channels=_double(COChannelCollection),
+        timing=timing,
+        triggers=_double(Triggers, start_trigger=_double(StartTrigger)),
+        in_stream=_double(InStream),
     )
-    errors = types.ModuleType("nidaqmx.errors")
-    errors.DaqError = FakeDaqError
-    readers = types.ModuleType("nidaqmx.stream_readers")
-    readers.AnalogMultiChannelReader = mocker.MagicMock(name="AnalogMultiChannelReader")
-    package.constants, package.errors, package.stream_readers = constants, errors, readers
-    package.Task = mocker.MagicMock(name="Task")
-    task = package.Task.return_value
+    task.ai_channels.all = ai_all
+    task.co_channels.add_co_pulse_chan_time.return_value = co_channel
     task.__enter__.return_value = task
-    task.timing.samp_clk_rate = 25600.0  # what the device coerced the request to
-    task.ai_channels.all.ai_filter_delay = 0.0015
-    mocker.patch.dict(
-        sys.modules,
-        {
-            "nidaqmx": package,
-            "nidaqmx.constants": constants,
-            "nidaqmx.errors": errors,
-            "nidaqmx.stream_readers": readers,
-        },
+    task_class = mocker.patch.object(nidaqmx_package, "Task", autospec=True, return_value=task)
+    reader_class = mocker.patch.object(stream_readers, "AnalogMultiChannelReader", autospec=True)
+    device_class = mocker.patch.object(nidaqmx_package.system, "Device", autospec=True)
+    device_class.return_value.product_type = "NI 9234"
+    device_class.return_value.serial_num = 0x1A2B3C4D
+    return types.SimpleNamespace(
+        Task=task_class, task=task, reader_class=reader_class, reader=reader_class.return_value,
+        Device=device_class,
     )
-    return package
 
 
 def test_missing_nidaqmx_gives_a_clear_error(mocker):
@@ -75,8 +70,8 @@ def test_missing_nidaqmx_gives_a_clear_error(mocker):
 
 
 def test_finite_acquisition_exact_calls(nidaqmx, mocker):
-    task = nidaqmx.Task.return_value
-    reader = nidaqmx.stream_readers.AnalogMultiChannelReader.return_value
+    task = nidaqmx.task
+    reader = nidaqmx.reader
 
     def fill(buffer, number_of_samples_per_channel, timeout):
         buffer[:] = np.arange(buffer.size, dtype=np.float64).reshape(buffer.shape)
@@ -98,7 +93,7 @@ def test_finite_acquisition_exact_calls(nidaqmx, mocker):
         "/Dev1/PFI0", trigger_edge=Edge.RISING
     )
     assert task.ai_channels.all.ai_filter_delay_units == DigitalWidthUnits.SECONDS
-    nidaqmx.stream_readers.AnalogMultiChannelReader.assert_called_once_with(task.in_stream)
+    nidaqmx.reader_class.assert_called_once_with(task.in_stream)
     assert timing.sample_rate_hz == 25600.0 and timing.requested_rate_hz == 25000.0
     assert timing.filter_delay_s == 0.0015
     assert timing.filter_delay_samples == pytest.approx(38.4)
@@ -117,7 +112,7 @@ def test_finite_acquisition_exact_calls(nidaqmx, mocker):
 
 
 def test_continuous_acquisition_buffer(nidaqmx):
-    task = nidaqmx.Task.return_value
+    task = nidaqmx.task
     timing = NidaqmxDaq("Dev1").configure(["ai0"], 51200.0)
     task.timing.cfg_samp_clk_timing.assert_called_once_with(
         51200.0, sample_mode=AcquisitionType.CONTINUOUS, samps_per_chan=int(51200 * CONTINUOUS_BUFFER_S)
@@ -136,8 +131,8 @@ def test_continuous_acquisition_buffer(nidaqmx):
     ],
 )
 def test_read_errors_become_clear_errors(nidaqmx, code, error, match):
-    reader = nidaqmx.stream_readers.AnalogMultiChannelReader.return_value
-    reader.read_many_sample.side_effect = FakeDaqError("Some NI message\nlong details", code)
+    reader = nidaqmx.reader
+    reader.read_many_sample.side_effect = nidaqmx_package.errors.DaqError("Some NI message\nlong details", code)
     daq = NidaqmxDaq("Dev1")
     daq.configure(["ai0"], 51200.0, samples_per_channel=1000)
     with pytest.raises(error, match=match) as info:
@@ -147,7 +142,7 @@ def test_read_errors_become_clear_errors(nidaqmx, code, error, match):
 
 
 def test_pulse_and_digital_line(nidaqmx):
-    task = nidaqmx.Task.return_value
+    task = nidaqmx.task
     daq = NidaqmxDaq("Dev1")
     daq.pulse("ctr0", high_time_s=0.01, low_time_s=0.002, terminal="/Dev1/PFI1")
     task.co_channels.add_co_pulse_chan_time.assert_called_once_with(
@@ -168,3 +163,50 @@ def test_pulse_and_digital_line(nidaqmx):
 def test_read_before_configure(nidaqmx):
     with pytest.raises(DaqError, match="configure"):
         NidaqmxDaq("Dev1").read(10)
+
+
+def test_the_doubles_refuse_what_the_real_api_lacks(nidaqmx):
+    with pytest.raises(TypeError):
+        nidaqmx.task.ai_channels.add_ai_voltage_chan("Dev1/ai0", min_vall=-5.0)
+    with pytest.raises(AttributeError):
+        nidaqmx.task.timing.sample_clock_rate = 1.0
+
+
+def test_no_ni_driver_gives_daq_unavailable_with_nis_message():
+    """The real nidaqmx package without NI-DAQmx raises DaqNotFoundError (not a DaqError) from Task()."""
+    daq = NidaqmxDaq("Dev1")
+    with pytest.raises(DaqUnavailableError, match="Could not find an installation of NI-DAQmx"):
+        daq.configure(["ai0"], 51200.0, samples_per_channel=100)
+    with pytest.raises(DaqUnavailableError, match="DaqNotFoundError"):
+        daq.digital_line("Dev1/port0/line0")
+
+
+def test_any_nidaqmx_error_becomes_daq_unavailable(nidaqmx):
+    nidaqmx.Task.side_effect = nidaqmx_package.errors.DaqNotSupportedError("not supported on this OS")
+    with pytest.raises(DaqUnavailableError, match="not supported on this OS"):
+        NidaqmxDaq("Dev1").configure(["ai0"], 51200.0)
+
+
+def test_identity_reads_product_and_serial(nidaqmx):
+    assert NidaqmxDaq("Dev2").identity() == {
+        "device": "Dev2",
+        "product_type": "NI 9234",
+        "serial_number": "1A2B3C4D",
+    }
+    nidaqmx.Device.assert_called_once_with("Dev2")
+
+
+def test_solenoid_line_opens_on_the_nidaqmx_backend(nidaqmx):
+    from ctc.config import default_sim_rig
+    from instruments.digital import DigitalLine, open_solenoid_line
+
+    rig = default_sim_rig()
+    rig.solenoid.backend = "nidaqmx"
+    rig.solenoid.line = "Dev1/port1/line3"
+    line = open_solenoid_line(rig)
+    assert isinstance(line, DigitalLine) and line.name == "Dev1/port1/line3"
+    nidaqmx.task.do_channels.add_do_chan.assert_called_once_with("Dev1/port1/line3")
+    line.write(True)
+    nidaqmx.task.write.assert_called_once_with(True)
+    line.close()
+    nidaqmx.task.close.assert_called_once_with()

@@ -39,12 +39,18 @@ def _import_nidaqmx() -> Any:
         import nidaqmx.constants
         import nidaqmx.errors
         import nidaqmx.stream_readers
+        import nidaqmx.system
     except ImportError as exc:
         raise DaqUnavailableError(
             "daq.backend = 'nidaqmx' needs the nidaqmx package and NI-DAQmx: pip install 'annular-ctc[daq]' "
             f"and install NI-DAQmx from ni.com ({exc})"
         ) from exc
     return nidaqmx
+
+
+def open_digital_line(line: str) -> NidaqmxDigitalLine:
+    """A digital output line (``"Dev1/port0/line0"``) in its own DAQmx task, without a pressure DAQ."""
+    return NidaqmxDigitalLine(_import_nidaqmx(), line)
 
 
 class NidaqmxDigitalLine:
@@ -69,11 +75,23 @@ class NidaqmxDigitalLine:
 
 @contextlib.contextmanager
 def _translated(nidaqmx: Any) -> Iterator[None]:
-    """Turn ``nidaqmx.errors.DaqError`` into our typed errors."""
+    """Turn ``nidaqmx.errors.DaqError`` into our typed errors, and any other ``nidaqmx.errors.Error``
+    (``DaqNotFoundError``: NI-DAQmx is not installed; ``DaqNotSupportedError``; ``RpcError``) into a
+    :class:`DaqUnavailableError` carrying NI's message."""
     try:
         yield
     except nidaqmx.errors.DaqError as exc:
-        raise error_for_code(int(exc.error_code), str(exc).splitlines()[0] if str(exc) else "") from exc
+        raise error_for_code(int(exc.error_code), _first_line(exc)) from exc
+    except nidaqmx.errors.Error as exc:
+        raise DaqUnavailableError(
+            f"daq.backend = 'nidaqmx': NI-DAQmx cannot run here ({type(exc).__name__}: {_first_line(exc)}); "
+            "install NI-DAQmx from ni.com"
+        ) from exc
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc)
+    return text.splitlines()[0] if text else ""
 
 
 class NidaqmxDaq:
@@ -171,6 +189,16 @@ class NidaqmxDaq:
                 channel.co_pulse_term = terminal
             task.start()
             task.wait_until_done(timeout=10.0 + high_time_s + low_time_s)
+
+    def identity(self) -> dict[str, str]:
+        """The device as NI-DAQmx reports it: product type and serial number (read-only)."""
+        with _translated(self._nidaqmx):
+            device = self._nidaqmx.system.Device(self.device)
+            return {
+                "device": self.device,
+                "product_type": str(device.product_type),
+                "serial_number": f"{int(device.serial_num):X}",
+            }
 
     def digital_line(self, line: str) -> NidaqmxDigitalLine:
         return NidaqmxDigitalLine(self._nidaqmx, line)
