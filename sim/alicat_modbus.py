@@ -1,9 +1,12 @@
 """Alicat units as a Modbus server (pymodbus): TCP on loopback, or RTU on a pty, with the Alicat map.
 
 Each emulated unit is a pymodbus ``SimDevice`` (device ID = the unit's Modbus ID) holding registers
-1000-1210 (1-based register numbers; PDU addresses 999-1209). An ``action`` hook fills the registers
-from the rig model on every read and carries out every write: 1000/1001 command + argument (the result
-code then reads back from 1001), 1010-1011 the setpoint float. Floats are packed here with
+1000-1212 (1-based register numbers; PDU addresses 999-1211), the map of Alicat's Modbus RTU manual
+(2017 edition). An ``action`` hook fills the registers from the rig model on every read and carries out
+every write: 1000/1001 command + argument (the result code then reads back from 1001), 1010-1011 the
+setpoint float, which is **write-only** as in the manual (a read touching it is refused with exception
+2, illegal data address); a controller reports the setpoint in force at 1211-1212, a meter has no such
+registers (refused the same way). Floats are packed here with
 :mod:`struct` (IEEE-754, big-endian, high word first), independently of pymodbus's client helpers
 that the driver uses.
 
@@ -31,7 +34,15 @@ from sim.rig_model import STANDARD_PRESSURE_PSIA, SimRig
 log = logging.getLogger(__name__)
 
 FIRST_PDU = 999  # register 1000
-LAST_PDU = 1209  # register 1210
+LAST_PDU = 1211  # register 1212
+SETPOINT_WRITE = (1010, 1011)
+"""Write-only registers: the setpoint to write."""
+SETPOINT_IN_FORCE = (1211, 1212)
+"""The controller's setpoint statistic (read-only); absent on a meter."""
+
+
+def _touches(first_register: int, count: int, registers: tuple[int, int]) -> bool:
+    return first_register <= registers[1] and registers[0] <= first_register + count - 1
 
 OK, INVALID_COMMAND, INVALID_SETTING, UNSUPPORTED = 0, 32769, 32770, 32771
 
@@ -138,10 +149,20 @@ class AlicatModbusServer:
             with self.model.lock:
                 if set_values:
                     return self._write(unit, address, list(set_values), registers, start_address)
+                refused = self._refused_read(unit, address + 1, count)
+                if refused is not None:
+                    return refused
                 self._fill(unit, registers, start_address)
             return None
 
         return action
+
+    def _refused_read(self, unit: ModbusUnit, register: int, count: int) -> ExcCodes | None:
+        if _touches(register, count, SETPOINT_WRITE):
+            return ExcCodes.ILLEGAL_ADDRESS
+        if not self.model.flows[unit.channel].controller and _touches(register, count, SETPOINT_IN_FORCE):
+            return ExcCodes.ILLEGAL_ADDRESS
+        return None
 
     def _fill(self, unit: ModbusUnit, registers: list[int], start: int) -> None:
         """Write the live state of ``unit`` into its register block."""
@@ -160,13 +181,14 @@ class AlicatModbusServer:
         if mass > channel.full_scale_slpm:
             status |= 1 << STATUS_BIT["MOV"]
         put(1001, [unit.last_result])
-        put(1010, float_registers(channel.setpoint_slpm))
         put(1200, [ALICAT_GAS_INDEX[channel.gas]])
         put(1201, [status >> 16 & 0xFFFF, status & 0xFFFF])
         put(1203, float_registers(pressure))
         put(1205, float_registers(21.9))
         put(1207, float_registers(mass * 295.05 / 298.15 * STANDARD_PRESSURE_PSIA / pressure))
         put(1209, float_registers(mass))
+        if channel.controller:
+            put(1211, float_registers(channel.setpoint_slpm))
 
     def _write(self, unit: ModbusUnit, address: int, values: list[int], registers: list[int], start: int):
         t = self.model.now()

@@ -7,8 +7,9 @@ from pymodbus.client import ModbusTcpClient
 
 from ctc.clock import ManualClock
 from instruments.alicat import AlicatModbusMFC, AlicatRefusedError, AlicatRejectedError
+from instruments.alicat.modbus import MAP_EDITION
 from sim.alicat_modbus import AlicatModbusServer, ModbusUnit, float_registers, registers_float
-from sim.rig_model import SimRig
+from sim.rig_model import FlowChannel, SimRig
 
 
 @pytest.fixture(scope="module")
@@ -16,7 +17,9 @@ def served():
     from ctc.config import default_sim_rig
 
     model = SimRig(default_sim_rig(), ManualClock())
-    server = AlicatModbusServer(model, [ModbusUnit(1, "air1"), ModbusUnit(3, "fuel")]).start()
+    model.flows["meter"] = FlowChannel(name="meter", gas="C2H4", full_scale_slpm=50.0, controller=False)
+    units = [ModbusUnit(1, "air1"), ModbusUnit(3, "fuel"), ModbusUnit(5, "meter")]
+    server = AlicatModbusServer(model, units).start()
     yield model, server
     server.close()
 
@@ -50,18 +53,59 @@ def test_setpoint_and_reading(served, air):
 
 
 def test_registers_on_the_wire(served, air):
-    """Raw FC03 of registers 1010-1011 (PDU 1009) carries the setpoint float."""
+    """The setpoint written at 1010-1011 reads back from the statistic 1211-1212 (PDU 1210); 1010 itself
+    is write-only as in the 2017 map, so the emulator refuses to read it (illegal data address)."""
     _, server = served
     air.set_flow_slpm(25.0)
     host, port = server.address
     client = ModbusTcpClient(host, port=port)
     client.connect()
     try:
-        regs = client.read_holding_registers(1009, count=2, device_id=1).registers
-        assert regs == [0x41C8, 0x0000]
+        assert client.read_holding_registers(1210, count=2, device_id=1).registers == [0x41C8, 0x0000]
         assert client.read_holding_registers(1199, count=1, device_id=1).registers == [0]  # gas 0 = Air
+        refused = client.read_holding_registers(1009, count=2, device_id=1)
+        assert refused.isError() and refused.exception_code == 2
+        meter_setpoint = client.read_holding_registers(1210, count=2, device_id=5)
+        assert meter_setpoint.isError() and meter_setpoint.exception_code == 2
     finally:
         client.close()
+
+
+def test_construction_reads_only_the_gas_register(served, mocker):
+    """Opening a unit is identification only: one read of register 1200, nothing of 1010 or the data."""
+    _, server = served
+    host, port = server.address
+    client = ModbusTcpClient(host, port=port, timeout=1.0, retries=1)
+    spy = mocker.spy(client, "read_holding_registers")
+    mfc = AlicatModbusMFC(client, 3)
+    try:
+        assert [c.args for c in spy.call_args_list] == [(1199,)]
+        assert spy.call_args.kwargs == {"count": 1, "device_id": 3}
+        assert mfc.identity()["register_map"] == MAP_EDITION
+    finally:
+        mfc.close()
+
+
+def test_a_meter_reads_without_the_setpoint_block(served):
+    _, server = served
+    meter = AlicatModbusMFC.tcp(*server.address, device_id=5, controller=False)
+    try:
+        reading = meter.read()
+        assert reading.setpoint is None and reading.gas == "C2H4"
+    finally:
+        meter.close()
+
+
+def test_a_failed_read_names_the_register_and_the_manual(served):
+    _, server = served
+    meter_as_controller = AlicatModbusMFC.tcp(*server.address, device_id=5, controller=True)
+    try:
+        with pytest.raises(
+            AlicatRejectedError, match=r"registers 1200-1212, Alicat Modbus RTU manual, 2017 edition"
+        ):
+            meter_as_controller.read()
+    finally:
+        meter_as_controller.close()
 
 
 def test_valve_hold_and_gas(served, air):

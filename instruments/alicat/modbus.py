@@ -1,10 +1,15 @@
 """The same MFC interface over Modbus RTU or TCP (Alicat units ordered with Modbus).
 
-Register map (``../shared/protocols.md``; register numbers are 1-based, the PDU address is one less):
-1000/1001 command ID / argument (written together with FC16; 1001 then reads back the result),
-1010-1011 setpoint, 1200 gas number, 1201-1202 status bits, 1203-1210 pressure, temperature,
-volumetric and mass flow. Floats are IEEE-754 over two registers, big-endian, high word first.
-This map does not carry units or a firmware version: units come from the rig config.
+Register map of Alicat's Modbus RTU manual, 2017 edition (:data:`MAP_EDITION`; register numbers are
+1-based, the PDU address is one less; see ``docs/protocols.md``): 1000/1001 command ID / argument
+(written together with FC16; 1001 then reads back the result), 1010-1011 setpoint (**write-only**),
+1200 gas number, 1201-1202 status bits, 1203-1210 pressure, temperature, volumetric and mass flow,
+1211-1212 the mass-flow setpoint a controller is running (read-only: the setpoint is read back here).
+Floats are IEEE-754 over two registers, big-endian, high word first. This map carries no units and no
+firmware version: units come from the rig config.
+
+The constructor connects and reads the gas register once (the unit answers at this device ID); no
+setpoint or data is read until :meth:`AlicatModbusMFC.read`.
 """
 
 from __future__ import annotations
@@ -29,10 +34,18 @@ from instruments.mfc import FLOW_UNIT_TO_SLPM, MFCReading
 
 log = logging.getLogger(__name__)
 
+MAP_EDITION = "Alicat Modbus RTU manual, 2017 edition"
+"""The register map this driver speaks; every register error names it."""
+
 REG_COMMAND = 1000
 REG_SETPOINT = 1010
+"""Setpoint to write (write-only in the 2017 map: never read)."""
 REG_GAS = 1200
 """Start of the block 1200-1210: gas, status (2), pressure, temperature, volumetric, mass flow (2 each)."""
+REG_SETPOINT_STATISTIC = 1211
+"""The mass-flow setpoint in force (1211-1212, read-only), right after the data block."""
+DATA_REGISTERS = REG_SETPOINT_STATISTIC - REG_GAS
+"""Registers of a meter's data block (1200-1210); a controller's adds the setpoint (1200-1212)."""
 
 COMMAND_GAS = 1
 COMMAND_TARE = 4
@@ -81,7 +94,8 @@ class AlicatModbusMFC:
             raise AlicatTimeoutError(
                 f"cannot connect to the Modbus endpoint of device {device_id}", self.name
             )
-        self.read()
+        self.gas_number = self._read(REG_GAS, 1, "gas")[0]
+        """The gas register as the unit answered when it was opened (its identification)."""
 
     @classmethod
     def tcp(cls, host: str, port: int = 502, device_id: int = 1, timeout_s: float = 1.0, **kwargs: Any):
@@ -96,23 +110,39 @@ class AlicatModbusMFC:
     def units(self) -> Mapping[str, str]:
         return dict(self._units)
 
+    def identity(self) -> dict[str, object]:
+        """What the unit told about itself when opened (this map has no model or firmware register)."""
+        return {
+            "transport": "modbus",
+            "device_id": self.device_id,
+            "register_map": MAP_EDITION,
+            "gas_register": self.gas_number,
+        }
+
     # --- registers ----------------------------------------------------------------------------
+    def _where(self, register: int, count: int) -> str:
+        last = register + count - 1
+        span = f"register {register}" if count == 1 else f"registers {register}-{last}"
+        return f"{span}, {MAP_EDITION}"
+
     def _read(self, register: int, count: int, what: str) -> list[int]:
+        where = self._where(register, count)
         try:
             reply = self.client.read_holding_registers(register - 1, count=count, device_id=self.device_id)
         except ModbusException as exc:
-            raise AlicatTimeoutError(f"reading {what} (register {register}): {exc}", self.name) from None
+            raise AlicatTimeoutError(f"reading {what} ({where}): {exc}", self.name) from None
         if reply.isError():
-            raise AlicatRejectedError(f"reading {what} (register {register}): {reply}", self.name)
+            raise AlicatRejectedError(f"reading {what} ({where}): {reply}", self.name)
         return list(reply.registers)
 
     def _write(self, register: int, values: list[int], what: str) -> None:
+        where = self._where(register, len(values))
         try:
             reply = self.client.write_registers(register - 1, values, device_id=self.device_id)
         except ModbusException as exc:
-            raise AlicatTimeoutError(f"writing {what} (register {register}): {exc}", self.name) from None
+            raise AlicatTimeoutError(f"writing {what} ({where}): {exc}", self.name) from None
         if reply.isError():
-            raise AlicatRejectedError(f"writing {what} (register {register}): {reply}", self.name)
+            raise AlicatRejectedError(f"writing {what} ({where}): {reply}", self.name)
 
     def _command(self, command: int, argument: int, what: str) -> None:
         self._write(REG_COMMAND, [command, argument], what)
@@ -124,17 +154,12 @@ class AlicatModbusMFC:
 
     # --- the MFC interface --------------------------------------------------------------------
     def read(self) -> MFCReading:
-        block = self._read(REG_GAS, 11, "data")
+        count = DATA_REGISTERS + 2 if self.controller else DATA_REGISTERS
+        block = self._read(REG_GAS, count, "data")
         status_word = (block[1] << 16) | block[2]
         status = frozenset(code for bit, code in enumerate(STATUS_BITS) if status_word >> bit & 1)
-        floats = [
-            self.client.convert_from_registers(block[i : i + 2], _F32, word_order="big") for i in (3, 5, 7, 9)
-        ]
-        setpoint = None
-        if self.controller:
-            setpoint = float(
-                self.client.convert_from_registers(self._read(REG_SETPOINT, 2, "setpoint"), _F32)
-            )
+        floats = [self._float(block[i : i + 2]) for i in range(3, count, 2)]
+        setpoint = floats[4] if self.controller else None
         return MFCReading(
             unit=str(self.device_id),
             pressure=float(floats[0]),
@@ -155,9 +180,12 @@ class AlicatModbusMFC:
         self._write(
             REG_SETPOINT, self.client.convert_to_registers(float(value), _F32, word_order="big"), "setpoint"
         )
-        back = float(self.client.convert_from_registers(self._read(REG_SETPOINT, 2, "setpoint"), _F32))
+        back = self._float(self._read(REG_SETPOINT_STATISTIC, 2, "setpoint in force"))
         if abs(back - value) > 1e-4 * max(1.0, abs(value)):
             raise AlicatError(f"setpoint not taken: asked {value:g}, unit reports {back:g}", self.name)
+
+    def _float(self, words: list[int]) -> float:
+        return float(self.client.convert_from_registers(words, _F32, word_order="big"))
 
     def set_gas(self, gas: str | int) -> None:
         index = gas_number(gas, self.name)
