@@ -12,6 +12,7 @@ from ctc.clock import ManualClock
 from ctc.config.camera import Camera as CameraConfig
 from instruments.camera import pdc
 from instruments.camera.errors import (
+    CameraError,
     CameraSettingsError,
     CameraStateError,
     CameraTimeoutError,
@@ -40,6 +41,8 @@ class FakePdc:
         self.fail = fail or {}
         self.triggered = False
         self.frames_read: list[int] = []
+        self.memory_shape = (ROWS, COLS)
+        self._transfer: tuple[int, int, int] | None = None  # frame, bits, buffer address in flight
         for name in dir(self):
             if name.startswith("PDC_"):
                 getattr(self.lib, name).side_effect = self._wrap(name, getattr(self, name))
@@ -142,9 +145,25 @@ class FakePdc:
         info = info_ref._obj
         info.m_nStart, info.m_nEnd, info.m_nTrigger, info.m_nRecordedFrames = 0, 9, 0, 10
 
-    def PDC_GetMemImageData(self, dev, child, frame_no, bits, pointer):
-        frame = np.full((ROWS, COLS), 100 + frame_no, dtype=np.uint16 if bits == 16 else np.uint8)
-        ctypes.memmove(pointer, frame.ctypes.data, frame.nbytes)
+    def PDC_GetDeviceCode(self, dev, code_ref):
+        code_ref._obj.value = 0x12
+
+    def PDC_GetVersion(self, dev, child, version_ref):
+        version_ref._obj.value = 210
+
+    def PDC_GetMemResolution(self, dev, child, width_ref, height_ref):
+        height_ref._obj.value, width_ref._obj.value = self.memory_shape
+
+    def PDC_GetMemImageDataStart(self, dev, child, frame_no, bits, pointer):
+        assert self._transfer is None, "a second transfer started before the first one ended"
+        self._transfer = (frame_no, bits, pointer.value)
+
+    def PDC_GetMemImageDataEnd(self, dev, child, bits, pointer):
+        frame_no, start_bits, address = self._transfer
+        assert (bits, pointer.value) == (start_bits, address), "End must name the Start's buffer"
+        self._transfer = None
+        frame = np.full(self.memory_shape, 100 + frame_no, dtype=np.uint16 if bits == 16 else np.uint8)
+        ctypes.memmove(address, frame.ctypes.data, frame.nbytes)
         self.frames_read.append(frame_no)
 
     def calls(self):
@@ -197,6 +216,8 @@ def test_full_recording_call_sequence(mocker):
         "PDC_Init",
         "PDC_DetectDevice",
         "PDC_OpenDevice",
+        "PDC_GetDeviceCode",
+        "PDC_GetVersion",
         "PDC_SetStatus",
         "PDC_GetRecordRateList",
         "PDC_SetRecordRate",
@@ -215,7 +236,10 @@ def test_full_recording_call_sequence(mocker):
         "PDC_TriggerIn",
         "PDC_SetStatus",
         "PDC_GetMemFrameInfo",
-        *["PDC_GetMemImageData"] * 5,
+        "PDC_GetMemResolution",
+        "PDC_GetMemImageDataStart",
+        *["PDC_GetMemImageDataEnd", "PDC_GetMemImageDataStart"] * 4,
+        "PDC_GetMemImageDataEnd",
         "PDC_SetStatus",
         "PDC_CloseDevice",
     ]
@@ -227,8 +251,15 @@ def test_full_recording_call_sequence(mocker):
     assert args["PDC_SetShutterSpeedFps"] == (7, 1, 20000)
     assert args["PDC_SetExternalOutMode"] == (7, 1, pdc.EXT_OUT_EXPOSE_POSI)
     assert args["PDC_SetTriggerMode"] == (7, pdc.TRIGGER_MODES["start"], 0, 0, 0)
-    reads = [a for name, a in fake.calls() if name == "PDC_GetMemImageData"]
+    reads = [a for name, a in fake.calls() if name == "PDC_GetMemImageDataStart"]
     assert [(a[0], a[1], a[2], a[3]) for a in reads] == [(7, 1, k, 16) for k in range(5)]
+    assert fake.frames_read == [0, 1, 2, 3, 4]
+    assert camera.identity() == {
+        "ip": "192.168.0.10",
+        "device_code": 0x12,
+        "version": 210,
+        "verified": {"bit_depth_from_camera": True},
+    }
     set_status = [a[1] for name, a in fake.calls() if name == "PDC_SetStatus"]
     assert set_status == [pdc.STATUS_LIVE, pdc.STATUS_PLAYBACK, pdc.STATUS_LIVE]
 
@@ -359,3 +390,56 @@ def test_ip_conversion_and_library_message():
     else:  # pragma: no cover - Windows without the SDK
         with pytest.raises(PdcUnavailableError, match="cannot load"):
             load_pdc_library("Z:/nowhere/PDCLIB.dll")
+
+
+def test_is_function_error_21_means_not_supported(mocker):
+    """The SA1.1 fails PDC_IsFunction with 21 for the bit-depth function: configure goes on, the bit
+    depth comes from the config and the snapshot says so."""
+    fake = FakePdc(mocker, fail={"PDC_IsFunction": pdc.ERROR_NOT_SUPPORTED})
+    camera = _camera(fake, capabilities={"bit_depths": [8, 12]})
+    camera.connect()
+    camera.configure(SETTINGS)
+    names = [n for n, _ in fake.calls()]
+    assert "PDC_GetMaxBitDepth" not in names and "PDC_SetTriggerMode" in names
+    assert camera.max_bit_depth() == 12
+    assert camera.identity()["verified"] == {"bit_depth_from_camera": False}
+
+
+def test_is_function_other_errors_still_fail(mocker):
+    fake = FakePdc(mocker, fail={"PDC_IsFunction": 113})
+    camera = _camera(fake)
+    camera.connect()
+    with pytest.raises(PdcError, match="PDC_IsFunction failed: PDC error 113"):
+        camera.configure(SETTINGS)
+
+
+def test_memory_resolution_differing_from_the_request_is_refused(mocker):
+    fake = FakePdc(mocker)
+    fake.memory_shape = (ROWS * 2, COLS)  # a larger frame than asked: a request-sized buffer would overflow
+    camera = _camera(fake)
+    camera.connect()
+    camera.configure(SETTINGS)
+    camera.arm()
+    camera.trigger()
+    with pytest.raises(CameraError, match=f"holds {COLS}x{ROWS * 2} frames, not the {COLS}x{ROWS}"):
+        camera.wait_recorded(timeout_s=1.0)
+    with pytest.raises(CameraStateError, match="nothing recorded"):
+        camera.download(lambda frames: None)
+
+
+def test_a_failing_sink_leaves_no_transfer_outstanding(mocker):
+    fake = FakePdc(mocker)
+    camera = _camera(fake)
+    camera.connect()
+    camera.configure(SETTINGS)
+    camera.arm()
+    camera.trigger()
+    camera.wait_recorded(timeout_s=1.0)
+
+    def sink(frames):
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        camera.download(sink, chunk_frames=2)
+    names = [n for n, _ in fake.calls() if n.startswith("PDC_GetMemImageData")]
+    assert names.count("PDC_GetMemImageDataStart") == names.count("PDC_GetMemImageDataEnd") == 3

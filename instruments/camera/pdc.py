@@ -23,6 +23,8 @@ CHILD_NO = 1
 EXIST_BITDEPTH = 35
 """``PDC_IsFunction`` code: the camera answers ``PDC_GetMaxBitDepth``."""
 EXIST_SUPPORTED = 1
+ERROR_NOT_SUPPORTED = 21
+"""``PDC_ERROR_NOT_SUPPORTED``: a ``PDC_IsFunction`` failing with it means 'not supported' (PDCERROR.h)."""
 
 # Status (PDC_GetStatus / PDC_SetStatus)
 STATUS_LIVE = 0x00

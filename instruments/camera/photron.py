@@ -9,8 +9,16 @@ The call sequence follows a production driver tested on an SA1.1 (protocols.md):
    the sync master); the trigger mode last (it may only change in LIVE).
 3. ``PDC_SetRecReady`` -> RECREADY (+ ``PDC_SetEndless`` for centre/end/manual modes) ; the TTL (or
    ``PDC_TriggerIn``) -> REC; ``PDC_GetStatus`` is polled until the recording ends.
-4. ``PDC_SetStatus(PLAYBACK)``; ``PDC_GetMemFrameInfo``; ``PDC_GetMemImageData`` frame by frame into
-   a chunk buffer handed to the sink (readout is far slower than recording).
+4. ``PDC_SetStatus(PLAYBACK)``; ``PDC_GetMemFrameInfo``; ``PDC_GetMemResolution`` (the transfer
+   buffers are sized from what the memory holds, never from the request); a pipelined download as in
+   EPICS ADPhotron: ``PDC_GetMemImageDataStart`` of the next frame is issued as soon as
+   ``PDC_GetMemImageDataEnd`` has delivered the current one, so the camera's transfer of frame k+1
+   overlaps the host's handling of frame k (readout is far slower than recording).
+
+Identity (read when connecting): ``PDC_GetDeviceCode`` and ``PDC_GetVersion``. ``PDC_IsFunction``
+failing with error 21 (``PDC_ERROR_NOT_SUPPORTED``) means the function is not supported, as ADPhotron
+treats it; the sensor's bit depth then comes from the rig config (:attr:`PhotronCamera.verified`
+records which).
 
 Every SDK function returns 1 on success and 0 on failure, with the error code written through its
 last pointer argument: :meth:`PhotronCamera._call` turns every failure into a :class:`PdcError`
@@ -101,6 +109,14 @@ class PhotronCamera:
         self._dev: int | None = None
         self._settings: CameraSettings | None = None
         self._recording: RecordingInfo | None = None
+        self._memory_shape: tuple[int, int] | None = None
+        self.device_code: int | None = None
+        """``PDC_GetDeviceCode`` as the camera answered (e.g. the SA1.1's model code)."""
+        self.version: int | None = None
+        """``PDC_GetVersion`` (child 0) as the camera answered."""
+        self.verified: dict[str, bool] = {}
+        """What the driver checked on the camera itself: ``bit_depth_from_camera`` is False when the
+        camera has no bit-depth function and the config's largest bit depth was taken."""
 
     @classmethod
     def open(cls, config: CameraConfig, *, clock: Clock | None = None) -> PhotronCamera:
@@ -151,7 +167,26 @@ class PhotronCamera:
         device = ctypes.c_uint32(0)
         self._call("PDC_OpenDevice", ctypes.byref(detected.m_DetectInfo[0]), ctypes.byref(device))
         self._dev = int(device.value)
-        log.info("Photron camera opened at %s (device %d)", self._config.ip, self._dev)
+        code, version = ctypes.c_uint32(0), ctypes.c_uint32(0)
+        self._call("PDC_GetDeviceCode", self._dev, ctypes.byref(code))
+        self._call("PDC_GetVersion", self._dev, 0, ctypes.byref(version))
+        self.device_code, self.version = int(code.value), int(version.value)
+        log.info(
+            "Photron camera opened at %s (device %d, code 0x%X, version %d)",
+            self._config.ip,
+            self._dev,
+            self.device_code,
+            self.version,
+        )
+
+    def identity(self) -> dict[str, object]:
+        """The camera as it answered: IP, device code, version, and what was verified on it."""
+        return {
+            "ip": self._config.ip,
+            "device_code": self.device_code,
+            "version": self.version,
+            "verified": dict(self.verified),
+        }
 
     def close(self) -> None:
         """Back to LIVE and ``PDC_CloseDevice``."""
@@ -213,16 +248,30 @@ class PhotronCamera:
 
         The header declares the output as ``char *``, the SDK manual as ``unsigned long *``: a zeroed
         32-bit buffer reads right either way (one byte written on a little-endian machine, or four).
-        Cameras without the function are taken at the rig config's largest bit depth.
+        A camera without the function (``PDC_IsFunction`` answers 'not supported', or fails with
+        error 21, as the SA1.1 does) is taken at the rig config's largest bit depth, and
+        ``verified["bit_depth_from_camera"]`` is False.
         """
-        dev = self.device_no
-        flag = ctypes.c_char(b"\x00")
-        self._call("PDC_IsFunction", dev, pdc.CHILD_NO, pdc.EXIST_BITDEPTH, ctypes.byref(flag))
-        if flag.value[0] != pdc.EXIST_SUPPORTED:
-            return max(self._config.capabilities.bit_depths)
+        if not self.is_function(pdc.EXIST_BITDEPTH):
+            self.verified["bit_depth_from_camera"] = False
+            depth_from_config = max(self._config.capabilities.bit_depths)
+            log.info("camera has no bit-depth function: %d bits from the rig config", depth_from_config)
+            return depth_from_config
         depth = ctypes.c_uint32(0)
-        self._call("PDC_GetMaxBitDepth", dev, pdc.CHILD_NO, ctypes.byref(depth))
+        self._call("PDC_GetMaxBitDepth", self.device_no, pdc.CHILD_NO, ctypes.byref(depth))
+        self.verified["bit_depth_from_camera"] = True
         return int(depth.value) & 0xFF
+
+    def is_function(self, function: int) -> bool:
+        """``PDC_IsFunction``: False when the camera says 'not supported' or fails with error 21."""
+        flag = ctypes.c_char(b"\x00")
+        try:
+            self._call("PDC_IsFunction", self.device_no, pdc.CHILD_NO, function, ctypes.byref(flag))
+        except PdcError as exc:
+            if exc.code == pdc.ERROR_NOT_SUPPORTED:
+                return False
+            raise
+        return flag.value[0] == pdc.EXIST_SUPPORTED
 
     def configure(self, settings: CameraSettings) -> None:
         """Apply ``settings`` in LIVE status, each value checked against the camera's lists first."""
@@ -316,6 +365,15 @@ class PhotronCamera:
             recorded_frames=int(info.m_nRecordedFrames),
         )
         check_recorded(recording, settings)
+        width, height = ctypes.c_uint32(0), ctypes.c_uint32(0)
+        self._call("PDC_GetMemResolution", self.device_no, pdc.CHILD_NO, ctypes.byref(width), ctypes.byref(height))
+        memory_shape = (int(height.value), int(width.value))
+        if memory_shape != (settings.rows, settings.cols):
+            raise CameraError(
+                f"the camera memory holds {width.value}x{height.value} frames, not the "
+                f"{settings.cols}x{settings.rows} configured: nothing downloaded"
+            )
+        self._memory_shape = memory_shape
         self._recording = recording
         return recording
 
@@ -335,27 +393,57 @@ class PhotronCamera:
         return range(first, first + n)
 
     def download(self, sink: FrameSink, chunk_frames: int = 256) -> int:
-        """``PDC_GetMemImageData`` frame by frame into a chunk buffer; each full chunk goes to ``sink``."""
+        """Pipelined readout into chunks of ``chunk_frames`` handed to ``sink`` (uint16).
+
+        Two transfer buffers of the memory's resolution alternate: ``PDC_GetMemImageDataStart`` of
+        frame k+1 is issued right after ``PDC_GetMemImageDataEnd`` of frame k, so the camera transfers
+        while frame k is converted and full chunks go to the sink. An error never leaves a transfer
+        outstanding: the pending one is ended first.
+        """
         settings = self._require_settings()
         frames = self.frames_to_read()
+        if self._memory_shape is None:
+            raise CameraStateError("nothing recorded yet (call wait_recorded first)")
         transfer_bits = 8 if settings.bit_depth == 8 else 16
         dtype = np.uint8 if transfer_bits == 8 else np.uint16
         chunk_frames = max(1, int(chunk_frames))
-        buffer = np.zeros((chunk_frames, settings.rows, settings.cols), dtype=dtype)
+        slots = np.zeros((2, *self._memory_shape), dtype=dtype)
+        dev = self.device_no
+        pending: int | None = None
+
+        def start(k: int) -> None:
+            nonlocal pending
+            slot = slots[k % 2].ctypes.data_as(ctypes.c_void_p)
+            self._call("PDC_GetMemImageDataStart", dev, pdc.CHILD_NO, frames[k], transfer_bits, slot)
+            pending = k
+
+        def end(k: int) -> None:
+            nonlocal pending
+            pending = None
+            slot = slots[k % 2].ctypes.data_as(ctypes.c_void_p)
+            self._call("PDC_GetMemImageDataEnd", dev, pdc.CHILD_NO, transfer_bits, slot)
+
         done = 0
-        for start in range(0, len(frames), chunk_frames):
-            numbers = frames[start : start + chunk_frames]
-            for i, frame_no in enumerate(numbers):
-                self._call(
-                    "PDC_GetMemImageData",
-                    self.device_no,
-                    pdc.CHILD_NO,
-                    frame_no,
-                    transfer_bits,
-                    buffer[i].ctypes.data_as(ctypes.c_void_p),
-                )
-            sink(buffer[: len(numbers)].astype(np.uint16))
-            done += len(numbers)
+        try:
+            if len(frames):
+                start(0)
+            for first in range(0, len(frames), chunk_frames):
+                count = min(chunk_frames, len(frames) - first)
+                chunk = np.empty((count, *self._memory_shape), dtype=np.uint16)
+                for i in range(count):
+                    k = first + i
+                    end(k)
+                    if k + 1 < len(frames):
+                        start(k + 1)
+                    chunk[i] = slots[k % 2]
+                sink(chunk)
+                done += count
+        finally:
+            if pending is not None:
+                try:
+                    end(pending)
+                except PdcError as exc:
+                    log.error("ending the outstanding frame transfer failed: %s", exc)
         log.info("downloaded %d frames", done)
         return done
 
