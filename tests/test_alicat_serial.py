@@ -117,6 +117,44 @@ def test_meter(bus, protocol):
         meter.set_flow_slpm(1.0)
 
 
+def test_meters_and_controllers_told_apart_by_the_driver(bus, protocol):
+    """No controller flag given: the model number of ??M* decides (V10 and 5v12 alike)."""
+    meter = AlicatMFC(protocol, "D")
+    assert meter.controller is False and meter.read().setpoint is None
+    assert meter.identity()["verified"] == {"kind_from": "model M-100SLPM-D"}
+    assert meter.identity()["model"] == "M-100SLPM-D" and meter.identity()["ve"].startswith("D   10v20")
+    legacy = AlicatMFC(protocol, "C")
+    assert legacy.controller is True and legacy.read().setpoint is not None
+    assert legacy.identity()["firmware"] == "5v12"
+
+
+def test_a_configured_kind_contradicting_the_model_is_refused(bus, protocol):
+    with pytest.raises(AlicatRefusedError, match="configured as a controller but the unit is a meter"):
+        AlicatMFC(protocol, "D", controller=True)
+    assert AlicatMFC(protocol, "A", controller=True).identity()["verified"] == {
+        "kind_from": "model MC-500SLPM-D"
+    }
+
+
+@pytest.mark.parametrize(
+    ("model", "controller"),
+    [("MC-500SCCM-D", True), ("MCR-1000SLPM-D", True), ("LC-10CCM-D", True), ("PC-15PSIA-D", True),
+     ("M-100SLPM-D", False), ("MS-50SLPM-D", False), ("MW-10SLPM-D", False), ("unknown", None)],
+)
+def test_controller_from_model(model, controller):
+    from instruments.alicat.frame import controller_from_model
+
+    assert controller_from_model(model) is controller
+
+
+def test_controller_from_frame_only_where_unambiguous():
+    from instruments.alicat.frame import controller_from_frame
+
+    assert controller_from_frame("A +014.62 +021.89 +000.00 +000.00 Air", "A") is False
+    assert controller_from_frame("A +014.62 +021.89 +000.00 +000.00 +010.00 +0001234.5 Air", "A") is True
+    assert controller_from_frame("A +014.62 +021.89 +000.00 +000.00 +010.00 Air", "A") is None
+
+
 def test_gas_select_modern(bus, protocol, model):
     mfc = AlicatMFC(protocol, "A", full_scale_slpm=500.0)
     mfc.set_gas("N2")

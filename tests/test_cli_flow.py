@@ -122,6 +122,22 @@ def test_mfc_read_set_gas(capsys, sim_rig, tmp_path):
         assert code == 0 and json.loads(out)["setpoint"] == 25.0
 
 
+def test_mfc_read_of_a_meter_needs_no_flag(capsys):
+    """`ctc mfc --port P --unit D read` on a meter: the driver tells it from a controller (??M*)."""
+    from ctc.config import load_rig_text
+    from ctc.config.loader import default_sim_rig_path
+
+    meter = '[mfc.meter]\nrole = "air"\nport = "sim://alicat"\nunit_id = "D"\nfull_scale_slpm = 100.0\n'
+    rig = load_rig_text(default_sim_rig_path().read_text() + meter + 'gas = "Air"\ncontroller = false\n')
+    with running_sim_rig(rig, ScaledClock(20.0)) as (live, _):
+        port = live.mfc["meter"].port
+        code, out, err = run(capsys, "mfc", "--port", port, "--unit", "D", "read")
+        assert code == 0, err
+        assert json.loads(out)["setpoint"] is None and json.loads(out)["unit"] == "D"
+        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "D", "--meter", "read")
+        assert code == 0 and json.loads(out)["setpoint"] is None
+
+
 def test_mfc_errors_are_one_line(capsys):
     code, out, err = run(capsys, "mfc", "--port", "/dev/nonexistent-port", "read")
     assert code == 2 and out == "" and len(err.strip().splitlines()) == 1

@@ -113,7 +113,13 @@ def run(args: argparse.Namespace) -> int:
         matched = _match(rig, args) if rig is not None else None
         name, unit = _endpoint(args, matched)
         # a unit the rig does not list has an unknown full scale: the unit itself limits the setpoint
-        mfc = open_mfc(name, unit, timeout_s=args.timeout_s, full_scale_known=matched is not None)
+        mfc = open_mfc(
+            name,
+            unit,
+            timeout_s=args.timeout_s,
+            full_scale_known=matched is not None,
+            kind_known=matched is not None or args.meter,
+        )
         stack.callback(mfc.close)
         if args.mfc_action == "set":
             if rig is not None and unit.role == "fuel":

@@ -17,7 +17,11 @@ from instruments.alicat.errors import (
 )
 from instruments.alicat.frame import (
     DataFrame,
+    controller_from_frame,
+    controller_from_model,
     format_value,
+    layout_has_setpoint,
+    model_number,
     parse_data_frame,
     parse_firmware,
     parse_gas_reply,
@@ -56,6 +60,12 @@ class AlicatMFC:
     firmware (legacy ``S``/``G`` commands, no ``L...`` commands), which is safe on every generation.
     ``units`` come from ``??D*`` where the firmware has it, else from ``units`` given here (the rig
     config) or :data:`DEFAULT_UNITS`.
+
+    Controller or meter: the driver tells them apart itself (:meth:`_detect_kind`), from the model
+    number of ``??M*`` (``MC-...`` controller, ``M-...`` meter), else from the ``??D*`` layout (a
+    setpoint row or not), else from the count of numbers in the data frame where it is unambiguous.
+    ``controller=None`` takes what was found; ``True``/``False`` (the rig config, ``--meter``) is an
+    override, checked against the model number when the unit gives one.
     """
 
     def __init__(
@@ -64,7 +74,7 @@ class AlicatMFC:
         unit_id: str = "A",
         *,
         name: str | None = None,
-        controller: bool = True,
+        controller: bool | None = None,
         firmware: str = "auto",
         full_scale_slpm: float | None = None,
         units: Mapping[str, str] | None = None,
@@ -75,16 +85,22 @@ class AlicatMFC:
         self.protocol = protocol
         self.unit_id = unit_id
         self.name = name or unit_id
-        self.controller = controller
         self.full_scale_slpm = full_scale_slpm
         self._units = dict(DEFAULT_UNITS, **(units or {}))
         self._decimals = 2
         self._release = release
         self._version = (0, 0)  # until known, only commands that are safe on every firmware
-        self.read()  # fails early if the unit is not there; learns the setpoint precision
+        self.ve_reply: str | None = None
+        """The ``VE`` reply as the unit sent it (None when it did not answer or was not asked)."""
+        self.manufacturer_info: list[str] = []
+        """The ``??M*`` lines as the unit sent them (empty when it did not answer)."""
+        self.verified: dict[str, object] = {}
+        """What the unit itself confirmed: ``kind_from`` (model, layout, frame or the caller)."""
+        first_frame = self._query("")[0]  # fails early if the unit is not there
         self._version = self._detect_firmware(firmware)
-        if self._version >= LEGACY_LIMIT:
-            self._read_layout()
+        layout = self._read_layout() if self._version >= LEGACY_LIMIT else None
+        self.controller = self._detect_kind(controller, first_frame, layout)
+        self._frame_from(first_frame, "")  # learns the setpoint precision
 
     # --- identity ---------------------------------------------------------------------------------
     def _detect_firmware(self, firmware: str) -> tuple[int, int]:
@@ -97,16 +113,68 @@ class AlicatMFC:
                 ) from None
         try:
             reply = self._query("VE")[0]
+            self.ve_reply = reply
             return parse_firmware(reply)
         except (AlicatRejectedError, AlicatTimeoutError, ValueError) as exc:
             log.warning("unit %s: firmware unknown (%s); using legacy commands only", self.unit_id, exc)
             return (0, 0)
 
-    def _read_layout(self) -> None:
+    def _read_layout(self) -> list[str] | None:
         try:
-            self._units.update(parse_layout(self._query("??D*", multiline=True)))
+            lines = self._query("??D*", multiline=True)
         except (AlicatRejectedError, AlicatTimeoutError) as exc:
             log.info("unit %s: no data-frame layout (%s); units from the config", self.unit_id, exc)
+            return None
+        self._units.update(parse_layout(lines))
+        return lines
+
+    def _detect_kind(self, given: bool | None, frame: str, layout: list[str] | None) -> bool:
+        """Controller (True) or meter (False): the model number, else the layout, else the frame."""
+        try:
+            self.manufacturer_info = self._query("??M*", multiline=True)
+        except (AlicatRejectedError, AlicatTimeoutError) as exc:
+            log.info("unit %s: no manufacturer info (%s)", self.unit_id, exc)
+        found, source = None, None
+        model = model_number(self.manufacturer_info)
+        if model is not None:
+            found, source = controller_from_model(model), f"model {model}"
+        elif layout is not None:
+            found, source = layout_has_setpoint(layout), "??D* layout"
+        else:
+            found, source = controller_from_frame(frame, self.unit_id), "frame fields"
+        if given is not None:
+            if found is not None and found != given and model is not None:
+                said, unit_is = ("controller", "meter") if given else ("meter", "controller")
+                raise AlicatRefusedError(
+                    f"configured as a {said} but the unit is a {unit_is} ({source}): fix mfc.controller "
+                    "(or drop --meter)",
+                    self.unit_id,
+                    "??M*",
+                )
+            self.verified["kind_from"] = source if found == given and source else "caller"
+            return given
+        if found is None:
+            raise AlicatRefusedError(
+                f"cannot tell a meter from a controller: no ??M* model, no ??D* layout, and the frame "
+                f"{frame!r} fits both; give controller = true|false (or --meter)",
+                self.unit_id,
+            )
+        self.verified["kind_from"] = source
+        log.info("unit %s is a %s (%s)", self.unit_id, "controller" if found else "meter", source)
+        return found
+
+    def identity(self) -> dict[str, object]:
+        """The unit as it answered: ``VE``, ``??M*``, firmware, model, kind and what confirmed it."""
+        return {
+            "unit_id": self.unit_id,
+            "ve": self.ve_reply,
+            "firmware": self.firmware,
+            "manufacturer_info": list(self.manufacturer_info),
+            "model": model_number(self.manufacturer_info),
+            "controller": self.controller,
+            "units": self.units,
+            "verified": dict(self.verified),
+        }
 
     @property
     def firmware(self) -> str:
@@ -120,18 +188,20 @@ class AlicatMFC:
 
     def model(self) -> str:
         """Model number from the manufacturer info (``??M*`` line M04), e.g. ``'MC-50SLPM-D'``."""
-        for line in self._query("??M*", multiline=True):
-            fields = line.split()
-            if len(fields) >= 3 and fields[1] == "M04":
-                return fields[-1]
-        raise AlicatGarbledError("no model number (M04) in the manufacturer info", self.unit_id, "??M*")
+        model = model_number(self._query("??M*", multiline=True))
+        if model is None:
+            raise AlicatGarbledError("no model number (M04) in the manufacturer info", self.unit_id, "??M*")
+        return model
 
     # --- polling ----------------------------------------------------------------------------------
     def read(self) -> MFCReading:
         return self._reading(self._frame(""))
 
     def _frame(self, command: str) -> DataFrame:
-        frame = parse_data_frame(self._query(command)[0], self.unit_id, self.controller, command)
+        return self._frame_from(self._query(command)[0], command)
+
+    def _frame_from(self, text: str, command: str) -> DataFrame:
+        frame = parse_data_frame(text, self.unit_id, self.controller, command)
         if frame.setpoint_decimals is not None:
             self._decimals = frame.setpoint_decimals
         return frame

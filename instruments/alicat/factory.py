@@ -12,11 +12,19 @@ from instruments.mfc import MFC
 
 
 def open_mfc(
-    name: str, unit: MFCUnit, *, timeout_s: float = 0.5, retries: int = 2, full_scale_known: bool = True
+    name: str,
+    unit: MFCUnit,
+    *,
+    timeout_s: float = 0.5,
+    retries: int = 2,
+    full_scale_known: bool = True,
+    kind_known: bool = True,
 ) -> MFC:
     """Connect to the unit ``name`` described by ``unit``; serial units on one port share one bus.
 
-    ``full_scale_known=False`` (a unit not in a rig config) leaves the setpoint limit to the unit.
+    ``full_scale_known=False`` (a unit not in a rig config) leaves the setpoint limit to the unit;
+    ``kind_known=False`` lets a serial unit tell whether it is a meter or a controller (``unit.controller``
+    is then ignored; Modbus units always take it from ``unit``).
     """
     full_scale = unit.full_scale_slpm if full_scale_known else None
     endpoint = unit.port if unit.transport in ("serial", "modbus_rtu") else unit.host
@@ -33,7 +41,7 @@ def open_mfc(
                 AlicatProtocol(transport, timeout_s=timeout_s, retries=retries),
                 unit.unit_id,
                 name=name,
-                controller=unit.controller,
+                controller=unit.controller if kind_known else None,
                 firmware=unit.firmware,
                 full_scale_slpm=full_scale,
                 release=lambda: release(transport),

@@ -5,8 +5,9 @@ A data frame is ``<unit> <pressure> <temperature> <volumetric flow> <mass flow> 
 ``014.70``, ``-00.034``), so the frame is split on whitespace, never cut in fixed columns: the numbers
 are the run of numeric fields after the unit ID, the gas is the first field after them and every
 field after the gas is a status code, collected as a set (the known codes are :data:`STATUS_CODES`,
-unknown ones are kept too). The count of numbers tells whether a totalizer column is present; a meter
-(no setpoint) and a controller are told apart by the caller, who knows which one it talks to.
+unknown ones are kept too). The count of numbers tells whether a totalizer column is present once the
+kind of unit is known; the kind itself comes from :func:`controller_from_model` (``??M*``),
+:func:`layout_has_setpoint` (``??D*``) or, where unambiguous, :func:`controller_from_frame`.
 """
 
 from __future__ import annotations
@@ -153,3 +154,42 @@ def format_value(value: float, decimals: int) -> str:
     if not math.isfinite(value):
         raise ValueError(f"setpoint {value!r} is not a finite number")
     return f"{value:.{decimals}f}"
+
+
+def model_number(manufacturer_info: list[str]) -> str | None:
+    """The model number of a ``??M*`` reply (line ``M04``, e.g. ``A M04 Model Number MC-50SLPM-D``)."""
+    for line in manufacturer_info:
+        fields = line.split()
+        if len(fields) >= 3 and fields[1] == "M04":
+            return fields[-1]
+    return None
+
+
+def controller_from_model(model: str) -> bool | None:
+    """True for a controller, False for a meter, from the model family before the first ``-``.
+
+    Alicat families: ``M``/``MS``/``MW``/``MB``... are meters, ``MC``/``MCR``/``MCS``/``LC``/``PC``/
+    ``BC``... controllers: the second letter of the family is ``C`` on every controller. None when the
+    model has no recognisable family.
+    """
+    family = model.split("-", 1)[0].upper()
+    if not family.isalpha() or "-" not in model:
+        return None
+    return len(family) >= 2 and family[1] == "C"
+
+
+def layout_has_setpoint(layout: list[str]) -> bool:
+    """Whether a ``??D*`` layout lists the setpoint column (only a controller's frame has one)."""
+    return "setpoint" in parse_layout(layout)
+
+
+def controller_from_frame(text: str, unit_id: str) -> bool | None:
+    """The kind from the count of numbers where it is unambiguous: 4 a meter, 6 a controller with a
+    totalizer; 5 fits both (a controller, or a meter with a totalizer): None."""
+    fields = text.split()
+    numbers = 0
+    for token in fields[1:] if fields and fields[0] == unit_id else []:
+        if not is_number(token):
+            break
+        numbers += 1
+    return {4: False, 6: True}.get(numbers)
