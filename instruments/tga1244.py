@@ -22,7 +22,7 @@ import math
 import re
 import threading
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from ctc.config.forcing import Fgen, FgenCommands, FgenLimits
@@ -282,6 +282,33 @@ class TGA1244:
                 self.fgen.limits.unverified_amplitude_vpp,
             )
         return report
+
+    def identity(self) -> dict[str, object]:
+        """What :meth:`connect` found (``*IDN?`` as answered, the verification flags) and the settings
+        this session commanded on each channel."""
+        report = self.report
+        return {
+            "idn": report.identity,
+            "resource": self.fgen.resource,
+            "verified": {
+                "load_and_amplitude_unit": report.verified,
+                "error_register": report.error_register,
+                "ampunit_set": report.ampunit_set,
+            },
+            "load_read_back": list(report.load_read_back),
+            "unit_read_back": list(report.unit_read_back),
+            "channels": {str(ch): asdict(self._settings[ch]) for ch in CHANNELS},
+        }
+
+    def inspect(self) -> dict[str, object]:
+        """Read-only probes, nothing set: ``*IDN?`` and, where ``fgen.commands.readback``, each
+        channel's ``ZLOAD?``, ``AMPUNIT?`` and ``OUTPUT?`` (None where the unit does not answer)."""
+        with self._lock:
+            found: dict[str, object] = {"idn": self._probe("*IDN?")}
+            if self.fgen.commands.readback:
+                for mnemonic in ("ZLOAD", "AMPUNIT", "OUTPUT"):
+                    found[mnemonic.lower()] = [self._probe(f"SETUPCH {ch};{mnemonic}?") for ch in CHANNELS]
+        return found
 
     def _set_amplitude_unit(self) -> bool:
         """``AMPUNIT VPP`` on every channel; False when the unit rejects it (or cannot say)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import sys
 
 import numpy as np
@@ -259,6 +260,7 @@ def test_full_recording_call_sequence(mocker):
         "device_code": 0x12,
         "version": 210,
         "verified": {"bit_depth_from_camera": True},
+        "settings": dataclasses.asdict(SETTINGS),
     }
     set_status = [a[1] for name, a in fake.calls() if name == "PDC_SetStatus"]
     assert set_status == [pdc.STATUS_LIVE, pdc.STATUS_PLAYBACK, pdc.STATUS_LIVE]

@@ -192,6 +192,7 @@ def test_identity_reads_product_and_serial(nidaqmx):
         "device": "Dev2",
         "product_type": "NI 9234",
         "serial_number": "1A2B3C4D",
+        "timing": None,
     }
     nidaqmx.Device.assert_called_once_with("Dev2")
 

@@ -33,6 +33,7 @@ import ctypes
 import logging
 import socket
 import sys
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -186,6 +187,7 @@ class PhotronCamera:
             "device_code": self.device_code,
             "version": self.version,
             "verified": dict(self.verified),
+            "settings": None if self._settings is None else asdict(self._settings),
         }
 
     def close(self) -> None:

@@ -8,6 +8,7 @@ server's errors come back as :class:`SimLinkError` and are raised here as :class
 from __future__ import annotations
 
 import logging
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -66,6 +67,13 @@ class SimulatedCamera:
 
     def status(self) -> str:
         return str(self._call("camera.status")[0]["status"])
+
+    def identity(self) -> dict[str, object]:
+        """The simulated camera has no device code or firmware: it says what it is and its settings."""
+        return {
+            "simulated": True,
+            "settings": None if self._settings is None else asdict(self._settings),
+        }
 
     def device_lists(self) -> DeviceLists:
         lists = self._call("camera.lists")[0]

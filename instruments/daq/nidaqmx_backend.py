@@ -190,14 +190,15 @@ class NidaqmxDaq:
             task.start()
             task.wait_until_done(timeout=10.0 + high_time_s + low_time_s)
 
-    def identity(self) -> dict[str, str]:
-        """The device as NI-DAQmx reports it: product type and serial number (read-only)."""
+    def identity(self) -> dict[str, object]:
+        """The device as NI-DAQmx reports it (product type, serial number; read-only) and its timing."""
         with _translated(self._nidaqmx):
             device = self._nidaqmx.system.Device(self.device)
             return {
                 "device": self.device,
                 "product_type": str(device.product_type),
                 "serial_number": f"{int(device.serial_num):X}",
+                "timing": None if self.timing is None else self.timing.as_attrs(),
             }
 
     def digital_line(self, line: str) -> NidaqmxDigitalLine:

@@ -66,6 +66,10 @@ class SimLinkDaq:
             raise DaqError(f"simulated DAQ at {host}:{port}: cannot connect: {exc}") from exc
         return cls(client, prefix=prefix, owns_client=True)
 
+    def identity(self) -> dict[str, object]:
+        """The simulated DAQ has no product or serial number: it says what it is and its timing."""
+        return {"simulated": True, "timing": None if self.timing is None else self.timing.as_attrs()}
+
     def _method(self, action: str) -> str:
         return f"{self._prefix}.{action}"
 
