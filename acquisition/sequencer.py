@@ -29,6 +29,7 @@ from acquisition.estop import EmergencyStop
 from acquisition.flows import compute_setpoints
 from acquisition.forcing_setting import ForcingSetting, apply_setting, load_setting, save_setting
 from acquisition.hot_tuning import ClosedLoopTuner, Tuner
+from acquisition.instrument_snapshot import write_snapshot
 from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt, OperatorStop
 from acquisition.mfc_log import MfcLog
@@ -287,6 +288,7 @@ class Acquisition:
         ) as writer:
             s.estop.abort_run = writer.abort
             try:
+                write_snapshot(writer, s.devices)
                 record_forcing(writer, *(forcing or (None, "")))
                 if kind == "flat":
                     record_flat_run(s, writer, self._flat_requests(), s.mfc_log)
@@ -340,6 +342,7 @@ class Acquisition:
         ) as writer:
             s.estop.abort_run = writer.abort
             try:
+                write_snapshot(writer, s.devices)
                 setting = self.tuner(s)(target, writer)
             finally:
                 s.estop.abort_run = None

@@ -8,7 +8,9 @@ import h5py
 import pytest
 from sequencer_support import PLAN_TOML, fast_rig, sim_bench, wait_until, write_plan
 
+import ctc
 from acquisition.forcing_setting import ChannelSetting, ForcingSetting, apply_setting, save_setting
+from acquisition.instrument_snapshot import read_snapshot
 from acquisition.plan import load_plan
 from acquisition.pressure_recorder import DaqPressureRecorder, peak_amplitude_pa
 from ctc.errors import CtcError
@@ -75,7 +77,9 @@ def aborted_reason(tmp_path, kind=None):
     for k in before:
         with open_run(layout.run_path(-30.0, k)) as f:
             assert f["camera/frames"].shape[0] > 0
-    return inspect_run(partial_path(layout.run_path(-30.0, aborted[0]))).attrs["abort_reason"]
+    attrs = inspect_run(partial_path(layout.run_path(-30.0, aborted[0]))).attrs
+    assert read_snapshot(attrs)["devices"]["camera"]["identity"]["simulated"] is True  # written at open
+    return attrs["abort_reason"]
 
 
 @pytest.fixture(autouse=True)
@@ -98,6 +102,7 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
             and f["daq/exposure_v"].shape[0] == f["daq/pressure_pa"].shape[0]
         )
         assert f["camera"].attrs["dropped_frames"] == 0
+        snapshot = read_snapshot(f.attrs)
         assert f["camera/timing"].attrs["source"] == "exposure_pulses"
         assert f["forcing"].attrs["enabled"] and f["forcing/amplitude_vpp"].shape == (4,)
         # tuned with the flame lit, to the plan's target (SR 1, 400 Pa)
@@ -106,6 +111,14 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
         assert forcing["converged"] and abs(forcing["spin_ratio"] - 1.0) <= 0.03
         assert f["mfc/fuel"].shape[0] > 0 and f["mfc/fuel"][:, 1].max() > 20.0
     assert inspect_run(layout.tuning_dir / "hot_view_-030.0.h5").status == "complete"
+    devices = snapshot["devices"]
+    assert snapshot["package_version"] == ctc.__version__
+    assert set(devices) >= {"mfc.air1", "mfc.air2", "mfc.fuel", "camera", "daq", "fgen", "solenoid"}
+    air = devices["mfc.air1"]["identity"]
+    assert air["ve"].startswith("A ") and air["model"].startswith("MC-") and air["verified"]["kind_from"]
+    fgen = devices["fgen"]["identity"]
+    assert fgen["idn"] and "load_and_amplitude_unit" in fgen["verified"]
+    assert fgen["channels"]["1"]["freq_hz"] is not None  # the forcing in force when the run opened
     log = layout.log_path.read_text() if layout.log_path.exists() else ""
     assert log == ""  # the campaign log belongs to the CLI; the library logs through logging
 
