@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
+from ctc.cli.rig_live import run_live_check
 from ctc.config import default_sim_rig_path
 from ctc.config.reference import markdown_reference
 
@@ -14,6 +15,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = parser.add_subparsers(dest="rig_action", metavar="ACTION", required=True)
     check = actions.add_parser("check", help="validate a rig file and print a summary as JSON")
     add_rig_options(check)
+    check.add_argument(
+        "--live", action="store_true", help="open every device read-only and print what it answered"
+    )
     check.set_defaults(func=run_check)
     show = actions.add_parser("show", help="print the embedded default simulated rig (a template)")
     show.set_defaults(func=run_show)
@@ -22,6 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_check(args: argparse.Namespace) -> int:
+    if args.live:
+        return run_live_check(args)
     rig = resolve_rig(args)
     print_json(
         {

@@ -197,8 +197,14 @@ class PhotronCamera:
         try:
             self._call("PDC_SetStatus", self._dev, pdc.STATUS_LIVE)
         finally:
-            self._call("PDC_CloseDevice", self._dev)
-            self._dev = None
+            self.disconnect()
+
+    def disconnect(self) -> None:
+        """``PDC_CloseDevice`` alone: the camera's status is left as it is (a read-only session)."""
+        if self._dev is None:
+            return
+        dev, self._dev = self._dev, None
+        self._call("PDC_CloseDevice", dev)
 
     # -- status ----------------------------------------------------------------------------------
     def status(self) -> int:

@@ -150,4 +150,8 @@ class SimulatedCamera:
             if self.status() != "LIVE":
                 self._call("camera.set_status", {"status": "LIVE"})
         finally:
-            self._client.close()
+            self.disconnect()
+
+    def disconnect(self) -> None:
+        """Close the link alone: the camera's status is left as it is (a read-only session)."""
+        self._client.close()
