@@ -97,6 +97,9 @@ def test_inconsistent_header_refused(tmp_path):
     path = write_recording(tmp_path / "c", [_frames(4, 12)], header_overrides={"Color Type": "Color"})
     with pytest.raises(MrawError, match="only monochrome"):
         read_header(path)
+    path = write_recording(tmp_path / "d", [_frames(4, 12)], header_overrides={"Color Type": "Raw"})
+    with pytest.raises(MrawError, match=r"Color Type = 'raw'; only monochrome .*Mono.*Bayer mosaic.*not imported as counts"):
+        read_header(path)
 
 
 def test_values_beyond_effective_depth_refused(tmp_path):

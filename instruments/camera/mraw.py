@@ -191,12 +191,25 @@ def read_header(path: str | Path) -> MrawHeader:
     return header
 
 
+def _colour_refusal(color_type: str) -> str:
+    """Why a non-monochrome recording is refused, and what is supported instead."""
+    supported = "only monochrome recordings (Color Type = Mono) can be imported"
+    if color_type.startswith("raw"):
+        return (
+            f"{supported}. A Raw recording is a colour sensor's unprocessed output: each pixel sits "
+            "behind a red, green or blue filter of a Bayer mosaic, so its counts are not comparable "
+            "with its neighbours' and it is not imported as counts (no demosaicing is done here); "
+            "record with a monochrome camera, or save the recording as monochrome in Photron's software"
+        )
+    return f"{supported}; a colour recording would need a conversion to intensity that is not done here"
+
+
 def _check_header(h: MrawHeader) -> None:
     where = str(h.path)
     if h.file_format != "mraw":
         raise MrawError(f"{where}: File Format = {h.file_format!r}; only MRaw recordings can be imported")
     if not h.color_type.startswith("mono"):
-        raise MrawError(f"{where}: Color Type = {h.color_type!r}; only monochrome recordings can be imported")
+        raise MrawError(f"{where}: Color Type = {h.color_type!r}; {_colour_refusal(h.color_type)}")
     if h.color_bit not in (8, 12, 16):
         raise MrawError(f"{where}: Color Bit = {h.color_bit}; must be 8, 12 or 16")
     if not 1 <= h.effective_bit_depth <= h.color_bit:
