@@ -445,3 +445,31 @@ def test_a_failing_sink_leaves_no_transfer_outstanding(mocker):
         camera.download(sink, chunk_frames=2)
     names = [n for n, _ in fake.calls() if n.startswith("PDC_GetMemImageData")]
     assert names.count("PDC_GetMemImageDataStart") == names.count("PDC_GetMemImageDataEnd") == 3
+
+
+def test_driver_against_the_simulated_pdclib():
+    """The whole sequence against sim/pdc_library (written from the PDC headers, over the simulated
+    camera): error 21 from PDC_IsFunction, memory resolution, pipelined frames bit-exact."""
+    from ctc.clock import ScaledClock
+    from sim.camera_server import SimCamera
+    from sim.pdc_library import ReadoutTiming, SimPdcLibrary
+
+    clock = ScaledClock(50.0)
+    library = SimPdcLibrary(SimCamera(clock, seed=3), ReadoutTiming(latency_s=0.0, link_bytes_per_s=1e12))
+    camera = PhotronCamera(library, CameraConfig(), clock=clock)
+    camera.connect()
+    settings = CameraSettings(
+        frame_rate_hz=10000, shutter_s=1 / 20000, cols=256, rows=256, bit_depth=12, frame_count=7,
+        trigger_mode="manual", trigger_source="software",
+    )
+    camera.configure(settings)
+    camera.arm()
+    camera.trigger()
+    camera.wait_recorded(timeout_s=5.0)
+    chunks = []
+    assert camera.download(chunks.append, chunk_frames=3) == 7
+    frames = np.concatenate(chunks)
+    assert [c.shape[0] for c in chunks] == [3, 3, 1]
+    np.testing.assert_array_equal(frames, np.stack([library.camera.read(k, 1)[0] for k in range(7)]))
+    assert camera.identity()["verified"] == {"bit_depth_from_camera": False}
+    camera.close()
