@@ -1,6 +1,6 @@
 """The Alicat gas table (index -> formula) and the combustion facts the flow maths needs.
 
-Indices are Alicat's standard gas numbers (``../shared/protocols.md``). ``STOICH_O2_PER_FUEL`` is the
+Indices are Alicat's standard gas numbers (``docs/protocols.md``). ``STOICH_O2_PER_FUEL`` is the
 number of O2 molecules per fuel molecule for complete combustion (CxHy: x + y/4).
 """
 

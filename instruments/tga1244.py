@@ -1,6 +1,6 @@
 """Aim-TTI TGA1244 four-channel arbitrary waveform generator, over pyvisa (RS232 or GPIB).
 
-Framing (``../shared/protocols.md``): commands end in LF, several commands on one line are separated
+Framing (``docs/protocols.md``): commands end in LF, several commands on one line are separated
 by ``;``, replies end in CR LF, set commands produce no reply. ``SETUPCH n`` selects the channel later
 commands apply to: this driver sends ``SETUPCH n;...`` at the start of every line, so a stale idea of
 the selection can never send a setting to the wrong channel.

@@ -1,4 +1,4 @@
-"""An Alicat MFC bus emulated on a pseudo-terminal, byte for byte (``../shared/protocols.md``).
+"""An Alicat MFC bus emulated on a pseudo-terminal, byte for byte (``docs/protocols.md``).
 
 Several units share one pty, as they share one RS-485 bus on the rig; each unit answers only to its
 own ID, in its own firmware dialect, from the state of a :class:`sim.rig_model.FlowChannel`. This

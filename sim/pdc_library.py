@@ -34,8 +34,8 @@ TRIGGER_CODES = {"start": 0 << 24, "manual": 4 << 24}
 EXTERNAL_OUT_MODES = (0x01, 0x05, 0x0D)
 """SYNC_POSI, TRIGGER_POSI, EXPOSE_POSI."""
 EXIST_BITDEPTH = 35
-DEVICE_CODE_SA1 = 0x12
-"""The device code this simulated camera reports (``PDC_GetDeviceCode``)."""
+DEVICE_CODE_SA1 = 0x07
+"""``PDC_DEVTYPE_FCAM_SA1`` (PDCDEV.h): the device code this simulated camera reports."""
 VERSION = 100
 """What ``PDC_GetVersion`` reports."""
 

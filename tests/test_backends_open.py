@@ -109,7 +109,7 @@ def _open_camera_photron(live, mocker, **_):
     fake = FakePdc(mocker)
     mocker.patch("instruments.camera.photron.load_pdc_library", return_value=fake.lib)
     camera = open_camera(live.camera.model_copy(update={"backend": "photron"}), clock=ManualClock())
-    assert camera.identity()["device_code"] == 0x12 and camera.device_no == 7
+    assert camera.identity()["device_code"] == 0x07 and camera.device_no == 7
     camera.close()
 
 

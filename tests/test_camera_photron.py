@@ -72,7 +72,7 @@ class FakePdc:
     def PDC_DetectDevice(self, interface, ip_list, count, param, info_ref):
         info = info_ref._obj
         info.m_nDeviceNum = 1
-        info.m_DetectInfo[0].m_nDeviceCode = 0x12
+        info.m_DetectInfo[0].m_nDeviceCode = 0x07  # PDC_DEVTYPE_FCAM_SA1 (PDCDEV.h)
         info.m_DetectInfo[0].m_nTmpDeviceNo = ip_list[0]
         info.m_DetectInfo[0].m_nInterfaceCode = interface
 
@@ -147,7 +147,7 @@ class FakePdc:
         info.m_nStart, info.m_nEnd, info.m_nTrigger, info.m_nRecordedFrames = 0, 9, 0, 10
 
     def PDC_GetDeviceCode(self, dev, code_ref):
-        code_ref._obj.value = 0x12
+        code_ref._obj.value = 0x07
 
     def PDC_GetVersion(self, dev, child, version_ref):
         version_ref._obj.value = 210
@@ -257,7 +257,7 @@ def test_full_recording_call_sequence(mocker):
     assert fake.frames_read == [0, 1, 2, 3, 4]
     assert camera.identity() == {
         "ip": "192.168.0.10",
-        "device_code": 0x12,
+        "device_code": 0x07,
         "version": 210,
         "verified": {"bit_depth_from_camera": True},
         "settings": dataclasses.asdict(SETTINGS),

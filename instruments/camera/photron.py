@@ -1,6 +1,6 @@
 """Photron FASTCAM (SA1.1) backend through the PDC SDK, with ctypes.
 
-The call sequence follows a production driver tested on an SA1.1 (protocols.md):
+The call sequence follows a production driver tested on an SA1.1 (EPICS ADPhotron; ``docs/protocols.md``):
 
 1. ``PDC_Init``; ``PDC_DetectDevice(GigE, [ip], 1, normal)``; ``PDC_OpenDevice``.
 2. In LIVE: record rate, resolution, shutter, each checked against the camera's own list
