@@ -86,26 +86,21 @@ def test_construction_reads_only_the_gas_register(served, mocker):
         mfc.close()
 
 
-def test_a_meter_reads_without_the_setpoint_block(served):
+def test_a_meter_reads_without_the_setpoint_block_and_a_failed_read_names_the_manual(served):
+    """A meter's map ends at 1210: read as a meter it works; read as a controller the refused read
+    names the registers and the manual's edition."""
     _, server = served
-    meter = AlicatModbusMFC.tcp(*server.address, device_id=5, controller=False)
-    try:
-        reading = meter.read()
-        assert reading.setpoint is None and reading.gas == "C2H4"
-    finally:
-        meter.close()
-
-
-def test_a_failed_read_names_the_register_and_the_manual(served):
-    _, server = served
-    meter_as_controller = AlicatModbusMFC.tcp(*server.address, device_id=5, controller=True)
-    try:
-        with pytest.raises(
-            AlicatRejectedError, match=r"registers 1200-1212, Alicat Modbus RTU manual, 2017 edition"
-        ):
-            meter_as_controller.read()
-    finally:
-        meter_as_controller.close()
+    for controller in (False, True):
+        unit = AlicatModbusMFC.tcp(*server.address, device_id=5, controller=controller)
+        try:
+            if controller:
+                with pytest.raises(AlicatRejectedError, match=r"registers 1200-1212, " + MAP_EDITION):
+                    unit.read()
+            else:
+                reading = unit.read()
+                assert reading.setpoint is None and reading.gas == "C2H4"
+        finally:
+            unit.close()
 
 
 def test_valve_hold_and_gas(served, air):

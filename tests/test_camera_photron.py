@@ -193,13 +193,19 @@ def _camera(fake, **config):
     return PhotronCamera(fake.lib, CameraConfig(**config), clock=ManualClock())
 
 
-def test_full_recording_call_sequence(mocker):
-    fake = FakePdc(mocker)
-    camera = _camera(fake, ip="192.168.0.10")
+def _triggered(fake, **config):
+    """A camera connected, configured with SETTINGS, armed and triggered (the recording runs)."""
+    camera = _camera(fake, **config)
     camera.connect()
     camera.configure(SETTINGS)
     camera.arm()
     camera.trigger()
+    return camera
+
+
+def test_full_recording_call_sequence(mocker):
+    fake = FakePdc(mocker)
+    camera = _triggered(fake, ip="192.168.0.10")
     info = camera.wait_recorded(timeout_s=1.0)
     chunks = []
     n = camera.download(chunks.append, chunk_frames=2)
@@ -418,11 +424,7 @@ def test_is_function_other_errors_still_fail(mocker):
 def test_memory_resolution_differing_from_the_request_is_refused(mocker):
     fake = FakePdc(mocker)
     fake.memory_shape = (ROWS * 2, COLS)  # a larger frame than asked: a request-sized buffer would overflow
-    camera = _camera(fake)
-    camera.connect()
-    camera.configure(SETTINGS)
-    camera.arm()
-    camera.trigger()
+    camera = _triggered(fake)
     with pytest.raises(CameraError, match=f"holds {COLS}x{ROWS * 2} frames, not the {COLS}x{ROWS}"):
         camera.wait_recorded(timeout_s=1.0)
     with pytest.raises(CameraStateError, match="nothing recorded"):
@@ -431,11 +433,7 @@ def test_memory_resolution_differing_from_the_request_is_refused(mocker):
 
 def test_a_failing_sink_leaves_no_transfer_outstanding(mocker):
     fake = FakePdc(mocker)
-    camera = _camera(fake)
-    camera.connect()
-    camera.configure(SETTINGS)
-    camera.arm()
-    camera.trigger()
+    camera = _triggered(fake)
     camera.wait_recorded(timeout_s=1.0)
 
     def sink(frames):
