@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Mapping
 from typing import Any
 
 import ctc
@@ -41,9 +42,20 @@ def device_identity(device: Any) -> dict[str, Any]:
     return entry
 
 
-def take_snapshot(devices: RigDevices) -> dict[str, Any]:
-    """Every device of ``devices`` by its role (``mfc.<name>``, ``camera``, ``daq``, ``fgen``,
-    ``solenoid``), with the package version and the time taken."""
+def take_snapshot(devices: RigDevices | Mapping[str, Any]) -> dict[str, Any]:
+    """Every device by its role, with the package version and the time taken.
+
+    ``devices`` is a whole :class:`RigDevices` (roles ``mfc.<name>``, ``camera``, ``daq``, ``fgen``,
+    ``solenoid``) or, for a run made with only some devices (``ctc tune``), a mapping role -> device.
+    """
+    if isinstance(devices, RigDevices):
+        found = _rig_devices(devices)
+    else:
+        found = {role: device_identity(device) for role, device in devices.items()}
+    return {"package_version": ctc.__version__, "taken_utc": utc_now(), "devices": found}
+
+
+def _rig_devices(devices: RigDevices) -> dict[str, Any]:
     found: dict[str, Any] = {f"mfc.{name}": device_identity(mfc) for name, mfc in devices.mfcs.items()}
     for role, device in (("camera", devices.camera), ("daq", devices.daq), ("fgen", devices.forcing)):
         if device is not None:
@@ -53,10 +65,10 @@ def take_snapshot(devices: RigDevices) -> dict[str, Any]:
         "driver": type(getattr(line, "target", line)).__qualname__,
         "identity": {"line": getattr(line, "name", None)},
     }
-    return {"package_version": ctc.__version__, "taken_utc": utc_now(), "devices": found}
+    return found
 
 
-def write_snapshot(writer: RunWriter, devices: RigDevices) -> dict[str, Any]:
+def write_snapshot(writer: RunWriter, devices: RigDevices | Mapping[str, Any]) -> dict[str, Any]:
     """Store the snapshot of ``devices`` in ``writer``'s run file; returns it."""
     snapshot = take_snapshot(devices)
     writer.set_attrs("/", **{SNAPSHOT_ATTR: json.dumps(snapshot, default=str, sort_keys=True)})

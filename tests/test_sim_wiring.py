@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from acquisition.instrument_snapshot import read_snapshot
 from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.protocols import ForcingOutput, PressureRecorder
 from ctc.cli.main import main
@@ -65,6 +66,9 @@ def test_tune_forcing_sim_over_the_wire_converges_and_writes_files(tmp_path, cap
         assert f.attrs["kind"] == "tuning"
         assert len(f["forcing/steps/spin_ratio"]) == report["iterations"]
         assert bool(f["forcing"].attrs["converged"])
+        snapshot = read_snapshot(f.attrs)
+    assert snapshot["devices"]["fgen"]["identity"]["verified"]["load_and_amplitude_unit"] is True
+    assert snapshot["devices"]["daq"]["identity"]["simulated"] is True
     setting = Path(report["setting_file"])
     assert setting.exists() and "cold" in setting.read_text()
 

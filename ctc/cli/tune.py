@@ -27,6 +27,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from acquisition.forcing_setting import ForcingSetting, save_setting
+from acquisition.instrument_snapshot import write_snapshot
 from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
@@ -146,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
             run_toml=run_toml + "\n",
             overwrite=args.overwrite,
         ) as writer:
+            write_snapshot(writer, {"fgen": output, "daq": recorder.daq})
             result = tune_forcing(
                 output, recorder, drive_groups(rig.speakers), target, clock, options, TuningRunLog(writer)
             )

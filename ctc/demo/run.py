@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from acquisition.campaign_log import campaign_log
+from acquisition.instrument_snapshot import write_snapshot
 from acquisition.plan import CampaignPlan
 from acquisition.sequencer import Acquisition
 from acquisition.tuning import TuningOptions, TuningResult, TuningTarget, drive_groups, tune_forcing
@@ -151,6 +152,7 @@ def _tune_cold(live: RigConfig, clock, layout: CampaignLayout, preset: DemoPrese
     with forcing_devices(live) as (output, recorder):
         options = TuningOptions(max_amplitude_vpp=min(live.fgen.limits.max_amplitude_vpp, output.amplitude_limit_vpp))
         with RunWriter(layout.tuning_dir / "cold.h5", "tuning", rig_toml=rig_toml, overwrite=True) as writer:
+            write_snapshot(writer, {"fgen": output, "daq": recorder.daq})
             result = tune_forcing(output, recorder, drive_groups(live.speakers), target, clock, options,
                                   TuningRunLog(writer))  # fmt: skip
         output.outputs_off()
