@@ -65,7 +65,7 @@ class AlicatMFC:
     number of ``??M*`` (``MC-...`` controller, ``M-...`` meter), else from the ``??D*`` layout (a
     setpoint row or not), else from the count of numbers in the data frame where it is unambiguous.
     ``controller=None`` takes what was found; ``True``/``False`` (the rig config, ``--meter``) is an
-    override, checked against the model number when the unit gives one.
+    override, refused when what the unit says contradicts it.
     """
 
     def __init__(
@@ -134,24 +134,26 @@ class AlicatMFC:
             self.manufacturer_info = self._query("??M*", multiline=True)
         except (AlicatRejectedError, AlicatTimeoutError) as exc:
             log.info("unit %s: no manufacturer info (%s)", self.unit_id, exc)
-        found, source = None, None
         model = model_number(self.manufacturer_info)
-        if model is not None:
-            found, source = controller_from_model(model), f"model {model}"
-        elif layout is not None:
-            found, source = layout_has_setpoint(layout), "??D* layout"
-        else:
-            found, source = controller_from_frame(frame, self.unit_id), "frame fields"
+        found: bool | None = None
+        source = "nothing the unit said"
+        for answer, said_by in (
+            (controller_from_model(model) if model is not None else None, f"model {model}"),
+            (layout_has_setpoint(layout) if layout is not None else None, "??D* layout"),
+            (controller_from_frame(frame, self.unit_id), "frame fields"),
+        ):
+            if answer is not None:
+                found, source = answer, said_by
+                break
         if given is not None:
-            if found is not None and found != given and model is not None:
+            if found is not None and found != given:
                 said, unit_is = ("controller", "meter") if given else ("meter", "controller")
                 raise AlicatRefusedError(
                     f"configured as a {said} but the unit is a {unit_is} ({source}): fix mfc.controller "
-                    "(or drop --meter)",
+                    "(or --meter)",
                     self.unit_id,
-                    "??M*",
                 )
-            self.verified["kind_from"] = source if found == given and source else "caller"
+            self.verified["kind_from"] = source if found == given else "caller"
             return given
         if found is None:
             raise AlicatRefusedError(
