@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from reconstruction.abel_phantom import (
+    FORWARD_CHECK_TOLERANCE,
+    CrossSection,
     cross_section,
     forward_check,
     grey,
@@ -35,10 +39,53 @@ def test_threshold_and_axis_zero(section):
 
 
 def test_forward_projection_reproduces_the_image(section):
-    assert forward_check(section) < 0.12
+    assert forward_check(section) < FORWARD_CHECK_TOLERANCE  # the three-point inversion passes
+    for error in (1.01, 0.99):  # and the same inversion 1 % off does not
+        assert forward_check(replace(section, inverse=error * section.inverse)) > FORWARD_CHECK_TOLERANCE
+
+
+def _ring_section(scale: float = 1.0, radius_stretch: float = 1.0) -> CrossSection:
+    """A known ring profile f(r, y) and its side image by direct integration along the line of sight."""
+    r = np.arange(81) / 10.0
+    y = np.linspace(0.0, 4.0, 5)
+    ring_mm = 3.0 + 0.5 * y[:, None]
+
+    def profile(radius):
+        return np.exp(-(((radius - ring_mm) / 0.7) ** 2)) * (1.0 + 0.2 * y[:, None])
+
+    z = np.linspace(-8.0, 8.0, 32001)
+    rr = np.hypot(r[:, None], z[None, :])  # (x, z)
+    image = np.stack([np.trapezoid(np.where(rr <= 8.0, np.exp(-(((rr - ring_mm[k]) / 0.7) ** 2)), 0.0), z, axis=1)
+                      * (1.0 + 0.2 * y[k]) for k in range(y.size)])  # fmt: skip
+    inverse = scale * profile(r[None, :] * radius_stretch)
+    return CrossSection(inverse, r, y, image, inverse)
+
+
+def test_forward_check_passes_an_exact_inversion_and_flags_a_one_percent_error():
+    assert forward_check(_ring_section()) < 0.3 * FORWARD_CHECK_TOLERANCE  # linear in r between radii: 0.1 %
+    assert forward_check(_ring_section(scale=1.01)) > FORWARD_CHECK_TOLERANCE
+    assert forward_check(_ring_section(scale=0.99)) > FORWARD_CHECK_TOLERANCE
+    assert forward_check(_ring_section(radius_stretch=1.01)) > FORWARD_CHECK_TOLERANCE
+
+
+def test_forward_check_has_no_mask_edge(section):
+    """No pixel enters or leaves the comparison as the image changes: the check moves by at most the
+    size of the change (a masked comparison jumps when pixels cross its threshold)."""
+    base = forward_check(section)
+    norm = np.linalg.norm(section.half_image)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        delta = 1e-3 * section.half_image.max() * rng.standard_normal(section.half_image.shape)
+        moved = forward_check(replace(section, half_image=section.half_image + delta))
+        assert abs(moved - base) <= 1.05 * np.linalg.norm(delta) / norm
+
+
+def test_symmetrised_half_keeps_every_radius():
+    for cols in (81, 141, 161, 231):  # centroids that land just below a whole column included
+        image, _ = synthetic_side_image((100, cols))
+        assert symmetrised_half(image - image.min()).shape == (100, (cols + 1) // 2)
     image, base_row = synthetic_side_image()
-    raw = cross_section(image, px_per_mm=10.0, base_row=base_row, threshold=0.0, axis_zero_mm=0.0)
-    assert forward_check(raw) < 0.07
+    assert cross_section(image, px_per_mm=10.0, base_row=base_row).r_mm.size == (image.shape[1] + 1) // 2
 
 
 def test_sweep_is_axisymmetric_and_interpolates_linearly(section):

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reconstruction.abel_phantom import abel_phantom, forward_check, render_check, synthetic_side_image
+from reconstruction.abel_phantom import (
+    FORWARD_CHECK_TOLERANCE,
+    abel_phantom,
+    forward_check,
+    render_check,
+    synthetic_side_image,
+)
 from reconstruction.errors import ReconstructionError
 from reconstruction.grid import Grid
 from reconstruction.phantoms import ConicalSheetPhantom
@@ -111,7 +117,7 @@ def test_abel_phantom_on_a_grid_is_axisymmetric_thresholded_and_placed(abel):
 
 def test_abel_phantom_forward_projections_match_the_side_image(abel):
     image, base_row, volume, section = abel
-    assert forward_check(section) < 0.08  # PyAbel's forward (Hansen-Law) transform
+    assert forward_check(section) < FORWARD_CHECK_TOLERANCE  # exact forward Abel transform (0.0038)
     assert render_check(volume, GRID, image, px_per_mm=10.0, base_row=base_row, base_y_mm=-6.0) < 0.08  # ours
     # and the check can fail: a flame placed 1 mm too high does not match
     high, _ = abel_phantom(GRID, image, px_per_mm=10.0, base_row=base_row, base_y_mm=-5.0)
