@@ -5,6 +5,8 @@ import pytest
 from recon_setup import arc_cameras
 
 from reconstruction import Grid, Projector
+from reconstruction.pinhole import PinholeCamera
+from sim.line_integral import line_integrals, lines_of_sight, subpixel_uv
 from sim.render import render
 
 GRID = Grid((-1, 1), (-1, 1), (-1, 1), voxels_per_mm=8)
@@ -21,12 +23,29 @@ class ShiftedCamera:
         return self.base.project(points_mm) + np.array([3.3, -1.7])
 
 
-def test_total_intensity_is_kept_for_a_volume_inside_the_view():
+def test_total_intensity_is_kept_for_a_volume_at_the_grid_centre():
     x, y, z = GRID.centres_mm()
     vol = np.exp(-(x**2 + y**2 + z**2) / 0.2).astype(np.float32)
     vol[vol < 0.05] = 0
     for img in render(vol, GRID, arc_cameras(3, image_shape=(100, 100))):
-        assert img.sum() == pytest.approx(vol.sum(), rel=1e-4)
+        assert img.sum() == pytest.approx(vol.sum(), rel=1.5e-3)
+
+
+def test_a_blob_total_falls_with_the_square_of_the_magnification():
+    """Line-integral photometry: a blob nearer the camera leaves more light in the image, by the square of
+    its magnification relative to the grid centre (a voxel model deposits the same total at any depth)."""
+    grid = Grid((-1, 1), (-1, 1), (-1.5, 1.5), voxels_per_mm=8)
+    camera = PinholeCamera.look_at((0.0, 0.0, 40.0), (0.0, 0.0, 0.0), focal_length_mm=1.0,
+                                   pixel_pitch_mm=0.0025, image_shape=(80, 80), principal_point_px=(40, 40))
+    x, y, z = grid.centres_mm()
+    totals = []
+    for z0 in (-0.7, 0.0, 0.7):
+        vol = np.exp(-(x**2 + y**2 + (z - z0) ** 2) / 0.2).astype(np.float32)
+        expected = float((vol * (40.0 / (40.0 - z)) ** 2).sum())  # grid centre at z = 0, depth 40 mm
+        total = float(render(vol, grid, [camera])[0].sum())
+        assert total == pytest.approx(expected, rel=1.5e-3)
+        totals.append(total)
+    assert totals[2] / totals[0] == pytest.approx((40.7 / 39.3) ** 2, rel=2e-3)  # 7.2 % more, nearer
 
 
 def test_a_voxel_renders_where_the_camera_projects_it_with_the_gaussian_spread():
@@ -70,3 +89,25 @@ def test_noise_is_gaussian_with_the_asked_fraction_of_the_maximum():
 def test_bad_render_options():
     with pytest.raises(ValueError, match="sigma_px"):
         render(GRID.zeros(), GRID, arc_cameras(1), sigma_px=0)
+
+
+def test_pixels_are_the_closed_form_line_integrals_of_a_gaussian_blob():
+    """Each pixel is the mean over its sub-pixel rays of the blob's line integral, sigma sqrt(2 pi)
+    exp(-d^2 / 2 sigma^2) at the ray's distance d from the centre, at any depth of the grid. The field is
+    the trilinear interpolant of the blob's samples: 16 voxels/mm keep its own error (h^2 / 8 sigma^2 per
+    axis, 0.6 % of the peak) under the 1 % asked (at 8 voxels/mm it is 2.6 %)."""
+    grid = Grid((-1.6, 1.6), (-1.6, 1.6), (-3.5, 3.5), voxels_per_mm=16)
+    camera = PinholeCamera.look_at((0.0, 0.0, 40.0), (0.0, 0.0, 0.0), focal_length_mm=1.0,
+                                   pixel_pitch_mm=0.0025, image_shape=(60, 60), principal_point_px=(30, 30))
+    sigma = 0.4
+    x, y, z = grid.centres_mm()
+    uv = subpixel_uv(camera.image_shape, 2)
+    rays = lines_of_sight(camera, uv, np.zeros(3), 5.0)
+    for centre in ((0.0, 0.0, -1.5), (0.3, -0.2, 0.0), (0.0, 0.4, 1.5)):
+        c = np.asarray(centre)
+        vol = np.exp(-((x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2) / (2 * sigma**2)).astype(np.float32)
+        image = line_integrals(vol[None], grid, camera)[0, 0]
+        w = c - rays.origin
+        d2 = np.sum(w * w, axis=1) - np.sum(w * rays.direction, axis=1) ** 2
+        exact = (sigma * np.sqrt(2 * np.pi) * np.exp(-d2 / (2 * sigma**2))).reshape(60, 60, 4).mean(axis=2)
+        assert np.abs(image - exact).max() < 0.01 * exact.max()
