@@ -5,11 +5,11 @@
   the enclosure (``RefractedCamera``; 310 nm for OH*, 550 nm for the visible-light calibration),
   tabulated over a box for speed.
 - :func:`render_basis`: images of the five basis fields of :class:`sim.flame.VFlame` through that
-  camera. Each voxel is resampled (trilinear, ``supersample`` per axis), projected once, and spread
-  with the renderer's pixel-integrated Gaussian (``sim.render``, ``sigma_px``); the depth-dependent lens
-  blur (``RefractedCamera.blur_diameter_px``, a disc of diameter c taken as a Gaussian of sigma c / 4)
-  is applied by sorting the voxels into blur classes of ``blur_step_px`` and blurring each class's
-  image. An optional reflection: the flame mirrored in a plane behind it (``reflection_plane_z_mm``,
+  camera: the line integrals of the continuous fields along the camera's own rays through the glass
+  (:mod:`sim.line_integral`, ``supersample^2`` rays per pixel), blurred by the point spread function
+  (``sigma_px``) and by the depth-dependent lens blur (the thin lens's blur circle of diameter c at each
+  sample's optical distance, taken as a Gaussian of sigma c / 4), applied by sorting the samples into
+  blur classes of ``blur_step_px`` and blurring each class's image. An optional reflection: the flame mirrored in a plane behind it (``reflection_plane_z_mm``,
   default the inner tube's surface behind the burner, 20 mm behind its axis) with a fraction
   ``reflection_fraction`` of its emission: the self-reflection the thesis saw as an artifact (5.4.3).
 - :class:`FlameFrames`: the SimRig frame source ``frames(times_s, (rows, cols))``. Per view angle and
@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
@@ -38,9 +38,17 @@ from reconstruction.calibration.plate import PLATES, DualPlanePlate, PlatePlacem
 from reconstruction.grid import Grid
 from sim.flame import N_BASIS, FlameAcoustics, VFlame
 from sim.frame_sources import IntensifierNoise
+from sim.line_integral import (
+    auto_supersample,
+    depth_classes,
+    grid_centre_mm,
+    line_integrals,
+    lines_of_sight,
+    pixel_area_mm2,
+    subpixel_uv,
+)
 from sim.optics import Enclosure, RefractedCamera, TabulatedCamera, ThinLens, hinge_pinhole
 from sim.plate import render_plate, uneven_illumination
-from sim.render import _gaussian_table, _splat
 
 FLAME_BOX_MM = ((-22.0, 22.0), (0.0, 46.0), (-22.0, 22.0))
 """Where the simulated flame is rendered from (covers the V-flame and the reconstruction volume)."""
@@ -128,38 +136,13 @@ class InViewCamera:
         return out
 
 
-def _active_samples(basis: np.ndarray, grid: Grid, supersample: int):
-    """Sub-voxel points (N, 3), their values per basis field (5, N) and their voxel's index (N,)."""
-    active = scipy.ndimage.binary_dilation(basis[0] != 0, structure=np.ones((3, 3, 3), bool))
-    idx = np.argwhere(active)
-    offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
-    sub = np.stack(np.meshgrid(offsets, offsets, offsets, indexing="ij"), axis=-1).reshape(-1, 3)
-    coords = (idx[:, None, :] + sub[None, :, :]).reshape(-1, 3)
-    values = np.stack(
-        [scipy.ndimage.map_coordinates(b, coords.T, order=1, mode="nearest") for b in basis]
-    )
-    keep = values[0] > 0
-    points = np.asarray(grid.origin_mm) + (coords[keep] + 0.5) * grid.spacing_mm
-    scale = grid.spacing_mm**3 / supersample**3  # emission per sample, in field x mm^3
-    voxel = np.repeat(np.arange(len(idx)), len(sub))[keep]
-    return points, values[:, keep] * scale, idx, voxel
-
-
-def _px_per_mm(camera, grid: Grid) -> float:
-    """Magnification of ``camera`` at the grid centre (largest of X, Y, Z), px per mm."""
-    centre = np.asarray(grid.origin_mm) + 0.5 * np.asarray(grid.shape) * grid.spacing_mm
-    points = np.vstack([centre, centre + np.eye(3)])
-    uv = camera.project(points)
-    return float(np.max(np.linalg.norm(uv[1:] - uv[0], axis=1)))
-
-
 def render_basis(
     basis: np.ndarray,
     grid: Grid,
     camera,
     *,
     sigma_px: float = 0.5,
-    supersample: int = 1,
+    supersample: int | None = None,
     depth_blur: bool = True,
     blur_step_px: float = 0.5,
     reflection_fraction: float = 0.0,
@@ -167,45 +150,39 @@ def render_basis(
 ) -> np.ndarray:
     """Images ``(5, rows, cols)`` float32 of the basis fields (emission x mm^3 per pixel).
 
-    ``camera`` needs ``project`` and, with ``depth_blur``, ``blur_diameter_px`` (a ``RefractedCamera`` or
-    its tabulated form). Samples lie ``h`` = voxel / ``supersample`` apart (several pixels on a coarse
-    grid), so each is spread by ``sigma_px`` and then, with the depth blur, by a Gaussian of at least
-    ``h / 2`` (in pixels): a coarse grid renders smooth, at the price of that much extra blur.
+    Rays marched through the continuous basis fields (:func:`sim.line_integral.line_integrals`, the
+    camera's own rays through the glass, ``supersample^2`` per pixel, by default
+    :func:`sim.line_integral.auto_supersample`), scaled by the object-space area
+    of a pixel at the grid centre. With ``depth_blur`` (a ``RefractedCamera`` or its tabulated form) each
+    sample is sorted by the lens's blur at its optical distance into classes of ``blur_step_px`` of
+    sigma, and each class's image is blurred by ``hypot(sigma_px, class sigma)``; otherwise all by
+    ``sigma_px``. The reflection is the same rays mirrored in ``z = reflection_plane_z_mm`` (the mirror
+    image of the field seen along them), with the blur of where the light really comes from.
     """
-    points, values, voxel_idx, voxel_of = _active_samples(np.asarray(basis, np.float32), grid, supersample)
-    centres = np.asarray(grid.origin_mm) + (voxel_idx + 0.5) * grid.spacing_mm
-    if reflection_fraction > 0:
-        mirror = np.array([1.0, 1.0, -1.0])
-        shift = np.array([0.0, 0.0, 2 * reflection_plane_z_mm])
-        n_vox = len(centres)
-        points = np.vstack([points, points * mirror + shift])
-        values = np.hstack([values, reflection_fraction * values])
-        centres = np.vstack([centres, centres * mirror + shift])
-        voxel_of = np.concatenate([voxel_of, voxel_of + n_vox])
+    fields = np.asarray(basis, np.float32)
     rows, cols = camera.image_shape
-    uv = np.ascontiguousarray(camera.project(points), dtype=np.float64)
-    spacing_sigma = 0.5 * _px_per_mm(camera, grid) * grid.spacing_mm / supersample
-    lens_sigma = np.zeros(len(centres))
-    if depth_blur:
-        lens_sigma = np.nan_to_num(camera.blur_diameter_px(centres), nan=0.0) / 4.0
-    voxel_class = np.rint(np.hypot(lens_sigma, spacing_sigma) / blur_step_px).astype(np.int64)
-    sample_class = voxel_class[voxel_of]
-    radius = int(math.ceil(3.0 * sigma_px))
-    table = _gaussian_table(float(sigma_px), radius)
-    threads = numba.get_num_threads()
+    centre = grid_centre_mm(grid)
+    half_depth = 0.5 * float(np.linalg.norm(np.asarray(grid.shape) * grid.spacing_mm)) + 1.0
+    supersample = supersample or auto_supersample(camera, grid)
+    rays = lines_of_sight(camera, subpixel_uv((rows, cols), supersample), centre, half_depth)
+    mirror, shift = np.array([1.0, 1.0, -1.0]), np.array([0.0, 0.0, 2 * reflection_plane_z_mm])
+    corners = grid.corners_mm()
+    if reflection_fraction > 0:
+        corners = np.vstack([corners, corners * mirror + shift])
+    classes = depth_classes(camera, corners, blur_step_px) if depth_blur else None
+    layers = line_integrals(fields, grid, camera, supersample=supersample, rays=rays, classes=classes)
+    if reflection_fraction > 0:
+        mirrored = replace(rays, origin=rays.origin * mirror + shift, direction=rays.direction * mirror)
+        seen = line_integrals(fields, grid, camera, supersample=supersample, rays=mirrored, classes=classes)
+        layers = layers + reflection_fraction * seen
     images = np.zeros((N_BASIS, rows, cols), np.float64)
-    for k in np.unique(sample_class):
-        pick = np.flatnonzero(sample_class == k)
-        uv_k = np.ascontiguousarray(uv[pick])
-        blur_sigma = k * blur_step_px
+    for k in range(layers.shape[0]):
+        if not layers[k].any():
+            continue
+        sigma = math.hypot(sigma_px, classes.sigma_px[k]) if classes is not None else sigma_px
         for b in range(N_BASIS):
-            acc = np.zeros((threads, rows, cols), np.float64)
-            _splat(uv_k, np.ascontiguousarray(values[b, pick], dtype=np.float64), table, radius, acc)
-            layer = acc.sum(axis=0)
-            if blur_sigma > 0:
-                layer = scipy.ndimage.gaussian_filter(layer, blur_sigma, mode="constant")
-            images[b] += layer
-    return images.astype(np.float32)
+            images[b] += scipy.ndimage.gaussian_filter(layers[k, b], sigma, mode="constant")
+    return (images * pixel_area_mm2(camera, centre)).astype(np.float32)
 
 
 @numba.njit(cache=True, parallel=True)

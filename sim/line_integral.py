@@ -11,8 +11,8 @@ The simulator's independent forward model (it shares nothing with the reconstruc
   air) is straight; for any other model (``project`` only), the straight line through the two points
   where ``project`` reaches the pixel on two planes either side of the grid (Newton iteration);
 - **the integral** of the field along each ray, by the midpoint rule with steps of at most
-  ``step_mm`` (default a third of a voxel) over the part of the ray inside the field's support; blocks of
-  4 x 4 x 4 voxels that hold no emission are skipped;
+  ``step_mm`` (default half a voxel) over the part of the ray inside the field's support; blocks of
+  2 x 2 x 2 voxels that hold no emission are skipped;
 - **photometry**: a pixel records the radiance along its line of sight (the line integral, field x mm)
   times its solid angle, so a point's total in the image falls with the square of the magnification at
   its depth, as with a real lens (the reconstruction's voxel model deposits the same total at every
@@ -37,10 +37,8 @@ from reconstruction.grid import Grid
 from reconstruction.pinhole import PinholeCamera
 from sim.optics import RefractedCamera, trace
 
-BLOCK_VOXELS = 4
+BLOCK_VOXELS = 2
 """Edge of the blocks of voxels whose emptiness lets a ray skip its samples there."""
-DEPTH_SPAN_MM = 250.0
-"""How far beyond a ray's start the blur classes are tabulated (the flame and its reflection)."""
 NEWTON_ITERATIONS = 20
 NEWTON_TOLERANCE_PX = 1e-7
 
@@ -145,6 +143,13 @@ def pixel_area_mm2(camera, point_mm: np.ndarray, half_depth_mm: float = 10.0) ->
     return 1.0 / abs(float(np.linalg.det(np.stack(cols, axis=1))))
 
 
+def auto_supersample(camera, grid: Grid) -> int:
+    """Sub-pixel rays per pixel axis so that neighbouring rays are at most half a voxel apart at the
+    grid centre (pixels smaller than that need one ray: the field is linear within a voxel)."""
+    pixel_mm = math.sqrt(pixel_area_mm2(camera, grid_centre_mm(grid)))
+    return max(1, math.ceil(2.0 * pixel_mm / grid.spacing_mm))
+
+
 def subpixel_uv(image_shape: tuple[int, int], supersample: int) -> np.ndarray:
     """``(rows * cols * s^2, 2)`` sub-pixel sample points, the ``s^2`` of each pixel together."""
     rows, cols = image_shape
@@ -178,8 +183,9 @@ def _march(q0, dq, t_min, step_mm, n_sub, lo, hi, fields, blocks, block, depth0,
            depth_lo, inv_depth_step, out):  # pragma: no cover - compiled
     """out[class, field, pixel] += the line integrals (field x mm) of the pixel's rays, / n_sub.
 
-    Rays ``q0 + t dq`` in voxel coordinates (voxel centres at integers, ``dq`` per mm of path)."""
-    n_fields, nx, ny, nz = fields.shape
+    Rays ``q0 + t dq`` in voxel coordinates (voxel centres at integers, ``dq`` per mm of path); ``fields``
+    is ``(nx, ny, nz, n_fields)`` (the fields of a voxel side by side)."""
+    nx, ny, nz, n_fields = fields.shape
     n_pix = out.shape[2]
     n_classes = class_of_depth.shape[0]
     n_depth = class_of_depth.shape[0] if depth0.shape[0] > 0 else 0
@@ -209,7 +215,8 @@ def _march(q0, dq, t_min, step_mm, n_sub, lo, hi, fields, blocks, block, depth0,
             n = int(math.ceil((t1 - t0) / step_mm))
             h = (t1 - t0) / n
             w = h / n_sub
-            for k in range(n):
+            k = 0
+            while k < n:
                 t = t0 + (k + 0.5) * h
                 x = q0[r, 0] + t * dq[r, 0]
                 y = q0[r, 1] + t * dq[r, 1]
@@ -218,7 +225,17 @@ def _march(q0, dq, t_min, step_mm, n_sub, lo, hi, fields, blocks, block, depth0,
                 jb = min(max(int((y + 0.5) / block), 0), by - 1)
                 kb = min(max(int((z + 0.5) / block), 0), bz - 1)
                 if not blocks[ib, jb, kb]:
+                    # an empty block: jump to the first sample beyond where the ray leaves it
+                    t_exit = 1e30
+                    for a, p, ia in ((0, x, ib), (1, y, jb), (2, z, kb)):
+                        d = dq[r, a]
+                        if d > 1e-15:
+                            t_exit = min(t_exit, t + ((ia + 1) * block - 0.5 - p) / d)
+                        elif d < -1e-15:
+                            t_exit = min(t_exit, t + (ia * block - 0.5 - p) / d)
+                    k = max(k + 1, int(math.floor((t_exit - t0) / h - 0.5)) + 1)
                     continue
+                k += 1
                 fx, fy, fz = math.floor(x), math.floor(y), math.floor(z)
                 ax, ay, az = x - fx, y - fy, z - fz
                 i0 = min(max(int(fx), 0), nx - 1)
@@ -232,43 +249,52 @@ def _march(q0, dq, t_min, step_mm, n_sub, lo, hi, fields, blocks, block, depth0,
                     depth = depth0[r] + t * ddepth[r]
                     ci = int((depth - depth_lo) * inv_depth_step + 0.5)
                     cls = class_of_depth[min(max(ci, 0), n_classes - 1)]
+                w000 = (1 - ax) * (1 - ay) * (1 - az) * w
+                w100 = ax * (1 - ay) * (1 - az) * w
+                w010 = (1 - ax) * ay * (1 - az) * w
+                w110 = ax * ay * (1 - az) * w
+                w001 = (1 - ax) * (1 - ay) * az * w
+                w101 = ax * (1 - ay) * az * w
+                w011 = (1 - ax) * ay * az * w
+                w111 = ax * ay * az * w
                 for b in range(n_fields):
-                    f = fields[b]
-                    c00 = f[i0, j0, k0] * (1 - ax) + f[i1, j0, k0] * ax
-                    c10 = f[i0, j1, k0] * (1 - ax) + f[i1, j1, k0] * ax
-                    c01 = f[i0, j0, k1] * (1 - ax) + f[i1, j0, k1] * ax
-                    c11 = f[i0, j1, k1] * (1 - ax) + f[i1, j1, k1] * ax
-                    c0 = c00 * (1 - ay) + c10 * ay
-                    c1 = c01 * (1 - ay) + c11 * ay
-                    out[cls, b, pix] += w * (c0 * (1 - az) + c1 * az)
+                    out[cls, b, pix] += (
+                        w000 * fields[i0, j0, k0, b] + w100 * fields[i1, j0, k0, b]
+                        + w010 * fields[i0, j1, k0, b] + w110 * fields[i1, j1, k0, b]
+                        + w001 * fields[i0, j0, k1, b] + w101 * fields[i1, j0, k1, b]
+                        + w011 * fields[i0, j1, k1, b] + w111 * fields[i1, j1, k1, b]
+                    )
 
 
 @dataclass(frozen=True)
 class DepthClasses:
-    """Samples sorted by lens blur: ``class_of_depth[i]`` for optical distance ``lo + i / inv_step`` mm;
-    class ``k`` has blur sigma ``k * step_px`` (``c / 4`` of the blur circle ``c``)."""
+    """Samples sorted by lens blur: ``class_of_depth[i]`` for optical distance ``lo_mm + i / inv_step``
+    (clamped at both ends); class ``k`` has the blur sigma ``sigma_px[k]`` (``c / 4`` of the blur circle
+    ``c``, rounded to steps)."""
 
     class_of_depth: np.ndarray
     lo_mm: float
     inv_step: float
-    step_px: float
+    sigma_px: np.ndarray
 
     @property
     def count(self) -> int:
-        return int(self.class_of_depth.max()) + 1
+        return int(self.sigma_px.size)
 
 
-def depth_classes(camera, rays: Rays, blur_step_px: float, depth_step_mm: float = 0.05) -> DepthClasses:
-    """Blur classes over the optical distances the rays span (through the camera's thin lens)."""
+def depth_classes(
+    camera, points_mm: np.ndarray, blur_step_px: float, depth_step_mm: float = 0.05
+) -> DepthClasses:
+    """Blur classes of ``blur_step_px`` over the optical distances of ``points_mm`` (the corners of what
+    is rendered), through the camera's thin lens (a ``RefractedCamera`` or a wrapper of one)."""
     exact = _exact_camera(camera)
-    finite = np.isfinite(rays.depth0_mm)
-    span = DEPTH_SPAN_MM
-    lo = float(np.min(rays.depth0_mm[finite])) - 1.0
-    hi = float(np.max(rays.depth0_mm[finite] + span * np.abs(rays.depth_per_mm[finite]))) + 1.0
+    depths = exact.optical_distance_mm(np.asarray(points_mm, dtype=np.float64))
+    lo, hi = float(np.nanmin(depths)) - 1.0, float(np.nanmax(depths)) + 1.0
     depth = np.arange(lo, hi + depth_step_mm, depth_step_mm)
     sigma_px = exact.lens.blur_diameter_mm(depth) / exact.pixel_pitch_mm / 4.0
-    classes = np.rint(sigma_px / blur_step_px).astype(np.int64)
-    return DepthClasses(classes, lo, 1.0 / depth_step_mm, float(blur_step_px))
+    steps = np.rint(sigma_px / blur_step_px).astype(np.int64)
+    used, compact = np.unique(steps, return_inverse=True)
+    return DepthClasses(compact.astype(np.int64), lo, 1.0 / depth_step_mm, used * float(blur_step_px))
 
 
 def line_integrals(
@@ -301,7 +327,7 @@ def line_integrals(
         rays = lines_of_sight(camera, subpixel_uv((rows, cols), supersample), centre, half_depth)
     if len(rays.origin) != rows * cols * n_sub:
         raise ValueError(f"{len(rays.origin)} rays for {rows} x {cols} pixels x {n_sub} sub-pixel rays")
-    step = float(step_mm) if step_mm is not None else grid.spacing_mm / 3.0
+    step = float(step_mm) if step_mm is not None else 0.5 * grid.spacing_mm
     q0 = np.ascontiguousarray((rays.origin - np.asarray(grid.origin_mm)) / grid.spacing_mm - 0.5)
     dq = np.ascontiguousarray(rays.direction / grid.spacing_mm)
     blocks, lo, hi = _support(f)
@@ -316,6 +342,7 @@ def line_integrals(
         table, depth_lo, inv = np.zeros(1, np.int64), 0.0, 1.0
     if np.all(hi >= lo):
         _march(q0, dq, float(rays.t_min) if math.isfinite(rays.t_min) else -1e30, step, n_sub,
-               np.ascontiguousarray(lo), np.ascontiguousarray(hi), f, blocks, BLOCK_VOXELS,
+               np.ascontiguousarray(lo), np.ascontiguousarray(hi), np.ascontiguousarray(np.moveaxis(f, 0, -1)),
+               blocks, BLOCK_VOXELS,
                depth0, ddepth, np.ascontiguousarray(table, dtype=np.int64), float(depth_lo), float(inv), out)  # fmt: skip
     return out.reshape(n_classes, f.shape[0], rows, cols)

@@ -25,7 +25,7 @@ import scipy.ndimage
 
 from reconstruction.camera import Camera
 from reconstruction.grid import Grid
-from sim.line_integral import grid_centre_mm, line_integrals, pixel_area_mm2
+from sim.line_integral import auto_supersample, grid_centre_mm, line_integrals, pixel_area_mm2
 
 
 def render(
@@ -34,23 +34,25 @@ def render(
     cameras: Sequence[Camera],
     *,
     sigma_px: float = 0.5,
-    supersample: int = 2,
+    supersample: int | None = None,
     noise: float = 0.0,
     rng: np.random.Generator | None = None,
 ) -> list[np.ndarray]:
     """One float32 image (rows, cols) per camera of the emission ``volume`` on ``grid``.
 
-    ``supersample``: sub-pixel rays per pixel along each image axis.
+    ``supersample``: sub-pixel rays per pixel along each image axis (default
+    :func:`sim.line_integral.auto_supersample`: rays at most half a voxel apart).
     """
     vol = grid.check_volume(volume)
-    if sigma_px <= 0 or supersample < 1 or noise < 0:
+    if sigma_px <= 0 or (supersample is not None and supersample < 1) or noise < 0:
         raise ValueError(
             f"render needs sigma_px > 0 ({sigma_px}), supersample >= 1 ({supersample}), noise >= 0 ({noise})"
         )
     centre = grid_centre_mm(grid)
     images = []
     for cam in cameras:
-        integral = line_integrals(vol[None], grid, cam, supersample=supersample)[0, 0]
+        rays_per_axis = supersample or auto_supersample(cam, grid)
+        integral = line_integrals(vol[None], grid, cam, supersample=rays_per_axis)[0, 0]
         scale = pixel_area_mm2(cam, centre) / grid.spacing_mm**3
         images.append(scipy.ndimage.gaussian_filter(integral * scale, sigma_px, mode="constant").astype(np.float32))
     if noise > 0:
