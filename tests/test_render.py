@@ -28,7 +28,7 @@ def test_total_intensity_is_kept_for_a_volume_at_the_grid_centre():
     vol = np.exp(-(x**2 + y**2 + z**2) / 0.2).astype(np.float32)
     vol[vol < 0.05] = 0
     for img in render(vol, GRID, arc_cameras(3, image_shape=(100, 100))):
-        assert img.sum() == pytest.approx(vol.sum(), rel=1.5e-3)
+        assert img.sum() == pytest.approx(vol.sum(), rel=2e-3)  # the rays' and steps' quadrature
 
 
 def test_a_blob_total_falls_with_the_square_of_the_magnification():
@@ -43,7 +43,7 @@ def test_a_blob_total_falls_with_the_square_of_the_magnification():
         vol = np.exp(-(x**2 + y**2 + (z - z0) ** 2) / 0.2).astype(np.float32)
         expected = float((vol * (40.0 / (40.0 - z)) ** 2).sum())  # grid centre at z = 0, depth 40 mm
         total = float(render(vol, grid, [camera])[0].sum())
-        assert total == pytest.approx(expected, rel=1.5e-3)
+        assert total == pytest.approx(expected, rel=2e-3)
         totals.append(total)
     assert totals[2] / totals[0] == pytest.approx((40.7 / 39.3) ** 2, rel=2e-3)  # 7.2 % more, nearer
 

@@ -90,8 +90,12 @@ def test_renderer_refraction_matches_the_hand_traced_ray():
     base = hinge_pinhole(0.0)
     camera = RefractedCamera(base, view_camera(RIG, 0.0).enclosure, 310.0)
     grid = Grid(*[(c - 17 / 16, c + 17 / 16) for c in point], voxels_per_mm=8.0)  # voxel 8 centred on it
-    blob = np.zeros(grid.shape, np.float32)
-    blob[8, 8, 8] = 1.0  # the voxel centred on the traced point
+    # a Gaussian blob (sigma 0.2 mm, 2 px) centred on the traced point: smooth at the pixel scale, so the
+    # pixel sampling of the line-integral image does not move its centroid (a single voxel, a 2.5 px
+    # wide hat, moves by 0.02 px)
+    x, y, z = grid.centres_mm()
+    blob = np.exp(-((x - point[0]) ** 2 + (y - point[1]) ** 2 + (z - point[2]) ** 2) / (2 * 0.2**2))
+    blob = blob.astype(np.float32)
     expected = base.project((base.centre_mm + 50.0 * d)[None, :])[0]
     straight = base.project(point[None, :])[0]
     images = [render(blob, grid, [camera])[0]]
