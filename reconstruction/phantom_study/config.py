@@ -14,13 +14,11 @@ import copy
 from pathlib import Path
 from typing import Annotated, Literal
 
-import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, model_validator
 
 from ctc.config.base import Section
 from ctc.config.loader import parse_toml, read_text, validate
 
-MAX_SAMPLE_SPACING_PX = 1.2  # renderer sub-voxel spacing in the image; sigma 0.5 px fills gaps up to ~1 px
 Method = Literal["mart", "smart", "sart", "sirt"]
 PhantomName = Literal["abel", "conical", "tilted", "one_sided", "multi_lobe"]
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
@@ -46,7 +44,7 @@ class CamerasSection(Section):
     image_shape: tuple[PositiveInt, PositiveInt] = Field((400, 400), description="(rows, cols)")
     principal_point_px: tuple[float, float] = Field((200.0, 200.0), description="(u0, v0)")
     sigma_px: PositiveFloat = Field(0.5, description="renderer's Gaussian spread (thesis 2.1.4)")
-    supersample: Annotated[int, Field(ge=1, le=4)] = 2
+    supersample: Annotated[int, Field(ge=1, le=4, description="renderer's rays per pixel along each axis")] = 2
     noise: NonNegativeFloat = Field(0.0, description="Gaussian noise, fraction of each image's maximum")
     seed: int = 0
 
@@ -238,21 +236,6 @@ class StudyConfig(Section):
     shift: ShiftStudy = Field(default_factory=ShiftStudy)
     algorithms: AlgorithmStudy = Field(default_factory=AlgorithmStudy)
     experiment: ExperimentStudy = Field(default_factory=ExperimentStudy)
-
-    @model_validator(mode="after")
-    def _renders_without_holes(self) -> StudyConfig:
-        c, e = self.cameras, self.experiment
-        for name, px_per_mm in (("cameras", c.focal_length_mm / (c.distance_mm * c.pixel_pitch_mm)),
-                                ("experiment", e.px_per_mm)):
-            spacing_px = px_per_mm / (self.domain.voxels_per_mm * c.supersample)
-            if spacing_px > MAX_SAMPLE_SPACING_PX:
-                raise ValueError(
-                    f"cameras.supersample = {c.supersample}: the renderer's samples would lie {spacing_px:.2f} px "
-                    f"apart in the {name} images (more than {MAX_SAMPLE_SPACING_PX} px leaves holes); use at least "
-                    f"{int(np.ceil(px_per_mm / (self.domain.voxels_per_mm * MAX_SAMPLE_SPACING_PX)))} or more "
-                    "voxels_per_mm"
-                )
-        return self
 
     @model_validator(mode="after")
     def _views_in_layouts(self) -> StudyConfig:
