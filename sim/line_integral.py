@@ -76,6 +76,13 @@ def _pinhole_directions(pinhole: PinholeCamera, uv: np.ndarray, towards_mm: np.n
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
+def _perpendicular_pair(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors perpendicular to the unit ``axis`` and to each other."""
+    e1 = np.cross(axis, [0.0, 1.0, 0.0] if abs(axis[1]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(axis, e1)
+
+
 def _newton_lines(camera, uv: np.ndarray, centre_mm: np.ndarray, half_depth_mm: float) -> Rays:
     """Lines of sight of a model known only by ``project``: through its solutions on two planes."""
     c = np.asarray(centre_mm, dtype=np.float64)
@@ -84,9 +91,7 @@ def _newton_lines(camera, uv: np.ndarray, centre_mm: np.ndarray, half_depth_mm: 
     jac = np.stack([(camera.project((c + h * e)[None, :])[0] - uv_c) / h for e in np.eye(3)], axis=1)
     axis = np.cross(jac[0], jac[1])  # the direction that does not move the image point
     axis /= np.linalg.norm(axis)
-    e1 = np.cross(axis, [0.0, 1.0, 0.0] if abs(axis[1]) < 0.9 else [1.0, 0.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
+    e1, e2 = _perpendicular_pair(axis)
     basis = np.stack([e1, e2], axis=1)  # (3, 2)
     ends = []
     for side in (-1.0, 1.0):
@@ -134,9 +139,7 @@ def pixel_area_mm2(camera, point_mm: np.ndarray, half_depth_mm: float = 10.0) ->
     p = np.asarray(point_mm, dtype=np.float64)
     uv = camera.project(p[None, :])
     axis = lines_of_sight(camera, uv, p, half_depth_mm).direction[0]
-    e1 = np.cross(axis, [0.0, 1.0, 0.0] if abs(axis[1]) < 0.9 else [1.0, 0.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
+    e1, e2 = _perpendicular_pair(axis)
     h = 1e-2
     cols = [(camera.project((p + h * e)[None, :])[0] - camera.project((p - h * e)[None, :])[0]) / (2 * h)
             for e in (e1, e2)]  # fmt: skip
