@@ -131,6 +131,7 @@ def lines_of_sight(camera, uv: np.ndarray, centre_mm: np.ndarray, half_depth_mm:
 
 
 def grid_centre_mm(grid: Grid) -> np.ndarray:
+    """The centre of the grid's box, mm."""
     return np.asarray(grid.origin_mm) + 0.5 * np.asarray(grid.shape) * grid.spacing_mm
 
 
