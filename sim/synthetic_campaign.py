@@ -184,7 +184,7 @@ class SyntheticCampaign:
         grid = self.truth_grid
         components = self.flame_components(grid)
         cameras = [self.camera(theta) for theta in self.views_deg]
-        rendered = [render(v, grid, cameras, supersample=1) for v in components]  # [component][view]
+        rendered = [render(v, grid, cameras) for v in components]  # [component][view]
         gain = self.peak_counts / max(float((r0 + np.hypot(rc, rs)).max())
                                       for r0, rc, rs in zip(*rendered, strict=True))  # fmt: skip
         defects = CameraDefects(self.image_shape, seed=self.seed) if self.camera_defects else None
