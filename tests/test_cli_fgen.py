@@ -69,3 +69,22 @@ def test_off_by_resource_name(capsys):
 def test_resource_or_rig_is_required(capsys):
     assert main(["fgen", "off"]) == 2
     assert "--resource" in capsys.readouterr().err
+
+
+def test_off_against_a_silent_port_is_a_failure(capsys):
+    """A port where nothing answers: the outputs cannot be confirmed off, so the command fails."""
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        resource = f"ASRL{os.ttyname(slave)}::INSTR"
+        code = main(["fgen", "--resource", resource, "off"])
+    finally:
+        os.close(master)
+        os.close(slave)
+    captured = capsys.readouterr()
+    assert code == 1
+    assert json.loads(captured.out)["confirmed"] is False
+    assert "may still be on" in captured.err

@@ -1,8 +1,9 @@
 """``ctc fgen``: set one channel of the TGA1244 or turn every output off.
 
 ``ctc fgen --resource RESOURCE set --channel N [--freq-hz F] [--amplitude-vpp A] [--phase-deg P]
-[--on|--off]`` and ``ctc fgen --resource RESOURCE off``. ``--rig RIG.toml`` or ``--sim`` supply the
-limits and link settings (without them the defaults of ``fgen`` apply, and ``--resource`` is needed).
+[--on|--off]`` and ``ctc fgen --resource RESOURCE off``; ``off`` reads every output back and exits 1
+unless all four answer OFF (a silent or wrong unit is never reported as safe). ``--rig RIG.toml`` or
+``--sim`` supply the limits and link settings (without them the defaults of ``fgen`` apply, and ``--resource`` is needed).
 A resource ``sim://tga1244`` (the ``--sim`` rig's) starts the emulator in this process.
 """
 
@@ -10,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
+import sys
 from collections.abc import Iterator
 from dataclasses import asdict
 
@@ -17,6 +20,8 @@ from ctc.cli.common import add_rig_options, print_json, resolve_rig
 from ctc.config.forcing import Fgen
 from ctc.errors import ConfigError
 from instruments.tga1244 import TGA1244
+
+log = logging.getLogger(__name__)
 
 SIM_SCHEME = "sim://"
 
@@ -100,4 +105,11 @@ def run_off(args: argparse.Namespace) -> int:
         device.outputs_off()
         confirmed = device.confirm_outputs_off()
     print_json({"resource": name, "outputs": "off", "confirmed": confirmed})
+    if not confirmed:
+        log.error("fgen off: %s did not confirm every output off: treat the forcing as ON", name)
+        print(
+            f"ctc: error: {name}: OUTPUT? did not answer OFF on every channel; the outputs may still be on",
+            file=sys.stderr,
+        )
+        return 1
     return 0
