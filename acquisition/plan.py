@@ -249,6 +249,9 @@ def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "ca
             problems.append(f"flat.gate_widths_s = {short}: shorter than the camera's min_shutter_s = "
                             f"{caps.min_shutter_s:g} s")  # fmt: skip
     if plan.forced.enabled:
+        target = rig.safety.pressure_target_problem("forced.amplitude_pa", plan.forced.amplitude_pa)
+        if target is not None:
+            problems.append(target)
         sensors = {s.name for s in rig.sensors}
         missing = [c for c in plan.forced.pressure_channels if c not in sensors]
         if missing:

@@ -106,3 +106,13 @@ def test_a_campaign_level_flat_is_pending_once_and_done_for_every_view(tmp_path)
     status = campaign_status(plan, tmp_path)
     assert [v.runs.get("flat") for v in status] == ["complete", "complete", None]
     assert not [entry for entry in pending_runs(status) if entry[1] == "flat"]
+
+
+@pytest.mark.parametrize("amplitude_pa", [1e9, 2000.5, float("inf")])
+def test_pressure_target_above_the_interlock_limit_is_refused(sim_rig, amplitude_pa):
+    plan = CampaignPlan.model_validate({"views": [{"angle_deg": 0}], "forced": {"amplitude_pa": amplitude_pa}})
+    with pytest.raises(ConfigError) as info:
+        check_plan_against_rig(plan, sim_rig, "c.toml")
+    assert f"c.toml: forced.amplitude_pa = {amplitude_pa:g}: allowed 0..2000 Pa" in str(info.value)
+    plan = CampaignPlan.model_validate({"views": [{"angle_deg": 0}], "forced": {"amplitude_pa": 2000.0}})
+    check_plan_against_rig(plan, sim_rig)

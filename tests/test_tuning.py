@@ -246,3 +246,16 @@ def test_cli_tune_forcing_sim(tmp_path, capsys):
         tune_cli.build_forcing_output(rig)
     with pytest.raises(DaqError, match="daq.endpoint = 'sim://daq'"):
         tune_cli.build_pressure_recorder(rig)
+
+
+def test_cli_tune_forcing_refuses_a_target_above_the_pressure_limit(tmp_path, capsys):
+    from ctc.cli.main import main
+
+    run_file = tmp_path / "t.h5"
+    code = main(["tune-forcing", "--sim", "--target-sr", "0.5", "--amplitude-pa", "5000", "--run-file", str(run_file)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not run_file.exists()
+    assert err == [
+        "ctc: error: --amplitude-pa = 5000: allowed 0..2000 Pa (above it the pressure interlock trips: "
+        "safety.max_pressure_amplitude_pa)"
+    ]

@@ -34,7 +34,7 @@ from acquisition.tuning_plot import plot_tuning
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.cli.live import live_rig, needs_embedded_sim, rig_clock
 from ctc.config.rig import RigConfig
-from ctc.errors import ConfigError
+from ctc.errors import ConfigError, SafetyError
 from ctc.runfile import RunWriter
 from instruments.daq import PressureDaq, open_daq
 from instruments.kulite import KuliteChain
@@ -114,6 +114,9 @@ def forcing_devices(rig: RigConfig) -> Iterator[tuple[TGA1244, DaqPressureRecord
 
 def run(args: argparse.Namespace) -> int:
     rig = apply_hot(resolve_rig(args), args.hot)
+    refused = rig.safety.pressure_target_problem("--amplitude-pa", args.amplitude_pa)
+    if refused is not None:
+        raise SafetyError(refused)
     target = TuningTarget(args.target_sr, args.amplitude_pa, args.freq_hz)
     clock = rig_clock(rig)
     with live_rig(rig, clock) as live, forcing_devices(live) as (output, recorder):

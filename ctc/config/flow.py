@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
@@ -109,6 +110,17 @@ class Safety(Section):
     flow_deviation_delay_s: PositiveFloat = 2.0
     max_failed_polls: PositiveInt = 3
     max_pressure_amplitude_pa: PositiveFloat = 2000.0
+
+    def pressure_target_problem(self, key: str, amplitude_pa: float) -> str | None:
+        """Why ``amplitude_pa`` cannot be a forcing target (None when it can): the pressure interlock
+        trips above ``max_pressure_amplitude_pa``, so a target beyond it asks for an emergency stop."""
+        limit = self.max_pressure_amplitude_pa
+        if math.isfinite(amplitude_pa) and 0.0 < amplitude_pa <= limit:
+            return None
+        return (
+            f"{key} = {amplitude_pa:g}: allowed 0..{limit:g} Pa (above it the pressure interlock trips: "
+            "safety.max_pressure_amplitude_pa)"
+        )
 
     @model_validator(mode="after")
     def _band(self) -> Safety:
