@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from ctc.cli.main import main
+from ctc.config import default_sim_rig_path
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -22,7 +23,7 @@ def run_ctc(*args: str) -> subprocess.CompletedProcess:
 
 def test_bad_rig_file_is_one_line_without_traceback(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[burners]\ntube_diameter_mm = -18\n")
+    bad.write_text(default_sim_rig_path().read_text().replace("tube_diameter_mm = 18.0", "tube_diameter_mm = -18"))
     result = run_ctc("rig", "check", "--rig", str(bad))
     assert result.returncode == 2
     assert "Traceback" not in result.stderr

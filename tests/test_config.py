@@ -22,10 +22,10 @@ def test_default_sim_rig_holds_the_design_facts():
     assert rig.daq.sample_rate_hz == 51200.0
 
 
-def test_empty_file_gives_a_complete_default_rig():
-    rig = load_rig_text("", "empty.toml")
-    assert not rig.is_simulated
-    assert rig.camera.hinge.min_angle_deg == -70.0
+def test_empty_file_is_refused():
+    for text in ("", "# nothing\n"):
+        with pytest.raises(ConfigError, match="empty.toml: the rig file is empty"):
+            load_rig_text(text, "empty.toml")
 
 
 def _error(text: str) -> str:
@@ -66,7 +66,7 @@ def test_gas_names_are_case_insensitive_and_canonicalised():
             "bad.toml: daq: sample_rate_hz = 100.0 is outside 1651.6..51200",
         ),
         (('unit_id = "C"', 'unit_id = "c"'), "mfc.fuel.unit_id = 'c'"),
-        (("heartbeat_period_s = 0.1", "heartbeat_period_s = 1.5"), "must be shorter than watchdog"),
+        (("heartbeat_period_s = 0.1", "heartbeat_period_s = 4.6"), "must be shorter than watchdog"),
         (('name = "P3"', 'name = "P2"'), "sensor names repeat"),
         (("channels = [1, 2, 3, 4]", "channels = [1, 2, 3, 5]"), "each must be a distinct fgen channel 1..4"),
     ],
@@ -109,3 +109,58 @@ def test_rig_config_reference_page_is_current():
     assert page.read_text(encoding="utf-8") == markdown_reference(), (
         "run: ctc rig reference > docs/rig-config.md"
     )
+
+
+def _table(name: str) -> tuple[int, int]:
+    """Start and end of the ``[name]`` table in the default rig text."""
+    start = DEFAULT_TEXT.index(f"[{name}]\n")
+    end = DEFAULT_TEXT.find("\n[", start + 1)
+    return start, end
+
+
+def _without_table(name: str) -> str:
+    start, end = _table(name)
+    return DEFAULT_TEXT[:start] + DEFAULT_TEXT[end + 1 :]
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        # the dangerous rigs `ctc rig check` accepted
+        (('unit_id = "B"', 'unit_id = "A"'), "mfc.air1, mfc.air2: the same unit_id 'A' on the bus 'sim://alicat'"),
+        (("purge_air_slpm = 100.0", "purge_air_slpm = 10000.0"), "safety.purge_air_slpm = 10000: above its ceiling 600"),
+        (("watchdog_timeout_s = 4.5", "watchdog_timeout_s = 1e9"), "solenoid.watchdog_timeout_s = 1e+09: above its ceiling 5 (HAZOP"),
+        (("hot_run_max_s = 120.0", "hot_run_max_s = inf"), "safety.hot_run_max_s = inf: Input should be a finite number"),
+        (("ignition_timeout_s = 5.0", "ignition_timeout_s = 1e6"), "safety.ignition_timeout_s = 1e+06: above its ceiling 5 (HAZOP"),
+        (("flow_tolerance_fraction = 0.05", "flow_tolerance_fraction = 5"), "safety.flow_tolerance_fraction = 5: above its ceiling 0.2"),
+        (("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0"), "fgen.limits.max_amplitude_vpp = 50: above its ceiling 2 (device rating"),
+        (('exposure_channel = "ai3"', 'exposure_channel = "ai1"'), "daq.exposure_channel = 'ai1': already wired to sensors.P2.channel"),
+        (("max_pressure_amplitude_pa = 1000.0", "max_pressure_amplitude_pa = 2000.0"), "above its ceiling 1166.67 (device rating"),
+        (("phi_max = 1.3", "phi_max = nan"), "safety.phi_max = nan: Input should be a finite number"),
+        (("watchdog_timeout_s = 4.5", "watchdog_timeout_s = 3.0"), "solenoid.heartbeat_period_s = 0.1: above its ceiling -1 (watchdog_timeout_s less 0.4 s of real time (x10"),
+        (("max_failed_polls = 3", "max_failed_polls = 30"), "max_failed_polls = 30 must not exceed comm_window_polls = 10"),
+    ],
+)
+def test_dangerous_rigs_are_refused_with_the_ceiling_and_its_reason(change, expected):
+    old, new = change
+    assert old in DEFAULT_TEXT
+    assert expected in _error(DEFAULT_TEXT.replace(old, new, 1))
+
+
+def test_no_fuel_mfc_and_no_safety_table_are_refused():
+    start, end = _table("mfc.fuel")
+    no_fuel = DEFAULT_TEXT[:start] + DEFAULT_TEXT[end + 1 :]
+    assert "bad.toml: mfc: no unit with role = 'fuel'" in _error(no_fuel)
+    assert "bad.toml: required table [safety] is missing" in _error(_without_table("safety"))
+    partial = DEFAULT_TEXT.replace("purge_air_slpm = 100.0\n", "")
+    assert "bad.toml: safety.purge_air_slpm: required key is missing" in _error(partial)
+
+
+def test_the_same_address_on_different_buses_is_fine_and_a_spelling_does_not_hide_a_clash():
+    two_buses = DEFAULT_TEXT.replace('port = "sim://alicat"\nunit_id = "B"', 'port = "sim://other"\nunit_id = "A"')
+    assert load_rig_text(two_buses).mfc["air2"].unit_id == "A"
+    spelled = (
+        DEFAULT_TEXT.replace('port = "sim://alicat"\nunit_id = "B"', 'port = "/dev/./ttyUSB0"\nunit_id = "A"')
+        .replace('"sim://alicat"', '"/dev/ttyUSB0"')
+    )
+    assert "the same unit_id 'A' on the bus '/dev/ttyUSB0'" in _error(spelled)

@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 
 from ctc.clock import SystemClock
+from ctc.config import RigConfig
+from ctc.config.loader import validate
 from instruments.digital import DigitalLineError, SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 from sim.serve import running_sim_rig
@@ -21,8 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture
 def live(sim_rig):
-    """The default simulated rig in real time (watchdog 1 s, heartbeat 0.1 s)."""
-    with running_sim_rig(sim_rig, SystemClock()) as (rig, model):
+    """The default simulated rig in real time (clock speed 1, watchdog 1 s, heartbeat 0.1 s)."""
+    data = sim_rig.model_dump(mode="json", exclude_none=True)
+    data["solenoid"]["watchdog_timeout_s"] = 1.0
+    data["sim"]["clock_speed"] = 1.0
+    with running_sim_rig(validate(RigConfig, data, "<real-time rig>"), SystemClock()) as (rig, model):
         yield rig, model
 
 
@@ -75,6 +80,8 @@ def test_wrong_line_name_is_an_error(live):
 CHILD = """
 import sys, time
 from ctc.clock import SystemClock
+from ctc.config import RigConfig
+from ctc.config.loader import validate
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 line = SimLinkDigitalLine.connect(sys.argv[1], sys.argv[2])

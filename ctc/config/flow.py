@@ -72,7 +72,8 @@ class Solenoid(Section):
     line: str = Field("Dev1/port0/line0", description="digital output line driving the heartbeat")
     heartbeat_period_s: PositiveFloat = 0.1
     watchdog_timeout_s: PositiveFloat = Field(
-        0.5, description="relay drops out after this long without heartbeat"
+        1.0, description="relay drops out after this long without heartbeat (at most 5 s; at least the "
+        "heartbeat period plus 0.4 s of real time: docs/safety.md)"
     )
 
     @model_validator(mode="after")
@@ -93,23 +94,29 @@ class ReferenceConditions(Section):
 
 
 class Safety(Section):
-    """Limits the procedures and interlocks enforce."""
+    """Limits the procedures and interlocks enforce. Every key is required: no safety value is ever
+    defaulted silently; each is held below its ceiling (``docs/safety.md``, ``ctc rig check``)."""
 
-    phi_min: PositiveFloat = Field(0.5, description="lowest equivalence ratio allowed")
-    phi_max: PositiveFloat = Field(1.3, description="highest equivalence ratio allowed")
-    flashback_min_velocity_m_s: PositiveFloat = Field(
-        8.0, description="bulk velocity below which flashback is a risk"
+    phi_min: PositiveFloat = Field(description="lowest equivalence ratio allowed")
+    phi_max: PositiveFloat = Field(description="highest equivalence ratio allowed")
+    flashback_min_velocity_m_s: PositiveFloat = Field(description="bulk velocity below which flashback is a risk")
+    hot_run_max_s: PositiveFloat = Field(description="longest flame time between cool-down breaks, s")
+    cool_down_s: NonNegativeFloat = Field(description="cool-down break with air on after a hot run, s")
+    ignition_timeout_s: PositiveFloat = Field(description="fuel open without a confirmed flame for longer trips, s")
+    purge_air_slpm: PositiveFloat = Field(description="air kept on after a stop to purge and cool")
+    flow_tolerance_fraction: PositiveFloat = Field(description="allowed |reading - setpoint| / setpoint")
+    flow_deviation_delay_s: PositiveFloat = Field(description="how long a flow may be off its setpoint, s")
+    max_failed_polls: PositiveInt = Field(
+        description="failed or late polls of one MFC (or failed rounds of one bus) within the last "
+        "comm_window_polls that trip the communication interlock"
     )
-    hot_run_max_s: PositiveFloat = 120.0
-    cool_down_s: NonNegativeFloat = 600.0
-    ignition_timeout_s: PositiveFloat = 5.0
-    purge_air_slpm: PositiveFloat = Field(100.0, description="air kept on after a stop to purge and cool")
-    flow_tolerance_fraction: PositiveFloat = Field(
-        0.05, description="allowed |reading - setpoint| / setpoint"
+    comm_window_polls: PositiveInt = Field(description="length of the communication interlock's sliding window")
+    late_reply_s: PositiveFloat = Field(
+        description="a poll answered later than this (real seconds) counts as failed: a late reply is stale"
     )
-    flow_deviation_delay_s: PositiveFloat = 2.0
-    max_failed_polls: PositiveInt = 3
-    max_pressure_amplitude_pa: PositiveFloat = 2000.0
+    max_pressure_amplitude_pa: PositiveFloat = Field(
+        description="largest excursion of any sensor from its mean before the pressure interlock trips, Pa"
+    )
 
     def pressure_target_problem(self, key: str, amplitude_pa: float) -> str | None:
         """Why ``amplitude_pa`` cannot be a forcing target (None when it can): the pressure interlock
@@ -126,4 +133,9 @@ class Safety(Section):
     def _band(self) -> Safety:
         if self.phi_min >= self.phi_max:
             raise ValueError(f"phi_min = {self.phi_min} must be below phi_max = {self.phi_max}")
+        if self.max_failed_polls > self.comm_window_polls:
+            raise ValueError(
+                f"max_failed_polls = {self.max_failed_polls} must not exceed comm_window_polls = "
+                f"{self.comm_window_polls}"
+            )
         return self

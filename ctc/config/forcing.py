@@ -61,6 +61,10 @@ class Speakers(Section):
     pairs: list[tuple[int, int]] = Field(
         default_factory=lambda: [(1, 3), (2, 4)], description="speaker numbers (1-based) driven in anti-phase"
     )
+    amplifier_input_max_vpp: PositiveFloat = Field(
+        description="rated input of the power amplifier feeding the drivers, Vpp (a fact of the device, "
+        "from its manual): the ceiling of fgen.limits.max_amplitude_vpp"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> Speakers:

@@ -28,7 +28,11 @@ def format_validation_error(source: str, error: ValidationError, model: type[Bas
             continue
         message = item["msg"].removeprefix("Value error, ")
         if kind == "missing":
-            lines.append(f"{source}: {key}: required key is missing")
+            table = _model_at(model, item["loc"])
+            what = f"required table [{key}] is missing" if table is not None else f"{key}: required key is missing"
+            lines.append(f"{source}: {what}")
+        elif not item["loc"]:  # the rig-wide rules: each line names its keys
+            lines += [f"{source}: {line}" for line in message.splitlines()]
         elif isinstance(item["input"], dict):  # a rule across a whole table: the message names the keys
             lines.append(f"{source}: {key}: {message}")
         else:
@@ -88,8 +92,14 @@ def read_text(path: str | Path, what: str) -> str:
 
 
 def load_rig_text(text: str, source: str = "<rig>") -> RigConfig:
-    """Validate a rig config given as TOML text."""
-    return validate(RigConfig, parse_toml(text, source), source)
+    """Validate a rig config given as TOML text; an empty file is refused (it holds no limits)."""
+    data = parse_toml(text, source)
+    if not data:
+        raise ConfigError(
+            f"{source}: the rig file is empty: a rig needs its MFCs ([mfc.<name>], air and fuel), [safety] "
+            "and [speakers] at least (start from `ctc rig show`)"
+        )
+    return validate(RigConfig, data, source)
 
 
 def load_rig(path: str | Path) -> RigConfig:

@@ -6,6 +6,7 @@ from pydantic import Field, field_validator, model_validator
 
 from ctc.config.base import Section
 from ctc.config.camera import Camera, Intensifier
+from ctc.config.ceilings import rig_problems
 from ctc.config.flow import Gases, MFCUnit, ReferenceConditions, Safety, Solenoid
 from ctc.config.forcing import Fgen, Speakers
 from ctc.config.geometry import Annulus, Burners, Enclosure
@@ -24,9 +25,9 @@ class RigConfig(Section):
     mfc: dict[str, MFCUnit] = Field(default_factory=dict, description="MFC units by name")
     solenoid: Solenoid = Field(default_factory=Solenoid)
     reference_conditions: ReferenceConditions = Field(default_factory=ReferenceConditions)
-    safety: Safety = Field(default_factory=Safety)
+    safety: Safety = Field(description="required: the limits (no safety value is defaulted)")
     fgen: Fgen = Field(default_factory=Fgen)
-    speakers: Speakers = Field(default_factory=Speakers)
+    speakers: Speakers = Field(description="required: the drivers and their amplifier's rated input")
     daq: Daq = Field(default_factory=Daq)
     sensors: list[Sensor] = Field(default_factory=_default_sensors)
     camera: Camera = Field(default_factory=Camera)
@@ -45,6 +46,13 @@ class RigConfig(Section):
             expected = self.gases.fuel if unit.role == "fuel" else self.gases.oxidiser
             if unit.gas != expected:
                 raise ValueError(f"mfc.{name}: role {unit.role!r} needs gas {expected!r}, got {unit.gas!r}")
+        return self
+
+    @model_validator(mode="after")
+    def _ceilings(self) -> RigConfig:
+        problems = rig_problems(self)
+        if problems:
+            raise ValueError("\n".join(problems))
         return self
 
     @property
