@@ -56,6 +56,16 @@ def test_rig_check_and_show(capsys, tmp_path):
     assert main(["rig", "check", "--rig", str(path)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["mfc"]["fuel"]["gas"] == "C2H4" and out["sensors"] == ["P1", "P2", "P3"]
+    ceilings = {c["key"]: c for c in out["ceilings"]}
+    assert ceilings["safety.ignition_timeout_s"]["ceiling"] == 5.0 and "HAZOP" in ceilings["safety.ignition_timeout_s"]["reason"]
+    assert ceilings["safety.purge_air_slpm"] == {
+        "key": "safety.purge_air_slpm",
+        "value": 100.0,
+        "ceiling": 600.0,
+        "reason": "device rating: the air MFCs' full scales together (mfc.*.full_scale_slpm)",
+    }
+    assert ceilings["fgen.limits.max_amplitude_vpp"]["ceiling"] == 2.0
+    assert all(c["value"] <= c["ceiling"] for c in out["ceilings"])
 
 
 def test_rig_commands_need_a_rig():

@@ -1,4 +1,8 @@
-"""``ctc rig check|show``: validate a rig file, or print the embedded default simulated rig."""
+"""``ctc rig check|show``: validate a rig file, or print the embedded default simulated rig.
+
+``check`` prints, with the summary, every ceiling it applied to the safety values (key, the rig's value,
+the ceiling and its reason); a rig above any of them is refused before anything is printed.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import argparse
 
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.config import default_sim_rig_path
+from ctc.config.ceilings import applied_ceilings
 from ctc.config.reference import markdown_reference
 
 
@@ -34,6 +39,7 @@ def run_check(args: argparse.Namespace) -> int:
             },
             "sensors": [s.name for s in rig.sensors],
             "view_angle_range_deg": [rig.camera.hinge.min_angle_deg, rig.camera.hinge.max_angle_deg],
+            "ceilings": [ceiling.as_dict() for ceiling in applied_ceilings(rig)],
         }
     )
     return 0
