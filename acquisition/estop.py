@@ -8,7 +8,10 @@ Order (issue 7, HAZOP in design.md):
 4. camera recording stopped;
 5. the current run file closed as ``aborted``.
 
-Each step is logged with its outcome; a step that raises is logged and the next one runs. The stop is
+Each step is verified by reading back what it set (the solenoid's heartbeat stopped, each MFC's
+setpoint, every forcing output OFF when the device can say). A step that fails is logged and the next
+one runs; a fuel MFC's setpoint zero that failed is tried once more after the last step (a sick shared
+bus often answers a later command; the relay cuts the fuel meanwhile). The stop is
 idempotent and thread-safe: an interlock thread and a second Ctrl-C may both call it; the second call
 waits for the first and returns its result.
 """
@@ -25,6 +28,13 @@ from ctc.clock import Clock
 from ctc.config import RigConfig
 
 log = logging.getLogger(__name__)
+
+SETPOINT_READBACK_SLPM = 0.01
+"""A setpoint read back within this of the one sent is confirmed."""
+
+
+class StepNotConfirmed(RuntimeError):
+    """A stop step ran but reading back did not confirm it."""
 
 
 @dataclass(frozen=True)
@@ -91,21 +101,46 @@ class EmergencyStop:
             self.report = report
             log.critical("EMERGENCY STOP: %s", reason)
             devices = self.devices
-            self._try(report, "fuel solenoid closed", devices.solenoid.close)
-            for name in self.rig.mfc_units("fuel"):
-                self._try(report, f"fuel {name} setpoint zero", devices.mfcs[name].set_flow_slpm, 0.0)
+            self._try(report, "fuel solenoid closed", self._close_solenoid)
+            fuel_steps = {f"fuel {name} setpoint zero": name for name in self.rig.mfc_units("fuel")}
+            for step, name in fuel_steps.items():
+                self._try(report, step, self._set_and_confirm, name, 0.0)
             if devices.forcing is not None:
-                self._try(report, "forcing outputs off", devices.forcing.outputs_off)
+                self._try(report, "forcing outputs off", self._forcing_off)
             for name, flow in purge_setpoints(self.rig).items():
-                self._try(
-                    report, f"air {name} at purge {flow:.1f} SLPM", devices.mfcs[name].set_flow_slpm, flow
-                )
+                self._try(report, f"air {name} at purge {flow:.1f} SLPM", self._set_and_confirm, name, flow)
             if devices.camera is not None:
                 self._try(report, "camera recording stopped", devices.camera.stop)
             if self.abort_run is not None:
                 self._try(report, "run file closed as aborted", self.abort_run, f"emergency stop: {reason}")
+            for index, step in list(enumerate(report.steps)):
+                if not step.ok and step.name in fuel_steps:  # once more: fuel is the one that matters
+                    self._try(report, step.name, self._set_and_confirm, fuel_steps[step.name], 0.0)
+                    retried = report.steps.pop()
+                    if retried.ok:
+                        report.steps[index] = retried
             self._done.set()
             return report
+
+    def _close_solenoid(self) -> None:
+        solenoid = self.devices.solenoid
+        solenoid.close()
+        if solenoid.is_open:
+            raise StepNotConfirmed("the heartbeat is still running")
+
+    def _set_and_confirm(self, name: str, flow_slpm: float) -> None:
+        mfc = self.devices.mfcs[name]
+        mfc.set_flow_slpm(flow_slpm)
+        setpoint = mfc.read().setpoint_slpm
+        if setpoint is not None and abs(setpoint - flow_slpm) > SETPOINT_READBACK_SLPM:
+            raise StepNotConfirmed(f"mfc.{name} reads back setpoint {setpoint:g} SLPM, sent {flow_slpm:g}")
+
+    def _forcing_off(self) -> None:
+        forcing = self.devices.forcing
+        forcing.outputs_off()
+        confirm = getattr(forcing, "confirm_outputs_off", None)  # a device that can read its outputs back
+        if confirm is not None and not confirm():
+            raise StepNotConfirmed("the outputs did not all read back OFF")
 
     def _try(self, report: StopReport, name: str, action: Callable[..., object], *args: object) -> None:
         try:
@@ -115,4 +150,4 @@ class EmergencyStop:
             log.error("emergency stop: %s FAILED: %s", name, exc)
         else:
             report.steps.append(StopStep(name, self.clock.now(), True))
-            log.warning("emergency stop: %s", name)
+            log.warning("emergency stop: %s (confirmed)", name)

@@ -9,7 +9,10 @@ open until the fuel is verified off, and trips when (limits from the rig's ``[sa
   ``flow_deviation_delay_s`` (the mixture needs a moment to settle after a setpoint change);
 - ``deviation``: an MFC reads off its setpoint by more than ``flow_tolerance_fraction`` for longer than
   ``flow_deviation_delay_s``;
-- ``communication``: ``max_failed_polls`` polls of one MFC in a row failed;
+- ``communication``: ``max_failed_polls`` of the last ``comm_window_polls`` polls of one MFC failed, a
+  reply later than ``late_reply_s`` (real seconds) counting as failed (a sliding window: failures
+  spread between good polls still add up); or, for a bus several MFCs share, ``max_failed_polls`` of its
+  last ``comm_window_polls`` rounds had a failed poll (a sick bus spreads its failures over its units);
 - ``pressure``: the pressure amplitude reported by the recorder exceeds ``max_pressure_amplitude_pa``
   (driver overdrive);
 - ``hot_run``: the flame has burnt longer than ``hot_run_max_s`` since the last cool-down break;
@@ -25,6 +28,8 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -37,6 +42,51 @@ log = logging.getLogger(__name__)
 
 FUEL_ON_SLPM_FRACTION = 0.01
 """Fuel counts as flowing above this fraction of the fuel MFCs' full scale."""
+
+
+class CommunicationWindow:
+    """Sliding windows of poll outcomes: one per MFC and one per bus shared by several MFCs.
+
+    :meth:`record` takes one round of polls (the failures by MFC name, with why) and returns the reason
+    to trip, or None. Polling runs on the interlock thread only; no lock is needed.
+    """
+
+    def __init__(self, rig: RigConfig, names: list[str]) -> None:
+        self.limit = rig.safety.max_failed_polls
+        self.window = rig.safety.comm_window_polls
+        self.names = names
+        buses: dict[str, list[str]] = {}
+        for name in names:
+            buses.setdefault(rig.mfc[name].bus if name in rig.mfc else name, []).append(name)
+        self.buses = {bus: members for bus, members in buses.items() if len(members) > 1}
+        self.reset()
+
+    def reset(self) -> None:
+        self._units: dict[str, deque[bool]] = {n: deque(maxlen=self.window) for n in self.names}
+        self._buses: dict[str, deque[bool]] = {b: deque(maxlen=self.window) for b in self.buses}
+
+    def record(self, failures: Mapping[str, str]) -> str | None:
+        """Add one round; the reason to trip when a unit or a bus has too many failures in its window."""
+        for name, outcomes in self._units.items():
+            outcomes.append(name in failures)
+        for bus, outcomes in self._buses.items():
+            outcomes.append(any(name in failures for name in self.buses[bus]))
+        rule = f"(safety.max_failed_polls = {self.limit} in comm_window_polls = {self.window})"
+        for name, outcomes in self._units.items():
+            if sum(outcomes) >= self.limit:
+                last = f": {failures[name]}" if name in failures else ""
+                return (
+                    f"lost communication with mfc.{name}: {sum(outcomes)} of its last {len(outcomes)} polls "
+                    f"failed or came late {rule}{last}"
+                )
+        for bus, outcomes in self._buses.items():
+            if sum(outcomes) >= self.limit:
+                members = ", ".join(f"mfc.{n}" for n in self.buses[bus])
+                return (
+                    f"lost communication on the bus {bus} ({members}): {sum(outcomes)} of its last "
+                    f"{len(outcomes)} rounds had a failed or late poll {rule}"
+                )
+        return None
 
 
 @dataclass(frozen=True)
@@ -69,7 +119,7 @@ class InterlockMonitor:
         self.on_readings = on_readings
         self.tripped: Trip | None = None
         self._expected: dict[str, float] = {}
-        self._failed_polls = {name: 0 for name in mfcs}
+        self._comm = CommunicationWindow(rig, list(mfcs))
         self._off_since: dict[str, float] = {}
         self._phi_off_since: float | None = None
         self._flame_since: float | None = None
@@ -126,7 +176,7 @@ class InterlockMonitor:
     def arm(self) -> None:
         """Fuel may flow from now on: check continuously."""
         with self._lock:
-            self._failed_polls = {name: 0 for name in self.mfcs}
+            self._comm.reset()
             self._off_since.clear()
             self._phi_off_since = None
         self._armed.set()
@@ -165,26 +215,24 @@ class InterlockMonitor:
         """Poll every MFC once and apply every rule; returns the trip (and trips) when one fires."""
         now = self.clock.now()
         readings: dict[str, MFCReading | None] = {}
-        limit = self.rig.safety.max_failed_polls
+        failures: dict[str, str] = {}
+        late_s = self.rig.safety.late_reply_s
         for name, mfc in self.mfcs.items():
+            started = time.monotonic()
             try:
                 readings[name] = mfc.read()
-                self._failed_polls[name] = 0
             except Exception as exc:
                 readings[name] = None
-                self._failed_polls[name] += 1
-                log.warning(
-                    "interlocks: poll of mfc.%s failed (%d/%d): %s",
-                    name,
-                    self._failed_polls[name],
-                    limit,
-                    exc,
-                )
-                if self._failed_polls[name] >= limit:
-                    return self._trip(
-                        "communication",
-                        f"lost communication with mfc.{name}: {limit} polls in a row failed ({exc})",
-                    )
+                failures[name] = f"{type(exc).__name__}: {exc}"
+            else:
+                elapsed_s = time.monotonic() - started
+                if elapsed_s > late_s:  # answered, but too late to trust: counts as a failure
+                    failures[name] = f"reply after {elapsed_s:.2f} s (safety.late_reply_s = {late_s:g} s)"
+        for name, why in failures.items():
+            log.warning("interlocks: poll of mfc.%s failed: %s", name, why)
+        lost = self._comm.record(failures)
+        if lost is not None:
+            return self._trip("communication", lost)
         if self.on_readings is not None:
             self.on_readings(now, readings)
         return self._apply_rules(now, readings)

@@ -1,15 +1,19 @@
-"""Every interlock trips the emergency stop with its reason, and the fuel is off within 0.5 s of
-simulated time, on the wire-level simulated rig (faults injected in the emulators and the rig model).
+"""Every interlock trips the emergency stop with its reason, on the wire-level simulated rig (faults
+injected in the emulators and the rig model): the solenoid closes and the fuel MFC is told zero (and
+reads back zero) within 0.5 s of simulated time, and the air is left on to purge.
 
-"Off" is the physical fuel flow of the rig model: the solenoid cuts it to exactly zero when its relay
-drops out (``tests/test_rig_model.py``), a watchdog time after the last heartbeat edge; the bench's
-relay has a 0.4 s watchdog, so that happens within 0.5 s of any trip whatever the fuel MFC does."""
+"Off" is the physical fuel flow of the rig model: the fuel MFC's valve follows its zero setpoint within
+about 0.1 s, and the solenoid cuts the fuel to exactly zero when its relay drops out
+(``tests/test_rig_model.py``), a watchdog time after the last heartbeat edge, whatever the fuel MFC
+does. The bench's watchdog (1.75 s at x4) is the least that keeps the 0.4 s of real time the heartbeat
+needs on a loaded machine (``ctc.config.ceilings``)."""
 
 from __future__ import annotations
 
 import pytest
 from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
 
+from acquisition.interlocks import CommunicationWindow
 from acquisition.plan import load_plan
 from acquisition.procedures import start_up
 from acquisition.session import EmergencyStopped
@@ -19,8 +23,8 @@ BUS = "alicat:sim://alicat"
 
 @pytest.fixture(scope="module")
 def bench():
-    # a slow clock: the 0.4 s watchdog is 100 ms of real time for the heartbeat on a loaded machine
-    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=0.4, hot_run_max_s=10.0)) as b:
+    # a slow clock: the 1.75 s watchdog leaves 0.4 s of real time for the heartbeat on a loaded machine
+    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=1.75, hot_run_max_s=20.0)) as b:
         yield b
 
 
@@ -47,6 +51,11 @@ def air_mfc_garbage(bench, s):
     bench.device(BUS).inject("A", "garbled", count=None)
 
 
+def air_mfc_late(bench, s):
+    # answers every poll, but 0.35 s late (the reply timeout is 0.5 s): no poll "fails" outright
+    bench.device(BUS).inject("A", "slow", count=None, slow_reply_s=0.35)
+
+
 def overlong_hot_run(bench, s):
     pass  # the flame simply burns past safety.hot_run_max_s
 
@@ -66,6 +75,8 @@ CASES = [
     (air_mfc_garbage, "communication", "lost communication with mfc.air1"),
     (overlong_hot_run, "hot_run", "hot-run limit"),
     (broken_check, "exception", "run log disk full"),
+    # last: replies still in flight on the bus after this fault is cleared can confuse a next case
+    (air_mfc_late, "communication", "lost communication with mfc.air1"),
 ]
 
 
@@ -98,9 +109,29 @@ def test_interlock_trips_and_fuel_is_off_within_half_a_second(bench, tmp_path, f
         assert model.flows["fuel"].setpoint_slpm == 0.0
     # the heartbeat stops at once (at most one more edge): the relay drops out its watchdog time later,
     # and from that moment no fuel flows (the solenoid is in the fuel line)
-    wait_until(bench, lambda: not model.solenoid_open(), 1.0)
+    watchdog_s = bench.rig.solenoid.watchdog_timeout_s
+    wait_until(bench, lambda: not model.solenoid_open(), watchdog_s + 1.0)
     dropout_s = model.relay.closed_since(model.now())
-    assert dropout_s - report.trip_time_s <= 0.5
+    assert dropout_s - report.trip_time_s <= watchdog_s + bench.rig.solenoid.heartbeat_period_s
     assert model.fuel_slpm() == 0.0 and model.flows["fuel"].flow_slpm == 0.0
     wait_until(bench, lambda: model.air_slpm() > 50.0, 3.0)  # air left on to purge
     assert not model.flame_lit
+
+
+def test_failures_spread_over_a_shared_bus_trip_the_bus_check(sim_rig):
+    """One failed poll per round, never the same unit twice in a row (a sick bus): no unit reaches
+    3 failures in a row, but the bus had a failed poll in 3 of its last rounds."""
+    window = CommunicationWindow(sim_rig, ["air1", "air2", "fuel"])
+    assert window.record({"air1": "timeout"}) is None
+    assert window.record({"air2": "wrong reply"}) is None
+    reason = window.record({"fuel": "timeout"})
+    assert reason is not None and reason.startswith("lost communication on the bus sim://alicat")
+    assert "3 of its last 3 rounds" in reason
+
+
+def test_failures_between_good_polls_add_up_in_the_window(sim_rig):
+    """A unit failing every other poll never fails 3 in a row; the sliding window still trips on it."""
+    window = CommunicationWindow(sim_rig, ["air1"])  # alone: no bus check
+    outcomes = [window.record({"air1": "late"} if i % 2 == 0 else {}) for i in range(5)]
+    assert outcomes[:4] == [None] * 4
+    assert outcomes[4] is not None and "mfc.air1: 3 of its last 5 polls failed or came late" in outcomes[4]

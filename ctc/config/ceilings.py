@@ -10,7 +10,6 @@ breaks one.
 
 from __future__ import annotations
 
-import os
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -125,15 +124,9 @@ def _bus_problems(rig: RigConfig) -> list[str]:
     addresses: dict[tuple[str, str], list[str]] = defaultdict(list)
     protocols: dict[str, set[str]] = defaultdict(set)
     for name, unit in rig.mfc.items():
-        if unit.transport == "modbus_tcp":
-            bus = f"{unit.host}:{unit.tcp_port}"
-            address = str(unit.device_id)
-        else:
-            port = str(unit.port)
-            bus = port if port.startswith("sim://") else os.path.normpath(port)
-            protocols[bus].add(unit.transport)
-            address = unit.unit_id if unit.transport == "serial" else str(unit.device_id)
-        addresses[(bus, address)].append(name)
+        addresses[(unit.bus, unit.address)].append(name)
+        if unit.transport != "modbus_tcp":
+            protocols[unit.bus].add(unit.transport)
     for (bus, address), names in addresses.items():
         if len(names) > 1:
             key = "device_id" if address.isdigit() else "unit_id"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from typing import Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator, model_validator
@@ -55,6 +56,20 @@ class MFCUnit(Section):
     @classmethod
     def _known(cls, value: str) -> str:
         return _gas(value)
+
+    @property
+    def bus(self) -> str:
+        """The bus this unit shares with others: its serial port (as a normalised path) or its Modbus
+        TCP endpoint. Units on one bus need distinct addresses and fail together when it fails."""
+        if self.transport == "modbus_tcp":
+            return f"{self.host}:{self.tcp_port}"
+        port = str(self.port)
+        return port if port.startswith("sim://") else os.path.normpath(port)
+
+    @property
+    def address(self) -> str:
+        """The unit's address on its bus: the ASCII unit ID, or the Modbus device ID."""
+        return self.unit_id if self.transport == "serial" else str(self.device_id)
 
     @model_validator(mode="after")
     def _endpoint(self) -> MFCUnit:
