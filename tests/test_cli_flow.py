@@ -13,9 +13,12 @@ from pathlib import Path
 import pytest
 
 from ctc.cli.main import main
+from ctc.cli.mfc_guard import NOT_CHECKED_WITHOUT_RIG
 from ctc.clock import ScaledClock
 from ctc.config import load_rig
 from ctc.config.writer import dump_toml
+from instruments.digital import SimLinkDigitalLine
+from instruments.solenoid import FuelSolenoid
 from sim.serve import running_sim_rig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -106,9 +109,10 @@ def test_mfc_read_set_gas(capsys, sim_rig, tmp_path):
         reading = json.loads(out)
         assert code == 0 and list(reading) == KEYS
         assert reading["unit"] == "A" and reading["gas"] == "Air" and reading["units"]["mass_flow"] == "SLPM"
-        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "A", "set", "120")
+        code, out, err = run(capsys, "mfc", "--port", port, "--unit", "A", "--no-rig", "set", "120")
         assert code == 0 and json.loads(out)["setpoint"] == 120.0
-        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "B", "gas", "N2")
+        assert err.strip() == f"ctc: warning: {NOT_CHECKED_WITHOUT_RIG}"
+        code, out, _ = run(capsys, "mfc", "--port", port, "--unit", "B", "--no-rig", "gas", "N2")
         assert code == 0 and json.loads(out)["gas"] == "N2"
         # fuel is refused while too little air flows, allowed once enough does
         rig_file = _write_live(live, tmp_path / "live.toml")
@@ -143,7 +147,7 @@ def test_mfc_over_modbus(capsys, sim_rig):
     rig = load_rig_text(text)
     with running_sim_rig(rig, ScaledClock(20.0)) as (live, _model):
         endpoint = f"{live.mfc['air2'].host}:{live.mfc['air2'].tcp_port}"
-        code, out, _ = run(capsys, "mfc", "--modbus", endpoint, "--device-id", "2", "set", "50")
+        code, out, _ = run(capsys, "mfc", "--modbus", endpoint, "--device-id", "2", "--no-rig", "set", "50")
         reading = json.loads(out)
         assert code == 0 and list(reading) == KEYS and reading["setpoint"] == pytest.approx(50.0)
 
@@ -180,3 +184,70 @@ def test_sim_serve_in_another_process(capsys, tmp_path):
     finally:
         server.send_signal(signal.SIGTERM)
         assert server.wait(10.0) == 0
+
+
+def _one_line_refusal(code: int, out: str, err: str, *words: str) -> None:
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("ctc: error: ") and all(word in err for word in words), err
+
+
+def test_manual_commands_carry_the_interlocks_whatever_the_spelling(capsys, sim_rig, tmp_path):
+    clock = ScaledClock(20.0)
+    with running_sim_rig(sim_rig, clock) as (live, model):
+        port = live.mfc["fuel"].port
+        rig_file = str(_write_live(live, tmp_path / "live.toml"))
+        spelled = port.replace("/dev/pts/", "/dev/pts/./")
+        assert spelled != port
+        # fuel with no air flowing, the port spelled differently: still the rig's fuel unit
+        result = run(capsys, "mfc", "--rig", rig_file, "--port", spelled, "--unit", "C", "set", "10")
+        _one_line_refusal(*result, "fuel setpoint 10 SLPM refused", "air flowing is")
+        # without a rig file a change needs --no-rig
+        result = run(capsys, "mfc", "--port", port, "--unit", "C", "set", "12")
+        _one_line_refusal(*result, "needs --rig", "--no-rig")
+        # a unit the rig does not list cannot be changed under --rig
+        result = run(capsys, "mfc", "--rig", rig_file, "--port", port, "--unit", "D", "set", "1")
+        _one_line_refusal(*result, "lists no unit at", "unit D")
+        # the fuel unit's gas stays the rig's fuel, by name or Alicat index
+        for gas in ("Air", "0"):
+            result = run(capsys, "mfc", "--rig", rig_file, "--name", "fuel", "gas", gas)
+            _one_line_refusal(*result, f"gas {gas!r} for mfc.fuel refused", "'C2H4'")
+        assert model.flows["fuel"].setpoint_slpm == 0.0
+        # fuel flowing at 10 SLPM with enough air: the air cannot be cut under it
+        solenoid = FuelSolenoid(
+            SimLinkDigitalLine.connect(live.sim.link, live.solenoid.line), live.solenoid.heartbeat_period_s, clock
+        )
+        solenoid.open()
+        try:
+            model.flows["air1"].set_setpoint(model.now(), 376.0)
+            clock.sleep(2.0)
+            code, out, _ = run(capsys, "mfc", "--rig", rig_file, "--name", "fuel", "set", "10")
+            assert code == 0 and json.loads(out)["setpoint"] == 10.0
+            clock.sleep(2.0)
+            assert model.fuel_slpm() > 9.0
+            result = run(capsys, "mfc", "--rig", rig_file, "--name", "air1", "set", "0")
+            _one_line_refusal(*result, "air setpoint 0 SLPM for mfc.air1 refused", "SLPM of fuel flows")
+            spelled_air = live.mfc["air1"].port.replace("/dev/pts/", "/dev/pts/./")
+            result = run(capsys, "mfc", "--rig", rig_file, "--port", spelled_air, "--unit", "A", "set", "0")
+            _one_line_refusal(*result, "air setpoint 0 SLPM for mfc.air1 refused")
+            assert model.flows["air1"].setpoint_slpm == 376.0
+            code, out, _ = run(capsys, "mfc", "--rig", rig_file, "--name", "air1", "set", "350")  # still enough
+            assert code == 0 and json.loads(out)["setpoint"] == 350.0
+        finally:
+            solenoid.close()
+            model.flows["fuel"].set_setpoint(model.now(), 0.0)
+
+
+def test_modbus_unit_is_identified_whatever_the_host_is_called(capsys, tmp_path):
+    text = (ROOT / "ctc/data/sim_rig.toml").read_text().replace(
+        'transport = "serial"\nport = "sim://alicat"\nunit_id = "C"',
+        'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 3\nunit_id = "C"',
+    )
+    from ctc.config import load_rig_text
+
+    with running_sim_rig(load_rig_text(text), ScaledClock(20.0)) as (live, model):
+        rig_file = str(_write_live(live, tmp_path / "live.toml"))
+        assert live.mfc["fuel"].host == "127.0.0.1"
+        endpoint = f"localhost:{live.mfc['fuel'].tcp_port}"
+        result = run(capsys, "mfc", "--rig", rig_file, "--modbus", endpoint, "--device-id", "3", "set", "10")
+        _one_line_refusal(*result, "fuel setpoint 10 SLPM refused")
+        assert model.flows["fuel"].setpoint_slpm == 0.0

@@ -20,7 +20,7 @@ from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.protocols import ForcingOutput, PressureRecorder
 from ctc.cli.main import main
 from ctc.cli.tune import apply_hot, forcing_devices
-from ctc.config import default_sim_rig, load_rig
+from ctc.config import default_sim_rig, default_sim_rig_path, load_rig
 from ctc.config.writer import dump_toml
 from ctc.runfile import RunWriter, open_run
 from instruments.camera import CameraSettings, open_camera
@@ -70,21 +70,27 @@ def test_tune_forcing_sim_over_the_wire_converges_and_writes_files(tmp_path, cap
 
 
 def test_tune_forcing_unreachable_target_reports_not_converged(tmp_path, capsys):
+    rig = tmp_path / "rig.toml"
+    rig.write_text(
+        default_sim_rig_path().read_text().replace("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 0.5"),
+        encoding="utf-8",
+    )
     code, report = run_cli(
         capsys,
         "tune-forcing",
-        "--sim",
+        "--rig",
+        str(rig),
         "--target-sr",
         "1",
         "--amplitude-pa",
-        "3000",
+        "900",
         "--run-file",
         str(tmp_path / "un.h5"),
     )
     assert code == 1
     assert report["converged"] is False
-    assert report["amplitude_pa"] < 3000 * 0.5  # the speakers saturate at the 2 Vpp limit
-    assert all(ch["amplitude_vpp"] <= 2.0 for ch in report["channels"].values())
+    assert report["amplitude_pa"] < 900 * 0.5  # the drive is held at the 0.5 Vpp limit
+    assert all(ch["amplitude_vpp"] <= 0.5 for ch in report["channels"].values())
     assert "limit" in report["reason"]
 
 

@@ -1,24 +1,34 @@
 """``ctc mfc``: read, set or change the gas of one Alicat MFC; prints one JSON object.
 
 Endpoints: ``--port PORT --unit A [--baud 19200]`` (ASCII serial), ``--modbus HOST:PORT --device-id N``,
-or ``--name NAME`` with ``--rig``/``--sim`` (the unit as the rig config describes it). With a rig, the
-unit is matched to its config entry (full scale, role) and a fuel setpoint is refused unless enough
-air flows.
+or ``--name NAME`` with ``--rig``/``--sim`` (the unit as the rig config describes it). ``set`` and ``gas``
+carry the interlocks (:mod:`ctc.cli.mfc_guard`): with a rig, the unit is identified by where it really
+is (the real path of the port and the unit ID; the Modbus host's addresses, port and device ID) and
+matched to its config entry, so that whatever the spelling a fuel setpoint is refused unless enough air
+flows, an air setpoint that would leave flowing fuel below the flashback margin is refused, and a unit's
+gas stays its role's. A unit the rig does not list is refused; without a rig file ``set`` and ``gas``
+need ``--no-rig``, which prints what is not checked.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
+import sys
+from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
+from ctc.cli import mfc_guard
 from ctc.cli.common import print_json
 from ctc.cli.live import live_rig
 from ctc.config import RigConfig, default_sim_rig, load_rig
 from ctc.config.flow import MFCUnit
-from ctc.errors import ConfigError
+from ctc.errors import ConfigError, SafetyError
 from instruments.alicat.factory import open_mfc
 from instruments.mfc import MFC, MFCReading
+
+log = logging.getLogger(__name__)
 
 READING_KEYS = (
     "unit",
@@ -49,6 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--rig", type=Path, metavar="RIG.toml", help="rig config: identifies the unit, checks air"
     )
     rig.add_argument("--sim", action="store_true", help="the embedded simulated rig (with --name)")
+    rig.add_argument(
+        "--no-rig", action="store_true", help="set/gas without a rig file: the interlocks are NOT checked"
+    )
     actions = parser.add_subparsers(dest="mfc_action", metavar="ACTION", required=True)
     actions.add_parser("read", help="poll the unit")
     set_parser = actions.add_parser("set", help="set the mass-flow setpoint, SLPM")
@@ -69,26 +82,26 @@ def _rig(args: argparse.Namespace) -> RigConfig | None:
 
 
 def _match(rig: RigConfig, args: argparse.Namespace) -> tuple[str, MFCUnit] | None:
-    """The rig's entry for the unit the arguments name (None when the rig does not list it)."""
+    """The rig's entry for the unit the arguments reach (None when the rig does not list it)."""
     if args.name:
         if args.name not in rig.mfc:
             raise ConfigError(f"--name {args.name!r}: the rig's MFCs are {', '.join(rig.mfc)}")
         return args.name, rig.mfc[args.name]
-    for name, unit in rig.mfc.items():
-        if args.port and unit.transport == "serial" and unit.port == args.port and unit.unit_id == args.unit:
-            return name, unit
-        if (
-            args.modbus
-            and unit.transport == "modbus_tcp"
-            and f"{unit.host}:{unit.tcp_port}" == args.modbus
-            and (unit.device_id == args.device_id)
-        ):
-            return name, unit
-    return None
+    if args.port:
+        return mfc_guard.identify_serial(rig, args.port, args.unit)
+    host, port = _modbus_endpoint(args)
+    return mfc_guard.identify_modbus(rig, host, port, args.device_id)
+
+
+def _modbus_endpoint(args: argparse.Namespace) -> tuple[str, int]:
+    host, sep, port = args.modbus.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ConfigError(f"--modbus {args.modbus!r}: expected HOST:PORT")
+    return host, int(port)
 
 
 def _endpoint(args: argparse.Namespace, matched: tuple[str, MFCUnit] | None) -> tuple[str, MFCUnit]:
-    if args.name:
+    if args.name or matched:  # a unit of the rig is opened as the rig describes it (its bus is shared)
         assert matched is not None
         return matched
     template = matched[1].model_dump() if matched else {"role": "air", "gas": "Air", "full_scale_slpm": 1.0}
@@ -97,43 +110,65 @@ def _endpoint(args: argparse.Namespace, matched: tuple[str, MFCUnit] | None) -> 
     if args.port:
         template.update(transport="serial", port=args.port, unit_id=args.unit, baud=args.baud)
     else:
-        host, sep, port = args.modbus.rpartition(":")
-        if not sep or not port.isdigit():
-            raise ConfigError(f"--modbus {args.modbus!r}: expected HOST:PORT")
-        template.update(transport="modbus_tcp", host=host, tcp_port=int(port), device_id=args.device_id)
+        host, port = _modbus_endpoint(args)
+        template.update(transport="modbus_tcp", host=host, tcp_port=port, device_id=args.device_id)
     name = matched[0] if matched else (args.unit if args.port else f"modbus:{args.device_id}")
     return name, MFCUnit.model_validate(template)
 
 
 def run(args: argparse.Namespace) -> int:
     rig = _rig(args)
+    changes = args.mfc_action in ("set", "gas")
+    if changes and rig is None and not args.no_rig:
+        raise ConfigError(
+            f"ctc mfc {args.mfc_action} needs --rig RIG.toml (or --sim) to check the interlocks; "
+            "--no-rig changes the unit unchecked"
+        )
     with ExitStack() as stack:
         if rig is not None:
             rig = stack.enter_context(live_rig(rig))
         matched = _match(rig, args) if rig is not None else None
+        if changes and rig is not None and matched is None:
+            raise SafetyError(
+                f"ctc mfc {args.mfc_action} refused: the rig file lists no unit at {_where(args)}, so its role "
+                "cannot be checked (--no-rig instead of --rig changes it unchecked)"
+            )
+        if changes and rig is None:
+            log.info("%s", mfc_guard.NOT_CHECKED_WITHOUT_RIG)
+            print(f"ctc: warning: {mfc_guard.NOT_CHECKED_WITHOUT_RIG}", file=sys.stderr)
         name, unit = _endpoint(args, matched)
         # a unit the rig does not list has an unknown full scale: the unit itself limits the setpoint
         mfc = open_mfc(name, unit, timeout_s=args.timeout_s, full_scale_known=matched is not None)
         stack.callback(mfc.close)
         if args.mfc_action == "set":
-            if rig is not None and unit.role == "fuel":
-                _check_air(rig, args.value, stack)
+            if rig is not None:
+                mfc_guard.check_setpoint(rig, name, args.value, _flow_reader(rig, name, mfc, stack))
             mfc.set_flow_slpm(args.value)
         elif args.mfc_action == "gas":
+            if rig is not None:
+                mfc_guard.check_gas(rig, name, args.gas)
             mfc.set_gas(args.gas)
         print_json(_as_json(mfc.read(), mfc))
     return 0
 
 
-def _check_air(rig: RigConfig, fuel_slpm: float, stack: ExitStack) -> None:
-    from acquisition.flows import check_air_for_fuel
+def _where(args: argparse.Namespace) -> str:
+    if args.port:
+        return f"{mfc_guard.real_port(args.port)} unit {args.unit}"
+    return f"Modbus {args.modbus} device {args.device_id}"
 
-    air = 0.0
-    for name, unit in rig.mfc_units("air").items():
-        air_mfc: MFC = open_mfc(name, unit)
-        stack.callback(air_mfc.close)
-        air += air_mfc.read().mass_flow_slpm
-    check_air_for_fuel(rig, air, fuel_slpm)
+
+def _flow_reader(rig: RigConfig, own: str, mfc: MFC, stack: ExitStack) -> Callable[[str], float]:
+    """Reads the mass flow of any MFC of the rig now (the one already open, or opened for the check)."""
+
+    def read(name: str) -> float:
+        if name == own:
+            return mfc.read().mass_flow_slpm
+        other: MFC = open_mfc(name, rig.mfc[name])
+        stack.callback(other.close)
+        return other.read().mass_flow_slpm
+
+    return read
 
 
 def _as_json(reading: MFCReading, mfc: MFC) -> dict:
