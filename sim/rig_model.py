@@ -122,7 +122,7 @@ class FlowChannel:
         return self.flow_slpm + float(self.rng.normal(0.0, self.noise_fraction * self.full_scale_slpm))
 
 
-TRAIN_GAP_FACTOR = 10.0
+TRAIN_GAP_FACTOR = 3.0
 """A heartbeat edge later than this many watchdog times starts a new train (it is not a late edge)."""
 
 

@@ -108,11 +108,17 @@ def test_a_campaign_level_flat_is_pending_once_and_done_for_every_view(tmp_path)
     assert not [entry for entry in pending_runs(status) if entry[1] == "flat"]
 
 
-@pytest.mark.parametrize("amplitude_pa", [1e9, 2000.5, float("inf")])
+@pytest.mark.parametrize("amplitude_pa", [1e9, 1000.5])
 def test_pressure_target_above_the_interlock_limit_is_refused(sim_rig, amplitude_pa):
+    assert sim_rig.safety.max_pressure_amplitude_pa == 1000.0
     plan = CampaignPlan.model_validate({"views": [{"angle_deg": 0}], "forced": {"amplitude_pa": amplitude_pa}})
     with pytest.raises(ConfigError) as info:
         check_plan_against_rig(plan, sim_rig, "c.toml")
-    assert f"c.toml: forced.amplitude_pa = {amplitude_pa:g}: allowed 0..2000 Pa" in str(info.value)
-    plan = CampaignPlan.model_validate({"views": [{"angle_deg": 0}], "forced": {"amplitude_pa": 2000.0}})
+    assert f"c.toml: forced.amplitude_pa = {amplitude_pa:g}: allowed 0..1000 Pa" in str(info.value)
+    plan = CampaignPlan.model_validate({"views": [{"angle_deg": 0}], "forced": {"amplitude_pa": 1000.0}})
     check_plan_against_rig(plan, sim_rig)
+
+
+def test_an_infinite_pressure_target_is_refused_when_the_plan_is_read(tmp_path):
+    with pytest.raises(ConfigError, match="forced.amplitude_pa = inf: Input should be a finite number"):
+        load_plan(_plan(tmp_path, "views = [{angle_deg = 0.0}]\n[forced]\namplitude_pa = inf\n"))

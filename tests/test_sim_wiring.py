@@ -232,7 +232,7 @@ def test_flame_lit_through_the_daq_heartbeat_makes_the_acoustics_hot():
             frames = model.frame_source(np.array([model.now()]), (64, 64))
             assert frames.max() > 500  # the flame shows once lit
             solenoid.close()
-            model.clock.sleep(2.0)  # relay drops out, the fuel line empties, the flame goes out
+            model.clock.sleep(live.solenoid.watchdog_timeout_s + 1.0)  # relay drops out, the fuel line empties, the flame goes out
             assert not model.flame_lit  # (reading the state advances the rig)
             assert model.acoustics.hot is False
         finally:

@@ -256,6 +256,6 @@ def test_cli_tune_forcing_refuses_a_target_above_the_pressure_limit(tmp_path, ca
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and not run_file.exists()
     assert err == [
-        "ctc: error: --amplitude-pa = 5000: allowed 0..2000 Pa (above it the pressure interlock trips: "
+        "ctc: error: --amplitude-pa = 5000: allowed 0..1000 Pa (above it the pressure interlock trips: "
         "safety.max_pressure_amplitude_pa)"
     ]

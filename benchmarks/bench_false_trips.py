@@ -1,0 +1,156 @@
+"""Rehearsal sittings with both cores kept busy: count the interlock trips and the worst heartbeat gap.
+
+Drives the simulated rig as the README's rehearsal does: ``ctc sim serve`` in one process, one
+``ctc acquire --yes`` per sitting in another (a different view each time; calibration, unforced run,
+hot tuning, forced run, shutdown). The bench rig is the embedded simulated rig (clock x10, heartbeat
+0.1 s, watchdog 4.5 s) with a 30 s cool-down so that a sitting takes seconds, not minutes. First one
+sitting on the machine as it is (the baseline), then ``--sittings`` sittings with one busy-loop process
+per core besides. Prints, per phase, the trips (a sitting whose emergency stop fired), the relay's
+worst gap between heartbeat edges (simulated s and real ms), the real-time margin the rig leaves
+((watchdog - period) / clock speed) and the ratio of that margin to the worst gap beyond the period.
+Not run by the tests.
+
+    python benchmarks/bench_false_trips.py [--sittings 10] [--out /tmp/ctc-bench-trips]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ctc.config import default_sim_rig, load_rig
+from ctc.config.writer import dump_toml
+from ctc.simlink import SimLinkClient
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PLAN = """name = "false-trip bench"
+views = [{views}]
+
+[calibration]
+images = 10
+
+[unforced]
+frames = 200
+frame_rate_hz = 100
+
+[forced]
+frames = 1000
+frame_rate_hz = 10000
+"""
+
+VIEWS_DEG = [-60.0, -50.0, -40.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0]
+
+
+def _busy(stop: mp.synchronize.Event) -> None:
+    while not stop.is_set():
+        sum(i * i for i in range(10000))
+
+
+def _ctc(*argv: str, **kwargs) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "ctc", *argv], cwd=ROOT, env=env, text=True, **kwargs)
+
+
+def _relay(link: str) -> dict:
+    host, _, port = link.rpartition(":")
+    client = SimLinkClient(host, int(port))
+    try:
+        state, _ = client.call("solenoid.state", {})
+        return state
+    finally:
+        client.close()
+
+
+def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[int, list[str]]:
+    trips, notes = 0, []
+    for angle in views[:count]:
+        started = time.monotonic()
+        sitting = _ctc(
+            "acquire", "--config", str(plan), "--rig", str(live), "--view-angle-deg", str(angle),
+            "--yes", "--no-progress", stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        )  # fmt: skip
+        out, err = sitting.communicate(timeout=900)
+        tripped = sitting.returncode != 0 or "EMERGENCY STOP" in err
+        trips += tripped
+        notes.append(
+            f"  view {angle:+6.1f} deg: {'TRIP' if tripped else 'ok  '} exit {sitting.returncode} "
+            f"{time.monotonic() - started:5.1f} s"
+            + (f"  {next((ln for ln in err.splitlines() if 'EMERGENCY' in ln or 'error' in ln), '')}" if tripped else "")
+        )
+        print(notes[-1], flush=True)
+    return trips, notes
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sittings", type=int, default=10, help="loaded sittings in a row (10)")
+    parser.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "ctc-bench-trips")
+    args = parser.parse_args(argv)
+    if not 1 <= args.sittings <= len(VIEWS_DEG) - 1:
+        parser.error(f"--sittings {args.sittings}: allowed 1..{len(VIEWS_DEG) - 1}")
+    shutil.rmtree(args.out, ignore_errors=True)
+    args.out.mkdir(parents=True)
+    data = default_sim_rig().model_dump(mode="json", exclude_none=True)
+    data["safety"]["cool_down_s"] = 30.0
+    rig_path = args.out / "bench-rig.toml"
+    rig_path.write_text(dump_toml(data), encoding="utf-8")
+    rig = load_rig(rig_path)
+    live = args.out / "live.toml"
+    plan = args.out / "campaign.toml"
+    plan.write_text(PLAN.format(views=", ".join(f"{{angle_deg = {a}}}" for a in VIEWS_DEG)), encoding="utf-8")
+    speed, solenoid = rig.sim.clock_speed, rig.solenoid
+    margin_real_s = (solenoid.watchdog_timeout_s - solenoid.heartbeat_period_s) / speed
+    server = _ctc("sim", "serve", "--rig", str(rig_path), "--write-rig", str(live), stdout=subprocess.PIPE,
+                  stderr=subprocess.DEVNULL)  # fmt: skip
+    stop = mp.Event()
+    busy: list[mp.Process] = []
+    try:
+        link = json.loads(server.stdout.readline())["simlink"]
+        print(f"bench rig: clock x{speed:g}, heartbeat {solenoid.heartbeat_period_s:g} s, watchdog "
+              f"{solenoid.watchdog_timeout_s:g} s: real-time margin {margin_real_s * 1000:.0f} ms")  # fmt: skip
+        results = []
+        for phase, count, views in (("baseline (no extra load)", 1, VIEWS_DEG[-1:]), (
+                f"loaded ({os.cpu_count()} busy processes)", args.sittings, VIEWS_DEG)):  # fmt: skip
+            if phase.startswith("loaded"):
+                busy = [mp.Process(target=_busy, args=(stop,), daemon=True) for _ in range(os.cpu_count() or 2)]
+                for process in busy:
+                    process.start()
+            before = _relay(link)["worst_gap_s"]
+            load_before = os.getloadavg()[0]
+            print(f"{phase}: {count} sitting(s), load average {load_before:.1f}", flush=True)
+            trips, _ = _sittings(count, views, plan, live)
+            state = _relay(link)
+            gap_s = state["worst_gap_s"]
+            results.append((phase, count, trips, gap_s, os.getloadavg()[0]))
+            if gap_s < before:  # the relay keeps the worst over its life: a lower value cannot happen
+                raise AssertionError("relay gap went down")
+        print()
+        print(f"{'phase':<32} {'sittings':>8} {'trips':>6} {'worst gap sim s':>16} {'real ms':>8} "
+              f"{'margin/excess':>14} {'load':>5}")  # fmt: skip
+        for phase, count, trips, gap_s, load in results:
+            excess_real_s = max(gap_s - solenoid.heartbeat_period_s, 1e-9) / speed
+            print(f"{phase:<32} {count:>8} {trips:>6} {gap_s:>16.3f} {gap_s / speed * 1000:>8.1f} "
+                  f"{margin_real_s / excess_real_s:>14.2f} {load:>5.1f}")  # fmt: skip
+        loaded_trips = results[-1][2]
+        print(f"\nloaded trips: {loaded_trips} of {args.sittings} sittings; worst heartbeat gap "
+              f"{results[-1][3] / speed * 1000:.1f} ms real against the {margin_real_s * 1000:.0f} ms margin")  # fmt: skip
+        return 0 if loaded_trips == 0 else 1
+    finally:
+        stop.set()
+        for process in busy:
+            process.join(timeout=5)
+        server.terminate()
+        server.wait(timeout=20)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
