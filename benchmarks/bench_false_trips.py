@@ -3,7 +3,9 @@
 Drives the simulated rig as the README's rehearsal does: ``ctc sim serve`` in one process, one
 ``ctc acquire --yes`` per sitting in another (a different view each time; calibration, unforced run,
 hot tuning, forced run, shutdown). The bench rig is the embedded simulated rig (clock x10, heartbeat
-0.1 s, watchdog 4.5 s) with a 30 s cool-down so that a sitting takes seconds, not minutes. First one
+0.1 s, watchdog 4.5 s) with a 30 s cool-down so that a sitting takes seconds, not minutes, and the
+camera read out in chunks of 32 frames with a 60 s reply timeout (the simulated camera renders on the
+same busy cores; its timeouts are not what is measured). First one
 sitting on the machine as it is (the baseline), then ``--sittings`` sittings with one busy-loop process
 per core besides. Prints, per phase, the trips (a sitting whose emergency stop fired), the relay's
 worst gap between heartbeat edges (simulated s and real ms), the real-time margin the rig leaves
@@ -101,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True)
     data = default_sim_rig().model_dump(mode="json", exclude_none=True)
     data["safety"]["cool_down_s"] = 30.0
+    # the simulated camera renders its frames on the same busy cores: smaller read-out chunks and a longer
+    # reply timeout keep a slow render from counting as a lost camera (that is not what is measured here)
+    data["camera"].update({"readout_chunk_frames": 32, "connect_timeout_s": 60.0})
     rig_path = args.out / "bench-rig.toml"
     rig_path.write_text(dump_toml(data), encoding="utf-8")
     rig = load_rig(rig_path)
