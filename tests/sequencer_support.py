@@ -39,8 +39,8 @@ def fast_rig(clock_speed: float | None = None, watchdog_timeout_s: float | None 
     """The default simulated rig with short cool-downs (and ``safety`` overrides).
 
     Simulated time runs ``clock_speed`` times faster than real time, so the relay's watchdog is
-    ``watchdog_timeout_s / clock_speed`` real seconds; the default rig's 1 s at x10 keeps 100 ms of real
-    time for the heartbeat thread on a loaded two-core machine.
+    ``watchdog_timeout_s / clock_speed`` real seconds; the rig check wants 0.4 s of real time beyond the
+    heartbeat period (the default rig's 4.5 s at x10 keeps 0.44 s: ``docs/safety.md``).
     """
     data = default_sim_rig().model_dump(mode="json", exclude_none=True)
     data["safety"].update({"cool_down_s": 0.5, "hot_run_max_s": 60.0, **safety})
