@@ -72,3 +72,12 @@ def test_rig_commands_need_a_rig():
     with pytest.raises(SystemExit) as info:
         main(["selfcheck"])
     assert info.value.code == 2
+
+
+def test_sim_serve_refuses_two_units_with_one_address_in_one_line(tmp_path, capsys):
+    rig = tmp_path / "dup.toml"
+    rig.write_text(default_sim_rig_path().read_text().replace('unit_id = "B"', 'unit_id = "A"'))
+    code = main(["sim", "serve", "--rig", str(rig), "--write-rig", str(tmp_path / "live.toml")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "the same unit_id 'A' on the bus 'sim://alicat'" in lines[0]
+    assert not (tmp_path / "live.toml").exists()

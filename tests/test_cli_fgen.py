@@ -88,3 +88,14 @@ def test_off_against_a_silent_port_is_a_failure(capsys):
     assert code == 1
     assert json.loads(captured.out)["confirmed"] is False
     assert "may still be on" in captured.err
+
+
+def test_a_generator_limit_above_the_amplifier_rating_is_refused_before_anything_is_sent(capsys, tmp_path):
+    from ctc.config import default_sim_rig_path
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(default_sim_rig_path().read_text().replace("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0"))
+    code = main(["fgen", "--rig", str(rig), "set", "--channel", "1", "--amplitude-vpp", "10", "--on"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert "fgen.limits.max_amplitude_vpp = 50: above its ceiling 2 (device rating" in err[0]
