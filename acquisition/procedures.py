@@ -23,6 +23,7 @@ import logging
 from acquisition.estop import purge_setpoints
 from acquisition.flows import set_air, set_fuel
 from acquisition.session import Session
+from ctc.clock import real_margin_s
 from ctc.errors import SafetyError
 
 log = logging.getLogger(__name__)
@@ -32,6 +33,10 @@ FUEL_OFF_TIMEOUT_S = 5.0
 FLAME_POLL_S = 0.1
 HOT_GUARD_MARGIN_S = 5.0
 """The flame is put out this long before the hot-run limit when nothing needs it (a download)."""
+HOT_GUARD_REAL_MARGIN_S = 2.0
+"""...and at least this much real time before it: the guard runs between download chunks, which take up
+to about 0.5 s of real time each on a machine with both cores busy (on a simulated rig the clock speed
+multiplies that delay; ``ctc.clock.real_margin_s``)."""
 
 
 class IgnitionError(SafetyError):
@@ -161,7 +166,8 @@ def ensure_hot_time(s: Session, needed_s: float) -> None:
 
 def guard_hot_time(s: Session) -> None:
     """Put the flame out when the hot-run limit is near (while frames download from camera memory)."""
-    if s.monitor.flame_lit and s.monitor.hot_elapsed_s() > s.rig.safety.hot_run_max_s - HOT_GUARD_MARGIN_S:
+    margin_s = max(HOT_GUARD_MARGIN_S, real_margin_s(s.clock, HOT_GUARD_REAL_MARGIN_S))
+    if s.monitor.flame_lit and s.monitor.hot_elapsed_s() > s.rig.safety.hot_run_max_s - margin_s:
         log.warning(
             "hot-run limit near (%.0f s): extinguishing; the download goes on", s.monitor.hot_elapsed_s()
         )

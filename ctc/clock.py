@@ -92,3 +92,14 @@ class ManualClock:
             raise ValueError(f"a clock cannot go back: advance({duration_s!r})")
         with self._lock:
             self._now += duration_s
+
+
+def real_margin_s(clock: Clock, real_s: float) -> float:
+    """``real_s`` seconds of real time in ``clock`` time.
+
+    A margin against this process being late (scheduling, a busy machine) is a real-time margin: on a
+    :class:`ScaledClock` the same real delay is ``speed`` times longer in clock time, so a margin written
+    in clock time would shrink with the speed. A :class:`ManualClock` has no real time: the margin is
+    taken as it is.
+    """
+    return real_s * (clock.speed if isinstance(clock, ScaledClock) else 1.0)

@@ -42,3 +42,12 @@ def test_manual_clock_advances_only_when_told():
 def test_scaled_clock_refuses_a_bad_speed():
     with pytest.raises(ValueError, match="speed must be > 0"):
         ScaledClock(0.0)
+
+
+def test_a_real_time_margin_grows_with_the_clock_speed():
+    from ctc.clock import ManualClock, ScaledClock, SystemClock, real_margin_s
+
+    assert real_margin_s(ScaledClock(10.0), 2.0) == 20.0
+    assert real_margin_s(ScaledClock(0.5), 2.0) == 1.0
+    assert real_margin_s(SystemClock(), 2.0) == 2.0
+    assert real_margin_s(ManualClock(), 2.0) == 2.0
