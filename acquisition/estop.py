@@ -29,8 +29,9 @@ from ctc.config import RigConfig
 
 log = logging.getLogger(__name__)
 
-SETPOINT_READBACK_SLPM = 0.01
-"""A setpoint read back within this of the one sent is confirmed."""
+SETPOINT_READBACK_FRACTION = 0.001
+"""A setpoint read back within this fraction of the unit's full scale of the one sent is confirmed (the
+unit rounds it to its display resolution, 0.1 SLPM on a 500 SLPM unit)."""
 
 
 class StepNotConfirmed(RuntimeError):
@@ -132,7 +133,8 @@ class EmergencyStop:
         mfc = self.devices.mfcs[name]
         mfc.set_flow_slpm(flow_slpm)
         setpoint = mfc.read().setpoint_slpm
-        if setpoint is not None and abs(setpoint - flow_slpm) > SETPOINT_READBACK_SLPM:
+        tolerance = SETPOINT_READBACK_FRACTION * self.rig.mfc[name].full_scale_slpm
+        if setpoint is not None and abs(setpoint - flow_slpm) > tolerance:
             raise StepNotConfirmed(f"mfc.{name} reads back setpoint {setpoint:g} SLPM, sent {flow_slpm:g}")
 
     def _forcing_off(self) -> None:
