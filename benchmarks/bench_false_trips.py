@@ -7,10 +7,10 @@ hot tuning, forced run, shutdown). The bench rig is the embedded simulated rig (
 camera read out in chunks of 32 frames with a 60 s reply timeout (the simulated camera renders on the
 same busy cores; its timeouts are not what is measured). First one
 sitting on the machine as it is (the baseline), then ``--sittings`` sittings with one busy-loop process
-per core besides. Prints, per phase, the trips (a sitting whose emergency stop fired), the relay's
-worst gap between heartbeat edges (simulated s and real ms), the real-time margin the rig leaves
-((watchdog - period) / clock speed) and the ratio of that margin to the worst gap beyond the period.
-Not run by the tests.
+per core besides. Prints, per phase, the trips (a sitting whose emergency stop fired), the worst real
+time between two heartbeat edges the acquiring process wrote (``FuelSolenoid`` logs it at each close in
+``campaign.log``), the real-time margin the rig leaves ((watchdog - period) / clock speed) and the ratio
+of that margin to the worst gap beyond the period. Not run by the tests.
 
     python benchmarks/bench_false_trips.py [--sittings 10] [--out /tmp/ctc-bench-trips]
 """
@@ -21,6 +21,7 @@ import argparse
 import json
 import multiprocessing as mp
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -30,7 +31,6 @@ from pathlib import Path
 
 from ctc.config import default_sim_rig, load_rig
 from ctc.config.writer import dump_toml
-from ctc.simlink import SimLinkClient
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -62,14 +62,14 @@ def _ctc(*argv: str, **kwargs) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "ctc", *argv], cwd=ROOT, env=env, text=True, **kwargs)
 
 
-def _relay(link: str) -> dict:
-    host, _, port = link.rpartition(":")
-    client = SimLinkClient(host, int(port))
-    try:
-        state, _ = client.call("solenoid.state", {})
-        return state
-    finally:
-        client.close()
+GAP_LINE = re.compile(r"fuel solenoid: closed \(worst heartbeat gap (\d+) ms of real time\)")
+
+
+def _worst_gap_s(log: Path, start: int) -> tuple[float, int]:
+    """The worst heartbeat gap (real s) logged after byte ``start`` of the campaign log; and its end."""
+    text = log.read_bytes()[start:].decode("utf-8", "replace") if log.exists() else ""
+    gaps = [int(m.group(1)) / 1000.0 for m in GAP_LINE.finditer(text)]
+    return max(gaps, default=0.0), start + len(text.encode("utf-8"))
 
 
 def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[int, list[str]]:
@@ -119,35 +119,31 @@ def main(argv: list[str] | None = None) -> int:
     stop = mp.Event()
     busy: list[mp.Process] = []
     try:
-        link = json.loads(server.stdout.readline())["simlink"]
+        json.loads(server.stdout.readline())  # the live endpoints: the simulator is up
         print(f"bench rig: clock x{speed:g}, heartbeat {solenoid.heartbeat_period_s:g} s, watchdog "
               f"{solenoid.watchdog_timeout_s:g} s: real-time margin {margin_real_s * 1000:.0f} ms")  # fmt: skip
         results = []
+        log_at = 0
         for phase, count, views in (("baseline (no extra load)", 1, VIEWS_DEG[-1:]), (
                 f"loaded ({os.cpu_count()} busy processes)", args.sittings, VIEWS_DEG)):  # fmt: skip
             if phase.startswith("loaded"):
                 busy = [mp.Process(target=_busy, args=(stop,), daemon=True) for _ in range(os.cpu_count() or 2)]
                 for process in busy:
                     process.start()
-            before = _relay(link)["worst_gap_s"]
-            load_before = os.getloadavg()[0]
-            print(f"{phase}: {count} sitting(s), load average {load_before:.1f}", flush=True)
+            print(f"{phase}: {count} sitting(s), load average {os.getloadavg()[0]:.1f}", flush=True)
             trips, _ = _sittings(count, views, plan, live)
-            state = _relay(link)
-            gap_s = state["worst_gap_s"]
+            gap_s, log_at = _worst_gap_s(args.out / "campaign.log", log_at)
             results.append((phase, count, trips, gap_s, os.getloadavg()[0]))
-            if gap_s < before:  # the relay keeps the worst over its life: a lower value cannot happen
-                raise AssertionError("relay gap went down")
         print()
-        print(f"{'phase':<32} {'sittings':>8} {'trips':>6} {'worst gap sim s':>16} {'real ms':>8} "
-              f"{'margin/excess':>14} {'load':>5}")  # fmt: skip
+        print(f"{'phase':<32} {'sittings':>8} {'trips':>6} {'worst gap ms':>13} {'margin/excess':>14} {'load':>5}")
+        period_real_s = solenoid.heartbeat_period_s / speed
         for phase, count, trips, gap_s, load in results:
-            excess_real_s = max(gap_s - solenoid.heartbeat_period_s, 1e-9) / speed
-            print(f"{phase:<32} {count:>8} {trips:>6} {gap_s:>16.3f} {gap_s / speed * 1000:>8.1f} "
-                  f"{margin_real_s / excess_real_s:>14.2f} {load:>5.1f}")  # fmt: skip
+            excess_s = max(gap_s - period_real_s, 1e-6)
+            print(f"{phase:<32} {count:>8} {trips:>6} {gap_s * 1000:>13.0f} {margin_real_s / excess_s:>14.2f} "
+                  f"{load:>5.1f}")  # fmt: skip
         loaded_trips = results[-1][2]
         print(f"\nloaded trips: {loaded_trips} of {args.sittings} sittings; worst heartbeat gap "
-              f"{results[-1][3] / speed * 1000:.1f} ms real against the {margin_real_s * 1000:.0f} ms margin")  # fmt: skip
+              f"{results[-1][3] * 1000:.0f} ms real against the {margin_real_s * 1000:.0f} ms margin")  # fmt: skip
         return 0 if loaded_trips == 0 else 1
     finally:
         stop.set()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 
 from ctc.clock import Clock
 from instruments.digital import DigitalLine
@@ -37,6 +38,9 @@ class FuelSolenoid:
         self._lock = threading.Lock()
         self.fault: BaseException | None = None
         """The error that stopped the heartbeat, if one did (the relay then closes by itself)."""
+        self.worst_gap_real_s = 0.0
+        """The longest real time between two rising edges written in the last train (its jitter shows how
+        much of the relay's watchdog margin a busy machine uses up)."""
 
     @property
     def is_open(self) -> bool:
@@ -50,6 +54,7 @@ class FuelSolenoid:
             if self.is_open:
                 return
             self.fault = None
+            self.worst_gap_real_s = 0.0
             self._stop.clear()
             self._thread = threading.Thread(target=self._beat, name="solenoid-heartbeat", daemon=True)
             self._thread.start()
@@ -70,15 +75,21 @@ class FuelSolenoid:
                 self.line.name,
                 exc,
             )
-        log.info("fuel solenoid: closed")
+        log.info("fuel solenoid: closed (worst heartbeat gap %.0f ms of real time)", 1000 * self.worst_gap_real_s)
 
     def _beat(self) -> None:
         half = self.heartbeat_period_s / 2.0
         level = False
+        last_rising: float | None = None
         try:
             while not self._stop.is_set():
                 level = not level
                 self.line.write(level)
+                if level:
+                    now = time.monotonic()
+                    if last_rising is not None:
+                        self.worst_gap_real_s = max(self.worst_gap_real_s, now - last_rising)
+                    last_rising = now
                 self.clock.sleep(half)
         except Exception as exc:
             self.fault = exc
