@@ -122,10 +122,6 @@ class FlowChannel:
         return self.flow_slpm + float(self.rng.normal(0.0, self.noise_fraction * self.full_scale_slpm))
 
 
-TRAIN_GAP_FACTOR = 3.0
-"""A heartbeat edge later than this many watchdog times starts a new train (it is not a late edge)."""
-
-
 @dataclass
 class WatchdogRelay:
     """The relay that powers the normally closed fuel solenoid, with a heartbeat input.
@@ -140,18 +136,12 @@ class WatchdogRelay:
     level: bool = False
     last_rising_s: float | None = None
     dropouts: int = 0
-    worst_gap_s: float = 0.0
-    """The longest time between two rising edges of one heartbeat train (the margin actually used),
-    dropouts included."""
     _was_open: bool = False
 
     def write(self, t_s: float, level: bool) -> None:
         """The heartbeat line changes to ``level`` at time ``t_s``."""
         self._update(t_s)
         if level and not self.level:
-            gap_s = math.inf if self.last_rising_s is None else t_s - self.last_rising_s
-            if gap_s < TRAIN_GAP_FACTOR * self.timeout_s:  # longer: a new train, not a late edge
-                self.worst_gap_s = max(self.worst_gap_s, gap_s)
             self.last_rising_s = t_s
             self._was_open = True
         self.level = bool(level)

@@ -72,7 +72,7 @@ class ServeContext:
 def start_simlink_devices(ctx: ServeContext) -> None:
     """The solenoid relay's heartbeat line and the rig-state queries, on the simulator link.
 
-    Methods: ``digital.write {line, level}``, ``solenoid.state -> {open, dropouts, timeout_s, worst_gap_s}``,
+    Methods: ``digital.write {line, level}``, ``solenoid.state -> {open, dropouts, timeout_s}``,
     ``rig.state -> {air_slpm, fuel_slpm, phi, bulk_velocity_m_s, flame_lit, solenoid_open}``,
     ``rig.ignite -> {lit}``.
     """
@@ -91,7 +91,6 @@ def start_simlink_devices(ctx: ServeContext) -> None:
                 "open": is_open,
                 "dropouts": model.relay.dropouts,
                 "timeout_s": model.relay.timeout_s,
-                "worst_gap_s": model.relay.worst_gap_s,
             }, b""
 
     def rig_state(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
