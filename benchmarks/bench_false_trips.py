@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import os
 import re
 import shutil
@@ -29,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.cpu_load import busy_cores
 from ctc.config import default_sim_rig, load_rig
 from ctc.config.writer import dump_toml
 
@@ -50,11 +50,6 @@ frame_rate_hz = 10000
 """
 
 VIEWS_DEG = [-60.0, -50.0, -40.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0]
-
-
-def _busy(stop: mp.synchronize.Event) -> None:
-    while not stop.is_set():
-        sum(i * i for i in range(10000))
 
 
 def _ctc(*argv: str, **kwargs) -> subprocess.Popen:
@@ -92,6 +87,14 @@ def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[i
     return trips, notes
 
 
+def _phase(name: str, views: list[float], plan: Path, live: Path, log_at: int) -> tuple:
+    """Run one sitting per view; (name, sittings, trips, worst heartbeat gap s, load, log offset)."""
+    print(f"{name}: {len(views)} sitting(s), load average {os.getloadavg()[0]:.1f}", flush=True)
+    trips, _ = _sittings(len(views), views, plan, live)
+    gap_s, log_at = _worst_gap_s(plan.parent / "campaign.log", log_at)
+    return name, len(views), trips, gap_s, os.getloadavg()[0], log_at
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sittings", type=int, default=10, help="loaded sittings in a row (10)")
@@ -116,24 +119,14 @@ def main(argv: list[str] | None = None) -> int:
     margin_real_s = (solenoid.watchdog_timeout_s - solenoid.heartbeat_period_s) / speed
     server = _ctc("sim", "serve", "--rig", str(rig_path), "--write-rig", str(live), stdout=subprocess.PIPE,
                   stderr=subprocess.DEVNULL)  # fmt: skip
-    stop = mp.Event()
-    busy: list[mp.Process] = []
     try:
         json.loads(server.stdout.readline())  # the live endpoints: the simulator is up
         print(f"bench rig: clock x{speed:g}, heartbeat {solenoid.heartbeat_period_s:g} s, watchdog "
               f"{solenoid.watchdog_timeout_s:g} s: real-time margin {margin_real_s * 1000:.0f} ms")  # fmt: skip
-        results = []
-        log_at = 0
-        for phase, count, views in (("baseline (no extra load)", 1, VIEWS_DEG[-1:]), (
-                f"loaded ({os.cpu_count()} busy processes)", args.sittings, VIEWS_DEG)):  # fmt: skip
-            if phase.startswith("loaded"):
-                busy = [mp.Process(target=_busy, args=(stop,), daemon=True) for _ in range(os.cpu_count() or 2)]
-                for process in busy:
-                    process.start()
-            print(f"{phase}: {count} sitting(s), load average {os.getloadavg()[0]:.1f}", flush=True)
-            trips, _ = _sittings(count, views, plan, live)
-            gap_s, log_at = _worst_gap_s(args.out / "campaign.log", log_at)
-            results.append((phase, count, trips, gap_s, os.getloadavg()[0]))
+        baseline = _phase("baseline (no extra load)", [VIEWS_DEG[-1]], plan, live, 0)
+        with busy_cores() as busy:
+            loaded = _phase(f"loaded ({busy} busy processes)", VIEWS_DEG[: args.sittings], plan, live, baseline[-1])
+        results = [baseline[:-1], loaded[:-1]]
         print()
         print(f"{'phase':<32} {'sittings':>8} {'trips':>6} {'worst gap ms':>13} {'margin/excess':>14} {'load':>5}")
         period_real_s = solenoid.heartbeat_period_s / speed
@@ -146,9 +139,6 @@ def main(argv: list[str] | None = None) -> int:
               f"{results[-1][3] * 1000:.0f} ms real against the {margin_real_s * 1000:.0f} ms margin")  # fmt: skip
         return 0 if loaded_trips == 0 else 1
     finally:
-        stop.set()
-        for process in busy:
-            process.join(timeout=5)
         server.terminate()
         server.wait(timeout=20)
 

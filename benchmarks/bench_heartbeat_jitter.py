@@ -13,21 +13,16 @@ the tests.
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import os
 import sys
 import time
 
+from benchmarks.cpu_load import busy_cores
 from ctc.clock import ScaledClock
 from ctc.config import default_sim_rig
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 from sim.serve import running_sim_rig
-
-
-def _busy(stop: mp.synchronize.Event) -> None:
-    while not stop.is_set():
-        sum(i * i for i in range(10000))
 
 
 def _phase(speed: float, seconds: float) -> tuple[float, int, float]:
@@ -52,18 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     period_s = default_sim_rig().solenoid.heartbeat_period_s / args.speed
     print(f"heartbeat period {period_s * 1000:.0f} ms of real time (x{args.speed:g}), {args.seconds:g} s per phase")
     baseline = _phase(args.speed, args.seconds)
-    stop = mp.Event()
-    busy = [mp.Process(target=_busy, args=(stop,), daemon=True) for _ in range(os.cpu_count() or 2)]
-    for process in busy:
-        process.start()
-    try:
+    with busy_cores() as busy:
         loaded = _phase(args.speed, args.seconds)
-    finally:
-        stop.set()
-        for process in busy:
-            process.join(timeout=5)
     print(f"{'phase':<28} {'worst gap ms':>12} {'beyond period ms':>17} {'dropouts':>9} {'load':>5}")
-    for name, (gap_s, dropouts, load) in (("as the machine is", baseline), (f"{len(busy)} busy processes", loaded)):
+    for name, (gap_s, dropouts, load) in (("as the machine is", baseline), (f"{busy} busy processes", loaded)):
         print(f"{name:<28} {gap_s * 1000:>12.0f} {(gap_s - period_s) * 1000:>17.0f} {dropouts:>9} {load:>5.1f}")
     ratio = (loaded[0] - period_s) / max(baseline[0] - period_s, 1e-6)
     print(f"loaded / baseline excess: {ratio:.2f}")
