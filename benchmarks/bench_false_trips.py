@@ -9,8 +9,10 @@ same busy cores; its timeouts are not what is measured). First one
 sitting on the machine as it is (the baseline), then ``--sittings`` sittings with one busy-loop process
 per core besides. Prints, per phase, the trips (a sitting whose emergency stop fired), the worst real
 time between two heartbeat edges the acquiring process wrote (``FuelSolenoid`` logs it at each close in
-``campaign.log``), the real-time margin the rig leaves ((watchdog - period) / clock speed) and the ratio
-of that margin to the worst gap beyond the period. Not run by the tests.
+``campaign.log``), the false fuel-offs (relay dropouts while the heartbeat still ran: the fuel cut
+without a trip), the real-time margin the rig leaves ((watchdog - period) / clock speed) and the ratio of
+that margin to the worst gap beyond the period. Exits 1 unless the loaded sittings had neither. Not run
+by the tests.
 
     python benchmarks/bench_false_trips.py [--sittings 10] [--out /tmp/ctc-bench-trips]
 """
@@ -31,6 +33,7 @@ from pathlib import Path
 from benchmarks.cpu_load import busy_cores
 from ctc.config import default_sim_rig, load_rig
 from ctc.config.writer import dump_toml
+from ctc.simlink import SimLinkClient
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,13 +61,24 @@ def _ctc(*argv: str, **kwargs) -> subprocess.Popen:
 
 
 GAP_LINE = re.compile(r"fuel solenoid: closed \(worst heartbeat gap (\d+) ms of real time\)")
+OPEN_LINE = "fuel solenoid: heartbeat started"
 
 
-def _worst_gap_s(log: Path, start: int) -> tuple[float, int]:
-    """The worst heartbeat gap (real s) logged after byte ``start`` of the campaign log; and its end."""
+def _log_since(log: Path, start: int) -> tuple[float, int, int]:
+    """From byte ``start`` of the campaign log: the worst heartbeat gap logged (real s), the heartbeat
+    trains started, and the end offset."""
     text = log.read_bytes()[start:].decode("utf-8", "replace") if log.exists() else ""
     gaps = [int(m.group(1)) / 1000.0 for m in GAP_LINE.finditer(text)]
-    return max(gaps, default=0.0), start + len(text.encode("utf-8"))
+    return max(gaps, default=0.0), text.count(OPEN_LINE), start + len(text.encode("utf-8"))
+
+
+def _relay_dropouts(link: str) -> int:
+    host, _, port = link.rpartition(":")
+    client = SimLinkClient(host, int(port))
+    try:
+        return int(client.call("solenoid.state", {})[0]["dropouts"])
+    finally:
+        client.close()
 
 
 def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[int, list[str]]:
@@ -87,12 +101,18 @@ def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[i
     return trips, notes
 
 
-def _phase(name: str, views: list[float], plan: Path, live: Path, log_at: int) -> tuple:
-    """Run one sitting per view; (name, sittings, trips, worst heartbeat gap s, load, log offset)."""
+def _phase(name: str, views: list[float], plan: Path, live: Path, link: str, log_at: int) -> tuple:
+    """One sitting per view: (name, sittings, trips, false fuel-offs, worst heartbeat gap s, load, log end).
+
+    Each heartbeat train ends in one relay dropout a watchdog time after its close; a dropout more is the
+    relay cutting the fuel while the heartbeat still ran (a gap longer than the watchdog)."""
     print(f"{name}: {len(views)} sitting(s), load average {os.getloadavg()[0]:.1f}", flush=True)
+    dropouts = _relay_dropouts(link)
     trips, _ = _sittings(len(views), views, plan, live)
-    gap_s, log_at = _worst_gap_s(plan.parent / "campaign.log", log_at)
-    return name, len(views), trips, gap_s, os.getloadavg()[0], log_at
+    time.sleep(1.0)  # the last train's dropout, a watchdog time after its close
+    gap_s, trains, log_at = _log_since(plan.parent / "campaign.log", log_at)
+    false_offs = _relay_dropouts(link) - dropouts - trains
+    return name, len(views), trips, false_offs, gap_s, os.getloadavg()[0], log_at
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -120,23 +140,26 @@ def main(argv: list[str] | None = None) -> int:
     server = _ctc("sim", "serve", "--rig", str(rig_path), "--write-rig", str(live), stdout=subprocess.PIPE,
                   stderr=subprocess.DEVNULL)  # fmt: skip
     try:
-        json.loads(server.stdout.readline())  # the live endpoints: the simulator is up
+        link = json.loads(server.stdout.readline())["simlink"]
         print(f"bench rig: clock x{speed:g}, heartbeat {solenoid.heartbeat_period_s:g} s, watchdog "
               f"{solenoid.watchdog_timeout_s:g} s: real-time margin {margin_real_s * 1000:.0f} ms")  # fmt: skip
-        baseline = _phase("baseline (no extra load)", [VIEWS_DEG[-1]], plan, live, 0)
+        baseline = _phase("baseline (no extra load)", [VIEWS_DEG[-1]], plan, live, link, 0)
         with busy_cores() as busy:
-            loaded = _phase(f"loaded ({busy} busy processes)", VIEWS_DEG[: args.sittings], plan, live, baseline[-1])
+            loaded = _phase(f"loaded ({busy} busy processes)", VIEWS_DEG[: args.sittings], plan, live, link,
+                            baseline[-1])  # fmt: skip
         results = [baseline[:-1], loaded[:-1]]
         print()
-        print(f"{'phase':<32} {'sittings':>8} {'trips':>6} {'worst gap ms':>13} {'margin/excess':>14} {'load':>5}")
+        print(f"{'phase':<32} {'sittings':>8} {'trips':>6} {'false fuel-offs':>15} {'worst gap ms':>13} "
+              f"{'margin/excess':>14} {'load':>5}")  # fmt: skip
         period_real_s = solenoid.heartbeat_period_s / speed
-        for phase, count, trips, gap_s, load in results:
+        for phase, count, trips, false_offs, gap_s, load in results:
             excess_s = max(gap_s - period_real_s, 1e-6)
-            print(f"{phase:<32} {count:>8} {trips:>6} {gap_s * 1000:>13.0f} {margin_real_s / excess_s:>14.2f} "
-                  f"{load:>5.1f}")  # fmt: skip
-        loaded_trips = results[-1][2]
-        print(f"\nloaded trips: {loaded_trips} of {args.sittings} sittings; worst heartbeat gap "
-              f"{results[-1][3] * 1000:.0f} ms real against the {margin_real_s * 1000:.0f} ms margin")  # fmt: skip
+            print(f"{phase:<32} {count:>8} {trips:>6} {false_offs:>15} {gap_s * 1000:>13.0f} "
+                  f"{margin_real_s / excess_s:>14.2f} {load:>5.1f}")  # fmt: skip
+        loaded_trips = results[-1][2] + results[-1][3]
+        print(f"\nloaded: {results[-1][2]} trips and {results[-1][3]} false fuel-offs in {args.sittings} sittings; "
+              f"worst heartbeat gap {results[-1][4] * 1000:.0f} ms real against the {margin_real_s * 1000:.0f} ms "
+              "margin")  # fmt: skip
         return 0 if loaded_trips == 0 else 1
     finally:
         server.terminate()
