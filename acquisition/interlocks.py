@@ -6,9 +6,10 @@ open until the fuel is verified off, and trips when (limits from the rig's ``[sa
 - ``air``: the air flowing is below the least air allowed with the fuel flowing
   (:func:`acquisition.flows.minimum_air_slpm`: rich limit and flashback velocity) while fuel is on;
 - ``phi``: the equivalence ratio measured is outside ``phi_min..phi_max`` for longer than
-  ``flow_deviation_delay_s`` (the mixture needs a moment to settle after a setpoint change);
+  ``flow_deviation_delay_s`` (the mixture needs a moment to settle after a setpoint change) and
+  ``MIN_OFF_POLLS`` polls in a row;
 - ``deviation``: an MFC reads off its setpoint by more than ``flow_tolerance_fraction`` for longer than
-  ``flow_deviation_delay_s``;
+  ``flow_deviation_delay_s`` and ``MIN_OFF_POLLS`` polls in a row;
 - ``communication``: ``max_failed_polls`` of the last ``comm_window_polls`` polls of one MFC failed, a
   reply later than ``late_reply_s`` (real seconds) counting as failed (a sliding window: failures
   spread between good polls still add up); or, for a bus several MFCs share, ``max_failed_polls`` of its
@@ -42,6 +43,11 @@ log = logging.getLogger(__name__)
 
 FUEL_ON_SLPM_FRACTION = 0.01
 """Fuel counts as flowing above this fraction of the fuel MFCs' full scale."""
+
+MIN_OFF_POLLS = 3
+"""The ``phi`` and ``deviation`` rules trip only on this many polls in a row off, besides their delay: a
+monitor thread held up by a busy machine (on a simulated rig the delay passes ``clock_speed`` times
+faster than the machine catches up) must not trip on two readings taken seconds apart."""
 
 
 class CommunicationWindow:
@@ -121,7 +127,9 @@ class InterlockMonitor:
         self._expected: dict[str, float] = {}
         self._comm = CommunicationWindow(rig, list(mfcs))
         self._off_since: dict[str, float] = {}
+        self._off_polls: dict[str, int] = {}
         self._phi_off_since: float | None = None
+        self._phi_off_polls = 0
         self._flame_since: float | None = None
         self._hot_before_s = 0.0
         self._pressure_amplitude_pa = 0.0
@@ -139,7 +147,9 @@ class InterlockMonitor:
             self._expected.update(setpoints)
             for name in setpoints:
                 self._off_since.pop(name, None)
+                self._off_polls.pop(name, None)
             self._phi_off_since = None
+            self._phi_off_polls = 0
 
     def flame_on(self, lit: bool) -> None:
         """The flame is lit (the hot-run timer runs) or out (it pauses until the next cool-down)."""
@@ -178,7 +188,9 @@ class InterlockMonitor:
         with self._lock:
             self._comm.reset()
             self._off_since.clear()
+            self._off_polls.clear()
             self._phi_off_since = None
+            self._phi_off_polls = 0
         self._armed.set()
         if self._thread is None or not self._thread.is_alive():
             self._stop.clear()
@@ -257,7 +269,9 @@ class InterlockMonitor:
                     with self._lock:
                         self._phi_off_since = self._phi_off_since if self._phi_off_since is not None else now
                         since = self._phi_off_since
-                    if now - since > safety.flow_deviation_delay_s:
+                        self._phi_off_polls += 1
+                        polls = self._phi_off_polls
+                    if now - since > safety.flow_deviation_delay_s and polls >= MIN_OFF_POLLS:
                         return self._trip(
                             "phi",
                             f"equivalence ratio {phi:.3f} outside {safety.phi_min}..{safety.phi_max} for "
@@ -266,6 +280,7 @@ class InterlockMonitor:
                 else:
                     with self._lock:
                         self._phi_off_since = None
+                        self._phi_off_polls = 0
         with self._lock:
             expected = dict(self._expected)
         for name, setpoint in expected.items():
@@ -277,7 +292,8 @@ class InterlockMonitor:
             if abs(flows[name] - setpoint) > tolerance:
                 with self._lock:
                     since = self._off_since.setdefault(name, now)
-                if now - since > safety.flow_deviation_delay_s:
+                    polls = self._off_polls[name] = self._off_polls.get(name, 0) + 1
+                if now - since > safety.flow_deviation_delay_s and polls >= MIN_OFF_POLLS:
                     return self._trip(
                         "deviation",
                         f"mfc.{name} reads {flows[name]:.2f} SLPM, setpoint {setpoint:.2f} SLPM, off by more "
@@ -287,6 +303,7 @@ class InterlockMonitor:
             else:
                 with self._lock:
                     self._off_since.pop(name, None)
+                    self._off_polls.pop(name, None)
         amplitude = self._pressure_amplitude_pa
         if amplitude > safety.max_pressure_amplitude_pa:
             return self._trip(

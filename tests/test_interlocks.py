@@ -13,10 +13,12 @@ from __future__ import annotations
 import pytest
 from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
 
-from acquisition.interlocks import CommunicationWindow
+from acquisition.interlocks import CommunicationWindow, InterlockMonitor
 from acquisition.plan import load_plan
 from acquisition.procedures import start_up
 from acquisition.session import EmergencyStopped
+from ctc.clock import ManualClock
+from instruments.mfc import MFCReading
 
 BUS = "alicat:sim://alicat"
 
@@ -135,3 +137,23 @@ def test_failures_between_good_polls_add_up_in_the_window(sim_rig):
     outcomes = [window.record({"air1": "late"} if i % 2 == 0 else {}) for i in range(5)]
     assert outcomes[:4] == [None] * 4
     assert outcomes[4] is not None and "mfc.air1: 3 of its last 5 polls failed or came late" in outcomes[4]
+
+
+def _reading(flow_slpm: float) -> MFCReading:
+    return MFCReading("A", 14.7, 25.0, flow_slpm, flow_slpm, None, "Air", frozenset(), units={"mass_flow": "SLPM"})
+
+
+def test_two_readings_seconds_apart_do_not_trip_the_deviation_rule(sim_rig):
+    """A monitor held up by a busy machine sees one off reading, then the next one 4.6 s later: that is
+    not a deviation lasting 4.6 s (a false trip of a rehearsal sitting); three polls in a row are."""
+    clock = ManualClock()
+    trips: list[str] = []
+    monitor = InterlockMonitor(sim_rig, {}, clock, trips.append)
+    monitor.expect({"air2": 60.0})
+    readings = {"air2": _reading(50.0)}
+    assert monitor._apply_rules(clock.now(), readings) is None
+    clock.advance(4.6)
+    assert monitor._apply_rules(clock.now(), readings) is None and trips == []
+    clock.advance(0.1)
+    trip = monitor._apply_rules(clock.now(), readings)
+    assert trip is not None and trip.kind == "deviation" and "mfc.air2 reads 50.00 SLPM" in trips[0]
