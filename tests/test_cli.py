@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from ctc.cli.main import main
+from ctc.config import default_sim_rig_path
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -22,7 +23,7 @@ def run_ctc(*args: str) -> subprocess.CompletedProcess:
 
 def test_bad_rig_file_is_one_line_without_traceback(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[burners]\ntube_diameter_mm = -18\n")
+    bad.write_text(default_sim_rig_path().read_text().replace("tube_diameter_mm = 18.0", "tube_diameter_mm = -18"))
     result = run_ctc("rig", "check", "--rig", str(bad))
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
@@ -55,9 +56,28 @@ def test_rig_check_and_show(capsys, tmp_path):
     assert main(["rig", "check", "--rig", str(path)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["mfc"]["fuel"]["gas"] == "C2H4" and out["sensors"] == ["P1", "P2", "P3"]
+    ceilings = {c["key"]: c for c in out["ceilings"]}
+    assert ceilings["safety.ignition_timeout_s"]["ceiling"] == 5.0 and "HAZOP" in ceilings["safety.ignition_timeout_s"]["reason"]
+    assert ceilings["safety.purge_air_slpm"] == {
+        "key": "safety.purge_air_slpm",
+        "value": 100.0,
+        "ceiling": 600.0,
+        "reason": "device rating: the air MFCs' full scales together (mfc.*.full_scale_slpm)",
+    }
+    assert ceilings["fgen.limits.max_amplitude_vpp"]["ceiling"] == 2.0
+    assert all(c["value"] <= c["ceiling"] for c in out["ceilings"])
 
 
 def test_rig_commands_need_a_rig():
     with pytest.raises(SystemExit) as info:
         main(["selfcheck"])
     assert info.value.code == 2
+
+
+def test_sim_serve_refuses_two_units_with_one_address_in_one_line(tmp_path, capsys):
+    rig = tmp_path / "dup.toml"
+    rig.write_text(default_sim_rig_path().read_text().replace('unit_id = "B"', 'unit_id = "A"'))
+    code = main(["sim", "serve", "--rig", str(rig), "--write-rig", str(tmp_path / "live.toml")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "the same unit_id 'A' on the bus 'sim://alicat'" in lines[0]
+    assert not (tmp_path / "live.toml").exists()

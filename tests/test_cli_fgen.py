@@ -69,3 +69,33 @@ def test_off_by_resource_name(capsys):
 def test_resource_or_rig_is_required(capsys):
     assert main(["fgen", "off"]) == 2
     assert "--resource" in capsys.readouterr().err
+
+
+def test_off_against_a_silent_port_is_a_failure(capsys):
+    """A port where nothing answers: the outputs cannot be confirmed off, so the command fails."""
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        resource = f"ASRL{os.ttyname(slave)}::INSTR"
+        code = main(["fgen", "--resource", resource, "off"])
+    finally:
+        os.close(master)
+        os.close(slave)
+    captured = capsys.readouterr()
+    assert code == 1
+    assert json.loads(captured.out)["confirmed"] is False
+    assert "may still be on" in captured.err
+
+
+def test_a_generator_limit_above_the_amplifier_rating_is_refused_before_anything_is_sent(capsys, tmp_path):
+    from ctc.config import default_sim_rig_path
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(default_sim_rig_path().read_text().replace("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0"))
+    code = main(["fgen", "--rig", str(rig), "set", "--channel", "1", "--amplitude-vpp", "10", "--on"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert "fgen.limits.max_amplitude_vpp = 50: above its ceiling 2 (device rating" in err[0]
