@@ -99,5 +99,5 @@ def logged_devices(devices: RigDevices) -> RigDevices:
         camera=Logged(devices.camera, "camera", frozenset({"status"})) if devices.camera else None,
         daq=Logged(devices.daq, "daq", frozenset({"read"})) if devices.daq else None,
         forcing=Logged(devices.forcing, "fgen") if devices.forcing else None,
-        flame=Logged(devices.flame, "flame", frozenset({"flame_lit"})) if devices.flame else None,
+        flame=Logged(devices.flame, "flame", frozenset({"flame_lit", "feed"})) if devices.flame else None,
     )

@@ -13,7 +13,17 @@ open until the fuel is verified off, and trips when (limits from the rig's ``[sa
 - ``pressure``: the pressure amplitude reported by the recorder exceeds ``max_pressure_amplitude_pa``
   (driver overdrive);
 - ``hot_run``: the flame has burnt longer than ``hot_run_max_s`` since the last cool-down break;
-- ``exception``: the check itself raised.
+- ``flame``: the flame monitor (``RigDevices.flame``, the rig's ``[flame_monitor]``) sees no flame
+  while the procedures hold it lit (between the confirmed ignition and the extinguish), so fuel flows
+  unburnt; checked first at every period, before the MFC polls, so no slow or silent MFC delays it;
+- ``ignition``: no confirmed flame within ``ignition_timeout_s`` of the solenoid opening
+  (:meth:`InterlockMonitor.solenoid_opened`), whatever held the ignition up (a silent MFC, an operator
+  who does not answer);
+- ``exception``: the check itself raised (a flame monitor that cannot be read while the flame should
+  burn included).
+
+Every flame sample the monitor takes while armed is kept (:meth:`InterlockMonitor.flame_log`), so the
+run-validity check can tell whether the flame burnt throughout a hot run.
 
 Fuel "can flow" from :meth:`InterlockMonitor.arm` (before the solenoid opens) to :meth:`disarm`
 (after the fuel is verified off). The expected setpoints come from the procedures
@@ -25,10 +35,15 @@ from __future__ import annotations
 import logging
 import math
 import threading
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
 
 from acquisition.flows import minimum_air_slpm, stoich_fuel_air
+from acquisition.pressure_recorder import peak_amplitude_pa
 from ctc.clock import Clock
 from ctc.config import RigConfig
 from instruments.mfc import MFC, MFCReading
@@ -37,6 +52,16 @@ log = logging.getLogger(__name__)
 
 FUEL_ON_SLPM_FRACTION = 0.01
 """Fuel counts as flowing above this fraction of the fuel MFCs' full scale."""
+
+
+FLAME_LOG_SAMPLES = 200_000
+"""Flame samples kept (over five hours at the default 0.1 s period)."""
+
+
+class FlameReader(Protocol):
+    """What the monitor reads of a flame monitor: ``None`` when it cannot say now."""
+
+    def flame_lit(self) -> bool | None: ...
 
 
 @dataclass(frozen=True)
@@ -60,6 +85,7 @@ class InterlockMonitor:
         *,
         period_s: float = 0.1,
         on_readings: Callable[[float, dict[str, MFCReading | None]], None] | None = None,
+        flame: FlameReader | None = None,
     ) -> None:
         self.rig = rig
         self.mfcs = mfcs
@@ -67,6 +93,13 @@ class InterlockMonitor:
         self._trip_action = trip
         self.period_s = period_s
         self.on_readings = on_readings
+        self.flame = flame
+        self._opened_s: float | None = None
+        self._flame_samples: deque[tuple[float, bool]] = deque(maxlen=FLAME_LOG_SAMPLES)
+        self.on_flame: Callable[[bool, float], None] | None = None
+        """Called with ``(lit, clock time)`` at each change of :meth:`flame_on` (the hot-time ledger)."""
+        self.on_burning: Callable[[], None] | None = None
+        """Called at every period while the flame is lit (the hot-time ledger's ``burning`` ticks)."""
         self.tripped: Trip | None = None
         self._expected: dict[str, float] = {}
         self._failed_polls = {name: 0 for name in mfcs}
@@ -91,15 +124,36 @@ class InterlockMonitor:
                 self._off_since.pop(name, None)
             self._phi_off_since = None
 
+    def solenoid_opened(self) -> None:
+        """The fuel solenoid has just opened: the flame must be confirmed within ``ignition_timeout_s``."""
+        with self._lock:
+            self._opened_s = self.clock.now()
+
     def flame_on(self, lit: bool) -> None:
         """The flame is lit (the hot-run timer runs) or out (it pauses until the next cool-down)."""
         with self._lock:
             now = self.clock.now()
+            changed = (self._flame_since is None) == lit
             if lit and self._flame_since is None:
                 self._flame_since = now
+                self._opened_s = None
             elif not lit and self._flame_since is not None:
                 self._hot_before_s += now - self._flame_since
                 self._flame_since = None
+        if changed:
+            log.info("interlocks: flame %s at %.2f s", "lit" if lit else "out", now)
+            if self.on_flame is not None:
+                self.on_flame(lit, now)
+
+    def resume_hot_time(self, hot_s: float) -> None:
+        """Flame time already burnt since the last full cool-down (from the hot-time ledger)."""
+        with self._lock:
+            self._hot_before_s = float(hot_s)
+
+    def flame_log(self, t0_s: float, t1_s: float) -> list[tuple[float, bool]]:
+        """The flame samples ``(clock time s, flame seen)`` taken between ``t0_s`` and ``t1_s``."""
+        with self._lock:
+            return [(t, lit) for t, lit in self._flame_samples if t0_s <= t <= t1_s]
 
     @property
     def flame_lit(self) -> bool:
@@ -123,6 +177,14 @@ class InterlockMonitor:
         """The latest pressure amplitude measured (from the recorder's DAQ blocks)."""
         self._pressure_amplitude_pa = float(amplitude_pa)
 
+    def report_pressure(self, pressure_pa: np.ndarray) -> None:
+        """A block of pressures ``(samples, sensors)`` just recorded: its amplitude for the pressure rule,
+        and the block itself for a flame monitor that listens to the combustion noise (``feed``)."""
+        self.report_pressure_amplitude(peak_amplitude_pa(pressure_pa))
+        feed = getattr(self.flame, "feed", None)
+        if feed is not None:
+            feed(pressure_pa)
+
     def arm(self) -> None:
         """Fuel may flow from now on: check continuously."""
         with self._lock:
@@ -138,6 +200,8 @@ class InterlockMonitor:
     def disarm(self) -> None:
         """Fuel is verified off: stop checking (the thread waits for the next :meth:`arm`)."""
         self._armed.clear()
+        with self._lock:
+            self._opened_s = None
 
     def close(self) -> None:
         """End the thread."""
@@ -163,6 +227,11 @@ class InterlockMonitor:
 
     def check(self) -> Trip | None:
         """Poll every MFC once and apply every rule; returns the trip (and trips) when one fires."""
+        flame = self._check_flame()
+        if flame is not None:
+            return flame
+        if self.flame_lit and self.on_burning is not None:
+            self.on_burning()
         now = self.clock.now()
         readings: dict[str, MFCReading | None] = {}
         limit = self.rig.safety.max_failed_polls
@@ -188,6 +257,35 @@ class InterlockMonitor:
         if self.on_readings is not None:
             self.on_readings(now, readings)
         return self._apply_rules(now, readings)
+
+    def _check_flame(self) -> Trip | None:
+        """Ignition timing from the solenoid, then the flame monitor against the flame the procedures hold lit."""
+        now = self.clock.now()
+        with self._lock:
+            opened = self._opened_s
+        timeout = self.rig.safety.ignition_timeout_s
+        if opened is not None and not self.flame_lit and now - opened > timeout:
+            return self._trip(
+                "ignition",
+                f"no confirmed flame {now - opened:.1f} s after the fuel solenoid opened, beyond "
+                f"{timeout:g} s (safety.ignition_timeout_s)",
+            )
+        if self.flame is None:
+            return None
+        seen = self.flame.flame_lit()
+        if seen is None:
+            return None
+        now = self.clock.now()
+        with self._lock:
+            self._flame_samples.append((now, bool(seen)))
+            since = self._flame_since
+        if since is not None and not seen:
+            return self._trip(
+                "flame",
+                f"flame lost with fuel flowing: the flame monitor sees no flame {now - since:.1f} s after "
+                "the ignition (flame_monitor)",
+            )
+        return None
 
     def _apply_rules(self, now: float, readings: Mapping[str, MFCReading | None]) -> Trip | None:
         safety = self.rig.safety
@@ -261,5 +359,8 @@ class InterlockMonitor:
                 return self.tripped
             self.tripped = Trip(kind, reason, self.clock.now())
         log.critical("interlock %s tripped: %s", kind, reason)
-        self._trip_action(f"interlock {kind}: {reason}")
+        try:
+            self._trip_action(f"interlock {kind}: {reason}")
+        finally:
+            self.flame_on(False)  # the stop has cut the fuel: the flame is out
         return self.tripped

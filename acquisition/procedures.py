@@ -1,11 +1,17 @@
 """The rig procedures as code (design.md, thesis attachment E): start-up, cool-down, extinguish, shutdown.
 
-- :func:`start_up`: air on and verified at its setpoint; the interlocks armed; the solenoid's heartbeat
-  started and the fuel set (refused unless the air flowing allows it); the flame confirmed within
-  ``safety.ignition_timeout_s`` of opening the fuel (by the flame sensor where the rig has one, and by
-  the operator), otherwise the fuel is shut and :class:`IgnitionError` raised.
-- :func:`extinguish`: fuel setpoint zero and solenoid closed, air left as it is; the fuel is verified
-  off before the interlocks are disarmed.
+- :func:`safe_start`: what every sitting begins with, whatever the last process left: forcing outputs
+  off and read back, fuel setpoint zero and read back, solenoid closed, and (when the hot-time ledger
+  says the rig may still be hot) air at purge; the ledger's flame time and owed cool-down carried over.
+- :func:`start_up`: the cool-down the ledger still owes waited out (countdown); air on and verified at
+  its setpoint; the interlocks armed; the fuel setpoint zero (read back) before the solenoid's heartbeat
+  starts, then the fuel set (refused unless the air flowing allows it); the flame confirmed within
+  ``safety.ignition_timeout_s`` of opening the solenoid (by the flame sensor where the rig has one, and
+  by the operator), otherwise the fuel is shut and :class:`IgnitionError` raised (the interlocks' own
+  ignition timer trips the stop if the procedure itself is held up).
+- :func:`extinguish`: the flame declared out (so the flame monitor does not trip on the fuel it cuts),
+  fuel setpoint zero and solenoid closed, air left as it is; the fuel is verified off before the
+  interlocks are disarmed.
 - :func:`cool_down`: air at the purge setpoint with a countdown (``safety.cool_down_s``).
 - :func:`shutdown`: extinguish, cool down with air on, then air off.
 - :func:`safe_stop`: what a first Ctrl-C or a failed step runs when the emergency stop has not: fuel
@@ -28,6 +34,8 @@ from ctc.errors import SafetyError
 log = logging.getLogger(__name__)
 
 AIR_SETTLE_TIMEOUT_S = 10.0
+SETPOINT_ZERO_SLPM = 1e-6
+"""A fuel setpoint read back below this is zero."""
 FUEL_OFF_TIMEOUT_S = 5.0
 FLAME_POLL_S = 0.1
 HOT_GUARD_MARGIN_S = 5.0
@@ -47,12 +55,25 @@ def air_on(s: Session) -> None:
     log.info("air verified at setpoint: %s", {n: round(f, 2) for n, f in flows.items()})
 
 
+def fuel_setpoints_zero(s: Session) -> None:
+    """Every fuel MFC's setpoint zero, read back from the unit (:class:`SafetyError` if it is not)."""
+    for name in s.rig.mfc_units("fuel"):
+        mfc = s.devices.mfcs[name]
+        mfc.set_flow_slpm(0.0)
+        setpoint = mfc.read().setpoint_slpm
+        if setpoint is None or abs(setpoint) > SETPOINT_ZERO_SLPM:
+            raise SafetyError(f"mfc.{name}: setpoint zero sent, the unit reports {setpoint} SLPM")
+
+
 def fuel_on(s: Session) -> float:
-    """Arm the interlocks, open the solenoid (heartbeat) and set the fuel; returns the clock time."""
+    """Arm the interlocks, fuel setpoint zero, open the solenoid (heartbeat), set the fuel; returns the
+    clock time the solenoid opened (the ignition timer starts there)."""
     s.step("fuel on")
     s.monitor.arm()
+    fuel_setpoints_zero(s)  # whatever setpoint the unit kept, nothing flows when the solenoid opens
     s.devices.solenoid.open()
     opened = s.clock.now()
+    s.monitor.solenoid_opened()
     s.monitor.expect({name: s.setpoints.mfc_slpm[name] for name in s.rig.mfc_units("fuel")})
     set_fuel(s.rig, s.setpoints, s.devices.mfcs)
     return opened
@@ -86,20 +107,58 @@ def ignite(s: Session, fuel_opened_s: float) -> None:
 
 
 def start_up(s: Session) -> None:
-    """Air on and verified, fuel on, flame confirmed."""
+    """The owed cool-down waited out, air on and verified, fuel on, flame confirmed."""
+    cool_down_owed(s)
     air_on(s)
     ignite(s, fuel_on(s))
+
+
+def cool_down_owed(s: Session) -> None:
+    """Wait out (with the countdown) the cool-down the hot-time ledger says is still owed, if any."""
+    if s.cool_down_owed_s > 0:
+        log.warning("the rig may still be hot: %.0f s of cool-down owed before lighting", s.cool_down_owed_s)
+        cool_down(s, s.cool_down_owed_s)
+
+
+def safe_start(s: Session) -> None:
+    """Bring the rig to a known safe state at the start of a sitting, whatever the last process left.
+
+    Forcing outputs off and confirmed off, fuel setpoints zero and read back, solenoid closed; with the
+    hot-time ledger, the flame time since the last full cool-down carried into the hot-run timer and
+    the cool-down still owed kept for :func:`start_up`, with air at purge meanwhile. Raises
+    :class:`SafetyError` when a read-back disagrees (the sitting does not start).
+    """
+    s.step("safe start")
+    if s.devices.forcing is not None:
+        s.devices.forcing.outputs_off()
+        if not s.devices.forcing.confirm_outputs_off():
+            raise SafetyError("safe start: the forcing outputs could not be confirmed off")
+    s.devices.solenoid.close()
+    fuel_setpoints_zero(s)
+    if s.ledger is None:
+        return
+    state = s.ledger.state(s.rig.safety.cool_down_s)
+    s.monitor.resume_hot_time(state.hot_s)
+    s.cool_down_owed_s = state.cool_down_remaining_s
+    if state.cool_down_remaining_s > 0:
+        log.warning(
+            "safe start: flame %.0f s since the last cool-down, %.0f s of cool-down owed%s: air at purge",
+            state.hot_s,
+            state.cool_down_remaining_s,
+            " (the last process died with the flame lit)" if state.flame_was_lit else "",
+        )
+        air_at_purge(s)
 
 
 def extinguish(s: Session) -> None:
     """Fuel off (setpoint zero, solenoid closed), air left on; disarm once the fuel reads off."""
     s.step("extinguish")
     fuel = list(s.rig.mfc_units("fuel"))
+    s.monitor.flame_on(False)  # first: the flame goes out as the fuel goes, that is no flame-out
     s.monitor.expect({name: 0.0 for name in fuel})
     for name in fuel:
         s.devices.mfcs[name].set_flow_slpm(0.0)
     s.devices.solenoid.close()
-    s.monitor.flame_on(False)
     threshold = 0.01 * sum(s.rig.mfc[n].full_scale_slpm for n in fuel)
     deadline = s.clock.now() + FUEL_OFF_TIMEOUT_S
     while sum(s.devices.mfcs[n].read().mass_flow_slpm for n in fuel) > threshold:
@@ -127,6 +186,9 @@ def cool_down(s: Session, duration_s: float | None = None) -> None:
     air_at_purge(s)
     s.wait(duration, desc="cool-down, air on")
     s.monitor.cooled()
+    s.cool_down_owed_s = 0.0
+    if s.ledger is not None:
+        s.ledger.cooled()
 
 
 def shutdown(s: Session) -> None:
@@ -148,6 +210,8 @@ def ensure_hot_time(s: Session, needed_s: float) -> None:
     limit = s.rig.safety.hot_run_max_s
     if needed_s > limit:
         raise SafetyError(f"a hot step of {needed_s:.0f} s exceeds safety.hot_run_max_s = {limit:g} s")
+    if not s.monitor.flame_lit:
+        cool_down_owed(s)
     if s.monitor.hot_elapsed_s() + needed_s > limit:
         log.info(
             "hot for %.0f s; a cool-down break before the next %.0f s", s.monitor.hot_elapsed_s(), needed_s
@@ -173,6 +237,7 @@ def safe_stop(s: Session, reason: str) -> None:
     if s.estop.tripped:
         return
     log.warning("safe stop: %s", reason)
+    s.monitor.flame_on(False)
     steps = [
         (
             "fuel setpoint zero",
@@ -190,7 +255,6 @@ def safe_stop(s: Session, reason: str) -> None:
         except Exception as exc:  # every step is tried
             failed.append(f"{name}: {exc}")
             log.error("safe stop: %s FAILED: %s", name, exc)
-    s.monitor.flame_on(False)
     if failed:
         s.estop(f"safe stop incomplete ({'; '.join(failed)})")
     else:

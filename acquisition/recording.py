@@ -27,7 +27,6 @@ from tqdm import tqdm
 
 from acquisition.forcing_setting import ForcingSetting
 from acquisition.mfc_log import MfcLog
-from acquisition.pressure_recorder import peak_amplitude_pa
 from acquisition.procedures import guard_hot_time
 from acquisition.session import Session
 from ctc.config import RigConfig
@@ -266,7 +265,7 @@ def _record_synced(
                 volts = daq.read(n, timeout_s=10.0 + n / timing.sample_rate_hz)
                 writer.append("daq/pressure_v", volts[:-1].T)
                 writer.append("daq/exposure_v", volts[-1])
-                s.monitor.report_pressure_amplitude(peak_amplitude_pa(chain.pressures_pa(volts, channels)))
+                s.monitor.report_pressure(chain.pressures_pa(volts, channels))
                 mfc_log.drain_into(writer)
                 done += n
                 bar.update(n)

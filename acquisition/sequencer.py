@@ -2,6 +2,8 @@
 
 For each view (:meth:`Acquisition.run_view`):
 
+0. the safe start (``procedures.safe_start``): forcing off, fuel setpoint zero, solenoid closed, all
+   read back; the campaign's hot-time ledger (``hot_time.jsonl``) read for flame time and owed cool-down;
 1. prompt "move the camera to THETA deg and lock the hinge";
 2. cold runs: calibration ("insert the calibration plate"), the repeat calibration after repositioning
    the plate, "remove the plate"; dark ("cap the lens" / "uncap the lens"); background; flat ("place the
@@ -28,12 +30,13 @@ from acquisition.devices import RigDevices
 from acquisition.estop import EmergencyStop
 from acquisition.flows import compute_setpoints
 from acquisition.forcing_setting import ForcingSetting, apply_setting, load_setting, save_setting
+from acquisition.hot_ledger import HotTimeLedger
 from acquisition.hot_tuning import ClosedLoopTuner, Tuner
 from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt, OperatorStop
 from acquisition.mfc_log import MfcLog
 from acquisition.plan import CampaignPlan, View
-from acquisition.procedures import IgnitionError, ensure_hot_time, safe_stop, shutdown
+from acquisition.procedures import IgnitionError, ensure_hot_time, safe_start, safe_stop, shutdown
 from acquisition.prompts import PromptAborted, Prompter
 from acquisition.recording import (
     DAQ_MARGIN_S,
@@ -154,7 +157,11 @@ class Acquisition:
             estop,
             period_s=self.interlock_period_s,
             on_readings=mfc_log.add,
+            flame=self.devices.flame,
         )
+        ledger = HotTimeLedger(self.plan_dir, self.clock)
+        monitor.on_flame = ledger.flame
+        monitor.on_burning = ledger.tick
         session = Session(
             self.rig,
             self.devices,
@@ -167,6 +174,7 @@ class Acquisition:
             on_step=self.on_step,
             progress=self.progress,
             mfc_log=mfc_log,
+            ledger=ledger,
         )
         return session
 
@@ -186,6 +194,7 @@ class Acquisition:
                     self._sitting(s, view, todo)
                 s.interrupt.check()  # a Ctrl-C during the last step: the view is done, the campaign stops
             finally:
+                s.monitor.flame_on(False)  # every way out of a sitting has cut the fuel
                 s.monitor.close()
         result.runs = {k: self._state(view, k) for k in kinds}
         return result
@@ -194,6 +203,7 @@ class Acquisition:
         angle = view.angle_deg
         try:
             s.step(f"view {angle:+.1f}: start")
+            safe_start(s)
             self._need(s, f"move the camera to {angle:g} deg and lock the hinge")
             cold = [k for k in COLD_KINDS if k in todo]
             last_calibration = next((k for k in reversed(cold) if k.startswith("calibration")), None)

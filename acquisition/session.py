@@ -16,6 +16,7 @@ from tqdm import tqdm
 from acquisition.devices import RigDevices
 from acquisition.estop import EmergencyStop
 from acquisition.flows import FlowSetpoints
+from acquisition.hot_ledger import HotTimeLedger
 from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt
 from acquisition.mfc_log import MfcLog
@@ -52,6 +53,10 @@ class Session:
     mfc_log: MfcLog = field(default_factory=MfcLog)
     """MFC readings waiting to be written into the current run."""
     steps: list[str] = field(default_factory=list)
+    ledger: HotTimeLedger | None = None
+    """The campaign's hot-time ledger (flame and cool-down times that outlive the process)."""
+    cool_down_owed_s: float = 0.0
+    """Cool-down still owed before the first lighting of this sitting (from the ledger at its start)."""
 
     def checkpoint(self) -> None:
         """Raise if the emergency stop ran or the operator asked to stop."""

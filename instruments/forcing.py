@@ -44,3 +44,7 @@ class Forcing(Protocol):
     def outputs_off(self) -> None:
         """Turn every output off (best effort on every channel; raises only after trying all)."""
         ...
+
+    def confirm_outputs_off(self) -> bool:
+        """Read every output's state back: True only when the device says all are off."""
+        ...

@@ -9,6 +9,8 @@ in small logic objects, each explained in comments, in the style of ophyd-async'
 - :class:`WatchdogRelay`: the fuel solenoid's relay with a heartbeat (watchdog) input.
 - :class:`Combustion`: what the flows mean for the burners (equivalence ratio, bulk velocity, a flame
   that can be lit and blown out).
+- :meth:`SimRig.inject_flameout`: the three ways a burning flame goes out on the rig (a fuel supply
+  interruption, a lean blow-out, a spontaneous blow-off), for tests and the simulator link.
 
 Other parts of the simulator (acoustics, flame emission, camera) add their own sub-models as attributes
 of :class:`SimRig`. Everything is evaluated lazily at the injected clock's time: a reader calls
@@ -219,6 +221,10 @@ class Combustion:
             self.lit = False
 
 
+FLAMEOUT_KINDS = ("fuel_interruption", "lean_blowout", "spontaneous")
+"""The flame-outs :meth:`SimRig.inject_flameout` can cause."""
+
+
 class SimRig:
     """The simulated rig's physical state; emulators read and drive it at the clock's time.
 
@@ -235,6 +241,10 @@ class SimRig:
         base_seed = seed if seed is not None else (rig.sim.seed if rig.sim else 0)
         seeds = np.random.SeedSequence(base_seed).spawn(len(rig.mfc) + 1)
         self.relay = WatchdogRelay(timeout_s=rig.solenoid.watchdog_timeout_s)
+        self._supply_cut: tuple[float, float] | None = None
+        """An injected fuel supply interruption: ``(from_s, until_s)`` of the rig clock."""
+        self.flameouts: list[tuple[float, str]] = []
+        """``(time_s, kind)`` of every flame-out injected (tests compare the trip with it)."""
         self.flows: dict[str, FlowChannel] = {}
         tau_s = rig.sim.mfc_tau_s if rig.sim else 0.1
         for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
@@ -244,7 +254,7 @@ class SimRig:
                 full_scale_slpm=unit.full_scale_slpm,
                 controller=unit.controller,
                 tau_s=tau_s,
-                supply_closed_since=self.relay.closed_since if unit.role == "fuel" else None,
+                supply_closed_since=self._fuel_closed_since if unit.role == "fuel" else None,
                 rng=np.random.default_rng(child),
             )
         area_m2 = rig.burners.open_count * rig.burners.annular_area_mm2 * 1e-6
@@ -259,6 +269,49 @@ class SimRig:
         """What the simulated camera sees: ``frame_source(times_s, (rows, cols)) -> uint16 (n, rows, cols)``
         at each exposure centre (``sim.serve`` installs :class:`sim.flame_frames.SyntheticFlameFrames`;
         replace it to plug in another renderer). ``None``: dark frames."""
+
+    def _fuel_closed_since(self, t_s: float) -> float | None:
+        """When the fuel line closed (the relay, or an injected supply interruption), ``None`` if open."""
+        cut = self._supply_cut
+        if cut is not None and cut[0] <= t_s < cut[1]:
+            return cut[0]
+        return self.relay.closed_since(t_s)
+
+    def inject_flameout(self, kind: str, *, duration_s: float = 0.3, phi: float = 0.381) -> float:
+        """Put the burning flame out now; returns the clock time. Fuel keeps flowing afterwards unless the
+        procedures shut it (that is what the interlocks must notice).
+
+        - ``fuel_interruption``: the fuel supply upstream of the MFCs stops for ``duration_s`` (the flow
+          is zero, the flame goes out), then comes back unburnt;
+        - ``lean_blowout``: the fuel valves stick partly closed so that the mixture runs at ``phi``
+          (below the lean limit: the flame blows out while the fuel flows on);
+        - ``spontaneous``: the flame blows off with the mixture unchanged.
+        """
+        if kind not in FLAMEOUT_KINDS:
+            raise ValueError(f"flame-out kind {kind!r}: allowed {', '.join(FLAMEOUT_KINDS)}")
+        with self.lock:
+            now = self.advance()
+            if kind == "fuel_interruption":
+                self._supply_cut = (now, now + duration_s)
+            elif kind == "lean_blowout":
+                air = self._role_flow("air")
+                for name in self.config.mfc_units("fuel"):
+                    channel = self.flows[name]
+                    wanted = phi * self.combustion.stoich_fuel_air * air * channel.flow_slpm / max(
+                        self._role_flow("fuel"), 1e-9
+                    )
+                    channel.max_flow_fraction = wanted / channel.full_scale_slpm
+            self.combustion.lit = False
+            self.flameouts.append((now, kind))
+            return now
+
+    def clear_flameout_faults(self) -> None:
+        """End an injected supply interruption or stuck fuel valve."""
+        with self.lock:
+            self.advance()
+            self._supply_cut = None
+            for name in self.config.mfc_units("fuel"):
+                self.flows[name].max_flow_fraction = 1.25
 
     def add_submodel(self, name: str, model: object) -> None:
         """Attach another physics object as ``self.<name>``; its ``advance(t_s)`` runs with the rig's."""

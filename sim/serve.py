@@ -74,7 +74,9 @@ def start_simlink_devices(ctx: ServeContext) -> None:
 
     Methods: ``digital.write {line, level}``, ``solenoid.state -> {open, dropouts, timeout_s}``,
     ``rig.state -> {air_slpm, fuel_slpm, phi, bulk_velocity_m_s, flame_lit, solenoid_open}``,
-    ``rig.ignite -> {lit}``.
+    ``rig.ignite -> {lit}``, ``rig.flameout {kind, duration_s?, phi?} -> {time_s}`` (flame-out injection:
+    ``fuel_interruption``, ``lean_blowout``, ``spontaneous``; :meth:`SimRig.inject_flameout`) and
+    ``rig.clear_flameout`` (ends an injected supply cut or stuck fuel valve).
     """
     model, line_name = ctx.model, ctx.rig.solenoid.line
 
@@ -102,7 +104,17 @@ def start_simlink_devices(ctx: ServeContext) -> None:
     ctx.link.register("digital.write", write)
     ctx.link.register("solenoid.state", solenoid_state)
     ctx.link.register("rig.state", rig_state)
+    def flameout(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+        options = {k: float(params[k]) for k in ("duration_s", "phi") if k in params}
+        return {"time_s": model.inject_flameout(str(params.get("kind")), **options)}, b""
+
+    def clear_flameout(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+        model.clear_flameout_faults()
+        return {"ok": True}, b""
+
     ctx.link.register("rig.ignite", ignite)
+    ctx.link.register("rig.flameout", flameout)
+    ctx.link.register("rig.clear_flameout", clear_flameout)
 
 
 def sim_rig_state(model: SimRig) -> dict[str, Any]:
@@ -376,6 +388,33 @@ def exposure_channel_volts(camera: SimCamera, t_s: np.ndarray) -> np.ndarray:
     return volts.reshape(np.shape(t_s))
 
 
+FLAME_DETECTOR_LIT_V = 4.0
+"""What the simulated photodiode's amplifier reads with the flame burning (0.2 V dark), polarity ``high``."""
+FLAME_DETECTOR_DARK_V = 0.2
+
+
+def start_flame_daq(ctx: ServeContext) -> None:
+    """A second simulated DAQ module (link methods ``flame_daq.*``) with the flame detector on
+    ``flame_monitor.channel``: a photodiode that reads ``FLAME_DETECTOR_LIT_V`` while the flame burns and
+    ``FLAME_DETECTOR_DARK_V`` without it (mirrored about their mean for ``polarity = "low"``)."""
+    rig, model = ctx.rig, ctx.model
+    monitor = rig.flame_monitor
+    if rig.flame_backend != "daq" or monitor.daq_backend != "sim" or not is_sim_endpoint(monitor.endpoint):
+        return
+    lit_v, dark_v = FLAME_DETECTOR_LIT_V, FLAME_DETECTOR_DARK_V
+    if monitor.polarity == "low":
+        lit_v, dark_v = dark_v, lit_v
+
+    def source(t_s: np.ndarray) -> dict[str, np.ndarray]:
+        return {monitor.channel: np.full(np.shape(t_s), lit_v if model.flame_lit else dark_v)}
+
+    daq = SimDaq(model.clock, source, filter_delay_samples=0.0, noise_v=0.02, seed=rig.sim.seed + 7)
+    daq.register(ctx.link, prefix="flame_daq")
+    ctx.devices["flame_daq"] = daq
+    host, port = ctx.link.address
+    ctx.set("flame_monitor.endpoint", f"{host}:{port}")
+
+
 STARTERS: list[Callable[[ServeContext], None]] = [
     start_simlink_devices,
     start_alicat_serial,
@@ -384,6 +423,7 @@ STARTERS: list[Callable[[ServeContext], None]] = [
     start_tga1244,
     start_camera,
     start_daq,
+    start_flame_daq,
 ]
 """Device starters run in order by :func:`running_sim_rig`; append new simulated devices here."""
 

@@ -85,15 +85,19 @@ def test_air_is_verified_before_fuel_flows(bench, tmp_path):
 
 
 def test_flame_not_confirmed_in_time_shuts_the_fuel(bench, tmp_path):
-    operator = ScriptedOperator(delay_s=6.0, clock=bench.clock)  # answers after the 5 s timeout
-    s = session(bench, tmp_path, prompter=operator)
+    # the operator answers after the 5 s timeout: the interlocks' ignition timer, started when the
+    # solenoid opened, trips the stop while the prompt is still open
+    operator = ScriptedOperator(delay_s=6.0, clock=bench.clock)
+    steps: dict[str, float] = {}
+    s = session(bench, tmp_path, prompter=operator, on_step=lambda n: steps.setdefault(n, bench.clock.now()))
     try:
-        with pytest.raises(IgnitionError, match="within 5 s"):
+        with pytest.raises(EmergencyStopped, match="interlock ignition: no confirmed flame"):
             start_up(s)
     finally:
         s.monitor.close()
     assert "confirm the flame is lit" in operator.asked
-    assert s.steps[-1] == "extinguish"
+    assert 5.0 < s.monitor.tripped.time_s - steps["fuel on"] <= 5.6  # timed from the solenoid opening
+    assert s.estop.report.step("fuel solenoid closed").ok
     assert bench.model.flows["fuel"].setpoint_slpm == 0.0
     wait_until(bench, lambda: not bench.model.solenoid_open())
     assert bench.model.air_slpm() > 100.0  # air kept on

@@ -2,8 +2,8 @@
 
 :func:`rig_devices` starts the in-process simulator when the rig's endpoints are ``sim://...``
 (``--sim``), opens the MFCs, the solenoid's heartbeat line, the camera, the DAQ, the function
-generator and (on a simulated rig) the flame sensor from the live config, and wraps each in the
-campaign-log proxy. The acquisition gets interfaces only.
+generator and the flame monitor the rig's ``[flame_monitor]`` names (:func:`open_flame_monitor`) from
+the live config, and wraps each in the campaign-log proxy. The acquisition gets interfaces only.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import logging
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 
-from acquisition.devices import RigDevices, logged_devices
+from acquisition.devices import FlameSensor, RigDevices, logged_devices
 from ctc.cli.live import live_rig
 from ctc.cli.tune import build_forcing_output
 from ctc.clock import Clock
@@ -58,13 +58,47 @@ def open_devices(rig: RigConfig, clock: Clock, stack: ExitStack) -> RigDevices:
     _release(stack, "daq", daq.close)
     forcing = build_forcing_output(rig)  # phases locked to the master channel
     _release(stack, "forcing", forcing.close)
-    flame = None
-    if rig.sim is not None:
+    flame = open_flame_monitor(rig, clock, stack)
+    return RigDevices(mfcs=mfcs, solenoid=solenoid, camera=camera, daq=daq, forcing=forcing, flame=flame)
+
+
+def open_flame_monitor(rig: RigConfig, clock: Clock, stack: ExitStack) -> FlameSensor | None:
+    """The flame monitor of ``rig.flame_backend`` (``None`` for ``none``: the operator watches).
+
+    ``sim``: the simulated rig's flame state; ``daq``: the detector on a second DAQ module (with the
+    simulated rig's igniter on a simulated rig); ``pressure``: the combustion-noise detector, fed by the
+    recording's pressure blocks.
+    """
+    backend, config = rig.flame_backend, rig.flame_monitor
+    igniter = None
+    if rig.sim is not None and backend in ("sim", "daq"):
         from instruments.flame import SimLinkFlameSensor
 
-        flame = SimLinkFlameSensor.connect(rig.sim.link)
-        _release(stack, "flame", flame.close)
-    return RigDevices(mfcs=mfcs, solenoid=solenoid, camera=camera, daq=daq, forcing=forcing, flame=flame)
+        sim_flame = SimLinkFlameSensor.connect(rig.sim.link)
+        _release(stack, "flame", sim_flame.close)
+        if backend == "sim":
+            return sim_flame
+        igniter = sim_flame.ignite
+    if backend == "daq":
+        from ctc.config.pressure import Daq
+        from instruments.flame_daq import DaqFlameSensor
+
+        if config.daq_backend == "sim":
+            from instruments.daq.simlink_backend import SimLinkDaq
+
+            host, _, port = config.endpoint.rpartition(":")
+            daq = SimLinkDaq.connect(host, int(port), prefix="flame_daq")
+        else:
+            daq = open_daq(Daq(backend="nidaqmx", device=config.device))
+        _release(stack, "flame detector", daq.close)
+        return DaqFlameSensor(
+            daq, config.channel, config.threshold_v, config.polarity, samples=config.samples, igniter=igniter
+        )
+    if backend == "pressure":
+        from instruments.flame_acoustic import AcousticFlameDetector
+
+        return AcousticFlameDetector(clock, config.noise_threshold_pa, config.max_age_s)
+    return None
 
 
 @contextmanager

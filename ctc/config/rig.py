@@ -6,6 +6,7 @@ from pydantic import Field, field_validator, model_validator
 
 from ctc.config.base import Section
 from ctc.config.camera import Camera, Intensifier
+from ctc.config.flame_monitor import FlameMonitor
 from ctc.config.flow import Gases, MFCUnit, ReferenceConditions, Safety, Solenoid
 from ctc.config.forcing import Fgen, Speakers
 from ctc.config.geometry import Annulus, Burners, Enclosure
@@ -25,6 +26,7 @@ class RigConfig(Section):
     solenoid: Solenoid = Field(default_factory=Solenoid)
     reference_conditions: ReferenceConditions = Field(default_factory=ReferenceConditions)
     safety: Safety = Field(default_factory=Safety)
+    flame_monitor: FlameMonitor = Field(default_factory=FlameMonitor)
     fgen: Fgen = Field(default_factory=Fgen)
     speakers: Speakers = Field(default_factory=Speakers)
     daq: Daq = Field(default_factory=Daq)
@@ -51,6 +53,14 @@ class RigConfig(Section):
     def is_simulated(self) -> bool:
         """True when this rig is the simulator (it has a ``[sim]`` table)."""
         return self.sim is not None
+
+    @property
+    def flame_backend(self) -> str:
+        """The flame monitor in use: ``flame_monitor.backend`` with ``auto`` resolved."""
+        backend = self.flame_monitor.backend
+        if backend == "auto":
+            return "sim" if self.is_simulated else "none"
+        return backend
 
     def mfc_units(self, role: str) -> dict[str, MFCUnit]:
         """The MFC units with ``role`` (``'air'`` or ``'fuel'``), by name."""
