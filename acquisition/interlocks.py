@@ -1,7 +1,8 @@
 """Interlocks checked continuously while fuel can flow, each tripping the emergency stop with a reason.
 
-A monitor thread polls every MFC on the injected clock (``period_s``) from the moment the solenoid may
-open until the fuel is verified off, and trips when (limits from the rig's ``[safety]``):
+Two monitor threads run on the injected clock (``period_s``) from the moment the solenoid may open until
+the fuel is verified off: one polls every MFC, the other the flame monitor and the ignition timer (so
+no slow or silent MFC delays a flame check). They trip when (limits from the rig's ``[safety]``):
 
 - ``air``: the air flowing is below the least air allowed with the fuel flowing
   (:func:`acquisition.flows.minimum_air_slpm`: rich limit and flashback velocity) while fuel is on;
@@ -15,7 +16,7 @@ open until the fuel is verified off, and trips when (limits from the rig's ``[sa
 - ``hot_run``: the flame has burnt longer than ``hot_run_max_s`` since the last cool-down break;
 - ``flame``: the flame monitor (``RigDevices.flame``, the rig's ``[flame_monitor]``) sees no flame
   while the procedures hold it lit (between the confirmed ignition and the extinguish), so fuel flows
-  unburnt; checked first at every period, before the MFC polls, so no slow or silent MFC delays it;
+  unburnt;
 - ``ignition``: no confirmed flame within ``ignition_timeout_s`` of the solenoid opening
   (:meth:`InterlockMonitor.solenoid_opened`), whatever held the ignition up (a silent MFC, an operator
   who does not answer);
@@ -111,7 +112,8 @@ class InterlockMonitor:
         self._armed = threading.Event()
         self._stop = threading.Event()
         self._lock = threading.Lock()
-        self._thread: threading.Thread | None = None
+        self._threads: dict[str, threading.Thread] = {}
+        """The MFC thread and the flame thread: a slow or silent MFC never delays the flame checks."""
         fuel_scale = sum(u.full_scale_slpm for u in rig.mfc_units("fuel").values())
         self._fuel_on_slpm = FUEL_ON_SLPM_FRACTION * fuel_scale
 
@@ -192,10 +194,13 @@ class InterlockMonitor:
             self._off_since.clear()
             self._phi_off_since = None
         self._armed.set()
-        if self._thread is None or not self._thread.is_alive():
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name="interlocks", daemon=True)
-            self._thread.start()
+        self._stop.clear()
+        for name, check in (("interlocks", self._check_mfcs), ("interlocks-flame", self._check_flame)):
+            thread = self._threads.get(name)
+            if thread is None or not thread.is_alive():
+                thread = threading.Thread(target=self._run, args=(check,), name=name, daemon=True)
+                self._threads[name] = thread
+                thread.start()
 
     def disarm(self) -> None:
         """Fuel is verified off: stop checking (the thread waits for the next :meth:`arm`)."""
@@ -204,21 +209,21 @@ class InterlockMonitor:
             self._opened_s = None
 
     def close(self) -> None:
-        """End the thread."""
+        """End the threads."""
         self._stop.set()
         self._armed.set()
-        thread = self._thread
-        if thread is not None and thread is not threading.current_thread():
-            thread.join(timeout=5.0)
+        for thread in list(self._threads.values()):
+            if thread is not threading.current_thread():
+                thread.join(timeout=5.0)
 
     # -- checking ---------------------------------------------------------------------------------
-    def _run(self) -> None:
+    def _run(self, check: Callable[[], Trip | None]) -> None:
         while not self._stop.is_set():
             self._armed.wait()
             if self._stop.is_set() or self.tripped is not None:
                 return
             try:
-                self.check()
+                check()
             except Exception as exc:  # any failure of the checks is a trip
                 self._trip("exception", f"interlock check failed: {type(exc).__name__}: {exc}")
             if self.tripped is not None:
@@ -226,12 +231,11 @@ class InterlockMonitor:
             self.clock.sleep(self.period_s)
 
     def check(self) -> Trip | None:
-        """Poll every MFC once and apply every rule; returns the trip (and trips) when one fires."""
-        flame = self._check_flame()
-        if flame is not None:
-            return flame
-        if self.flame_lit and self.on_burning is not None:
-            self.on_burning()
+        """Apply every rule once (flame first, then the MFC polls); returns the trip (and trips) if one fires."""
+        return self._check_flame() or self._check_mfcs()
+
+    def _check_mfcs(self) -> Trip | None:
+        """Poll every MFC once and apply the flow, mixture, pressure and hot-run rules."""
         now = self.clock.now()
         readings: dict[str, MFCReading | None] = {}
         limit = self.rig.safety.max_failed_polls
@@ -270,6 +274,8 @@ class InterlockMonitor:
                 f"no confirmed flame {now - opened:.1f} s after the fuel solenoid opened, beyond "
                 f"{timeout:g} s (safety.ignition_timeout_s)",
             )
+        if self.flame_lit and self.on_burning is not None:
+            self.on_burning()
         if self.flame is None:
             return None
         seen = self.flame.flame_lit()

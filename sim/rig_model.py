@@ -66,6 +66,8 @@ class FlowChannel:
     hold: str = "none"
     flow_slpm: float = 0.0
     totalizer_sl: float = 0.0
+    setpoint_log: list[tuple[float, float]] = field(default_factory=list)
+    """``(time_s, setpoint SLPM)`` of every setpoint the unit took (when the fuel was shut off)."""
     _t_s: float | None = None
     _held_flow_slpm: float = 0.0
 
@@ -110,6 +112,7 @@ class FlowChannel:
         """A new mass-flow setpoint (SLPM); a held valve keeps holding until cancelled."""
         self.advance(t_s)
         self.setpoint_slpm = float(flow_slpm)
+        self.setpoint_log.append((t_s, self.setpoint_slpm))
 
     def set_hold(self, t_s: float, hold: str) -> None:
         """``"none"`` (control), ``"position"`` (freeze the valve) or ``"closed"``."""
@@ -138,6 +141,8 @@ class WatchdogRelay:
     level: bool = False
     last_rising_s: float | None = None
     dropouts: int = 0
+    switches: list[tuple[float, bool]] = field(default_factory=list)
+    """``(time_s, energised)`` at every change: each energising edge and each drop-out."""
     _was_open: bool = False
 
     def write(self, t_s: float, level: bool) -> None:
@@ -145,6 +150,8 @@ class WatchdogRelay:
         self._update(t_s)
         if level and not self.level:
             self.last_rising_s = t_s
+            if not self._was_open:
+                self.switches.append((t_s, True))
             self._was_open = True
         self.level = bool(level)
 
@@ -163,6 +170,7 @@ class WatchdogRelay:
         open_now = self.last_rising_s is not None and t_s - self.last_rising_s <= self.timeout_s
         if self._was_open and not open_now:
             self.dropouts += 1
+            self.switches.append((self.last_rising_s + self.timeout_s, False))
         self._was_open = open_now
 
 
@@ -245,6 +253,10 @@ class SimRig:
         """An injected fuel supply interruption: ``(from_s, until_s)`` of the rig clock."""
         self.flameouts: list[tuple[float, str]] = []
         """``(time_s, kind)`` of every flame-out injected (tests compare the trip with it)."""
+        self.igniter_works = True
+        """False: the igniter sparks in vain (a worn electrode): the flame never lights."""
+        self.flame_events: list[tuple[float, bool]] = []
+        """``(time_s, lit)`` at every change of the flame (lit by the igniter, out for any reason)."""
         self.flows: dict[str, FlowChannel] = {}
         tau_s = rig.sim.mfc_tau_s if rig.sim else 0.1
         for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
@@ -283,14 +295,18 @@ class SimRig:
 
         - ``fuel_interruption``: the fuel supply upstream of the MFCs stops for ``duration_s`` (the flow
           is zero, the flame goes out), then comes back unburnt;
-        - ``lean_blowout``: the fuel valves stick partly closed so that the mixture runs at ``phi``
-          (below the lean limit: the flame blows out while the fuel flows on);
+        - ``lean_blowout``: the fuel valves stick partly closed so that the mixture runs down to ``phi``
+          (below the lean limit: the flame blows out as the mixture passes it, the fuel flows on);
         - ``spontaneous``: the flame blows off with the mixture unchanged.
+
+        Without a flame burning, nothing happens.
         """
         if kind not in FLAMEOUT_KINDS:
             raise ValueError(f"flame-out kind {kind!r}: allowed {', '.join(FLAMEOUT_KINDS)}")
         with self.lock:
             now = self.advance()
+            if not self.combustion.lit:
+                return now  # nothing burns: nothing to put out
             if kind == "fuel_interruption":
                 self._supply_cut = (now, now + duration_s)
             elif kind == "lean_blowout":
@@ -301,7 +317,9 @@ class SimRig:
                         self._role_flow("fuel"), 1e-9
                     )
                     channel.max_flow_fraction = wanted / channel.full_scale_slpm
-            self.combustion.lit = False
+            if kind != "lean_blowout":  # a lean mixture blows out by itself once phi passes the lean limit
+                self.combustion.lit = False
+                self.flame_events.append((now, False))
             self.flameouts.append((now, kind))
             return now
 
@@ -327,7 +345,10 @@ class SimRig:
             t = self.clock.now() if t_s is None else t_s
             for channel in self.flows.values():
                 channel.advance(t)
+            was_lit = self.combustion.lit
             self.combustion.update(self._role_flow("air"), self._role_flow("fuel"))
+            if was_lit and not self.combustion.lit:
+                self.flame_events.append((t, False))
             for model in self._submodels:
                 advance = getattr(model, "advance", None)
                 if advance is not None:
@@ -379,8 +400,9 @@ class SimRig:
         with self.lock:
             self.advance()
             air, fuel = self._role_flow("air"), self._role_flow("fuel")
-            if self.combustion.flammable(air, fuel):
+            if self.igniter_works and self.combustion.flammable(air, fuel) and not self.combustion.lit:
                 self.combustion.lit = True
+                self.flame_events.append((self.clock.now(), True))
             return self.combustion.lit
 
     @property

@@ -76,7 +76,8 @@ def start_simlink_devices(ctx: ServeContext) -> None:
     ``rig.state -> {air_slpm, fuel_slpm, phi, bulk_velocity_m_s, flame_lit, solenoid_open}``,
     ``rig.ignite -> {lit}``, ``rig.flameout {kind, duration_s?, phi?} -> {time_s}`` (flame-out injection:
     ``fuel_interruption``, ``lean_blowout``, ``spontaneous``; :meth:`SimRig.inject_flameout`) and
-    ``rig.clear_flameout`` (ends an injected supply cut or stuck fuel valve).
+    ``rig.clear_flameout`` (ends an injected supply cut or stuck fuel valve), ``rig.igniter {works}`` (a
+    dead igniter never lights the flame).
     """
     model, line_name = ctx.model, ctx.rig.solenoid.line
 
@@ -114,7 +115,12 @@ def start_simlink_devices(ctx: ServeContext) -> None:
 
     ctx.link.register("rig.ignite", ignite)
     ctx.link.register("rig.flameout", flameout)
+    def igniter(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
+        model.igniter_works = bool(params["works"])
+        return {"works": model.igniter_works}, b""
+
     ctx.link.register("rig.clear_flameout", clear_flameout)
+    ctx.link.register("rig.igniter", igniter)
 
 
 def sim_rig_state(model: SimRig) -> dict[str, Any]:

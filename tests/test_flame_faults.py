@@ -1,0 +1,137 @@
+"""The fault matrix of the flame safety: every injection point at every phase of a sitting, on the
+wire-level simulated rig with its flame monitor (the simulated rig's flame state). Flame-outs are injected
+over the simulator link (``rig.flameout``, as against ``ctc sim serve``), a silent fuel MFC on its bus.
+
+Each case asserts: no fuel flows unburnt for more than 0.5 s (simulated) after a flame-out, nor longer
+than the ignition timeout (plus the monitor's reaction) at ignition; every stop cuts the fuel first; every
+run before the faulty one is complete and intact; the rig ends safe (solenoid closed, air on)."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+from flame_support import unburnt_intervals
+from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
+
+from acquisition.plan import load_plan
+from ctc.errors import CtcError
+from ctc.layout import CampaignLayout
+from ctc.runfile import open_run
+from ctc.simlink import SimLinkClient
+
+BUS = "alicat:sim://alicat"
+KINDS = ("calibration", "unforced", "forced")
+UNBURNT_MAX_S = 0.5
+PHASES = {
+    "cold_runs": ("calibration: record", "calibration"),
+    "ignition": ("ignite", "unforced"),
+    "unforced": ("unforced: record", "unforced"),
+    "hot_tuning": ("forced: tune the forcing hot", "forced"),
+    "forced_recording": ("forced: record", "forced"),
+    "forced_download": ("forced: download frames", "forced"),
+    "cool_down": ("cool down", None),
+}
+"""Phase -> (the step that starts it, the run being recorded then)."""
+INJECTIONS = ("fuel_interruption", "lean_blowout", "spontaneous", "fuel_mfc_silent")
+FLAME_PHASES = ("ignition", "unforced", "hot_tuning", "forced_recording", "forced_download")
+
+
+@pytest.fixture(scope="module")
+def bench():
+    with sim_bench(fast_rig()) as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def link(bench):
+    host, port = bench.services.link.address
+    client = SimLinkClient(host, port)
+    yield client
+    client.close()
+
+
+@pytest.fixture(autouse=True)
+def clean(bench, link):
+    yield
+    bench.device(BUS).clear_faults()
+    link.call("rig.clear_flameout")
+
+
+def inject(bench, link, what: str) -> None:
+    if what == "fuel_mfc_silent":
+        bench.device(BUS).inject("C", "silence", count=None)
+    else:
+        link.call("rig.flameout", {"kind": what})
+
+
+def injector(bench, link, phase: str, what: str):
+    """The step hook that injects ``what`` when ``phase`` begins (at ignition: once the flame has lit)."""
+    step = PHASES[phase][0]
+
+    def when_lit():
+        wait_until(bench, lambda: bench.model.flame_lit, 10.0)
+        inject(bench, link, what)
+
+    def hook(name):
+        if name != step:
+            return
+        if phase == "ignition":
+            threading.Thread(target=when_lit, daemon=True).start()
+        else:
+            inject(bench, link, what)
+
+    return hook
+
+
+def expected_trip(phase: str, what: str) -> bool:
+    if phase == "cool_down":
+        return False  # the flame is out and the fuel verified off: nothing to trip on
+    if phase == "cold_runs":
+        return what == "fuel_mfc_silent"  # found by the fuel setpoint zero, before the solenoid opens
+    return True
+
+
+@pytest.mark.parametrize("what", INJECTIONS)
+@pytest.mark.parametrize("phase", list(PHASES))
+def test_fault_matrix(bench, link, tmp_path, phase, what):
+    model = bench.model
+    start_s = bench.clock.now()
+    opened_before = len(model.relay.switches)
+    plan = load_plan(write_plan(tmp_path, [-30.0]))
+    acquisition = bench.acquisition(plan, tmp_path, on_step=injector(bench, link, phase, what))
+    tripped = expected_trip(phase, what)
+    if tripped:
+        with pytest.raises(CtcError):
+            acquisition.run_view(plan.views[0])
+    else:
+        result = acquisition.run_view(plan.views[0])
+        assert set(result.runs.values()) == {"complete"}
+    s = acquisition.session
+    bench.device(BUS).clear_faults()
+    wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25, 5.0)
+
+    # no fuel unburnt beyond the limits
+    for interval in unburnt_intervals(model, since_s=start_s):
+        limit = UNBURNT_MAX_S if interval.cause == "flameout" else bench.rig.safety.ignition_timeout_s + UNBURNT_MAX_S
+        assert interval.duration_s <= limit, (interval, s.estop.report)
+    if phase in FLAME_PHASES and what != "fuel_mfc_silent":
+        assert s.monitor.tripped is not None and s.monitor.tripped.kind == "flame", s.estop.report
+    if phase == "cold_runs":
+        assert len(model.relay.switches) == opened_before  # the solenoid never opened
+    # every stop cuts the fuel first
+    report = s.estop.report
+    assert (report is not None) == tripped
+    if report is not None:
+        assert [step.name for step in report.steps[:2]] == ["fuel solenoid closed", "fuel fuel setpoint zero"]
+    # every earlier run intact; the current one not complete
+    layout = CampaignLayout(tmp_path)
+    current = PHASES[phase][1] if tripped else None
+    before = KINDS if current is None else KINDS[: KINDS.index(current)]
+    for kind in before:
+        assert layout.run_state(-30.0, kind) == "complete"
+        with open_run(layout.run_path(-30.0, kind)) as f:
+            assert f["camera/frames"].shape[0] > 0
+    if current is not None:
+        assert layout.run_state(-30.0, current) in ("aborted", "missing", "partial")
+    wait_until(bench, lambda: model.air_slpm() > 50.0 or not tripped, 3.0)
