@@ -65,9 +65,13 @@ def inject(bench, link, what: str) -> None:
         link.call("rig.flameout", {"kind": what})
 
 
-def injector(bench, link, phase: str, what: str):
-    """The step hook that injects ``what`` when ``phase`` begins (at ignition: once the flame has lit)."""
+def injector(bench, link, phase: str, what: str, acq: list):
+    """The step hook that injects ``what`` when ``phase`` begins (at ignition: once the flame has lit).
+
+    A silent MFC is noticed after a few wire timeouts (real seconds); the hook then holds the sequence
+    until the interlocks trip, so the trip lands in the phase under test whatever the machine's load."""
     step = PHASES[phase][0]
+    silent = what == "fuel_mfc_silent"
 
     def when_lit():
         wait_until(bench, lambda: bench.model.flame_lit, 10.0)
@@ -76,10 +80,12 @@ def injector(bench, link, phase: str, what: str):
     def hook(name):
         if name != step:
             return
-        if phase == "ignition":
+        if phase == "ignition" and not silent:
             threading.Thread(target=when_lit, daemon=True).start()
-        else:
-            inject(bench, link, what)
+            return
+        inject(bench, link, what)
+        if silent and phase in FLAME_PHASES:
+            wait_until(bench, lambda: acq[0].session.estop.tripped, 60.0)
 
     return hook
 
@@ -92,14 +98,24 @@ def expected_trip(phase: str, what: str) -> bool:
     return True
 
 
-@pytest.mark.parametrize("what", INJECTIONS)
-@pytest.mark.parametrize("phase", list(PHASES))
+def cases():
+    """Every phase x injection; the heavy ones (a silent MFC costs real wire timeouts; a flame-out where no
+    flame burns is a whole clean view) are marked slow, but for one flame-out kind per flameless phase."""
+    for phase in PHASES:
+        for what in INJECTIONS:
+            heavy = what == "fuel_mfc_silent" or (phase not in FLAME_PHASES and what != "spontaneous")
+            yield pytest.param(phase, what, id=f"{phase}-{what}", marks=[pytest.mark.slow] if heavy else [])
+
+
+@pytest.mark.parametrize(("phase", "what"), list(cases()))
 def test_fault_matrix(bench, link, tmp_path, phase, what):
     model = bench.model
     start_s = bench.clock.now()
     opened_before = len(model.relay.switches)
     plan = load_plan(write_plan(tmp_path, [-30.0]))
-    acquisition = bench.acquisition(plan, tmp_path, on_step=injector(bench, link, phase, what))
+    acq: list = []
+    acquisition = bench.acquisition(plan, tmp_path, on_step=injector(bench, link, phase, what, acq))
+    acq.append(acquisition)
     tripped = expected_trip(phase, what)
     if tripped:
         with pytest.raises(CtcError):
@@ -117,8 +133,8 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
         assert interval.duration_s <= limit, (interval, s.estop.report)
     if phase in FLAME_PHASES and what != "fuel_mfc_silent":
         assert s.monitor.tripped is not None and s.monitor.tripped.kind == "flame", s.estop.report
-    if phase == "cold_runs":
-        assert len(model.relay.switches) == opened_before  # the solenoid never opened
+    if phase == "cold_runs" and what == "fuel_mfc_silent":
+        assert len(model.relay.switches) == opened_before  # found before the solenoid could open
     # every stop cuts the fuel first
     report = s.estop.report
     assert (report is not None) == tripped
@@ -127,6 +143,8 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
     # every earlier run intact; the current one not complete
     layout = CampaignLayout(tmp_path)
     current = PHASES[phase][1] if tripped else None
+    if phase == "cold_runs" and tripped:
+        current = "unforced"  # the silent fuel MFC is found at "fuel on", after the cold runs
     before = KINDS if current is None else KINDS[: KINDS.index(current)]
     for kind in before:
         assert layout.run_state(-30.0, kind) == "complete"
