@@ -12,8 +12,10 @@ import threading
 
 import pytest
 from flame_support import unburnt_intervals
-from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
+from sequencer_support import fast_rig, sim_bench, wait_until
+from test_acquisition_faults import saved_setting
 
+from acquisition.forcing_setting import save_setting
 from acquisition.plan import load_plan
 from ctc.errors import CtcError
 from ctc.layout import CampaignLayout
@@ -37,9 +39,32 @@ INJECTIONS = ("fuel_interruption", "lean_blowout", "spontaneous", "fuel_mfc_sile
 FLAME_PHASES = ("ignition", "unforced", "hot_tuning", "forced_recording", "forced_download")
 
 
+SMALL_PLAN = """
+name = "flame faults"
+views = [{angle_deg = -30.0}]
+[camera]
+resolution = [256, 256]
+[calibration]
+images = 2
+[unforced]
+frames = 5
+frame_rate_hz = 100
+[forced]
+frames = 20
+frame_rate_hz = 10000
+"""
+
+
+SAVED_FORCING = 'setting = "saved.toml"\nretune_hot = false\n'
+"""Appended to the plan's ``[forced]`` table in every phase but the hot tuning (which the others skip)."""
+
+
 @pytest.fixture(scope="module")
 def bench():
-    with sim_bench(fast_rig()) as b:
+    # simulated time at x4: the 0.5 s limit is 125 ms of real time for the flame thread and the stop on
+    # a loaded two-core machine; a 2 s watchdog, so that a spurious drop-out of the heartbeat (its real-
+    # time margin is not what these cases test) never puts the flame out where none was injected
+    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=2.0)) as b:
         yield b
 
 
@@ -112,7 +137,12 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
     model = bench.model
     start_s = bench.clock.now()
     opened_before = len(model.relay.switches)
-    plan = load_plan(write_plan(tmp_path, [-30.0]))
+    text = SMALL_PLAN
+    if phase != "hot_tuning":
+        save_setting(tmp_path / "saved.toml", saved_setting(0.6))
+        text += SAVED_FORCING
+    (tmp_path / "campaign.toml").write_text(text, encoding="utf-8")
+    plan = load_plan(tmp_path / "campaign.toml")
     acq: list = []
     acquisition = bench.acquisition(plan, tmp_path, on_step=injector(bench, link, phase, what, acq))
     acq.append(acquisition)
@@ -122,7 +152,7 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
             acquisition.run_view(plan.views[0])
     else:
         result = acquisition.run_view(plan.views[0])
-        assert set(result.runs.values()) == {"complete"}
+        assert set(result.runs.values()) == {"complete"}, model.relay.switches
     s = acquisition.session
     bench.device(BUS).clear_faults()
     wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25, 5.0)
