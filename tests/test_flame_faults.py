@@ -91,15 +91,15 @@ def inject(bench, link, what: str) -> None:
 
 
 def injector(bench, link, phase: str, what: str, acq: list):
-    """The step hook that injects ``what`` when ``phase`` begins (at ignition: once the flame has lit).
+    """The step hook that injects ``what`` when ``phase`` begins (at ignition: once the flame is confirmed).
 
     A silent MFC is noticed after a few wire timeouts (real seconds); the hook then holds the sequence
     until the interlocks trip, so the trip lands in the phase under test whatever the machine's load."""
     step = PHASES[phase][0]
     silent = what == "fuel_mfc_silent"
 
-    def when_lit():
-        wait_until(bench, lambda: bench.model.flame_lit, 10.0)
+    def when_lit():  # once the ignition is confirmed (a flame-out before that is simply lit again)
+        wait_until(bench, lambda: acq[0].session.monitor.flame_lit, 10.0)
         inject(bench, link, what)
 
     def hook(name):
