@@ -183,3 +183,75 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
     if current is not None:
         assert layout.run_state(-30.0, current) in ("aborted", "missing", "partial")
     wait_until(bench, lambda: model.air_slpm() > 50.0 or not tripped, 3.0)
+
+
+def view_with(bench, tmp_path, hook):
+    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)  # the last case's relay has dropped out
+    save_setting(tmp_path / "saved.toml", saved_setting(0.6))
+    (tmp_path / "campaign.toml").write_text(SMALL_PLAN + SAVED_FORCING, encoding="utf-8")
+    plan = load_plan(tmp_path / "campaign.toml")
+    acquisition = bench.acquisition(plan, tmp_path, on_step=hook)
+    with pytest.raises(CtcError):
+        acquisition.run_view(plan.views[0])
+    return acquisition.session
+
+
+def at(step, action):
+    return lambda name: action() if name == step else None
+
+
+def test_a_flame_out_in_the_unforced_download_trips_at_once_and_nothing_more_is_recorded(bench, link, tmp_path):
+    s = view_with(bench, tmp_path, at("unforced: download frames", lambda: inject(bench, link, "spontaneous")))
+    flameout_s = bench.model.flameouts[-1][0]
+    assert s.monitor.tripped.kind == "flame" and s.monitor.tripped.time_s - flameout_s <= UNBURNT_MAX_S
+    layout = CampaignLayout(tmp_path)
+    assert layout.run_state(-30.0, "calibration") == "complete"
+    assert layout.run_state(-30.0, "unforced") == "aborted"  # its frames came after the flame went out
+    assert layout.run_state(-30.0, "forced") == "missing"
+    samples = s.monitor.flame_log(flameout_s - 5.0, s.monitor.tripped.time_s)
+    before = [lit for t, lit in samples if t < flameout_s]
+    after = [lit for t, lit in samples if t >= flameout_s]
+    assert before[-1] and after and not any(after)  # the monitor saw it burn, then saw it out
+
+
+def test_a_lean_blow_out_trips_on_the_flame_not_after_the_mixture_delay(bench, link, tmp_path):
+    phi = {}
+
+    def blow_out():
+        inject(bench, link, "lean_blowout")
+        phi["injected_s"] = bench.clock.now()
+
+    s = view_with(bench, tmp_path, at("unforced: record", blow_out))
+    wait_until(bench, lambda: bench.model.phi() < 0.39, 1.0)  # the mixture did run down to phi 0.381
+    trip = s.monitor.tripped
+    assert trip.kind == "flame"
+    assert trip.time_s - phi["injected_s"] <= UNBURNT_MAX_S < bench.rig.safety.flow_deviation_delay_s
+
+
+def test_a_fuel_mfc_silent_at_fuel_on_and_no_flame_trips_within_the_ignition_timeout(bench, link, tmp_path):
+    def dead_start():  # the unit took its setpoint, then stops answering; the igniter sparks in vain
+        link.call("rig.igniter", {"works": False})
+        bench.device(BUS).inject("C", "silence", count=None)
+
+    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)
+    start_s = bench.clock.now()
+    try:
+        s = view_with(bench, tmp_path, at("ignite", dead_start))
+    finally:
+        link.call("rig.igniter", {"works": True})
+    bench.device(BUS).clear_faults()
+    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)
+    timeout = bench.rig.safety.ignition_timeout_s
+    report = s.estop.report
+    assert report is not None and report.steps[0].name == "fuel solenoid closed"
+    opened = first_energised(bench.model, start_s)
+    assert report.steps[0].time_s - opened <= timeout + UNBURNT_MAX_S
+    # the silent unit cannot be told zero: the solenoid's relay cuts the fuel, its watchdog time later
+    (unlit,) = unburnt_intervals(bench.model, since_s=start_s)
+    assert not report.step("fuel fuel setpoint zero").ok
+    watchdog = bench.rig.solenoid.watchdog_timeout_s
+    assert unlit.cause == "ignition" and unlit.duration_s <= timeout + UNBURNT_MAX_S + watchdog
+
+
+def first_energised(model, since_s):
+    return next(t for t, on in model.relay.switches if on and t > since_s)
