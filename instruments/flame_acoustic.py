@@ -2,8 +2,9 @@
 
 A burning flame adds broadband combustion noise to the chamber's pressure; a cold chamber carries only
 the sensors' and amplifiers' noise. :func:`broadband_noise_pa` estimates the broadband noise of a record
-robustly against tones (the forcing, the driven mode): the median of the periodogram of white noise of
-variance ``s^2`` over ``n`` samples is ``ln 2 * n * s^2``, and a few tonal bins do not move a median.
+robustly against tones (the forcing, the driven mode): the median of the Hann-windowed periodogram of
+white noise of variance ``s^2`` is ``ln 2 * s^2 * sum(w^2)``, and the few bins a tone occupies (the
+window's side lobes fall off fast) do not move a median.
 :class:`AcousticFlameDetector` keeps the verdict of the latest record (``noise > noise_threshold_pa``)
 and says nothing (``None``) once it is older than ``max_age_s``: it only sees while the DAQ records
 (the hot runs and the hot tuning), and only as fast as one record arrives. See ``docs/safety.md``.
@@ -27,8 +28,9 @@ def broadband_noise_pa(pressure_pa: np.ndarray) -> float:
     n = p.shape[0]
     if n < 16:
         raise ValueError(f"a record of {n} samples is too short to judge the noise (16 at least)")
-    spectrum = np.abs(np.fft.rfft(p - p.mean(axis=0), axis=0)[1:-1]) ** 2
-    return float(np.median(np.sqrt(np.median(spectrum, axis=0) / (n * math.log(2.0)))))
+    window = np.hanning(n)[:, None]  # its side lobes fall fast: a strong tone stays in a few bins
+    spectrum = np.abs(np.fft.rfft((p - p.mean(axis=0)) * window, axis=0)[2:-2]) ** 2
+    return float(np.median(np.sqrt(np.median(spectrum, axis=0) / (math.log(2.0) * np.sum(window**2)))))
 
 
 class AcousticFlameDetector:

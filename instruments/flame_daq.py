@@ -10,6 +10,7 @@ second module (rig file ``[flame_monitor]``).
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 
 from ctc.config.pressure import BASE_RATE_HZ
@@ -46,9 +47,15 @@ class DaqFlameSensor:
         self.samples = int(samples)
         self.igniter = igniter
         self.last_volts: float | None = None
+        self._lock = threading.Lock()
+        """One acquisition at a time: the interlocks and the ignition both poll the detector."""
 
     def read_volts(self) -> float:
         """The detector's mean voltage over one short acquisition."""
+        with self._lock:
+            return self._read_volts()
+
+    def _read_volts(self) -> float:
         try:
             self.daq.configure([self.channel], READ_RATE_HZ, samples_per_channel=self.samples)
             self.daq.start()
