@@ -405,7 +405,8 @@ def start_flame_daq(ctx: ServeContext) -> None:
     ``FLAME_DETECTOR_DARK_V`` without it (mirrored about their mean for ``polarity = "low"``)."""
     rig, model = ctx.rig, ctx.model
     monitor = rig.flame_monitor
-    if rig.flame_backend != "daq" or monitor.daq_backend != "sim" or not is_sim_endpoint(monitor.endpoint):
+    served = not monitor.endpoint or is_sim_endpoint(monitor.endpoint)
+    if rig.flame_backend != "daq" or monitor.daq_backend != "sim" or not served:
         return
     lit_v, dark_v = FLAME_DETECTOR_LIT_V, FLAME_DETECTOR_DARK_V
     if monitor.polarity == "low":

@@ -17,6 +17,7 @@ from ctc.cli.live import live_rig
 from ctc.cli.tune import build_forcing_output
 from ctc.clock import Clock
 from ctc.config import RigConfig
+from ctc.errors import ConfigError
 from instruments.alicat.factory import open_mfc
 from instruments.camera import open_camera
 from instruments.daq import open_daq
@@ -87,6 +88,11 @@ def open_flame_monitor(rig: RigConfig, clock: Clock, stack: ExitStack) -> FlameS
             from instruments.daq.simlink_backend import SimLinkDaq
 
             host, _, port = config.endpoint.rpartition(":")
+            if not host or not port.isdigit():
+                raise ConfigError(
+                    f"flame_monitor.endpoint = {config.endpoint!r}: a simulated flame DAQ needs a live "
+                    "'host:port' (ctc sim serve --write-rig writes one)"
+                )
             daq = SimLinkDaq.connect(host, int(port), prefix="flame_daq")
         else:
             daq = open_daq(Daq(backend="nidaqmx", device=config.device))

@@ -32,7 +32,9 @@ class FlameMonitor(Section):
     )
     device: str = Field("Dev2", description="backend 'daq', nidaqmx: the second module's device name")
     endpoint: str = Field(
-        "sim://flame_daq", description="backend 'daq', sim: simulator link 'host:port' (sim://: in-process)"
+        "",
+        description="backend 'daq', sim: simulator link 'host:port' of the module; empty or 'sim://...': the "
+        "simulator started with the rig serves it",
     )
     samples: int = Field(16, ge=1, le=10000, description="backend 'daq': samples averaged per poll")
     noise_threshold_pa: PositiveFloat = Field(
