@@ -53,12 +53,14 @@ def main(sittings: int = 6, clock_speed: float = 4.0) -> None:
                     model.inject_flameout(kind)
 
             wait_until(bench, lambda: not model.solenoid_open(), 5.0)
+            model.clear_flameout_faults()  # the last sitting's stuck valve or supply cut
+            start_s = bench.clock.now()
             acquisition = bench.acquisition(plan, folder, on_step=hook)
             try:
                 acquisition.run_view(plan.views[0])
             except Exception:  # the trip is what is measured
                 pass
-            out_s = next(t for t, lit in reversed(model.flame_events) if not lit)
+            out_s = next(t for t, lit in model.flame_events if t > start_s and not lit)
             trip_s = acquisition.session.monitor.tripped.time_s
             zero_s = next(t for t, v in fuel.setpoint_log if t >= out_s and v == 0.0)
             low_s = wait_until(bench, lambda: model.fuel_slpm() < 0.01 * fuel.full_scale_slpm, 5.0)
