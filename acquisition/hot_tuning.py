@@ -72,7 +72,7 @@ class ClosedLoopTuner:
             KuliteChain(rig.sensors),
             rig.daq.sample_rate_hz,
             range_v=rig.daq.range_v,
-            on_amplitude=s.monitor.report_pressure_amplitude,
+            on_pressure=s.monitor.report_pressure,  # the pressure interlock and a combustion-noise flame monitor
         )
         options = self.options or TuningOptions(
             max_amplitude_vpp=min(rig.fgen.limits.max_amplitude_vpp, forcing.amplitude_limit_vpp)

@@ -43,12 +43,15 @@ class DaqPressureRecorder:
         *,
         range_v: float = 5.0,
         on_amplitude: Callable[[float], None] | None = None,
+        on_pressure: Callable[[np.ndarray], None] | None = None,
     ) -> None:
         self.daq = daq
         self.chain = chain
         self.sample_rate_hz = float(sample_rate_hz)
         self.range_v = float(range_v)
         self.on_amplitude = on_amplitude
+        self.on_pressure = on_pressure
+        """Called with each record ``(samples, sensors)`` Pa (the interlocks: amplitude and flame noise)."""
 
     @property
     def sensor_angles_deg(self) -> list[float]:
@@ -71,4 +74,6 @@ class DaqPressureRecorder:
         pressure = self.chain.pressures_pa(volts, channels)
         if self.on_amplitude is not None:
             self.on_amplitude(peak_amplitude_pa(pressure))
+        if self.on_pressure is not None:
+            self.on_pressure(pressure)
         return pressure, timing.sample_rate_hz
