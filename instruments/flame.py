@@ -1,8 +1,10 @@
 """Flame detection: the simulated rig's igniter and flame state over the simulator link.
 
-The real rig has no igniter or flame detector under software control (the operator lights the flame
-and confirms it); the sequencer then relies on the operator's confirmation alone. The simulated rig
-answers ``rig.ignite -> {lit}`` and ``rig.state -> {flame_lit, ...}`` on its simulator link.
+This is the ``sim`` backend of the flame monitor (rig file ``[flame_monitor]``, ``docs/safety.md``);
+the others are a detector on a DAQ input (:mod:`instruments.flame_daq`) and the combustion noise in the
+pressures (:mod:`instruments.flame_acoustic`). A rig without any lets the operator light the flame and
+confirm it. The simulated rig answers ``rig.ignite -> {lit}`` and ``rig.state -> {flame_lit, ...}`` on
+its simulator link.
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ from ctc.clock import ScaledClock
 from ctc.layout import CampaignLayout
 from sim.serve import serving
 
-COOL_DOWN_S = 20.0
+COOL_DOWN_S = 10.0
 PLAN = """
 name = "killed while forcing"
 views = [{angle_deg = -30.0}]
@@ -55,7 +55,9 @@ class Killed:
 
 @pytest.fixture(scope="module")
 def killed(tmp_path_factory):
-    rig = fast_rig(cool_down_s=COOL_DOWN_S)
+    # x4 with a 2 s watchdog: 0.5 s of real time for the heartbeat on a loaded machine (a spurious drop-out
+    # puts the flame out, and the resume would trip on it; the heartbeat's margin is not tested here)
+    rig = fast_rig(clock_speed=4.0, watchdog_timeout_s=2.0, cool_down_s=COOL_DOWN_S)
     clock = ScaledClock(rig.sim.clock_speed)
     folder = tmp_path_factory.mktemp("killed")
     with serving(rig, clock) as services:
@@ -81,7 +83,8 @@ def killed(tmp_path_factory):
         fgen.subscribe(lambda outputs: result.outputs.append((clock.now(), any(o.output_on for o in outputs.values()))))
         result.resumed_s = clock.now()
         resume = ctc(*args)
-        assert resume.wait(120) == 0, resume.stderr.read().decode()[-3000:]
+        code = resume.wait(180)
+        assert code == 0, (model.relay.switches, resume.stderr.read().decode()[-3000:])
         result.after_kill["resumed_forced"] = layout.run_state(-30.0, "forced")
         yield result
 
