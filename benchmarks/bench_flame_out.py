@@ -17,25 +17,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from sequencer_support import fast_rig, sim_bench, wait_until  # noqa: E402
+from sequencer_support import fast_rig, sim_bench, wait_until, write_small_plan  # noqa: E402
 
 from acquisition.plan import load_plan  # noqa: E402
 from sim.rig_model import FLAMEOUT_KINDS  # noqa: E402
 
 LIMIT_S = 0.5
-PLAN = """
-name = "flame-out bench"
-views = [{angle_deg = 0.0, runs = ["unforced"]}]
-[camera]
-resolution = [256, 256]
-[unforced]
-frames = 100
-frame_rate_hz = 100
-[forced]
-frames = 20
-frame_rate_hz = 10000
-"""
-
 
 def main(sittings: int = 6, clock_speed: float = 4.0) -> None:
     rows = []
@@ -44,8 +31,7 @@ def main(sittings: int = 6, clock_speed: float = 4.0) -> None:
         for i in range(sittings):
             kind = FLAMEOUT_KINDS[i % len(FLAMEOUT_KINDS)]
             folder = Path(tempfile.mkdtemp(prefix="bench_flame_out_"))
-            (folder / "campaign.toml").write_text(PLAN, encoding="utf-8")
-            plan = load_plan(folder / "campaign.toml")
+            plan = load_plan(write_small_plan(folder, '{angle_deg = 0.0, runs = ["unforced"]}', 100))
 
             def hook(step, kind=kind):
                 if step == "unforced: record":

@@ -35,6 +35,37 @@ frame_rate_hz = 10000
 """
 
 
+SMALL_PLAN_TOML = """
+name = "small"
+views = [{views}]
+[camera]
+resolution = [256, 256]
+[calibration]
+images = 2
+[unforced]
+frames = {unforced_frames}
+frame_rate_hz = 100
+[forced]
+frames = 20
+frame_rate_hz = 10000
+"""
+
+
+SAVED_FORCING = 'setting = "saved.toml"\nretune_hot = false\n'
+"""``extra`` for a small plan whose forced run applies the setting saved as ``saved.toml`` untuned."""
+
+
+def write_small_plan(
+    folder: Path, views: str = "{angle_deg = -30.0}", unforced_frames: int = 5, extra: str = ""
+) -> Path:
+    """A plan with the fewest frames a sitting needs; ``extra`` is appended to its ``[forced]`` table."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "campaign.toml"
+    text = SMALL_PLAN_TOML.format(views=views, unforced_frames=unforced_frames) + extra
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
 def fast_rig(clock_speed: float | None = None, watchdog_timeout_s: float | None = None, **safety: Any) -> RigConfig:
     """The default simulated rig with short cool-downs (and ``safety`` overrides).
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from sequencer_support import fast_rig, rig_toml, sim_bench, wait_until, write_plan
+from sequencer_support import fast_rig, rig_toml, sim_bench, wait_until, write_plan, write_small_plan
 
 import ctc.cli.rig_session  # noqa: F401  (registers the simulated camera, DAQ and generator)
 from acquisition.plan import load_plan
@@ -124,26 +124,10 @@ def test_sigkill_at_any_step(live, steps, tmp_path_factory, data):
     assert all(states[k] in ("partial", "missing") for k in KINDS[current:]), states
 
 
-CAMPAIGN = """
-name = "fifteen views"
-views = [{views}]
-[camera]
-resolution = [256, 256]
-[calibration]
-images = 2
-[unforced]
-frames = 5
-frame_rate_hz = 100
-[forced]
-frames = 20
-frame_rate_hz = 10000
-"""
-
-
 def test_fifteen_view_campaign_killed_mid_view_resumes_with_nothing_lost(tmp_path, capsys):
     angles = [float(a) for a in range(-70, 71, 10)]
     plan = tmp_path / "campaign.toml"
-    plan.write_text(CAMPAIGN.format(views=", ".join(f"{{angle_deg = {a}}}" for a in angles)), encoding="utf-8")
+    write_small_plan(tmp_path, ", ".join(f"{{angle_deg = {a}}}" for a in angles))
     rig = tmp_path / "rig.toml"  # sim:// endpoints: the campaign process serves the simulated rig itself
     rig.write_text(rig_toml(fast_rig()), encoding="utf-8")
     layout = CampaignLayout(tmp_path)

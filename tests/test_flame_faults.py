@@ -12,7 +12,7 @@ import threading
 
 import pytest
 from flame_support import unburnt_intervals
-from sequencer_support import fast_rig, sim_bench, wait_until
+from sequencer_support import SAVED_FORCING, fast_rig, sim_bench, wait_until, write_small_plan
 from test_acquisition_faults import saved_setting
 
 from acquisition.forcing_setting import save_setting
@@ -37,26 +37,6 @@ PHASES = {
 """Phase -> (the step that starts it, the run being recorded then)."""
 INJECTIONS = ("fuel_interruption", "lean_blowout", "spontaneous", "fuel_mfc_silent")
 FLAME_PHASES = ("ignition", "unforced", "hot_tuning", "forced_recording", "forced_download")
-
-
-SMALL_PLAN = """
-name = "flame faults"
-views = [{angle_deg = -30.0}]
-[camera]
-resolution = [256, 256]
-[calibration]
-images = 2
-[unforced]
-frames = 5
-frame_rate_hz = 100
-[forced]
-frames = 20
-frame_rate_hz = 10000
-"""
-
-
-SAVED_FORCING = 'setting = "saved.toml"\nretune_hot = false\n'
-"""Appended to the plan's ``[forced]`` table in every phase but the hot tuning (which the others skip)."""
 
 
 @pytest.fixture(scope="module")
@@ -137,12 +117,11 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
     model = bench.model
     start_s = bench.clock.now()
     opened_before = len(model.relay.switches)
-    text = SMALL_PLAN
+    extra = ""
     if phase != "hot_tuning":
         save_setting(tmp_path / "saved.toml", saved_setting(0.6))
-        text += SAVED_FORCING
-    (tmp_path / "campaign.toml").write_text(text, encoding="utf-8")
-    plan = load_plan(tmp_path / "campaign.toml")
+        extra = SAVED_FORCING
+    plan = load_plan(write_small_plan(tmp_path, extra=extra))
     acq: list = []
     acquisition = bench.acquisition(plan, tmp_path, on_step=injector(bench, link, phase, what, acq))
     acq.append(acquisition)
@@ -188,8 +167,7 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
 def view_with(bench, tmp_path, hook):
     wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)  # the last case's relay has dropped out
     save_setting(tmp_path / "saved.toml", saved_setting(0.6))
-    (tmp_path / "campaign.toml").write_text(SMALL_PLAN + SAVED_FORCING, encoding="utf-8")
-    plan = load_plan(tmp_path / "campaign.toml")
+    plan = load_plan(write_small_plan(tmp_path, extra=SAVED_FORCING))
     acquisition = bench.acquisition(plan, tmp_path, on_step=hook)
     with pytest.raises(CtcError):
         acquisition.run_view(plan.views[0])

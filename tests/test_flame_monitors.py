@@ -7,7 +7,7 @@ import threading
 
 import numpy as np
 import pytest
-from sequencer_support import fast_rig, sim_bench, wait_until
+from sequencer_support import fast_rig, sim_bench, wait_until, write_small_plan
 
 from acquisition.plan import load_plan
 from ctc.config import RigConfig, default_sim_rig
@@ -18,18 +18,7 @@ from instruments.flame_acoustic import AcousticFlameDetector, broadband_noise_pa
 from instruments.flame_daq import DaqFlameSensor
 from sim.annulus import AnnulusAcoustics
 
-PLAN = """
-name = "flame monitors"
-views = [{angle_deg = 0.0, runs = ["unforced"]}]
-[camera]
-resolution = [256, 256]
-[unforced]
-frames = 100
-frame_rate_hz = 100
-[forced]
-frames = 20
-frame_rate_hz = 10000
-"""
+UNFORCED_ONLY = '{angle_deg = 0.0, runs = ["unforced"]}'
 
 
 def rig_with(flame_monitor: dict) -> RigConfig:
@@ -40,8 +29,7 @@ def rig_with(flame_monitor: dict) -> RigConfig:
 
 def flame_out_during_the_unforced_run(bench, tmp_path, light_by_hand: bool):
     """A sitting whose flame blows out as the unforced run records; returns (session, flame-out time)."""
-    (tmp_path / "campaign.toml").write_text(PLAN, encoding="utf-8")
-    plan = load_plan(tmp_path / "campaign.toml")
+    plan = load_plan(write_small_plan(tmp_path, UNFORCED_ONLY, unforced_frames=100))
     model = bench.model
 
     def light():  # the operator's lighter, once the mixture burns

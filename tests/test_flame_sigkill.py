@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from types import SimpleNamespace
 
 import pytest
-from sequencer_support import fast_rig, rig_toml, wait_until
+from sequencer_support import SAVED_FORCING, fast_rig, rig_toml, wait_until, write_small_plan
 from test_acquisition_faults import saved_setting
 from test_acquisition_sigkill import ctc, kill_at
 
@@ -23,22 +23,6 @@ from ctc.layout import CampaignLayout
 from sim.serve import serving
 
 COOL_DOWN_S = 10.0
-PLAN = """
-name = "killed while forcing"
-views = [{angle_deg = -30.0}]
-[camera]
-resolution = [256, 256]
-[calibration]
-images = 2
-[unforced]
-frames = 5
-frame_rate_hz = 100
-[forced]
-frames = 20
-frame_rate_hz = 10000
-setting = "saved.toml"
-retune_hot = false
-"""
 
 
 @dataclass
@@ -63,7 +47,7 @@ def killed(tmp_path_factory):
     with serving(rig, clock) as services:
         rig_file = folder / "live.toml"
         rig_file.write_text(rig_toml(services.rig), encoding="utf-8")
-        (folder / "campaign.toml").write_text(PLAN, encoding="utf-8")
+        write_small_plan(folder, extra=SAVED_FORCING)
         save_setting(folder / "saved.toml", saved_setting(0.8))
         model, fgen = services.model, services.devices["tga1244"]
         args = ["acquire", "--config", str(folder / "campaign.toml"), "--rig", str(rig_file), "--yes",
