@@ -73,8 +73,9 @@ def inject(bench, link, what: str) -> None:
 def injector(bench, link, phase: str, what: str, acq: list):
     """The step hook that injects ``what`` when ``phase`` begins (at ignition: once the flame is confirmed).
 
-    A silent MFC is noticed after a few wire timeouts (real seconds); the hook then holds the sequence
-    until the interlocks trip, so the trip lands in the phase under test whatever the machine's load."""
+    The hook then holds the sequence until the interlocks trip (a silent MFC is noticed after a few wire
+    timeouts, real seconds), so the trip lands in the phase under test whatever the machine's load; the
+    0.5 s limit is checked on the simulator's own records, not on this wait."""
     step = PHASES[phase][0]
     silent = what == "fuel_mfc_silent"
 
@@ -89,8 +90,8 @@ def injector(bench, link, phase: str, what: str, acq: list):
             threading.Thread(target=when_lit, daemon=True).start()
             return
         inject(bench, link, what)
-        if silent and phase in FLAME_PHASES:
-            wait_until(bench, lambda: acq[0].session.estop.tripped, 60.0)
+        if phase in FLAME_PHASES:  # the trip lands in this phase's run, however short the run is
+            wait_until(bench, lambda: acq[0].session.estop.tripped, 60.0 if silent else 5.0)
 
     return hook
 
