@@ -9,6 +9,8 @@ in small logic objects, each explained in comments, in the style of ophyd-async'
 - :class:`WatchdogRelay`: the fuel solenoid's relay with a heartbeat (watchdog) input.
 - :class:`Combustion`: what the flows mean for the burners (equivalence ratio, bulk velocity, a flame
   that can be lit and blown out).
+- :meth:`SimRig.inject_flameout`: the three ways a burning flame goes out on the rig (a fuel supply
+  interruption, a lean blow-out, a spontaneous blow-off), for tests and the simulator link.
 
 Other parts of the simulator (acoustics, flame emission, camera) add their own sub-models as attributes
 of :class:`SimRig`. Everything is evaluated lazily at the injected clock's time: a reader calls
@@ -64,6 +66,8 @@ class FlowChannel:
     hold: str = "none"
     flow_slpm: float = 0.0
     totalizer_sl: float = 0.0
+    setpoint_log: list[tuple[float, float]] = field(default_factory=list)
+    """``(time_s, setpoint SLPM)`` of every setpoint the unit took (when the fuel was shut off)."""
     _t_s: float | None = None
     _held_flow_slpm: float = 0.0
 
@@ -108,6 +112,7 @@ class FlowChannel:
         """A new mass-flow setpoint (SLPM); a held valve keeps holding until cancelled."""
         self.advance(t_s)
         self.setpoint_slpm = float(flow_slpm)
+        self.setpoint_log.append((t_s, self.setpoint_slpm))
 
     def set_hold(self, t_s: float, hold: str) -> None:
         """``"none"`` (control), ``"position"`` (freeze the valve) or ``"closed"``."""
@@ -136,6 +141,8 @@ class WatchdogRelay:
     level: bool = False
     last_rising_s: float | None = None
     dropouts: int = 0
+    switches: list[tuple[float, bool]] = field(default_factory=list)
+    """``(time_s, energised)`` at every change: each energising edge and each drop-out."""
     _was_open: bool = False
 
     def write(self, t_s: float, level: bool) -> None:
@@ -143,6 +150,8 @@ class WatchdogRelay:
         self._update(t_s)
         if level and not self.level:
             self.last_rising_s = t_s
+            if not self._was_open:
+                self.switches.append((t_s, True))
             self._was_open = True
         self.level = bool(level)
 
@@ -161,6 +170,7 @@ class WatchdogRelay:
         open_now = self.last_rising_s is not None and t_s - self.last_rising_s <= self.timeout_s
         if self._was_open and not open_now:
             self.dropouts += 1
+            self.switches.append((self.last_rising_s + self.timeout_s, False))
         self._was_open = open_now
 
 
@@ -219,6 +229,10 @@ class Combustion:
             self.lit = False
 
 
+FLAMEOUT_KINDS = ("fuel_interruption", "lean_blowout", "spontaneous")
+"""The flame-outs :meth:`SimRig.inject_flameout` can cause."""
+
+
 class SimRig:
     """The simulated rig's physical state; emulators read and drive it at the clock's time.
 
@@ -235,6 +249,14 @@ class SimRig:
         base_seed = seed if seed is not None else (rig.sim.seed if rig.sim else 0)
         seeds = np.random.SeedSequence(base_seed).spawn(len(rig.mfc) + 1)
         self.relay = WatchdogRelay(timeout_s=rig.solenoid.watchdog_timeout_s)
+        self._supply_cut: tuple[float, float] | None = None
+        """An injected fuel supply interruption: ``(from_s, until_s)`` of the rig clock."""
+        self.flameouts: list[tuple[float, str]] = []
+        """``(time_s, kind)`` of every flame-out injected (tests compare the trip with it)."""
+        self.igniter_works = True
+        """False: the igniter sparks in vain (a worn electrode): the flame never lights."""
+        self.flame_events: list[tuple[float, bool]] = []
+        """``(time_s, lit)`` at every change of the flame (lit by the igniter, out for any reason)."""
         self.flows: dict[str, FlowChannel] = {}
         tau_s = rig.sim.mfc_tau_s if rig.sim else 0.1
         for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
@@ -244,7 +266,7 @@ class SimRig:
                 full_scale_slpm=unit.full_scale_slpm,
                 controller=unit.controller,
                 tau_s=tau_s,
-                supply_closed_since=self.relay.closed_since if unit.role == "fuel" else None,
+                supply_closed_since=self._fuel_closed_since if unit.role == "fuel" else None,
                 rng=np.random.default_rng(child),
             )
         area_m2 = rig.burners.open_count * rig.burners.annular_area_mm2 * 1e-6
@@ -260,6 +282,55 @@ class SimRig:
         at each exposure centre (``sim.serve`` installs :class:`sim.flame_frames.SyntheticFlameFrames`;
         replace it to plug in another renderer). ``None``: dark frames."""
 
+    def _fuel_closed_since(self, t_s: float) -> float | None:
+        """When the fuel line closed (the relay, or an injected supply interruption), ``None`` if open."""
+        cut = self._supply_cut
+        if cut is not None and cut[0] <= t_s < cut[1]:
+            return cut[0]
+        return self.relay.closed_since(t_s)
+
+    def inject_flameout(self, kind: str, *, duration_s: float = 0.3, phi: float = 0.381) -> float:
+        """Put the burning flame out now; returns the clock time. Fuel keeps flowing afterwards unless the
+        procedures shut it (that is what the interlocks must notice).
+
+        - ``fuel_interruption``: the fuel supply upstream of the MFCs stops for ``duration_s`` (the flow
+          is zero, the flame goes out), then comes back unburnt;
+        - ``lean_blowout``: the fuel valves stick partly closed so that the mixture runs down to ``phi``
+          (below the lean limit: the flame blows out as the mixture passes it, the fuel flows on);
+        - ``spontaneous``: the flame blows off with the mixture unchanged.
+
+        Without a flame burning, nothing happens.
+        """
+        if kind not in FLAMEOUT_KINDS:
+            raise ValueError(f"flame-out kind {kind!r}: allowed {', '.join(FLAMEOUT_KINDS)}")
+        with self.lock:
+            now = self.advance()
+            if not self.combustion.lit:
+                return now  # nothing burns: nothing to put out
+            if kind == "fuel_interruption":
+                self._supply_cut = (now, now + duration_s)
+            elif kind == "lean_blowout":
+                air = self._role_flow("air")
+                for name in self.config.mfc_units("fuel"):
+                    channel = self.flows[name]
+                    wanted = phi * self.combustion.stoich_fuel_air * air * channel.flow_slpm / max(
+                        self._role_flow("fuel"), 1e-9
+                    )
+                    channel.max_flow_fraction = wanted / channel.full_scale_slpm
+            if kind != "lean_blowout":  # a lean mixture blows out by itself once phi passes the lean limit
+                self.combustion.lit = False
+                self.flame_events.append((now, False))
+            self.flameouts.append((now, kind))
+            return now
+
+    def clear_flameout_faults(self) -> None:
+        """End an injected supply interruption or stuck fuel valve."""
+        with self.lock:
+            self.advance()
+            self._supply_cut = None
+            for name in self.config.mfc_units("fuel"):
+                self.flows[name].max_flow_fraction = 1.25
+
     def add_submodel(self, name: str, model: object) -> None:
         """Attach another physics object as ``self.<name>``; its ``advance(t_s)`` runs with the rig's."""
         setattr(self, name, model)
@@ -274,7 +345,10 @@ class SimRig:
             t = self.clock.now() if t_s is None else t_s
             for channel in self.flows.values():
                 channel.advance(t)
+            was_lit = self.combustion.lit
             self.combustion.update(self._role_flow("air"), self._role_flow("fuel"))
+            if was_lit and not self.combustion.lit:
+                self.flame_events.append((t, False))
             for model in self._submodels:
                 advance = getattr(model, "advance", None)
                 if advance is not None:
@@ -326,8 +400,9 @@ class SimRig:
         with self.lock:
             self.advance()
             air, fuel = self._role_flow("air"), self._role_flow("fuel")
-            if self.combustion.flammable(air, fuel):
+            if self.igniter_works and self.combustion.flammable(air, fuel) and not self.combustion.lit:
                 self.combustion.lit = True
+                self.flame_events.append((self.clock.now(), True))
             return self.combustion.lit
 
     @property
