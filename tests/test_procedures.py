@@ -100,7 +100,7 @@ def test_flame_not_confirmed_in_time_shuts_the_fuel(bench, tmp_path):
     assert s.estop.report.step("fuel solenoid closed").ok
     assert bench.model.flows["fuel"].setpoint_slpm == 0.0
     wait_until(bench, lambda: not bench.model.solenoid_open(), bench.rig.solenoid.watchdog_timeout_s + 1.0)
-    assert bench.model.air_slpm() > 100.0  # air kept on
+    assert bench.model.air_slpm() >= 0.99 * bench.rig.safety.purge_air_slpm  # air kept on, at purge
 
 
 def test_operator_saying_no_to_the_flame_shuts_the_fuel(bench, tmp_path):
