@@ -20,3 +20,7 @@ class RunFileError(CtcError):
 
 class SafetyError(CtcError):
     """An action was refused because it would break a safety rule."""
+
+
+class UsageError(CtcError):
+    """A command-line argument is missing or has a value that is not allowed."""

@@ -17,6 +17,7 @@ from acquisition.campaign_log import campaign_log
 from acquisition.plan import CampaignPlan, check_plan_against_rig, load_plan, resolve_rig_path
 from acquisition.prompts import ConsolePrompter, Prompter
 from acquisition.sequencer import Acquisition
+from ctc.cli.arguments import existing_file, finite_float
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
 from ctc.cli.live import rig_clock
 from ctc.cli.rig_session import rig_devices
@@ -30,7 +31,7 @@ from sim.operator import SimulatedOperator
 def add_acquire_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``ctc acquire`` and ``ctc campaign run``."""
     parser.add_argument(
-        "--config", type=Path, required=True, metavar="campaign.toml", help="the campaign plan"
+        "--config", type=existing_file, required=True, metavar="campaign.toml", help="the campaign plan"
     )
     add_rig_options(parser, required=False)
     parser.add_argument(
@@ -43,7 +44,7 @@ def add_acquire_options(parser: argparse.ArgumentParser) -> None:
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("acquire", help="record one view of a campaign")
     add_acquire_options(parser)
-    parser.add_argument("--view-angle-deg", type=float, required=True, help="the view to record")
+    parser.add_argument("--view-angle-deg", type=finite_float, required=True, help="the view to record")
     parser.set_defaults(func=run_acquire)
 
 

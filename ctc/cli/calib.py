@@ -19,10 +19,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ctc.cli.arguments import (
+    bounded,
+    existing_file,
+    finite_float,
+    non_negative_float,
+    non_negative_int,
+    output_dir,
+)
 from ctc.cli.common import print_json
 from ctc.errors import ConfigError
 
 PLATE_HELP = "plate spec name (default design-dual-plane)"
+OUT_HELP = "output folder: CSV tables, PNG figures and a markdown summary"
 SMALL_SENSOR = {"pixel_pitch_mm": 0.04, "image_shape": (200, 320)}
 
 
@@ -32,42 +41,46 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = parser.add_subparsers(dest="calib_command", metavar="ANALYSIS", required=True)
 
     p = sub.add_parser("repeatability", help="plate repositioning precision from N placements")
-    p.add_argument("inputs", nargs="+", type=Path, metavar="IMAGE_OR_RUN")
+    p.add_argument("inputs", nargs="+", type=existing_file, metavar="IMAGE_OR_RUN")
     p.add_argument("--plate", default="design-dual-plane", help=PLATE_HELP)
-    p.add_argument("--origin-mm", type=float, nargs=3, default=(0.0, 25.0, 0.0), help="plate origin, global mm")
-    p.add_argument("--view-angle-deg", type=float, default=None)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--origin-mm", type=finite_float, nargs=3, default=(0.0, 25.0, 0.0), help="plate origin, global mm")
+    p.add_argument("--view-angle-deg", type=finite_float, default=None,
+                   help="camera view angle, deg (default: the run file's)")
+    p.add_argument("--out", type=output_dir, required=True, help=OUT_HELP)
     p.set_defaults(func=run_repeatability)
 
     p = sub.add_parser("refraction", help="dot displacement by the enclosure and polynomial orders 2-5")
-    p.add_argument("--with", dest="with_glass", nargs="+", type=Path, required=True, metavar="IMAGE")
-    p.add_argument("--without", dest="without_glass", nargs="+", type=Path, required=True, metavar="IMAGE")
-    p.add_argument("--view-angle-deg", type=float, nargs="+", required=True)
+    p.add_argument("--with", dest="with_glass", nargs="+", type=existing_file, required=True, metavar="IMAGE",
+                   help="plate images (or calibration runs) through the enclosure, one per view")
+    p.add_argument("--without", dest="without_glass", nargs="+", type=existing_file, required=True, metavar="IMAGE",
+                   help="the same plate placements without the enclosure, one per view, same order")
+    p.add_argument("--view-angle-deg", type=finite_float, nargs="+", required=True,
+                   help="the camera view angle of each view, deg, same order")
     p.add_argument("--plate", default="design-dual-plane", help=PLATE_HELP)
-    p.add_argument("--origin-mm", type=float, nargs=3, default=(0.0, 25.0, 0.0))
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--origin-mm", type=finite_float, nargs=3, default=(0.0, 25.0, 0.0), help="plate origin, global mm")
+    p.add_argument("--out", type=output_dir, required=True, help=OUT_HELP)
     p.set_defaults(func=run_refraction)
 
     p = sub.add_parser("blur", help="blur of every dot (edge-spread sigma) and which views will fail")
-    p.add_argument("inputs", nargs="+", type=Path, metavar="IMAGE_OR_RUN")
+    p.add_argument("inputs", nargs="+", type=existing_file, metavar="IMAGE_OR_RUN")
     p.add_argument("--dark-dots", action="store_true", help="dark dots on a bright plate")
-    p.add_argument("--traverse-mm", type=float, nargs="+", default=None,
+    p.add_argument("--traverse-mm", type=finite_float, nargs="+", default=None,
                    help="the images are a traverse: the plate's offset (mm, along the view) in each; fits the "
                    "depth of field")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=output_dir, required=True, help=OUT_HELP)
     p.set_defaults(func=run_blur)
 
     p = sub.add_parser("two-orientation", help="wide views calibrated on a turned plate, one global frame")
-    p.add_argument("task", type=Path, metavar="TASK.toml")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("task", type=existing_file, metavar="TASK.toml")
+    p.add_argument("--out", type=output_dir, required=True, help=OUT_HELP)
     p.set_defaults(func=run_two_orientation)
 
     p = sub.add_parser("simulate", help="simulated inputs (with their truth) for the analyses")
     p.add_argument("what", choices=("repeatability", "refraction", "blur", "two-orientation"))
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--images", type=int, default=20, help="repeatability: number of placements")
-    p.add_argument("--sigma-mm", type=float, default=0.05, help="repeatability: placement jitter (mm)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=output_dir, required=True, help="output folder for the images and their truth")
+    p.add_argument("--images", type=bounded(int, 2), default=20, help="repeatability: number of placements (>= 2)")
+    p.add_argument("--sigma-mm", type=non_negative_float, default=0.05, help="repeatability: placement jitter (mm)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     p.set_defaults(func=run_simulate)
 
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from acquisition.plan import load_plan
 from acquisition.status import campaign_status, pending_runs
 from ctc.cli.acquire import acquisition_for, add_acquire_options
+from ctc.cli.arguments import existing_file
 from ctc.cli.common import print_json
 
 
@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = parser.add_subparsers(dest="campaign_action", metavar="ACTION", required=True)
     status = actions.add_parser("status", help="which views and runs are complete, partial or missing")
     status.add_argument(
-        "--config", type=Path, required=True, metavar="campaign.toml", help="the campaign plan"
+        "--config", type=existing_file, required=True, metavar="campaign.toml", help="the campaign plan"
     )
     status.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     status.set_defaults(func=run_status)

@@ -13,12 +13,13 @@ import argparse
 import math
 from pathlib import Path
 
+from ctc.cli.arguments import output_dir
 from ctc.demo.preset import PRESETS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="a whole simulated campaign: record, process, report")
-    parser.add_argument("--out", type=Path, default=Path("ctc-demo"), help="output folder (default ./ctc-demo)")
+    parser.add_argument("--out", type=output_dir, default=Path("ctc-demo"), help="output folder (default ./ctc-demo)")
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--full", action="store_true",
                       help="the thesis-scale campaign (15 views, full frame counts, 8 voxels/mm; ~160 GB)")  # fmt: skip

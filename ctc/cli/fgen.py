@@ -13,6 +13,7 @@ import contextlib
 from collections.abc import Iterator
 from dataclasses import asdict
 
+from ctc.cli.arguments import finite_float, non_negative_float, positive_float
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
 from ctc.config.forcing import Fgen
 from ctc.errors import ConfigError
@@ -32,9 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = parser.add_subparsers(dest="fgen_action", metavar="ACTION", required=True)
     set_parser = actions.add_parser("set", help="change settings of one channel (limits checked first)")
     set_parser.add_argument("--channel", type=int, required=True, choices=(1, 2, 3, 4))
-    set_parser.add_argument("--freq-hz", type=float)
-    set_parser.add_argument("--amplitude-vpp", type=float, help="real Vpp at the amplifier input")
-    set_parser.add_argument("--phase-deg", type=float, help="relative to channel 1 when phase-locked")
+    set_parser.add_argument("--freq-hz", type=positive_float, help="frequency, Hz")
+    set_parser.add_argument("--amplitude-vpp", type=non_negative_float, help="real Vpp at the amplifier input")
+    set_parser.add_argument("--phase-deg", type=finite_float, help="relative to channel 1 when phase-locked")
     set_parser.add_argument("--lock", action="store_true", help="lock channels 2-4 to channel 1 first")
     output = set_parser.add_mutually_exclusive_group()
     output.add_argument("--on", dest="output", action="store_const", const=True, help="output on")

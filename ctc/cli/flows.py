@@ -11,6 +11,7 @@ import argparse
 from contextlib import ExitStack
 
 from acquisition.flows import compute_setpoints, set_air, set_fuel
+from ctc.cli.arguments import positive_float, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
 from ctc.cli.live import live_rig, rig_clock
 from instruments.alicat.factory import open_mfc
@@ -18,9 +19,9 @@ from instruments.alicat.factory import open_mfc
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("flows", help="MFC setpoints from bulk velocity and equivalence ratio")
-    parser.add_argument("--velocity-m-s", type=float, required=True, help="bulk velocity in the burners, m/s")
-    parser.add_argument("--phi", type=float, required=True, help="equivalence ratio")
-    parser.add_argument("--open-burners", type=int, default=None, help="open burners (default: the rig's)")
+    parser.add_argument("--velocity-m-s", type=positive_float, required=True, help="bulk velocity in the burners, m/s")
+    parser.add_argument("--phi", type=positive_float, required=True, help="equivalence ratio")
+    parser.add_argument("--open-burners", type=positive_int, default=None, help="open burners (default: the rig's)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--apply", action="store_true", help="set the MFCs (air only on a real rig)")
     add_rig_options(parser)

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from ctc.cli.arguments import existing_file, finite_float, output_file, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.errors import ConfigError
 from ctc.runfile import RUN_KINDS
@@ -18,13 +18,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Stream a Photron MRAW recording into the run-file format, checking frame count, "
         "image size and bit depth against its header. Prints a JSON summary.",
     )
-    parser.add_argument("recording", type=Path, metavar="RECORDING.cihx|.cih", help="the recording's header")
-    parser.add_argument("--out", type=Path, required=True, metavar="RUN.h5", help="run file to write")
+    parser.add_argument("recording", type=existing_file, metavar="RECORDING.cihx|.cih", help="the recording's header")
+    parser.add_argument("--out", type=output_file, required=True, metavar="RUN.h5", help="run file to write")
     parser.add_argument(
-        "--view-angle-deg", type=float, default=None, help="camera view angle of the recording"
+        "--view-angle-deg", type=finite_float, default=None, help="camera view angle of the recording"
     )
     parser.add_argument("--kind", choices=RUN_KINDS, default="unforced", help="run kind (default unforced)")
-    parser.add_argument("--chunk-frames", type=int, default=256, help="frames read per chunk (default 256)")
+    parser.add_argument("--chunk-frames", type=positive_int, default=256, help="frames read per chunk (default 256)")
     parser.add_argument("--overwrite", action="store_true", help="replace a complete run at --out")
     add_rig_options(parser, required=False)
     parser.set_defaults(func=run)
@@ -44,8 +44,6 @@ def run(args: argparse.Namespace) -> int:
                 f"{hinge.min_angle_deg:g}..{hinge.max_angle_deg:g} deg of {rig.name}"
             )
         rig_toml = rig_source(args).read_text(encoding="utf-8")
-    if args.chunk_frames < 1:
-        raise ConfigError(f"--chunk-frames = {args.chunk_frames}: must be at least 1")
     summary = import_mraw(
         args.recording,
         args.out,

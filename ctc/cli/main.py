@@ -8,14 +8,16 @@ import logging
 import os
 import pkgutil
 import sys
+import traceback
 from collections.abc import Sequence
 from types import ModuleType
 
 import ctc
 import ctc.cli
-from ctc.errors import CtcError
+from ctc.cli.arguments import output_file
+from ctc.errors import CtcError, UsageError
 
-NOT_SUBCOMMANDS = {"common", "main"}
+NOT_SUBCOMMANDS = {"arguments", "common", "main"}
 """Modules of ``ctc.cli`` that are helpers, not subcommands."""
 
 
@@ -34,15 +36,27 @@ def subcommand_modules() -> list[ModuleType]:
     return modules
 
 
+class CtcArgumentParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are :class:`UsageError` (one ``ctc: error:`` line, exit 2).
+
+    Subparsers are made by the same class, so every subcommand reports alike.
+    """
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        command = self.prog.removeprefix("ctc").strip()
+        raise UsageError(f"{command}: {message}" if command else message)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``ctc`` argument parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+    parser = CtcArgumentParser(
         prog="ctc",
         description="Computed Tomography of Chemiluminescence on an annular combustor rig.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {ctc.__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
-    parser.add_argument("--log-file", metavar="PATH", help="also write the log to this file")
+    parser.add_argument("--log-file", type=output_file, metavar="PATH",
+                        help="also write the log (and the traceback of an error) to this file")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in subcommand_modules():
         module.register(subparsers)
@@ -67,15 +81,20 @@ def configure_logging(verbosity: int, log_file: str | None) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``ctc``; returns the exit code (0 ok, 1 a check failed, 2 an error, 130 interrupted)."""
+    """Run ``ctc``; returns the exit code (0 ok, 1 a check failed, 2 an error, 130 interrupted).
+
+    Every error ends as ``ctc: error: ...`` lines on stderr (one per problem) and exit code 2; the
+    traceback is shown with ``--verbose`` and written to ``--log-file``.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
-    configure_logging(args.verbose, args.log_file)
+    verbose = 0
     try:
+        args = parser.parse_args(argv)
+        verbose = args.verbose
+        configure_logging(args.verbose, args.log_file)
         return int(args.func(args) or 0)
     except CtcError as exc:
-        for line in str(exc).splitlines() or [type(exc).__name__]:
-            print(f"ctc: error: {line}", file=sys.stderr)
+        _report(str(exc), exc, verbose)
         return 2
     except KeyboardInterrupt:
         print("ctc: interrupted", file=sys.stderr)
@@ -83,6 +102,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into e.g. `head`, which stopped reading: not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except Exception as exc:  # a condition no command checked for: still one line, never a traceback
+        _report(describe_unexpected(exc), exc, verbose)
+        return 2
+
+
+def describe_unexpected(exc: Exception) -> str:
+    """One line for an exception that is not a :class:`CtcError`, naming the file when it is known."""
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    if isinstance(exc, UnicodeDecodeError):
+        return f"a file is not UTF-8 text (byte {exc.start}: {exc.reason})"
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return f"unexpected {type(exc).__name__}: {text} (run with --verbose for the traceback)"
+
+
+def _report(message: str, exc: BaseException, verbose: int) -> None:
+    for line in message.splitlines() or [type(exc).__name__]:
+        print(f"ctc: error: {line}", file=sys.stderr)
+    if verbose:
+        traceback.print_exception(exc, file=sys.stderr)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(
+                logging.makeLogRecord(
+                    {"name": "ctc", "levelno": logging.ERROR, "levelname": "ERROR", "msg": message,
+                     "exc_info": (type(exc), exc, exc.__traceback__)}
+                )
+            )  # fmt: skip
 
 
 if __name__ == "__main__":  # pragma: no cover

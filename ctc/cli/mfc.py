@@ -12,6 +12,14 @@ import argparse
 from contextlib import ExitStack
 from pathlib import Path
 
+from ctc.cli.arguments import (
+    baud_rate,
+    host_port,
+    modbus_device_id,
+    non_negative_float,
+    positive_float,
+    unit_id,
+)
 from ctc.cli.common import print_json
 from ctc.cli.live import live_rig
 from ctc.config import RigConfig, default_sim_rig, load_rig
@@ -37,13 +45,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("mfc", help="read or set one mass flow controller")
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--port", help="serial port of the Alicat bus, e.g. /dev/ttyUSB0")
-    where.add_argument("--modbus", metavar="HOST:PORT", help="Modbus TCP endpoint")
+    where.add_argument("--modbus", type=host_port, metavar="HOST:PORT", help="Modbus TCP endpoint")
     where.add_argument("--name", help="MFC name in the rig config (with --rig or --sim)")
-    parser.add_argument("--unit", default="A", help="ASCII unit ID A-Z (default A)")
-    parser.add_argument("--baud", type=int, default=19200, help="serial baud rate (default 19200)")
-    parser.add_argument("--device-id", type=int, default=1, help="Modbus device ID (default 1)")
+    parser.add_argument("--unit", type=unit_id, default="A", help="ASCII unit ID A-Z (default A)")
+    parser.add_argument("--baud", type=baud_rate, default=19200, help="serial baud rate (default 19200)")
+    parser.add_argument("--device-id", type=modbus_device_id, default=1, help="Modbus device ID 1-247 (default 1)")
     parser.add_argument("--meter", action="store_true", help="the unit is a meter (no setpoint column)")
-    parser.add_argument("--timeout-s", type=float, default=0.5, help="reply timeout, s (default 0.5)")
+    parser.add_argument("--timeout-s", type=positive_float, default=0.5, help="reply timeout, s (default 0.5)")
     rig = parser.add_mutually_exclusive_group()
     rig.add_argument(
         "--rig", type=Path, metavar="RIG.toml", help="rig config: identifies the unit, checks air"
@@ -52,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = parser.add_subparsers(dest="mfc_action", metavar="ACTION", required=True)
     actions.add_parser("read", help="poll the unit")
     set_parser = actions.add_parser("set", help="set the mass-flow setpoint, SLPM")
-    set_parser.add_argument("value", type=float, metavar="VALUE")
+    set_parser.add_argument("value", type=non_negative_float, metavar="VALUE")
     gas_parser = actions.add_parser("gas", help="select the gas by name (C2H4) or Alicat index")
     gas_parser.add_argument("gas", metavar="NAME")
     parser.set_defaults(func=run)
@@ -97,9 +105,7 @@ def _endpoint(args: argparse.Namespace, matched: tuple[str, MFCUnit] | None) -> 
     if args.port:
         template.update(transport="serial", port=args.port, unit_id=args.unit, baud=args.baud)
     else:
-        host, sep, port = args.modbus.rpartition(":")
-        if not sep or not port.isdigit():
-            raise ConfigError(f"--modbus {args.modbus!r}: expected HOST:PORT")
+        host, _, port = args.modbus.rpartition(":")  # checked by arguments.host_port
         template.update(transport="modbus_tcp", host=host, tcp_port=int(port), device_id=args.device_id)
     name = matched[0] if matched else (args.unit if args.port else f"modbus:{args.device_id}")
     return name, MFCUnit.model_validate(template)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ctc.cli.arguments import existing_file, non_negative_int, output_dir
 from ctc.cli.common import print_json
 
 
@@ -13,13 +14,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "phantom-study", help="size a camera layout on phantoms: Q against views, errors and algorithms",
         description="Run the phantom study and write one CSV per study, PNG plots and slices, and report.md.",
     )
-    parser.add_argument("--config", type=Path, metavar="study.toml", help="study task file (default: the full study)")
-    parser.add_argument("--out", type=Path, default=Path("phantom-study"), metavar="DIR",
+    parser.add_argument("--config", type=existing_file, metavar="study.toml", help="study task file (default: the full study)")
+    parser.add_argument("--out", type=output_dir, default=Path("phantom-study"), metavar="DIR",
                         help="output directory (default: ./phantom-study)")
     preset = parser.add_mutually_exclusive_group()
     preset.add_argument("--smoke", action="store_true", help="a seconds-long run on a coarse grid (for tests)")
     preset.add_argument("--quick", action="store_true", help="a reduced sweep on a coarser grid (minutes)")
-    parser.add_argument("--workers", type=int, metavar="N", help="worker processes (overrides the config; 0: none)")
+    parser.add_argument("--workers", type=non_negative_int, metavar="N", help="worker processes (overrides the config; 0: none)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--check", action="store_true", help="exit 1 when one of the thesis's trends does not hold")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
@@ -32,10 +33,6 @@ def run(args: argparse.Namespace) -> int:
     preset = "smoke" if args.smoke else "quick" if args.quick else "full"
     config = load_study_config(args.config, preset)
     if args.workers is not None:
-        if args.workers < 0:
-            from ctc.errors import ConfigError
-
-            raise ConfigError(f"--workers = {args.workers}: must be >= 0")
         config = config.model_copy(update={"workers": args.workers})
     result = run_phantom_study(config, args.out, preset, progress=not args.no_progress)
     failed = [t.name for t in result.trends if not t.holds]

@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from ctc.cli.arguments import (
+    bounded,
+    existing_dir,
+    existing_file,
+    non_negative_int,
+    output_dir,
+    scheduler_address,
+)
 from ctc.cli.common import print_json
 from ctc.errors import ConfigError
 
@@ -18,21 +25,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "volume, one results HDF5 file and figures. Tasks run on a loopback Dask LocalCluster, or on "
         "--scheduler. Finished pieces are cached in OUT/cache and not redone. Prints a JSON summary.",
     )
-    parser.add_argument("campaign", type=Path, nargs="?", metavar="CAMPAIGN_DIR", help="the campaign directory")
-    parser.add_argument("--config", type=Path, metavar="PROCESS.toml", help="processing config (default: built-in)")
-    parser.add_argument("--phases", type=int, default=None, help="phase bins (overrides phase.bins)")
+    parser.add_argument("campaign", type=existing_dir, nargs="?", metavar="CAMPAIGN_DIR", help="the campaign directory")
+    parser.add_argument("--config", type=existing_file, metavar="PROCESS.toml", help="processing config (default: built-in)")
+    parser.add_argument("--phases", type=bounded(int, 1, 360), default=None, help="phase bins (overrides phase.bins)")
     parser.add_argument("--method", choices=("mart", "smart", "sart", "sirt"), default=None,
                         help="reconstruction method (overrides reconstruction.method)")  # fmt: skip
-    parser.add_argument("--out", type=Path, default=None, help="output directory (default CAMPAIGN_DIR/processed)")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+    parser.add_argument("--out", type=output_dir, default=None, help="output directory (default CAMPAIGN_DIR/processed)")
+    parser.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
                         help="a dask.distributed scheduler (tls://host:port; plain tcp only on loopback)")  # fmt: skip
-    parser.add_argument("--tls-ca", default=None, help="CA certificate for a TLS scheduler")
-    parser.add_argument("--tls-cert", default=None, help="client certificate for a TLS scheduler")
-    parser.add_argument("--tls-key", default=None, help="client key for a TLS scheduler")
-    parser.add_argument("--workers", type=int, default=0,
+    parser.add_argument("--tls-ca", type=existing_file, default=None, help="CA certificate for a TLS scheduler")
+    parser.add_argument("--tls-cert", type=existing_file, default=None, help="client certificate for a TLS scheduler")
+    parser.add_argument("--tls-key", type=existing_file, default=None, help="client key for a TLS scheduler")
+    parser.add_argument("--workers", type=non_negative_int, default=0,
                         help="local cluster: 0 = one in-process worker (default), N = N worker processes")  # fmt: skip
     parser.add_argument("--serial", action="store_true", help="no Dask: run every task in this process")
-    parser.add_argument("--make-synthetic", type=Path, default=None, metavar="DIR",
+    parser.add_argument("--make-synthetic", type=output_dir, default=None, metavar="DIR",
                         help="write a small synthetic forced campaign (with DIR/process.toml) and exit")  # fmt: skip
     parser.set_defaults(func=run)
 
@@ -52,13 +59,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("ctc process: give CAMPAIGN_DIR (or --make-synthetic DIR)")
     config = load_process_config(args.config)
     if args.phases is not None:
-        if not 1 <= args.phases <= 360:
-            raise ConfigError(f"--phases = {args.phases}: must be in 1..360")
         config.phase.bins = args.phases
     if args.method is not None:
         config.reconstruction.method = args.method
-    if args.workers < 0:
-        raise ConfigError(f"--workers = {args.workers}: must be >= 0")
     tls_given = [args.tls_ca, args.tls_cert, args.tls_key]
     if any(tls_given) and not all(tls_given):
         raise ConfigError("--tls-ca, --tls-cert and --tls-key go together")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
+from ctc.cli.arguments import existing_dir, existing_file, output_file, positive_float, positive_int
 from ctc.cli.common import print_json
 from ctc.errors import ConfigError
 
@@ -23,18 +23,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "or CAMPAIGN_DIR/processed/results.h5, the default output of `ctc process`), or a "
                     "stand-alone input CAMPAIGN_DIR/self_calibration_input.h5 (/views/<k>/mean_image and a "
                     "camera JSON attribute per view), which is used first when it exists.")
-    p.add_argument("campaign_dir", type=Path, metavar="CAMPAIGN_DIR")
-    p.add_argument("--results", type=Path, default=None,
+    p.add_argument("campaign_dir", type=existing_dir, metavar="CAMPAIGN_DIR")
+    p.add_argument("--results", type=existing_file, default=None,
                    help="a results.h5 of `ctc process` (mean images, cameras, grid)")
-    p.add_argument("--input", type=Path, default=None,
+    p.add_argument("--input", type=existing_file, default=None,
                    help="a stand-alone input file (default CAMPAIGN_DIR/self_calibration_input.h5)")
-    p.add_argument("--output", type=Path, default=None, help="result file (default CAMPAIGN_DIR/self_calibration.h5)")
-    p.add_argument("--voxels-per-mm", type=float, default=None,
+    p.add_argument("--output", type=output_file, default=None, help="result file (default CAMPAIGN_DIR/self_calibration.h5)")
+    p.add_argument("--voxels-per-mm", type=positive_float, default=None,
                    help="grid resolution (default: the input file's, else 4; for a results file 4)")
     p.add_argument("--correction-order", type=int, default=1, choices=(0, 1, 2),
                    help="0 shift, 1 affine (default), 2 quadratic image correction per view")
-    p.add_argument("--max-rounds", type=int, default=12)
-    p.add_argument("--tolerance-px", type=float, default=None,
+    p.add_argument("--max-rounds", type=positive_int, default=12,
+                   help="at most this many rounds of reconstruct, register and correct (default 12)")
+    p.add_argument("--tolerance-px", type=positive_float, default=None,
                    help="shift stage: views below this are left alone (default 0.15)")
     p.set_defaults(func=run)
 

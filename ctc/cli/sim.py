@@ -8,6 +8,7 @@ import sys
 import threading
 from pathlib import Path
 
+from ctc.cli.arguments import output_file, positive_float
 from ctc.cli.common import print_json
 from ctc.config import default_sim_rig, load_rig
 from ctc.config.writer import dump_toml
@@ -22,12 +23,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     serve.add_argument(
         "--write-rig",
-        type=Path,
+        type=output_file,
         required=True,
         metavar="OUT.toml",
         help="write the rig config with the live endpoints here",
     )
-    serve.add_argument("--duration-s", type=float, default=None, help="stop after this many real seconds")
+    serve.add_argument("--duration-s", type=positive_float, default=None, help="stop after this many real seconds")
     serve.set_defaults(func=run_serve)
 
 

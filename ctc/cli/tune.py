@@ -31,6 +31,7 @@ from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
 from acquisition.tuning_plot import plot_tuning
+from ctc.cli.arguments import bounded, non_negative_float, output_file, positive_float, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.cli.live import live_rig, needs_embedded_sim, rig_clock
 from ctc.config.rig import RigConfig
@@ -45,25 +46,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "tune-forcing", help="tune the speakers to a target spin ratio and mode amplitude"
     )
-    parser.add_argument("--target-sr", type=float, required=True, help="target spin ratio, -1..1")
-    parser.add_argument("--amplitude-pa", type=float, required=True, help="target sqrt(A+^2 + A-^2), Pa")
-    parser.add_argument("--freq-hz", type=float, default=955.0, help="forcing frequency (default 955)")
+    parser.add_argument("--target-sr", type=bounded(float, -1.0, 1.0), required=True, help="target spin ratio, -1..1")
+    parser.add_argument("--amplitude-pa", type=positive_float, required=True, help="target sqrt(A+^2 + A-^2), Pa")
+    parser.add_argument("--freq-hz", type=positive_float, default=955.0, help="forcing frequency (default 955)")
     add_rig_options(parser)
     parser.add_argument(
         "--hot",
         action="store_true",
         help="the chamber is burning (embedded simulated rig: sets sim.chamber_hot; real rig: a label)",
     )
-    parser.add_argument("--run-file", type=Path, default=Path("tuning/forcing.h5"), help="tuning run file")
+    parser.add_argument("--run-file", type=output_file, default=Path("tuning/forcing.h5"), help="tuning run file")
     parser.add_argument(
-        "--setting", type=Path, help="setting file (default: RUN_setting.toml beside the run file)"
+        "--setting", type=output_file, help="setting file (default: RUN_setting.toml beside the run file)"
     )
-    parser.add_argument("--plot", type=Path, help="also write a PNG of SR and amplitude against record")
+    parser.add_argument("--plot", type=output_file, help="also write a PNG of SR and amplitude against record")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing complete run file")
-    parser.add_argument("--probe-vpp", type=float, default=0.5, help="probe amplitude per channel (0.5)")
-    parser.add_argument("--record-s", type=float, default=0.5, help="pressure record per step, s (0.5)")
-    parser.add_argument("--settle-s", type=float, default=0.2, help="wait after each change, s (0.2)")
-    parser.add_argument("--max-iterations", type=int, default=10, help="records allowed, probes included")
+    parser.add_argument("--probe-vpp", type=positive_float, default=0.5, help="probe amplitude per channel (0.5)")
+    parser.add_argument("--record-s", type=positive_float, default=0.5, help="pressure record per step, s (0.5)")
+    parser.add_argument("--settle-s", type=non_negative_float, default=0.2, help="wait after each change, s (0.2)")
+    parser.add_argument("--max-iterations", type=positive_int, default=10, help="records allowed, probes included")
     parser.add_argument("--leave-on", action="store_true", help="leave the best setting on (default: off)")
     parser.set_defaults(func=run)
 

@@ -85,6 +85,11 @@ def read_text(path: str | Path, what: str) -> str:
         return Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read {what} {str(path)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8 by definition (TOML 1.0, "Spec")
+        raise ConfigError(
+            f"cannot read {what} {str(path)!r}: byte {exc.start} is not UTF-8 (TOML files must be UTF-8; "
+            "re-save it as UTF-8 without BOM)"
+        ) from None
 
 
 def load_rig_text(text: str, source: str = "<rig>") -> RigConfig:
