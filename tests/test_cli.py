@@ -7,8 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from ctc.cli.main import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -57,7 +55,6 @@ def test_rig_check_and_show(capsys, tmp_path):
     assert out["mfc"]["fuel"]["gas"] == "C2H4" and out["sensors"] == ["P1", "P2", "P3"]
 
 
-def test_rig_commands_need_a_rig():
-    with pytest.raises(SystemExit) as info:
-        main(["selfcheck"])
-    assert info.value.code == 2
+def test_rig_commands_need_a_rig(capsys):
+    assert main(["selfcheck"]) == 2
+    assert "one of the arguments --rig --sim is required" in capsys.readouterr().err

@@ -45,6 +45,7 @@ def bounded(kind: type, low: float | None = None, high: float | None = None, *, 
         return value
 
     check.__name__ = f"{kind.__name__}_in_range"
+    check.bounds = (kind, low, high, open_low)  # type: ignore[attr-defined]  # what the check allows
     return check
 
 

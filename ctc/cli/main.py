@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import logging
 import os
@@ -47,8 +48,9 @@ class CtcArgumentParser(argparse.ArgumentParser):
         raise UsageError(f"{command}: {message}" if command else message)
 
 
+@functools.cache
 def build_parser() -> argparse.ArgumentParser:
-    """The ``ctc`` argument parser with every subcommand registered."""
+    """The ``ctc`` argument parser with every subcommand registered (built once per process)."""
     parser = CtcArgumentParser(
         prog="ctc",
         description="Computed Tomography of Chemiluminescence on an annular combustor rig.",
