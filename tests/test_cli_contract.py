@@ -102,7 +102,7 @@ def test_every_value_option_is_checked_by_an_argument_type_or_choices():
 
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf", "1e999", "NaN", "x", ""])
 def test_a_physical_quantity_is_never_accepted_as_a_non_finite_number(value):
-    for path, action in OPTIONS:
+    for _path, action in OPTIONS:
         if not _physical(action) or action.type is None or action.choices is not None:
             continue
         with pytest.raises(argparse.ArgumentTypeError):
