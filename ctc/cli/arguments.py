@@ -128,7 +128,7 @@ def existing_dir(text: str) -> Path:
     """A path to an existing directory."""
     path = Path(text)
     if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r}: {'not a directory' if path.exists() else 'no such directory'}")
+        raise argparse.ArgumentTypeError(f"{text!r}: is not a directory{'' if path.exists() else ' (it does not exist)'}")
     return path
 
 

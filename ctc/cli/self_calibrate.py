@@ -7,9 +7,8 @@ import sys
 
 import numpy as np
 
-from ctc.cli.arguments import existing_dir, existing_file, output_file, positive_float, positive_int
+from ctc.cli.arguments import existing_dir, existing_file, non_negative_int, output_file, positive_float
 from ctc.cli.common import print_json
-from ctc.errors import ConfigError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,8 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="grid resolution (default: the input file's, else 4; for a results file 4)")
     p.add_argument("--correction-order", type=int, default=1, choices=(0, 1, 2),
                    help="0 shift, 1 affine (default), 2 quadratic image correction per view")
-    p.add_argument("--max-rounds", type=positive_int, default=12,
-                   help="at most this many rounds of reconstruct, register and correct (default 12)")
+    p.add_argument("--max-rounds", type=non_negative_int, default=12,
+                   help="at most this many rounds of reconstruct, register and correct (default 12; 0: only "
+                   "measure the disparities)")
     p.add_argument("--tolerance-px", type=positive_float, default=None,
                    help="shift stage: views below this are left alone (default 0.15)")
     p.set_defaults(func=run)
@@ -48,8 +48,6 @@ def run(args: argparse.Namespace) -> int:
     from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettings, self_calibrate
 
     root = args.campaign_dir
-    if not root.is_dir():
-        raise ConfigError(f"CAMPAIGN_DIR = {str(root)!r} is not a directory")
     results = args.results
     if results is None and args.input is None and not (root / io.INPUT_NAME).exists():
         results = next((p for p in (root / "results.h5", root / "processed" / "results.h5") if p.exists()), None)

@@ -17,6 +17,7 @@ of the header: a truncated or inconsistent recording is refused with the numbers
 from __future__ import annotations
 
 import logging
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -81,9 +82,12 @@ def _number(key: str, text: str | None, path: Path) -> float:
         raise MrawError(f"{path}: header has no {key}")
     value = str(text).strip()
     try:
-        return float(Fraction(value)) if "/" in value else float(value)
+        number = float(Fraction(value)) if "/" in value else float(value)
     except (ValueError, ZeroDivisionError) as exc:
         raise MrawError(f"{path}: header {key} = {value!r} is not a number") from exc
+    if not math.isfinite(number):
+        raise MrawError(f"{path}: header {key} = {value!r} must be a finite number")
+    return number
 
 
 def _integer(key: str, text: str | None, path: Path) -> int:
@@ -213,6 +217,8 @@ def _check_header(h: MrawHeader) -> None:
         raise MrawError(f"{where}: 12-bit packing needs an even pixel count, got {h.width}x{h.height}")
     if h.record_rate_hz <= 0:
         raise MrawError(f"{where}: Record Rate(fps) = {h.record_rate_hz:g} must be positive")
+    if h.shutter_s <= 0:
+        raise MrawError(f"{where}: Shutter Speed(s) = {h.shutter_s:g} must be positive")
 
 
 def check_mraw_size(header: MrawHeader) -> None:

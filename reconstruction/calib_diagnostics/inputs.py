@@ -33,7 +33,7 @@ def load_image(path: str | Path) -> InputImage:
         mean = mean_calibration_image(path)
         return InputImage(mean.image, path.stem, mean.view_angle_deg)
     if suffix == ".npy":
-        image = np.load(path, allow_pickle=False)
+        image = _load_npy(path)
     elif suffix in IMAGE_SUFFIXES:
         image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if image is None:
@@ -47,6 +47,22 @@ def load_image(path: str | Path) -> InputImage:
     if image.ndim != 2:
         raise CalibrationError(f"input {path}: a calibration image must be 2D (rows, cols), got {image.shape}")
     return InputImage(np.asarray(image, dtype=np.float64), path.stem, None)
+
+
+def _load_npy(path: Path) -> np.ndarray:
+    """A numeric ``.npy`` array; text, truncated and pickled (object) files are refused, never unpickled."""
+    with path.open("rb") as f:
+        if f.read(6) != b"\x93NUMPY":  # the format's magic string (NumPy NEP 1, "Format specification")
+            raise CalibrationError(f"input {path}: not a NumPy .npy file (no .npy header: text or another format)")
+    try:
+        return np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        if "allow_pickle" in str(exc):
+            raise CalibrationError(f"input {path}: holds Python objects (pickled), which are never loaded: "
+                                   "save a numeric 2D array") from None
+        raise CalibrationError(f"input {path}: a damaged .npy file ({exc})") from None
+    except (OSError, EOFError) as exc:
+        raise CalibrationError(f"input {path}: a damaged .npy file ({exc})") from None
 
 
 def load_images(paths: Sequence[str | Path]) -> list[InputImage]:

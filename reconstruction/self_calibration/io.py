@@ -19,6 +19,8 @@ Result (``self_calibration.h5``)::
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
@@ -54,12 +56,22 @@ def write_input(path: str | Path, images, cameras: list[Camera], grid: Grid | No
     return path
 
 
+@contextmanager
+def _reading(path: Path, what: str) -> Iterator[h5py.File]:
+    """``path`` open for reading; a file HDF5 cannot read (garbage, truncated) is refused by name."""
+    try:
+        with h5py.File(path, "r") as f:
+            yield f
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise ReconstructionError(f"{path}: cannot read it as {what} (HDF5: {' '.join(str(exc).split())})") from None
+
+
 def read_input(path: str | Path) -> tuple[list[np.ndarray], list[Camera], Grid | None]:
     """(mean images, cameras, grid or None) from the input layout."""
     path = Path(path)
     if not path.exists():
         raise ReconstructionError(f"{path}: no self-calibration input (expected /views/<k>/mean_image)")
-    with h5py.File(path, "r") as f:
+    with _reading(path, "a self-calibration input") as f:
         if "views" not in f or not len(f["views"]):
             raise ReconstructionError(f"{path}: no /views/<k> groups")
         keys = sorted(f["views"], key=int)
@@ -107,7 +119,7 @@ def read_results(path: str | Path) -> tuple[list[np.ndarray], list[Camera], Grid
     path = Path(path)
     if not path.exists():
         raise ReconstructionError(f"{path}: no results file")
-    with h5py.File(path, "r") as f:
+    with _reading(path, "a campaign results file") as f:
         if "cameras" not in f or "grid" not in f:
             raise ReconstructionError(f"{path}: not a campaign results file (no /cameras or /grid)")
         names = sorted(f["cameras"], key=lambda name: float(f["cameras"][name].attrs["view_angle_deg"]))
