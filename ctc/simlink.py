@@ -60,6 +60,12 @@ class SimLinkServer:
 
         class _RequestHandler(socketserver.StreamRequestHandler):
             def handle(self) -> None:
+                try:
+                    self._serve()
+                except OSError as exc:  # the client went away mid-reply (killed, Ctrl-C): not our error
+                    log.debug("simlink client %s gone: %s", self.client_address, exc)
+
+            def _serve(self) -> None:
                 while True:
                     try:
                         header, payload = _receive(self.rfile)
@@ -115,15 +121,24 @@ class SimLinkClient:
         self._lock = threading.Lock()
 
     def call(
-        self, method: str, params: dict[str, Any] | None = None, payload: bytes = b""
+        self, method: str, params: dict[str, Any] | None = None, payload: bytes = b"", timeout_s: float | None = None
     ) -> tuple[Any, bytes]:
-        """Send a request and wait for its reply; raises :class:`SimLinkError` on an error reply."""
+        """Send a request and wait for its reply; raises :class:`SimLinkError` on an error reply.
+
+        ``timeout_s`` replaces the link's timeout for this call (a method that computes for long).
+        """
         with self._lock:
+            default = self._sock.gettimeout()
             try:
+                if timeout_s is not None:
+                    self._sock.settimeout(timeout_s)
                 _send(self._file, {"method": method, "params": params or {}}, payload)
                 header, out = _receive(self._file)
             except OSError as exc:
-                raise SimLinkError(f"simulator link to {method}: {exc}") from exc
+                waited = timeout_s if timeout_s is not None else default
+                raise SimLinkError(f"simulator link to {method}: {exc} (waited {waited} s)") from exc
+            finally:
+                self._sock.settimeout(default)
         if "error" in header:
             raise SimLinkError(header["error"])
         return header.get("result"), out

@@ -20,6 +20,11 @@ from instruments.camera.settings import CameraSettings, DeviceLists, check_devic
 
 log = logging.getLogger(__name__)
 
+READ_TIMEOUT_S = 120.0
+"""Real seconds one ``camera.read`` may take: the simulator renders the chunk's frames when it is read,
+which on the loaded 2-core machine took longer than the 5-10 s wire timeout. A simulator that died
+closes the link, which is noticed at once; this bounds only a simulator that hangs."""
+
 
 def parse_endpoint(endpoint: str) -> tuple[str, int]:
     """``tcp://127.0.0.1:PORT`` -> (host, port)."""
@@ -53,9 +58,11 @@ class SimulatedCamera:
             raise CameraError(f"no simulated camera at {endpoint}: {exc}") from exc
         return cls(client, clock=clock)
 
-    def _call(self, method: str, params: dict[str, Any] | None = None) -> tuple[Any, bytes]:
+    def _call(
+        self, method: str, params: dict[str, Any] | None = None, timeout_s: float | None = None
+    ) -> tuple[Any, bytes]:
         try:
-            return self._client.call(method, params)
+            return self._client.call(method, params, timeout_s=timeout_s)
         except SimLinkError as exc:
             raise CameraError(f"simulated camera {method}: {exc}") from exc
 
@@ -122,7 +129,7 @@ class SimulatedCamera:
         done = 0
         while done < settings.frame_count:
             count = min(int(chunk_frames), settings.frame_count - done)
-            _, payload = self._call("camera.read", {"first": first + done, "count": count})
+            _, payload = self._call("camera.read", {"first": first + done, "count": count}, READ_TIMEOUT_S)
             expected = count * shape[0] * shape[1] * 2
             if len(payload) != expected:
                 raise CameraError(
