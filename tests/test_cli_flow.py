@@ -149,9 +149,10 @@ def test_mfc_over_modbus(capsys, sim_rig):
 
 
 def test_sim_serve_in_another_process(capsys, tmp_path):
-    out_rig = tmp_path / "live.toml"
+    out_rig, ready = tmp_path / "live.toml", tmp_path / "live.ready"
+    ready.write_text('{"pid": 999999999}')  # a dead server's file: never taken as ready
     server = subprocess.Popen(
-        [sys.executable, "-m", "ctc", "sim", "serve", "--write-rig", str(out_rig)],
+        [sys.executable, "-m", "ctc", "sim", "serve", "--write-rig", str(out_rig), "--ready-file", str(ready)],
         cwd=ROOT,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
         stdout=subprocess.PIPE,
@@ -159,6 +160,8 @@ def test_sim_serve_in_another_process(capsys, tmp_path):
         text=True,
     )
     try:
+        assert main(["sim", "wait", str(ready), "--timeout-s", "300"]) == 0
+        assert json.loads(ready.read_text())["pid"] == server.pid
         endpoints = json.loads(server.stdout.readline())
         live = load_rig(out_rig)
         assert endpoints["mfc"]["air1"] == live.mfc["air1"].port and live.sim.link == endpoints["simlink"]
@@ -180,3 +183,6 @@ def test_sim_serve_in_another_process(capsys, tmp_path):
     finally:
         server.send_signal(signal.SIGTERM)
         assert server.wait(10.0) == 0
+    assert not ready.exists()
+    assert main(["sim", "wait", str(ready), "--timeout-s", "0.2"]) == 2
+    assert "no running `ctc sim serve` wrote" in capsys.readouterr().err
