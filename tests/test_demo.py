@@ -36,6 +36,17 @@ def test_smoke_demo_writes_the_report(tmp_path, capsys):
     for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text):
         assert (out / image).is_file(), image
     assert (out / "campaign" / "view_+000.0" / "forced.h5").is_file()
+    # run again into the same folder: one line, before anything is recorded
+    assert main(["demo", "--smoke", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"ctc: error: --out {str(out)!r} is not empty")
+
+
+def test_a_demo_into_a_folder_that_holds_something_is_refused(tmp_path, capsys):
+    (tmp_path / "report.md").write_text("an earlier demo")
+    assert main(["demo", "--smoke", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert "is not empty" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.md"]
 
 
 def test_full_demo_checks_the_disk_first(tmp_path):
@@ -43,5 +54,6 @@ def test_full_demo_checks_the_disk_first(tmp_path):
     assert full.disk_needed_gb == 160.0 and len(full.views_deg) == 15 and full.forced_frames == 20000
     impossible = replace(full, disk_needed_gb=1e9)
     with pytest.raises(DemoDiskError, match=r"the full demo needs about 1000000000 GB of free disk in .*; it has"):
-        check_disk(impossible, tmp_path)
+        check_disk(impossible, tmp_path / "new" / "demo")
+    assert not (tmp_path / "new").exists()  # the refusal leaves no empty folder
     check_disk(replace(full, disk_needed_gb=0.001), tmp_path)

@@ -58,6 +58,11 @@ REFUSED = {
 }
 """Commands the text shows being refused: the one ``ctc: error:`` line they must print (exit 2)."""
 
+REFUSED_AGAIN = {
+    "ctc demo --smoke --compare-uncorrected --out demo-smoke": "is not empty (a demo records a fresh campaign",
+}
+"""Commands that refuse, with this line, to run a second time into what the first one wrote."""
+
 SLOW = ("&", "tune-forcing", "demo ", "phantom-study", "self-calibrate", "ctc process", "calib ", "benchmarks/")
 """A block holding one of these runs for tens of seconds or more: marked slow."""
 
@@ -110,7 +115,7 @@ def test_the_blocks_are_found_and_every_skip_is_still_in_the_docs():
     assert len(SHELL) >= 10 and len(EXPENSIVE) - len(SHELL) + len(CHEAP) >= 4 and CHEAP
     for prefix in NOT_RUN:
         assert any(b.first.startswith(prefix) for b in every), f"NOT_RUN names a block no doc has: {prefix}"
-    for command in REFUSED:
+    for command in {**REFUSED, **REFUSED_AGAIN}:
         assert any(command in b.lines for b in every), f"REFUSED names a command no doc has: {command}"
 
 
@@ -181,15 +186,19 @@ def _failures(stderr: str) -> list[str]:
 @pytest.mark.parametrize("block", EXPENSIVE, ids=lambda b: b.where)
 def test_expensive_blocks_run_twice_in_a_fresh_copy(block, fresh_copy):
     """In document order, in one copy: a block may use what an earlier one of its page wrote."""
-    for _ in range(2):
+    for again in (False, True):
         if block.lang == "python":
             result = subprocess.run([sys.executable, "-c", block.first], cwd=fresh_copy, capture_output=True,
                                     text=True, timeout=1800, env={**os.environ, "PYTHONPATH": str(fresh_copy)})  # fmt: skip
             assert result.returncode == 0, result.stderr[-3000:]
             continue
         result = _bash("\n".join(block.lines) + "\nwait\n", fresh_copy, fresh_copy, timeout_s=3600)
-        failed = [f for f in _failures(result.stderr) if not any(r in f for r in REFUSED)]
+        allowed = {**REFUSED, **(REFUSED_AGAIN if again else {})}
+        failed = [f for f in _failures(result.stderr) if not any(r in f for r in allowed)]
         assert failed == [] and "Traceback" not in result.stderr, result.stderr[-3000:]
+        for command, line in allowed.items():
+            if any(command in f for f in _failures(result.stderr)):
+                assert "ctc: error: " in result.stderr and line in result.stderr, result.stderr[-3000:]
 
 
 def _section_toml(heading: str) -> str:

@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--full", action="store_true",
                       help="the thesis-scale campaign (15 views, full frame counts, 8 voxels/mm; ~160 GB)")  # fmt: skip
-    size.add_argument("--smoke", action="store_true", help="a tiny campaign (seconds; for the tests)")
+    size.add_argument("--smoke", action="store_true", help="a small campaign (about 1.5 minutes on 2 cores; for the tests)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--compare-uncorrected", action="store_true",
                         help="also process the campaign without image correction and report both Q")  # fmt: skip
@@ -32,9 +32,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ctc.demo.report import write_report
-    from ctc.demo.run import run_demo
+    from ctc.demo.run import check_disk, check_output_folder, run_demo
 
     preset = PRESETS["full" if args.full else "smoke" if args.smoke else "default"]
+    check_output_folder(args.out)  # refusals before the first line of output
+    check_disk(preset, args.out)
     print(f"ctc demo ({preset.name}): {len(preset.views_deg)} views over {preset.arc_deg:.0f} deg into {args.out}")
     outcome = run_demo(preset, args.out, progress=not args.no_progress, compare_uncorrected=args.compare_uncorrected)
     report = write_report(outcome)

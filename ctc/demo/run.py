@@ -45,6 +45,10 @@ class DemoDiskError(CtcError):
     """Not enough free disk for the chosen preset."""
 
 
+class DemoOutputError(CtcError):
+    """The output folder already holds a demo (or anything else)."""
+
+
 @dataclass
 class DemoOutcome:
     """What the demo did, for the report."""
@@ -60,10 +64,25 @@ class DemoOutcome:
     """The same campaign processed without image correction (``--compare-uncorrected``)."""
 
 
+def check_output_folder(out: Path) -> None:
+    """Refuse an output folder that already holds something (a finished or a failed demo).
+
+    A demo is not resumed: the simulator's true flame of the frames already recorded lives only in the
+    process that recorded them, and the scores need it.
+    """
+    if out.is_dir() and any(out.iterdir()):
+        raise DemoOutputError(
+            f"--out {str(out)!r} is not empty (a demo records a fresh campaign and cannot resume one: the "
+            "simulator's true flame of earlier runs is not stored); remove it or choose another --out"
+        )
+
+
 def check_disk(preset: DemoPreset, out: Path) -> None:
-    """Refuse, with the numbers, when the output folder's disk cannot hold the campaign."""
-    out.mkdir(parents=True, exist_ok=True)
-    free_gb = shutil.disk_usage(out).free / 1e9
+    """Refuse, with the numbers, when the output folder's disk cannot hold the campaign (creates nothing)."""
+    existing = out.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    free_gb = shutil.disk_usage(existing).free / 1e9
     if free_gb < preset.disk_needed_gb:
         raise DemoDiskError(
             f"the {preset.name} demo needs about {preset.disk_needed_gb:.0f} GB of free disk in {out}; "
@@ -165,6 +184,7 @@ def run_demo(
     ``compare_uncorrected``: process and score the same campaign a second time with the image
     corrections off (``out/processed_uncorrected``), to show what the correction chain is worth.
     """
+    check_output_folder(out)
     check_disk(preset, out)
     rig = demo_rig(preset)
     rig_toml = dump_toml(rig.model_dump(mode="json", exclude_none=True))
