@@ -166,7 +166,7 @@ def run_blur(args: argparse.Namespace) -> int:
 def run_two_orientation(args: argparse.Namespace) -> int:
     from reconstruction.calib_diagnostics.accuracy import volume_accuracy
     from reconstruction.calib_diagnostics.manifest import load_task
-    from reconstruction.calib_diagnostics.report import write_csv, write_summary
+    from reconstruction.calib_diagnostics.report import two_orientation_figure, write_csv, write_summary
     from reconstruction.calib_diagnostics.two_orientation_task import run_task
     from reconstruction.calibration import plate_by_name
 
@@ -188,8 +188,10 @@ def run_two_orientation(args: argparse.Namespace) -> int:
             single_acc, note = float("nan"), ""
         rows.append((angle, cal.model, len(cal.world_mm), cal.report.rms_px, acc, single_acc, note))
         (args.out / f"camera_theta{angle:+03.0f}.json").write_text(json.dumps(cal.camera.to_dict(), indent=1))
-    write_csv(args.out / "two_orientation.csv", ["view_angle_deg", "model", "dots", "fit_rms_px",
-                                                 "volume_rms_px", "single_orientation_volume_rms_px", "note"], rows)
+    files = [write_csv(args.out / "two_orientation.csv", ["view_angle_deg", "model", "dots", "fit_rms_px",
+                       "volume_rms_px", "single_orientation_volume_rms_px", "note"], rows)]  # fmt: skip
+    files.append(two_orientation_figure([r[0] for r in rows], [r[3] for r in rows], [r[4] for r in rows],
+                                        [r[5] for r in rows], args.out))  # fmt: skip
     links = []
     plate = plate_by_name(task.plate)
     for yaw, (angle, fit) in sorted(result.links.items()):
@@ -208,10 +210,11 @@ def run_two_orientation(args: argparse.Namespace) -> int:
     lines += ["", "| theta | model | dots | fit RMS px | volume RMS px | single orientation px |",
               "| --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {r[0]:+g} | {r[1]} | {r[2]} | {r[3]:.4f} | {r[4]:.4f} | {r[5]:.4f} {r[6][:60]} |" for r in rows]
-    write_summary(args.out / "two_orientation.md", "Two-orientation calibration", lines)
+    files.append(write_summary(args.out / "two_orientation.md", "Two-orientation calibration", lines))
+    files += sorted(args.out.glob("camera_theta*.json"))
     print_json({"views": [{"view_angle_deg": r[0], "model": r[1], "fit_rms_px": r[3], "volume_rms_px": r[4],
                            "single_orientation_volume_rms_px": r[5]} for r in rows], "links": links,
-                "out": str(args.out)})
+                "out": str(args.out), "files": [str(f) for f in files]})
     return 0
 
 

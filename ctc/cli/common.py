@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -34,15 +35,24 @@ def rig_source(args: argparse.Namespace) -> Path:
 
 
 def print_json(obj: Any) -> None:
-    """Machine-readable output: one JSON object on stdout."""
-    json.dump(obj, sys.stdout, indent=None, sort_keys=False, default=_json_default)
+    """Machine-readable output: one strict JSON object on stdout (a NaN or infinity is ``null``)."""
+    json.dump(_strict(obj), sys.stdout, indent=None, sort_keys=False, allow_nan=False)
     sys.stdout.write("\n")
     sys.stdout.flush()
 
 
-def _json_default(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
+def _strict(value: Any) -> Any:
+    """``value`` as plain JSON types; non-finite numbers become None (RFC 8259 has no NaN)."""
+    if isinstance(value, dict):
+        return {str(k): _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    if isinstance(value, float):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, bool | int | str) or value is None:
+        return value
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return _strict(value.tolist())
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")

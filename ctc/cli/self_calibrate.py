@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     if args.tolerance_px is not None:
         settings = replace(settings, tolerance_px=args.tolerance_px, tolerance_u_px=args.tolerance_px)
     def report(round_: int, rms_px: list[float]) -> None:  # stdout carries the JSON; progress goes to stderr
-        print(f"self-calibration round {round_}: disparity RMS mean {np.nanmean(rms_px):.3f} px, "
+        what = f"round {round_}" if round_ else "before correcting"
+        print(f"self-calibration {what}: disparity RMS mean {np.nanmean(rms_px):.3f} px, "
               f"worst {np.nanmax(rms_px):.3f} px", file=sys.stderr, flush=True)
 
     result = self_calibrate(images, cameras, grid, settings, progress=report)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import h5py
@@ -27,7 +28,13 @@ def _hot_tunings(campaign_dir: Path) -> list[tuple[str, dict]]:
             result = f["forcing"].attrs.get("result_json")
         if result is not None:
             rows.append((path.stem.removeprefix("hot_"), json.loads(result)))
-    return rows
+    return sorted(rows, key=lambda row: _angle_of(row[0]))  # by view angle: -60 before +0 before +60
+
+
+def _angle_of(name: str) -> float:
+    """The view angle in a name such as ``+060`` or ``view_-030.0`` (names without one sort last)."""
+    found = re.search(r"[+-]?\d+(?:\.\d+)?", name)
+    return float(found.group()) if found else math.inf
 
 
 def measured_spin_ratio(results_path: Path) -> tuple[list[float], list[float]]:

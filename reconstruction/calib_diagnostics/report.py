@@ -134,6 +134,8 @@ def refraction_outputs(maps: Sequence[DisplacementMap], residuals: Sequence[Orde
         ax.set_xlim(0, cols_px)
         ax.set_ylim(rows_px, 0)
         ax.set_aspect("equal")
+        ax.set_xlabel("image column u (px)")
+        ax.set_ylabel("image row v (px)")
         ax.set_title(f"theta = {m.view_angle_deg:+g} deg, RMS {m.rms_px:.2f} px")
     fig.suptitle(f"dot displacement by the enclosure (arrows x{arrow_scale:g}); grey: outside the plate "
                  "(extrapolation)", fontsize=9)
@@ -172,6 +174,31 @@ def refraction_outputs(maps: Sequence[DisplacementMap], residuals: Sequence[Orde
               f"{r.outside_rms_px:.4f} |" for r in residuals]
     files.append(write_summary(out / "refraction.md", "Refraction through the enclosure", lines))
     return files
+
+
+# ------------------------------------------------------------------------------------------ two orientations
+def two_orientation_figure(angles_deg: Sequence[float], fit_rms_px: Sequence[float], volume_rms_px: Sequence[float],
+                           single_rms_px: Sequence[float], out: Path) -> Path:
+    """Each view's calibration error against its view angle: the fit on the dots, and (when the truth is
+    known) the accuracy over the volume with two orientations and with the main plate alone."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    a = np.asarray(angles_deg, dtype=float)
+    for values, style, label in ((fit_rms_px, "o", "fit residual on the dots"),
+                                 (volume_rms_px, "s", "over the volume, two orientations"),
+                                 (single_rms_px, "x", "over the volume, main plate only")):
+        v = np.asarray(values, dtype=float)
+        if np.isfinite(v).any():
+            ax.plot(a[np.isfinite(v)], v[np.isfinite(v)], style, label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("view angle theta (deg)")
+    ax.set_ylabel("RMS reprojection error (px)")
+    ax.set_title("two-orientation calibration: error per view")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "two_orientation.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 # ------------------------------------------------------------------------------------------ blur
@@ -226,4 +253,4 @@ def dof_outputs(dof: DepthOfField, out: Path) -> list[Path]:
         f.write(f"\nDepth of field from the traverse: in-focus blur {dof.sigma0_px:.2f} px, growing "
                 f"{dof.k_px_per_mm:.4f} px per mm off focus (focus at {dof.focus_mm:+.1f} mm); the blur stays "
                 f"below 2 px over {dof.depth_of_field_mm(2.0):.0f} mm.\n")
-    return files + [out / "blur.md"]
+    return files  # blur.md, which it extends, is listed by blur_outputs

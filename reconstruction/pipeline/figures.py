@@ -55,14 +55,19 @@ def _phase_panels(path: Path, images: list[np.ndarray], extent, labels, xlabel, 
     vmax = max(float(np.nanmax(im)) for im in images) or 1.0
     for ax in axes.ravel():
         ax.axis("off")
+    shown = None
     for ax, im, label in zip(axes.ravel(), images, labels, strict=False):
-        ax.imshow(im, origin="lower", extent=extent, vmin=0, vmax=vmax, cmap="inferno")
+        shown = ax.imshow(im, origin="lower", extent=extent, vmin=0, vmax=vmax, cmap="inferno")
         ax.set_title(label, fontsize=8)
         ax.axis("on")
         ax.tick_params(labelsize=6)
-    axes[-1, 0].set(xlabel=xlabel, ylabel=ylabel)
+        ax.set_xlabel(xlabel, fontsize=6, labelpad=1)
+        ax.set_ylabel(ylabel, fontsize=6, labelpad=1)
     fig.suptitle(title)
-    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.88, wspace=0.35, hspace=0.45)
+    fig.subplots_adjust(left=0.06, right=0.88, bottom=0.1, top=0.86, wspace=0.45, hspace=0.6)
+    bar = fig.colorbar(shown, cax=fig.add_axes((0.9, 0.12, 0.015, 0.7)))
+    bar.set_label("emission (reconstruction units, one scale for all panels)", fontsize=7)
+    bar.ax.tick_params(labelsize=6)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

@@ -319,7 +319,7 @@ def self_calibrate(
 
     ``images``: one mean image (rows, cols) per camera, same order as ``cameras``; ``grid`` the volume
     to reconstruct (a coarser grid than the final one is enough). ``progress(round, rms_per_view)`` is
-    called after each measurement. Returns a :class:`SelfCalibrationResult`.
+    called once before correcting (round 0) and once per round kept (an undone round is not reported). Returns a :class:`SelfCalibrationResult`.
     """
     s = settings or SelfCalibrationSettings()
     cameras = list(cameras)
@@ -393,8 +393,6 @@ def self_calibrate(
             proposed, params = _fix_gauge(cameras, proposed, points, weights, st)
             new_maps, new_fits, new_support = measure(proposed, st)
             new_rms = [m.rms_px() for m in new_maps]
-            if progress:
-                progress(rounds + 1, new_rms)
             old_mean, new_mean = float(np.nanmean(history[-1])), float(np.nanmean(new_rms))
             if new_mean > old_mean:
                 reason = f"round {rounds + 1} made the disparity grow ({old_mean:.3f} -> {new_mean:.3f} px): undone"
@@ -405,6 +403,8 @@ def self_calibrate(
                 round_orders.append(st.correction_order)
                 gauge_params.append(params)
                 rounds += 1
+                if progress:
+                    progress(rounds, new_rms)
                 if new_mean > (1.0 - s.min_improvement) * old_mean and not _below_tolerance(maps, st):
                     reason = f"disparity stopped shrinking ({old_mean:.3f} -> {new_mean:.3f} px)"
         if reason is None:
@@ -417,8 +417,6 @@ def self_calibrate(
         maps, fits, support = measure(corrections, stages[stage])
         history.append([m.rms_px() for m in maps])
         round_orders.append(stages[stage].correction_order)
-        if progress:
-            progress(rounds, history[-1])
     log.info("self-calibration: %d rounds, %s", rounds, stop_reason)
     points, weights = _flame_points(support, grid)
     result_cams = corrected(corrections)
