@@ -5,7 +5,9 @@ lens's depth-dependent defocus at f/2.8, so at wide angles the far side of the p
 row: the simulated V-flame (OH*, 310 nm) forced by a spinning mode at 955 Hz, one frame with
 intensifier noise, 12-bit counts.
 
-    python benchmarks/make_sim_views_figure.py [--out docs/img/sim-views.png] [--angles -60 0 60]
+    python benchmarks/make_sim_views_figure.py [--out sim-views.png] [--angles -60 0 60]
+
+(``--out docs/img/sim-views.png`` replaces the README's figure, a tracked file; never the default.)
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ SHAPE = (400, 640)
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("docs/img/sim-views.png"))
+    parser.add_argument("--out", type=Path, default=Path("sim-views.png"))
     parser.add_argument("--angles", type=float, nargs="+", default=[-60.0, 0.0, 60.0])
     args = parser.parse_args(argv)
 

@@ -4,7 +4,10 @@ The reference phantom (thesis phantom set-up) seen from theta = 20 degrees, scal
 recorded through a simulated camera with every defect of ``sim.camera_defects`` (32 frames), then
 corrected by the full chain with inputs fitted to that camera's dark, background and flat stacks.
 
-    python benchmarks/preprocess_figure.py [--out docs/img/preprocess.png]
+    python benchmarks/preprocess_figure.py [--out preprocess.png]
+
+It writes ``preprocess.png`` in the current folder; ``--out docs/img/preprocess.png`` replaces the
+README's figure (a tracked file) and is never the default.
 """
 
 from __future__ import annotations
@@ -59,7 +62,7 @@ def images() -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("docs/img/preprocess.png"))
+    parser.add_argument("--out", type=Path, default=Path("preprocess.png"))
     args = parser.parse_args()
     clean, raw, corrected, error = images()
     fig, axes = plt.subplots(1, 4, figsize=(16, 4.4), constrained_layout=True,

@@ -224,3 +224,23 @@ def test_record_a_campaign(fresh_copy):
     for _ in range(2):
         result = _bash(script, folder, fresh_copy, timeout_s=3600)
         assert _failures(result.stderr) == [] and "Traceback" not in result.stderr, result.stderr[-3000:]
+
+
+def test_the_processing_defaults_shown_in_the_docs_are_the_built_in_ones():
+    import tomllib
+
+    from reconstruction.pipeline.config import load_process_config
+
+    text = (REPO / "docs" / "pipeline.md").read_text(encoding="utf-8")
+    shown = tomllib.loads(re.search(r"Defaults:\n\n```toml\n(.*?)```", text, re.S).group(1))
+    built_in = load_process_config(None).model_dump(mode="json")
+
+    def compare(doc: dict, actual: dict, where: str) -> None:
+        for key, value in doc.items():
+            assert key in actual, f"{where}{key} is not a processing setting"
+            if isinstance(value, dict):
+                compare(value, actual[key], f"{where}{key}.")
+            else:
+                assert value == actual[key], f"{where}{key}: the docs say {value!r}, the default is {actual[key]!r}"
+
+    compare(shown, built_in, "")
