@@ -115,4 +115,4 @@ class EmergencyStop:
             log.error("emergency stop: %s FAILED: %s", name, exc)
         else:
             report.steps.append(StopStep(name, self.clock.now(), True))
-            log.warning("emergency stop: %s", name)
+            log.info("emergency stop: %s", name)  # the campaign log has every step; stderr the failed ones

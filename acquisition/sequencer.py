@@ -43,7 +43,7 @@ from acquisition.recording import (
     record_forcing,
     record_run,
 )
-from acquisition.session import Session
+from acquisition.session import EmergencyStopped, Session
 from acquisition.tuning import TuningTarget
 from ctc.clock import Clock
 from ctc.config import RigConfig
@@ -216,6 +216,11 @@ class Acquisition:
         except BaseException as exc:
             if not s.estop.tripped:
                 s.estop(f"{type(exc).__name__}: {exc}")
+            elif isinstance(exc, Exception) and not isinstance(exc, EmergencyStopped):
+                # the stop ran in the interlock thread and closed what this thread was using (the run
+                # file, the camera): the trip is the error to report, not the closed file
+                report = s.estop.wait()
+                raise EmergencyStopped(f"emergency stop: {report.reason}") from exc
             raise
 
     def _need(self, s: Session, message: str) -> None:

@@ -180,8 +180,10 @@ def test_pressure_above_the_limit_trips_during_the_forced_run(tmp_path):
     save_setting(tmp_path / "loud.toml", loud)
     plan = load_plan(write_plan(tmp_path, [-30.0], 'setting = "loud.toml"\nretune_hot = false\n'))
     with sim_bench(fast_rig(max_pressure_amplitude_pa=150.0)) as bench:
-        with pytest.raises(CtcError, match="pressure amplitude"):
+        with pytest.raises(CtcError, match="pressure amplitude") as info:
             bench.acquisition(plan, tmp_path).run_view(plan.views[0])
+        # the error is the trip, whatever the recording thread was doing when the stop closed its file
+        assert str(info.value).startswith("emergency stop: ") and "already closed" not in str(info.value)
         assert "above the limit 150 Pa" in aborted_reason(tmp_path, "forced")
         assert not any(o.output_on for o in bench.device("tga1244").outputs().values())
         assert_safe(bench)
