@@ -158,6 +158,20 @@ def test_usage_errors_are_one_line(capsys):
     assert len(err) == 1 and "invalid choice: 'no-such-command'" in err[0]
 
 
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["fgen", "--resource", "nonsense", "off"], "fgen.resource = 'nonsense': cannot open it"),
+        (["calib", "repeatability", "nope.npy", "--out", "o"], "argument IMAGE_OR_RUN: 'nope.npy': no such file"),
+        (["mfc", "--sim", "--name", "nope", "read"], "--name 'nope': the rig's MFCs are air1, air2, fuel"),
+    ],
+)
+def test_free_text_values_are_refused_where_they_are_used(argv, expected, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _run(argv)
+    assert code == 2 and out == "" and err.count("\n") == 1 and err.startswith(f"ctc: error: {expected}")
+
+
 def test_log_file_in_a_missing_folder_or_a_directory_is_refused(tmp_path, capsys):
     assert main(["--log-file", str(tmp_path), "rig", "show"]) == 2
     assert "argument --log-file" in capsys.readouterr().err

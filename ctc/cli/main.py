@@ -80,6 +80,8 @@ def configure_logging(verbosity: int, log_file: str | None) -> None:
         handlers=handlers,
         force=True,
     )
+    # pyvisa warns about resource classes before its open fails; the failure is our one line
+    logging.getLogger("pyvisa").setLevel(logging.ERROR if verbosity == 0 else logging.NOTSET)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
