@@ -162,7 +162,7 @@ def test_usage_errors_are_one_line(capsys):
     "argv, expected",
     [
         (["fgen", "--resource", "nonsense", "off"], "fgen.resource = 'nonsense': cannot open it"),
-        (["calib", "repeatability", "nope.npy", "--out", "o"], "argument IMAGE_OR_RUN: 'nope.npy': no such file"),
+        (["calib", "repeatability", "nope.npy", "--out", "o"], "calib repeatability: argument IMAGE_OR_RUN: 'nope.npy': no such file"),
         (["mfc", "--sim", "--name", "nope", "read"], "--name 'nope': the rig's MFCs are air1, air2, fuel"),
     ],
 )
