@@ -30,6 +30,7 @@ FREE_TEXT = {
     "--port": "a serial port path, refused by the transport when it cannot be opened",
     "--name": "an MFC name, refused with the rig's list of names",
     "NAME": "a gas name or Alicat index, refused by the driver with the allowed names",
+    "PATH": "`ctc sim wait`'s ready file: it need not exist yet (the wait is for it to appear)",
     "--rig": "a rig file, read by ctc.config.load_rig (missing, a directory, not UTF-8, not TOML: one line)",
 }
 """Options whose values are checked where they are used, not by an argument type (and why)."""
