@@ -198,3 +198,32 @@ def test_no_traceback_reaches_stderr_of_the_console_script():
                             timeout=120)  # fmt: skip
     assert result.returncode == 2 and result.stdout == ""
     assert result.stderr == "ctc: error: mfc: argument --timeout-s: 'nan': must be a finite number\n"
+
+
+def test_a_client_killed_mid_reply_prints_no_traceback_in_the_server(capfd):
+    """``ctc sim serve`` once printed a BrokenPipeError traceback when a client went away."""
+    import socket
+    import time
+
+    from ctc.simlink import SimLinkServer
+
+    def big(params, payload):
+        time.sleep(0.3)  # the client is gone by now
+        return {}, b"\0" * (8 << 20)
+
+    server = SimLinkServer().start()
+    server.register("big", big)
+    try:
+        for _ in range(3):
+            client = socket.create_connection(server.address)
+            client.sendall(b'{"method": "big", "params": {}, "payload": 0}\n')
+            client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\1\0\0\0\0\0\0\0")  # reset on close
+            client.close()
+        time.sleep(1.0)  # the replies are written into closed sockets meanwhile
+        ok = socket.create_connection(server.address)  # the server still serves
+        ok.sendall(b'{"method": "none", "params": {}, "payload": 0}\n')
+        assert b"unknown method" in ok.recv(200)
+        ok.close()
+    finally:
+        server.close()
+    assert "Traceback" not in capfd.readouterr().err
