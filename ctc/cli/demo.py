@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--full", action="store_true",
                       help="the thesis-scale campaign (15 views, full frame counts, 8 voxels/mm; ~160 GB)")  # fmt: skip
-    size.add_argument("--smoke", action="store_true", help="a small campaign (about 1.5 minutes on 2 cores; for the tests)")
+    size.add_argument("--smoke", action="store_true", help="a small campaign (minutes on 2 cores, not seconds; for the tests)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--compare-uncorrected", action="store_true",
                         help="also process the campaign without image correction and report both Q")  # fmt: skip

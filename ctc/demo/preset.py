@@ -54,5 +54,5 @@ PRESETS: dict[str, DemoPreset] = {
     ),
 }
 """``default`` (13 views over 120 degrees, reduced frame counts, 4 voxels/mm: minutes), ``smoke`` (for the
-tests: about 1.5 minutes on 2 cores) and ``full`` (the thesis's campaign: 15 views, 1000 + 20000 frames per view, 8 voxels/mm;
+tests: minutes on 2 cores, 4.7 min of wall time at load 20) and ``full`` (the thesis's campaign: 15 views, 1000 + 20000 frames per view, 8 voxels/mm;
 about 160 GB of disk)."""
