@@ -216,11 +216,6 @@ class Acquisition:
         except BaseException as exc:
             if not s.estop.tripped:
                 s.estop(f"{type(exc).__name__}: {exc}")
-            elif isinstance(exc, Exception) and not isinstance(exc, EmergencyStopped):
-                # the stop ran in the interlock thread and closed what this thread was using (the run
-                # file, the camera): the trip is the error to report, not the closed file
-                report = s.estop.wait()
-                raise EmergencyStopped(f"emergency stop: {report.reason}") from exc
             raise
 
     def _need(self, s: Session, message: str) -> None:
@@ -303,6 +298,11 @@ class Acquisition:
                     safe_stop(s, f"{type(exc).__name__}: {exc}")
                 elif not s.estop.tripped:
                     s.estop(f"{kind} run failed: {type(exc).__name__}: {exc}")
+                elif isinstance(exc, Exception) and not isinstance(exc, EmergencyStopped):
+                    # the stop ran first, in the interlock thread, and closed what this thread was using
+                    # (the run file, the camera): the trip is the error to report, not the closed file
+                    report = s.estop.wait()
+                    raise EmergencyStopped(f"emergency stop: {report.reason}") from exc
                 raise
             finally:
                 s.estop.abort_run = None

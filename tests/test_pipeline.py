@@ -202,7 +202,7 @@ def test_cli_process_prints_a_summary_and_reuses_the_cache(processed, campaign, 
     assert main(["process", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o"), "--serial"]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert main(["process", str(campaign), "--phases", "0", "--serial"]) == 2
-    assert "--phases = 0: must be in 1..360" in capsys.readouterr().err
+    assert "argument --phases: '0': must be in 1..360" in capsys.readouterr().err
 
 
 def test_a_view_takes_its_camera_from_a_file_without_calibration_runs(campaign, tmp_path):

@@ -96,7 +96,7 @@ def test_cli_finds_the_results_in_the_default_output_folder_of_ctc_process(proce
     assert main(["self-calibrate", str(tmp_path), "--max-rounds", "0", "--voxels-per-mm", "1.5"]) == 0
     captured = capsys.readouterr()
     assert len(json.loads(captured.out)["views"]) == len(SIM.views_deg)
-    assert "\nself-calibration round 0: disparity RMS mean" in "\n" + captured.err  # progress on stderr
+    assert "\nself-calibration before correcting: disparity RMS mean" in "\n" + captured.err  # progress on stderr
     assert (tmp_path / "self_calibration.h5").exists()
 
 
