@@ -47,7 +47,7 @@ from acquisition.recording import (
     record_forcing,
     record_run,
 )
-from acquisition.session import Session
+from acquisition.session import EmergencyStopped, Session
 from acquisition.tuning import TuningTarget
 from ctc.clock import Clock
 from ctc.config import RigConfig
@@ -310,6 +310,11 @@ class Acquisition:
                     safe_stop(s, f"{type(exc).__name__}: {exc}")
                 elif not s.estop.tripped:
                     s.estop(f"{kind} run failed: {type(exc).__name__}: {exc}")
+                elif isinstance(exc, Exception) and not isinstance(exc, EmergencyStopped):
+                    # the stop ran first, in the interlock thread, and closed what this thread was using
+                    # (the run file, the camera): the trip is the error to report, not the closed file
+                    report = s.estop.wait()
+                    raise EmergencyStopped(f"emergency stop: {report.reason}") from exc
                 raise
             finally:
                 s.estop.abort_run = None

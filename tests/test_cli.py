@@ -7,8 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from ctc.cli.main import main
 from ctc.config import default_sim_rig_path
 
@@ -68,10 +66,9 @@ def test_rig_check_and_show(capsys, tmp_path):
     assert all(c["value"] <= c["ceiling"] for c in out["ceilings"])
 
 
-def test_rig_commands_need_a_rig():
-    with pytest.raises(SystemExit) as info:
-        main(["selfcheck"])
-    assert info.value.code == 2
+def test_rig_commands_need_a_rig(capsys):
+    assert main(["selfcheck"]) == 2
+    assert "one of the arguments --rig --sim is required" in capsys.readouterr().err
 
 
 def test_sim_serve_refuses_two_units_with_one_address_in_one_line(tmp_path, capsys):

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
+from ctc.cli.arguments import existing_dir, existing_file, non_negative_int, output_file, positive_float
 from ctc.cli.common import print_json
-from ctc.errors import ConfigError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,18 +22,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "or CAMPAIGN_DIR/processed/results.h5, the default output of `ctc process`), or a "
                     "stand-alone input CAMPAIGN_DIR/self_calibration_input.h5 (/views/<k>/mean_image and a "
                     "camera JSON attribute per view), which is used first when it exists.")
-    p.add_argument("campaign_dir", type=Path, metavar="CAMPAIGN_DIR")
-    p.add_argument("--results", type=Path, default=None,
+    p.add_argument("campaign_dir", type=existing_dir, metavar="CAMPAIGN_DIR")
+    p.add_argument("--results", type=existing_file, default=None,
                    help="a results.h5 of `ctc process` (mean images, cameras, grid)")
-    p.add_argument("--input", type=Path, default=None,
+    p.add_argument("--input", type=existing_file, default=None,
                    help="a stand-alone input file (default CAMPAIGN_DIR/self_calibration_input.h5)")
-    p.add_argument("--output", type=Path, default=None, help="result file (default CAMPAIGN_DIR/self_calibration.h5)")
-    p.add_argument("--voxels-per-mm", type=float, default=None,
+    p.add_argument("--output", type=output_file, default=None, help="result file (default CAMPAIGN_DIR/self_calibration.h5)")
+    p.add_argument("--voxels-per-mm", type=positive_float, default=None,
                    help="grid resolution (default: the input file's, else 4; for a results file 4)")
     p.add_argument("--correction-order", type=int, default=1, choices=(0, 1, 2),
                    help="0 shift, 1 affine (default), 2 quadratic image correction per view")
-    p.add_argument("--max-rounds", type=int, default=12)
-    p.add_argument("--tolerance-px", type=float, default=None,
+    p.add_argument("--max-rounds", type=non_negative_int, default=12,
+                   help="at most this many rounds of reconstruct, register and correct (default 12; 0: only "
+                   "measure the disparities)")
+    p.add_argument("--tolerance-px", type=positive_float, default=None,
                    help="shift stage: views below this are left alone (default 0.15)")
     p.set_defaults(func=run)
 
@@ -47,8 +48,6 @@ def run(args: argparse.Namespace) -> int:
     from reconstruction.self_calibration.self_calibrate import SelfCalibrationSettings, self_calibrate
 
     root = args.campaign_dir
-    if not root.is_dir():
-        raise ConfigError(f"CAMPAIGN_DIR = {str(root)!r} is not a directory")
     results = args.results
     if results is None and args.input is None and not (root / io.INPUT_NAME).exists():
         results = next((p for p in (root / "results.h5", root / "processed" / "results.h5") if p.exists()), None)
@@ -65,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     if args.tolerance_px is not None:
         settings = replace(settings, tolerance_px=args.tolerance_px, tolerance_u_px=args.tolerance_px)
     def report(round_: int, rms_px: list[float]) -> None:  # stdout carries the JSON; progress goes to stderr
-        print(f"self-calibration round {round_}: disparity RMS mean {np.nanmean(rms_px):.3f} px, "
+        what = f"round {round_}" if round_ else "before correcting"
+        print(f"self-calibration {what}: disparity RMS mean {np.nanmean(rms_px):.3f} px, "
               f"worst {np.nanmax(rms_px):.3f} px", file=sys.stderr, flush=True)
 
     result = self_calibrate(images, cameras, grid, settings, progress=report)
