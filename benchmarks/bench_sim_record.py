@@ -64,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         live, model = services.rig, services.model
         source = model.frame_source
         source.flame_lit = lambda: True  # a lit flame without running the burner's start-up
+        source.lit_at = None  # so is its record of when the flame burned
         if not args.noise:
             source.noise = None
         for channel, phase in ((1, 0.0), (2, 90.0), (3, 180.0), (4, 270.0)):  # a spinning mode

@@ -20,7 +20,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from ctc.runfile import PARTIAL_SUFFIX, RUN_KINDS, inspect_run, partial_path
+from ctc.checksums import verify_checksums
+from ctc.runfile import PARTIAL_SUFFIX, RUN_KINDS, inspect_run, partial_path, set_aside
 
 _VIEW_RE = re.compile(r"^view_([+-]\d{3}\.\d)$")
 
@@ -61,15 +62,31 @@ class CampaignLayout:
         folder = self.root if view_angle_deg is None else self.view_dir(view_angle_deg)
         return folder / f"{kind}.h5"
 
-    def run_state(self, view_angle_deg: float | None, kind: str) -> str:
-        """``complete``, ``partial``, ``aborted`` or ``missing``."""
+    def run_state(self, view_angle_deg: float | None, kind: str, *, verify: bool = False) -> str:
+        """``complete``, ``partial``, ``aborted``, ``invalid`` or ``missing``; with ``verify``, a complete
+        run whose datasets fail their checksums is ``corrupt``."""
         final = self.run_path(view_angle_deg, kind)
         if final.exists():
-            return inspect_run(final).status
+            status = inspect_run(final).status
+            if verify and status == "complete" and verify_checksums(final):
+                return "corrupt"
+            return status
         partial = partial_path(final)
         if partial.exists():
             return inspect_run(partial).status
         return "missing"
+
+    def set_aside_damaged(self, view_angle_deg: float | None, kind: str) -> list[Path]:
+        """Before a run is recorded again: move a corrupt or damaged file at its final name, and an
+        invalid one at its ``.partial`` name, aside (never deleted); returns where they went."""
+        final = self.run_path(view_angle_deg, kind)
+        moved = []
+        if final.exists():
+            moved.append(set_aside(final, "corrupt" if inspect_run(final).readable else "damaged"))
+        partial = partial_path(final)
+        if partial.exists() and inspect_run(partial).status == "invalid":
+            moved.append(set_aside(partial, "invalid"))
+        return moved
 
     def view_angles_deg(self) -> list[float]:
         """View angles that have a folder, in increasing order."""

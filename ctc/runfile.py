@@ -7,8 +7,12 @@ The schema is described in ``docs/run-file.md``. The rules that keep data safe:
   close, ``fsync`` and rename the file to ``NAME.h5``. So a file at its final name is always complete.
 - An exception (or Ctrl-C) inside the writer's ``with`` block marks the file ``aborted`` and leaves it
   at the ``.partial`` name. A SIGKILL leaves it ``partial``. Either way earlier runs are untouched.
-- A resumed run is rewritten from the start: an existing ``.partial`` file is deleted, never appended to.
+- A resumed run is rewritten from the start: an existing ``.partial`` file is deleted, never appended to
+  (an ``invalid`` one is set aside, :func:`set_aside`).
 - A complete run is never overwritten unless ``overwrite=True``.
+- A run whose data fails the validity checks is closed as ``invalid`` (:meth:`RunWriter.invalid`): its
+  reasons in ``invalid_reasons``, kept at the ``.partial`` name.
+- At close (complete or invalid) every dataset's checksum is stored (:mod:`ctc.checksums`).
 - The reader reports a file that is not complete (by name, by attribute or because HDF5 cannot open
   it) as such, and retries an SWMR-written file with ``swmr=True``.
 """
@@ -16,6 +20,7 @@ The schema is described in ``docs/run-file.md``. The rules that keep data safe:
 from __future__ import annotations
 
 import functools
+import json
 import logging
 import os
 import threading
@@ -30,6 +35,7 @@ import h5py
 import numpy as np
 
 import ctc
+from ctc.checksums import write_checksums
 from ctc.errors import RunFileError
 
 log = logging.getLogger(__name__)
@@ -45,7 +51,7 @@ RUN_KINDS = (
     "flat",
     "tuning",
 )
-STATUSES = ("complete", "partial", "aborted")
+STATUSES = ("complete", "partial", "aborted", "invalid")
 PARTIAL_SUFFIX = ".partial"
 GROUPS = ("camera", "daq", "forcing", "mfc", "events")
 
@@ -119,8 +125,11 @@ class RunWriter:
         self._lock = threading.RLock()
         self._closed_as = ""
         if self.partial.exists():
-            log.info("rewriting partial run %s from the start", self.partial)
-            self.partial.unlink()
+            if inspect_run(self.partial).status == "invalid":
+                set_aside(self.partial, "invalid")  # its data is evidence: kept, never deleted
+            else:
+                log.info("rewriting partial run %s from the start", self.partial)
+                self.partial.unlink()
         self._file: h5py.File | None = h5py.File(self.partial, "w", libver=("latest" if swmr else "earliest"))
         root = self._file.attrs
         root["format_version"] = FORMAT_VERSION
@@ -133,6 +142,7 @@ class RunWriter:
         root["run_toml"] = run_toml
         root["package_version"] = ctc.__version__
         root["abort_reason"] = ""
+        root["invalid_reasons"] = "[]"
         for name in GROUPS:
             self._file.create_group(name)
         events = self._file["events"]
@@ -279,7 +289,15 @@ class RunWriter:
         log.warning("run aborted: %s (%s)", self.partial, reason)
         return self.partial
 
-    def _finish(self, status: str, reason: str) -> None:
+    @_locked
+    def invalid(self, reasons: list[str]) -> Path:
+        """Close the run as ``invalid`` (its data failed the validity checks; ``reasons`` say how). It
+        stays at the ``.partial`` name, with its checksums, for inspection; returns its path."""
+        self._finish("invalid", "; ".join(reasons), reasons)
+        log.warning("run invalid: %s (%s)", self.partial, "; ".join(reasons))
+        return self.partial
+
+    def _finish(self, status: str, reason: str, invalid_reasons: list[str] | None = None) -> None:
         file = self.file
         if file.swmr_mode:  # attributes cannot change in SWMR mode: reopen normally
             file.close()
@@ -287,15 +305,32 @@ class RunWriter:
         self._file = file
         if status == "aborted":
             self.log_event(f"run aborted: {reason}", level="error")
+        elif status == "invalid":
+            self.log_event(f"run invalid: {reason}", level="error")
+            file.attrs["invalid_reasons"] = json.dumps(invalid_reasons or [])
         else:
             self.log_event("run complete")
         file.attrs["status"] = status
-        file.attrs["abort_reason"] = reason
+        file.attrs["abort_reason"] = reason if status == "aborted" else ""
         file.attrs["end_utc"] = utc_now()
+        if status != "aborted":
+            write_checksums(file)
         file.flush()
         file.close()
         self._file = None
         self._closed_as = f" (closed as {status}{': ' + reason if reason else ''})"
+
+
+def set_aside(path: str | Path, why: str) -> Path:
+    """Move the run file at ``path`` out of the way (``forced.h5`` -> ``forced.WHY-<UTC>.h5``), never
+    deleting it, so that the run can be recorded again; returns the new path."""
+    path = Path(path)
+    stem = path.name.removesuffix(PARTIAL_SUFFIX).removesuffix(".h5")
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S%fZ")
+    target = path.with_name(f"{stem}.{why}-{stamp}.h5")
+    os.replace(path, target)
+    log.warning("%s set aside as %s (%s)", path, target.name, why)
+    return target
 
 
 def _fsync_file(path: Path) -> None:

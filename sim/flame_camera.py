@@ -410,6 +410,7 @@ class FlameFrames:
         flame_lit: Callable[[], bool],
         view_angle_deg: Callable[[], float],
         *,
+        lit_at: Callable[[np.ndarray], np.ndarray] | None = None,
         flame: VFlame | None = None,
         voxels_per_mm: float = 2.0,
         counts_per_emission: float = 18000.0,
@@ -421,6 +422,9 @@ class FlameFrames:
         self.rig = rig
         self.acoustics = acoustics
         self.flame_lit = flame_lit
+        self.lit_at = lit_at
+        """Optional ``lit_at(times_s) -> bool array``: whether the flame burned at past times, so a frame
+        exposed before the flame went out shows it (and one after does not), whenever it is read out."""
         self.view_angle_deg = view_angle_deg
         self.flame = flame or VFlame()
         self.grid = Grid(*FLAME_BOX_MM, voxels_per_mm=voxels_per_mm)
@@ -481,12 +485,15 @@ class FlameFrames:
                 self.truth_log.append(TruthRecord(angle, t.copy(), coeffs, freq))
 
         def render(first: int, count: int) -> np.ndarray:
-            if lit:
-                images = self.basis_images(angle, shape, freq)
-            else:
-                images = np.zeros((N_BASIS, *shape), np.float32)
+            dark = np.zeros((N_BASIS, *shape), np.float32)
+            images = self.basis_images(angle, shape, freq) if lit else dark
+            part = coeffs[first : first + count]
+            burned = self.lit_at(t[first : first + count]) if lit and self.lit_at is not None else None
             with self._lock:
-                return frames_from_basis(images, coeffs[first : first + count], self.noise, self._rng)
+                frames = frames_from_basis(images, part, self.noise, self._rng)
+                if burned is not None and not burned.all():
+                    frames[~burned] = frames_from_basis(dark, part[~burned], self.noise, self._rng)
+            return frames
 
         return render
 

@@ -16,7 +16,9 @@ image centre (bottom at the dump plane). Counts through :class:`sim.frame_source
 
 The SimRig holds the source as ``model.frame_source(times_s, shape) -> uint16 (n, rows, cols)``; the
 simulated camera calls it with each frame's exposure centre. Replace that one attribute to plug in
-another renderer.
+another renderer. A recording is taken at exposure time (:meth:`SyntheticFlameFrames.capture`): with
+``lit_at`` (the SimRig's record of when the flame burned) each frame shows the flame as it was when it
+was exposed, lit or out, however late it is read out, as the real camera keeps its frames.
 """
 
 from __future__ import annotations
@@ -33,8 +35,8 @@ from sim.frame_sources import IntensifierNoise, PhaseImageSource
 class SyntheticFlameFrames:
     """``frames(times_s, shape)``: the synthetic flame at the acoustic phase of each time.
 
-    ``flame_lit`` is a callable (the SimRig's flame state); ``acoustics`` gives the pressure at the
-    flame. Frames are evaluated when the camera reads them out, with the flame state of that moment.
+    ``flame_lit`` is a callable (the SimRig's flame state); ``lit_at(times_s) -> bool array`` (optional)
+    whether it burned at given past times; ``acoustics`` gives the pressure at the flame.
     """
 
     def __init__(
@@ -42,6 +44,7 @@ class SyntheticFlameFrames:
         acoustics: AnnulusAcoustics,
         flame_lit: Callable[[], bool],
         *,
+        lit_at: Callable[[np.ndarray], np.ndarray] | None = None,
         flame_azimuth_deg: float = 0.0,
         n_phases: int = 24,
         peak_counts: float = 2000.0,
@@ -54,6 +57,7 @@ class SyntheticFlameFrames:
     ) -> None:
         self.acoustics = acoustics
         self.flame_lit = flame_lit
+        self.lit_at = lit_at
         self.flame_azimuth_deg = float(flame_azimuth_deg)
         self.n_phases = int(n_phases)
         self.peak_counts = float(peak_counts)
@@ -119,11 +123,27 @@ class SyntheticFlameFrames:
                 )
             return self._sources[shape]
 
-    def __call__(self, times_s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    def capture(self, times_s: np.ndarray, shape: tuple[int, int]) -> Callable[[int, int], np.ndarray]:
+        """Expose frames at ``times_s`` (called at the trigger); returns ``render(first, count)`` for the
+        readout. Forced or steady is decided now; lit or out per frame at its exposure time (``lit_at``;
+        without it, the state at the trigger)."""
+        t = np.asarray(times_s, dtype=np.float64).reshape(-1)
         forced, steady, dark = self._sources_for((int(shape[0]), int(shape[1])))
-        if not self.flame_lit():
-            return dark(times_s)
-        c, _ = self.pressure_phasor(np.asarray(times_s, dtype=np.float64)[:1])
-        if c.size == 0 or abs(c[0]) < self.forced_threshold_pa:
-            return steady(times_s)
-        return forced(times_s)
+        lit_now = self.flame_lit()
+        c, _ = self.pressure_phasor(t[:1])
+        flame = steady if c.size == 0 or abs(c[0]) < self.forced_threshold_pa else forced
+
+        def render(first: int, count: int) -> np.ndarray:
+            times = t[first : first + count]
+            lit = self.lit_at(times) if self.lit_at is not None else np.full(times.shape, lit_now)
+            frames = flame(times) if lit.any() else dark(times)
+            if lit.any() and not lit.all():
+                frames[~lit] = dark(times[~lit])
+            return frames
+
+        return render
+
+    def __call__(self, times_s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """Frames exposed at ``times_s`` and read out at once."""
+        t = np.asarray(times_s, dtype=np.float64).reshape(-1)
+        return self.capture(t, shape)(0, t.size)

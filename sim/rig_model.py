@@ -255,6 +255,9 @@ class SimRig:
             reference_pressure_psia=rig.reference_conditions.pressure_psia,
         )
         self._submodels: list[object] = []
+        self._lit_changes: list[tuple[float, bool]] = [(-math.inf, False)]
+        """When the flame lit or went out (clock time s, lit), in order: what a frame exposed at a given
+        time saw (:meth:`lit_at`), however late it is read out."""
         self.frame_source: Callable[[np.ndarray, tuple[int, int]], np.ndarray] | None = None
         """What the simulated camera sees: ``frame_source(times_s, (rows, cols)) -> uint16 (n, rows, cols)``
         at each exposure centre (``sim.serve`` installs :class:`sim.flame_frames.SyntheticFlameFrames`;
@@ -275,6 +278,7 @@ class SimRig:
             for channel in self.flows.values():
                 channel.advance(t)
             self.combustion.update(self._role_flow("air"), self._role_flow("fuel"))
+            self._note_lit(t)
             for model in self._submodels:
                 advance = getattr(model, "advance", None)
                 if advance is not None:
@@ -328,7 +332,21 @@ class SimRig:
             air, fuel = self._role_flow("air"), self._role_flow("fuel")
             if self.combustion.flammable(air, fuel):
                 self.combustion.lit = True
+                self._note_lit(self.clock.now())
             return self.combustion.lit
+
+    def _note_lit(self, t_s: float) -> None:
+        if self.combustion.lit != self._lit_changes[-1][1]:
+            self._lit_changes.append((max(t_s, self._lit_changes[-1][0]), self.combustion.lit))
+
+    def lit_at(self, times_s: np.ndarray) -> np.ndarray:
+        """Whether the flame burned at each of ``times_s`` (clock s, at most now), as a bool array."""
+        with self.lock:
+            self.advance()
+            starts = np.array([t for t, _ in self._lit_changes])
+            states = np.array([lit for _, lit in self._lit_changes])
+        index = np.searchsorted(starts, np.asarray(times_s, dtype=np.float64), side="right") - 1
+        return states[np.clip(index, 0, None)]
 
     @property
     def flame_lit(self) -> bool:

@@ -196,6 +196,7 @@ def start_acoustics(ctx: ServeContext) -> None:
             FlameAcoustics(acoustics, rig.burners.azimuths_deg[0]),
             lambda: model.flame_lit,
             lambda: stand.view_angle_deg,
+            lit_at=model.lit_at,
             voxels_per_mm=rig.sim.flame_voxels_per_mm,
             reflection_fraction=rig.sim.flame_reflection_fraction,
             noise=sensor.light_noise,
@@ -205,6 +206,7 @@ def start_acoustics(ctx: ServeContext) -> None:
         model.frame_source = SyntheticFlameFrames(
             acoustics,
             lambda: model.flame_lit,
+            lit_at=model.lit_at,
             flame_azimuth_deg=rig.burners.azimuths_deg[0],
             noise=sensor.light_noise,
             seed=rig.sim.seed,
@@ -255,26 +257,26 @@ def start_camera(ctx: ServeContext) -> None:
             return float(camera.settings["shutter_s"])
         return rig.intensifier.gate_width_us * 1e-6
 
-    def frames(times_s: np.ndarray) -> np.ndarray:
-        shape = camera.frame_shape
-        plate = stand.plate
-        if plate.inserted:
-            return plate_frames(times_s, shape, stand.view_angle_deg, plate)
-        if stand.lens_capped or model.frame_source is None:
-            return sensor.dark(len(times_s), shape)
-        if stand.flat_field:
-            return sensor.uniform(len(times_s), shape, rig.sim.flat_field_counts_per_s * gate_s())
-        return sensor.record(model.frame_source(times_s, shape))
-
     def capture(times_s: np.ndarray):
-        """The flame as it is at the exposures (frames downloaded later must not see a later flame)."""
+        """What the frames exposed at ``times_s`` see, taken now, at the trigger (plate, lens cap,
+        diffuser, view angle; the flame frame by frame as it burned at each exposure): frames downloaded
+        later must not see a later scene, as on the real camera."""
+        shape, plate, angle = camera.frame_shape, stand.plate, stand.view_angle_deg
+        if plate.inserted:
+            return lambda first, count: plate_frames(times_s[first : first + count], shape, angle, plate)
         source = model.frame_source
-        if stand.plate.inserted or stand.lens_capped or stand.flat_field or not hasattr(source, "capture"):
-            return None
-        render = source.capture(times_s, camera.frame_shape)
-        return lambda first, count: sensor.record(render(first, count))
+        if stand.lens_capped or source is None:
+            return lambda first, count: sensor.dark(count, shape)
+        if stand.flat_field:
+            level = rig.sim.flat_field_counts_per_s * gate_s()
+            return lambda first, count: sensor.uniform(count, shape, level)
+        if hasattr(source, "capture"):
+            render = source.capture(times_s, shape)
+            return lambda first, count: sensor.record(render(first, count))
+        frames = sensor.record(source(times_s, shape))  # a plain source: rendered at exposure, held
+        return lambda first, count: frames[first : first + count]
 
-    camera = SimCamera(model.clock, frames, seed=rig.sim.seed, capture=capture)
+    camera = SimCamera(model.clock, seed=rig.sim.seed, capture=capture)
     serve_camera(ctx.link, camera)
     register_camera_stand(ctx.link, stand)
     ctx.devices["camera"] = camera

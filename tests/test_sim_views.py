@@ -81,6 +81,7 @@ def test_served_camera_records_the_plate_when_inserted_and_the_flame_otherwise(t
                     camera.download(run.append_frames, chunk_frames=2)
                 link.call("rig.plate", {"inserted": False})
                 model.frame_source.flame_lit = lambda: True  # the image source is under test, not the burner
+                model.frame_source.lit_at = None  # so is its record of when the flame burned
         finally:
             camera.close()
     cal = calibrate_run(path, PLATE, STATE.placement)

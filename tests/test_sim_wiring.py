@@ -254,6 +254,7 @@ def test_frames_follow_the_acoustic_phase_when_forced():
     with serving(rig) as services:
         model, live = services.model, services.rig
         model.frame_source.flame_lit = lambda: True  # the image source is under test, not the burner
+        model.frame_source.lit_at = None  # so is its record of when the flame burned
         unforced = model.frame_source(np.array([0.0, 0.25e-3, 0.5e-3]), (48, 64)).astype(float)
         with TGA1244.open(live.fgen) as fgen:
             fgen.lock_phases()
