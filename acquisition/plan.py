@@ -18,6 +18,7 @@ from typing import Literal
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
 from acquisition.flows import compute_setpoints
+from acquisition.validity import ValidityLimits
 from ctc.config import RigConfig
 from ctc.config.base import Section
 from ctc.config.loader import parse_toml, read_text, validate
@@ -173,6 +174,7 @@ class CampaignPlan(Section):
     flat: FlatRun = Field(default_factory=FlatRun)
     unforced: UnforcedRun = Field(default_factory=UnforcedRun)
     forced: ForcedRun = Field(default_factory=ForcedRun)
+    validity: ValidityLimits = Field(default_factory=ValidityLimits)
 
     @model_validator(mode="after")
     def _unique_views(self) -> CampaignPlan:

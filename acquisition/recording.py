@@ -29,7 +29,9 @@ from acquisition.forcing_setting import ForcingSetting
 from acquisition.mfc_log import MfcLog
 from acquisition.pressure_recorder import peak_amplitude_pa
 from acquisition.procedures import guard_hot_time
+from acquisition.run_validity import SIGNAL_DATASET
 from acquisition.session import Session
+from acquisition.validity import flame_signal_counts
 from ctc.config import RigConfig
 from ctc.errors import CtcError
 from ctc.runfile import RunWriter
@@ -153,9 +155,10 @@ def record_run(s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcL
     cols, rows = request.resolution
     s.step(f"{request.kind}: configure the camera")
     camera.configure(settings)
-    writer.create_frames(rows, cols, request.bit_depth)
+    _create_frames(writer, rows, cols, request.bit_depth)
     writer.set_attrs("camera", **camera_run_attrs(settings, rig), requested_frames=request.frames)
     _poll_mfcs(s, mfc_log)
+    writer.set_attrs("camera", recording_from_clock_s=s.clock.now())
     if synced:
         _record_synced(s, writer, request, camera, settings, mfc_log)
     else:
@@ -178,7 +181,7 @@ def record_flat_run(s: Session, writer: RunWriter, levels: list[RunRequest], mfc
     rig, lists = s.rig, camera.device_lists()
     first = levels[0]
     cols, rows = first.resolution
-    writer.create_frames(rows, cols, first.bit_depth)
+    _create_frames(writer, rows, cols, first.bit_depth)
     _poll_mfcs(s, mfc_log)
     per_frame: list[float] = []
     gates: list[float] = []
@@ -203,9 +206,17 @@ def record_flat_run(s: Session, writer: RunWriter, levels: list[RunRequest], mfc
     _check_frames(writer, replace(first, frames=total), synced=False)
 
 
+def _create_frames(writer: RunWriter, rows: int, cols: int, bit_depth: int) -> None:
+    """``/camera/frames`` and the per-frame signal the validity gate judges (``acquisition.validity``)."""
+    writer.create_frames(rows, cols, bit_depth)
+    writer.create_growing(SIGNAL_DATASET, (), np.float64, "counts", chunk_rows=4096,
+                          description="each frame's 99th-percentile level above its median (flame signal)")  # fmt: skip
+
+
 def _download_recorded(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, kind: str) -> None:
     s.step(f"{kind}: download frames")
     camera.wait_recorded(timeout_s=settings.duration_s + 10.0)
+    writer.set_attrs("camera", recorded_until_clock_s=s.clock.now())
     _download(s, writer, camera, settings, s.rig.camera.readout_chunk_frames)
 
 
@@ -236,6 +247,7 @@ def _record_synced(
         **timing.as_attrs(),
         sensor_names=list(chain.names),
         sensor_angles_deg=chain.azimuths_deg,
+        requested_samples=total,
         gain_correction=[x.gain_correction for x in chain.sensors],
         phase_correction_deg=[x.phase_correction_deg for x in chain.sensors],
     )
@@ -291,6 +303,7 @@ def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSet
             s.checkpoint()
             guard_hot_time(s)
             writer.append_frames(frames)
+            writer.append(SIGNAL_DATASET, flame_signal_counts(frames))
             bar.update(len(frames))
 
         camera.download(sink, chunk_frames=chunk)

@@ -11,8 +11,13 @@ For each view (:meth:`Acquisition.run_view`):
    saved setting or tuned hot first, outputs off after the run), with cool-down breaks whenever the next
    hot step would pass the hot-run limit; then the shutdown (fuel first, air on while cooling, air off).
 
-Runs already complete are skipped (resume); partial or aborted ones are recorded again from the
-start; a complete run is overwritten only with ``overwrite=True``. Any exception trips the emergency
+Runs already complete, and whose datasets pass their checksums, are skipped (resume); partial, aborted,
+invalid or corrupt ones are recorded again from the start (a corrupt, damaged or invalid file is first
+set aside, never deleted, before anything is touched); a complete run is overwritten only with
+``overwrite=True``. Before the sitting the campaign folder's disk must hold the view's remaining runs
+(``acquisition.disk``). Every run passes the validity gate (``acquisition.validity``) before it is
+complete; one that fails is closed ``invalid`` with its reasons, the operator is told at once and
+offered to record it again (once per sitting). Any exception trips the emergency
 stop (the current run file is closed as ``aborted``); a first Ctrl-C runs the safe stop instead (fuel
 off, air at purge) and closes the file as ``aborted``; a second one stops at once.
 """
@@ -25,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from acquisition.devices import RigDevices
+from acquisition.disk import check_free_space, needed_bytes
 from acquisition.estop import EmergencyStop
 from acquisition.flows import compute_setpoints
 from acquisition.forcing_setting import ForcingSetting, apply_setting, load_setting, save_setting
@@ -43,8 +49,10 @@ from acquisition.recording import (
     record_forcing,
     record_run,
 )
+from acquisition.run_validity import background_signal, judge_open_run
 from acquisition.session import Session
 from acquisition.tuning import TuningTarget
+from acquisition.validity import Verdict
 from ctc.clock import Clock
 from ctc.config import RigConfig
 from ctc.config.writer import dump_toml
@@ -68,6 +76,8 @@ HOT_STEP_MARGIN_S = 5.0
 """Flame time allowed per hot run beyond its recording (arming, download while the flame burns)."""
 TUNE_ALLOWANCE_S = 20.0
 """Flame time allowed for a hot re-tune."""
+MAX_RECORDINGS = 2
+"""Recordings of one run per sitting: an invalid run is offered once more."""
 
 
 @dataclass
@@ -77,6 +87,10 @@ class ViewResult:
     angle_deg: float
     runs: dict[str, str] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
+    invalid: dict[str, list[str]] = field(default_factory=dict)
+    """Runs found invalid in the sitting (the last recording's reasons)."""
+    set_aside: list[str] = field(default_factory=list)
+    """Corrupt, damaged or invalid files moved aside before they were recorded again."""
 
 
 class Acquisition:
@@ -116,14 +130,21 @@ class Acquisition:
 
     # -- planning -------------------------------------------------------------------------------
     def todo(self, view: View) -> list[str]:
-        """Run kinds of ``view`` still to record (all of them with ``overwrite``)."""
+        """Run kinds of ``view`` still to record (all of them with ``overwrite``); a complete run whose
+        checksums fail is corrupt and recorded again."""
         kinds = self.plan.runs_of(view)
         if self.overwrite:
             return kinds
-        return [k for k in kinds if self._state(view, k) != "complete"]
+        return [k for k in kinds if self._state(view, k, verify=True) != "complete"]
 
-    def _state(self, view: View, kind: str) -> str:
-        return self.layout.run_state(self.plan.run_view_angle_deg(view, kind), kind)
+    def _state(self, view: View, kind: str, *, verify: bool = False) -> str:
+        return self.layout.run_state(self.plan.run_view_angle_deg(view, kind), kind, verify=verify)
+
+    def check_disk(self, view: View, kinds: list[str]) -> None:
+        """Refuse, with the numbers, when the campaign folder cannot hold ``kinds`` of ``view``."""
+        requests = [r for k in kinds for r in (self._flat_requests() if k == "flat" else [self._request(k)])]
+        self.plan_dir.mkdir(parents=True, exist_ok=True)
+        check_free_space(self.plan_dir, needed_bytes(requests), f"view {view.angle_deg:+.1f}'s {len(kinds)} runs")
 
     def view(self, angle_deg: float) -> View:
         for view in self.plan.views:
@@ -178,19 +199,24 @@ class Acquisition:
         todo = self.todo(view)
         result.skipped = [k for k in kinds if k not in todo]
         for kind in result.skipped:
-            log.info("view %+.1f: %s is complete, skipped", view.angle_deg, kind)
+            log.info("view %+.1f: %s is complete (checksums verified), skipped", view.angle_deg, kind)
         if todo:
+            self.check_disk(view, todo)
+            for kind in todo:  # before anything is touched: bad files out of the way, never deleted
+                angle = self.plan.run_view_angle_deg(view, kind)
+                if self.layout.run_state(angle, kind, verify=True) != "complete":
+                    result.set_aside += [str(p) for p in self.layout.set_aside_damaged(angle, kind)]
             s = self.session = self.new_session()
             try:
                 with s.interrupt:
-                    self._sitting(s, view, todo)
+                    self._sitting(s, view, todo, result)
                 s.interrupt.check()  # a Ctrl-C during the last step: the view is done, the campaign stops
             finally:
                 s.monitor.close()
         result.runs = {k: self._state(view, k) for k in kinds}
         return result
 
-    def _sitting(self, s: Session, view: View, todo: list[str]) -> None:
+    def _sitting(self, s: Session, view: View, todo: list[str], result: ViewResult) -> None:
         angle = view.angle_deg
         try:
             s.step(f"view {angle:+.1f}: start")
@@ -200,7 +226,7 @@ class Acquisition:
             for kind in cold:
                 if kind in PROMPT_BEFORE:
                     self._need(s, PROMPT_BEFORE[kind])
-                self._record(s, view, kind)
+                self._record_checked(s, view, kind, result)
                 if kind in PROMPT_AFTER:
                     self._need(s, PROMPT_AFTER[kind])
                 if kind == last_calibration:
@@ -208,7 +234,7 @@ class Acquisition:
             hot = [k for k in HOT_KINDS if k in todo]
             if hot:
                 for kind in hot:
-                    self._record(s, view, kind)  # lights the flame first (ensure_hot_time)
+                    self._record_checked(s, view, kind, result)  # lights the flame first (ensure_hot_time)
                 shutdown(s)
         except (OperatorStop, IgnitionError, PromptAborted) as exc:
             safe_stop(s, f"{type(exc).__name__}: {exc}")
@@ -217,6 +243,25 @@ class Acquisition:
             if not s.estop.tripped:
                 s.estop(f"{type(exc).__name__}: {exc}")
             raise
+
+    def _record_checked(self, s: Session, view: View, kind: str, result: ViewResult) -> None:
+        """Record ``kind``; when the gate finds it invalid, tell the operator at once and offer to record
+        it again (up to :data:`MAX_RECORDINGS` in the sitting)."""
+        for attempt in range(1, MAX_RECORDINGS + 1):
+            verdict = self._record(s, view, kind)
+            if verdict.valid:
+                result.invalid.pop(kind, None)
+                return
+            result.invalid[kind] = list(verdict.reasons)
+            told = f"the {kind} run of view {view.angle_deg:+g} is INVALID: {'; '.join(verdict.reasons)}"
+            log.error("%s", told)
+            if attempt == MAX_RECORDINGS:
+                s.ask(f"{told}; it stays invalid (a resume records it again): go on", default=True)
+                return
+            if not s.ask(f"{told}; record it again", default=True):
+                return
+            if kind in PROMPT_BEFORE:
+                self._need(s, PROMPT_BEFORE[kind])
 
     def _need(self, s: Session, message: str) -> None:
         if not s.ask(message, default=True):
@@ -266,7 +311,26 @@ class Acquisition:
         }
         return dump_toml(data)
 
-    def _record(self, s: Session, view: View, kind: str) -> None:
+    @staticmethod
+    def _flame_samples(s: Session, t0_s: float, t1_s: float) -> list[tuple[float, bool]] | None:
+        """The flame monitor's record ``(clock time s, flame seen)`` over a run's exposures, for the
+        validity gate; None: no flame monitor record (the gate decides from the images).
+
+        The one place the flame monitor's log enters the gate: once ``InterlockMonitor.flame_log``
+        exists this returns ``s.monitor.flame_log(t0_s, t1_s)``.
+        """
+        return None
+
+    def _judge(self, s: Session, view: View, writer: RunWriter) -> Verdict:
+        with writer.locked() as f:
+            attrs = f["camera"].attrs
+            t0, t1 = float(attrs.get("recording_from_clock_s", 0.0)), float(attrs.get("recorded_until_clock_s", 0.0))
+        backgrounds = [self.layout.run_path(view.angle_deg, k) for k in ("dark", "background")
+                       if self.layout.run_state(view.angle_deg, k) == "complete"]  # fmt: skip
+        flame = self._flame_samples(s, t0, t1) if writer.kind in HOT_KINDS else None
+        return judge_open_run(writer, self.rig.daq.range_v, flame, background_signal(backgrounds), self.plan.validity)
+
+    def _record(self, s: Session, view: View, kind: str) -> Verdict:
         request = self._request(kind) if kind != "flat" else None
         if kind in HOT_KINDS:
             needed = request.frames / request.frame_rate_hz + DAQ_MARGIN_S + HOT_STEP_MARGIN_S
@@ -292,7 +356,11 @@ class Acquisition:
                     record_flat_run(s, writer, self._flat_requests(), s.mfc_log)
                 else:
                     record_run(s, writer, request, s.mfc_log)
+                s.step(f"{kind}: check the run")
+                verdict = self._judge(s, view, writer)
                 s.step(f"{kind}: close the run file")
+                if not verdict.valid:
+                    writer.invalid(list(verdict.reasons))
             except BaseException as exc:
                 if isinstance(exc, (OperatorStop, PromptAborted)):
                     safe_stop(s, f"{type(exc).__name__}: {exc}")
@@ -304,6 +372,7 @@ class Acquisition:
         if forcing is not None and s.devices.forcing is not None:
             s.step("forcing off")
             s.devices.forcing.outputs_off()
+        return verdict
 
     def _forcing(self, s: Session, view: View) -> tuple[ForcingSetting, str]:
         """The forcing of the forced run, applied: ``(setting, where it came from)``.

@@ -24,24 +24,30 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import Field, NonNegativeInt, PositiveFloat, PositiveInt
+
+from ctc.config.base import Section
 
 SIGNAL_STRIDE_PX = 4
 """Pixel sub-sampling of :func:`flame_signal_counts` (rows and columns)."""
 SIGNAL_PERCENTILE = 99.0
 
 
-@dataclass(frozen=True)
-class ValidityLimits:
-    """Thresholds of the validity gate."""
+class ValidityLimits(Section):
+    """Thresholds of the validity gate (the plan's ``[validity]`` table)."""
 
-    flame_margin_counts: float = 60.0
-    """A frame carries flame signal when its 99th-percentile level exceeds its median by this, counts."""
-    max_flameless_frames: int = 0
-    """Flameless frames a hot run may hold and stay complete."""
-    min_plate_dots: int = 50
-    """Dots a calibration run's mean image must show (the design plate has 221)."""
-    clip_fraction: float = 0.999
-    """A pressure sample at or beyond this fraction of the DAQ range counts as clipped."""
+    flame_margin_counts: PositiveFloat = Field(
+        200.0,
+        description="a frame carries flame signal when its signal exceeds the dark and background level "
+        "(the view's dark and background runs' signal, when recorded) by this, counts",
+    )
+    max_flameless_frames: NonNegativeInt = Field(0, description="flameless frames a complete hot run may hold")
+    min_plate_dots: PositiveInt = Field(
+        50, description="dots a calibration run's mean image must show (the design plate has 221)"
+    )
+    clip_fraction: float = Field(
+        0.999, gt=0.0, le=1.0, description="a pressure sample at this fraction of the DAQ range is clipped"
+    )
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,7 @@ def judge_hot_run(
     pressure_peak_v: float,
     range_v: float,
     flame_samples: Sequence[tuple[float, bool]] | None,
+    background_signal_counts: float = 0.0,
     limits: ValidityLimits | None = None,
 ) -> Verdict:
     """Judge a hot run from what it recorded.
@@ -95,21 +102,25 @@ def judge_hot_run(
     ``frame_signal_counts``: :func:`flame_signal_counts` of every frame held; ``frames_without_pulse``:
     frames the exposure pulses do not explain; ``pressure_samples``: rows of ``/daq/pressure_pa`` (None:
     missing); ``pressure_peak_v``: the largest absolute sensor volts recorded; ``flame_samples``: the
-    flame monitor's ``(time_s, flame seen)`` over the run, or None when there is no such record.
+    flame monitor's ``(time_s, flame seen)`` over the run, or None when there is no such record;
+    ``background_signal_counts``: the signal of the view's dark and background frames (0 without them).
     """
     limits = limits or ValidityLimits()
     reasons: list[str] = []
     if flame_samples is not None:
         reasons += _flame_monitor_reasons(flame_samples)
     signal = np.asarray(frame_signal_counts, dtype=float)
-    flameless = int(np.count_nonzero(~(signal > limits.flame_margin_counts)))
+    threshold = background_signal_counts + limits.flame_margin_counts
+    dark = ~(signal > threshold)
+    flameless = int(np.count_nonzero(dark))
     if signal.size != requested_frames:
         reasons.append(f"{signal.size} frames held, {requested_frames} requested")
     if flameless > limits.max_flameless_frames:
-        first = int(np.flatnonzero(~(signal > limits.flame_margin_counts))[0])
+        first = int(np.flatnonzero(dark)[0])
         reasons.append(
-            f"{flameless} of {signal.size} frames carry no flame signal (first: frame {first}; signal at most "
-            f"{limits.flame_margin_counts:g} counts above the dark and background level)"
+            f"{flameless} of {signal.size} frames carry no flame signal (first: frame {first}; at most "
+            f"{limits.flame_margin_counts:g} counts above the dark and background level of "
+            f"{background_signal_counts:g})"
         )
     if frames_without_pulse:
         reasons.append(f"{frames_without_pulse} frames are not explained by the exposure pulses")
