@@ -43,7 +43,8 @@ class ValidityLimits(Section):
     )
     max_flameless_frames: NonNegativeInt = Field(0, description="flameless frames a complete hot run may hold")
     min_plate_dots: PositiveInt = Field(
-        50, description="dots a calibration run's mean image must show (the design plate has 221)"
+        10, description="dots a calibration run's mean image must show (the design plate has 221 in a "
+        "640x400 view; an image without the plate shows none)",
     )
     clip_fraction: float = Field(
         0.999, gt=0.0, le=1.0, description="a pressure sample at this fraction of the DAQ range is clipped"

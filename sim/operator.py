@@ -8,6 +8,10 @@ which acts through the simulator link (``camera.set_view_angle``, ``rig.plate``,
 simulator has its views at the right angles, real plate images in its calibration runs, dark frames
 with the lens capped and flat fields of the flat-field source. Prompts it does not know are answered with
 their default. It fits the sequencer's ``Prompter`` protocol (``ask(message, *, default) -> bool``).
+
+Given ``answers`` (another prompter, e.g. the console's), it is the hands of a person rehearsing by hand:
+each prompt is asked there first, and when it is answered yes (done), the step is done on the simulated
+rig, so an interactive rehearsal records the same data as ``--yes``.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import logging
 import re
 
+from acquisition.prompts import Prompter
 from ctc.simlink import SimLinkClient
 
 log = logging.getLogger(__name__)
@@ -25,18 +30,28 @@ _MOVE = re.compile(r"^move the camera to (?P<angle>[-+]?\d+(?:\.\d+)?) deg")
 class SimulatedOperator:
     """Does each prompt's manual step on the simulated rig, then answers yes (the default)."""
 
-    def __init__(self, link: SimLinkClient) -> None:
+    def __init__(self, link: SimLinkClient, answers: Prompter | None = None) -> None:
         self.link = link
+        self.answers = answers
+        """Who answers the prompts (None: every prompt with its default, as ``--yes``)."""
         self.asked: list[str] = []
 
     @classmethod
-    def connect(cls, address: str) -> SimulatedOperator:
+    def connect(cls, address: str, answers: Prompter | None = None) -> SimulatedOperator:
         """An operator for the simulated rig whose simulator link is at ``host:port``."""
         host, _, port = address.rpartition(":")
-        return cls(SimLinkClient(host, int(port)))
+        return cls(SimLinkClient(host, int(port)), answers)
 
     def ask(self, message: str, *, default: bool = True) -> bool:
         self.asked.append(message)
+        answer = default if self.answers is None else self.answers.ask(message, default=default)
+        if answer:
+            self._do(message)
+        log.info("simulated operator: %r answered %s", message, "yes (done)" if answer else "no")
+        return answer
+
+    def _do(self, message: str) -> None:
+        """The manual step ``message`` asks for, on the simulated rig."""
         move = _MOVE.match(message)
         if move:
             self.link.call("camera.set_view_angle", {"angle_deg": float(move.group("angle"))})
@@ -54,8 +69,6 @@ class SimulatedOperator:
             self.link.call("rig.flat_field", {"on": True})
         elif message.startswith("switch off the flat-field source"):
             self.link.call("rig.flat_field", {"on": False})
-        log.info("simulated operator: %r done, answered %s", message, "yes" if default else "no")
-        return default
 
     def close(self) -> None:
         self.link.close()

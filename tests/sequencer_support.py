@@ -10,13 +10,14 @@ from typing import Any
 
 from acquisition.devices import RigDevices, logged_devices
 from acquisition.plan import CampaignPlan
-from acquisition.prompts import AutoPrompter
 from acquisition.sequencer import Acquisition
 from ctc.cli.rig_session import open_devices
 from ctc.clock import ScaledClock
 from ctc.config import RigConfig, default_sim_rig
 from ctc.config.loader import validate
 from ctc.config.writer import dump_toml
+from ctc.simlink import SimLinkClient
+from sim.operator import SimulatedOperator
 from sim.serve import SimServices, serving
 
 PLAN_TOML = """
@@ -79,9 +80,14 @@ class SimBench:
     def device(self, name: str):
         return self.services.devices[name]
 
+    def operator(self) -> SimulatedOperator:
+        """The simulated operator's hands on this rig (answering every prompt with its default)."""
+        return SimulatedOperator(SimLinkClient(*self.services.link.address))
+
     def acquisition(self, plan: CampaignPlan, folder: Path, **options: Any) -> Acquisition:
+        prompter = options.pop("prompter", None) or self.operator()
         return Acquisition(
-            plan, folder, self.rig, self.devices, self.clock, options.pop("prompter", AutoPrompter()),
+            plan, folder, self.rig, self.devices, self.clock, prompter,
             rig_toml=rig_toml(self.rig), progress=False, **options,
         )
 

@@ -222,13 +222,11 @@ def test_pressure_recorder_feeds_the_interlock_and_reads_the_driven_field(bench)
 
 
 def test_every_run_kind_with_its_prompts_in_order(bench, tmp_path):
-    from acquisition.prompts import AutoPrompter
-
     text = PLAN_TOML.format(views="{angle_deg = 20.0}").replace("images = 3", "images = 3\nrepeat = true")
     text += "[dark]\nenabled = true\nframes = 3\n[background]\nenabled = true\nframes = 3\n"
     (tmp_path / "campaign.toml").write_text(text, encoding="utf-8")
     plan = load_plan(tmp_path / "campaign.toml")
-    operator = AutoPrompter()
+    operator = bench.operator()
     result = bench.acquisition(plan, tmp_path, prompter=operator).run_view(plan.views[0])
     assert set(result.runs.values()) == {"complete"} and len(result.runs) == 6
     assert operator.asked == [

@@ -1,9 +1,10 @@
 """``ctc acquire --config campaign.toml --view-angle-deg -30``: record one view of a campaign.
 
 Also the shared machinery of ``ctc campaign run``: the rig is chosen by ``--rig``/``--sim`` or the
-plan's ``rig`` key; the plan is checked against the rig before any device is touched; ``--yes``
-hands the prompts to the simulated operator (``sim.operator``: it moves the simulated camera and
-plate as the prompts ask, and answers with the default) and is refused unless every device is simulated.
+plan's ``rig`` key; the plan is checked against the rig before any device is touched. On a simulated rig
+the simulated operator (``sim.operator``) is the hands: it moves the simulated camera and plate as a
+prompt asks once the prompt is answered (by you at the console, or with its default under ``--yes``,
+which is refused unless every device is simulated).
 """
 
 from __future__ import annotations
@@ -74,8 +75,8 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
         stack.enter_context(campaign_log(layout.log_path))
         live, devices = stack.enter_context(rig_devices(rig, clock))
         prompter: Prompter = ConsolePrompter()
-        if args.yes:  # the simulated operator's hands move the simulated camera and plate
-            operator = SimulatedOperator.connect(live.sim.link)
+        if rig.is_simulated:  # the simulated operator's hands do what the prompts ask (answered by --yes or you)
+            operator = SimulatedOperator.connect(live.sim.link, None if args.yes else prompter)
             stack.callback(operator.close)
             prompter = operator
         acquisition = Acquisition(
