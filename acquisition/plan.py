@@ -12,12 +12,14 @@ The campaign directory is the folder holding the plan (``CAMPAIGN/campaign.toml`
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 from typing import Literal
 
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
 from acquisition.flows import compute_setpoints
+from acquisition.forcing_setting import load_setting
 from acquisition.validity import ValidityLimits
 from ctc.config import RigConfig
 from ctc.config.base import Section
@@ -203,9 +205,51 @@ def load_plan(path: str | Path) -> CampaignPlan:
     return validate(CampaignPlan, parse_toml(read_text(path, "campaign file"), source), source)
 
 
-def check_plan_against_rig(plan: CampaignPlan, rig: RigConfig, source: str = "campaign") -> None:
-    """Refuse a plan the rig cannot record, naming the key; touches no device."""
-    problems: list[str] = []
+def _plate_problems(plate: PlateSpec) -> list[str]:
+    """The calibration plate's geometry: distinct dots, the back grid inside the front one."""
+    problems = []
+    if plate.dot_diameter_mm >= plate.spacing_mm:
+        problems.append(f"calibration.plate.dot_diameter_mm = {plate.dot_diameter_mm:g}: the dots would touch "
+                        f"(spacing_mm = {plate.spacing_mm:g})")  # fmt: skip
+    if plate.back_rows > plate.front_rows or plate.back_cols > plate.front_cols:
+        problems.append(f"calibration.plate: the back grid {plate.back_rows}x{plate.back_cols} is larger than the "
+                        f"front grid {plate.front_rows}x{plate.front_cols}")  # fmt: skip
+    if plate.plane_offset_mm >= plate.spacing_mm:
+        problems.append(f"calibration.plate.plane_offset_mm = {plate.plane_offset_mm:g}: not less than the dot "
+                        f"spacing {plate.spacing_mm:g} mm (the planes would not be told apart)")  # fmt: skip
+    return problems
+
+
+def _file_problems(plan: CampaignPlan, plan_dir: Path) -> list[str]:
+    """The files the plan needs: its forcing setting readable and valid, the campaign folder writable."""
+    problems = []
+    if plan.forced.enabled and plan.forced.setting is not None:
+        path = Path(plan.forced.setting)
+        path = path if path.is_absolute() else plan_dir / path
+        try:
+            load_setting(path)
+        except ConfigError as exc:
+            problems.append(f"forced.setting = {plan.forced.setting!r}: {str(exc).splitlines()[0]}")
+    try:
+        plan_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=plan_dir):
+            pass
+    except OSError as exc:
+        problems.append(f"campaign folder {str(plan_dir)!r} is not writable: {exc.strerror or exc}")
+    return problems
+
+
+def check_plan_against_rig(
+    plan: CampaignPlan, rig: RigConfig, source: str = "campaign", plan_dir: Path | None = None
+) -> None:
+    """Refuse a plan the rig cannot record, one line per problem naming the key; touches no device.
+
+    With ``plan_dir`` (the campaign folder) the files are checked too: the forcing setting and that the
+    folder is writable.
+    """
+    problems: list[str] = _plate_problems(plan.calibration.plate)
+    if plan_dir is not None:
+        problems += _file_problems(plan, Path(plan_dir))
     hinge = rig.camera.hinge
     caps = rig.camera.capabilities
     for i, view in enumerate(plan.views):

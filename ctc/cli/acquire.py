@@ -64,7 +64,7 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
     """Plan checked, rig opened, campaign log on: an :class:`Acquisition` ready to record."""
     plan = load_plan(args.config)
     rig, rig_toml = choose_rig(args, plan)
-    check_plan_against_rig(plan, rig, str(args.config))
+    check_plan_against_rig(plan, rig, str(args.config), args.config.parent)
     if args.yes and not rig.is_simulated:
         raise SafetyError(
             "--yes is refused on a real rig (it has no [sim] table): a hot rig is watched at all times"
@@ -97,5 +97,6 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
 def run_acquire(args: argparse.Namespace) -> int:
     with acquisition_for(args) as acquisition:
         result = acquisition.run_view(acquisition.view(args.view_angle_deg))
-    print_json({"view_angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped})
+    print_json({"view_angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped,
+                "invalid": result.invalid, "set_aside": result.set_aside})  # fmt: skip
     return 0
