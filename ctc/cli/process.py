@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ctc.cli.common import print_json
@@ -64,10 +65,15 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--tls-ca, --tls-cert and --tls-key go together")
     tls = TlsFiles(args.tls_ca, args.tls_cert, args.tls_key) if all(tls_given) else None
     out = args.out or args.campaign / "processed"
+
+    def disk(needed: int, free: int) -> None:
+        print(f"ctc process: needs about {needed / 1e6:.0f} MB of disk in {out} (results and cache); "
+              f"{free / 1e6:.0f} MB free", file=sys.stderr)  # fmt: skip
+
     if args.serial:
-        result = process_campaign(args.campaign, out, config)
+        result = process_campaign(args.campaign, out, config, on_disk_estimate=disk)
     else:
         with dask_client(args.scheduler, tls, args.workers) as client:
-            result = process_campaign(args.campaign, out, config, client=client)
+            result = process_campaign(args.campaign, out, config, client=client, on_disk_estimate=disk)
     print_json(result.summary())
     return 0

@@ -130,6 +130,11 @@ class ViewsSection(Section):
     )
     exclude_deg: list[float] = Field(default_factory=list)
     min_views: int = Field(2, ge=1, le=100)
+    min_arc_deg: float = Field(
+        60.0, ge=0.0, le=360.0,
+        description="the usable views must span at least this arc (largest minus smallest angle); the "
+        "thesis's phantom study: Q falls from 0.96 at 120 deg to 0.91 at 100 deg",
+    )
 
 
 class OutputSection(Section):

@@ -1,12 +1,16 @@
 """Which views of a campaign can be processed: each needs a complete forced run and calibration run(s).
 
-A view that lacks either is not an error of the whole campaign: it is reported as a skip with its
-reason (the pipeline goes on with the others); a campaign with fewer usable views than
-``views.min_views`` is an error.
+A run is used only when it is complete, its datasets pass the checksums written when it was closed
+(:mod:`ctc.checksums`; a failing one is ``corrupt``) and, for the forced run, its frames carry flame
+signal (the validity gate's ``/validity`` record, when the run has one). A view that lacks a usable run
+is not an error of the whole campaign: it is reported as a skip with its reason (the pipeline goes on
+with the others); a campaign with fewer usable views than ``views.min_views``, or whose usable views
+span less than ``views.min_arc_deg``, is an error.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -14,7 +18,9 @@ from pathlib import Path
 
 import h5py
 
+from ctc.checksums import verify_checksums
 from ctc.layout import CampaignLayout, view_dir_name
+from ctc.runfile import inspect_run, partial_path
 from reconstruction.pipeline.config import ViewsSection
 from reconstruction.pipeline.errors import PipelineError, ViewSkipped
 
@@ -69,21 +75,45 @@ def discover_views(root: str | Path, views: ViewsSection, camera_file_deg: Seque
         if any(abs(angle - a) < 0.05 for a in views.exclude_deg):
             skips.append(Skip(angle, "excluded by views.exclude_deg"))
             continue
-        state = layout.run_state(angle, "forced")
-        if state != "complete":
-            skips.append(Skip(angle, f"forced run is {state}"))
+        problem = run_problem(layout, angle, "forced") or flameless(layout.run_path(angle, "forced"))
+        if problem:
+            skips.append(Skip(angle, problem))
             continue
-        calibrations = tuple(
-            layout.run_path(angle, kind) for kind in CALIBRATION_KINDS if layout.run_state(angle, kind) == "complete"
-        )
+        problems = {kind: run_problem(layout, angle, kind) for kind in CALIBRATION_KINDS}
+        calibrations = tuple(layout.run_path(angle, kind) for kind, p in problems.items() if not p)
         if not calibrations and not any(abs(angle - a) < 0.05 for a in camera_file_deg):
-            states = {kind: layout.run_state(angle, kind) for kind in CALIBRATION_KINDS}
-            skips.append(Skip(angle, f"no calibration images (calibration runs: {states})"))
+            skips.append(Skip(angle, f"no calibration images ({'; '.join(problems.values())})"))
             continue
         usable.append(ViewInputs(angle, layout.run_path(angle, "forced"), calibrations))
     for skip in skips:
         log.warning("view %+.1f deg skipped: %s", skip.angle_deg, skip.reason)
     return usable, skips
+
+
+def run_problem(layout: CampaignLayout, angle_deg: float, kind: str) -> str:
+    """Why the run ``kind`` of a view cannot be used ("" when it can): not complete (an invalid run's
+    reasons), or its checksums fail (corrupt)."""
+    state = layout.run_state(angle_deg, kind)
+    path = layout.run_path(angle_deg, kind)
+    if state == "invalid":
+        reasons = json.loads(str(inspect_run(partial_path(path)).attrs.get("invalid_reasons", "[]")))
+        return f"{kind} run is invalid: {'; '.join(reasons)}"
+    if state != "complete":
+        return f"{kind} run is {state}"
+    corrupt = verify_checksums(path)
+    if corrupt:
+        return f"{kind} run is corrupt: {'; '.join(corrupt)}"
+    return ""
+
+
+def flameless(path: Path) -> str:
+    """"" unless the run's validity record counts flameless frames (then: how many)."""
+    with h5py.File(path, "r") as f:
+        if "validity" not in f:
+            return ""
+        count = int(f["validity"].attrs.get("flameless_frames", -1))
+        frames = int(f["camera/frames"].shape[0]) if "camera/frames" in f else 0
+    return f"forced run is flameless: {count} of {frames} frames carry no flame signal" if count > 0 else ""
 
 
 def check_units(f: h5py.File, names: tuple[str, ...], source: str) -> None:

@@ -11,6 +11,7 @@ Finished pieces are cached in ``OUT/cache`` and reused when the run is repeated.
 from __future__ import annotations
 
 import logging
+import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import partial
@@ -24,6 +25,7 @@ from ctc.layout import view_dir_name
 from reconstruction.pipeline import figures
 from reconstruction.pipeline.calibration_step import calibrate_views
 from reconstruction.pipeline.config import ProcessConfig
+from reconstruction.pipeline.disk import needed_bytes
 from reconstruction.pipeline.errors import PipelineError
 from reconstruction.pipeline.inputs import Skip, discover_views
 from reconstruction.pipeline.results import write_results
@@ -84,9 +86,13 @@ def _run_tasks(client: Any, fn: Callable, calls: Sequence[tuple]) -> list[Any]:
 
 
 def process_campaign(
-    campaign_dir: str | Path, out_dir: str | Path, config: ProcessConfig | None = None, client: Any = None
+    campaign_dir: str | Path, out_dir: str | Path, config: ProcessConfig | None = None, client: Any = None,
+    on_disk_estimate: Callable[[int, int], None] | None = None,
 ) -> ProcessResult:
-    """Process the forced campaign at ``campaign_dir`` into ``out_dir`` (results.h5, figures, cache)."""
+    """Process the forced campaign at ``campaign_dir`` into ``out_dir`` (results.h5, figures, cache).
+
+    ``on_disk_estimate(needed_bytes, free_bytes)`` is told the disk the processing will need before it
+    starts (``reconstruction.pipeline.disk``)."""
     config = config or ProcessConfig()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -94,6 +100,8 @@ def process_campaign(
     toml = config.to_toml()
     views, skipped = discover_views(campaign_dir, config.views,
                                     [f.view_angle_deg for f in config.calibration.camera_files])
+    if on_disk_estimate is not None:
+        on_disk_estimate(needed_bytes([v.forced_path for v in views], config), shutil.disk_usage(out).free)
     cameras, dropped = calibrate_views(views, config.calibration)
     skipped += dropped
     by_angle = {c.angle_deg: c for c in cameras}
@@ -113,6 +121,13 @@ def process_campaign(
         reasons = "; ".join(f"{s.angle_deg:+.1f} deg: {s.reason}" for s in skipped) or "no views found"
         raise PipelineError(
             f"{len(averages)} usable views, views.min_views = {config.views.min_views}: {reasons}"
+        )
+    arc = float(max(a.angle_deg for a in averages) - min(a.angle_deg for a in averages))
+    if arc < config.views.min_arc_deg:
+        reasons = "; ".join(f"{s.angle_deg:+.1f} deg: {s.reason}" for s in skipped) or "no view skipped"
+        raise PipelineError(
+            f"usable views {[a.angle_deg for a in averages]} span {arc:g} deg, views.min_arc_deg = "
+            f"{config.views.min_arc_deg:g}: {reasons}"
         )
     for s in skipped:
         log.warning("view %+.1f deg not used: %s", s.angle_deg, s.reason)
@@ -176,7 +191,6 @@ def process_campaign(
     if config.output.figures:
         ref = averages[len(averages) // 2]
         figs = _figures(out, grid, mean, bins, labels, reconstructed, centres, left, right, ref)
-    arc = float(max(a.angle_deg for a in averages) - min(a.angle_deg for a in averages))
     log.info("processed %d views over %.0f deg: %s", len(averages), arc, results_path)
     return ProcessResult(results_path, figs, [a.angle_deg for a in averages], skipped, arc,
                          np.stack([a.counts for a in averages]), computed, reused)  # fmt: skip
