@@ -66,6 +66,19 @@ class ProcessResult:
         }
 
 
+def check_usable_views(angles_deg: list[float], skipped: list[Skip], config: ProcessConfig) -> float:
+    """Refuse fewer usable views than ``views.min_views`` or an arc below ``views.min_arc_deg``, naming
+    every view left out and why; returns the arc (deg)."""
+    reasons = "; ".join(f"{s.angle_deg:+.1f} deg: {s.reason}" for s in skipped) or "no view skipped"
+    if len(angles_deg) < config.views.min_views:
+        raise PipelineError(f"{len(angles_deg)} usable views, views.min_views = {config.views.min_views}: {reasons}")
+    arc = float(max(angles_deg) - min(angles_deg))
+    if arc < config.views.min_arc_deg:
+        raise PipelineError(f"usable views {sorted(angles_deg)} span {arc:g} deg, views.min_arc_deg = "
+                            f"{config.views.min_arc_deg:g}: {reasons}")  # fmt: skip
+    return arc
+
+
 def _run_tasks(client: Any, fn: Callable, calls: Sequence[tuple]) -> list[Any]:
     """``fn(*args)`` for every call, on ``client`` or serially; a CtcError is returned, not raised."""
     results: list[Any] = []
@@ -104,6 +117,7 @@ def process_campaign(
         on_disk_estimate(needed_bytes([v.forced_path for v in views], config), shutil.disk_usage(out).free)
     cameras, dropped = calibrate_views(views, config.calibration)
     skipped += dropped
+    check_usable_views([c.angle_deg for c in cameras], skipped, config)  # before the frames are read
     by_angle = {c.angle_deg: c for c in cameras}
     todo = [v for v in views if v.angle_deg in by_angle]
     results = _run_tasks(client, average_view,
@@ -117,18 +131,7 @@ def process_campaign(
                                 f"calibration images {by_angle[view.angle_deg].image_shape}"))  # fmt: skip
         else:
             averages.append(result)
-    if len(averages) < config.views.min_views:
-        reasons = "; ".join(f"{s.angle_deg:+.1f} deg: {s.reason}" for s in skipped) or "no views found"
-        raise PipelineError(
-            f"{len(averages)} usable views, views.min_views = {config.views.min_views}: {reasons}"
-        )
-    arc = float(max(a.angle_deg for a in averages) - min(a.angle_deg for a in averages))
-    if arc < config.views.min_arc_deg:
-        reasons = "; ".join(f"{s.angle_deg:+.1f} deg: {s.reason}" for s in skipped) or "no view skipped"
-        raise PipelineError(
-            f"usable views {[a.angle_deg for a in averages]} span {arc:g} deg, views.min_arc_deg = "
-            f"{config.views.min_arc_deg:g}: {reasons}"
-        )
+    arc = check_usable_views([a.angle_deg for a in averages], skipped, config)
     for s in skipped:
         log.warning("view %+.1f deg not used: %s", s.angle_deg, s.reason)
     # each view's camera matched to its corrected (cropped) images
