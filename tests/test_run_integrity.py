@@ -19,7 +19,7 @@ from acquisition.sequencer import Acquisition
 from ctc.checksums import verify_checksums
 from ctc.cli.main import main
 from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter, partial_path
+from ctc.runfile import RunWriter
 from reconstruction.pipeline.config import ProcessConfig, ViewsSection
 from reconstruction.pipeline.errors import PipelineError
 from reconstruction.pipeline.inputs import Skip, discover_views
