@@ -13,6 +13,8 @@ The schema is described in ``docs/run-file.md``. The rules that keep data safe:
 - A run whose data fails the validity checks is closed as ``invalid`` (:meth:`RunWriter.invalid`): its
   reasons in ``invalid_reasons``, kept at the ``.partial`` name.
 - At close (complete or invalid) every dataset's checksum is stored (:mod:`ctc.checksums`).
+- Every write first checks the disk (:mod:`ctc.disk_room`): when it would leave less than a reserve, it
+  raises ``DiskFullError`` before HDF5 fails, so the run can still be closed ``aborted``.
 - The reader reports a file that is not complete (by name, by attribute or because HDF5 cannot open
   it) as such, and retries an SWMR-written file with ``swmr=True``.
 """
@@ -36,6 +38,7 @@ import numpy as np
 
 import ctc
 from ctc.checksums import write_checksums
+from ctc.disk_room import ensure_room
 from ctc.errors import RunFileError
 
 log = logging.getLogger(__name__)
@@ -186,6 +189,7 @@ class RunWriter:
     @_locked
     def write_dataset(self, name: str, data: Any, units: str, **attrs: Any) -> h5py.Dataset:
         """Write a whole dataset at ``name`` (e.g. ``"daq/pressure_pa"``) with its ``units``."""
+        ensure_room(self.partial, _nbytes(data))
         dset = self.file.create_dataset(name, data=data)
         dset.attrs["units"] = units
         for key, value in attrs.items():
@@ -229,6 +233,7 @@ class RunWriter:
         rows = np.asarray(rows, dtype=dset.dtype)
         if rows.shape[1:] != dset.shape[1:]:
             raise RunFileError(f"{name}: rows shaped {rows.shape[1:]} do not match {dset.shape[1:]}")
+        ensure_room(self.partial, rows.nbytes)
         start = dset.shape[0]
         dset.resize(start + rows.shape[0], axis=0)
         dset[start:] = rows
@@ -319,6 +324,14 @@ class RunWriter:
         file.close()
         self._file = None
         self._closed_as = f" (closed as {status}{': ' + reason if reason else ''})"
+
+
+def _nbytes(data: Any) -> int:
+    """Bytes ``data`` takes as an array (an estimate for text)."""
+    try:
+        return int(np.asarray(data).nbytes)
+    except (TypeError, ValueError):
+        return len(str(data))
 
 
 def set_aside(path: str | Path, why: str) -> Path:

@@ -1,10 +1,15 @@
 """Data integrity: checksums written at close and verified by ``campaign status --verify``, by a resume and
 by ``ctc process``; damaged and corrupt files set aside (never deleted) before a run is recorded again;
-the plan's files checked before any device; the disk pre-flight; ``ctc process`` refusing garbage."""
+the plan's files checked before any device; the disk pre-flight and a disk filling mid-run; ``ctc
+process`` refusing garbage."""
 
 from __future__ import annotations
 
 import json
+import resource
+import signal
+import subprocess
+import sys
 
 import h5py
 import numpy as np
@@ -19,7 +24,7 @@ from acquisition.sequencer import Acquisition
 from ctc.checksums import verify_checksums
 from ctc.cli.main import main
 from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter
+from ctc.runfile import RunWriter, inspect_run, partial_path
 from reconstruction.pipeline.config import ProcessConfig, ViewsSection
 from reconstruction.pipeline.errors import PipelineError
 from reconstruction.pipeline.inputs import Skip, discover_views
@@ -168,3 +173,38 @@ def test_process_refuses_too_few_views_or_too_narrow_an_arc_naming_them():
         check_usable_views([-30.0, -10.0], skipped, config)
     with pytest.raises(PipelineError, match=r"1 usable views, views.min_views = 2: \+0.0 deg: forced run is corrupt"):
         check_usable_views([30.0], skipped, config)
+
+
+FULL_PLAN = """name = "full"
+views = [{angle_deg = 0.0, runs = ["unforced"]}]
+[camera]
+resolution = [256, 256]
+[unforced]
+frames = 200
+frame_rate_hz = 100
+"""
+
+
+def _file_size_limit(limit_bytes: int):
+    def apply() -> None:  # in the child: writes past the limit fail with EFBIG, as on a full disk
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return apply
+
+
+def test_running_out_of_disk_mid_run_aborts_it_after_the_fuel_first_stop(tmp_path):
+    """26 MB of frames for at most 8 MB per file: the download stops before HDF5 fails (no traceback
+    spam, no SIGSEGV), the emergency stop cuts the fuel first, the run is closed aborted with the reason."""
+    plan = tmp_path / "campaign.toml"
+    plan.write_text(FULL_PLAN, encoding="utf-8")
+    cmd = [sys.executable, "-m", "ctc", "acquire", "--config", str(plan), "--sim", "--yes", "--view-angle-deg", "0",
+           "--no-progress"]  # fmt: skip
+    done = subprocess.run(cmd, preexec_fn=_file_size_limit(8_000_000), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert done.stderr.strip().splitlines()[-1].startswith("ctc: error: disk full: ")
+    assert "Traceback" not in done.stderr
+    info = inspect_run(partial_path(CampaignLayout(tmp_path).run_path(0.0, "unforced")))
+    assert info.status == "aborted" and "DiskFullError: disk full" in info.attrs["abort_reason"]
+    log = (tmp_path / "campaign.log").read_text()
+    assert log.index("emergency stop: fuel solenoid closed") < log.index("at purge")
