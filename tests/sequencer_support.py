@@ -85,11 +85,25 @@ class SimBench:
         return SimulatedOperator(SimLinkClient(*self.services.link.address))
 
     def acquisition(self, plan: CampaignPlan, folder: Path, **options: Any) -> Acquisition:
-        prompter = options.pop("prompter", None) or self.operator()
+        prompter = options.pop("prompter", None) or _OnFirstPrompt(self)
         return Acquisition(
             plan, folder, self.rig, self.devices, self.clock, prompter,
             rig_toml=rig_toml(self.rig), progress=False, **options,
         )
+
+
+class _OnFirstPrompt:
+    """The bench's simulated operator, connected at the first prompt (an acquisition made only to plan,
+    e.g. for ``todo``, may outlive the bench)."""
+
+    def __init__(self, bench: SimBench) -> None:
+        self.bench = bench
+        self.operator: SimulatedOperator | None = None
+
+    def ask(self, message: str, *, default: bool = True) -> bool:
+        if self.operator is None:
+            self.operator = self.bench.operator()
+        return self.operator.ask(message, default=default)
 
 
 @contextmanager
