@@ -16,6 +16,7 @@ from ctc.layout import CampaignLayout, view_dir_name
 from ctc.runfile import open_run
 from reconstruction.averaging import frames_checksum
 from reconstruction.pipeline import PipelineError, config_from_toml, dask_client, process_campaign
+from reconstruction.pipeline.disk import needed_bytes
 from reconstruction.pipeline.view_average import average_view
 from reconstruction.pipeline.volumes import grid_of
 from reconstruction.quality import quality
@@ -241,3 +242,25 @@ def test_two_camera_files_for_one_view_are_refused():
     with pytest.raises(CtcError, match="view_angle_deg = 30 has more than one camera file"):
         config_from_toml('[[calibration.camera_files]]\nview_angle_deg = 30\nfile = "a.json"\n'
                          '[[calibration.camera_files]]\nview_angle_deg = 30.0\nfile = "b.json"\n')
+
+
+def test_the_disk_estimate_covers_the_output_and_the_cache_holds_no_copy_of_the_frames(campaign, processed):
+    out, result = processed
+    layout = CampaignLayout(campaign)
+    forced = [layout.run_path(a, "forced") for a in result.views_used_deg]
+    written = sum(p.stat().st_size for p in out.rglob("*.h5"))
+    estimate = needed_bytes(forced, _config())
+    assert written <= estimate < 3 * written
+    with h5py.File(forced[0], "r") as f:
+        frames = f["camera/frames"].size
+    sizes: dict[str, int] = {}
+
+    def note(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            sizes[name] = obj.size
+
+    for piece in (out / "cache").glob("*.h5"):
+        sizes.clear()
+        with h5py.File(piece, "r") as f:
+            f.visititems(note)
+        assert max(sizes.values(), default=0) < frames, piece.name
