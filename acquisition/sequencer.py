@@ -255,8 +255,8 @@ class Acquisition:
             result.invalid[kind] = list(verdict.reasons)
             told = f"the {kind} run of view {view.angle_deg:+g} is INVALID: {'; '.join(verdict.reasons)}"
             log.error("%s", told)
-            if attempt == MAX_RECORDINGS:
-                s.ask(f"{told}; it stays invalid (a resume records it again): go on", default=True)
+            if attempt == MAX_RECORDINGS:  # no: the sitting stops safely here
+                self._need(s, f"{told}; it stays invalid (a resume records it again): go on")
                 return
             if not s.ask(f"{told}; record it again", default=True):
                 return

@@ -4,15 +4,15 @@ Pure functions over what a run recorded (no files, no devices), so each rule is 
 
 - a hot run (unforced, forced): the flame was present throughout (the flame monitor's samples, when
   there is a flame monitor record; ``None``: decided from the images alone); every frame carries flame
-  signal (:func:`flame_signal_counts` above :attr:`ValidityLimits.flame_margin_counts`), the count of
-  flameless frames is recorded; the requested frames are present and every dropped frame is explained by
+  signal (:func:`flame_signal_counts` above the view's dark and background frames' own signal by
+  :attr:`ValidityLimits.flame_margin_counts`), the count of flameless frames is recorded; the requested frames are present and every dropped frame is explained by
   the exposure pulses; the pressures are present, unclipped and of the expected sample count;
 - a calibration run: the plate is seen (at least :attr:`ValidityLimits.min_plate_dots` dots detected in
   its mean image).
 
 The flame signal of a frame is its bright-pixel level above its dark-and-background level: the 99th
-percentile of the frame's pixels minus their median (the flame covers a small part of the frame, so the
-median is the dark offset plus the background glow; the 99th percentile is the flame's counts when a
+percentile of the frame's pixels minus their median (the flame covers less than half of the frame, so
+the median is the dark offset plus the background glow; the 99th percentile is the flame's counts when a
 flame is imaged and read noise, when none is). Pixels are sampled on a regular sub-grid (every
 :data:`SIGNAL_STRIDE_PX`-th row and column), which keeps the statistic cheap enough to take on every
 downloaded chunk.

@@ -33,8 +33,9 @@ def steps(bench, tmp_path_factory):
     """The steps of a clean view, in order."""
     folder = tmp_path_factory.mktemp("clean")
     seen: list[str] = []
-    run(bench, folder, seen.append)
-    assert CampaignLayout(folder).run_state(-30.0, "forced") == "complete"
+    result = run(bench, folder, seen.append)
+    assert CampaignLayout(folder).run_state(-30.0, "forced") == "complete", (
+        result.invalid, f"relay dropouts: {bench.model.relay.dropouts}")
     return seen
 
 
