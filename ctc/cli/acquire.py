@@ -99,4 +99,4 @@ def run_acquire(args: argparse.Namespace) -> int:
         result = acquisition.run_view(acquisition.view(args.view_angle_deg))
     print_json({"view_angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped,
                 "invalid": result.invalid, "set_aside": result.set_aside})  # fmt: skip
-    return 0
+    return 1 if result.invalid else 0  # 1: a run was left invalid (a check failed)

@@ -63,4 +63,4 @@ def run_campaign(args: argparse.Namespace) -> int:
             views.append({"angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped,
                           "invalid": result.invalid, "set_aside": result.set_aside})  # fmt: skip
     print_json({"campaign": acquisition.plan.name, "views": views})
-    return 0
+    return 1 if any(v["invalid"] for v in views) else 0  # 1: a run was left invalid (a check failed)
