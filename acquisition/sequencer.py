@@ -39,7 +39,7 @@ from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt, OperatorStop
 from acquisition.mfc_log import MfcLog
 from acquisition.plan import CampaignPlan, View
-from acquisition.procedures import IgnitionError, ensure_hot_time, safe_stop, shutdown
+from acquisition.procedures import IgnitionError, ensure_hot_time, extinguish, safe_stop, shutdown
 from acquisition.prompts import PromptAborted, Prompter
 from acquisition.recording import (
     DAQ_MARGIN_S,
@@ -255,6 +255,8 @@ class Acquisition:
             result.invalid[kind] = list(verdict.reasons)
             told = f"the {kind} run of view {view.angle_deg:+g} is INVALID: {'; '.join(verdict.reasons)}"
             log.error("%s", told)
+            if verdict.flameless_frames and s.monitor.flame_lit:
+                extinguish(s)  # the flame went out while the fuel flowed: fuel off now; lit again to record
             if attempt == MAX_RECORDINGS:  # no: the sitting stops safely here
                 self._need(s, f"{told}; it stays invalid (a resume records it again): go on")
                 return

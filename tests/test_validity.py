@@ -127,13 +127,14 @@ def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp
             if len(records) == 1:
                 with model.lock:
                     model.combustion.lit = False  # blown out, fuel still flowing
-        if step == "unforced: configure the camera" and records:
-            model.ignite()  # the operator lights it again before the second recording
 
     operator = bench.operator()
     acquisition = bench.acquisition(plan, tmp_path, prompter=operator, on_step=hook)
     result = acquisition.run_view(plan.views[0])
     assert len(records) == 2 and result.runs == {"unforced": "complete"} and result.invalid == {}
+    steps = acquisition.session.steps
+    between = steps[steps.index("unforced: close the run file") : len(steps) - steps[::-1].index("unforced: record")]
+    assert between.index("extinguish") < between.index("fuel on") < between.index("ignite")  # fuel off, then lit again
     told = [m for m in operator.asked if "INVALID" in m]
     assert len(told) == 1 and "unforced run of view +0 is INVALID" in told[0] and told[0].endswith("record it again")
     kept = list((tmp_path / "view_+000.0").glob("unforced.invalid-*.h5"))
