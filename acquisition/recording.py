@@ -28,7 +28,7 @@ from tqdm import tqdm
 from acquisition.forcing_setting import ForcingSetting
 from acquisition.mfc_log import MfcLog
 from acquisition.pressure_recorder import peak_amplitude_pa
-from acquisition.procedures import guard_hot_time
+from acquisition.procedures import extinguish, guard_hot_time
 from acquisition.run_validity import SIGNAL_DATASET
 from acquisition.session import Session
 from acquisition.validity import flame_signal_counts
@@ -142,8 +142,14 @@ def _poll_mfcs(s: Session, mfc_log: MfcLog) -> None:
     mfc_log.add(s.clock.now(), readings)
 
 
-def record_run(s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcLog) -> None:
-    """Record ``request`` into ``writer`` (an open run file); the caller completes or aborts it."""
+def record_run(
+    s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcLog, *, flame_out_to_download: bool = False
+) -> None:
+    """Record ``request`` into ``writer`` (an open run file); the caller completes or aborts it.
+
+    ``flame_out_to_download``: put the flame out once the frames are exposed, before they download (the
+    last hot run of a sitting: the frames are safe in camera memory, and a long download then cannot run
+    into the hot-run limit)."""
     camera = s.devices.camera
     if camera is None:
         raise RecordingError(f"{request.kind}: the rig has no camera")
@@ -165,7 +171,7 @@ def record_run(s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcL
         s.step(f"{request.kind}: record")
         camera.arm()
         camera.trigger()
-    _download_recorded(s, writer, camera, settings, request.kind)
+    _download_recorded(s, writer, camera, settings, request.kind, flame_out=flame_out_to_download)
     _poll_mfcs(s, mfc_log)
     mfc_log.drain_into(writer)
     _check_frames(writer, request, synced)
@@ -213,10 +219,13 @@ def _create_frames(writer: RunWriter, rows: int, cols: int, bit_depth: int) -> N
                           description="each frame's 99th-percentile level above its median (flame signal)")  # fmt: skip
 
 
-def _download_recorded(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, kind: str) -> None:
+def _download_recorded(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, kind: str,
+                       flame_out: bool = False) -> None:  # fmt: skip
     s.step(f"{kind}: download frames")
     camera.wait_recorded(timeout_s=settings.duration_s + 10.0)
     writer.set_attrs("camera", recorded_until_clock_s=s.clock.now())
+    if flame_out and s.monitor.flame_lit:
+        extinguish(s)
     _download(s, writer, camera, settings, s.rig.camera.readout_chunk_frames)
 
 

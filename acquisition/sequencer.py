@@ -226,7 +226,7 @@ class Acquisition:
             for kind in cold:
                 if kind in PROMPT_BEFORE:
                     self._need(s, PROMPT_BEFORE[kind])
-                self._record_checked(s, view, kind, result)
+                self._record_checked(s, view, kind, result, False)
                 if kind in PROMPT_AFTER:
                     self._need(s, PROMPT_AFTER[kind])
                 if kind == last_calibration:
@@ -234,7 +234,8 @@ class Acquisition:
             hot = [k for k in HOT_KINDS if k in todo]
             if hot:
                 for kind in hot:
-                    self._record_checked(s, view, kind, result)  # lights the flame first (ensure_hot_time)
+                    last = kind == hot[-1]  # its frames download with the flame out
+                    self._record_checked(s, view, kind, result, last)  # lights the flame first (ensure_hot_time)
                 shutdown(s)
         except (OperatorStop, IgnitionError, PromptAborted) as exc:
             safe_stop(s, f"{type(exc).__name__}: {exc}")
@@ -244,11 +245,11 @@ class Acquisition:
                 s.estop(f"{type(exc).__name__}: {exc}")
             raise
 
-    def _record_checked(self, s: Session, view: View, kind: str, result: ViewResult) -> None:
+    def _record_checked(self, s: Session, view: View, kind: str, result: ViewResult, last_hot: bool) -> None:
         """Record ``kind``; when the gate finds it invalid, tell the operator at once and offer to record
-        it again (up to :data:`MAX_RECORDINGS` in the sitting)."""
+        it again (up to :data:`MAX_RECORDINGS` in the sitting). ``last_hot``: the sitting's last hot run."""
         for attempt in range(1, MAX_RECORDINGS + 1):
-            verdict = self._record(s, view, kind)
+            verdict = self._record(s, view, kind, last_hot)
             if verdict.valid:
                 result.invalid.pop(kind, None)
                 return
@@ -332,7 +333,7 @@ class Acquisition:
         flame = self._flame_samples(s, t0, t1) if writer.kind in HOT_KINDS else None
         return judge_open_run(writer, self.rig.daq.range_v, flame, background_signal(backgrounds), self.plan.validity)
 
-    def _record(self, s: Session, view: View, kind: str) -> Verdict:
+    def _record(self, s: Session, view: View, kind: str, last_hot: bool = False) -> Verdict:
         request = self._request(kind) if kind != "flat" else None
         if kind in HOT_KINDS:
             needed = request.frames / request.frame_rate_hz + DAQ_MARGIN_S + HOT_STEP_MARGIN_S
@@ -357,7 +358,7 @@ class Acquisition:
                 if kind == "flat":
                     record_flat_run(s, writer, self._flat_requests(), s.mfc_log)
                 else:
-                    record_run(s, writer, request, s.mfc_log)
+                    record_run(s, writer, request, s.mfc_log, flame_out_to_download=last_hot)
                 s.step(f"{kind}: check the run")
                 verdict = self._judge(s, view, writer)
                 s.step(f"{kind}: close the run file")
