@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from sequencer_support import fast_rig, sim_bench, write_plan
 
+from acquisition.forcing_setting import ChannelSetting, ForcingSetting, save_setting
 from acquisition.plan import load_plan
 from acquisition.procedures import extinguish, start_up
 from acquisition.prompts import ConsolePrompter
@@ -113,10 +114,14 @@ def test_frames_downloaded_after_the_extinguish_keep_the_flame(bench, tmp_path):
 
 def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp_path):
     """The flame goes out while the unforced run records (no trip): the run is closed invalid with its
-    reasons, the operator is told and asked to record it again; the second recording is complete and the
-    invalid file is kept aside."""
-    plan_path = write_plan(tmp_path, [0.0])
-    plan_path.write_text(plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["unforced"]}'))
+    reasons, the fuel is shut off, the operator is told and asked to record it again; the rig is started
+    up again and the second recording is complete; the invalid file is kept aside."""
+    save_setting(tmp_path / "cold.toml", ForcingSetting(
+        freq_hz=955.0, target_sr=1.0, target_amplitude_pa=400.0, spin_ratio=0.9, amplitude_pa=390.0, converged=True,
+        condition="cold", channels=[ChannelSetting(channel=k, amplitude_vpp=0.6, phase_deg=0.0) for k in (1, 2, 3, 4)],
+    ))  # fmt: skip
+    plan_path = write_plan(tmp_path, [0.0], 'setting = "cold.toml"\nretune_hot = false\n')  # a forced run follows
+    plan_path.write_text(plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["unforced", "forced"]}'))
     plan = load_plan(plan_path)
     model = bench.model
     records = []
@@ -131,9 +136,10 @@ def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp
     operator = bench.operator()
     acquisition = bench.acquisition(plan, tmp_path, prompter=operator, on_step=hook)
     result = acquisition.run_view(plan.views[0])
-    assert len(records) == 2 and result.runs == {"unforced": "complete"} and result.invalid == {}
+    assert len(records) == 2 and result.runs == {"unforced": "complete", "forced": "complete"} and result.invalid == {}
     steps = acquisition.session.steps
-    between = steps[steps.index("unforced: close the run file") : len(steps) - steps[::-1].index("unforced: record")]
+    first = steps.index("unforced: record")
+    between = steps[first : steps.index("unforced: record", first + 1)]
     assert between.index("extinguish") < between.index("fuel on") < between.index("ignite")  # fuel off, then lit again
     told = [m for m in operator.asked if "INVALID" in m]
     assert len(told) == 1 and "unforced run of view +0 is INVALID" in told[0] and told[0].endswith("record it again")
