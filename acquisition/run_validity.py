@@ -20,22 +20,13 @@ from acquisition.validity import ValidityLimits, Verdict, judge_calibration_run,
 from ctc.errors import CtcError
 from ctc.runfile import RunWriter
 from reconstruction.calibration.detect import detect_dots
+from reconstruction.calibration.runs import mean_frame
 
 log = logging.getLogger(__name__)
 
 SIGNAL_DATASET = "camera/signal_counts"
 HOT_KINDS = ("unforced", "forced")
 CALIBRATION_KINDS = ("calibration", "calibration_repeat")
-MEAN_CHUNK_FRAMES = 64
-
-
-def mean_frame(f: h5py.File) -> np.ndarray:
-    """Mean of ``/camera/frames``, read in chunks, float64 (rows, cols)."""
-    frames = f["camera/frames"]
-    total = np.zeros(frames.shape[1:], np.float64)
-    for start in range(0, frames.shape[0], MEAN_CHUNK_FRAMES):
-        total += frames[start : start + MEAN_CHUNK_FRAMES].sum(axis=0, dtype=np.float64)
-    return total / max(1, frames.shape[0])
 
 
 def _peak_volts(f: h5py.File) -> float:
@@ -55,7 +46,7 @@ def judge_file(
     """The verdict on the run of ``kind`` in the open file ``f`` (kinds without a rule: valid)."""
     if kind in CALIBRATION_KINDS:
         try:
-            dots = len(detect_dots(mean_frame(f), view=kind))
+            dots = len(detect_dots(mean_frame(f["camera/frames"]), view=kind))
         except CtcError as exc:
             log.warning("%s: dot detection failed: %s", kind, exc)
             dots = 0

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from ctc.runfile import open_run
@@ -38,6 +39,14 @@ class CalibrationImage:
         return f"theta={self.view_angle_deg:+.0f}"
 
 
+def mean_frame(frames: h5py.Dataset) -> np.ndarray:
+    """Mean (rows, cols) float64 of a frames dataset (n, rows, cols), read in chunks."""
+    total = np.zeros(frames.shape[1:], dtype=np.float64)
+    for start in range(0, frames.shape[0], CHUNK_FRAMES):
+        total += frames[start : start + CHUNK_FRAMES].astype(np.float64).sum(axis=0)
+    return total / max(1, frames.shape[0])
+
+
 def mean_calibration_image(path: str | Path) -> CalibrationImage:
     """Average the frames of a complete calibration run file (read in chunks, float64)."""
     with open_run(path) as f:
@@ -49,12 +58,9 @@ def mean_calibration_image(path: str | Path) -> CalibrationImage:
         if "camera/frames" not in f or f["camera/frames"].shape[0] == 0:
             raise CalibrationError(f"{path}: the calibration run holds no camera frames")
         frames = f["camera/frames"]
-        total = np.zeros(frames.shape[1:], dtype=np.float64)
-        for start in range(0, frames.shape[0], CHUNK_FRAMES):
-            total += frames[start : start + CHUNK_FRAMES].astype(np.float64).sum(axis=0)
         angle = float(f.attrs.get("view_angle_deg", math.nan))
         return CalibrationImage(
-            image=total / frames.shape[0],
+            image=mean_frame(frames),
             view_angle_deg=None if math.isnan(angle) else angle,
             n_frames=int(frames.shape[0]),
             source=str(path),
