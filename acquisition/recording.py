@@ -27,8 +27,10 @@ from tqdm import tqdm
 
 from acquisition.forcing_setting import ForcingSetting
 from acquisition.mfc_log import MfcLog
-from acquisition.procedures import guard_hot_time
+from acquisition.procedures import extinguish, guard_hot_time
+from acquisition.run_validity import SIGNAL_DATASET
 from acquisition.session import Session
+from acquisition.validity import flame_signal_counts
 from ctc.config import RigConfig
 from ctc.errors import CtcError
 from ctc.runfile import RunWriter
@@ -139,8 +141,14 @@ def _poll_mfcs(s: Session, mfc_log: MfcLog) -> None:
     mfc_log.add(s.clock.now(), readings)
 
 
-def record_run(s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcLog) -> None:
-    """Record ``request`` into ``writer`` (an open run file); the caller completes or aborts it."""
+def record_run(
+    s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcLog, *, flame_out_to_download: bool = False
+) -> None:
+    """Record ``request`` into ``writer`` (an open run file); the caller completes or aborts it.
+
+    ``flame_out_to_download``: put the flame out once the frames are exposed, before they download (the
+    last hot run of a sitting: the frames are safe in camera memory, and a long download then cannot run
+    into the hot-run limit)."""
     camera = s.devices.camera
     if camera is None:
         raise RecordingError(f"{request.kind}: the rig has no camera")
@@ -152,16 +160,17 @@ def record_run(s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcL
     cols, rows = request.resolution
     s.step(f"{request.kind}: configure the camera")
     camera.configure(settings)
-    writer.create_frames(rows, cols, request.bit_depth)
+    _create_frames(writer, rows, cols, request.bit_depth)
     writer.set_attrs("camera", **camera_run_attrs(settings, rig), requested_frames=request.frames)
     _poll_mfcs(s, mfc_log)
+    writer.set_attrs("camera", recording_from_clock_s=s.clock.now())
     if synced:
         _record_synced(s, writer, request, camera, settings, mfc_log)
     else:
         s.step(f"{request.kind}: record")
         camera.arm()
         camera.trigger()
-    _download_recorded(s, writer, camera, settings, request.kind)
+    _download_recorded(s, writer, camera, settings, request.kind, flame_out=flame_out_to_download)
     _poll_mfcs(s, mfc_log)
     mfc_log.drain_into(writer)
     _check_frames(writer, request, synced)
@@ -177,7 +186,7 @@ def record_flat_run(s: Session, writer: RunWriter, levels: list[RunRequest], mfc
     rig, lists = s.rig, camera.device_lists()
     first = levels[0]
     cols, rows = first.resolution
-    writer.create_frames(rows, cols, first.bit_depth)
+    _create_frames(writer, rows, cols, first.bit_depth)
     _poll_mfcs(s, mfc_log)
     per_frame: list[float] = []
     gates: list[float] = []
@@ -202,9 +211,20 @@ def record_flat_run(s: Session, writer: RunWriter, levels: list[RunRequest], mfc
     _check_frames(writer, replace(first, frames=total), synced=False)
 
 
-def _download_recorded(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, kind: str) -> None:
+def _create_frames(writer: RunWriter, rows: int, cols: int, bit_depth: int) -> None:
+    """``/camera/frames`` and the per-frame signal the validity gate judges (``acquisition.validity``)."""
+    writer.create_frames(rows, cols, bit_depth)
+    writer.create_growing(SIGNAL_DATASET, (), np.float64, "counts", chunk_rows=4096,
+                          description="each frame's 99th-percentile level above its median (flame signal)")  # fmt: skip
+
+
+def _download_recorded(s: Session, writer: RunWriter, camera: Camera, settings: CameraSettings, kind: str,
+                       flame_out: bool = False) -> None:  # fmt: skip
     s.step(f"{kind}: download frames")
     camera.wait_recorded(timeout_s=settings.duration_s + 10.0)
+    writer.set_attrs("camera", recorded_until_clock_s=s.clock.now())
+    if flame_out and s.monitor.flame_lit:
+        extinguish(s)
     _download(s, writer, camera, settings, s.rig.camera.readout_chunk_frames)
 
 
@@ -235,6 +255,7 @@ def _record_synced(
         **timing.as_attrs(),
         sensor_names=list(chain.names),
         sensor_angles_deg=chain.azimuths_deg,
+        requested_samples=total,
         gain_correction=[x.gain_correction for x in chain.sensors],
         phase_correction_deg=[x.phase_correction_deg for x in chain.sensors],
     )
@@ -290,6 +311,7 @@ def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSet
             s.checkpoint()
             guard_hot_time(s)
             writer.append_frames(frames)
+            writer.append(SIGNAL_DATASET, flame_signal_counts(frames))
             bar.update(len(frames))
 
         camera.download(sink, chunk_frames=chunk)

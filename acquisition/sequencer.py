@@ -13,8 +13,13 @@ For each view (:meth:`Acquisition.run_view`):
    saved setting or tuned hot first, outputs off after the run), with cool-down breaks whenever the next
    hot step would pass the hot-run limit; then the shutdown (fuel first, air on while cooling, air off).
 
-Runs already complete are skipped (resume); partial or aborted ones are recorded again from the
-start; a complete run is overwritten only with ``overwrite=True``. Any exception trips the emergency
+Runs already complete, and whose datasets pass their checksums, are skipped (resume); partial, aborted,
+invalid or corrupt ones are recorded again from the start (a corrupt, damaged or invalid file is first
+set aside, never deleted, before anything is touched); a complete run is overwritten only with
+``overwrite=True``. Before the sitting the campaign folder's disk must hold the view's remaining runs
+(``acquisition.disk``). Every run passes the validity gate (``acquisition.validity``) before it is
+complete; one that fails is closed ``invalid`` with its reasons, the operator is told at once and
+offered to record it again (once per sitting). Any exception trips the emergency
 stop (the current run file is closed as ``aborted``); a first Ctrl-C runs the safe stop instead (fuel
 off, air at purge) and closes the file as ``aborted``; a second one stops at once.
 """
@@ -22,11 +27,13 @@ off, air at purge) and closes the file as ``aborted``; a second one stops at onc
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from acquisition.devices import RigDevices
+from acquisition.disk import check_free_space, needed_bytes
 from acquisition.estop import EmergencyStop
 from acquisition.flows import compute_setpoints
 from acquisition.forcing_setting import ForcingSetting, apply_setting, load_setting, save_setting
@@ -37,7 +44,7 @@ from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt, OperatorStop
 from acquisition.mfc_log import MfcLog
 from acquisition.plan import CampaignPlan, View
-from acquisition.procedures import IgnitionError, ensure_hot_time, safe_start, safe_stop, shutdown
+from acquisition.procedures import IgnitionError, ensure_hot_time, extinguish, safe_start, safe_stop, shutdown
 from acquisition.prompts import PromptAborted, Prompter
 from acquisition.recording import (
     DAQ_MARGIN_S,
@@ -47,8 +54,10 @@ from acquisition.recording import (
     record_forcing,
     record_run,
 )
+from acquisition.run_validity import background_signal, judge_open_run
 from acquisition.session import EmergencyStopped, Session
 from acquisition.tuning import TuningTarget
+from acquisition.validity import Verdict
 from ctc.clock import Clock
 from ctc.config import RigConfig
 from ctc.config.writer import dump_toml
@@ -72,6 +81,8 @@ HOT_STEP_MARGIN_S = 5.0
 """Flame time allowed per hot run beyond its recording (arming, download while the flame burns)."""
 TUNE_ALLOWANCE_S = 20.0
 """Flame time allowed for a hot re-tune."""
+MAX_RECORDINGS = 2
+"""Recordings of one run per sitting: an invalid run is offered once more."""
 
 
 @dataclass
@@ -81,6 +92,10 @@ class ViewResult:
     angle_deg: float
     runs: dict[str, str] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
+    invalid: dict[str, list[str]] = field(default_factory=dict)
+    """Runs found invalid in the sitting (the last recording's reasons)."""
+    set_aside: list[str] = field(default_factory=list)
+    """Corrupt, damaged or invalid files moved aside before they were recorded again."""
 
 
 class Acquisition:
@@ -120,14 +135,21 @@ class Acquisition:
 
     # -- planning -------------------------------------------------------------------------------
     def todo(self, view: View) -> list[str]:
-        """Run kinds of ``view`` still to record (all of them with ``overwrite``)."""
+        """Run kinds of ``view`` still to record (all of them with ``overwrite``); a complete run whose
+        checksums fail is corrupt and recorded again."""
         kinds = self.plan.runs_of(view)
         if self.overwrite:
             return kinds
-        return [k for k in kinds if self._state(view, k) != "complete"]
+        return [k for k in kinds if self._state(view, k, verify=True) != "complete"]
 
-    def _state(self, view: View, kind: str) -> str:
-        return self.layout.run_state(self.plan.run_view_angle_deg(view, kind), kind)
+    def _state(self, view: View, kind: str, *, verify: bool = False) -> str:
+        return self.layout.run_state(self.plan.run_view_angle_deg(view, kind), kind, verify=verify)
+
+    def check_disk(self, view: View, kinds: list[str]) -> None:
+        """Refuse, with the numbers, when the campaign folder cannot hold ``kinds`` of ``view``."""
+        requests = [r for k in kinds for r in (self._flat_requests() if k == "flat" else [self._request(k)])]
+        self.plan_dir.mkdir(parents=True, exist_ok=True)
+        check_free_space(self.plan_dir, needed_bytes(requests), f"view {view.angle_deg:+.1f}'s {len(kinds)} runs")
 
     def view(self, angle_deg: float) -> View:
         for view in self.plan.views:
@@ -187,12 +209,17 @@ class Acquisition:
         todo = self.todo(view)
         result.skipped = [k for k in kinds if k not in todo]
         for kind in result.skipped:
-            log.info("view %+.1f: %s is complete, skipped", view.angle_deg, kind)
+            log.info("view %+.1f: %s is complete (checksums verified), skipped", view.angle_deg, kind)
         if todo:
+            self.check_disk(view, todo)
+            for kind in todo:  # before anything is touched: bad files out of the way, never deleted
+                angle = self.plan.run_view_angle_deg(view, kind)
+                if self.layout.run_state(angle, kind, verify=True) != "complete":
+                    result.set_aside += [str(p) for p in self.layout.set_aside_damaged(angle, kind)]
             s = self.session = self.new_session()
             try:
                 with s.interrupt:
-                    self._sitting(s, view, todo)
+                    self._sitting(s, view, todo, result)
                 s.interrupt.check()  # a Ctrl-C during the last step: the view is done, the campaign stops
             finally:
                 s.monitor.flame_on(False)  # every way out of a sitting has cut the fuel
@@ -200,7 +227,7 @@ class Acquisition:
         result.runs = {k: self._state(view, k) for k in kinds}
         return result
 
-    def _sitting(self, s: Session, view: View, todo: list[str]) -> None:
+    def _sitting(self, s: Session, view: View, todo: list[str], result: ViewResult) -> None:
         angle = view.angle_deg
         try:
             s.step(f"view {angle:+.1f}: start")
@@ -211,7 +238,7 @@ class Acquisition:
             for kind in cold:
                 if kind in PROMPT_BEFORE:
                     self._need(s, PROMPT_BEFORE[kind])
-                self._record(s, view, kind)
+                self._record_checked(s, view, kind, result, False)
                 if kind in PROMPT_AFTER:
                     self._need(s, PROMPT_AFTER[kind])
                 if kind == last_calibration:
@@ -219,7 +246,8 @@ class Acquisition:
             hot = [k for k in HOT_KINDS if k in todo]
             if hot:
                 for kind in hot:
-                    self._record(s, view, kind)  # lights the flame first (ensure_hot_time)
+                    last = kind == hot[-1]  # its frames download with the flame out
+                    self._record_checked(s, view, kind, result, last)  # lights the flame first (ensure_hot_time)
                 shutdown(s)
         except (OperatorStop, IgnitionError, PromptAborted) as exc:
             safe_stop(s, f"{type(exc).__name__}: {exc}")
@@ -228,6 +256,27 @@ class Acquisition:
             if not s.estop.tripped:
                 s.estop(f"{type(exc).__name__}: {exc}")
             raise
+
+    def _record_checked(self, s: Session, view: View, kind: str, result: ViewResult, last_hot: bool) -> None:
+        """Record ``kind``; when the gate finds it invalid, tell the operator at once and offer to record
+        it again (up to :data:`MAX_RECORDINGS` in the sitting). ``last_hot``: the sitting's last hot run."""
+        for attempt in range(1, MAX_RECORDINGS + 1):
+            verdict = self._record(s, view, kind, last_hot)
+            if verdict.valid:
+                result.invalid.pop(kind, None)
+                return
+            result.invalid[kind] = list(verdict.reasons)
+            told = f"the {kind} run of view {view.angle_deg:+g} is INVALID: {'; '.join(verdict.reasons)}"
+            log.error("%s", told)
+            if verdict.flameless_frames and s.monitor.flame_lit:
+                extinguish(s)  # the flame went out while the fuel flowed: fuel off now; lit again to record
+            if attempt == MAX_RECORDINGS:  # no: the sitting stops safely here
+                self._need(s, f"{told}; it stays invalid (a resume records it again): go on")
+                return
+            if not s.ask(f"{told}; record it again", default=True):
+                return
+            if kind in PROMPT_BEFORE:
+                self._need(s, PROMPT_BEFORE[kind])
 
     def _need(self, s: Session, message: str) -> None:
         if not s.ask(message, default=True):
@@ -277,7 +326,27 @@ class Acquisition:
         }
         return dump_toml(data)
 
-    def _record(self, s: Session, view: View, kind: str) -> None:
+    @staticmethod
+    def _flame_samples(s: Session, t0_s: float, t1_s: float) -> list[tuple[float, bool]] | None:
+        """The flame monitor's record ``(clock time s, flame seen)`` over a run's exposures, for the
+        validity gate; None: no flame monitor record (the gate decides from the images).
+
+        A run shorter than the monitor's period may hold no sample of its own: the last sample before
+        it stands for it (a flame lost in between trips the interlock within one period).
+        """
+        samples = s.monitor.flame_log(t0_s, t1_s) or s.monitor.flame_log(-math.inf, t0_s)[-1:]
+        return samples or None
+
+    def _judge(self, s: Session, view: View, writer: RunWriter) -> Verdict:
+        with writer.locked() as f:
+            attrs = f["camera"].attrs
+            t0, t1 = float(attrs.get("recording_from_clock_s", 0.0)), float(attrs.get("recorded_until_clock_s", 0.0))
+        backgrounds = [self.layout.run_path(view.angle_deg, k) for k in ("dark", "background")
+                       if self.layout.run_state(view.angle_deg, k) == "complete"]  # fmt: skip
+        flame = self._flame_samples(s, t0, t1) if writer.kind in HOT_KINDS else None
+        return judge_open_run(writer, self.rig.daq.range_v, flame, background_signal(backgrounds), self.plan.validity)
+
+    def _record(self, s: Session, view: View, kind: str, last_hot: bool = False) -> Verdict:
         request = self._request(kind) if kind != "flat" else None
         if kind in HOT_KINDS:
             needed = request.frames / request.frame_rate_hz + DAQ_MARGIN_S + HOT_STEP_MARGIN_S
@@ -303,8 +372,12 @@ class Acquisition:
                 if kind == "flat":
                     record_flat_run(s, writer, self._flat_requests(), s.mfc_log)
                 else:
-                    record_run(s, writer, request, s.mfc_log)
+                    record_run(s, writer, request, s.mfc_log, flame_out_to_download=last_hot)
+                s.step(f"{kind}: check the run")
+                verdict = self._judge(s, view, writer)
                 s.step(f"{kind}: close the run file")
+                if not verdict.valid:
+                    writer.invalid(list(verdict.reasons))
             except BaseException as exc:
                 if isinstance(exc, (OperatorStop, PromptAborted)):
                     safe_stop(s, f"{type(exc).__name__}: {exc}")
@@ -321,6 +394,7 @@ class Acquisition:
         if forcing is not None and s.devices.forcing is not None:
             s.step("forcing off")
             s.devices.forcing.outputs_off()
+        return verdict
 
     def _forcing(self, s: Session, view: View) -> tuple[ForcingSetting, str]:
         """The forcing of the forced run, applied: ``(setting, where it came from)``.

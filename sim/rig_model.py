@@ -256,7 +256,8 @@ class SimRig:
         self.igniter_works = True
         """False: the igniter sparks in vain (a worn electrode): the flame never lights."""
         self.flame_events: list[tuple[float, bool]] = []
-        """``(time_s, lit)`` at every change of the flame (lit by the igniter, out for any reason)."""
+        """``(time_s, lit)`` at every change of the flame (lit by the igniter, out for any reason): also what
+        a frame exposed at a given time saw (:meth:`lit_at`), however late it is read out."""
         self.flows: dict[str, FlowChannel] = {}
         tau_s = rig.sim.mfc_tau_s if rig.sim else 0.1
         for (name, unit), child in zip(rig.mfc.items(), seeds, strict=False):
@@ -404,6 +405,15 @@ class SimRig:
                 self.combustion.lit = True
                 self.flame_events.append((self.clock.now(), True))
             return self.combustion.lit
+
+    def lit_at(self, times_s: np.ndarray) -> np.ndarray:
+        """Whether the flame burned at each of ``times_s`` (clock s, at most now), as a bool array."""
+        with self.lock:
+            self.advance()
+            starts = np.maximum.accumulate(np.array([-math.inf] + [t for t, _ in self.flame_events]))
+            states = np.array([False] + [lit for _, lit in self.flame_events])
+        index = np.searchsorted(starts, np.asarray(times_s, dtype=np.float64), side="right") - 1
+        return states[np.clip(index, 0, None)]
 
     @property
     def flame_lit(self) -> bool:

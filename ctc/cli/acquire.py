@@ -1,9 +1,10 @@
 """``ctc acquire --config campaign.toml --view-angle-deg -30``: record one view of a campaign.
 
 Also the shared machinery of ``ctc campaign run``: the rig is chosen by ``--rig``/``--sim`` or the
-plan's ``rig`` key; the plan is checked against the rig before any device is touched; ``--yes``
-hands the prompts to the simulated operator (``sim.operator``: it moves the simulated camera and
-plate as the prompts ask, and answers with the default) and is refused unless every device is simulated.
+plan's ``rig`` key; the plan is checked against the rig before any device is touched. On a simulated rig
+the simulated operator (``sim.operator``) is the hands: it moves the simulated camera and plate as a
+prompt asks once the prompt is answered (by you at the console, or with its default under ``--yes``,
+which is refused unless every device is simulated).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
     """Plan checked, rig opened, campaign log on: an :class:`Acquisition` ready to record."""
     plan = load_plan(args.config)
     rig, rig_toml = choose_rig(args, plan)
-    check_plan_against_rig(plan, rig, str(args.config))
+    check_plan_against_rig(plan, rig, str(args.config), args.config.parent)
     if args.yes and not rig.is_simulated:
         raise SafetyError(
             "--yes is refused on a real rig (it has no [sim] table): a hot rig is watched at all times"
@@ -75,8 +76,8 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
         stack.enter_context(campaign_log(layout.log_path))
         live, devices = stack.enter_context(rig_devices(rig, clock))
         prompter: Prompter = ConsolePrompter()
-        if args.yes:  # the simulated operator's hands move the simulated camera and plate
-            operator = SimulatedOperator.connect(live.sim.link)
+        if rig.is_simulated:  # the simulated operator's hands do what the prompts ask (answered by --yes or you)
+            operator = SimulatedOperator.connect(live.sim.link, None if args.yes else prompter)
             stack.callback(operator.close)
             prompter = operator
         acquisition = Acquisition(
@@ -97,5 +98,6 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
 def run_acquire(args: argparse.Namespace) -> int:
     with acquisition_for(args) as acquisition:
         result = acquisition.run_view(acquisition.view(args.view_angle_deg))
-    print_json({"view_angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped})
-    return 0
+    print_json({"view_angle_deg": result.angle_deg, "runs": result.runs, "skipped": result.skipped,
+                "invalid": result.invalid, "set_aside": result.set_aside})  # fmt: skip
+    return 1 if result.invalid else 0  # 1: a run was left invalid (a check failed)
