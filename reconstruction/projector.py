@@ -5,31 +5,32 @@ emission of voxel ``j``. The weights are never stored; the kernels in
 :mod:`reconstruction.projector_kernels` recompute them voxel by voxel from ``camera.as_rational()``, so
 any camera model works and memory stays O(volume + images).
 
-Footprint rule (no holes, no aliasing): voxel ``j``'s centre projects to ``(u, v)``. Its footprint is a
-separable box ``W_u`` x ``W_v`` pixels centred there, with
-``W_u = max(1, h * sqrt((du/dx)^2 + (du/dy)^2 + (du/dz)^2))`` (likewise ``W_v``), ``h`` the voxel size;
-``w_ij`` is the fraction of the box inside pixel ``i`` (the pixel integrates the voxel's shadow).
+Footprint rule (the distance-driven projector of De Man and Basu, 2004, and ASTRA's strip kernel are
+the references): a pixel records the line integral of the emission averaged over the pixel, in units
+of the voxel size ``h``, so a voxel's weights in a view sum to its *projected area* ``a_j`` in px^2,
+not to one, and a voxel nearer the camera deposits more light. Each voxel gets its own footprint from
+the camera's Jacobian ``J = d(u, v)/d(x, y, z)`` at the voxel (:mod:`reconstruction.footprint_kernels`):
 
-- ``h |grad u|`` is the width of the box with the same second moment as the voxel's true shadow (a
-  cube seen obliquely casts a trapezoid, the convolution of boxes ``h |du/dx|``, ``h |du/dy|``,
-  ``h |du/dz|``); at theta = 0 it is the shadow itself.
-- ``W = 1`` (voxels smaller than a pixel: the experiment, 0.875 px) gives exactly bilinear weights.
-- When a voxel projects larger than a pixel (the thesis's phantom set-up: 1.5 px) the box covers its
-  whole shadow, so a uniform slab seen at theta = 0 projects to a uniform image (plain bilinear
-  splatting at 1.5 px spacing leaves a 1.5-px ripple). The price: the centroid of a pixel-integrated
-  box that is not a whole number of pixels wide moves by up to ~0.08 px with the sub-pixel position.
-- The widths are evaluated once per view at the grid centre (magnification varies by a few per cent
-  over the volume).
+- a separable box of ``2 hu = h |grad u|`` by ``2 hv = h |grad v|`` pixels centred on the projected
+  voxel centre: the box with the second moments of the voxel's true shadow (a cube seen obliquely
+  casts the convolution of boxes ``h |du/dx|``, ``h |du/dy|``, ``h |du/dz|``); face-on it is the shadow;
+- ``w_ij = A ov_u ov_v``, ``ov`` the length of the box inside pixel ``i`` along u and v, and
+  ``A = a_j / (4 hu hv)`` with ``a_j = h^2 |grad u x grad v|``: the area magnification across the
+  ray, so that ``sum_i w_ij = a_j`` exactly (the volume integral of a line-integral image). Since
+  ``|grad u x grad v| <= |grad u| |grad v|``, ``A <= 1`` and every ``w_ij <= 1``;
+- the same rule in both regimes: voxels smaller than a pixel (the experiment, 0.875 px) touch 2 x 2
+  pixels, larger ones (the thesis's phantom set-up, 1.5 px) 3 x 3 or more; a uniform slab seen face-on
+  projects to a uniform image at every depth, since adjacent boxes tile the image exactly.
 
-Weights of one voxel in one view sum to 1 when its footprint lies inside the image, so every
-``w_ij <= 1`` (the block MART's requirement). Pixels outside an image, and voxels behind a camera,
-carry no weight.
+Pixels outside an image, and voxels behind a camera, carry no weight. Forward and back projection use
+the same weights in the same order: exact adjoints.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 import numba
 import numpy as np
@@ -74,7 +75,9 @@ class Projector:
         self._geom = np.array([*(o + 0.5 * h for o in grid.origin_mm), h], dtype=np.float64)
         for k, cam in enumerate(cameras):
             _check_sees_volume(k, cam, grid)
-        self.half_widths_px = np.array([_half_widths(cam, grid) for cam in cameras], dtype=np.float64)
+            _check_footprint_size(k, cam, grid)
+        self.half_widths_px = np.array([footprint(cam, grid, [_centre(grid)])[0, :2] for cam in cameras])
+        """Half widths (u, v) of each view's footprint at the grid centre, px (information only)."""
         self.valid = self._valid_pixels(mask)
 
     @property
@@ -122,8 +125,9 @@ class Projector:
         """Projections (len(views), rows, cols) float32 of ``volume`` in ``views`` (default all)."""
         idx = self._views(views)
         vol = self.grid.check_volume(volume)
-        acc = np.zeros((numba.get_num_threads(), len(idx), *self.image_stack_shape[1:]), dtype=np.float64)
-        K.forward(vol, self._coeffs[idx], self._geom, self.half_widths_px[idx], self.shapes[idx], acc)
+        with threads_for(vol.size * len(idx)) as n_threads:
+            acc = np.zeros((n_threads, len(idx), *self.image_stack_shape[1:]), dtype=np.float64)
+            K.forward(vol, self._coeffs[idx], self._geom, self.shapes[idx], acc)
         return acc.sum(axis=0).astype(np.float32)
 
     def gather(self, volume: np.ndarray, stack: np.ndarray, mode: int, mu: float = 1.0,
@@ -139,25 +143,42 @@ class Projector:
             out = self.grid.zeros()
         valid = self.valid[idx] if valid is None else np.ascontiguousarray(valid, dtype=np.uint8)
         kernel = K.gather_view if len(idx) == 1 and mode in (K.BACK, K.MART, K.ADDITIVE) else K.gather
-        kernel(volume, self._coeffs[idx], self._geom, self.half_widths_px[idx], self.shapes[idx],
-               np.ascontiguousarray(stack, dtype=np.float32), valid, mode, float(mu),
-               out if out is not None else volume)
+        with threads_for(volume.size * len(idx)):
+            kernel(volume, self._coeffs[idx], self._geom, self.shapes[idx],
+                   np.ascontiguousarray(stack, dtype=np.float32), valid, mode, float(mu),
+                   out if out is not None else volume)
         return out
 
-    def matrix(self, view: int) -> scipy.sparse.csr_matrix:
+    def mart_step(self, volume: np.ndarray, correction: np.ndarray, mu: float, view_in: int,
+                  view_out: int | None) -> np.ndarray | None:
+        """Block-MART update of ``volume`` (in place) from view ``view_in``'s ``correction`` = ln(I/p).
+
+        Fused with the forward projection of ``view_out``: returns that view's projection (rows, cols)
+        float32 of the updated volume, or None when ``view_out`` is None.
+        """
+        rows, cols = self.image_stack_shape[1:]
+        with threads_for(volume.size) as n_threads:
+            acc = np.zeros((n_threads if view_out is not None else 1, rows, cols), dtype=np.float64)
+            K.mart_step(volume, self._coeffs, self._geom, self.shapes,
+                        np.ascontiguousarray(correction, dtype=np.float32).reshape(rows, cols), float(mu),
+                        int(view_in), -1 if view_out is None else int(view_out), acc)
+        return None if view_out is None else acc.sum(axis=0).astype(np.float32)
+
+    def matrix(self, view: int, fractions: bool = False) -> scipy.sparse.csr_matrix:
         """The explicit weights ``A_v`` of one view as CSR (pixels ``r * cols + c`` x voxels, C order).
 
         The same operator as the matrix-free kernels; meant for references and baselines on small grids.
+        With ``fractions`` the weights are divided by each voxel's projected area ``a_j`` (they sum to 1
+        over a footprint inside the image: the weights of MART's updates).
         """
         idx = self._views([view])
-        args = (np.asarray(self.grid.shape, dtype=np.int64), self._coeffs[idx], self._geom,
-                self.half_widths_px[idx], self.shapes[idx])
+        args = (np.asarray(self.grid.shape, dtype=np.int64), self._coeffs[idx], self._geom, self.shapes[idx])
         indptr = np.zeros(self.grid.size + 1, dtype=np.int64)
-        K.weights(*args, True, indptr, np.empty(0, np.int32), np.empty(0, np.float32))
+        K.weights(*args, fractions, True, indptr, np.empty(0, np.int32), np.empty(0, np.float32))
         np.cumsum(indptr, out=indptr)
         pixel = np.empty(indptr[-1], dtype=np.int32)
         weight = np.empty(indptr[-1], dtype=np.float32)
-        K.weights(*args, False, indptr, pixel, weight)
+        K.weights(*args, fractions, False, indptr, pixel, weight)
         rows, cols = self.shapes[view]
         csc = scipy.sparse.csc_matrix((weight, pixel, indptr), shape=(int(rows * cols), self.grid.size))
         return csc.tocsr()
@@ -172,23 +193,59 @@ class Projector:
         return self.gather(self.grid.zeros(), stack, K.BACK)
 
 
-def _half_widths(camera: Camera, grid: Grid) -> tuple[float, float]:
-    """Half the footprint box (u, v) in pixels: the voxel's projected extent, at least one pixel."""
+SERIAL_BELOW_VOXEL_VIEWS = 2_000_000
+"""Kernels on fewer voxel-views than this run on one thread: below it the thread hand-over costs more
+than the second core gives, and much more when other processes share the cores (benchmarks/
+bench_projector_kernels.py measures the crossover)."""
+
+
+@contextmanager
+def threads_for(voxel_views: int) -> Iterator[int]:
+    """Run the enclosed kernels on one thread if the work is small, else on all of numba's threads."""
+    previous = numba.get_num_threads()
+    n = 1 if voxel_views < SERIAL_BELOW_VOXEL_VIEWS else previous
+    numba.set_num_threads(n)
+    try:
+        yield n
+    finally:
+        numba.set_num_threads(previous)
+
+
+def _centre(grid: Grid) -> np.ndarray:
+    return np.asarray(grid.origin_mm) + 0.5 * np.asarray(grid.shape) * grid.spacing_mm
+
+
+def footprint(camera: Camera, grid: Grid, points_mm: Sequence[Sequence[float]]) -> np.ndarray:
+    """``(hu, hv, A, a)`` (N, 4) of a voxel of ``grid`` centred at each point: half widths (px),
+    amplitude and projected area (px^2) of its footprint, from the Jacobian by central differences.
+    """
     rational = camera.as_rational()
     h = grid.spacing_mm
-    centre = np.asarray(grid.origin_mm) + 0.5 * np.asarray(grid.shape) * h
-    steps = np.vstack([centre + d for d in 0.5 * h * np.vstack([np.eye(3), -np.eye(3)])])
-    uv = rational.evaluate(steps)
-    jac = uv[:3] - uv[3:]  # (axis, uv): change of (u, v) over one voxel along each axis
-    extent = np.sqrt((jac**2).sum(axis=0))
-    if not np.all(np.isfinite(extent)):
-        raise ReconstructionError("a camera's projection is not finite at the grid centre")
-    if extent.max() > K.MAX_TAPS - 2:
+    pts = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
+    steps = 1e-3 * h * np.eye(3)
+    jac = np.stack([(rational.evaluate(pts + d) - rational.evaluate(pts - d)) / 2e-3 for d in steps], axis=2)
+    grad_u, grad_v = jac[:, 0], jac[:, 1]  # (N, 3): px per voxel step along x, y, z
+    wu = np.linalg.norm(grad_u, axis=1)
+    wv = np.linalg.norm(grad_v, axis=1)
+    area = np.linalg.norm(np.cross(grad_u, grad_v), axis=1)
+    return np.stack([0.5 * wu, 0.5 * wv, area / (wu * wv), area], axis=1)
+
+
+def _check_footprint_size(index: int, camera: Camera, grid: Grid) -> None:
+    """Refuse a camera in which a voxel (at the grid's centre or corners) projects wider than the
+    kernels' tap buffers; points behind the camera are left to :func:`_check_sees_volume`."""
+    points = np.vstack([_centre(grid), grid.corners_mm()])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        half = footprint(camera, grid, points)[:, :2]
+    r = camera.as_rational()
+    powers = [np.stack([points[:, k] ** e for e in range(4)], axis=1) for k in range(3)]
+    in_front = np.einsum("na,nb,nc,abc->n", *powers, r.cw) > 0
+    half = half[in_front & np.isfinite(half).all(axis=1)]
+    if half.size and 2 * half.max() > K.MAX_TAPS - 2:
         raise ReconstructionError(
-            f"a voxel projects {extent.max():.1f} px wide; at most {K.MAX_TAPS - 2} px are supported: "
-            "use more voxels per mm"
+            f"camera {index}: a voxel projects {2 * half.max():.1f} px wide; at most {K.MAX_TAPS - 2} px "
+            "are supported: use more voxels per mm"
         )
-    return tuple(0.5 * np.maximum(extent, 1.0))
 
 
 def _check_sees_volume(index: int, camera: Camera, grid: Grid, n: int = 9) -> None:
