@@ -1,7 +1,8 @@
-"""First guesses of the iterative reconstructions: MFG and a uniform volume.
+"""First guesses of the iterative reconstructions: MFG and a uniform volume, and their scale.
 
-MFG (multiplicative first guess, the thesis's 2.1.3): ``E0_j = (prod_c sum_i w_ij I_c,i)^(1/Nc)``, the
-geometric mean over the cameras of the back projections. A voxel that some camera sees only through
+MFG (multiplicative first guess, the thesis's 2.1.3): ``E0_j = (prod_c sum_i f_ij I_c,i)^(1/Nc)``, the
+geometric mean over the cameras of the mean image value over the voxel's footprint (``f_ij = w_ij /
+a_j``, the fractions of its light, sum to 1). A voxel that some camera sees only through
 zero pixels starts (and, under MART/SMART, stays) at zero. Views whose image (or mask) does not cover
 a voxel at all are left out of that voxel's mean rather than zeroing it.
 """
@@ -22,7 +23,11 @@ def mfg(projector: Projector, images: np.ndarray) -> np.ndarray:
 
 def uniform(projector: Projector, images: np.ndarray) -> np.ndarray:
     """A constant volume whose projections carry, on average, the images' total intensity."""
-    ones = np.ones(projector.grid.shape, dtype=np.float32)
-    seen = float((projector.forward_stack(ones) * projector.valid).sum())
-    total = float((np.clip(images, 0.0, None) * projector.valid).sum())
-    return ones * np.float32(total / seen if seen > 0 else 0.0)
+    return carrying_the_images_light(projector, np.ones(projector.grid.shape, dtype=np.float32), images)
+
+
+def carrying_the_images_light(projector: Projector, volume: np.ndarray, images: np.ndarray) -> np.ndarray:
+    """``volume`` scaled so that its projections' total (valid pixels) equals the images' (float32)."""
+    seen = float((projector.forward_stack(volume) * projector.valid).sum(dtype=np.float64))
+    total = float((np.clip(images, 0.0, None) * projector.valid).sum(dtype=np.float64))
+    return (volume * np.float32(total / seen if seen > 0 else 0.0)).astype(np.float32)

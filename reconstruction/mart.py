@@ -3,14 +3,17 @@
 Block MART (what :func:`reconstruction.reconstruct` runs): one view at a time, in ``view_order``, every
 voxel of the view is updated at once from the view's current projection ``p = A_v E``::
 
-    E_j <- E_j * exp(mu * sum_{i in view} w_ij * ln(I_i / p_i))
+    E_j <- E_j * exp(mu * sum_{i in view} (w_ij / a_j) * ln(I_i / p_i))
 
-Since a voxel's weights in one view sum to at most 1 (:mod:`reconstruction.projector`), this is a
-weighted geometric mean of the per-pixel corrections ``(I_i / p_i)^mu``. Views are processed one after
+``a_j`` is the voxel's projected area, the sum of its weights over the whole footprint
+(:mod:`reconstruction.projector`), so this is a weighted geometric mean of the per-pixel corrections
+``(I_i / p_i)^mu``. Each view's update is fused with the next view's forward projection
+(:meth:`Projector.mart_step`): one pass over the volume per view. Views are processed one after
 the other, so a bad view processed last leaves the strongest imprint (the thesis's order effect).
 
 Pixel MART (:func:`pixel_mart`, the thesis's formula, kept as a slow reference): pixel after pixel,
-``E_j <- E_j (I_i / sum_j w_ij E_j)^(mu w_ij)``. It needs the explicit weights, so only tiny grids.
+``E_j <- E_j (I_i / sum_j w_ij E_j)^(mu f_ij)`` with ``f_ij = w_ij / a_j <= 1`` the fraction of the
+voxel's light in pixel ``i``. It needs the explicit weights, so only tiny grids.
 
 Pixels that are masked, or whose measured value is ``<= 0`` (noise after background subtraction),
 carry no correction: a logarithm of zero would blank the pixel's whole line of sight.
@@ -22,7 +25,6 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from reconstruction import projector_kernels as K
 from reconstruction.projector import Projector
 
 
@@ -38,10 +40,12 @@ def mart_sweep(projector: Projector, volume: np.ndarray, images: np.ndarray, val
                relaxation: float, view_order: Sequence[int],
                on_view: Callable[[], None] | None = None) -> None:
     """One block-MART iteration over ``view_order``, updating ``volume`` in place."""
-    for v in view_order:
-        projected = projector.forward_stack(volume, [v])
-        correction = log_ratio(images[v : v + 1], projected, valid[v : v + 1])
-        projector.gather(volume, correction, K.MART, relaxation, views=[v], valid=valid[v : v + 1])
+    order = [int(v) for v in view_order]
+    projected = projector.forward_stack(volume, order[:1])[0]
+    for k, v in enumerate(order):
+        correction = log_ratio(images[v], projected, valid[v])
+        projected = projector.mart_step(volume, correction, relaxation, v,
+                                        order[k + 1] if k + 1 < len(order) else None)
         if on_view is not None:
             on_view()
 
@@ -53,17 +57,18 @@ def pixel_mart(projector: Projector, volume: np.ndarray, images: np.ndarray, val
     Slow reference for tests on tiny grids: it builds each view's explicit weight matrix.
     """
     e = np.asarray(volume, dtype=np.float64).ravel().copy()
-    matrices = {v: projector.matrix(v) for v in set(view_order)}
+    matrices = {v: projector.matrix(v, fractions=True) for v in set(view_order)}
+    areas = {v: projector.matrix(v) for v in set(view_order)}  # for the projections
     for _ in range(iterations):
         for v in view_order:
-            a = matrices[v]
+            a, full = matrices[v], areas[v]
             rows, cols = projector.shapes[v]
             measured = images[v, :rows, :cols].ravel()
             ok = valid[v, :rows, :cols].ravel().astype(bool)
             for i in np.flatnonzero(ok & (measured > 0)):
                 lo, hi = a.indptr[i], a.indptr[i + 1]
-                voxels, w = a.indices[lo:hi], a.data[lo:hi].astype(np.float64)
-                p = float(w @ e[voxels])
+                voxels, f = a.indices[lo:hi], a.data[lo:hi].astype(np.float64)
+                p = float(full.data[lo:hi].astype(np.float64) @ e[voxels])
                 if p > 0:
-                    e[voxels] *= (measured[i] / p) ** (relaxation * w)
+                    e[voxels] *= (measured[i] / p) ** (relaxation * f)
     return e.reshape(projector.grid.shape)

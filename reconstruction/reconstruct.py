@@ -14,7 +14,7 @@ from tqdm.auto import tqdm
 
 from reconstruction.camera import Camera
 from reconstruction.errors import ReconstructionError
-from reconstruction.first_guess import mfg, uniform
+from reconstruction.first_guess import carrying_the_images_light, mfg, uniform
 from reconstruction.grid import Grid
 from reconstruction.mart import mart_sweep
 from reconstruction.projector import Projector
@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 
 METHODS = ("mart", "smart", "sart", "sirt")
 FIRST_GUESSES = ("mfg", "uniform")
+ADDITIVE_METHODS = ("sart", "sirt")  # they start from a guess whose projections carry the images' light
 MAX_RELAXATION = 2.0
 
 
@@ -46,7 +47,8 @@ def reconstruct(
     - ``images``: one (rows, cols) image per camera, same order as ``cameras``.
     - ``method``: ``mart`` (block MART, view by view), ``smart``, ``sart`` (view by view), ``sirt``.
     - ``iterations`` >= 0 sweeps after the first guess; ``relaxation`` mu in (0, 2].
-    - ``first_guess``: ``mfg`` (multiplicative first guess) or ``uniform``.
+    - ``first_guess``: ``mfg`` (multiplicative first guess) or ``uniform``; for SART and SIRT the guess
+      is scaled so that its projections carry the images' total light (``first_guess`` module).
     - ``view_order``: indices of the views in the order MART/SART process them (default 0..N-1);
       SMART and SIRT use all views at once and ignore it.
     - ``mask``: optional boolean image per camera, True where a pixel counts.
@@ -73,6 +75,8 @@ def reconstruct(
         raise ReconstructionError("images: no pixel is positive (inside the mask); nothing to reconstruct")
 
     volume = mfg(projector, stack) if first_guess == "mfg" else uniform(projector, stack)
+    if method in ADDITIVE_METHODS and first_guess == "mfg":
+        volume = carrying_the_images_light(projector, volume, stack)
     if not volume.any():
         raise ReconstructionError(
             "the first guess is zero everywhere: no voxel is seen by positive pixels in every camera "

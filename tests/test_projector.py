@@ -5,6 +5,7 @@ import pytest
 from recon_setup import arc_cameras
 
 from reconstruction import Grid, PinholeCamera, Projector, RationalMap, ReconstructionError
+from reconstruction.projector import footprint
 
 GRID64 = Grid((-4, 4), (-4, 4), (-4, 4), voxels_per_mm=8)  # 64^3
 
@@ -68,24 +69,38 @@ def test_footprint_rule_follows_projected_voxel_size():
     # 0.125 mm at 12 px/mm = 1.5 px: the box covers the whole shadow
     assert thesis.half_widths_px[1] == pytest.approx([0.75, 0.75], rel=0.01)
     experiment = Projector(experiment_cameras(3), GRID64)
-    assert np.all(experiment.half_widths_px == 0.5)  # 0.875 px: one pixel wide, bilinear
+    assert experiment.half_widths_px == pytest.approx(np.full((3, 2), 0.4375), rel=0.01)  # 0.875 px
 
 
-def test_single_voxel_weights_sum_to_one_and_centre_on_its_projection():
+def test_single_voxel_weights_sum_to_its_projected_area_and_centre_on_its_projection():
     cams = [CubicCamera(c) for c in arc_cameras(3)] + experiment_cameras(2)
     projector = Projector(cams, GRID64)
     vol = GRID64.zeros()
     j = (20, 37, 45)
     vol[j] = 1.0
     centre = np.array([[GRID64.axis_mm(k)[j[k]] for k in range(3)]])
-    for cam, img, half in zip(cams, projector.forward(vol), projector.half_widths_px, strict=True):
-        assert img.sum() == pytest.approx(1.0, abs=1e-6)
-        assert img.max() <= 1.0
+    for cam, img in zip(cams, projector.forward(vol), strict=True):
+        area = footprint(cam, GRID64, centre)[0, 3]
+        assert img.sum() == pytest.approx(area, rel=1e-4)
+        assert img.max() <= area  # (<= 1 when a_j <= 1 px^2; a pixel inside a large shadow: chord / h)
         rows, cols = np.indices(img.shape)
-        centroid = np.array([(cols * img).sum(), (rows * img).sum()])
-        error = np.abs(centroid - cam.project(centre)[0])
-        # bilinear weights keep the centroid exactly; a pixel-integrated 1.5 px box moves it < 0.1 px
-        assert error.max() < (1e-3 if np.all(half == 0.5) else 0.1)
+        centroid = np.array([(cols * img).sum(), (rows * img).sum()]) / img.sum()
+        # a pixel-integrated footprint that is not a whole number of pixels wide moves it < 0.1 px
+        assert np.abs(centroid - cam.project(centre)[0]).max() < 0.1
+    # the projected area in px^2: (voxel size x magnification)^2, 1.5^2 for the thesis's cameras
+    assert footprint(cams[1], GRID64, centre)[0, 3] == pytest.approx(2.25, rel=0.02)
+
+
+def test_weights_and_fractions_are_bounded():
+    """``w_ij <= a_j`` (<= 1 for voxels of at most a pixel) and the MART fractions ``w_ij / a_j <= 1``."""
+    grid = Grid((-1, 1), (-1, 1), (-1, 1), voxels_per_mm=8)
+    projector = Projector(experiment_cameras(3), grid)
+    for v in range(3):
+        w = projector.matrix(v)
+        f = projector.matrix(v, fractions=True)
+        assert 0 < w.data.max() <= 0.8  # 0.875 px voxels: a_j = 0.77 px^2
+        assert f.data.max() <= 1.0 + 1e-4  # (interpolation of the footprint along a column: 1e-5)
+        assert np.asarray(f.sum(axis=0)).ravel() == pytest.approx(1.0, abs=1e-5)
 
 
 def test_uniform_slab_at_theta_zero_has_no_holes_or_aliasing():
@@ -95,10 +110,6 @@ def test_uniform_slab_at_theta_zero_has_no_holes_or_aliasing():
     slab = np.ones(grid.shape, dtype=np.float32)
     interior = projector.forward(slab)[0][160:240, 160:240]
     assert interior.std() / interior.mean() < 1e-3
-    # the same slab with plain bilinear splatting (what the footprint rule replaces) aliases badly
-    projector.half_widths_px[:] = 0.5
-    aliased = projector.forward(slab)[0][160:240, 160:240]
-    assert aliased.std() / aliased.mean() > 0.05
 
 
 def test_matrix_is_the_same_operator():

@@ -7,9 +7,8 @@ voxel size, averaged over the pixel (reconstruction.projector).
 
 import numpy as np
 import pytest
-from scipy.special import erf
 
-from reconstruction import Grid, PinholeCamera, Projector, quality, reconstruct
+from reconstruction import Grid, PinholeCamera, Projector
 
 DISTANCE_MM = 600.0
 DEPTHS_MM = (-20.0, -10.0, 0.0, 10.0, 20.0)
