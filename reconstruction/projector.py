@@ -232,20 +232,23 @@ def footprint(camera: Camera, grid: Grid, points_mm: Sequence[Sequence[float]]) 
 
 
 def _check_footprint_size(index: int, camera: Camera, grid: Grid) -> None:
-    """Refuse a camera in which a voxel (at the grid's centre or corners) projects wider than the
-    kernels' tap buffers; points behind the camera are left to :func:`_check_sees_volume`."""
+    """Refuse a camera in which the voxel at the grid's centre projects wider than the kernels' tap
+    buffers, and warn if one at a corner does (its footprint is cut at that width); points behind the
+    camera are left to :func:`_check_sees_volume`."""
     points = np.vstack([_centre(grid), grid.corners_mm()])
     with np.errstate(divide="ignore", invalid="ignore"):
-        half = footprint(camera, grid, points)[:, :2]
+        width = 2 * footprint(camera, grid, points)[:, :2].max(axis=1)
     r = camera.as_rational()
     powers = [np.stack([points[:, k] ** e for e in range(4)], axis=1) for k in range(3)]
-    in_front = np.einsum("na,nb,nc,abc->n", *powers, r.cw) > 0
-    half = half[in_front & np.isfinite(half).all(axis=1)]
-    if half.size and 2 * half.max() > K.MAX_TAPS - 2:
+    too_wide = (np.einsum("na,nb,nc,abc->n", *powers, r.cw) > 0) & ~(width <= K.MAX_TAPS - 2)
+    if too_wide[0]:
         raise ReconstructionError(
-            f"camera {index}: a voxel projects {2 * half.max():.1f} px wide; at most {K.MAX_TAPS - 2} px "
-            "are supported: use more voxels per mm"
+            f"camera {index}: a voxel projects {width[0]:.1f} px wide; at most {K.MAX_TAPS - 2} px are "
+            "supported: use more voxels per mm"
         )
+    if too_wide.any():
+        log.warning("camera %d: voxels at %d corners of the grid project wider than %d px; their "
+                    "footprints are cut at that width", index, int(too_wide.sum()), K.MAX_TAPS - 2)
 
 
 def _check_sees_volume(index: int, camera: Camera, grid: Grid, n: int = 9) -> None:

@@ -158,7 +158,8 @@ def test_part_of_the_volume_behind_a_camera_is_warned_about(caplog):
     with caplog.at_level("WARNING", logger="reconstruction.projector"):
         Projector([arc_cameras(1)[0], inside], GRID64)
     warned = [r.getMessage() for r in caplog.records]
-    assert len(warned) == 1 and warned[0].startswith("camera 1 (PinholeCamera): its denominator is <= 0")
+    assert warned[0].startswith("camera 1 (PinholeCamera): its denominator is <= 0")
+    assert all(w.startswith("camera 1") for w in warned)  # and voxels 2 mm from it project > 62 px
     caplog.clear()
     with caplog.at_level("WARNING", logger="reconstruction.projector"):
         Projector(arc_cameras(3), GRID64)
