@@ -31,3 +31,16 @@ def carrying_the_images_light(projector: Projector, volume: np.ndarray, images: 
     seen = float((projector.forward_stack(volume) * projector.valid).sum(dtype=np.float64))
     total = float((np.clip(images, 0.0, None) * projector.valid).sum(dtype=np.float64))
     return (volume * np.float32(total / seen if seen > 0 else 0.0)).astype(np.float32)
+
+
+def skip_faint(volume: np.ndarray, relative: float) -> int:
+    """Zero, in place, the voxels of ``volume`` below ``relative`` times its maximum; returns how many.
+
+    The explicit rule by which a dense first guess (images positive everywhere after the
+    pre-processing's floor) leaves empty space out of the multiplicative methods, which skip zero voxels.
+    """
+    if relative <= 0:
+        return 0
+    faint = volume < np.float32(relative * float(volume.max()))
+    volume[faint] = 0.0
+    return int(np.count_nonzero(faint))

@@ -3,20 +3,18 @@
 For one column ``(ix, iy)`` of the grid and one view, the rational camera map reduces to cubics in z:
 the three parts ``U, V, W`` and their x and y derivatives (nine cubics, :func:`column_polys`). From them
 :func:`project_column` gives every voxel of the column its projected centre ``(u, v)``, the denominator
-``w`` (``<= 0``: behind the camera) and its footprint: half widths ``(hu, hv)`` in pixels, the amplitude
-``A`` of its weights and ``F = 1 / (4 hu hv)``. The footprint follows from the Jacobian
-``J = d(u, v) / d(x, y, z)`` at the voxel (``h`` the voxel size)::
+``w`` (``<= 0``: behind the camera) and its footprint (:func:`footprint_at`), from the Jacobian
+``J = d(u, v) / d(x, y, z)`` at the voxel (``h`` the voxel size):
 
-    2 hu = h |grad u|,   2 hv = h |grad v|,   area a = h^2 |grad u x grad v|,   A = a / (4 hu hv) <= 1
+- along u a trapezoid ``box(au) * box(bu)`` of height 1 for the shadow ``box(h|du/dx|) * box(h|du/dy|) *
+  box(h|du/dz|)`` (:func:`_trapezoid`), likewise along v;
+- the amplitude ``A = a / (au av)``, ``a = h^2 |grad u x grad v|`` the projected area (px^2), so that the
+  weights sum to ``a``; ``F = 1 / (au av)`` turns the overlaps into fractions that sum to 1.
 
 The Jacobian is evaluated exactly at nodes every :data:`NODE_VOXELS` voxels along the column and
-linearly interpolated between them (the magnification of a camera 600 mm away changes by less than
-2e-6 of itself from linear over 2 mm of depth); a column whose nodes include a point behind the camera
-is evaluated voxel by voxel.
-
-Weights of a box ``centre +- half`` in pixel ``k`` are its overlap with ``[k - 0.5, k + 0.5]``:
-:func:`two_taps` (box at most one pixel wide), :func:`three_taps` (at most two) and :func:`box_weights`
-(any width, clipped at the image border).
+linearly interpolated between them (the magnification of a camera 600 mm away departs from linear by
+less than 2e-6 over 2 mm of depth); a column whose nodes include a point behind the camera is evaluated
+voxel by voxel. :func:`axis_weights` integrates a trapezoid over the pixels it touches.
 """
 
 from __future__ import annotations
@@ -183,24 +181,40 @@ def _cdf(t, a, b):
 @numba.njit(inline="always", **JIT)
 def axis_weights(centre, a, b, n, out):
     """Overlaps of the trapezoid ``box(a) * box(b)`` at ``centre`` with pixels ``lo..lo+count-1`` of
-    ``0..n-1`` (pixel ``k`` spans ``[k - 0.5, k + 0.5]``) into ``out``; returns ``(lo, count)``."""
+    ``0..n-1`` (pixel ``k`` spans ``[k - 0.5, k + 0.5]``) into ``out``; returns ``(lo, count)``.
+
+    The cumulative is 0 below the first pixel and ``a`` above the last unless the image cuts the
+    footprint, so a footprint of ``m`` pixels costs ``m - 1`` evaluations of :func:`_cdf`.
+    """
     q = 0.5 * (a + b)
-    lo = int(math.floor(centre - q + 0.5))
-    hi = int(math.floor(centre + q + 0.5))
-    if lo < 0:
-        lo = 0
-    if hi > n - 1:
-        hi = n - 1
+    first = int(math.floor(centre - q + 0.5))
+    last = int(math.floor(centre + q + 0.5))
+    lo = first if first > 0 else 0
+    hi = last if last < n - 1 else n - 1
     if hi - lo >= MAX_TAPS:
         hi = lo + MAX_TAPS - 1
     if hi < lo:
         return lo, 0
-    prev = _cdf(lo - 0.5 - centre, a, b)
-    for k in range(lo, hi + 1):
+    prev = 0.0 if lo == first else _cdf(lo - 0.5 - centre, a, b)
+    for k in range(lo, hi):
         nxt = _cdf(k + 0.5 - centre, a, b)
         out[k - lo] = nxt - prev
         prev = nxt
+    top = a if hi == last else _cdf(hi + 0.5 - centre, a, b)
+    out[hi - lo] = top - prev
     return lo, hi - lo + 1
+
+
+@numba.njit(inline="always", **JIT)
+def fast_exp(x):
+    """``exp(x)`` without a library call, so that loops over it vectorise: ``(Taylor_6(x / 64))^64`` with
+    ``x`` clamped to [-40, 40]; relative error < 1e-10 for ``|x| <= 4``, < 1e-3 at ``|x| = 40``."""
+    x = min(max(x, -40.0), 40.0)
+    y = x * 0.015625
+    p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0))))))
+    for _ in range(6):
+        p = p * p
+    return p
 
 
 @numba.njit(inline="always", **JIT)

@@ -26,6 +26,7 @@ from reconstruction.footprint_kernels import (
     axis_weights,
     column_buffers,
     column_polys,
+    fast_exp,
     project_column,
 )
 
@@ -203,8 +204,8 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
                     n_sum, _ = _sums(correction, correction, cb, iz, rows_in, cols_in, False, wu, wv)
                     g = mu * fracs[iz] * n_sum
                 gain[iz] = g
-            for iz in range(lo, hi):
-                column[iz] = column[iz] * math.exp(gain[iz])
+            for iz in range(lo, hi):  # vectorised
+                column[iz] = column[iz] * fast_exp(gain[iz])
             if not project:
                 continue
             project_column(polys, vo, z0, h, lo, hi, cb)

@@ -14,7 +14,7 @@ from tqdm.auto import tqdm
 
 from reconstruction.camera import Camera
 from reconstruction.errors import ReconstructionError
-from reconstruction.first_guess import carrying_the_images_light, mfg, uniform
+from reconstruction.first_guess import carrying_the_images_light, mfg, skip_faint, uniform
 from reconstruction.grid import Grid
 from reconstruction.mart import mart_sweep
 from reconstruction.projector import Projector
@@ -41,6 +41,7 @@ def reconstruct(
     mask: Sequence[np.ndarray] | None = None,
     progress: bool = True,
     on_iteration: Callable[[int, np.ndarray], None] | None = None,
+    skip_below: float = 0.0,
 ) -> np.ndarray:
     """Reconstruct the emission volume (float32, ``grid.shape``, indexed ``[ix, iy, iz]``).
 
@@ -55,6 +56,9 @@ def reconstruct(
     - ``progress``: show a tqdm progress bar.
     - ``on_iteration(done, volume)``: called after each iteration with the number done and the volume
       (updated in place afterwards: copy it to keep it), e.g. to keep intermediate states of one run.
+    - ``skip_below``: first-guess voxels below this fraction of the first guess's maximum start at zero
+      (MART and SMART then skip them for good): 0 (default) keeps all; see docs/reconstruction.md for
+      its measured effect on speed and Q.
     """
     if method not in METHODS:
         raise ReconstructionError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
@@ -64,6 +68,8 @@ def reconstruct(
         raise ReconstructionError(f"iterations = {iterations!r}: must be an integer >= 0")
     if not (np.isfinite(relaxation) and 0 < relaxation <= MAX_RELAXATION):
         raise ReconstructionError(f"relaxation = {relaxation!r}: must be in (0, {MAX_RELAXATION}]")
+    if not (np.isfinite(skip_below) and 0 <= skip_below < 1):
+        raise ReconstructionError(f"skip_below = {skip_below!r}: must be in [0, 1)")
     cameras = list(cameras)
     if len(images) != len(cameras):
         raise ReconstructionError(f"got {len(images)} images for {len(cameras)} cameras: one per camera")
@@ -75,6 +81,10 @@ def reconstruct(
         raise ReconstructionError("images: no pixel is positive (inside the mask); nothing to reconstruct")
 
     volume = mfg(projector, stack) if first_guess == "mfg" else uniform(projector, stack)
+    skipped = skip_faint(volume, skip_below)
+    if skipped:
+        log.info("reconstruct: %d of %d first-guess voxels below %g of its maximum start at zero", skipped,
+                 volume.size, skip_below)
     if method in ADDITIVE_METHODS and first_guess == "mfg":
         volume = carrying_the_images_light(projector, volume, stack)
     if not volume.any():
