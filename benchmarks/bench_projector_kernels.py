@@ -11,7 +11,9 @@
 (d) experiment scale, 41 M voxels (320 x 400 x 320), 13 views of 640 x 400 px, all pixels positive
     (a conical flame's projections plus a floor of 1e-3 of the peak, as after the pre-processing
     chain's epsilon floor): MFG + 5 MART wall time and peak memory, in a subprocess. Targets: < 20 s
-    on two cores, < 2 GB.
+    on two cores, < 2 GB. With ``--skip-below S`` also with reconstruct's explicit rule (first-guess
+    voxels below S times its maximum start at zero and are skipped), and (e) the rule's effect on Q
+    on the reference phantom (target <= 0.001).
 
 The optics are the experiment's (84 mm lens, 20 um pixels, 600 mm: voxels of 0.125 mm are 0.875 px).
 Times are wall-clock; on a shared machine only the ratios (same run) are meaningful, so the load
@@ -36,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector  # noqa: E402
 from reconstruction import projector_kernels as K  # noqa: E402
-from reconstruction.first_guess import mfg  # noqa: E402
+from reconstruction.first_guess import mfg, skip_faint  # noqa: E402
 from reconstruction.mart import log_ratio, mart_sweep  # noqa: E402
 
 ITERATIONS = 5
@@ -227,7 +229,23 @@ def part_threads() -> list[dict]:
     return rows
 
 
-def part_full() -> dict:
+def part_skip_quality(skip_below: float) -> dict:
+    """Q of MFG + 5 MART on the reference phantom (thesis set-up, images floored at 1e-3 of their peak)
+    without and with the ``skip_below`` rule."""
+    from reconstruction import quality, reconstruct, reference_phantom
+    from sim.render import render
+
+    grid = Grid(x_mm=(-6, 6), y_mm=(-7, 7), z_mm=(-6, 6), voxels_per_mm=8)
+    cams = [PinholeCamera.look_at((1000 * np.sin(t), 0, 1000 * np.cos(t)), (0, 0, 0), focal_length_mm=30,
+                                  pixel_pitch_mm=0.0025, image_shape=(400, 400), principal_point_px=(200, 200))
+            for t in np.radians(np.linspace(-60, 60, N_VIEWS))]
+    truth = reference_phantom(grid)
+    images = [np.maximum(im, 1e-3 * im.max()) for im in render(truth, grid, cams)]
+    q = {s: quality(reconstruct(images, cams, grid, progress=False, skip_below=s), truth) for s in (0.0, skip_below)}
+    return {"q_all": q[0.0], "q_skip": q[skip_below]}
+
+
+def part_full(skip_below: float = 0.0) -> dict:
     grid = Grid((-20, 20), (0, 50), (-20, 20), voxels_per_mm=8)
     cams = cameras((400, 640))
     projector = Projector(cams, grid)
@@ -239,6 +257,7 @@ def part_full() -> dict:
     stack = projector.stack(list(images))
     valid = projector.valid & (stack > 0)
     volume = mfg(projector, stack)
+    skip_faint(volume, skip_below)
     t_mfg = time.perf_counter() - t0
     its = []
     for _ in range(ITERATIONS):
@@ -254,9 +273,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=["full"])
     parser.add_argument("--skip-full", action="store_true")
+    parser.add_argument("--skip-below", type=float, default=0.0,
+                        help="also run (d) with reconstruct's skip_below rule at this value, and measure its Q effect")
     args = parser.parse_args()
     if args.part == "full":
-        print(json.dumps(part_full()))
+        print(json.dumps(part_full(args.skip_below)))
         return
     print(f"bench_projector_kernels: numba {numba.__version__}, {numba.get_num_threads()} threads, "
           f"load average {os.getloadavg()[0]:.1f} (ratios are same-run; absolute times depend on the load)")
@@ -274,15 +295,22 @@ def main() -> None:
         print(f"    {r['voxel_views']:>10d}  {1e3 * r['one_s']:8.2f}  {1e3 * r['all_s']:8.2f}  "
               f"{r['one_s'] / r['all_s']:.2f}x")
     print(f"    (load {os.getloadavg()[0]:.1f})")
-    if not args.skip_full:
-        out = subprocess.run([sys.executable, __file__, "--part", "full"], check=True, capture_output=True, text=True)
+    if args.skip_full:
+        return
+    for skip in (0.0, args.skip_below) if args.skip_below > 0 else (0.0,):
+        out = subprocess.run([sys.executable, __file__, "--part", "full", "--skip-below", str(skip)], check=True,
+                             capture_output=True, text=True)
         f = json.loads(out.stdout.strip().splitlines()[-1])
-        print(f"(d) {f['voxels'] / 1e6:.1f} M voxels, 13 views of 640x400 px, all pixels positive: MFG "
-              f"{f['mfg_s']:.1f} s, MART " + ", ".join(f"{t:.1f}" for t in f["iterations_s"])
+        print(f"(d) {f['voxels'] / 1e6:.1f} M voxels, 13 views of 640x400 px, all pixels positive, skip_below "
+              f"{skip:g}: MFG {f['mfg_s']:.1f} s, MART " + ", ".join(f"{t:.1f}" for t in f["iterations_s"])
               + f" s; total {f['total_s']:.1f} s   [target < 20 s]; peak memory {f['peak_memory_mb'] / 1024:.2f} GB"
               f"   [target < 2 GB]; {100 * f['nonzero_after_mfg']:.0f} % of voxels non-zero after MFG  "
               f"(load {os.getloadavg()[0]:.1f})")
-
+    if args.skip_below > 0:
+        q = part_skip_quality(args.skip_below)
+        print(f"(e) reference phantom, images floored at 1e-3 of their peak, MFG + 5 MART: Q {q['q_all']:.4f}, "
+              f"with skip_below {args.skip_below:g} {q['q_skip']:.4f}: difference {q['q_all'] - q['q_skip']:+.4f}"
+              "   [target <= 0.001]")
 
 if __name__ == "__main__":
     main()

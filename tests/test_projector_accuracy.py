@@ -21,12 +21,14 @@ def camera(theta_deg, image_shape=(400, 640)):
                                  focal_length_mm=84.0, pixel_pitch_mm=0.02, image_shape=image_shape)
 
 
-def rays(cam, sub=4):
-    """Unit directions (rows, cols, sub*sub, 3) of rays through ``sub x sub`` points of every pixel."""
+def rays(cam, sub=4, window=None):
+    """Unit directions (rows, cols, sub*sub, 3) of rays through ``sub x sub`` points of every pixel
+    (of the pixels ``window = (r0, r1, c0, c1)`` only, if given)."""
     rows, cols = cam.image_shape
+    r0, r1, c0, c1 = window or (0, rows, 0, cols)
     offsets = (np.arange(sub) + 0.5) / sub - 0.5
     du, dv = np.meshgrid(offsets, offsets)
-    v, u = np.mgrid[0:rows, 0:cols].astype(float)
+    v, u = np.mgrid[r0:r1, c0:c1].astype(float)
     uu = u[:, :, None] + du.ravel()
     vv = v[:, :, None] + dv.ravel()
     pix = np.stack([uu, vv, np.ones_like(uu)], axis=-1)
@@ -34,9 +36,9 @@ def rays(cam, sub=4):
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
-def blob_image(cam, centre, sigma_mm, h):
+def blob_image(cam, centre, sigma_mm, h, window=None):
     """Pixel-averaged line integral (in voxel units) of ``exp(-|r - centre|^2 / 2 sigma^2)``."""
-    d = rays(cam)
+    d = rays(cam, window=window)
     q = np.asarray(centre) - cam.centre_mm
     along = d @ q
     perp2 = q @ q - along**2
@@ -69,7 +71,9 @@ def test_gaussian_blob_projects_to_its_line_integral_at_every_depth(theta_deg):
             grid = Grid((x - 3, x + 3), (0, 6), (z - 3, z + 3), voxels_per_mm=1 / h)
             gx, gy, gz = grid.centres_mm()
             vol = np.exp(-((gx - x) ** 2 + (gy - 3) ** 2 + (gz - z) ** 2) / (2 * sigma**2))
-            image = Projector([cam], grid).forward(vol)[0]
-            truth = blob_image(cam, centre, sigma, h)
+            u, v = np.round(cam.project(centre[None])[0]).astype(int)
+            window = (v - 25, v + 26, u - 25, u + 26)  # +-6 sigma
+            image = Projector([cam], grid).forward(vol)[0][window[0]:window[1], window[2]:window[3]]
+            truth = blob_image(cam, centre, sigma, h, window)
             error = np.abs(image - truth).max() / truth.max()
             assert error < 0.01, (theta_deg, x, z, error)
