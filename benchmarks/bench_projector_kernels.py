@@ -93,6 +93,18 @@ def numpy_mart(cams, grid, images, volume):
 
 
 # ------------------------------------------------------------------------------- baseline (b): numba
+@numba.njit(inline="always", fastmath=True, cache=True)
+def _bilinear_tap(m, x, y, z, rows, cols):
+    """Pinhole projection of ``(x, y, z)``: inside?, first pixel (r0, c0) and fractions (a, b)."""
+    w = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
+    u = (m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]) / w
+    v = (m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]) / w
+    c0 = int(np.floor(u))
+    r0 = int(np.floor(v))
+    inside = c0 >= 0 and r0 >= 0 and c0 + 1 < cols and r0 + 1 < rows
+    return inside, r0, c0, u - c0, v - r0
+
+
 @numba.njit(parallel=True, fastmath=True, cache=True)
 def naive_forward(vol, m, x0, y0, z0, h, out):
     nx, ny, nz = vol.shape
@@ -103,16 +115,9 @@ def naive_forward(vol, m, x0, y0, z0, h, out):
         for iy in range(ny):
             y = y0 + iy * h
             for iz in range(nz):
-                z = z0 + iz * h
-                w = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
-                u = (m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]) / w
-                v = (m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]) / w
-                c0 = int(np.floor(u))
-                r0 = int(np.floor(v))
-                if c0 < 0 or r0 < 0 or c0 + 1 >= cols or r0 + 1 >= rows:
+                inside, r0, c0, a, b = _bilinear_tap(m, x, y, z0 + iz * h, rows, cols)
+                if not inside:
                     continue
-                a = u - c0
-                b = v - r0
                 e = vol[ix, iy, iz]
                 img[r0, c0] += e * (1 - a) * (1 - b)
                 img[r0, c0 + 1] += e * a * (1 - b)
@@ -129,16 +134,9 @@ def naive_mart_update(vol, m, x0, y0, z0, h, corr):
         for iy in range(ny):
             y = y0 + iy * h
             for iz in range(nz):
-                z = z0 + iz * h
-                w = m[2, 0] * x + m[2, 1] * y + m[2, 2] * z + m[2, 3]
-                u = (m[0, 0] * x + m[0, 1] * y + m[0, 2] * z + m[0, 3]) / w
-                v = (m[1, 0] * x + m[1, 1] * y + m[1, 2] * z + m[1, 3]) / w
-                c0 = int(np.floor(u))
-                r0 = int(np.floor(v))
-                if c0 < 0 or r0 < 0 or c0 + 1 >= cols or r0 + 1 >= rows:
+                inside, r0, c0, a, b = _bilinear_tap(m, x, y, z0 + iz * h, rows, cols)
+                if not inside:
                     continue
-                a = u - c0
-                b = v - r0
                 g = ((1 - b) * ((1 - a) * corr[r0, c0] + a * corr[r0, c0 + 1])
                      + b * ((1 - a) * corr[r0 + 1, c0] + a * corr[r0 + 1, c0 + 1]))
                 vol[ix, iy, iz] *= np.exp(g)
@@ -182,26 +180,24 @@ def warm_up() -> None:
     naive_mart(cams, grid, images, vol)
 
 
-def part_small() -> dict:
-    grid = Grid((-8, 8), (-10, 10), (-8, 8), voxels_per_mm=8)
-    cams = cameras((200, 200))
-    projector = Projector(cams, grid)
-    images = dense_images(projector, grid)
-    start = mfg(projector, images)
-    t_ours, ours = timed(project_mart, projector, images, start)
-    t_numpy, ref = timed(numpy_mart, cams, grid, images, start)
-    return {"voxels": grid.size, "ours_s": t_ours, "numpy_s": t_numpy}
-
-
-def part_dense() -> dict:
-    grid = Grid((-13.5, 13.5), (-13.5, 13.5), (-13.5, 13.5), voxels_per_mm=8)
-    cams = cameras((400, 640))
+def against_baseline(grid: Grid, image_shape: tuple[int, int], baseline) -> dict:
+    """Wall times of the project's 5 MART iterations and of ``baseline``'s, from the same MFG."""
+    cams = cameras(image_shape)
     projector = Projector(cams, grid)
     images = dense_images(projector, grid)
     start = mfg(projector, images)
     t_ours, _ = timed(project_mart, projector, images, start)
-    t_naive, _ = timed(naive_mart, cams, grid, images, start)
-    return {"voxels": grid.size, "ours_s": t_ours, "naive_s": t_naive}
+    t_baseline, _ = timed(baseline, cams, grid, images, start)
+    return {"voxels": grid.size, "ours_s": t_ours, "baseline_s": t_baseline}
+
+
+def part_small() -> dict:
+    return against_baseline(Grid((-8, 8), (-10, 10), (-8, 8), voxels_per_mm=8), (200, 200), numpy_mart)
+
+
+def part_dense() -> dict:
+    return against_baseline(Grid((-13.5, 13.5), (-13.5, 13.5), (-13.5, 13.5), voxels_per_mm=8), (400, 640),
+                            naive_mart)
 
 
 def part_threads() -> list[dict]:
@@ -284,11 +280,11 @@ def main() -> None:
     warm_up()
     s = part_small()
     print(f"(a) {s['voxels'] / 1e6:.2f} M voxels, 13 views of 200x200 px, {ITERATIONS} MART: project "
-          f"{s['ours_s']:.2f} s, numpy bincount MART {s['numpy_s']:.2f} s: {s['numpy_s'] / s['ours_s']:.1f}x   "
+          f"{s['ours_s']:.2f} s, numpy bincount MART {s['baseline_s']:.2f} s: {s['baseline_s'] / s['ours_s']:.1f}x   "
           f"[target >= 8x]  (load {os.getloadavg()[0]:.1f})")
     d = part_dense()
     print(f"(b) {d['voxels'] / 1e6:.1f} M voxels dense, 13 views of 640x400 px, {ITERATIONS} MART: project "
-          f"{d['ours_s']:.2f} s, naive numba kernel {d['naive_s']:.2f} s: {d['naive_s'] / d['ours_s']:.2f}x   "
+          f"{d['ours_s']:.2f} s, naive numba kernel {d['baseline_s']:.2f} s: {d['baseline_s'] / d['ours_s']:.2f}x   "
           f"[target >= 1.5x]  (load {os.getloadavg()[0]:.1f})")
     print("(c) forward, 13 views, one thread vs all: voxel-views, one (ms), all (ms), speed-up")
     for r in part_threads():
