@@ -193,10 +193,10 @@ class Projector:
         return self.gather(self.grid.zeros(), stack, K.BACK)
 
 
-SERIAL_BELOW_VOXEL_VIEWS = 2_000_000
-"""Kernels on fewer voxel-views than this run on one thread: below it the thread hand-over costs more
-than the second core gives, and much more when other processes share the cores (benchmarks/
-bench_projector_kernels.py measures the crossover)."""
+SERIAL_BELOW_VOXEL_VIEWS = 250_000
+"""Kernels on fewer voxel-views than this run on one thread. Measured (benchmarks/
+bench_projector_kernels.py, forward projection, 13 views, load average 6.5 on the 2-core machine): one
+thread 6x faster at 7 k voxel-views, 1.8x at 53 k, even near 180 k; two threads 1.5x faster at 430 k."""
 
 
 @contextmanager

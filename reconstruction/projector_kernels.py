@@ -182,7 +182,8 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
     cols_out = shapes[vo, 1]
     for ix in numba.prange(nx):
         img = out[numba.get_thread_id()]
-        polys = np.empty((coeffs.shape[0], N_POLYS, 4))
+        polys_in = np.empty((1, N_POLYS, 4))
+        polys_out = np.empty((1, N_POLYS, 4))
         cb = column_buffers(nz)
         ws = cb[2]
         amps = cb[7]
@@ -196,8 +197,8 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
             lo, hi = _nonzero_range(column)
             if lo == hi:
                 continue
-            column_polys(coeffs, x, y0 + iy * h, polys)
-            project_column(polys, view_in, z0, h, lo, hi, cb)
+            column_polys(coeffs[view_in:view_in + 1], x, y0 + iy * h, polys_in)
+            project_column(polys_in, 0, z0, h, lo, hi, cb)
             for iz in range(lo, hi):
                 g = 0.0
                 if column[iz] != 0.0 and ws[iz] > 0.0:
@@ -208,7 +209,8 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
                 column[iz] = column[iz] * fast_exp(gain[iz])
             if not project:
                 continue
-            project_column(polys, vo, z0, h, lo, hi, cb)
+            column_polys(coeffs[vo:vo + 1], x, y0 + iy * h, polys_out)  # the two views only
+            project_column(polys_out, 0, z0, h, lo, hi, cb)
             for iz in range(lo, hi):
                 e = column[iz]
                 if e == 0.0 or ws[iz] <= 0.0:
