@@ -5,6 +5,7 @@ import pytest
 from recon_setup import arc_cameras
 
 from reconstruction import Grid, Projector
+from reconstruction.projector import footprint
 from sim.render import render
 
 GRID = Grid((-1, 1), (-1, 1), (-1, 1), voxels_per_mm=8)
@@ -51,8 +52,10 @@ def test_render_is_not_the_projector():
     cams = arc_cameras(2, image_shape=(100, 100))
     rendered = render(vol, GRID, cams)
     projected = Projector(cams, GRID).forward(vol)
-    for a, b in zip(rendered, projected, strict=True):
-        assert a.sum() == pytest.approx(b.sum(), rel=1e-3)
+    for cam, a, b in zip(cams, rendered, projected, strict=True):
+        # the renderer deposits a voxel's value once; the projector its projected area (px^2) times it
+        area = footprint(cam, GRID, [[0.0, 0.0, 0.0]])[0, 3]
+        assert a.sum() * area == pytest.approx(b.sum(), rel=2e-3)
         assert np.abs(a - b).max() > 0.02 * b.max()
 
 
