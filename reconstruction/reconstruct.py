@@ -14,7 +14,7 @@ from tqdm.auto import tqdm
 
 from reconstruction.camera import Camera
 from reconstruction.errors import ReconstructionError
-from reconstruction.first_guess import mfg, uniform
+from reconstruction.first_guess import carrying_the_images_light, mfg, skip_faint, uniform
 from reconstruction.grid import Grid
 from reconstruction.mart import mart_sweep
 from reconstruction.projector import Projector
@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 
 METHODS = ("mart", "smart", "sart", "sirt")
 FIRST_GUESSES = ("mfg", "uniform")
+ADDITIVE_METHODS = ("sart", "sirt")  # they start from a guess whose projections carry the images' light
 MAX_RELAXATION = 2.0
 
 
@@ -40,19 +41,24 @@ def reconstruct(
     mask: Sequence[np.ndarray] | None = None,
     progress: bool = True,
     on_iteration: Callable[[int, np.ndarray], None] | None = None,
+    skip_below: float = 0.0,
 ) -> np.ndarray:
     """Reconstruct the emission volume (float32, ``grid.shape``, indexed ``[ix, iy, iz]``).
 
     - ``images``: one (rows, cols) image per camera, same order as ``cameras``.
     - ``method``: ``mart`` (block MART, view by view), ``smart``, ``sart`` (view by view), ``sirt``.
     - ``iterations`` >= 0 sweeps after the first guess; ``relaxation`` mu in (0, 2].
-    - ``first_guess``: ``mfg`` (multiplicative first guess) or ``uniform``.
+    - ``first_guess``: ``mfg`` (multiplicative first guess) or ``uniform``; for SART and SIRT the guess
+      is scaled so that its projections carry the images' total light (``first_guess`` module).
     - ``view_order``: indices of the views in the order MART/SART process them (default 0..N-1);
       SMART and SIRT use all views at once and ignore it.
     - ``mask``: optional boolean image per camera, True where a pixel counts.
     - ``progress``: show a tqdm progress bar.
     - ``on_iteration(done, volume)``: called after each iteration with the number done and the volume
       (updated in place afterwards: copy it to keep it), e.g. to keep intermediate states of one run.
+    - ``skip_below``: first-guess voxels below this fraction of the first guess's maximum start at zero
+      (MART and SMART then skip them for good): 0 (default) keeps all; see docs/reconstruction.md for
+      its measured effect on speed and Q.
     """
     if method not in METHODS:
         raise ReconstructionError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
@@ -62,6 +68,8 @@ def reconstruct(
         raise ReconstructionError(f"iterations = {iterations!r}: must be an integer >= 0")
     if not (np.isfinite(relaxation) and 0 < relaxation <= MAX_RELAXATION):
         raise ReconstructionError(f"relaxation = {relaxation!r}: must be in (0, {MAX_RELAXATION}]")
+    if not (np.isfinite(skip_below) and 0 <= skip_below < 1):
+        raise ReconstructionError(f"skip_below = {skip_below!r}: must be in [0, 1)")
     cameras = list(cameras)
     if len(images) != len(cameras):
         raise ReconstructionError(f"got {len(images)} images for {len(cameras)} cameras: one per camera")
@@ -73,6 +81,12 @@ def reconstruct(
         raise ReconstructionError("images: no pixel is positive (inside the mask); nothing to reconstruct")
 
     volume = mfg(projector, stack) if first_guess == "mfg" else uniform(projector, stack)
+    skipped = skip_faint(volume, skip_below)
+    if skipped:
+        log.info("reconstruct: %d of %d first-guess voxels below %g of its maximum start at zero", skipped,
+                 volume.size, skip_below)
+    if method in ADDITIVE_METHODS and first_guess == "mfg":
+        volume = carrying_the_images_light(projector, volume, stack)
     if not volume.any():
         raise ReconstructionError(
             "the first guess is zero everywhere: no voxel is seen by positive pixels in every camera "
