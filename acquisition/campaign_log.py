@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-LOGGERS = ("acquisition", "ctc.devices", "instruments", "ctc.runfile")
+LOGGERS = ("acquisition", "ctc.devices", "instruments", "foundation.runfile")
 FORMAT = "%(asctime)s %(levelname)-7s %(name)s: %(message)s"
 
 

@@ -3,7 +3,7 @@
 :class:`RigDevices` holds one object per capability (MFCs, the fuel solenoid's heartbeat, forcing,
 pressure DAQ, camera, an optional flame sensor); each is an interface (a structural Protocol), so the
 sequencer cannot tell a simulated device from a real one. The command-line layer opens them from the
-rig config (``ctc/cli/rig_session.py``).
+rig config (``ctc/rig_session.py``).
 
 :class:`Logged` wraps any device so that each method call and its reply (or error) goes to the
 ``ctc.devices`` logger, which the campaign runner writes to ``campaign.log``.

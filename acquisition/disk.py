@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from acquisition.recording import DAQ_MARGIN_S, RunRequest
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 MARGIN_FRACTION = 0.05
 MARGIN_BYTES = 64 * 2**20

@@ -24,8 +24,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from acquisition.devices import RigDevices
-from ctc.clock import Clock
-from ctc.config import RigConfig
+from foundation.clock import Clock
+from foundation.config import RigConfig
 
 log = logging.getLogger(__name__)
 

@@ -22,10 +22,10 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
-from ctc.clock import Clock
-from ctc.config import RigConfig
-from ctc.errors import SafetyError
-from ctc.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
+from foundation.clock import Clock
+from foundation.config import RigConfig
+from foundation.errors import SafetyError
+from foundation.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
 from instruments.mfc import MFC
 
 log = logging.getLogger(__name__)

@@ -26,10 +26,10 @@ from pydantic import Field
 
 from acquisition.protocols import ForcingOutput
 from acquisition.tuning import TuningResult
-from ctc.config.base import Section
-from ctc.config.loader import parse_toml, read_text, validate
-from ctc.errors import ConfigError
-from ctc.runfile import utc_now
+from foundation.config.base import Section
+from foundation.config.loader import parse_toml, read_text, validate
+from foundation.errors import ConfigError
+from foundation.runfile import utc_now
 
 
 class ChannelSetting(Section):

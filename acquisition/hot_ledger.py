@@ -25,7 +25,7 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
-from ctc.clock import Clock
+from foundation.clock import Clock
 
 log = logging.getLogger(__name__)
 

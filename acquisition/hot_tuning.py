@@ -29,8 +29,8 @@ from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.session import Session
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
-from ctc.errors import ConfigError
-from ctc.runfile import RunWriter
+from foundation.errors import ConfigError
+from foundation.runfile import RunWriter
 from instruments.kulite import KuliteChain
 
 log = logging.getLogger(__name__)

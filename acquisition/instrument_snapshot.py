@@ -17,7 +17,7 @@ from typing import Any
 
 import ctc
 from acquisition.devices import RigDevices
-from ctc.runfile import RunWriter, utc_now
+from foundation.runfile import RunWriter, utc_now
 
 log = logging.getLogger(__name__)
 

@@ -50,8 +50,8 @@ import numpy as np
 
 from acquisition.flows import minimum_air_slpm, stoich_fuel_air
 from acquisition.pressure_recorder import peak_amplitude_pa
-from ctc.clock import Clock
-from ctc.config import RigConfig
+from foundation.clock import Clock
+from foundation.config import RigConfig
 from instruments.mfc import MFC, MFCReading
 
 log = logging.getLogger(__name__)

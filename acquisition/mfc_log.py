@@ -10,7 +10,7 @@ import threading
 
 import numpy as np
 
-from ctc.runfile import RunWriter
+from foundation.runfile import RunWriter
 from instruments.mfc import MFCReading
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 MAX_COMPRESSION = 5.0
 """Largest fitted ``probe_vpp / S`` of the soft limiter (S the saturation level; 0 = linear)."""

@@ -7,7 +7,7 @@ calibration images; unforced 1000 frames at 100 Hz; forced 20000 frames at 10 kH
 hinge range, the DAQ, the hot-run limit and the flow limits before any device is touched.
 
 The campaign directory is the folder holding the plan (``CAMPAIGN/campaign.toml``; see
-:mod:`ctc.layout`).
+:mod:`foundation.layout`).
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 from acquisition.flows import compute_setpoints
 from acquisition.forcing_setting import load_setting
 from acquisition.validity import ValidityLimits
-from ctc.config import RigConfig
-from ctc.config.base import Section
-from ctc.config.loader import parse_toml, read_text, validate
-from ctc.errors import ConfigError, SafetyError
+from foundation.config import RigConfig
+from foundation.config.base import Section
+from foundation.config.loader import parse_toml, read_text, validate
+from foundation.errors import ConfigError, SafetyError
 
 
 class PlateSpec(Section):

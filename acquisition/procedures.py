@@ -29,8 +29,8 @@ import logging
 from acquisition.estop import purge_setpoints
 from acquisition.flows import set_air, set_fuel
 from acquisition.session import Session
-from ctc.clock import real_margin_s
-from ctc.errors import SafetyError
+from foundation.clock import real_margin_s
+from foundation.errors import SafetyError
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +44,7 @@ HOT_GUARD_MARGIN_S = 5.0
 HOT_GUARD_REAL_MARGIN_S = 2.0
 """...and at least this much real time before it: the guard runs between download chunks, which take up
 to about 0.5 s of real time each on a machine with both cores busy (on a simulated rig the clock speed
-multiplies that delay; ``ctc.clock.real_margin_s``)."""
+multiplies that delay; ``foundation.clock.real_margin_s``)."""
 
 
 class IgnitionError(SafetyError):

@@ -12,7 +12,7 @@ import logging
 import sys
 from typing import Protocol, TextIO
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 log = logging.getLogger(__name__)
 

@@ -11,7 +11,7 @@ converts a tuning's records. Runs without pressure (calibration, dark, backgroun
 camera in software; a flat run is one recording per light level (:func:`record_flat_run`).
 
 After the download the frames are checked: the camera must deliver the requested count (else the run
-fails), and the exposure pulses are matched to the frames (``reconstruction.frame_times``); dropped or
+fails), and the exposure pulses are matched to the frames (``analysis.frame_times``); dropped or
 extra frames are written to ``/camera/timing`` and ``/camera`` attributes and logged as a warning
 event (the run stays complete: the frames it holds are good and their times are known).
 """
@@ -31,15 +31,15 @@ from acquisition.procedures import extinguish, guard_hot_time
 from acquisition.run_validity import SIGNAL_DATASET
 from acquisition.session import Session
 from acquisition.validity import flame_signal_counts
-from ctc.config import RigConfig
-from ctc.errors import CtcError
-from ctc.runfile import RunWriter
+from analysis.frame_times import describe, frame_timing, write_frame_timing
+from foundation.config import RigConfig
+from foundation.errors import CtcError
+from foundation.runfile import RunWriter
 from instruments.camera.interface import Camera
 from instruments.camera.settings import CameraSettings, DeviceLists, check_device_lists
 from instruments.camera.sync import camera_run_attrs, sync_plan
 from instruments.kulite import KuliteChain
 from instruments.mfc import MFCReading
-from reconstruction.frame_times import describe, frame_timing, write_frame_timing
 
 log = logging.getLogger(__name__)
 

@@ -17,8 +17,8 @@ import h5py
 import numpy as np
 
 from acquisition.validity import ValidityLimits, Verdict, judge_calibration_run, judge_hot_run
-from ctc.errors import CtcError
-from ctc.runfile import RunWriter
+from foundation.errors import CtcError
+from foundation.runfile import RunWriter
 from reconstruction.calibration.detect import detect_dots
 from reconstruction.calibration.runs import mean_frame
 

@@ -58,12 +58,12 @@ from acquisition.run_validity import background_signal, judge_open_run
 from acquisition.session import EmergencyStopped, Session
 from acquisition.tuning import TuningTarget
 from acquisition.validity import Verdict
-from ctc.clock import Clock
-from ctc.config import RigConfig
-from ctc.config.writer import dump_toml
-from ctc.errors import ConfigError
-from ctc.layout import CampaignLayout, view_dir_name
-from ctc.runfile import RunWriter
+from foundation.clock import Clock
+from foundation.config import RigConfig
+from foundation.config.writer import dump_toml
+from foundation.errors import ConfigError
+from foundation.layout import CampaignLayout, view_dir_name
+from foundation.runfile import RunWriter
 
 log = logging.getLogger(__name__)
 

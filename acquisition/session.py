@@ -21,9 +21,9 @@ from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt
 from acquisition.mfc_log import MfcLog
 from acquisition.prompts import Prompter
-from ctc.clock import Clock
-from ctc.config import RigConfig
-from ctc.errors import SafetyError
+from foundation.clock import Clock
+from foundation.config import RigConfig
+from foundation.errors import SafetyError
 
 log = logging.getLogger(__name__)
 

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from acquisition.plan import CampaignPlan
-from ctc.checksums import verify_checksums
-from ctc.layout import CampaignLayout
-from ctc.runfile import inspect_run, partial_path
+from foundation.checksums import verify_checksums
+from foundation.layout import CampaignLayout
+from foundation.runfile import inspect_run, partial_path
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ Algorithm (``docs/forcing-tuning.md``):
 
 1. Probe: drive the speaker groups (by default each anti-phase pair) one at a time and two at a time
    in phase and in quadrature, at ``probe_vpp``; fit |A+| and |A-| of each record
-   (:func:`reconstruction.modes.analyse_mode`) and identify the complex group responses of both waves
+   (:func:`analysis.modes.analyse_mode`) and identify the complex group responses of both waves
    (:class:`acquisition.mode_response.ModeResponse`).
 2. Solve: among the drives that give the target |A+| and |A-| on the model, take the least total
    drive within the Vpp limit.
@@ -31,10 +31,10 @@ import numpy as np
 from acquisition.mode_response import ModeResponse, probe_design
 from acquisition.protocols import ForcingOutput, PressureRecorder
 from acquisition.tuning_log import TuningRunLog
-from ctc.clock import Clock
-from ctc.config.forcing import Speakers
-from ctc.errors import CtcError
-from reconstruction.modes import analyse_mode
+from analysis.modes import analyse_mode
+from foundation.clock import Clock
+from foundation.config.forcing import Speakers
+from foundation.errors import CtcError
 
 log = logging.getLogger(__name__)
 

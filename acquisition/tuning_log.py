@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import h5py
 import numpy as np
 
-from ctc.runfile import RunWriter
+from foundation.runfile import RunWriter
 
 if TYPE_CHECKING:
     from acquisition.tuning import DriveGroup, TuningOptions, TuningResult, TuningStep, TuningTarget
@@ -36,7 +36,7 @@ _SCALARS = (
 
 
 class TuningRunLog:
-    """Records a tuning into an open :class:`ctc.runfile.RunWriter`."""
+    """Records a tuning into an open :class:`foundation.runfile.RunWriter`."""
 
     def __init__(self, writer: RunWriter) -> None:
         self.writer = writer

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field, NonNegativeInt, PositiveFloat, PositiveInt
 
-from ctc.config.base import Section
+from foundation.config.base import Section
 
 SIGNAL_STRIDE_PX = 4
 """Pixel sub-sampling of :func:`flame_signal_counts` (rows and columns)."""

@@ -10,8 +10,8 @@ from __future__ import annotations
 import statistics
 import time
 
-from ctc.clock import ScaledClock
-from ctc.config import default_sim_rig
+from foundation.clock import ScaledClock
+from foundation.config import default_sim_rig
 from instruments.alicat import AlicatMFC
 from instruments.alicat.protocol import AlicatProtocol
 from instruments.alicat.transport import SerialTransport

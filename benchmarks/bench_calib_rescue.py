@@ -25,12 +25,12 @@ from reconstruction.calib_diagnostics.two_orientation import (
     observe_turned,
 )
 from reconstruction.calibration import PLATES, PlatePlacement, calibrate_view, observe_plate, volume_points
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.polynomial import PolynomialCamera
+from reconstruction.cameras.rational import RationalCamera
 from reconstruction.grid import Grid
 from reconstruction.phantoms import ConicalSheetPhantom
-from reconstruction.polynomial import PolynomialCamera
 from reconstruction.quality import quality
-from reconstruction.rational_camera import RationalCamera
 from reconstruction.reconstruct import reconstruct
 from sim.calib_scenes import render_view, rig_camera, traverse_placements
 from sim.render import render

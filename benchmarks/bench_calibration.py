@@ -22,7 +22,7 @@ from reconstruction.calibration import (
     reprojection_error,
     volume_points,
 )
-from reconstruction.pinhole import PinholeCamera
+from reconstruction.cameras.pinhole import PinholeCamera
 from sim.plate import defocus_sigma, render_plate, uneven_illumination
 
 SETUPS = {

@@ -31,9 +31,9 @@ import time
 from pathlib import Path
 
 from benchmarks.cpu_load import busy_cores
-from ctc.config import default_sim_rig, load_rig
-from ctc.config.writer import dump_toml
-from ctc.simlink import SimLinkClient
+from foundation.config import default_sim_rig, load_rig
+from foundation.config.writer import dump_toml
+from foundation.simlink import SimLinkClient
 
 ROOT = Path(__file__).resolve().parents[1]
 

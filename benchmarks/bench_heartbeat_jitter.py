@@ -4,7 +4,7 @@ Serves the embedded simulated rig in this process at ``--speed`` (x1: real time)
 on the simulator link for ``--seconds`` real seconds per phase, and prints the worst real time between two
 rising edges it wrote, how far beyond the heartbeat period that is, the relay's dropouts, and the loaded
 phase's excess against the unloaded one. The margin the rig check requires
-(``ctc.config.ceilings.HEARTBEAT_MARGIN_REAL_S``) comes from this excess (docs/safety.md). Not run by
+(``foundation.config.ceilings.HEARTBEAT_MARGIN_REAL_S``) comes from this excess (docs/safety.md). Not run by
 the tests.
 
     python benchmarks/bench_heartbeat_jitter.py [--speed 1] [--seconds 60]
@@ -18,8 +18,8 @@ import sys
 import time
 
 from benchmarks.cpu_load import busy_cores
-from ctc.clock import ScaledClock
-from ctc.config import default_sim_rig
+from foundation.clock import ScaledClock
+from foundation.config import default_sim_rig
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 from sim.serve import running_sim_rig

@@ -1,6 +1,6 @@
 """Wall time of the phantom study: ``--quick`` (target under 2 minutes) and the full default (under 15).
 
-Runs each preset through :func:`reconstruction.phantom_study.run_phantom_study` exactly as
+Runs each preset through :func:`ctc.studies.phantom_study.run_phantom_study` exactly as
 ``ctc phantom-study`` does (two worker processes by default) and prints its wall time, the time spent
 rendering, the number of cases and whether each of the thesis's trends held, and the CPU time of all
 its processes: on a shared machine, CPU time / cores is the wall time the run would take with the
@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from reconstruction.phantom_study import load_study_config, run_phantom_study  # noqa: E402
+from ctc.studies.phantom_study import load_study_config, run_phantom_study  # noqa: E402
 
 TARGET_S = {"quick": 120.0, "full": 900.0, "smoke": 30.0}
 

@@ -27,9 +27,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ctc.runfile import RunWriter  # noqa: E402
+from analysis.phase import frame_phases  # noqa: E402
+from foundation.runfile import RunWriter  # noqa: E402
 from reconstruction.averaging import stream_bin_means  # noqa: E402
-from reconstruction.phase import frame_phases  # noqa: E402
 
 ROWS, COLS = 400, 640
 FRAME_RATE_HZ, FS, F = 10000.0, 51200.0, 955.0

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ctc.clock import ScaledClock
-from ctc.config.camera import Camera as CameraConfig
-from ctc.runfile import RunWriter
+from foundation.clock import ScaledClock
+from foundation.config.camera import Camera as CameraConfig
+from foundation.runfile import RunWriter
 from instruments.camera import pdc
 from instruments.camera.photron import PhotronCamera
 from instruments.camera.settings import CameraSettings

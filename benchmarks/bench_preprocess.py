@@ -31,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from analysis.phase import frame_phases  # noqa: E402
 from benchmarks.bench_phase_average import (  # noqa: E402
     CHUNK,
     COLS,
@@ -42,7 +43,6 @@ from benchmarks.bench_phase_average import (  # noqa: E402
     write_views,
 )
 from reconstruction.averaging import stream_bin_means  # noqa: E402
-from reconstruction.phase import frame_phases  # noqa: E402
 from reconstruction.preprocess import (  # noqa: E402
     CorrectionChain,
     CorrectionInputs,

@@ -7,7 +7,7 @@
     iterations: the project against a plain numba voxel-driven kernel (prange over voxels, pinhole
     3 x 4 matrix, bilinear splat into per-thread images, bilinear gather). Target: >= 1.5x.
 (c) thread crossover: forward projection of small volumes on one thread and on all, to place
-    ``reconstruction.projector.SERIAL_BELOW_VOXEL_VIEWS``.
+    ``reconstruction.projectors.matrix_free.SERIAL_BELOW_VOXEL_VIEWS``.
 (d) experiment scale, 41 M voxels (320 x 400 x 320), 13 views of 640 x 400 px, all pixels positive
     (a conical flame's projections plus a floor of 1e-3 of the peak, as after the pre-processing
     chain's epsilon floor): MFG + 5 MART wall time and peak memory, in a subprocess. Targets: < 20 s
@@ -37,9 +37,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector  # noqa: E402
-from reconstruction import projector_kernels as K  # noqa: E402
-from reconstruction.first_guess import mfg, skip_faint  # noqa: E402
-from reconstruction.mart import log_ratio, mart_sweep  # noqa: E402
+from reconstruction.algorithms.first_guess import mfg, skip_faint  # noqa: E402
+from reconstruction.algorithms.mart import log_ratio, mart_sweep  # noqa: E402
+from reconstruction.projectors import kernels as K  # noqa: E402
 
 ITERATIONS = 5
 N_VIEWS = 13

@@ -35,8 +35,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector, quality  # noqa: E402
-from reconstruction.first_guess import mfg  # noqa: E402
-from reconstruction.mart import log_ratio, mart_sweep  # noqa: E402
+from reconstruction.algorithms.first_guess import mfg  # noqa: E402
+from reconstruction.algorithms.mart import log_ratio, mart_sweep  # noqa: E402
 
 ITERATIONS = 5
 N_VIEWS = 13
@@ -78,7 +78,7 @@ def part_calibrate(scale: str, workdir: Path) -> dict:
         reprojection_error,
         volume_points,
     )
-    from reconstruction.camera_io import save_camera_json
+    from reconstruction.cameras.io import save_camera_json
     from sim.plate import render_plate, uneven_illumination
 
     grid = SCALES[scale]["grid"]
@@ -102,7 +102,7 @@ def part_calibrate(scale: str, workdir: Path) -> dict:
 
 def reconstruction_cameras(scale: str, workdir: Path) -> tuple[list, str]:
     """The polynomial cameras of :func:`part_calibrate` (fitted from rendered plate images)."""
-    from reconstruction.camera_io import load_camera_json
+    from reconstruction.cameras.io import load_camera_json
 
     cams = [load_camera_json(workdir / f"{scale}_camera_{k:02d}.json") for k in range(N_VIEWS)]
     return cams, f"{type(cams[0]).__name__} fitted from rendered plates ({len(PLATE_Z_MM)}-position traverse)"

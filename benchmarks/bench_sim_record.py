@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ctc.config import default_sim_rig
-from ctc.runfile import RunWriter
-from ctc.simlink import SimLinkClient
+from analysis.frame_times import frame_times
+from foundation.config import default_sim_rig
+from foundation.runfile import RunWriter
+from foundation.simlink import SimLinkClient
 from instruments.camera import CameraSettings, check_capabilities, open_camera
 from instruments.camera.sync import camera_run_attrs
 from instruments.daq import open_daq
 from instruments.kulite import KuliteChain
-from reconstruction.frame_times import frame_times
 from sim.serve import serving
 
 

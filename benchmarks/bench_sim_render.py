@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ctc.config import default_sim_rig  # noqa: E402
+from foundation.config import default_sim_rig  # noqa: E402
 from reconstruction.grid import Grid  # noqa: E402
 from sim.flame import VFlame  # noqa: E402
 from sim.flame_camera import FLAME_BOX_MM, render_basis, tabulated, view_camera  # noqa: E402

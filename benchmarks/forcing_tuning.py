@@ -19,10 +19,10 @@ import numpy as np
 
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_plot import plot_tuning
-from ctc.cli.live import rig_clock
 from ctc.cli.tune import forcing_devices
-from ctc.clock import ManualClock
-from ctc.config import default_sim_rig
+from ctc.live_endpoints import rig_clock
+from foundation.clock import ManualClock
+from foundation.config import default_sim_rig
 from sim.forcing_adapters import SimForcingRig
 from sim.serve import running_sim_rig
 

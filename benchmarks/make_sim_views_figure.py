@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ctc.config import default_sim_rig  # noqa: E402
+from foundation.config import default_sim_rig  # noqa: E402
 from sim.annulus import AnnulusAcoustics  # noqa: E402
 from sim.flame import FlameAcoustics  # noqa: E402
 from sim.flame_camera import FlameFrames, PlateFrames, PlateState  # noqa: E402

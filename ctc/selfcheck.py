@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ctc.clock import ScaledClock
-from ctc.config import RigConfig
-from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter, inspect_run
+from foundation.clock import ScaledClock
+from foundation.config import RigConfig
+from foundation.layout import CampaignLayout
+from foundation.runfile import RunWriter, inspect_run
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +63,7 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
         run.create_frames(8, 10, 12)
         run.append_frames(frames, [0.0, 0.01])
     writer = RunWriter(layout.run_path(0.0, "background"), "background", view_angle_deg=0.0)
-    runfile_log = logging.getLogger("ctc.runfile")
+    runfile_log = logging.getLogger("foundation.runfile")
     previous, runfile_log.disabled = runfile_log.disabled, True  # the abort below is deliberate
     try:
         writer.abort("self-check interruption")
@@ -78,8 +78,8 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
 
 
 def check_flow_control(rig: RigConfig, workdir: Path) -> Check:
-    """Flow control on the simulated rig (see :mod:`acquisition.flow_check`)."""
-    from acquisition.flow_check import check_flow_control as check
+    """Flow control on the simulated rig (see :mod:`ctc.selfcheck_flow`)."""
+    from ctc.selfcheck_flow import check_flow_control as check
 
     return check(rig, workdir)
 

@@ -11,10 +11,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ctc.clock import ScaledClock
-from ctc.config import RigConfig
-from ctc.kulite import volts_from_pressure
-from ctc.simlink import SimLinkServer
+from foundation.clock import ScaledClock
+from foundation.config import RigConfig
+from foundation.kulite import volts_from_pressure
+from foundation.simlink import SimLinkServer
 
 if TYPE_CHECKING:
     from ctc.selfcheck import Check

@@ -10,9 +10,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
-from ctc.config import RigConfig
-from ctc.errors import ConfigError, CtcError
-from ctc.simlink import SimLinkClient, SimLinkError
+from foundation.config import RigConfig
+from foundation.errors import ConfigError, CtcError
+from foundation.simlink import SimLinkClient, SimLinkError
 
 
 class DigitalLineError(CtcError):

@@ -9,8 +9,8 @@ its simulator link.
 
 from __future__ import annotations
 
-from ctc.errors import CtcError
-from ctc.simlink import SimLinkClient, SimLinkError
+from foundation.errors import CtcError
+from foundation.simlink import SimLinkClient, SimLinkError
 
 
 class FlameSensorError(CtcError):

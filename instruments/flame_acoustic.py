@@ -17,7 +17,7 @@ import threading
 
 import numpy as np
 
-from ctc.clock import Clock
+from foundation.clock import Clock
 
 
 def broadband_noise_pa(pressure_pa: np.ndarray) -> float:

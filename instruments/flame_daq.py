@@ -13,7 +13,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-from ctc.config.pressure import BASE_RATE_HZ
+from foundation.config.pressure import BASE_RATE_HZ
 from instruments.daq import PressureDaq
 from instruments.flame import FlameSensorError
 

@@ -33,7 +33,7 @@ class Forcing(Protocol):
         """Change the given settings of one channel (``None`` leaves a setting as it is).
 
         Limits are checked before anything is sent; a refused or rejected setting raises a
-        :class:`ctc.errors.CtcError` subclass.
+        :class:`foundation.errors.CtcError` subclass.
         """
         ...
 

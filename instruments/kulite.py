@@ -1,6 +1,6 @@
 """Volts to pascals for the configured Kulite sensors, with the per-sensor corrections.
 
-For each sensor of the rig's ``sensors`` list: the chain formula of :mod:`ctc.kulite` (sensitivity,
+For each sensor of the rig's ``sensors`` list: the chain formula of :mod:`foundation.kulite` (sensitivity,
 zero, amplifier gain), then ``gain_correction`` (multiplies the pressure) and
 ``phase_correction_deg`` (added to the sensor's phase).
 
@@ -18,9 +18,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ctc.config.pressure import Sensor
-from ctc.errors import ConfigError
-from ctc.kulite import pressure_from_volts
+from foundation.config.pressure import Sensor
+from foundation.errors import ConfigError
+from foundation.kulite import pressure_from_volts
 
 
 def sensor_pressure_pa(sensor: Sensor, volts: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ import logging
 import threading
 import time
 
-from ctc.clock import Clock
+from foundation.clock import Clock
 from instruments.digital import DigitalLine
 
 log = logging.getLogger(__name__)

@@ -25,8 +25,8 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from ctc.config.forcing import Fgen, FgenCommands, FgenLimits
-from ctc.errors import CtcError, SafetyError
+from foundation.config.forcing import Fgen, FgenCommands, FgenLimits
+from foundation.errors import CtcError, SafetyError
 
 log = logging.getLogger(__name__)
 

@@ -17,26 +17,26 @@ from reconstruction.calibration import (
     reprojection_error,
     volume_points,
 )
-from reconstruction.camera import Camera, RationalMap
-from reconstruction.camera_errors import CalibrationError, CameraFileError
-from reconstruction.camera_io import (
+from reconstruction.cameras.base import Camera, RationalMap
+from reconstruction.cameras.errors import CalibrationError, CameraFileError
+from reconstruction.cameras.io import (
     camera_from_dict,
     load_camera_json,
     read_camera_h5,
     save_camera_json,
     write_camera_h5,
 )
+from reconstruction.cameras.pinhole import PinholeCamera
+from reconstruction.cameras.polynomial import PolynomialCamera
+from reconstruction.cameras.rational import RationalCamera
+from reconstruction.cameras.two_plane import TwoPlaneCamera
 from reconstruction.errors import ReconstructionError
 from reconstruction.grid import Grid
 from reconstruction.phantoms import ConicalSheetPhantom, reference_phantom
-from reconstruction.pinhole import PinholeCamera
-from reconstruction.polynomial import PolynomialCamera
 from reconstruction.postprocess import scale_to_max, smooth
-from reconstruction.projector import Projector
+from reconstruction.projectors.matrix_free import Projector
 from reconstruction.quality import quality
-from reconstruction.rational_camera import RationalCamera
 from reconstruction.reconstruct import METHODS, reconstruct
-from reconstruction.two_plane import TwoPlaneCamera
 
 __all__ = [
     "METHODS",

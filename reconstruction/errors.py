@@ -1,6 +1,6 @@
 """Errors raised by the reconstruction: bad grids, images, cameras or options."""
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 
 class ReconstructionError(CtcError):

@@ -1,7 +1,7 @@
 """``reconstruct``: images + cameras + grid -> emission volume, by MART, SMART, SART or SIRT.
 
-Definitions of the updates are in :mod:`reconstruction.mart`, :mod:`reconstruction.smart` and
-:mod:`reconstruction.sart`; first guesses in :mod:`reconstruction.first_guess`.
+Definitions of the updates are in :mod:`reconstruction.algorithms.mart`, :mod:`reconstruction.algorithms.smart` and
+:mod:`reconstruction.algorithms.sart`; first guesses in :mod:`reconstruction.algorithms.first_guess`.
 """
 
 from __future__ import annotations
@@ -12,14 +12,14 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
-from reconstruction.camera import Camera
+from reconstruction.algorithms.first_guess import carrying_the_images_light, mfg, skip_faint, uniform
+from reconstruction.algorithms.mart import mart_sweep
+from reconstruction.algorithms.sart import row_sums, sart_sweep, sirt_iteration
+from reconstruction.algorithms.smart import smart_iteration
+from reconstruction.cameras.base import Camera
 from reconstruction.errors import ReconstructionError
-from reconstruction.first_guess import carrying_the_images_light, mfg, skip_faint, uniform
 from reconstruction.grid import Grid
-from reconstruction.mart import mart_sweep
-from reconstruction.projector import Projector
-from reconstruction.sart import row_sums, sart_sweep, sirt_iteration
-from reconstruction.smart import smart_iteration
+from reconstruction.projectors.matrix_free import Projector
 
 log = logging.getLogger(__name__)
 

@@ -27,7 +27,7 @@ from pymodbus.constants import ExcCodes
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from ctc.gases import ALICAT_GAS_BY_INDEX, ALICAT_GAS_INDEX
+from foundation.gases import ALICAT_GAS_BY_INDEX, ALICAT_GAS_INDEX
 from sim.null_modem import NullModem
 from sim.rig_model import STANDARD_PRESSURE_PSIA, SimRig
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ctc.gases import ALICAT_GAS_BY_INDEX
+from foundation.gases import ALICAT_GAS_BY_INDEX
 from sim.rig_model import STANDARD_PRESSURE_PSIA, SimRig
 
 log = logging.getLogger(__name__)

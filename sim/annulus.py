@@ -44,10 +44,10 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from ctc.config.acoustics_sim import AcousticsSim
-from ctc.config.pressure import Sensor
-from ctc.config.rig import RigConfig
-from ctc.errors import ConfigError
+from foundation.config.acoustics_sim import AcousticsSim
+from foundation.config.pressure import Sensor
+from foundation.config.rig import RigConfig
+from foundation.errors import ConfigError
 
 # Independent random streams derived from the rig seed.
 _STREAM_ERRORS, _STREAM_HOT, _STREAM_DRIFT, _STREAM_NOISE = 1, 2, 3, 4

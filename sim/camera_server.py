@@ -1,7 +1,7 @@
-"""A simulated high-speed camera served over ``ctc.simlink`` (what the Photron PDC SDK is to the rig).
+"""A simulated high-speed camera served over ``foundation.simlink`` (what the Photron PDC SDK is to the rig).
 
 The logic object :class:`SimCamera` holds the camera's state machine and recording; :func:`serve_camera`
-exposes it as ``camera.*`` methods on a :class:`~ctc.simlink.SimLinkServer`. It answers like the real
+exposes it as ``camera.*`` methods on a :class:`~foundation.simlink.SimLinkServer`. It answers like the real
 camera where it matters to a driver: settings must come from its own lists, the trigger mode changes
 only in LIVE, a recording runs for ``frame_count / frame_rate_hz`` of simulated time after the trigger,
 and frames are read out afterwards.
@@ -45,8 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from ctc.clock import Clock
-from ctc.simlink import SimLinkServer
+from foundation.clock import Clock
+from foundation.simlink import SimLinkServer
 
 log = logging.getLogger(__name__)
 

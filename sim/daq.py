@@ -1,4 +1,4 @@
-"""The simulated dynamic-signal DAQ, served over ``ctc/simlink.py``.
+"""The simulated dynamic-signal DAQ, served over ``foundation/simlink.py``.
 
 It samples a signal source in simulated time, as an NI 9234-class device would:
 
@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from ctc.clock import Clock
-from ctc.config.pressure import BASE_RATE_HZ, Daq
-from ctc.simlink import SimLinkServer
+from foundation.clock import Clock
+from foundation.config.pressure import BASE_RATE_HZ, Daq
+from foundation.simlink import SimLinkServer
 
 log = logging.getLogger(__name__)
 

@@ -33,7 +33,7 @@ import numba
 import numpy as np
 import scipy.ndimage
 
-from ctc.config import RigConfig
+from foundation.config import RigConfig
 from reconstruction.calibration.plate import PLATES, DualPlanePlate, PlatePlacement
 from reconstruction.grid import Grid
 from sim.flame import N_BASIS, FlameAcoustics, VFlame

@@ -4,7 +4,7 @@
 feeds :meth:`sim.annulus.AnnulusAcoustics.set_drive`); :class:`SimPressureRecorder` stands where the
 DAQ and its Kulite conversion stand (it samples the simulated bridge voltages on the injected clock and
 converts them with the configured chain). They let the tuning's tests and benchmark sweep many
-targets and seeds on a :class:`~ctc.clock.ManualClock` without the wire-level devices;
+targets and seeds on a :class:`~foundation.clock.ManualClock` without the wire-level devices;
 ``ctc tune-forcing`` (``--sim`` included) uses the TGA1244 driver and the DAQ on the served rig.
 """
 
@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import hilbert
 
-from ctc.clock import Clock
-from ctc.config.pressure import Sensor
-from ctc.config.rig import RigConfig
-from ctc.errors import CtcError
+from foundation.clock import Clock
+from foundation.config.pressure import Sensor
+from foundation.config.rig import RigConfig
+from foundation.errors import CtcError
 from sim.annulus import AnnulusAcoustics
 
 

@@ -33,8 +33,8 @@ import numba
 import numpy as np
 import scipy.ndimage
 
+from reconstruction.cameras.pinhole import PinholeCamera
 from reconstruction.grid import Grid
-from reconstruction.pinhole import PinholeCamera
 from sim.optics import RefractedCamera, trace
 
 BLOCK_VOXELS = 2

@@ -20,7 +20,7 @@ import logging
 import re
 
 from acquisition.prompts import Prompter
-from ctc.simlink import SimLinkClient
+from foundation.simlink import SimLinkClient
 
 log = logging.getLogger(__name__)
 

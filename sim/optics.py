@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
-from reconstruction.pinhole import PinholeCamera
+from reconstruction.cameras.pinhole import PinholeCamera
 
 _SELLMEIER_B = (0.6961663, 0.4079426, 0.8974794)
 _SELLMEIER_C_UM = (0.0684043, 0.1162414, 9.896161)
@@ -58,7 +58,7 @@ class Enclosure:
 
     @classmethod
     def from_rig(cls, rig) -> Enclosure | None:
-        """The enclosure of a :class:`ctc.config.RigConfig` (``None`` when ``material = "none"``)."""
+        """The enclosure of a :class:`foundation.config.RigConfig` (``None`` when ``material = "none"``)."""
         if rig.enclosure.material == "none":
             return None
         return cls(

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.ndimage
 
-from reconstruction.camera import Camera
+from reconstruction.cameras.base import Camera
 from reconstruction.grid import Grid
 from sim.line_integral import auto_supersample, grid_centre_mm, line_integrals, pixel_area_mm2
 

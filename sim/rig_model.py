@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ctc.clock import Clock, SystemClock
-from ctc.config import RigConfig
-from ctc.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
+from foundation.clock import Clock, SystemClock
+from foundation.config import RigConfig
+from foundation.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
 
 STANDARD_PRESSURE_PSIA = 14.696
 """Atmospheric pressure: what the burners exhaust into and what the MFCs' inlets roughly see."""

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from ctc.clock import Clock, ScaledClock
-from ctc.config import RigConfig
-from ctc.config.loader import validate
-from ctc.simlink import SimLinkServer
+from foundation.clock import Clock, ScaledClock
+from foundation.config import RigConfig
+from foundation.config.loader import validate
+from foundation.simlink import SimLinkServer
 from sim.alicat_modbus import AlicatModbusServer, ModbusUnit
 from sim.alicat_serial import DIALECTS, AlicatBus, EmulatedUnit
 from sim.annulus import AnnulusAcoustics
@@ -203,7 +203,7 @@ def start_acoustics(ctx: ServeContext) -> None:
     try:
         stand = CameraStand(rig, rig.sim.view_angle_deg)
     except ValueError as exc:
-        from ctc.errors import ConfigError
+        from foundation.errors import ConfigError
 
         raise ConfigError(f"sim.view_angle_deg = {rig.sim.view_angle_deg}: {exc}") from exc
     model.add_submodel("camera_stand", stand)
@@ -463,7 +463,7 @@ class SimServices:
 def serving(rig: RigConfig, clock: Clock | None = None) -> Iterator[SimServices]:
     """Start every simulated device of ``rig``; stop them all on exit (see :func:`running_sim_rig`)."""
     if rig.sim is None:
-        from ctc.errors import ConfigError
+        from foundation.errors import ConfigError
 
         raise ConfigError("this rig has no [sim] table: it is not a simulated rig")
     clock = clock or ScaledClock(rig.sim.clock_speed)

@@ -3,7 +3,7 @@
 For every view angle it writes, with the run-file writer:
 
 - ``calibration.h5``: frames of a dual-plane dot plate rendered by :func:`sim.plate.render_plate`
-  through the view's true :class:`~reconstruction.pinhole.PinholeCamera` (``look_at`` the burner axis);
+  through the view's true :class:`~reconstruction.cameras.pinhole.PinholeCamera` (``look_at`` the burner axis);
 - ``forced.h5``: frames of a phase-dependent flame sampled at each frame's *true* phase, the pressures
   P1-P3 at 51.2 kS/s delayed by the DAQ filter, and the camera's exposure pulses
   (:func:`sim.exposure_pulses.exposure_voltage`) with the camera clock 50 ppm off the DAQ clock.
@@ -35,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter
+from foundation.layout import CampaignLayout
+from foundation.runfile import RunWriter
 from reconstruction.calibration import DualPlanePlate, PlatePlacement
+from reconstruction.cameras.pinhole import PinholeCamera
 from reconstruction.grid import Grid
 from reconstruction.phantoms import ConicalSheetPhantom
-from reconstruction.pinhole import PinholeCamera
 from sim.camera_defects import CameraDefects
 from sim.exposure_pulses import exposure_voltage
 from sim.plate import render_plate

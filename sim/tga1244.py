@@ -34,7 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from ctc.config.forcing import Fgen
+from foundation.config.forcing import Fgen
 
 log = logging.getLogger(__name__)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import HealthCheck, settings
 
-from ctc.config import default_sim_rig
+from foundation.config import default_sim_rig
 
 # Property-based tests stay bounded: the whole suite must run in minutes on a 2-core machine.
 settings.register_profile("ctc", max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

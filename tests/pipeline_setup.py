@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ctc.runfile import RunWriter
+from foundation.runfile import RunWriter
 from sim.exposure_pulses import exposure_voltage
 from sim.synthetic_campaign import SyntheticCampaign
 

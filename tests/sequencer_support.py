@@ -11,12 +11,12 @@ from typing import Any
 from acquisition.devices import RigDevices, logged_devices
 from acquisition.plan import CampaignPlan
 from acquisition.sequencer import Acquisition
-from ctc.cli.rig_session import open_devices
-from ctc.clock import ScaledClock
-from ctc.config import RigConfig, default_sim_rig
-from ctc.config.loader import validate
-from ctc.config.writer import dump_toml
-from ctc.simlink import SimLinkClient
+from ctc.rig_session import open_devices
+from foundation.clock import ScaledClock
+from foundation.config import RigConfig, default_sim_rig
+from foundation.config.loader import validate
+from foundation.config.writer import dump_toml
+from foundation.simlink import SimLinkClient
 from sim.operator import SimulatedOperator
 from sim.serve import SimServices, serving
 

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from reconstruction.abel_phantom import (
+from ctc.studies.abel_phantom import (
     FORWARD_CHECK_TOLERANCE,
     CrossSection,
     cross_section,

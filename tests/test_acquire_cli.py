@@ -11,10 +11,10 @@ from sequencer_support import PLAN_TOML, fast_rig, rig_toml, sim_bench, wait_unt
 
 from acquisition.forcing_setting import load_setting
 from ctc.cli.main import main
-from ctc.config import default_sim_rig
-from ctc.config.writer import dump_toml
-from ctc.layout import CampaignLayout
-from ctc.runfile import inspect_run, open_run
+from foundation.config import default_sim_rig
+from foundation.config.writer import dump_toml
+from foundation.layout import CampaignLayout
+from foundation.runfile import inspect_run, open_run
 
 BUS = "alicat:sim://alicat"
 GOOD = PLAN_TOML.format(views="{angle_deg = -30.0}")

@@ -13,9 +13,9 @@ from acquisition.forcing_setting import ChannelSetting, ForcingSetting, apply_se
 from acquisition.instrument_snapshot import read_snapshot
 from acquisition.plan import load_plan
 from acquisition.pressure_recorder import DaqPressureRecorder, peak_amplitude_pa
-from ctc.errors import CtcError
-from ctc.layout import CampaignLayout
-from ctc.runfile import inspect_run, open_run, partial_path
+from foundation.errors import CtcError
+from foundation.layout import CampaignLayout
+from foundation.runfile import inspect_run, open_run, partial_path
 from instruments.kulite import KuliteChain
 
 BUS = "alicat:sim://alicat"

@@ -19,12 +19,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sequencer_support import fast_rig, rig_toml, sim_bench, wait_until, write_plan, write_small_plan
 
-import ctc.cli.rig_session  # noqa: F401  (registers the simulated camera, DAQ and generator)
+import ctc.rig_session  # noqa: F401  (registers the simulated camera, DAQ and generator)
 from acquisition.plan import load_plan
 from ctc.cli.main import main
-from ctc.clock import ScaledClock
-from ctc.layout import CampaignLayout
-from ctc.runfile import open_run
+from foundation.clock import ScaledClock
+from foundation.layout import CampaignLayout
+from foundation.runfile import open_run
 from sim.serve import serving
 
 ROOT = Path(__file__).resolve().parents[1]

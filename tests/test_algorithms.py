@@ -5,8 +5,8 @@ import pytest
 from recon_setup import arc_cameras, clean_quality, small_setup
 
 from reconstruction import Grid, PinholeCamera, Projector, ReconstructionError, quality, reconstruct
-from reconstruction.first_guess import mfg
-from reconstruction.mart import mart_sweep, pixel_mart
+from reconstruction.algorithms.first_guess import mfg
+from reconstruction.algorithms.mart import mart_sweep, pixel_mart
 from sim.render import render
 
 

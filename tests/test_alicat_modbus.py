@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pymodbus.client import ModbusTcpClient
 
-from ctc.clock import ManualClock
+from foundation.clock import ManualClock
 from instruments.alicat import AlicatModbusMFC, AlicatRefusedError, AlicatRejectedError
 from instruments.alicat.modbus import MAP_EDITION
 from sim.alicat_modbus import AlicatModbusServer, ModbusUnit, float_registers, registers_float
@@ -14,7 +14,7 @@ from sim.rig_model import FlowChannel, SimRig
 
 @pytest.fixture(scope="module")
 def served():
-    from ctc.config import default_sim_rig
+    from foundation.config import default_sim_rig
 
     model = SimRig(default_sim_rig(), ManualClock())
     model.flows["meter"] = FlowChannel(name="meter", gas="C2H4", full_scale_slpm=50.0, controller=False)
@@ -137,9 +137,9 @@ def test_devices_are_separate(served):
 
 def test_modbus_rtu_through_the_rig_config(sim_rig):
     """A ``modbus_rtu`` unit on a simulated serial line, opened by the factory like a real one."""
-    from ctc.clock import ScaledClock
-    from ctc.config import load_rig_text
-    from ctc.config.loader import default_sim_rig_path
+    from foundation.clock import ScaledClock
+    from foundation.config import load_rig_text
+    from foundation.config.loader import default_sim_rig_path
     from instruments.alicat.factory import open_mfc
     from sim.serve import running_sim_rig
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from ctc.clock import ManualClock
-from ctc.config import load_rig_text
-from ctc.config.loader import default_sim_rig_path
+from foundation.clock import ManualClock
+from foundation.config import load_rig_text
+from foundation.config.loader import default_sim_rig_path
 from instruments.alicat import (
     AlicatGarbledError,
     AlicatMFC,
@@ -287,7 +287,7 @@ def test_threads_polling_different_units_never_mix_replies(bus, protocol):
 
 
 def test_units_on_one_port_share_one_transport(bus):
-    from ctc.config import default_sim_rig
+    from foundation.config import default_sim_rig
     from instruments.alicat.errors import AlicatError
     from instruments.alicat.factory import open_mfc
 

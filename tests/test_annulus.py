@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ctc.config import default_sim_rig
-from ctc.errors import ConfigError
-from reconstruction.modes import analyse_mode
+from analysis.modes import analyse_mode
+from foundation.config import default_sim_rig
+from foundation.errors import ConfigError
 from sim.annulus import AnnulusAcoustics, NodalDrift
 
 FS = 12800.0
@@ -157,7 +157,7 @@ def test_configuration_errors_name_the_field():
 
 
 def test_miscalibrated_sensor_found_and_corrected_through_the_chain():
-    from ctc.clock import ManualClock
+    from foundation.clock import ManualClock
     from sim.forcing_adapters import SimForcingRig
 
     rig = default_sim_rig()

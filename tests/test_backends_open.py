@@ -15,12 +15,12 @@ import nidaqmx
 import pytest
 from test_camera_photron import FakePdc
 
-from ctc.clock import ManualClock, ScaledClock
-from ctc.config import load_rig_text
-from ctc.config.camera import Camera
-from ctc.config.flow import MFCUnit, Solenoid
-from ctc.config.loader import default_sim_rig_path
-from ctc.config.pressure import Daq
+from foundation.clock import ManualClock, ScaledClock
+from foundation.config import load_rig_text
+from foundation.config.camera import Camera
+from foundation.config.flow import MFCUnit, Solenoid
+from foundation.config.loader import default_sim_rig_path
+from foundation.config.pressure import Daq
 from instruments.alicat.factory import open_mfc
 from instruments.camera import open_camera
 from instruments.daq import open_daq

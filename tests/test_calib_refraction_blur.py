@@ -8,7 +8,7 @@ import pytest
 from reconstruction.calib_diagnostics.refraction import displacement_map, order_residuals
 from reconstruction.calib_diagnostics.sharpness import sharpness_map
 from reconstruction.calibration import PLATES, PlatePlacement, observe_plate
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 from sim.calib_scenes import ClippedPlate, PlateFrameTable, render_view, rig_camera
 from sim.plate import render_plate
 

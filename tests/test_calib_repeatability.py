@@ -6,7 +6,7 @@ import pytest
 from reconstruction.calib_diagnostics.inputs import load_images
 from reconstruction.calib_diagnostics.repeatability import repeatability
 from reconstruction.calibration import PLATES, PlatePlacement, observe_plate
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 from sim.calib_scenes import repositioning_set, rig_camera
 
 PLATE = PLATES["design-dual-plane"]

@@ -13,10 +13,10 @@ from reconstruction.calib_diagnostics.two_orientation import (
     observe_turned,
 )
 from reconstruction.calibration import PlatePlacement, calibrate_view, observe_plate
-from reconstruction.camera_errors import CalibrationError
-from reconstruction.camera_io import camera_from_dict
-from reconstruction.polynomial import PolynomialCamera
-from reconstruction.rational_camera import RationalCamera
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.io import camera_from_dict
+from reconstruction.cameras.polynomial import PolynomialCamera
+from reconstruction.cameras.rational import RationalCamera
 from sim.calib_scenes import render_view, rig_camera, traverse_placements
 
 TURNED_NOMINAL = PlatePlacement((0.0, 25.0, 0.0), 40.0)

@@ -16,8 +16,8 @@ from reconstruction.calibration import (
     reprojection_error,
     volume_points,
 )
-from reconstruction.pinhole import PinholeCamera
-from reconstruction.polynomial import PolynomialCamera
+from reconstruction.cameras.pinhole import PinholeCamera
+from reconstruction.cameras.polynomial import PolynomialCamera
 from sim.plate import defocus_sigma, render_plate, uneven_illumination
 
 PHANTOM_PLATE = PLATES["phantom-fine"]

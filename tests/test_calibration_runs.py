@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from _calib_setup import experiment_camera
 
-from ctc.runfile import RunWriter
+from foundation.runfile import RunWriter
 from reconstruction.calibration import (
     PLATES,
     CalibrationError,

@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 from _calib_setup import PHANTOM_VOLUME_POINTS, phantom_camera
 
-from reconstruction.camera_errors import CameraFileError
-from reconstruction.camera_io import (
+from reconstruction.cameras.errors import CameraFileError
+from reconstruction.cameras.io import (
     camera_from_dict,
     load_camera_json,
     read_camera_h5,
     save_camera_json,
     write_camera_h5,
 )
-from reconstruction.polynomial import PolynomialCamera
-from reconstruction.two_plane import TwoPlaneCamera
+from reconstruction.cameras.polynomial import PolynomialCamera
+from reconstruction.cameras.two_plane import TwoPlaneCamera
 
 
 def polynomial_camera() -> PolynomialCamera:

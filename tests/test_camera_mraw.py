@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ctc.cli.main import main
-from ctc.runfile import open_run
+from foundation.runfile import open_run
 from instruments.camera.mraw import MrawError, import_mraw, iter_frames, read_header, unpack_12bit
 from sim.mraw_writer import pack_12bit, write_recording
 

@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from ctc.clock import ManualClock
-from ctc.config.camera import Camera as CameraConfig
+from foundation.clock import ManualClock
+from foundation.config.camera import Camera as CameraConfig
 from instruments.camera import pdc
 from instruments.camera.errors import (
     CameraError,
@@ -448,7 +448,7 @@ def test_a_failing_sink_leaves_no_transfer_outstanding(mocker):
 def test_driver_against_the_simulated_pdclib():
     """The whole sequence against sim/pdc_library (written from the PDC headers, over the simulated
     camera): error 21 from PDC_IsFunction, memory resolution, pipelined frames bit-exact."""
-    from ctc.clock import ScaledClock
+    from foundation.clock import ScaledClock
     from sim.camera_server import SimCamera
     from sim.pdc_library import ReadoutTiming, SimPdcLibrary
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ctc.clock import ManualClock
-from ctc.runfile import RunWriter, open_run
-from ctc.simlink import SimLinkClient, SimLinkServer
+from foundation.clock import ManualClock
+from foundation.runfile import RunWriter, open_run
+from foundation.simlink import SimLinkClient, SimLinkServer
 from instruments.camera.errors import CameraError, CameraSettingsError, CameraTimeoutError
 from instruments.camera.settings import CameraSettings
 from instruments.camera.simulated import SimulatedCamera, parse_endpoint
@@ -181,7 +181,7 @@ def test_open_camera_by_config(sim_rig):
 
 def test_camera_master_trigger_starts_the_daq(sim_rig):
     """``sync_master = "camera"``: the camera's trigger output fires the DAQ's start trigger."""
-    from ctc.clock import ScaledClock
+    from foundation.clock import ScaledClock
     from sim.serve import serving
 
     rig = sim_rig.model_copy(update={"camera": sim_rig.camera.model_copy(update={"sync_master": "camera"})})

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from ctc.config.camera import Capabilities
-from ctc.runfile import RunWriter, open_run
+from foundation.config.camera import Capabilities
+from foundation.runfile import RunWriter, open_run
 from instruments.camera.errors import CameraSettingsError
 from instruments.camera.settings import CameraSettings, check_capabilities
 from instruments.camera.sync import camera_run_attrs, sync_plan

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ctc.cli.main import main
-from ctc.config import default_sim_rig_path
+from foundation.config import default_sim_rig_path
 
 REPO = Path(__file__).resolve().parents[1]
 

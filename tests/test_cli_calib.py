@@ -54,7 +54,7 @@ def test_repeatability_from_calibration_run_files(tmp_path, capsys):
     """Run files (kind calibration_repeat): each run's mean frame is one placement; PNG works too."""
     import cv2
 
-    from ctc.runfile import RunWriter
+    from foundation.runfile import RunWriter
 
     sim = tmp_path / "sim"
     assert main(["calib", "simulate", "repeatability", "--images", "3", "--out", str(sim)]) == 0

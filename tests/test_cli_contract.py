@@ -31,7 +31,7 @@ FREE_TEXT = {
     "--name": "an MFC name, refused with the rig's list of names",
     "NAME": "a gas name or Alicat index, refused by the driver with the allowed names",
     "PATH": "`ctc sim wait`'s ready file: it need not exist yet (the wait is for it to appear)",
-    "--rig": "a rig file, read by ctc.config.load_rig (missing, a directory, not UTF-8, not TOML: one line)",
+    "--rig": "a rig file, read by foundation.config.load_rig (missing, a directory, not UTF-8, not TOML: one line)",
 }
 """Options whose values are checked where they are used, not by an argument type (and why)."""
 
@@ -205,7 +205,7 @@ def test_a_client_killed_mid_reply_prints_no_traceback_in_the_server(capfd):
     import socket
     import time
 
-    from ctc.simlink import SimLinkServer
+    from foundation.simlink import SimLinkServer
 
     def big(params, payload):
         time.sleep(0.3)  # the client is gone by now

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from ctc.cli.main import main
-from ctc.config.forcing import Fgen
+from foundation.config.forcing import Fgen
 from instruments.tga1244 import TGA1244
 from sim.tga1244 import TGA1244Emulator
 
@@ -91,7 +91,7 @@ def test_off_against_a_silent_port_is_a_failure(capsys):
 
 
 def test_a_generator_limit_above_the_amplifier_rating_is_refused_before_anything_is_sent(capsys, tmp_path):
-    from ctc.config import default_sim_rig_path
+    from foundation.config import default_sim_rig_path
 
     rig = tmp_path / "rig.toml"
     rig.write_text(default_sim_rig_path().read_text().replace("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0"))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from ctc.cli.main import main
-from ctc.config import default_sim_rig_path
+from foundation.config import default_sim_rig_path
 from sim.mraw_writer import write_recording
 
 PLAN = 'name = "café"\nviews = [{angle_deg = 0.0}]\n'

@@ -14,9 +14,9 @@ import pytest
 
 from ctc.cli.main import main
 from ctc.cli.mfc_guard import NOT_CHECKED_WITHOUT_RIG
-from ctc.clock import ScaledClock
-from ctc.config import load_rig
-from ctc.config.writer import dump_toml
+from foundation.clock import ScaledClock
+from foundation.config import load_rig
+from foundation.config.writer import dump_toml
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 from sim.serve import running_sim_rig
@@ -54,7 +54,7 @@ def test_flows_prints_the_design_figures(capsys):
 def test_flows_refused_before_any_device(capsys, tmp_path):
     rig = tmp_path / "rig.toml"
     rig.write_text(
-        (ROOT / "ctc/data/sim_rig.toml").read_text().replace("sim://alicat", "/dev/nonexistent-port")
+        (ROOT / "foundation/data/sim_rig.toml").read_text().replace("sim://alicat", "/dev/nonexistent-port")
     )
     code, out, err = run(
         capsys, "flows", "--velocity-m-s", "18", "--phi", "1.6", "--rig", str(rig), "--apply"
@@ -128,8 +128,8 @@ def test_mfc_read_set_gas(capsys, sim_rig, tmp_path):
 
 def test_mfc_read_of_a_meter_needs_no_flag(capsys):
     """`ctc mfc --port P --unit D read` on a meter: the driver tells it from a controller (??M*)."""
-    from ctc.config import load_rig_text
-    from ctc.config.loader import default_sim_rig_path
+    from foundation.config import load_rig_text
+    from foundation.config.loader import default_sim_rig_path
 
     meter = '[mfc.meter]\nrole = "air"\nport = "sim://alicat"\nunit_id = "D"\nfull_scale_slpm = 100.0\n'
     rig = load_rig_text(default_sim_rig_path().read_text() + meter + 'gas = "Air"\ncontroller = false\n')
@@ -153,12 +153,12 @@ def test_mfc_errors_are_one_line(capsys):
 
 
 def test_mfc_over_modbus(capsys, sim_rig):
-    text = (ROOT / "ctc/data/sim_rig.toml").read_text()
+    text = (ROOT / "foundation/data/sim_rig.toml").read_text()
     text = text.replace(
         'transport = "serial"\nport = "sim://alicat"\nunit_id = "B"',
         'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 2\nunit_id = "B"',
     )
-    from ctc.config import load_rig_text
+    from foundation.config import load_rig_text
 
     rig = load_rig_text(text)
     with running_sim_rig(rig, ScaledClock(20.0)) as (live, _model):
@@ -260,11 +260,11 @@ def test_manual_commands_carry_the_interlocks_whatever_the_spelling(capsys, sim_
 
 
 def test_modbus_unit_is_identified_whatever_the_host_is_called(capsys, tmp_path):
-    text = (ROOT / "ctc/data/sim_rig.toml").read_text().replace(
+    text = (ROOT / "foundation/data/sim_rig.toml").read_text().replace(
         'transport = "serial"\nport = "sim://alicat"\nunit_id = "C"',
         'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 3\nunit_id = "C"',
     )
-    from ctc.config import load_rig_text
+    from foundation.config import load_rig_text
 
     with running_sim_rig(load_rig_text(text), ScaledClock(20.0)) as (live, model):
         rig_file = str(_write_live(live, tmp_path / "live.toml"))

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from ctc.clock import Clock, ManualClock, ScaledClock, SystemClock
+from foundation.clock import Clock, ManualClock, ScaledClock, SystemClock
 
 
 @pytest.mark.parametrize("clock", [SystemClock(), ScaledClock(5.0), ManualClock()])
@@ -45,7 +45,7 @@ def test_scaled_clock_refuses_a_bad_speed():
 
 
 def test_a_real_time_margin_grows_with_the_clock_speed():
-    from ctc.clock import ManualClock, ScaledClock, SystemClock, real_margin_s
+    from foundation.clock import ManualClock, ScaledClock, SystemClock, real_margin_s
 
     assert real_margin_s(ScaledClock(10.0), 2.0) == 20.0
     assert real_margin_s(ScaledClock(0.5), 2.0) == 1.0

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from ctc.config import default_sim_rig, default_sim_rig_path, load_rig, load_rig_text
-from ctc.errors import ConfigError
+from foundation.config import default_sim_rig, default_sim_rig_path, load_rig, load_rig_text
+from foundation.errors import ConfigError
 
 DEFAULT_TEXT = default_sim_rig_path().read_text(encoding="utf-8")
 
@@ -103,7 +103,7 @@ def test_round_trip_through_a_file(tmp_path):
 def test_rig_config_reference_page_is_current():
     from pathlib import Path
 
-    from ctc.config.reference import markdown_reference
+    from foundation.config.reference import markdown_reference
 
     page = Path(__file__).resolve().parents[1] / "docs" / "rig-config.md"
     assert page.read_text(encoding="utf-8") == markdown_reference(), (

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import tomllib
 
-from ctc.config import load_rig_text
-from ctc.config.writer import dump_toml
+from foundation.config import load_rig_text
+from foundation.config.writer import dump_toml
 
 
 def test_default_rig_round_trips(sim_rig):

@@ -198,7 +198,7 @@ def test_identity_reads_product_and_serial(nidaqmx):
 
 
 def test_solenoid_line_opens_on_the_nidaqmx_backend(nidaqmx):
-    from ctc.config import default_sim_rig
+    from foundation.config import default_sim_rig
     from instruments.digital import DigitalLine, open_solenoid_line
 
     rig = default_sim_rig()

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ctc.clock import ManualClock
-from ctc.simlink import SimLinkServer
+from foundation.clock import ManualClock
+from foundation.simlink import SimLinkServer
 from instruments.daq import DaqError, DaqOverrunError, DaqTimeoutError, PressureDaq
 from instruments.daq.simlink_backend import SimLinkDaq
 from sim.daq import SimDaq, coerce_rate_hz

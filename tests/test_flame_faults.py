@@ -17,10 +17,10 @@ from test_acquisition_faults import saved_setting
 
 from acquisition.forcing_setting import save_setting
 from acquisition.plan import load_plan
-from ctc.errors import CtcError
-from ctc.layout import CampaignLayout
-from ctc.runfile import open_run
-from ctc.simlink import SimLinkClient
+from foundation.errors import CtcError
+from foundation.layout import CampaignLayout
+from foundation.runfile import open_run
+from foundation.simlink import SimLinkClient
 
 BUS = "alicat:sim://alicat"
 KINDS = ("calibration", "unforced", "forced")

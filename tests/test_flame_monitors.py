@@ -10,10 +10,10 @@ import pytest
 from sequencer_support import fast_rig, sim_bench, wait_until, write_small_plan
 
 from acquisition.plan import load_plan
-from ctc.config import RigConfig, default_sim_rig
-from ctc.config.loader import validate
-from ctc.errors import CtcError
-from ctc.layout import CampaignLayout
+from foundation.config import RigConfig, default_sim_rig
+from foundation.config.loader import validate
+from foundation.errors import CtcError
+from foundation.layout import CampaignLayout
 from instruments.flame_acoustic import AcousticFlameDetector, broadband_noise_pa
 from instruments.flame_daq import DaqFlameSensor
 from sim.annulus import AnnulusAcoustics

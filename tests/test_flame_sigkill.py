@@ -18,8 +18,8 @@ from test_acquisition_sigkill import ctc, kill_at
 
 from acquisition.forcing_setting import save_setting
 from acquisition.hot_ledger import LEDGER_NAME
-from ctc.clock import ScaledClock
-from ctc.layout import CampaignLayout
+from foundation.clock import ScaledClock
+from foundation.layout import CampaignLayout
 from sim.serve import serving
 
 COOL_DOWN_S = 10.0

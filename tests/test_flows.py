@@ -12,8 +12,8 @@ from acquisition.flows import (
     set_fuel,
     stoich_fuel_air,
 )
-from ctc.clock import ScaledClock
-from ctc.errors import SafetyError
+from foundation.clock import ScaledClock
+from foundation.errors import SafetyError
 from instruments.alicat.factory import open_mfc
 from sim.serve import running_sim_rig
 
@@ -93,7 +93,7 @@ def test_air_that_cannot_settle_is_reported(sim_rig):
 
 
 def test_selfcheck_of_flow_control(sim_rig, tmp_path):
-    from acquisition.flow_check import check_flow_control
+    from ctc.selfcheck_flow import check_flow_control
 
     result = check_flow_control(sim_rig, tmp_path)
     assert result.ok, result.detail

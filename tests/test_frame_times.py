@@ -7,8 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ctc.runfile import RunWriter, open_run
-from reconstruction.frame_times import (
+from analysis.frame_times import (
     FLAG_AFTER_GAP,
     FLAG_EXTRA_PULSE,
     FLAG_FALLBACK,
@@ -19,6 +18,7 @@ from reconstruction.frame_times import (
     match_pulses,
     write_frame_timing,
 )
+from foundation.runfile import RunWriter, open_run
 from sim.exposure_pulses import exposure_voltage
 
 FS = 51200.0

@@ -7,7 +7,7 @@ import json
 import time
 
 from acquisition.hot_ledger import LEDGER_NAME, TICK_S, HotTimeLedger
-from ctc.clock import ManualClock
+from foundation.clock import ManualClock
 
 
 def test_flame_time_adds_up_until_a_cool_down_resets_it(tmp_path):

@@ -7,7 +7,7 @@ import h5py
 import ctc
 from acquisition.devices import Logged, RigDevices
 from acquisition.instrument_snapshot import SNAPSHOT_ATTR, read_snapshot, take_snapshot, write_snapshot
-from ctc.runfile import RunWriter
+from foundation.runfile import RunWriter
 
 
 class Identified:

@@ -6,7 +6,7 @@ reads back zero) within 0.5 s of simulated time, and the air is left on to purge
 about 0.1 s, and the solenoid cuts the fuel to exactly zero when its relay drops out
 (``tests/test_rig_model.py``), a watchdog time after the last heartbeat edge, whatever the fuel MFC
 does. The bench's watchdog (1.75 s at x4) is the least that keeps the 0.4 s of real time the heartbeat
-needs on a loaded machine (``ctc.config.ceilings``)."""
+needs on a loaded machine (``foundation.config.ceilings``)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from acquisition.interlocks import CommunicationWindow, InterlockMonitor
 from acquisition.plan import load_plan
 from acquisition.procedures import start_up
 from acquisition.session import EmergencyStopped
-from ctc.clock import ManualClock
+from foundation.clock import ManualClock
 from instruments.mfc import MFCReading
 
 BUS = "alicat:sim://alicat"

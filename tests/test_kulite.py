@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ctc.config.pressure import Sensor
-from ctc.errors import ConfigError
-from ctc.kulite import pressure_from_volts, volts_from_pressure
+from foundation.config.pressure import Sensor
+from foundation.errors import ConfigError
+from foundation.kulite import pressure_from_volts, volts_from_pressure
 from instruments.kulite import KuliteChain, sensor_pressure_pa
 
 RATE_HZ = 51200.0

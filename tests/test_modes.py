@@ -7,14 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ctc.errors import CtcError
-from reconstruction.modes import (
+from analysis.modes import (
     ModeAnalysisError,
     ModeLayoutError,
     analyse_mode,
     layout_aliases,
     layout_condition,
 )
+from foundation.errors import CtcError
 
 FS = 51200.0
 F = 955.0

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from ctc.config import default_sim_rig
-from reconstruction.camera import Camera
+from foundation.config import default_sim_rig
+from reconstruction.cameras.base import Camera
 from sim.optics import Enclosure, RefractedCamera, ThinLens, fused_silica_index, hinge_pinhole
 
 ENCLOSURE = Enclosure.from_rig(default_sim_rig())

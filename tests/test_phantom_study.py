@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from ctc.cli.main import main
-from ctc.errors import ConfigError
+from ctc.studies.phantom_study import load_study_config
+from ctc.studies.phantom_study.cases import Case, add_reflection, init_worker, run_case, shift_image
+from ctc.studies.phantom_study.config import study_config_from_text
+from ctc.studies.phantom_study.errors import StudyError
+from ctc.studies.phantom_study.scene import ImageKey, phantom_volume, render_image, study_grid, truth_path
+from ctc.studies.phantom_study.trends import all_trends
+from foundation.errors import ConfigError
 from reconstruction.errors import ReconstructionError
-from reconstruction.phantom_study import load_study_config
-from reconstruction.phantom_study.cases import Case, add_reflection, init_worker, run_case, shift_image
-from reconstruction.phantom_study.config import study_config_from_text
-from reconstruction.phantom_study.errors import StudyError
-from reconstruction.phantom_study.scene import ImageKey, phantom_volume, render_image, study_grid, truth_path
-from reconstruction.phantom_study.trends import all_trends
 
 # ------------------------------------------------------------------------------------------- config
 
@@ -119,8 +119,8 @@ def test_polynomial_study_fails_clearly_without_the_calibration(tmp_path, monkey
         run_case(Case("calibration_model", "abel", 100.0, 5, "mart", 5, 1.0, camera_model="polynomial"))
 
 
-@pytest.mark.skipif(importlib.util.find_spec("reconstruction.polynomial") is None,
-                    reason="reconstruction.polynomial (issue 5's calibration part) is not merged on this branch")
+@pytest.mark.skipif(importlib.util.find_spec("reconstruction.cameras.polynomial") is None,
+                    reason="reconstruction.cameras.polynomial (issue 5's calibration part) is not merged on this branch")
 def test_polynomial_cameras_reconstruct_as_well_as_pinhole(tmp_path):
     cfg = load_study_config(preset="quick")  # the smoke images are too coarse for the plate's dots
     _scene(tmp_path, cfg, "abel", [0.0])
@@ -203,7 +203,7 @@ def test_smoke_trends_hold(smoke):
 def test_a_users_side_image_builds_the_abel_phantom(tmp_path):
     import matplotlib.image
 
-    from reconstruction.phantom_study.scene import side_image
+    from ctc.studies.phantom_study.scene import side_image
 
     smoke = load_study_config(preset="smoke")
     image, base_row = side_image(smoke)

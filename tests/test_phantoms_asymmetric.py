@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reconstruction.abel_phantom import (
+from ctc.studies.abel_phantom import (
     FORWARD_CHECK_TOLERANCE,
     abel_phantom,
     forward_check,

@@ -6,9 +6,9 @@ import h5py
 import numpy as np
 import pytest
 
+from analysis.phase import acoustic_delay_deg, frame_phases
 from reconstruction.averaging import stream_bin_means
 from reconstruction.errors import ReconstructionInputError
-from reconstruction.phase import acoustic_delay_deg, frame_phases
 
 FS = 51200.0
 F = 955.0

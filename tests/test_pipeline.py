@@ -11,9 +11,9 @@ import pytest
 from pipeline_setup import write_forced
 
 from ctc.cli.main import main
-from ctc.errors import CtcError
-from ctc.layout import CampaignLayout, view_dir_name
-from ctc.runfile import open_run
+from foundation.errors import CtcError
+from foundation.layout import CampaignLayout, view_dir_name
+from foundation.runfile import open_run
 from reconstruction.averaging import frames_checksum
 from reconstruction.pipeline import PipelineError, config_from_toml, dask_client, process_campaign
 from reconstruction.pipeline.disk import needed_bytes
@@ -207,7 +207,7 @@ def test_cli_process_prints_a_summary_and_reuses_the_cache(processed, campaign, 
 
 
 def test_a_view_takes_its_camera_from_a_file_without_calibration_runs(campaign, tmp_path):
-    from reconstruction.camera_io import read_camera_h5, save_camera_json
+    from reconstruction.cameras.io import read_camera_h5, save_camera_json
     from reconstruction.pipeline.config import load_process_config
 
     root = tmp_path / "campaign"

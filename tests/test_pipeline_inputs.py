@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from pipeline_setup import SIM, write_forced
 
-from ctc.errors import ConfigError
-from ctc.runfile import open_run
+from foundation.errors import ConfigError
+from foundation.runfile import open_run
 from reconstruction.pipeline import PipelineError, ViewSkipped, config_from_toml, dask_client
 from reconstruction.pipeline.config import PhaseSection, ProcessConfig
 from reconstruction.pipeline.scheduler import is_loopback

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 from reconstruction.pipeline import config_from_toml, process_campaign
 from reconstruction.pipeline.view_average import average_view, view_cache_path, view_chain
 from reconstruction.pipeline.volumes import grid_of

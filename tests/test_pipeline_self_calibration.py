@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from ctc.cli.main import main
-from ctc.layout import view_dir_name
-from reconstruction.camera_io import read_camera_h5, write_camera_h5
+from foundation.layout import view_dir_name
+from reconstruction.cameras.io import read_camera_h5, write_camera_h5
 from reconstruction.pipeline import config_from_toml, process_campaign
 from reconstruction.pipeline.self_calibration_step import summary_of
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection

@@ -9,9 +9,9 @@ import pytest
 from acquisition.plan import CampaignPlan, check_plan_against_rig, load_plan, resolve_rig_path
 from acquisition.status import campaign_status, pending_runs
 from ctc.cli.main import main
-from ctc.errors import ConfigError
-from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter
+from foundation.errors import ConfigError
+from foundation.layout import CampaignLayout
+from foundation.runfile import RunWriter
 
 PLAN = """
 name = "test"

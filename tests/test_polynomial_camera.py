@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from _calib_setup import PHANTOM_VOLUME_POINTS, phantom_camera
 
-from reconstruction.camera import Camera
-from reconstruction.camera_errors import CalibrationError
-from reconstruction.polynomial import PolynomialCamera, monomial_terms
+from reconstruction.cameras.base import Camera
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.polynomial import PolynomialCamera, monomial_terms
 
 
 def plate_points(z_levels, half_mm=15.0, n=16) -> np.ndarray:

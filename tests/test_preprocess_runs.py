@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from ctc.errors import RunFileError
-from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter
+from foundation.errors import RunFileError
+from foundation.layout import CampaignLayout
+from foundation.runfile import RunWriter
 from reconstruction.errors import ReconstructionInputError
 from reconstruction.preprocess import (
     CorrectionChain,

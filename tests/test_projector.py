@@ -5,7 +5,7 @@ import pytest
 from recon_setup import arc_cameras
 
 from reconstruction import Grid, PinholeCamera, Projector, RationalMap, ReconstructionError
-from reconstruction.projector import footprint
+from reconstruction.projectors.matrix_free import footprint
 
 GRID64 = Grid((-4, 4), (-4, 4), (-4, 4), voxels_per_mm=8)  # 64^3
 
@@ -155,13 +155,13 @@ def test_camera_that_sees_none_of_the_volume_is_refused():
 def test_part_of_the_volume_behind_a_camera_is_warned_about(caplog):
     inside = PinholeCamera.look_at((0, 0, 2), (0, 0, 1000), focal_length_mm=5, pixel_pitch_mm=0.01,
                                    image_shape=(400, 400))  # in the grid, looking away from most of it
-    with caplog.at_level("WARNING", logger="reconstruction.projector"):
+    with caplog.at_level("WARNING", logger="reconstruction.projectors.matrix_free"):
         Projector([arc_cameras(1)[0], inside], GRID64)
     warned = [r.getMessage() for r in caplog.records]
     assert warned[0].startswith("camera 1 (PinholeCamera): its denominator is <= 0")
     assert all(w.startswith("camera 1") for w in warned)  # and voxels 2 mm from it project > 62 px
     caplog.clear()
-    with caplog.at_level("WARNING", logger="reconstruction.projector"):
+    with caplog.at_level("WARNING", logger="reconstruction.projectors.matrix_free"):
         Projector(arc_cameras(3), GRID64)
     assert not caplog.records
 

@@ -2,7 +2,7 @@
 
 The truth is computed here from the geometry of the pinhole cameras (rays from the camera centre),
 not by any projector or renderer of the project. Pixel values are line integrals in units of the
-voxel size, averaged over the pixel (reconstruction.projector).
+voxel size, averaged over the pixel (reconstruction.projectors.matrix_free).
 """
 
 import numpy as np

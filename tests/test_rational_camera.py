@@ -14,10 +14,10 @@ from reconstruction.calib_diagnostics.accuracy import (
     volume_accuracy,
 )
 from reconstruction.calibration import volume_points
-from reconstruction.camera import Camera
-from reconstruction.camera_errors import CalibrationError
-from reconstruction.camera_io import camera_from_dict, read_camera_h5, write_camera_h5
-from reconstruction.rational_camera import RationalCamera
+from reconstruction.cameras.base import Camera
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.io import camera_from_dict, read_camera_h5, write_camera_h5
+from reconstruction.cameras.rational import RationalCamera
 from sim.calib_scenes import rig_camera
 
 

@@ -46,7 +46,7 @@ NOT_RUN = {
     "ctc campaign run --config campaign.toml": "run by test_record_a_campaign",
     "ctc phantom-study --quick --out phantom-study":
         "the full study runs for hours; `--quick` and `--smoke` run in tests/test_phantom_study.py",
-    "from reconstruction.modes import analyse_mode\nr = analyse_mode(pressure_pa":
+    "from analysis.modes import analyse_mode\nr = analyse_mode(pressure_pa":
         "a fragment: pressure_pa and the sensor angles come from a recording",
     "from acquisition.tuning import tune_forcing, drive_groups": "a fragment: the devices come from a rig",
     "from sim.serve import running_sim_rig, serving\nwith running_sim_rig(rig)": "a fragment (`...`)",

@@ -5,8 +5,8 @@ import pytest
 from recon_setup import arc_cameras
 
 from reconstruction import Grid, Projector
-from reconstruction.pinhole import PinholeCamera
-from reconstruction.projector import footprint
+from reconstruction.cameras.pinhole import PinholeCamera
+from reconstruction.projectors.matrix_free import footprint
 from sim.line_integral import line_integrals, lines_of_sight, subpixel_uv
 from sim.render import render
 

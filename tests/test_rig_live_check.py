@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 
 from ctc.cli.main import main
-from ctc.clock import ScaledClock
-from ctc.config.writer import dump_toml
+from foundation.clock import ScaledClock
+from foundation.config.writer import dump_toml
 from sim.serve import serving
 
 SETTING_COMMANDS = (b"S ", b"LS", b"GS", b"G ", b"HP", b"HC", b"T")

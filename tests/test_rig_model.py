@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from ctc.clock import ManualClock
+from foundation.clock import ManualClock
 from sim.rig_model import SimRig
 
 

@@ -21,10 +21,10 @@ from acquisition import disk
 from acquisition.disk import DiskSpaceError
 from acquisition.plan import load_plan
 from acquisition.sequencer import Acquisition
-from ctc.checksums import verify_checksums
 from ctc.cli.main import main
-from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter, inspect_run, partial_path
+from foundation.checksums import verify_checksums
+from foundation.layout import CampaignLayout
+from foundation.runfile import RunWriter, inspect_run, partial_path
 from reconstruction.pipeline.config import ProcessConfig, ViewsSection
 from reconstruction.pipeline.errors import PipelineError
 from reconstruction.pipeline.inputs import Skip, discover_views

@@ -13,9 +13,9 @@ import h5py
 import numpy as np
 import pytest
 
-from ctc.errors import RunFileError
-from ctc.layout import CampaignLayout, view_dir_name
-from ctc.runfile import RUN_KINDS, RunExistsError, RunWriter, inspect_run, open_run, partial_path
+from foundation.errors import RunFileError
+from foundation.layout import CampaignLayout, view_dir_name
+from foundation.runfile import RUN_KINDS, RunExistsError, RunWriter, inspect_run, open_run, partial_path
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -136,7 +136,7 @@ WRITER = textwrap.dedent(
     """
     import sys
     import numpy as np
-    from ctc.runfile import RunWriter
+    from foundation.runfile import RunWriter
     root, swmr = sys.argv[1], sys.argv[2] == "1"
     with RunWriter(root + "/calibration.h5", "calibration", view_angle_deg=10.0) as run:
         run.create_frames(16, 16, 12)

@@ -11,7 +11,7 @@ import pytest
 import scipy.ndimage
 
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector, quality, reconstruct
-from reconstruction.camera_io import camera_from_json, read_camera_h5, write_camera_h5
+from reconstruction.cameras.io import camera_from_json, read_camera_h5, write_camera_h5
 from reconstruction.errors import ReconstructionError
 from reconstruction.self_calibration import io
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection

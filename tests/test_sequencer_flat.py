@@ -7,11 +7,11 @@ import pytest
 from sequencer_support import PLAN_TOML, fast_rig, sim_bench
 
 from acquisition.plan import check_plan_against_rig, load_plan
-from ctc.config import RigConfig
-from ctc.config.loader import validate
-from ctc.errors import ConfigError
-from ctc.layout import CampaignLayout
-from ctc.runfile import open_run
+from foundation.config import RigConfig
+from foundation.config.loader import validate
+from foundation.errors import ConfigError
+from foundation.layout import CampaignLayout
+from foundation.runfile import open_run
 from reconstruction.preprocess import PreprocessConfig, view_inputs
 from sim.operator import SimulatedOperator
 

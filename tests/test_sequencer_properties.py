@@ -14,8 +14,8 @@ from sequencer_support import fast_rig, sim_bench, wait_until, write_plan
 
 from acquisition.interrupts import OperatorStop
 from acquisition.plan import load_plan
-from ctc.layout import CampaignLayout
-from ctc.runfile import open_run
+from foundation.layout import CampaignLayout
+from foundation.runfile import open_run
 
 KINDS = ("calibration", "unforced", "forced")
 REQUESTED = {"calibration": 3, "unforced": 10, "forced": 100}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from test_optics import _hand_trace
 
-from ctc.config import default_sim_rig
+from foundation.config import default_sim_rig
 from reconstruction.grid import Grid
 from sim.annulus import AnnulusAcoustics
 from sim.flame import FlameAcoustics, VFlame, envelopes, phase_bin_truth, state_coefficients

@@ -10,7 +10,7 @@ import pytest
 from _calib_setup import phantom_camera
 
 from reconstruction.calibration.plate import BACK, FRONT, PLATES, DualPlanePlate, PlatePlacement
-from reconstruction.pinhole import PinholeCamera
+from reconstruction.cameras.pinhole import PinholeCamera
 from sim.plate import defocus_sigma, plate_coverage, render_plate, uneven_illumination
 
 

@@ -8,9 +8,9 @@ import functools
 import numpy as np
 import pytest
 
-from ctc.config import default_sim_rig
-from ctc.runfile import RunWriter, open_run
-from ctc.simlink import SimLinkClient, SimLinkError
+from foundation.config import default_sim_rig
+from foundation.runfile import RunWriter, open_run
+from foundation.simlink import SimLinkClient, SimLinkError
 from instruments.camera import CameraSettings, open_camera
 from instruments.camera.sync import camera_run_attrs
 from reconstruction.calibration import PLATES, calibrate_run, calibrate_view

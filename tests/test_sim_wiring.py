@@ -19,19 +19,19 @@ import numpy as np
 from acquisition.instrument_snapshot import read_snapshot
 from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.protocols import ForcingOutput, PressureRecorder
+from analysis.frame_times import frame_times, gate_centres
+from analysis.modes import analyse_mode
 from ctc.cli.main import main
 from ctc.cli.tune import apply_hot, forcing_devices
-from ctc.config import default_sim_rig, default_sim_rig_path, load_rig
-from ctc.config.writer import dump_toml
-from ctc.runfile import RunWriter, open_run
+from foundation.config import default_sim_rig, default_sim_rig_path, load_rig
+from foundation.config.writer import dump_toml
+from foundation.runfile import RunWriter, open_run
 from instruments.camera import CameraSettings, open_camera
 from instruments.camera.sync import camera_run_attrs
 from instruments.daq import open_daq
 from instruments.kulite import KuliteChain
 from instruments.solenoid import FuelSolenoid
 from instruments.tga1244 import TGA1244
-from reconstruction.frame_times import frame_times, gate_centres
-from reconstruction.modes import analyse_mode
 from sim.frame_sources import IntensifierNoise
 from sim.serve import serving
 
@@ -287,7 +287,7 @@ def test_frames_follow_the_acoustic_phase_when_forced():
 
 def test_unverified_generator_caps_the_tuning_at_the_conservative_limit(tmp_path, capsys):
     """A unit that does not answer the read-backs keeps the drive at ``unverified_amplitude_vpp``."""
-    text = (ROOT / "ctc" / "data" / "sim_rig.toml").read_text()
+    text = (ROOT / "foundation" / "data" / "sim_rig.toml").read_text()
     rig_file = tmp_path / "rig.toml"
     rig_file.write_text(
         text.replace('load = "high"\n', 'load = "high"\n\n[fgen.commands]\nreadback = false\n')

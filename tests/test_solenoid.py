@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from ctc.clock import SystemClock
-from ctc.config import RigConfig
-from ctc.config.loader import validate
+from foundation.clock import SystemClock
+from foundation.config import RigConfig
+from foundation.config.loader import validate
 from instruments.digital import DigitalLineError, SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 from sim.serve import running_sim_rig
@@ -79,9 +79,9 @@ def test_wrong_line_name_is_an_error(live):
 
 CHILD = """
 import sys, time
-from ctc.clock import SystemClock
-from ctc.config import RigConfig
-from ctc.config.loader import validate
+from foundation.clock import SystemClock
+from foundation.config import RigConfig
+from foundation.config.loader import validate
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 line = SimLinkDigitalLine.connect(sys.argv[1], sys.argv[2])

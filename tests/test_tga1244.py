@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ctc.config.forcing import Fgen, FgenCommands, FgenLimits
+from foundation.config.forcing import Fgen, FgenCommands, FgenLimits
 from instruments.forcing import Forcing
 from instruments.tga1244 import TGA1244, FgenError, FgenLimitError, FgenNoReplyError, FgenRejectedError
 from sim.tga1244 import ERR_OUT_OF_RANGE, ERR_UNKNOWN_COMMAND, TGA1244Emulator

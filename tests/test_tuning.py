@@ -25,13 +25,13 @@ from acquisition.tuning import (
 )
 from acquisition.tuning_log import TuningRunLog
 from acquisition.tuning_plot import plot_tuning
-from ctc.clock import ManualClock
-from ctc.config import default_sim_rig
-from ctc.errors import ConfigError
-from ctc.runfile import RunWriter, open_run
+from analysis.modes import analyse_mode
+from foundation.clock import ManualClock
+from foundation.config import default_sim_rig
+from foundation.errors import ConfigError
+from foundation.runfile import RunWriter, open_run
 from instruments.daq import DaqError
 from instruments.tga1244 import FgenError
-from reconstruction.modes import analyse_mode
 from sim.forcing_adapters import SimForcingRig
 
 FS = 12800.0  # 51.2 kS/s / 4: plenty for a 955 Hz mode, and quick

@@ -7,8 +7,8 @@ import pytest
 from _calib_setup import PHANTOM_VOLUME_POINTS, phantom_camera
 
 from reconstruction.calibration import PLATES, calibrate_view, reprojection_error
-from reconstruction.camera_errors import CalibrationError
-from reconstruction.two_plane import TwoPlaneCamera
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.two_plane import TwoPlaneCamera
 from sim.plate import render_plate
 
 

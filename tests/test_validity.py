@@ -17,9 +17,9 @@ from acquisition.plan import load_plan
 from acquisition.procedures import extinguish, start_up
 from acquisition.prompts import ConsolePrompter
 from acquisition.validity import ValidityLimits, flame_signal_counts, judge_calibration_run, judge_hot_run
-from ctc.layout import CampaignLayout
-from ctc.runfile import partial_path
-from ctc.simlink import SimLinkClient
+from foundation.layout import CampaignLayout
+from foundation.runfile import partial_path
+from foundation.simlink import SimLinkClient
 from instruments.camera.settings import CameraSettings
 from sim.operator import SimulatedOperator
 

@@ -20,12 +20,12 @@ from acquisition.prompts import ConsolePrompter, Prompter
 from acquisition.sequencer import Acquisition
 from ctc.cli.arguments import existing_file, finite_float
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
-from ctc.cli.live import rig_clock
-from ctc.cli.rig_session import rig_devices
-from ctc.config import RigConfig, default_sim_rig_path, load_rig
-from ctc.config.loader import read_text
-from ctc.errors import ConfigError, SafetyError
-from ctc.layout import CampaignLayout
+from ctc.live_endpoints import rig_clock
+from ctc.rig_session import rig_devices
+from foundation.config import RigConfig, default_sim_rig_path, load_rig
+from foundation.config.loader import read_text
+from foundation.errors import ConfigError, SafetyError
+from foundation.layout import CampaignLayout
 from sim.operator import SimulatedOperator
 
 

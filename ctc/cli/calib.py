@@ -28,7 +28,7 @@ from ctc.cli.arguments import (
     output_dir,
 )
 from ctc.cli.common import print_json
-from ctc.errors import ConfigError
+from foundation.errors import ConfigError
 
 PLATE_HELP = "plate spec name (default design-dual-plane)"
 OUT_HELP = "output folder: CSV tables, PNG figures and a markdown summary"

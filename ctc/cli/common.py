@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ctc.config import RigConfig, default_sim_rig, default_sim_rig_path, load_rig
-from ctc.errors import ConfigError
+from foundation.config import RigConfig, default_sim_rig, default_sim_rig_path, load_rig
+from foundation.errors import ConfigError
 
 
 def add_rig_options(parser: argparse.ArgumentParser, required: bool = True) -> None:

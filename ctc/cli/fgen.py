@@ -18,8 +18,8 @@ from dataclasses import asdict
 
 from ctc.cli.arguments import finite_float, non_negative_float, positive_float
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
-from ctc.config.forcing import Fgen
-from ctc.errors import ConfigError
+from foundation.config.forcing import Fgen
+from foundation.errors import ConfigError
 from instruments.tga1244 import TGA1244
 
 log = logging.getLogger(__name__)

@@ -13,7 +13,7 @@ from contextlib import ExitStack
 from acquisition.flows import compute_setpoints, set_air, set_fuel
 from ctc.cli.arguments import positive_float, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
-from ctc.cli.live import live_rig, rig_clock
+from ctc.live_endpoints import live_rig, rig_clock
 from instruments.alicat.factory import open_mfc
 
 

@@ -6,8 +6,8 @@ import argparse
 
 from ctc.cli.arguments import existing_file, finite_float, output_file, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
-from ctc.errors import ConfigError
-from ctc.runfile import RUN_KINDS
+from foundation.errors import ConfigError
+from foundation.runfile import RUN_KINDS
 from instruments.camera.mraw import import_mraw
 
 

@@ -16,7 +16,7 @@ from types import ModuleType
 import ctc
 import ctc.cli
 from ctc.cli.arguments import output_file
-from ctc.errors import CtcError, UsageError
+from foundation.errors import CtcError, UsageError
 
 NOT_SUBCOMMANDS = {"arguments", "common", "main"}
 """Modules of ``ctc.cli`` that are helpers, not subcommands."""

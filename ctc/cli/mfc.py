@@ -29,10 +29,10 @@ from ctc.cli.arguments import (
     unit_id,
 )
 from ctc.cli.common import print_json
-from ctc.cli.live import live_rig
-from ctc.config import RigConfig, default_sim_rig, load_rig
-from ctc.config.flow import MFCUnit
-from ctc.errors import ConfigError, SafetyError
+from ctc.live_endpoints import live_rig
+from foundation.config import RigConfig, default_sim_rig, load_rig
+from foundation.config.flow import MFCUnit
+from foundation.errors import ConfigError, SafetyError
 from instruments.alicat.factory import open_mfc
 from instruments.mfc import MFC, MFCReading
 

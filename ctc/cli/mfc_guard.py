@@ -16,10 +16,10 @@ from collections.abc import Callable
 
 from acquisition.flows import check_air_for_fuel, minimum_air_slpm
 from acquisition.interlocks import FUEL_ON_SLPM_FRACTION
-from ctc.config import RigConfig
-from ctc.config.flow import MFCUnit
-from ctc.errors import ConfigError, SafetyError
-from ctc.gases import ALICAT_GAS_BY_INDEX, canonical_gas_name
+from foundation.config import RigConfig
+from foundation.config.flow import MFCUnit
+from foundation.errors import ConfigError, SafetyError
+from foundation.gases import ALICAT_GAS_BY_INDEX, canonical_gas_name
 
 NOT_CHECKED_WITHOUT_RIG = (
     "--no-rig: NOT checked: which unit this is (its role and full scale), the air needed for fuel, the "

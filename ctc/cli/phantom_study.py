@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from reconstruction.phantom_study import load_study_config, run_phantom_study
+    from ctc.studies.phantom_study import load_study_config, run_phantom_study
 
     preset = "smoke" if args.smoke else "quick" if args.quick else "full"
     config = load_study_config(args.config, preset)

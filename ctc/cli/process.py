@@ -14,7 +14,7 @@ from ctc.cli.arguments import (
     scheduler_address,
 )
 from ctc.cli.common import print_json
-from ctc.errors import ConfigError
+from foundation.errors import ConfigError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

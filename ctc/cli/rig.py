@@ -10,9 +10,9 @@ import argparse
 
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.cli.rig_live import run_live_check
-from ctc.config import default_sim_rig_path
-from ctc.config.ceilings import applied_ceilings
-from ctc.config.reference import markdown_reference
+from foundation.config import default_sim_rig_path
+from foundation.config.ceilings import applied_ceilings
+from foundation.config.reference import markdown_reference
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

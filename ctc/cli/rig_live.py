@@ -22,8 +22,8 @@ from collections.abc import Callable
 from typing import Any
 
 from ctc.cli.common import print_json, resolve_rig, rig_source
-from ctc.cli.live import live_rig, rig_clock
-from ctc.config import RigConfig
+from ctc.live_endpoints import live_rig, rig_clock
+from foundation.config import RigConfig
 from instruments.alicat.factory import open_mfc
 from instruments.camera import open_camera
 from instruments.daq import open_daq

@@ -18,9 +18,9 @@ from pathlib import Path
 
 from ctc.cli.arguments import output_file, positive_float
 from ctc.cli.common import print_json
-from ctc.config import default_sim_rig, load_rig
-from ctc.config.writer import dump_toml
-from ctc.errors import CtcError
+from foundation.config import default_sim_rig, load_rig
+from foundation.config.writer import dump_toml
+from foundation.errors import CtcError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

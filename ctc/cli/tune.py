@@ -8,7 +8,7 @@ still saved and reported).
 The generator is the TGA1244 driver on ``fgen.resource`` (phases locked to the master channel) and
 the pressures come from the DAQ on the Kulite chain (:class:`acquisition.pressure_recorder.
 DaqPressureRecorder`), the same for a real rig and a simulated one: ``--sim`` (or any rig with
-``sim://`` endpoints) starts the simulated rig in this process first (:mod:`ctc.cli.live`); a rig file
+``sim://`` endpoints) starts the simulated rig in this process first (:mod:`ctc.live_endpoints`); a rig file
 written by ``ctc sim serve --write-rig`` is used as is. The tuning's amplitude limit is the driver's
 ``amplitude_limit_vpp`` (``fgen.limits``, or the unverified ceiling when the load and unit could not be
 read back).
@@ -34,10 +34,10 @@ from acquisition.tuning_log import TuningRunLog
 from acquisition.tuning_plot import plot_tuning
 from ctc.cli.arguments import bounded, non_negative_float, output_file, positive_float, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
-from ctc.cli.live import live_rig, needs_embedded_sim, rig_clock
-from ctc.config.rig import RigConfig
-from ctc.errors import ConfigError, SafetyError
-from ctc.runfile import RunWriter
+from ctc.live_endpoints import live_rig, needs_embedded_sim, rig_clock
+from foundation.config.rig import RigConfig
+from foundation.errors import ConfigError, SafetyError
+from foundation.runfile import RunWriter
 from instruments.daq import PressureDaq, open_daq
 from instruments.kulite import KuliteChain
 from instruments.tga1244 import TGA1244

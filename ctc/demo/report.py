@@ -14,7 +14,7 @@ import numpy as np
 
 from acquisition.tuning_plot import plot_tuning
 from ctc.demo.run import DemoOutcome
-from ctc.layout import view_dir_name
+from foundation.layout import view_dir_name
 
 
 def _rel(path: Path, base: Path) -> str:

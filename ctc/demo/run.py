@@ -20,16 +20,16 @@ from acquisition.plan import CampaignPlan
 from acquisition.sequencer import Acquisition
 from acquisition.tuning import TuningOptions, TuningResult, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
-from ctc.cli.live import rig_clock
-from ctc.cli.rig_session import rig_devices
 from ctc.cli.tune import forcing_devices
-from ctc.config import RigConfig, default_sim_rig
-from ctc.config.writer import dump_toml
 from ctc.demo.preset import DemoPreset
 from ctc.demo.scoring import Scores, score
-from ctc.errors import CtcError
-from ctc.layout import CampaignLayout
-from ctc.runfile import RunWriter
+from ctc.live_endpoints import rig_clock
+from ctc.rig_session import rig_devices
+from foundation.config import RigConfig, default_sim_rig
+from foundation.config.writer import dump_toml
+from foundation.errors import CtcError
+from foundation.layout import CampaignLayout
+from foundation.runfile import RunWriter
 from reconstruction.pipeline import ProcessResult, process_campaign
 from reconstruction.pipeline.config import ProcessConfig
 from reconstruction.preprocess.config import STEP_INPUTS

@@ -15,7 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ctc.layout import view_dir_name
+from foundation.layout import view_dir_name
 from reconstruction import Grid, quality
 from sim.flame import VFlame, combine
 from sim.flame_camera import TruthRecord

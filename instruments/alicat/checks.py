@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ctc.gases import ALICAT_GAS_BY_INDEX, gas_index
+from foundation.gases import ALICAT_GAS_BY_INDEX, gas_index
 from instruments.alicat.errors import AlicatRefusedError
 from instruments.mfc import MFCReading
 

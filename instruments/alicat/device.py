@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Mapping
 
-from ctc.gases import ALICAT_GAS_BY_INDEX
+from foundation.gases import ALICAT_GAS_BY_INDEX
 from instruments.alicat.checks import check_setpoint, check_tare, gas_number
 from instruments.alicat.errors import (
     AlicatError,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 
 class AlicatError(CtcError):

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ctc.config.flow import MFCUnit
-from ctc.errors import ConfigError
+from foundation.config.flow import MFCUnit
+from foundation.errors import ConfigError
 from instruments.alicat.device import AlicatMFC
 from instruments.alicat.modbus import AlicatModbusMFC
 from instruments.alicat.protocol import AlicatProtocol

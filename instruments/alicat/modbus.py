@@ -22,7 +22,7 @@ from pymodbus.client import ModbusTcpClient
 from pymodbus.client.mixin import ModbusClientMixin
 from pymodbus.exceptions import ModbusException
 
-from ctc.gases import ALICAT_GAS_BY_INDEX
+from foundation.gases import ALICAT_GAS_BY_INDEX
 from instruments.alicat.checks import check_setpoint, check_tare, gas_number
 from instruments.alicat.errors import (
     AlicatError,

@@ -1,7 +1,7 @@
 """The high-speed camera: interface, settings checks, Photron PDC and simulated backends, MRAW files."""
 
-from ctc.clock import Clock
-from ctc.config.camera import Camera as CameraConfig
+from foundation.clock import Clock
+from foundation.config.camera import Camera as CameraConfig
 from instruments.camera.errors import (
     CameraError,
     CameraSettingsError,
@@ -32,7 +32,7 @@ __all__ = [
 
 
 def open_camera(config: CameraConfig, *, clock: Clock | None = None, endpoint: str | None = None) -> Camera:
-    """The camera backend named by ``config.backend`` (a :class:`ctc.config.camera.Camera`).
+    """The camera backend named by ``config.backend`` (a :class:`foundation.config.camera.Camera`).
 
     ``photron``: the PDC SDK at ``config.sdk_library`` (Windows), camera at ``config.ip``.
     ``sim``: the simulated camera at ``endpoint`` or ``config.endpoint`` (must be ``tcp://HOST:PORT``;

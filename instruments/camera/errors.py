@@ -1,8 +1,8 @@
-"""Camera errors: every one is a :class:`ctc.errors.CtcError`, so the CLI prints it as one line."""
+"""Camera errors: every one is a :class:`foundation.errors.CtcError`, so the CLI prints it as one line."""
 
 from __future__ import annotations
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 
 class CameraError(CtcError):

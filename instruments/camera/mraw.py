@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ctc.errors import CtcError
-from ctc.runfile import RunWriter
+from foundation.errors import CtcError
+from foundation.runfile import RunWriter
 
 log = logging.getLogger(__name__)
 
@@ -303,7 +303,7 @@ def import_mraw(
     """Import a Photron recording into a run file; returns a summary (frames, size, bit depth, path).
 
     Frame times are ``(start_frame + i) / record_rate`` relative to the camera trigger (attribute
-    ``frame_time_origin``); :func:`reconstruction.frame_times.frame_times` replaces them by DAQ times when
+    ``frame_time_origin``); :func:`analysis.frame_times.frame_times` replaces them by DAQ times when
     the run also has exposure pulses.
     """
     header = read_header(header_path)

@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from ctc.clock import Clock, SystemClock
-from ctc.config.camera import Camera as CameraConfig
+from foundation.clock import Clock, SystemClock
+from foundation.config.camera import Camera as CameraConfig
 from instruments.camera import pdc
 from instruments.camera.errors import (
     CameraError,

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
-from ctc.config.camera import Capabilities
+from foundation.config.camera import Capabilities
 from instruments.camera.errors import CameraSettingsError
 
 TriggerMode = Literal["start", "center", "end", "manual"]

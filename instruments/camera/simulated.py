@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ctc.clock import Clock, SystemClock
-from ctc.simlink import SimLinkClient, SimLinkError
+from foundation.clock import Clock, SystemClock
+from foundation.simlink import SimLinkClient, SimLinkError
 from instruments.camera.errors import CameraError, CameraStateError, CameraTimeoutError
 from instruments.camera.interface import FrameSink, RecordingInfo, check_recorded
 from instruments.camera.settings import CameraSettings, DeviceLists, check_device_lists

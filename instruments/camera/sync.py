@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from ctc.config.rig import RigConfig
+from foundation.config.rig import RigConfig
 from instruments.camera.settings import CameraSettings
 
 
@@ -85,7 +85,7 @@ def camera_run_attrs(settings: CameraSettings, rig: RigConfig) -> dict[str, obje
     """Attributes of ``/camera`` in a run: recording settings, intensifier, sync plan, trigger time.
 
     ``trigger_time_s = 0.0``: the trigger edge is the DAQ's first sample (see the module docstring);
-    :func:`reconstruction.frame_times.frame_times` uses it when no exposure pulses were recorded.
+    :func:`analysis.frame_times.frame_times` uses it when no exposure pulses were recorded.
     """
     intensifier = rig.intensifier
     gate_s = (

@@ -1,6 +1,6 @@
 """Pressure DAQ: the interface (:mod:`.base`) and its backends (NI-DAQmx, simulator link)."""
 
-from ctc.config.pressure import Daq
+from foundation.config.pressure import Daq
 from instruments.daq.base import (
     DaqError,
     DaqOverrunError,

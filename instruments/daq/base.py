@@ -18,7 +18,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 ERR_FELL_BEHIND = -200279
 """The application fell behind: samples were overwritten before they were read."""

@@ -1,4 +1,4 @@
-"""The DAQ backend for the simulated rig: the same interface, over ``ctc/simlink.py``.
+"""The DAQ backend for the simulated rig: the same interface, over ``foundation/simlink.py``.
 
 The simulated device runs in the simulator process (``ctc sim serve``) or in-process; this backend
 only speaks the link (methods ``daq.configure``, ``daq.start``, ``daq.read``, ``daq.stop``,
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ctc.simlink import SimLinkClient, SimLinkError
+from foundation.simlink import SimLinkClient, SimLinkError
 from instruments.daq.base import DaqError, DaqTiming, check_pulse, check_request, error_for_code
 
 _CODE = re.compile(r"DAQmx error (-\d+): (.*)")

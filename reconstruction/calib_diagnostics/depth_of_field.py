@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from reconstruction.calib_diagnostics.sharpness import sharpness_map
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 MIN_DOTS = 20
 RESOLVABLE_RADII = 1.0

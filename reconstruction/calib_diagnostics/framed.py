@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from reconstruction.camera import MAX_DEGREE, RationalMap
+from reconstruction.cameras.base import MAX_DEGREE, RationalMap
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ class FramedCamera:
 
     @classmethod
     def from_dict(cls, data: dict) -> FramedCamera:
-        from reconstruction.camera_io import camera_from_dict
+        from reconstruction.cameras.io import camera_from_dict
 
         if data.get("model") != "framed":
             raise ValueError(f"not a framed camera: model = {data.get('model')!r}")

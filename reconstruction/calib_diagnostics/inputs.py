@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from reconstruction.calibration.runs import mean_calibration_image
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
 RUN_SUFFIXES = (".h5", ".hdf5")

@@ -37,8 +37,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ctc.config.loader import parse_toml, read_text, validate
-from ctc.errors import ConfigError
+from foundation.config.loader import parse_toml, read_text, validate
+from foundation.errors import ConfigError
 
 
 class ViewEntry(BaseModel):

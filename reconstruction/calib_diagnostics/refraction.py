@@ -20,7 +20,7 @@ from scipy.spatial import ConvexHull
 
 from reconstruction.calib_diagnostics.accuracy import accuracy_points
 from reconstruction.calibration.view import PlateObservation, fit_camera
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 ORDERS = (2, 3, 4, 5)
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from reconstruction.calibration.plate import PLANE_NAMES
 from reconstruction.calibration.view import PlateObservation
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 MIN_IMAGES = 3
 MIN_COMMON_DOTS = 10

@@ -29,7 +29,7 @@ from scipy.ndimage import gaussian_filter, sobel
 from scipy.spatial import cKDTree
 
 from reconstruction.calibration.detect import DetectedDots, detect_dots
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 SMOOTH_PX = 0.7
 PIXEL_VAR = 1.0 / 12.0

@@ -20,7 +20,7 @@ face the wide views, and link the turned orientation to the main one through a v
    orientations in the global frame.
 
 The camera model defaults to the rational polynomial camera
-(:class:`~reconstruction.rational_camera.RationalCamera`): at +-70 degrees through the glass the
+(:class:`~reconstruction.cameras.rational.RationalCamera`): at +-70 degrees through the glass the
 polynomial cannot follow the refraction (0.18 px at best, fitted to the exact projection; the rational
 model 0.003 px), which is what kept the wide views 4-5x worse than +-30 before.
 
@@ -41,8 +41,8 @@ from reconstruction.calib_diagnostics.framed import FramedCamera, PlatePose
 from reconstruction.calibration.detect import detect_dots
 from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
 from reconstruction.calibration.view import PlateObservation, ViewCalibration, fit_camera, observe_plate
-from reconstruction.camera_errors import CalibrationError
-from reconstruction.polynomial import monomial_terms
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.polynomial import monomial_terms
 
 # the polynomial cannot follow the refraction at +-70 degrees (docs/calibration-diagnostics.md)
 DEFAULT_MODEL = "rational"

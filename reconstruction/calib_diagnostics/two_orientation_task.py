@@ -16,7 +16,7 @@ from reconstruction.calib_diagnostics.two_orientation import (
 )
 from reconstruction.calibration.plate import PlatePlacement, plate_by_name
 from reconstruction.calibration.view import ViewCalibration, fit_camera, observe_plate
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 
 @dataclass(frozen=True)

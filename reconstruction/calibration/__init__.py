@@ -13,7 +13,7 @@ from reconstruction.calibration.view import (
     fit_camera,
     observe_plate,
 )
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 __all__ = [
     "PLATES",

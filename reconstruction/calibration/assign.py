@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 
 from reconstruction.calibration.detect import DetectedDots
 from reconstruction.calibration.plate import BACK, FRONT, DualPlanePlate
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 MATCH_FRACTION = 0.3  # a prediction claims a dot within this fraction of the local dot spacing
 SEED_MATCH_FRACTION = 0.15  # tighter, when testing neighbour hypotheses with an affine lattice

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 BACKGROUND_PERCENTILE = 20  # of a dot's cell: its dark gaps to the neighbours
 WINDOW_GROUP_PX = 4  # dots whose window half-sizes round up to the same multiple of this share a pass

@@ -7,9 +7,9 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from reconstruction.camera_errors import CalibrationError
-from reconstruction.fit_report import FitReport
-from reconstruction.pinhole import PinholeCamera
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.fit_report import FitReport
+from reconstruction.cameras.pinhole import PinholeCamera
 from reconstruction.robust import bisquare_weights, residual_scale
 
 MIN_RESIDUAL_SCALE_PX = 0.02

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 FRONT, BACK = 0, 1
 PLANE_NAMES = ("front", "back")

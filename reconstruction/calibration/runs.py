@@ -14,10 +14,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ctc.runfile import open_run
+from foundation.runfile import open_run
 from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
 from reconstruction.calibration.view import ViewCalibration, calibrate_view
-from reconstruction.camera_errors import CalibrationError
+from reconstruction.cameras.errors import CalibrationError
 
 CALIBRATION_KINDS = ("calibration", "calibration_repeat")
 CHUNK_FRAMES = 16

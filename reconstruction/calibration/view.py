@@ -11,11 +11,11 @@ from reconstruction.calibration.assign import assign_dots
 from reconstruction.calibration.detect import DetectedDots, DetectorSettings, detect_dots
 from reconstruction.calibration.pinhole_fit import fit_pinhole
 from reconstruction.calibration.plate import PLANE_NAMES, DualPlanePlate, PlateDots, PlatePlacement
-from reconstruction.camera_errors import CalibrationError
-from reconstruction.fit_report import FitReport
-from reconstruction.polynomial import PolynomialCamera, monomial_terms
-from reconstruction.rational_camera import DEFAULT_DENOMINATOR_ORDER, RationalCamera, denominator_terms
-from reconstruction.two_plane import TwoPlaneCamera
+from reconstruction.cameras.errors import CalibrationError
+from reconstruction.cameras.fit_report import FitReport
+from reconstruction.cameras.polynomial import PolynomialCamera, monomial_terms
+from reconstruction.cameras.rational import DEFAULT_DENOMINATOR_ORDER, RationalCamera, denominator_terms
+from reconstruction.cameras.two_plane import TwoPlaneCamera
 
 MODELS = ("polynomial", "rational", "pinhole", "two_plane")
 MIN_DOTS_PER_PLANE = 10  # a cubic in X and Y has 10 coefficients per Z level
@@ -127,7 +127,7 @@ def fit_camera(
     """Fit ``model`` (``polynomial``, ``rational``, ``pinhole`` or the thesis's ``two_plane``) to the
     identified dots of one or more images of the same view (``z_order``: polynomial and rational
     numerators; the rational camera's denominator is quadratic where the points determine it, else linear:
-    see :mod:`reconstruction.rational_camera`)."""
+    see :mod:`reconstruction.cameras.rational`)."""
     if model not in MODELS:
         raise CalibrationError(f"view {view!r}: model = {model!r} is not one of {MODELS}")
     observations = tuple(observations)

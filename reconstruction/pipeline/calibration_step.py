@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 from reconstruction.calibration import DualPlanePlate, PlatePlacement, calibrate_view, plate_by_name
 from reconstruction.calibration.runs import mean_calibration_image
-from reconstruction.camera_io import load_camera_json
+from reconstruction.cameras.io import load_camera_json
 from reconstruction.pipeline.config import CalibrationSection
 from reconstruction.pipeline.inputs import Skip, ViewInputs
 

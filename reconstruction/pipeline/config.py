@@ -25,8 +25,8 @@ from typing import Any, Literal
 
 from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
 
-from ctc.config.base import Section
-from ctc.config.loader import parse_toml, read_text, validate
+from foundation.config.base import Section
+from foundation.config.loader import parse_toml, read_text, validate
 from reconstruction.preprocess.config import STEP_INPUTS, PreprocessConfig
 
 METHODS = ("mart", "smart", "sart", "sirt")
@@ -84,7 +84,7 @@ class CameraFile(Section):
     """A view's camera from a file instead of its calibration runs (e.g. ``ctc calib two-orientation``)."""
 
     view_angle_deg: float = Field(ge=-180.0, le=180.0)
-    file: str = Field(description="a camera JSON file (reconstruction.camera_io; relative to this config file)")
+    file: str = Field(description="a camera JSON file (reconstruction.cameras.io; relative to this config file)")
 
 
 class CalibrationSection(Section):

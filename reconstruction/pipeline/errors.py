@@ -1,6 +1,6 @@
-"""Errors of the campaign pipeline (all :class:`~ctc.errors.CtcError`: one line, exit 2 in the CLI)."""
+"""Errors of the campaign pipeline (all :class:`~foundation.errors.CtcError`: one line, exit 2 in the CLI)."""
 
-from ctc.errors import CtcError
+from foundation.errors import CtcError
 
 
 class PipelineError(CtcError):

@@ -1,7 +1,7 @@
 """Which views of a campaign can be processed: each needs a complete forced run and calibration run(s).
 
 A run is used only when it is complete, its datasets pass the checksums written when it was closed
-(:mod:`ctc.checksums`; a failing one is ``corrupt``) and, for the forced run, its frames carry flame
+(:mod:`foundation.checksums`; a failing one is ``corrupt``) and, for the forced run, its frames carry flame
 signal (the validity gate's ``/validity`` record, when the run has one). A view that lacks a usable run
 is not an error of the whole campaign: it is reported as a skip with its reason (the pipeline goes on
 with the others); a campaign with fewer usable views than ``views.min_views``, or whose usable views
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import h5py
 
-from ctc.checksums import verify_checksums
-from ctc.layout import CampaignLayout, view_dir_name
-from ctc.runfile import inspect_run, partial_path
+from foundation.checksums import verify_checksums
+from foundation.layout import CampaignLayout, view_dir_name
+from foundation.runfile import inspect_run, partial_path
 from reconstruction.pipeline.config import ViewsSection
 from reconstruction.pipeline.errors import PipelineError, ViewSkipped
 

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ctc.errors import CtcError
-from ctc.layout import view_dir_name
+from foundation.errors import CtcError
+from foundation.layout import view_dir_name
 from reconstruction.pipeline import figures
 from reconstruction.pipeline.calibration_step import calibrate_views
 from reconstruction.pipeline.config import ProcessConfig

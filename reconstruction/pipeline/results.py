@@ -8,7 +8,7 @@
     /volumes/mean        (nx, ny, nz) float32
     /volumes/bins        (n_bins, nx, ny, nz) float32, NaN for a bin not reconstructed;
                          attrs phase_centres_deg, nodal_bins, labels, reconstructed
-    /cameras/view_+00.0  each used view's camera (reconstruction.camera_io), attrs rms_px, max_px, n_points;
+    /cameras/view_+00.0  each used view's camera (reconstruction.cameras.io), attrs rms_px, max_px, n_points;
                          residuals_px: each dot's fit residual
     /views               angle_deg, counts (views, bins), n_frames, n_ill_defined, freq_hz, delay_deg,
                          checksum; attrs skipped_json; /views/phases/view_*: phase_deg, bin_index per frame;
@@ -30,9 +30,9 @@ import h5py
 import numpy as np
 
 import ctc
-from ctc.layout import view_dir_name
-from ctc.runfile import utc_now
-from reconstruction.camera_io import write_camera_h5
+from foundation.layout import view_dir_name
+from foundation.runfile import utc_now
+from reconstruction.cameras.io import write_camera_h5
 from reconstruction.grid import Grid
 
 FORMAT = "annular-ctc campaign results"

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import h5py
 
-from reconstruction.camera_io import read_camera_h5
+from reconstruction.cameras.io import read_camera_h5
 from reconstruction.pipeline import cache
 from reconstruction.pipeline.calibration_step import ViewCamera
 from reconstruction.pipeline.config import ProcessConfig

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from ctc.runfile import open_run
+from foundation.runfile import open_run
 from reconstruction.pipeline import cache
 from reconstruction.pipeline.config import ProcessConfig, config_from_toml
 from reconstruction.pipeline.view_phase import run_phases
@@ -100,7 +100,7 @@ def view_cache_path(
 
 def view_chain(angle_deg: float, forced_path: Path, config: ProcessConfig) -> CorrectionChain:
     """The view's correction chain from the runs next to its forced run (``[preprocess]``)."""
-    campaign_root = forced_path.parent.parent  # CAMPAIGN/view_XXX/forced.h5 (ctc.layout)
+    campaign_root = forced_path.parent.parent  # CAMPAIGN/view_XXX/forced.h5 (foundation.layout)
     inputs = view_inputs(campaign_root, angle_deg, config.preprocess, config.averaging.chunk_frames)
     return CorrectionChain(config.preprocess, inputs, view_angle_deg=angle_deg)
 

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 
-from reconstruction.frame_times import frame_timing
-from reconstruction.modes import ModeAnalysis, analyse_mode
-from reconstruction.phase import FramePhases, acoustic_delay_deg, frame_phases
+from analysis.frame_times import frame_timing
+from analysis.modes import ModeAnalysis, analyse_mode
+from analysis.phase import FramePhases, acoustic_delay_deg, frame_phases
 from reconstruction.pipeline.config import PhaseSection
 from reconstruction.pipeline.errors import ViewSkipped
 from reconstruction.pipeline.inputs import check_units

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reconstruction.camera_io import camera_from_dict
+from reconstruction.cameras.io import camera_from_dict
 from reconstruction.grid import Grid
 from reconstruction.pipeline import cache
 from reconstruction.pipeline.config import ProcessConfig, config_from_toml

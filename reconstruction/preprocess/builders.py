@@ -21,8 +21,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ctc.layout import CampaignLayout
-from ctc.runfile import open_run
+from foundation.layout import CampaignLayout
+from foundation.runfile import open_run
 from reconstruction.averaging import BinMeans, stream_bin_means
 from reconstruction.errors import ReconstructionInputError
 from reconstruction.preprocess.chain import CorrectionInputs

@@ -34,7 +34,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from reconstruction.camera import Camera
+from reconstruction.cameras.base import Camera
 from reconstruction.errors import ReconstructionInputError
 from reconstruction.preprocess.bad_pixels import bad_from_response, hot_from_dark, repair
 from reconstruction.preprocess.config import PreprocessConfig

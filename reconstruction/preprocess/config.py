@@ -18,7 +18,7 @@ from typing import Literal
 
 from pydantic import Field, PositiveFloat, model_validator
 
-from ctc.config.base import Section
+from foundation.config.base import Section
 
 STEP_ORDER = ("dark", "linearity", "flat", "background", "hot_pixels", "clip", "crop", "masks")
 """The order the steps run in (a switched-off step is skipped)."""

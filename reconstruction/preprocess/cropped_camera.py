@@ -1,7 +1,7 @@
 """A camera model seen through a crop: the same projection, pixel coordinates shifted by the crop offset.
 
 Calibrations are made on full-sensor images; the chain's ``crop`` step keeps a window whose first pixel
-is ``(row0, col0)``. :class:`CroppedCamera` wraps any :class:`~reconstruction.camera.Camera` so that it
+is ``(row0, col0)``. :class:`CroppedCamera` wraps any :class:`~reconstruction.cameras.base.Camera` so that it
 matches the cropped images: ``u' = u - col0``, ``v' = v - row0``, and in rational form
 ``cu' = cu - col0 cw``, ``cv' = cv - row0 cw`` (exact: the projector kernels see the same map).
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reconstruction.camera import Camera, RationalMap
+from reconstruction.cameras.base import Camera, RationalMap
 
 
 class CroppedCamera:
@@ -42,8 +42,8 @@ class CroppedCamera:
 
     @classmethod
     def from_dict(cls, data: dict) -> CroppedCamera:
-        """The inverse of :meth:`to_dict` (the base camera through ``reconstruction.camera_io``)."""
-        from reconstruction.camera_io import camera_from_dict
+        """The inverse of :meth:`to_dict` (the base camera through ``reconstruction.cameras.io``)."""
+        from reconstruction.cameras.io import camera_from_dict
 
         return cls(camera_from_dict(data["base"], "cropped camera's base"), tuple(data["offset_px"]),
                    tuple(data["image_shape"]))  # fmt: skip

@@ -6,10 +6,10 @@ degree ``order`` (0: a shift, 1: affine, 2: quadratic) in normalised pixel coord
     u' = u + du(s, t),   v' = v + dv(s, t),   s = (u - u_c) / h,  t = (v - v_c) / h
 
 with ``(u_c, v_c)`` the image centre and ``h`` half the larger image side (as
-:class:`~reconstruction.polynomial.PolynomialCamera` normalises pixels). :class:`CorrectedCamera` maps a
+:class:`~reconstruction.cameras.polynomial.PolynomialCamera` normalises pixels). :class:`CorrectedCamera` maps a
 world point through its base camera and then through the correction.
 
-For the projector the corrected camera must be a :class:`~reconstruction.camera.RationalMap`. An affine
+For the projector the corrected camera must be a :class:`~reconstruction.cameras.base.RationalMap`. An affine
 correction composes exactly (``u' = a u + b v + c`` gives ``cu' = a cu + b cv + c cw``); a quadratic one
 does not fit the (4, 4, 4) layout, so the corrected camera is then approximated by a cubic Soloff
 polynomial fitted to its own projections on a lattice over ``fit_box_mm`` (the reconstruction volume),
@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reconstruction.camera import Camera, RationalMap
+from reconstruction.cameras.base import Camera, RationalMap
 
 MAX_CORRECTION_ORDER = 2
 RATIONAL_FIT_LATTICE = 9  # points per axis of the lattice the quadratic case is refitted on
@@ -141,7 +141,7 @@ def _lattice(box_mm: np.ndarray, n: int) -> np.ndarray:
 
 @dataclass
 class CorrectedCamera:
-    """``base`` followed by the image-plane ``correction``; a :class:`~reconstruction.camera.Camera`.
+    """``base`` followed by the image-plane ``correction``; a :class:`~reconstruction.cameras.base.Camera`.
 
     ``fit_box_mm`` ((3, 2): x, y, z bounds) is the region over which a quadratic correction is turned
     into the projector's rational form (see the module docstring); ``record`` is free JSON-ready data
@@ -181,7 +181,7 @@ class CorrectedCamera:
         return RationalMap(cu, cv, r.cw.copy())
 
     def _refit(self) -> RationalMap:
-        from reconstruction.polynomial import PolynomialCamera
+        from reconstruction.cameras.polynomial import PolynomialCamera
 
         box = self.fit_box_mm
         pad = 0.1 * (box[:, 1] - box[:, 0])[:, None] * np.array([-1.0, 1.0])
@@ -209,7 +209,7 @@ class CorrectedCamera:
 
     @classmethod
     def from_dict(cls, data: dict) -> CorrectedCamera:
-        from reconstruction.camera_io import camera_from_dict
+        from reconstruction.cameras.io import camera_from_dict
 
         if data.get("model") != "corrected":
             raise ValueError(f"not a corrected camera: model = {data.get('model')!r}")

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from reconstruction.camera import Camera
+from reconstruction.cameras.base import Camera
 from reconstruction.robust import bisquare_weights
 
 GAUGE_FLOOR_PX = 0.05  # residual scale floor: views within this of the common motion are never rejected

@@ -10,7 +10,7 @@ hand-made campaign)::
 
 Result (``self_calibration.h5``)::
 
-    /views/<k>/camera                 the corrected camera (reconstruction.camera_io HDF5 group)
+    /views/<k>/camera                 the corrected camera (reconstruction.cameras.io HDF5 group)
     /views/<k>/disparity_before/...   the window table of the first round (centres_px, disparity_px,
     /views/<k>/disparity_after/...    covariance_px2, correlation, weight), px
     /                                 attrs: summary (JSON text of SelfCalibrationResult.summary())
@@ -26,8 +26,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from reconstruction.camera import Camera
-from reconstruction.camera_io import camera_from_json, read_camera_h5, write_camera_h5
+from reconstruction.cameras.base import Camera
+from reconstruction.cameras.io import camera_from_json, read_camera_h5, write_camera_h5
 from reconstruction.errors import ReconstructionError
 from reconstruction.grid import Grid
 from reconstruction.self_calibration.self_calibrate import SelfCalibrationResult

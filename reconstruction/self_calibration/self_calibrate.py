@@ -38,10 +38,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from reconstruction.camera import Camera
+from reconstruction.cameras.base import Camera
 from reconstruction.errors import ReconstructionError
 from reconstruction.grid import Grid
-from reconstruction.projector import Projector
+from reconstruction.projectors.matrix_free import Projector
 from reconstruction.reconstruct import reconstruct
 from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection, correction_terms
 from reconstruction.self_calibration.disparity import DisparityMap, DisparitySettings, measure_disparity

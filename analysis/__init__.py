@@ -1,0 +1,1 @@
+"""Signal analysis used by acquisition and reconstruction: mode analysis, frame times, phase."""

@@ -1,0 +1,1 @@
+"""Studies that combine the simulator with the reconstruction: the phantom study, the Abel phantom."""

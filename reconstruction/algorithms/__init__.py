@@ -1,0 +1,1 @@
+"""The reconstruction algorithms: first guesses, MART, SMART, SART / SIRT."""

@@ -1,0 +1,1 @@
+"""Camera models: the interface, pinhole, Soloff polynomial, rational, two-plane, and their files."""

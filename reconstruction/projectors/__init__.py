@@ -1,0 +1,1 @@
+"""Forward and back projection of a voxel grid through the cameras."""

@@ -1,0 +1,223 @@
+"""Numba helpers of the projector: each voxel's footprint at its own depth (see :mod:`reconstruction.projectors.matrix_free`).
+
+For one column ``(ix, iy)`` of the grid and one view, the rational camera map reduces to cubics in z:
+the three parts ``U, V, W`` and their x and y derivatives (nine cubics, :func:`column_polys`). From them
+:func:`project_column` gives every voxel of the column its projected centre ``(u, v)``, the denominator
+``w`` (``<= 0``: behind the camera) and its footprint (:func:`footprint_at`), from the Jacobian
+``J = d(u, v) / d(x, y, z)`` at the voxel (``h`` the voxel size):
+
+- along u a trapezoid ``box(au) * box(bu)`` of height 1 for the shadow ``box(h|du/dx|) * box(h|du/dy|) *
+  box(h|du/dz|)`` (:func:`_trapezoid`), likewise along v;
+- the amplitude ``A = a / (au av)``, ``a = h^2 |grad u x grad v|`` the projected area (px^2), so that the
+  weights sum to ``a``; ``F = 1 / (au av)`` turns the overlaps into fractions that sum to 1.
+
+The Jacobian is evaluated exactly at nodes every :data:`NODE_VOXELS` voxels along the column and
+linearly interpolated between them (the magnification of a camera 600 mm away departs from linear by
+less than 2e-6 over 2 mm of depth); a column whose nodes include a point behind the camera is evaluated
+voxel by voxel. :func:`axis_weights` integrates a trapezoid over the pixels it touches.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+JIT = dict(nogil=True, cache=True, fastmath=True)
+MAX_TAPS = 64  # pixels per axis a footprint may touch (a voxel projected 63 px wide)
+NODE_VOXELS = 16  # exact Jacobian every this many voxels along a column
+N_POLYS = 9  # U, V, W, dU/dx, dV/dx, dW/dx, dU/dy, dV/dy, dW/dy
+
+
+@numba.njit(inline="always", **JIT)
+def column_polys(coeffs, x, y, out):
+    """z-cubic coefficients ``out[view, q, c]`` of the nine parts (see :data:`N_POLYS`) at ``(x, y)``."""
+    nv = coeffs.shape[0]
+    for v in range(nv):
+        for q in range(3):
+            for c in range(4):
+                acc = 0.0
+                acc_x = 0.0
+                acc_y = 0.0
+                xa = 1.0
+                dxa = 0.0  # d(x^a)/dx
+                for a in range(4):
+                    yb = 1.0
+                    dyb = 0.0
+                    for b in range(4):
+                        k = coeffs[v, q, a, b, c]
+                        acc += k * xa * yb
+                        acc_x += k * dxa * yb
+                        acc_y += k * xa * dyb
+                        dyb = (b + 1) * yb
+                        yb *= y
+                    dxa = (a + 1) * xa
+                    xa *= x
+                out[v, q, c] = acc
+                out[v, 3 + q, c] = acc_x
+                out[v, 6 + q, c] = acc_y
+
+
+@numba.njit(inline="always", **JIT)
+def _cubic(p, v, q, z):
+    return ((p[v, q, 3] * z + p[v, q, 2]) * z + p[v, q, 1]) * z + p[v, q, 0]
+
+
+@numba.njit(inline="always", **JIT)
+def _cubic_dz(p, v, q, z):
+    return (3.0 * p[v, q, 3] * z + 2.0 * p[v, q, 2]) * z + p[v, q, 1]
+
+
+@numba.njit(inline="always", **JIT)
+def footprint_at(polys, v, z, h):
+    """``(w, hu, hv, A, F)`` of a voxel at depth ``z`` of the column (exact Jacobian)."""
+    uu = _cubic(polys, v, 0, z)
+    vv = _cubic(polys, v, 1, z)
+    ww = _cubic(polys, v, 2, z)
+    if ww <= 0.0:
+        return ww, 1.0, 0.0, 1.0, 0.0, 1.0, 1.0
+    inv = 1.0 / ww
+    u = uu * inv
+    vp = vv * inv
+    wx = _cubic(polys, v, 5, z)
+    wy = _cubic(polys, v, 8, z)
+    wz = _cubic_dz(polys, v, 2, z)
+    ux = (_cubic(polys, v, 3, z) - u * wx) * inv
+    uy = (_cubic(polys, v, 6, z) - u * wy) * inv
+    uz = (_cubic_dz(polys, v, 0, z) - u * wz) * inv
+    vx = (_cubic(polys, v, 4, z) - vp * wx) * inv
+    vy = (_cubic(polys, v, 7, z) - vp * wy) * inv
+    vz = (_cubic_dz(polys, v, 1, z) - vp * wz) * inv
+    au, bu = _trapezoid(h * abs(ux), h * abs(uy), h * abs(uz))
+    av, bv = _trapezoid(h * abs(vx), h * abs(vy), h * abs(vz))
+    cx = uy * vz - uz * vy
+    cy = uz * vx - ux * vz
+    cz = ux * vy - uy * vx
+    area = h * h * math.sqrt(cx * cx + cy * cy + cz * cz)
+    if au <= 0.0 or av <= 0.0:
+        return ww, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0
+    f = 1.0 / (au * av)
+    return ww, au, bu, av, bv, area * f, f
+
+
+@numba.njit(inline="always", **JIT)
+def _trapezoid(s0, s1, s2):
+    """``(a, b)``, ``a >= b``: the trapezoid ``box(a) * box(b)`` standing for the voxel's shadow along one
+    image axis, ``box(s0) * box(s1) * box(s2)``: ``a`` the widest box, ``a^2 + b^2`` the same second
+    moment (exact when one of the three widths is zero: a camera turned about one grid axis)."""
+    a = max(s0, s1, s2)
+    rest = s0 * s0 + s1 * s1 + s2 * s2 - a * a
+    return a, math.sqrt(rest) if rest > 0.0 else 0.0
+
+
+@numba.njit(inline="always", **JIT)
+def project_column(polys, v, z0, h, lo, hi, cols):
+    """Centres, denominators and footprints of the voxels ``lo..hi-1`` of a column in view ``v``.
+
+    Voxel ``iz`` is at depth ``z0 + h * iz``. ``cols`` (:func:`column_buffers`) receives, at
+    ``lo..hi-1``: u, v, w, then the footprint (see :func:`footprint_at`) au, bu, av, bv, A, F.
+    """
+    us, vs, ws = cols[0], cols[1], cols[2]
+    a0, a1, a2, a3 = polys[v, 0, 0], polys[v, 0, 1], polys[v, 0, 2], polys[v, 0, 3]
+    b0, b1, b2, b3 = polys[v, 1, 0], polys[v, 1, 1], polys[v, 1, 2], polys[v, 1, 3]
+    c0, c1, c2, c3 = polys[v, 2, 0], polys[v, 2, 1], polys[v, 2, 2], polys[v, 2, 3]
+    for iz in range(lo, hi):  # branch-free: vectorises
+        z = z0 + h * iz
+        w = ((c3 * z + c2) * z + c1) * z + c0
+        ws[iz] = w
+        inv = 1.0 / w
+        us[iz] = (((a3 * z + a2) * z + a1) * z + a0) * inv
+        vs[iz] = (((b3 * z + b2) * z + b1) * z + b0) * inv
+    # footprints: exact at nodes lo, lo + NODE_VOXELS, ..., hi - 1, linear in between
+    start = lo
+    ok = True
+    n_prev = footprint_at(polys, v, z0 + h * lo, h)
+    if n_prev[0] <= 0.0:
+        ok = False
+    while start < hi - 1 and ok:
+        end = min(start + NODE_VOXELS, hi - 1)
+        n_next = footprint_at(polys, v, z0 + h * end, h)
+        if n_next[0] <= 0.0:
+            ok = False
+            break
+        inv_len = 1.0 / (end - start)
+        for q in range(6):
+            first = n_prev[1 + q]
+            slope = (n_next[1 + q] - first) * inv_len
+            out = cols[3 + q]
+            for iz in range(start, end):
+                out[iz] = first + (iz - start) * slope
+        start = end
+        n_prev = n_next
+    if ok:
+        for q in range(6):
+            cols[3 + q][hi - 1] = n_prev[1 + q]
+        return
+    for iz in range(lo, hi):  # a pole of the camera near the column: every voxel exactly
+        f = footprint_at(polys, v, z0 + h * iz, h)
+        for q in range(6):
+            cols[3 + q][iz] = f[1 + q]
+
+
+@numba.njit(inline="always", **JIT)
+def _cdf(t, a, b):
+    """Integral up to ``t`` of the trapezoid ``box(a) * box(b)`` of height 1 (area ``a``) centred at 0."""
+    q = 0.5 * (a + b)
+    if t <= -q:
+        return 0.0
+    if t >= q:
+        return a
+    p = 0.5 * (a - b)
+    if t < -p:
+        d = t + q
+        return d * d / (2.0 * b)
+    if t <= p:
+        return t + 0.5 * a
+    d = q - t
+    return a - d * d / (2.0 * b)
+
+
+@numba.njit(inline="always", **JIT)
+def axis_weights(centre, a, b, n, out):
+    """Overlaps of the trapezoid ``box(a) * box(b)`` at ``centre`` with pixels ``lo..lo+count-1`` of
+    ``0..n-1`` (pixel ``k`` spans ``[k - 0.5, k + 0.5]``) into ``out``; returns ``(lo, count)``.
+
+    The cumulative is 0 below the first pixel and ``a`` above the last unless the image cuts the
+    footprint, so a footprint of ``m`` pixels costs ``m - 1`` evaluations of :func:`_cdf`.
+    """
+    q = 0.5 * (a + b)
+    first = int(math.floor(centre - q + 0.5))
+    last = int(math.floor(centre + q + 0.5))
+    lo = first if first > 0 else 0
+    hi = last if last < n - 1 else n - 1
+    if hi - lo >= MAX_TAPS:
+        hi = lo + MAX_TAPS - 1
+    if hi < lo:
+        return lo, 0
+    prev = 0.0 if lo == first else _cdf(lo - 0.5 - centre, a, b)
+    for k in range(lo, hi):
+        nxt = _cdf(k + 0.5 - centre, a, b)
+        out[k - lo] = nxt - prev
+        prev = nxt
+    top = a if hi == last else _cdf(hi + 0.5 - centre, a, b)
+    out[hi - lo] = top - prev
+    return lo, hi - lo + 1
+
+
+@numba.njit(inline="always", **JIT)
+def fast_exp(x):
+    """``exp(x)`` without a library call, so that loops over it vectorise: ``(Taylor_6(x / 64))^64`` with
+    ``x`` clamped to [-40, 40]; relative error < 1e-10 for ``|x| <= 4``, < 1e-3 at ``|x| = 40``."""
+    x = min(max(x, -40.0), 40.0)
+    y = x * 0.015625
+    p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0))))))
+    for _ in range(6):
+        p = p * p
+    return p
+
+
+@numba.njit(inline="always", **JIT)
+def column_buffers(nz):
+    """Per-thread column arrays (9, ``nz``): u, v, w, au, bu, av, bv, A, F (see :func:`project_column`)."""
+    return np.empty((9, nz))

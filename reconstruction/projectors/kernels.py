@@ -1,0 +1,348 @@
+"""Numba kernels of the matrix-free projector (see :mod:`reconstruction.projectors.matrix_free` for the model).
+
+Every kernel walks the volume voxel by voxel, in parallel over ``ix``. For one column ``(ix, iy)`` and
+one view, :mod:`reconstruction.projectors.footprint_kernels` gives each voxel its projected centre and its own
+footprint (half widths ``hu, hv``, amplitude ``A``, ``F = 1 / (4 hu hv)``); the weight of pixel ``i``
+is ``w_ij = A * ov_u * ov_v``, the product of the box's overlaps with the pixel along u and v.
+:func:`_splat` (forward) and :func:`_sums` (gathers) evaluate the same overlaps in the same order of
+cases, and :func:`weights` the same formula, so the operators are exact adjoints of each other.
+
+Gather modes use either ``w_ij`` (BACK, SMART, ADDITIVE: sums that the update normalises itself) or the
+footprint fractions ``w_ij / a_j = F * ov_u * ov_v`` that sum to 1 (MART, MFG: a weighted geometric
+mean of the pixels' corrections, and the mean image value over the footprint).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from reconstruction.projectors.footprint_kernels import (
+    JIT,
+    MAX_TAPS,
+    N_POLYS,
+    axis_weights,
+    column_buffers,
+    column_polys,
+    fast_exp,
+    project_column,
+)
+
+# Modes of :func:`gather`.
+BACK = 0  # out += sum_v sum_i w_ij img_i
+MART = 1  # vol *= exp(mu * sum_v sum_i (w_ij / a_j) img_i)        (zero voxels skipped)
+SMART = 2  # vol *= exp(mu * sum w img / sum w valid)              (zero voxels skipped)
+ADDITIVE = 3  # vol = max(0, vol + mu * sum w img / sum w valid)
+MFG = 4  # out = geometric mean over seeing views of sum_i (w_ij / a_j) img_i
+
+__all__ = ["ADDITIVE", "BACK", "MART", "MAX_TAPS", "MFG", "SMART", "forward", "gather", "gather_view",
+           "mart_step", "weights"]
+
+
+@numba.njit(inline="always", **JIT)
+def _nonzero_range(column):
+    """``(lo, hi)``: the first non-zero voxel of a column and one past the last (``(0, 0)`` if none)."""
+    n = column.shape[0]
+    lo = 0
+    while lo < n and column[lo] == 0.0:
+        lo += 1
+    hi = n
+    while hi > lo and column[hi - 1] == 0.0:
+        hi -= 1
+    return lo, hi
+
+
+@numba.njit(inline="always", **JIT)
+def _splat(img, cols, iz, value, rows, n_cols, wu, wv):
+    """Add ``value * ov_u * ov_v`` of voxel ``iz``'s footprint (column buffers ``cols``) to ``img``."""
+    c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
+    r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
+    for r in range(nr):
+        er = wv[r] * value
+        for c in range(nc):
+            img[r_lo + r, c_lo + c] += er * wu[c]
+
+
+@numba.njit(inline="always", **JIT)
+def _sums(im, va, cols, iz, rows, n_cols, need_den, wu, wv):
+    """``(sum ov_u ov_v im, sum ov_u ov_v va)`` over voxel ``iz``'s footprint (no amplitude)."""
+    c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
+    r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
+    n_sum = 0.0
+    d_sum = 0.0
+    for r in range(nr):
+        row_n = 0.0
+        row_d = 0.0
+        for c in range(nc):
+            row_n += wu[c] * im[r_lo + r, c_lo + c]
+            if need_den:
+                row_d += wu[c] * va[r_lo + r, c_lo + c]
+        n_sum += wv[r] * row_n
+        d_sum += wv[r] * row_d
+    return n_sum, d_sum
+
+
+@numba.njit(parallel=True, **JIT)
+def forward(vol, coeffs, geom, shapes, out):
+    """Add the projections of ``vol`` (nx, ny, nz) in every view to ``out`` (threads, views, rows, cols).
+
+    ``geom`` = (x0, y0, z0, h): centre of voxel (0, 0, 0) and the voxel size (mm). ``out[t]`` is the
+    private accumulator of thread ``t``; the caller sums over the first axis.
+    """
+    nx, ny, nz = vol.shape
+    nv = coeffs.shape[0]
+    x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
+    for ix in numba.prange(nx):
+        acc = out[numba.get_thread_id()]
+        polys = np.empty((nv, N_POLYS, 4))
+        cb = column_buffers(nz)
+        ws = cb[2]
+        amps = cb[7]
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
+        x = x0 + ix * h
+        for iy in range(ny):
+            column = vol[ix, iy]
+            lo, hi = _nonzero_range(column)
+            if lo == hi:
+                continue
+            column_polys(coeffs, x, y0 + iy * h, polys)
+            for v in range(nv):
+                rows = shapes[v, 0]
+                cols = shapes[v, 1]
+                img = acc[v]
+                project_column(polys, v, z0, h, lo, hi, cb)
+                for iz in range(lo, hi):
+                    e = column[iz]
+                    if e == 0.0 or ws[iz] <= 0.0:
+                        continue
+                    _splat(img, cb, iz, e * amps[iz], rows, cols, wu, wv)
+
+
+@numba.njit(parallel=True, **JIT)
+def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
+    """:func:`gather` for one view (arrays of length 1) and modes BACK, MART, ADDITIVE: no buffers."""
+    nx, ny, nz = vol.shape
+    x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
+    rows = shapes[0, 0]
+    cols = shapes[0, 1]
+    im = img[0]
+    va = valid[0]
+    skip_zero = mode == MART
+    need_den = mode == ADDITIVE
+    for ix in numba.prange(nx):
+        polys = np.empty((1, N_POLYS, 4))
+        cb = column_buffers(nz)
+        ws = cb[2]
+        amps = cb[7]
+        fracs = cb[8]
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
+        x = x0 + ix * h
+        for iy in range(ny):
+            column = vol[ix, iy]
+            lo, hi = _nonzero_range(column) if skip_zero else (0, nz)
+            if lo == hi:
+                continue
+            column_polys(coeffs, x, y0 + iy * h, polys)
+            target = out[ix, iy]
+            project_column(polys, 0, z0, h, lo, hi, cb)
+            for iz in range(lo, hi):
+                e = column[iz]
+                if (skip_zero and e == 0.0) or ws[iz] <= 0.0:
+                    continue
+                n_sum, d_sum = _sums(im, va, cb, iz, rows, cols, need_den, wu, wv)
+                if mode == BACK:
+                    target[iz] += amps[iz] * n_sum
+                elif mode == MART:
+                    column[iz] = e * math.exp(mu * fracs[iz] * n_sum)
+                elif d_sum > 0.0:  # ADDITIVE: the amplitude cancels in the ratio
+                    e = e + mu * n_sum / d_sum
+                    column[iz] = e if e > 0.0 else 0.0
+
+
+@numba.njit(parallel=True, **JIT)
+def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out):
+    """One block-MART view update fused with the next view's forward projection.
+
+    ``correction`` (rows, cols) holds ``ln(I / p)`` of view ``view_in`` (0 where a pixel carries
+    none); every non-zero voxel becomes ``E * exp(mu * sum_i (w_ij / a_j) correction_i)`` and is then
+    splatted into ``out[thread]`` (threads, rows, cols), the projection of view ``view_out`` (skipped
+    when ``view_out < 0``).
+    """
+    nx, ny, nz = vol.shape
+    x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
+    rows_in = shapes[view_in, 0]
+    cols_in = shapes[view_in, 1]
+    project = view_out >= 0
+    vo = view_out if project else view_in
+    rows_out = shapes[vo, 0]
+    cols_out = shapes[vo, 1]
+    for ix in numba.prange(nx):
+        img = out[numba.get_thread_id()]
+        polys_in = np.empty((1, N_POLYS, 4))
+        polys_out = np.empty((1, N_POLYS, 4))
+        cb = column_buffers(nz)
+        ws = cb[2]
+        amps = cb[7]
+        fracs = cb[8]
+        gain = np.empty(nz)
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
+        x = x0 + ix * h
+        for iy in range(ny):
+            column = vol[ix, iy]
+            lo, hi = _nonzero_range(column)
+            if lo == hi:
+                continue
+            column_polys(coeffs[view_in:view_in + 1], x, y0 + iy * h, polys_in)
+            project_column(polys_in, 0, z0, h, lo, hi, cb)
+            for iz in range(lo, hi):
+                g = 0.0
+                if column[iz] != 0.0 and ws[iz] > 0.0:
+                    n_sum, _ = _sums(correction, correction, cb, iz, rows_in, cols_in, False, wu, wv)
+                    g = mu * fracs[iz] * n_sum
+                gain[iz] = g
+            for iz in range(lo, hi):  # vectorised
+                column[iz] = column[iz] * fast_exp(gain[iz])
+            if not project:
+                continue
+            column_polys(coeffs[vo:vo + 1], x, y0 + iy * h, polys_out)  # the two views only
+            project_column(polys_out, 0, z0, h, lo, hi, cb)
+            for iz in range(lo, hi):
+                e = column[iz]
+                if e == 0.0 or ws[iz] <= 0.0:
+                    continue
+                _splat(img, cb, iz, e * amps[iz], rows_out, cols_out, wu, wv)
+
+
+@numba.njit(parallel=True, **JIT)
+def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
+    """Per voxel, weigh the pixels of every view and apply ``mode`` (module constants).
+
+    ``img`` and ``valid`` are (views, rows, cols); ``valid`` (uint8) marks the pixels that count in the
+    normalising sums ``sum w valid``. ``vol`` is read (and updated in place for MART, SMART, ADDITIVE);
+    ``out`` receives BACK (accumulated) and MFG results.
+    """
+    nx, ny, nz = vol.shape
+    nv = coeffs.shape[0]
+    x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
+    skip_zero = mode == MART or mode == SMART
+    need_den = mode == SMART or mode == ADDITIVE or mode == MFG
+    for ix in numba.prange(nx):
+        polys = np.empty((nv, N_POLYS, 4))
+        cb = column_buffers(nz)
+        ws = cb[2]
+        amps = cb[7]
+        fracs = cb[8]
+        num = np.empty(nz)
+        den = np.empty(nz)
+        log_sum = np.empty(nz)
+        prod = np.empty(nz)
+        seen = np.empty(nz, dtype=np.int64)
+        blank = np.empty(nz, dtype=np.uint8)
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
+        x = x0 + ix * h
+        for iy in range(ny):
+            column = vol[ix, iy]
+            lo, hi = _nonzero_range(column) if skip_zero else (0, nz)
+            if lo == hi:
+                continue
+            column_polys(coeffs, x, y0 + iy * h, polys)
+            num[:] = 0.0
+            den[:] = 0.0
+            log_sum[:] = 0.0
+            prod[:] = 1.0
+            seen[:] = 0
+            blank[:] = 0
+            for v in range(nv):
+                rows = shapes[v, 0]
+                cols = shapes[v, 1]
+                im = img[v]
+                va = valid[v]
+                project_column(polys, v, z0, h, lo, hi, cb)
+                for iz in range(lo, hi):
+                    if (skip_zero and column[iz] == 0.0) or blank[iz] or ws[iz] <= 0.0:
+                        continue
+                    n_sum, d_sum = _sums(im, va, cb, iz, rows, cols, need_den, wu, wv)
+                    if mode == MFG:
+                        if d_sum > 0.0:  # a product, with its logarithm taken only when it gets extreme
+                            seen[iz] += 1
+                            if n_sum > 0.0:
+                                prod[iz] *= fracs[iz] * n_sum
+                                if prod[iz] < 1e-150 or prod[iz] > 1e150:
+                                    log_sum[iz] += math.log(prod[iz])
+                                    prod[iz] = 1.0
+                            else:
+                                blank[iz] = 1
+                    elif mode == MART:
+                        num[iz] += fracs[iz] * n_sum
+                    else:
+                        num[iz] += amps[iz] * n_sum
+                        den[iz] += amps[iz] * d_sum
+            for iz in range(nz):
+                e = column[iz]
+                if mode == BACK:
+                    out[ix, iy, iz] += num[iz]
+                elif mode == MART:
+                    if e != 0.0:
+                        column[iz] = e * math.exp(mu * num[iz])
+                elif mode == SMART:
+                    if e != 0.0 and den[iz] > 0.0:
+                        column[iz] = e * math.exp(mu * num[iz] / den[iz])
+                elif mode == ADDITIVE:
+                    if den[iz] > 0.0:
+                        e = e + mu * num[iz] / den[iz]
+                        column[iz] = e if e > 0.0 else 0.0
+                else:  # MFG: geometric mean over the views that see the voxel; 0 if any sees nothing
+                    if seen[iz] > 0 and blank[iz] == 0:
+                        out[ix, iy, iz] = math.exp((log_sum[iz] + math.log(prod[iz])) / seen[iz])
+                    else:
+                        out[ix, iy, iz] = 0.0
+
+
+@numba.njit(parallel=True, **JIT)
+def weights(shape, coeffs, geom, shapes, fractions, count_only, indptr, pixel, weight):
+    """Explicit weights of one view (``coeffs`` etc. of length 1), voxel-major (CSC of ``A``): ``w_ij``,
+    or with ``fractions`` the footprint fractions ``w_ij / a_j``.
+
+    With ``count_only`` it writes the number of taps of voxel ``j`` into ``indptr[j + 1]``; otherwise it
+    fills ``pixel`` (flat index ``r * cols + c``) and ``weight`` from ``indptr[j]`` on.
+    """
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
+    rows = shapes[0, 0]
+    cols = shapes[0, 1]
+    for ix in numba.prange(nx):
+        polys = np.empty((1, N_POLYS, 4))
+        cb = column_buffers(nz)
+        ws = cb[2]
+        amps = cb[7]
+        fracs = cb[8]
+        wu = np.empty(MAX_TAPS)
+        wv = np.empty(MAX_TAPS)
+        x = x0 + ix * h
+        for iy in range(ny):
+            column_polys(coeffs, x, y0 + iy * h, polys)
+            project_column(polys, 0, z0, h, 0, nz, cb)
+            for iz in range(nz):
+                j = (ix * ny + iy) * nz + iz
+                n = 0
+                k = indptr[j]
+                if ws[iz] > 0.0:
+                    c_lo, nc = axis_weights(cb[0, iz], cb[3, iz], cb[4, iz], cols, wu)
+                    r_lo, nr = axis_weights(cb[1, iz], cb[5, iz], cb[6, iz], rows, wv)
+                    scale = fracs[iz] if fractions else amps[iz]
+                    for r in range(nr):
+                        for c in range(nc):
+                            wt = scale * wv[r] * wu[c]
+                            if wt > 0.0:
+                                if not count_only:
+                                    pixel[k + n] = (r_lo + r) * cols + c_lo + c
+                                    weight[k + n] = wt
+                                n += 1
+                if count_only:
+                    indptr[j + 1] = n
