@@ -1,14 +1,10 @@
-"""Core of annular-ctc: rig configuration, clock, run files, campaign layout and the ``ctc`` CLI.
+"""The application of annular-ctc: the ``ctc`` command line, the demo, the self-check, the studies that
+combine the simulator with the reconstruction, and the assembly of a rig session from a rig file.
 
-The four product layers live in sibling packages: ``instruments`` (drivers), ``sim`` (the simulated
-rig), ``acquisition`` (procedures, sequencer, tuning) and ``reconstruction`` (tomography).
+It stands on every other package (``foundation``, ``analysis``, ``instruments``, ``acquisition``,
+``reconstruction``, ``sim``); nothing but the tests imports it.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("annular-ctc")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.1.0+source"
+from foundation.version import __version__
 
 __all__ = ["__version__"]

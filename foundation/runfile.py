@@ -36,10 +36,10 @@ from typing import Any
 import h5py
 import numpy as np
 
-import ctc
 from foundation.checksums import write_checksums
 from foundation.disk_room import ensure_room
 from foundation.errors import RunFileError
+from foundation.version import __version__
 
 log = logging.getLogger(__name__)
 
@@ -143,7 +143,7 @@ class RunWriter:
         root["view_angle_deg"] = np.nan if view_angle_deg is None else float(view_angle_deg)
         root["rig_toml"] = rig_toml
         root["run_toml"] = run_toml
-        root["package_version"] = ctc.__version__
+        root["package_version"] = __version__
         root["abort_reason"] = ""
         root["invalid_reasons"] = "[]"
         for name in GROUPS:

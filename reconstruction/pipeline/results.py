@@ -29,9 +29,9 @@ from typing import Any
 import h5py
 import numpy as np
 
-import ctc
 from foundation.layout import view_dir_name
 from foundation.runfile import utc_now
+from foundation.version import __version__
 from reconstruction.cameras.io import write_camera_h5
 from reconstruction.grid import Grid
 
@@ -60,7 +60,7 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
     with h5py.File(tmp, "w") as f:
         root = f.attrs
         root["format"], root["format_version"] = FORMAT, FORMAT_VERSION
-        root["package_version"], root["created_utc"] = ctc.__version__, utc_now()
+        root["package_version"], root["created_utc"] = __version__, utc_now()
         root["campaign_dir"], root["config_toml"] = campaign_dir, config_toml
         root["views_used_deg"] = np.asarray(angles, dtype=float)
         root["arc_deg"] = float(max(angles) - min(angles))
@@ -112,7 +112,7 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
         _dataset(sym, "left", left, "a.u.")
         _dataset(sym, "right", right, "a.u.")
         prov = f.create_group("provenance").attrs
-        prov["package_version"], prov["config_toml"] = ctc.__version__, config_toml
+        prov["package_version"], prov["config_toml"] = __version__, config_toml
         prov["input_checksums_json"] = json.dumps({view_dir_name(a.angle_deg): a.checksum for a in averages})
         prov["computed_json"], prov["reused_json"] = json.dumps(computed), json.dumps(reused)
         if extend is not None:
