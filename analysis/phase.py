@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from reconstruction.errors import ReconstructionInputError
+from analysis.errors import SignalInputError
 
 
 @dataclass(frozen=True)
@@ -50,15 +50,15 @@ def analytic_phase(
     """
     p = np.asarray(pressure_pa, dtype=np.float64)
     if p.ndim != 1 or p.size < 64:
-        raise ReconstructionInputError(
+        raise SignalInputError(
             f"reference pressure must be 1-D with >= 64 samples, got shape {p.shape}"
         )
     if not np.all(np.isfinite(p)):
-        raise ReconstructionInputError("reference pressure holds NaN or infinite samples")
+        raise SignalInputError("reference pressure holds NaN or infinite samples")
     nyquist = sample_rate_hz / 2.0
     lo, hi = freq_hz * (1 - bandwidth_fraction / 2), freq_hz * (1 + bandwidth_fraction / 2)
     if not 0 < lo < hi < nyquist:
-        raise ReconstructionInputError(
+        raise SignalInputError(
             f"freq_hz = {freq_hz:g}: the band {lo:g}..{hi:g} Hz must lie below Nyquist ({nyquist:g} Hz)"
         )
     sos = signal.butter(4, [lo, hi], btype="bandpass", fs=sample_rate_hz, output="sos")
@@ -103,14 +103,14 @@ def frame_phases(
         Frames within this many cycles of the record's ends are left out (filter edge effects).
     """
     if n_bins < 1:
-        raise ReconstructionInputError(f"n_bins = {n_bins}: must be at least 1")
+        raise SignalInputError(f"n_bins = {n_bins}: must be at least 1")
     times = np.asarray(frame_time_s, dtype=np.float64)
     phase_rad, envelope = analytic_phase(pressure_pa, sample_rate_hz, freq_hz)
     t = pressure_t0_s + np.arange(phase_rad.size) / sample_rate_hz
     margin = edge_cycles / freq_hz
     inside = (times >= t[0] + margin) & (times <= t[-1] - margin)
     if not inside.any():
-        raise ReconstructionInputError(
+        raise SignalInputError(
             f"no frame time lies inside the pressure record ({t[0]:.4f}..{t[-1]:.4f} s, less {margin:.4f} s at "
             f"each end): the pressure is shorter than the frames or on another clock"
         )

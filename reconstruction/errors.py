@@ -1,5 +1,6 @@
 """Errors raised by the reconstruction: bad grids, images, cameras or options."""
 
+from analysis.errors import SignalInputError
 from foundation.errors import CtcError
 
 
@@ -10,5 +11,5 @@ class ReconstructionError(CtcError):
     """
 
 
-class ReconstructionInputError(ReconstructionError, ValueError):
+class ReconstructionInputError(ReconstructionError, SignalInputError):
     """An input array (pressure, frames, image) is unusable (the message names it and what is allowed)."""

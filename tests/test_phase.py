@@ -6,9 +6,9 @@ import h5py
 import numpy as np
 import pytest
 
+from analysis.errors import SignalInputError
 from analysis.phase import acoustic_delay_deg, frame_phases
 from reconstruction.averaging import stream_bin_means
-from reconstruction.errors import ReconstructionInputError
 
 FS = 51200.0
 F = 955.0
@@ -84,9 +84,9 @@ def test_weak_envelope_frames_are_left_out_and_counted():
 
 def test_pressure_shorter_than_frames_is_an_error():
     t, p = _pressure(duration_s=0.1)
-    with pytest.raises(ReconstructionInputError, match="no frame time lies inside the pressure record"):
+    with pytest.raises(SignalInputError, match="no frame time lies inside the pressure record"):
         frame_phases(np.linspace(0.5, 1.0, 10), p, FS, F)
-    with pytest.raises(ReconstructionInputError, match="below Nyquist"):
+    with pytest.raises(SignalInputError, match="below Nyquist"):
         frame_phases(np.linspace(0.01, 0.09, 10), p, 1000.0, F)
 
 
@@ -110,9 +110,9 @@ def test_stream_bin_means_match_in_memory_reference(tmp_path):
 
 
 def test_stream_bin_means_refuses_bad_bins():
-    with pytest.raises(ReconstructionInputError, match="bin_index values"):
+    with pytest.raises(SignalInputError, match="bin_index values"):
         stream_bin_means(np.zeros((3, 2, 2)), np.array([0, 1, 5]), n_bins=2)
-    with pytest.raises(ReconstructionInputError, match="bin_index has 3 entries for 4 frames"):
+    with pytest.raises(SignalInputError, match="bin_index has 3 entries for 4 frames"):
         stream_bin_means(np.zeros((4, 2, 2)), np.array([0, 1, 1]), n_bins=2)
 
 
