@@ -19,8 +19,8 @@ import numpy as np
 
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_plot import plot_tuning
-from ctc.cli.tune import forcing_devices
 from ctc.live_endpoints import rig_clock
+from ctc.rig_session import forcing_devices
 from foundation.clock import ManualClock
 from foundation.config import default_sim_rig
 from sim.forcing_adapters import SimForcingRig

@@ -13,16 +13,18 @@ from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 
 from acquisition.devices import FlameSensor, RigDevices, logged_devices
-from ctc.cli.tune import build_forcing_output
+from acquisition.pressure_recorder import DaqPressureRecorder
 from ctc.live_endpoints import live_rig
 from foundation.clock import Clock
 from foundation.config import RigConfig
 from foundation.errors import ConfigError
 from instruments.alicat.factory import open_mfc
 from instruments.camera import open_camera
-from instruments.daq import open_daq
+from instruments.daq import PressureDaq, open_daq
 from instruments.digital import open_solenoid_line
+from instruments.kulite import KuliteChain
 from instruments.solenoid import FuelSolenoid
+from instruments.tga1244 import TGA1244
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +43,36 @@ def _release(stack: ExitStack, name: str, close: Callable[[], object]) -> None:
             log.warning("closing %s failed: %s", name, exc)
 
     stack.callback(release)
+
+
+def build_forcing_output(rig: RigConfig) -> TGA1244:
+    """The TGA1244 on ``rig.fgen.resource`` (a live endpoint), connected, phases locked to the master."""
+    device = TGA1244.open(rig.fgen)
+    try:
+        device.lock_phases()
+    except BaseException:
+        device.close()
+        raise
+    return device
+
+
+def build_pressure_recorder(rig: RigConfig) -> tuple[DaqPressureRecorder, PressureDaq]:
+    """The pressure recorder on the rig's DAQ (a live endpoint) and the DAQ to close afterwards."""
+    daq = open_daq(rig.daq)
+    return DaqPressureRecorder(
+        daq, KuliteChain(rig.sensors), rig.daq.sample_rate_hz, range_v=rig.daq.range_v
+    ), daq
+
+
+@contextmanager
+def forcing_devices(rig: RigConfig) -> Iterator[tuple[TGA1244, DaqPressureRecorder]]:
+    """Generator and recorder of ``rig`` (live endpoints); both released on exit."""
+    with ExitStack() as stack:
+        output = build_forcing_output(rig)
+        stack.callback(output.close)
+        recorder, daq = build_pressure_recorder(rig)
+        stack.callback(daq.close)
+        yield output, recorder
 
 
 def open_devices(rig: RigConfig, clock: Clock, stack: ExitStack) -> RigDevices:

@@ -221,6 +221,7 @@ def test_plot_is_a_png(tmp_path):
 
 
 def test_cli_tune_forcing_sim(tmp_path, capsys):
+    from ctc import rig_session
     from ctc.cli import tune as tune_cli
 
     parser = argparse.ArgumentParser()
@@ -243,9 +244,9 @@ def test_cli_tune_forcing_sim(tmp_path, capsys):
     rig = default_sim_rig()
     rig.fgen.resource = "ASRL/dev/no-such-tty::INSTR"
     with pytest.raises(FgenError, match="no-such-tty"):
-        tune_cli.build_forcing_output(rig)
+        rig_session.build_forcing_output(rig)
     with pytest.raises(DaqError, match="daq.endpoint = 'sim://daq'"):
-        tune_cli.build_pressure_recorder(rig)
+        rig_session.build_pressure_recorder(rig)
 
 
 def test_cli_tune_forcing_refuses_a_target_above_the_pressure_limit(tmp_path, capsys):

@@ -22,25 +22,20 @@ hot (``[sim] chamber_hot = true``) or have its flame lit.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterator
-from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from acquisition.forcing_setting import ForcingSetting, save_setting
 from acquisition.instrument_snapshot import write_snapshot
-from acquisition.pressure_recorder import DaqPressureRecorder
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
 from acquisition.tuning_plot import plot_tuning
 from ctc.cli.arguments import bounded, non_negative_float, output_file, positive_float, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.live_endpoints import live_rig, needs_embedded_sim, rig_clock
+from ctc.rig_session import forcing_devices
 from foundation.config.rig import RigConfig
 from foundation.errors import ConfigError, SafetyError
 from foundation.runfile import RunWriter
-from instruments.daq import PressureDaq, open_daq
-from instruments.kulite import KuliteChain
-from instruments.tga1244 import TGA1244
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -82,36 +77,6 @@ def apply_hot(rig: RigConfig, hot: bool) -> RigConfig:
             "file; start `ctc sim serve` with a rig whose [sim] has chamber_hot = true"
         )
     return rig
-
-
-def build_forcing_output(rig: RigConfig) -> TGA1244:
-    """The TGA1244 on ``rig.fgen.resource`` (a live endpoint), connected, phases locked to the master."""
-    device = TGA1244.open(rig.fgen)
-    try:
-        device.lock_phases()
-    except BaseException:
-        device.close()
-        raise
-    return device
-
-
-def build_pressure_recorder(rig: RigConfig) -> tuple[DaqPressureRecorder, PressureDaq]:
-    """The pressure recorder on the rig's DAQ (a live endpoint) and the DAQ to close afterwards."""
-    daq = open_daq(rig.daq)
-    return DaqPressureRecorder(
-        daq, KuliteChain(rig.sensors), rig.daq.sample_rate_hz, range_v=rig.daq.range_v
-    ), daq
-
-
-@contextmanager
-def forcing_devices(rig: RigConfig) -> Iterator[tuple[TGA1244, DaqPressureRecorder]]:
-    """Generator and recorder of ``rig`` (live endpoints); both released on exit."""
-    with ExitStack() as stack:
-        output = build_forcing_output(rig)
-        stack.callback(output.close)
-        recorder, daq = build_pressure_recorder(rig)
-        stack.callback(daq.close)
-        yield output, recorder
 
 
 def run(args: argparse.Namespace) -> int:

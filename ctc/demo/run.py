@@ -20,11 +20,10 @@ from acquisition.plan import CampaignPlan
 from acquisition.sequencer import Acquisition
 from acquisition.tuning import TuningOptions, TuningResult, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
-from ctc.cli.tune import forcing_devices
 from ctc.demo.preset import DemoPreset
 from ctc.demo.scoring import Scores, score
 from ctc.live_endpoints import rig_clock
-from ctc.rig_session import rig_devices
+from ctc.rig_session import forcing_devices, rig_devices
 from foundation.config import RigConfig, default_sim_rig
 from foundation.config.writer import dump_toml
 from foundation.errors import CtcError
