@@ -10,26 +10,20 @@ import logging
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from ctc.selfcheck_flow import check_flow_control
+from ctc.selfcheck_forcing import FORCING_CHECKS
+from ctc.selfcheck_result import Check
 from foundation.clock import ScaledClock
 from foundation.config import RigConfig
 from foundation.layout import CampaignLayout
 from foundation.runfile import RunWriter, inspect_run
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Check:
-    """Outcome of one self-check."""
-
-    name: str
-    ok: bool
-    detail: str
 
 
 def check_config(rig: RigConfig, workdir: Path) -> Check:
@@ -77,14 +71,9 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
     return Check("run files", ok, f"states after a complete and an aborted run: {states}")
 
 
-def check_flow_control(rig: RigConfig, workdir: Path) -> Check:
-    """Flow control on the simulated rig (see :mod:`ctc.selfcheck_flow`)."""
-    from ctc.selfcheck_flow import check_flow_control as check
-
-    return check(rig, workdir)
-
-
-CHECKS: list[Callable[[RigConfig, Path], Check]] = [check_config, check_clock, check_run_files, check_flow_control]
+CHECKS: list[Callable[[RigConfig, Path], Check]] = [
+    check_config, check_clock, check_run_files, check_flow_control, *FORCING_CHECKS
+]
 
 
 def run_selfcheck(rig: RigConfig, workdir: Path | None = None) -> list[Check]:
@@ -106,9 +95,3 @@ def run_selfcheck(rig: RigConfig, workdir: Path | None = None) -> list[Check]:
 def as_dict(results: list[Check]) -> dict[str, object]:
     """JSON-ready summary."""
     return {"ok": all(r.ok for r in results), "checks": [asdict(r) for r in results]}
-
-
-# The forcing hardware checks import ``Check`` from this module, so they are added after it exists.
-from ctc.selfcheck_forcing import FORCING_CHECKS  # noqa: E402
-
-CHECKS += FORCING_CHECKS

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ctc.selfcheck_result import Check
 from foundation.clock import ScaledClock
 from foundation.config import RigConfig
 
 
-def check_flow_control(rig: RigConfig, workdir: Path):
+def check_flow_control(rig: RigConfig, workdir: Path) -> Check:
     """On a simulated rig: the design operating point applied through the drivers, and the relay
     dropping out when the heartbeat stops. Skipped (ok) on a real rig: a self-check never opens fuel."""
     from acquisition.flows import compute_setpoints, set_air, set_fuel
-    from ctc.selfcheck import Check
     from instruments.alicat.factory import open_mfc
     from instruments.digital import open_solenoid_line
     from instruments.solenoid import FuelSolenoid

@@ -7,17 +7,14 @@ link for the DAQ); on a real rig they are skipped, since driving speakers is not
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ctc.selfcheck_result import Check
 from foundation.clock import ScaledClock
 from foundation.config import RigConfig
 from foundation.kulite import volts_from_pressure
 from foundation.simlink import SimLinkServer
-
-if TYPE_CHECKING:
-    from ctc.selfcheck import Check
 
 CHECK_FREQ_HZ = 955.0
 CHECK_AMPLITUDE_VPP = 1.0
@@ -26,7 +23,6 @@ CHECK_PRESSURE_PA = 400.0
 
 def check_fgen(rig: RigConfig, workdir: Path) -> Check:
     """The TGA1244 driver verifies the emulator's load and unit, sets a channel, turns all off."""
-    from ctc.selfcheck import Check  # (ctc.selfcheck imports this module)
 
     if not rig.is_simulated:
         return Check("fgen", True, "skipped on a real rig")
@@ -52,7 +48,6 @@ def check_fgen(rig: RigConfig, workdir: Path) -> Check:
 
 def check_daq(rig: RigConfig, workdir: Path) -> Check:
     """The simulated DAQ over the link returns a known tone; the Kulite chain gives back its pascals."""
-    from ctc.selfcheck import Check  # (ctc.selfcheck imports this module)
 
     if not rig.is_simulated:
         return Check("daq", True, "skipped on a real rig")
