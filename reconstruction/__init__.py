@@ -3,40 +3,7 @@
 Reads arrays and run files; never imports ``instruments`` or ``acquisition``.
 """
 
-from reconstruction.calibration import (
-    PLATES,
-    DualPlanePlate,
-    PlatePlacement,
-    ViewCalibration,
-    calibrate_run,
-    calibrate_view,
-    detect_dots,
-    fit_camera,
-    observe_plate,
-    plate_by_name,
-    reprojection_error,
-    volume_points,
-)
-from reconstruction.cameras.base import Camera, RationalMap
-from reconstruction.cameras.errors import CalibrationError, CameraFileError
-from reconstruction.cameras.io import (
-    camera_from_dict,
-    load_camera_json,
-    read_camera_h5,
-    save_camera_json,
-    write_camera_h5,
-)
-from reconstruction.cameras.pinhole import PinholeCamera
-from reconstruction.cameras.polynomial import PolynomialCamera
-from reconstruction.cameras.rational import RationalCamera
-from reconstruction.cameras.two_plane import TwoPlaneCamera
-from reconstruction.errors import ReconstructionError
-from reconstruction.grid import Grid
-from reconstruction.phantoms import ConicalSheetPhantom, reference_phantom
-from reconstruction.postprocess import scale_to_max, smooth
-from reconstruction.projectors.matrix_free import Projector
-from reconstruction.quality import quality
-from reconstruction.reconstruct import METHODS, reconstruct
+from foundation.lazy_exports import lazy_exports
 
 __all__ = [
     "METHODS",
@@ -75,3 +42,44 @@ __all__ = [
     "volume_points",
     "write_camera_h5",
 ]
+
+lazy_exports(
+    __name__,
+    {
+        "PLATES": ".calibration",
+        "DualPlanePlate": ".calibration",
+        "PlatePlacement": ".calibration",
+        "ViewCalibration": ".calibration",
+        "calibrate_run": ".calibration",
+        "calibrate_view": ".calibration",
+        "detect_dots": ".calibration",
+        "fit_camera": ".calibration",
+        "observe_plate": ".calibration",
+        "plate_by_name": ".calibration",
+        "reprojection_error": ".calibration",
+        "volume_points": ".calibration",
+        "Camera": ".cameras.base",
+        "RationalMap": ".cameras.base",
+        "CalibrationError": ".cameras.errors",
+        "CameraFileError": ".cameras.errors",
+        "camera_from_dict": ".cameras.io",
+        "load_camera_json": ".cameras.io",
+        "read_camera_h5": ".cameras.io",
+        "save_camera_json": ".cameras.io",
+        "write_camera_h5": ".cameras.io",
+        "PinholeCamera": ".cameras.pinhole",
+        "PolynomialCamera": ".cameras.polynomial",
+        "RationalCamera": ".cameras.rational",
+        "TwoPlaneCamera": ".cameras.two_plane",
+        "ReconstructionError": ".errors",
+        "Grid": ".grid",
+        "ConicalSheetPhantom": ".phantoms",
+        "reference_phantom": ".phantoms",
+        "scale_to_max": ".postprocess",
+        "smooth": ".postprocess",
+        "Projector": ".projectors.matrix_free",
+        "quality": ".quality",
+        "METHODS": ".reconstruct",
+        "reconstruct": ".reconstruct",
+    },
+)

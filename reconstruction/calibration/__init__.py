@@ -1,19 +1,6 @@
 """Camera calibration from images of a dual-plane dot plate (see docs/calibration.md)."""
 
-from reconstruction.calibration.accuracy import ReprojectionError, reprojection_error, volume_points
-from reconstruction.calibration.assign import Assignment, assign_dots
-from reconstruction.calibration.detect import DetectedDots, DetectorSettings, detect_dots
-from reconstruction.calibration.pinhole_fit import fit_pinhole
-from reconstruction.calibration.plate import PLATES, DualPlanePlate, PlateDots, PlatePlacement, plate_by_name
-from reconstruction.calibration.runs import CalibrationImage, calibrate_run, mean_calibration_image
-from reconstruction.calibration.view import (
-    PlateObservation,
-    ViewCalibration,
-    calibrate_view,
-    fit_camera,
-    observe_plate,
-)
-from reconstruction.cameras.errors import CalibrationError
+from foundation.lazy_exports import lazy_exports
 
 __all__ = [
     "PLATES",
@@ -40,3 +27,32 @@ __all__ = [
     "reprojection_error",
     "volume_points",
 ]
+
+lazy_exports(
+    __name__,
+    {
+        "ReprojectionError": ".accuracy",
+        "reprojection_error": ".accuracy",
+        "volume_points": ".accuracy",
+        "Assignment": ".assign",
+        "assign_dots": ".assign",
+        "DetectedDots": ".detect",
+        "DetectorSettings": ".detect",
+        "detect_dots": ".detect",
+        "fit_pinhole": ".pinhole_fit",
+        "PLATES": ".plate",
+        "DualPlanePlate": ".plate",
+        "PlateDots": ".plate",
+        "PlatePlacement": ".plate",
+        "plate_by_name": ".plate",
+        "CalibrationImage": ".runs",
+        "calibrate_run": ".runs",
+        "mean_calibration_image": ".runs",
+        "PlateObservation": ".view",
+        "ViewCalibration": ".view",
+        "calibrate_view": ".view",
+        "fit_camera": ".view",
+        "observe_plate": ".view",
+        "CalibrationError": "..cameras.errors",
+    },
+)

@@ -1,10 +1,7 @@
 """The campaign pipeline: frame phases, streaming phase averages, calibration, reconstruction of the
 mean and every phase volume, results file and figures, serially or on Dask (``docs/pipeline.md``)."""
 
-from reconstruction.pipeline.config import ProcessConfig, config_from_toml, load_process_config
-from reconstruction.pipeline.errors import PipelineError, ViewSkipped
-from reconstruction.pipeline.process import ProcessResult, process_campaign
-from reconstruction.pipeline.scheduler import TlsFiles, dask_client
+from foundation.lazy_exports import lazy_exports
 
 __all__ = [
     "PipelineError",
@@ -17,3 +14,18 @@ __all__ = [
     "load_process_config",
     "process_campaign",
 ]
+
+lazy_exports(
+    __name__,
+    {
+        "ProcessConfig": ".config",
+        "config_from_toml": ".config",
+        "load_process_config": ".config",
+        "PipelineError": ".errors",
+        "ViewSkipped": ".errors",
+        "ProcessResult": ".process",
+        "process_campaign": ".process",
+        "TlsFiles": ".scheduler",
+        "dask_client": ".scheduler",
+    },
+)

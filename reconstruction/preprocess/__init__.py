@@ -9,21 +9,7 @@ See ``docs/preprocessing.md``. Typical use in a pipeline::
     reconstruct(list(corrected.images), cameras, grid, mask=[corrected.mask] * n_views ...)
 """
 
-from reconstruction.preprocess.bad_pixels import bad_from_response, hot_from_dark, repair
-from reconstruction.preprocess.builders import (
-    build_inputs,
-    flat_level_means,
-    flat_response,
-    run_mean,
-    view_inputs,
-)
-from reconstruction.preprocess.chain import CorrectedImages, CorrectionChain, CorrectionInputs
-from reconstruction.preprocess.config import STEP_ORDER, Crop, MaskRegion, PreprocessConfig
-from reconstruction.preprocess.cropped_camera import CroppedCamera
-from reconstruction.preprocess.kernels import correct_chunk
-from reconstruction.preprocess.masks import region_pixels, view_mask
-from reconstruction.preprocess.response import IntensifierResponse, fit_response
-from reconstruction.preprocess.streaming import corrected_bin_images, stream_corrected_means
+from foundation.lazy_exports import lazy_exports
 
 __all__ = [
     "STEP_ORDER",
@@ -50,3 +36,32 @@ __all__ = [
     "view_inputs",
     "view_mask",
 ]
+
+lazy_exports(
+    __name__,
+    {
+        "bad_from_response": ".bad_pixels",
+        "hot_from_dark": ".bad_pixels",
+        "repair": ".bad_pixels",
+        "build_inputs": ".builders",
+        "flat_level_means": ".builders",
+        "flat_response": ".builders",
+        "run_mean": ".builders",
+        "view_inputs": ".builders",
+        "CorrectedImages": ".chain",
+        "CorrectionChain": ".chain",
+        "CorrectionInputs": ".chain",
+        "STEP_ORDER": ".config",
+        "Crop": ".config",
+        "MaskRegion": ".config",
+        "PreprocessConfig": ".config",
+        "CroppedCamera": ".cropped_camera",
+        "correct_chunk": ".kernels",
+        "region_pixels": ".masks",
+        "view_mask": ".masks",
+        "IntensifierResponse": ".response",
+        "fit_response": ".response",
+        "corrected_bin_images": ".streaming",
+        "stream_corrected_means": ".streaming",
+    },
+)

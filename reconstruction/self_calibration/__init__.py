@@ -1,14 +1,6 @@
 """Volume self-calibration of the views from the flame images (see docs/self-calibration.md)."""
 
-from reconstruction.self_calibration.correction import CorrectedCamera, ImageCorrection
-from reconstruction.self_calibration.disparity import DisparityMap, DisparitySettings, measure_disparity
-from reconstruction.self_calibration.registration import WarpFit, register_warp
-from reconstruction.self_calibration.self_calibrate import (
-    SelfCalibrationResult,
-    SelfCalibrationSettings,
-    judge_reprojections,
-    self_calibrate,
-)
+from foundation.lazy_exports import lazy_exports
 
 __all__ = [
     "CorrectedCamera",
@@ -23,3 +15,20 @@ __all__ = [
     "register_warp",
     "self_calibrate",
 ]
+
+lazy_exports(
+    __name__,
+    {
+        "CorrectedCamera": ".correction",
+        "ImageCorrection": ".correction",
+        "DisparityMap": ".disparity",
+        "DisparitySettings": ".disparity",
+        "measure_disparity": ".disparity",
+        "WarpFit": ".registration",
+        "register_warp": ".registration",
+        "SelfCalibrationResult": ".self_calibrate",
+        "SelfCalibrationSettings": ".self_calibrate",
+        "judge_reprojections": ".self_calibrate",
+        "self_calibrate": ".self_calibrate",
+    },
+)

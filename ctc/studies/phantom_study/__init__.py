@@ -1,8 +1,20 @@
 """The phantom study (thesis chapter 3 and beyond): ``ctc phantom-study``; see docs/phantom-study.md."""
 
-from ctc.studies.phantom_study.config import PRESETS, STUDIES, StudyConfig, load_study_config
-from ctc.studies.phantom_study.runner import StudyResults, run_studies
-from ctc.studies.phantom_study.study import StudyRun, run_phantom_study
+from foundation.lazy_exports import lazy_exports
 
 __all__ = ["PRESETS", "STUDIES", "StudyConfig", "StudyResults", "StudyRun", "load_study_config",
            "run_phantom_study", "run_studies"]
+
+lazy_exports(
+    __name__,
+    {
+        "PRESETS": ".config",
+        "STUDIES": ".config",
+        "StudyConfig": ".config",
+        "load_study_config": ".config",
+        "StudyResults": ".runner",
+        "run_studies": ".runner",
+        "StudyRun": ".study",
+        "run_phantom_study": ".study",
+    },
+)
