@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from foundation.errors import CtcError
 
@@ -78,6 +77,7 @@ def _retrieve(drives: np.ndarray, amplitudes: np.ndarray) -> np.ndarray:
         return np.abs(drives @ bb) - amplitudes
 
     start = np.concatenate([[b[0].real], b[1:].real, b[1:].imag])
+    from scipy.optimize import least_squares  # loaded on first use: the command line starts fast
     x = least_squares(residual, start, method="lm" if drives.shape[0] >= 2 * n - 1 else "trf").x
     return np.concatenate([[x[0]], x[1:n] + 1j * x[n:]])
 
@@ -189,6 +189,7 @@ class ModeResponse:
         upper = np.full(x0.size, np.inf)
         lower[-1], upper[-1] = 0.0, MAX_COMPRESSION
         x0[-1] = np.clip(x0[-1], 0.0, MAX_COMPRESSION)
+        from scipy.optimize import least_squares  # loaded on first use: the command line starts fast
         x = least_squares(residual, x0, bounds=(lower, upper), method="trf").x
         self.b_plus, self.b_minus, self.compression = self._unpack(x)
 

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-
 from acquisition.tuning import TuningResult
 
 
@@ -15,6 +12,11 @@ def plot_tuning(results: dict[str, TuningResult], path: str | Path, title: str =
 
     Probes are drawn as open markers, iterations as filled ones; the grey bands are the tolerances.
     """
+    from matplotlib.backends.backend_agg import (
+        FigureCanvasAgg,  # loaded on first use: the command line starts fast
+    )
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(7.0, 5.0), layout="constrained")
     FigureCanvasAgg(fig)
     ax_sr, ax_amp = fig.subplots(2, 1, sharex=True)
