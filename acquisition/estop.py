@@ -1,6 +1,6 @@
 """The emergency stop: fuel first, air left on, every step tried whatever the others did.
 
-Order (issue 7, HAZOP in design.md):
+Order (HAZOP; docs/conventions.md):
 
 1. close the fuel solenoid (stop its heartbeat) and set every fuel MFC to zero;
 2. forcing outputs off;

@@ -1,6 +1,6 @@
 """Flow setpoints from the operating point: bulk velocity, equivalence ratio, fuel, open burners.
 
-Basis (design.md): the bulk velocity is the mean velocity of the premixed gas in the annular gap
+Basis (docs/conventions.md): the bulk velocity is the mean velocity of the premixed gas in the annular gap
 between each open burner's tube and its bluff body, as actual volume at ``bulk_temperature_c``
 (20 C) and atmospheric pressure. The total actual flow ``Q = v * n_open * A_gap`` is converted to the
 MFCs' standard litres (their ``reference_conditions``, Alicat default 25 C and 14.696 psia) by the
@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 ATMOSPHERIC_PRESSURE_PSIA = 14.696
 ZERO_CELSIUS_K = 273.15
 BULK_TEMPERATURE_C = 20.0
-"""Temperature at which the bulk velocity is defined (design.md)."""
+"""Temperature at which the bulk velocity is defined (docs/conventions.md)."""
 
 
 @dataclass(frozen=True)

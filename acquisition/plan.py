@@ -28,7 +28,7 @@ from foundation.errors import ConfigError, SafetyError
 
 
 class PlateSpec(Section):
-    """The dual-plane calibration plate (design.md)."""
+    """The dual-plane calibration plate (docs/conventions.md)."""
 
     front_rows: PositiveInt = 11
     front_cols: PositiveInt = 11

@@ -1,4 +1,4 @@
-"""The rig procedures as code (design.md, thesis attachment E): start-up, cool-down, extinguish, shutdown.
+"""The rig procedures as code (docs/conventions.md, thesis attachment E): start-up, cool-down, extinguish, shutdown.
 
 - :func:`safe_start`: what every sitting begins with, whatever the last process left: forcing outputs
   off and read back, fuel setpoint zero and read back, solenoid closed, and (when the hot-time ledger

@@ -1,6 +1,6 @@
 """Azimuthal mode analysis: two counter-rotating waves fitted to pressures at any sensor layout.
 
-Convention (``docs/forcing-tuning.md``, design.md): time dependence ``e^{-i omega t}``, azimuth theta
+Convention (``docs/forcing-tuning.md``, docs/conventions.md): time dependence ``e^{-i omega t}``, azimuth theta
 in degrees anticlockwise (ACW) seen from above. The pressure at sensor k in one interval is fitted as
 
     p_k(t) = d_k + Re{(a0 + a+ e^{+i theta_k} + a- e^{-i theta_k}) e^{-i omega t}}

@@ -4,7 +4,7 @@ The reference is a pressure signal (P1 by default) recorded on the same DAQ cloc
 exposure pulses. Its phase is taken from the analytic signal of the band-passed pressure (zero-phase
 Butterworth band-pass around the forcing frequency, then the Hilbert transform), so that a pressure
 ``p(t) = A cos(omega t + phi)`` has phase ``omega t + phi``. The flame sits ``L`` downstream of the
-sensor, so the flame's phase is the sensor's plus ``omega L / c`` (design.md). A frame whose time falls
+sensor, so the flame's phase is the sensor's plus ``omega L / c`` (docs/conventions.md). A frame whose time falls
 where the reference envelope is weak (below ``envelope_threshold`` times the median envelope) has an
 ill-defined phase and is left out (and counted).
 

@@ -1,4 +1,4 @@
-"""Do the rescued +-70 degree views help the reconstruction? Q of 15 views against 13 (issue 11).
+"""Do the rescued +-70 degree views help the reconstruction? Q of 15 views against 13.
 
 The flame (the reference phantom scaled to the campaign volume) is rendered at 310 nm through the
 refracted cameras of all 15 hinge positions (-70..+70 in 10 degree steps). The 13 inner views are

@@ -3,7 +3,7 @@
 Voxel ``(ix, iy, iz)`` is centred at ``x = x_lo + (ix + 0.5) / voxels_per_mm`` (and likewise in y and z),
 so the voxels tile ``[lo, hi)`` exactly when the extent is a whole number of voxels; otherwise the
 number of voxels is rounded to the nearest integer and the grid is centred on the requested box.
-Volumes are float32 arrays indexed ``[ix, iy, iz]`` (Y up the burner axis, design.md).
+Volumes are float32 arrays indexed ``[ix, iy, iz]`` (Y up the burner axis, docs/conventions.md).
 """
 
 from __future__ import annotations

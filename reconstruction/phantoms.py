@@ -3,7 +3,7 @@
 A premixed flame anchored on a conical bluff body burns in a thin sheet that leaves the bluff body's
 rim and opens downstream as a cone; averaged over time it is a hollow cone of heat release with nothing
 on the axis (the recirculation zone). The thesis built its phantom from an inverse Abel transform of
-such a flame image, thresholded at 20 % of its maximum and zero near the axis (design.md). Ours is
+such a flame image, thresholded at 20 % of its maximum and zero near the axis (docs/conventions.md). Ours is
 the same shape in closed form, so every test and later issue can rebuild it exactly:
 
 - axial coordinate ``s`` (mm) along ``axis`` from ``base_mm`` (the sheet's root on the axis), radius

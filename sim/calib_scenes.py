@@ -1,4 +1,4 @@
-"""Simulated calibration sets for the calibration diagnostics (issue 11), with their truth.
+"""Simulated calibration sets for the calibration diagnostics, with their truth.
 
 - :func:`rig_camera`: the hinge camera at a view angle, through the quartz enclosure or not
   (:class:`sim.optics.RefractedCamera`), optionally at a coarser pixel pitch for fast tests.

@@ -1,6 +1,6 @@
 """The simulated camera's optics: refraction through the cylindrical quartz enclosure, and lens blur.
 
-Geometry (design.md): the enclosure is a fused-silica cylinder whose axis is parallel to Y through
+Geometry (docs/conventions.md): the enclosure is a fused-silica cylinder whose axis is parallel to Y through
 ``(0, y, annulus.axis_z_mm)`` = ``(0, y, -85 mm)``, outer diameter 210 mm, wall 3 mm. A ray from the
 camera to a point inside is refracted twice (air -> glass at the outer surface, glass -> air at the
 inner one) by Snell's law in vector form; a point inside the wall is refracted once; a point outside

@@ -21,7 +21,7 @@ light of every frame is the same as without defects), and every view gets a ``da
 ``background.h5`` run, the campaign one ``flat.h5`` stepped through ``flat_gates_s`` with the level of
 every frame in ``/camera/flat_level`` (s): what the correction chain needs (docs/preprocessing.md).
 
-The acoustics. Two counter-rotating waves with a turning nodal line, in design.md's convention:
+The acoustics. Two counter-rotating waves with a turning nodal line, in the convention of docs/conventions.md:
 ``p_k(t) = Re{(a+ e^{-i Omega t} e^{i theta_k} + a- e^{i Omega t} e^{-i theta_k}) e^{-i omega t}}``. The
 true phase of sensor k is ``omega t - arg(c_k(t))`` (the analytic phase of ``p_k``), and the flame's is
 P1's plus ``omega L / c`` (the acoustic delay over ``sensor_to_flame_mm``): the definition the pipeline

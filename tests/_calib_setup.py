@@ -8,7 +8,7 @@ from recon_setup import phantom_camera  # noqa: F401  (re-exported for the calib
 from reconstruction.calibration import volume_points
 from reconstruction.cameras.pinhole import PinholeCamera
 
-# thesis 2.1 / design.md: 1000 mm, f = 30 mm, 1 x 1 mm sensor (2.5 um pixels), 400 x 400 px, pp (200, 200)
+# thesis 2.1 / docs/conventions.md: 1000 mm, f = 30 mm, 1 x 1 mm sensor (2.5 um pixels), 400 x 400 px, pp (200, 200)
 PHANTOM_VOLUME_POINTS = volume_points((-6.0, 6.0), (-7.0, 7.0), (-6.0, 6.0), 7)
 
 

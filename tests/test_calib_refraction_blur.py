@@ -1,4 +1,4 @@
-"""Refraction map, polynomial orders and the blur measure on simulated plates (issue 11)."""
+"""Refraction map, polynomial orders and the blur measure on simulated plates."""
 
 import functools
 

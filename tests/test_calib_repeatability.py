@@ -1,4 +1,4 @@
-"""Repositioning precision on simulated plates with a known jitter (issue 11)."""
+"""Repositioning precision on simulated plates with a known jitter."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""A 15-view reconstruction with the rescued +-70 degree views against the 13 inner views (issue 11).
+"""A 15-view reconstruction with the rescued +-70 degree views against the 13 inner views.
 
 Slow (about 40 s of CPU: 24 plate renders, 15 flame renders through the refracted cameras, two MART
 runs): run with ``-m slow``. The numbers are in docs/calibration-diagnostics.md.

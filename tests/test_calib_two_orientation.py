@@ -1,4 +1,4 @@
-"""Two-orientation calibration of the wide views through the simulated enclosure (issue 11)."""
+"""Two-orientation calibration of the wide views through the simulated enclosure."""
 
 import numpy as np
 import pytest
@@ -52,7 +52,7 @@ def test_link_pose_found_through_the_link_view(rig):
 
 
 def test_two_orientation_brings_70_degrees_within_15x_of_30_degrees(rig):
-    """Issue 11's criterion, in the global frame on the reconstruction volume (measured: 0.019 against
+    """The wide-view criterion, in the global frame on the reconstruction volume (measured: 0.019 against
     0.017 px)."""
     assert rig["wide_cal"].model == "rational"
     wide = volume_accuracy(rig["wide_cal"].camera, rig["wide"]).rms_px

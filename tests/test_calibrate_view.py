@@ -52,7 +52,7 @@ def test_phantom_setup_views_over_120_degrees(theta_deg: float) -> None:
     assert counts["front"] > 200 and counts["back"] > 200
     assert cal.report.rms_px < 0.05
     accuracy = reprojection_error(cal.camera, truth, PHANTOM_VOLUME_POINTS)
-    assert accuracy.rms_px < 0.2  # issue 5's criterion, on a grid filling the 12 x 14 x 12 mm volume
+    assert accuracy.rms_px < 0.2  # the calibration criterion, on a grid filling the 12 x 14 x 12 mm volume
     pinhole = fit_camera(cal.observations, truth.image_shape, model="pinhole")
     assert isinstance(pinhole.camera, PinholeCamera)
     assert reprojection_error(pinhole.camera, truth, PHANTOM_VOLUME_POINTS).rms_px < 0.05
@@ -157,7 +157,7 @@ def test_spurious_spots_are_not_taken_for_dots() -> None:
 
 
 def test_plate_turned_to_face_a_wide_view_and_a_two_orientation_fit() -> None:
-    """Issue 11's remedy for the wide views: the plate yawed to face the camera, fitted in the global
+    """The remedy for the wide views: the plate yawed to face the camera, fitted in the global
     frame together with the main orientation."""
     truth = experiment_camera(70.0)
     turned = PlatePlacement((0.0, 25.0, 0.0), yaw_deg=70.0)

@@ -1,4 +1,4 @@
-"""`ctc calib ...` on simulated inputs: files written, clear errors (issue 11)."""
+"""`ctc calib ...` on simulated inputs: files written, clear errors."""
 
 import json
 

@@ -120,7 +120,7 @@ def test_polynomial_study_fails_clearly_without_the_calibration(tmp_path, monkey
 
 
 @pytest.mark.skipif(importlib.util.find_spec("reconstruction.cameras.polynomial") is None,
-                    reason="reconstruction.cameras.polynomial (issue 5's calibration part) is not merged on this branch")
+                    reason="reconstruction.cameras.polynomial (the calibration part) is not available")
 def test_polynomial_cameras_reconstruct_as_well_as_pinhole(tmp_path):
     cfg = load_study_config(preset="quick")  # the smoke images are too coarse for the plate's dots
     _scene(tmp_path, cfg, "abel", [0.0])

@@ -1,4 +1,4 @@
-"""Issue 5: polynomial cameras fitted from rendered plate images reconstruct as well as the true pinholes."""
+"""Polynomial cameras fitted from rendered plate images reconstruct as well as the true pinholes."""
 
 from __future__ import annotations
 

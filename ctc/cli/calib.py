@@ -1,4 +1,4 @@
-"""``ctc calib ...``: calibration diagnostics (issue 11) and simulated inputs for them.
+"""``ctc calib ...``: calibration diagnostics and simulated inputs for them.
 
     ctc calib simulate repeatability|refraction|blur|two-orientation --out DIR
     ctc calib repeatability IMAGES_OR_RUNS... --out DIR [--plate NAME] [--view-angle-deg THETA]

@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm or 4)
     else:
         images, cameras, grid = io.read_input(args.input or root / io.INPUT_NAME)
-        if grid is None:  # the campaign's reconstruction volume (design.md), coarse
+        if grid is None:  # the campaign's reconstruction volume (docs/conventions.md), coarse
             grid = Grid(x_mm=(-20, 20), y_mm=(0, 50), z_mm=(-20, 20), voxels_per_mm=args.voxels_per_mm or 4)
         elif args.voxels_per_mm:
             grid = Grid(x_mm=grid.x_mm, y_mm=grid.y_mm, z_mm=grid.z_mm, voxels_per_mm=args.voxels_per_mm)

@@ -1,7 +1,7 @@
 """Rig configuration: a TOML file validated against :class:`RigConfig`.
 
 ``load_rig(path)`` reads and validates a rig file; ``default_sim_rig()`` returns the embedded default
-simulated rig (``foundation/data/sim_rig.toml``, the facts of ``../shared/design.md``). Validation errors are
+simulated rig (``foundation/data/sim_rig.toml``, the facts of ``docs/conventions.md``). Validation errors are
 raised as :class:`foundation.errors.ConfigError` whose message names the key, the value and what is allowed.
 """
 

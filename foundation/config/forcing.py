@@ -30,7 +30,7 @@ class FgenLimits(Section):
 
 
 class FgenCommands(Section):
-    """TGA1244 command facts no public source settles (protocols.md "unconfirmed"): set them per unit."""
+    """TGA1244 command facts no public source settles (docs/protocols.md, "unconfirmed"): set them per unit."""
 
     freq_mnemonic: str = Field("WAVFREQ", description="frequency command (FREQ on other Aim-TTI models)")
     high_z_token: str = Field("OPEN", description="ZLOAD argument meaning high impedance")

@@ -1,4 +1,4 @@
-"""Geometry sections: ``burners``, ``annulus`` and ``enclosure`` (thesis 4.3, design.md)."""
+"""Geometry sections: ``burners``, ``annulus`` and ``enclosure`` (thesis 4.3, docs/conventions.md)."""
 
 from __future__ import annotations
 

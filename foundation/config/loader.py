@@ -118,5 +118,5 @@ def default_sim_rig_path() -> Path:
 
 
 def default_sim_rig() -> RigConfig:
-    """The embedded default simulated rig (the facts of design.md)."""
+    """The embedded default simulated rig (the facts of docs/conventions.md)."""
     return load_rig(default_sim_rig_path())

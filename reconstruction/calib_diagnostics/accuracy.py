@@ -1,6 +1,6 @@
-"""Calibration accuracy against the true simulated camera over the reconstruction volume (issue 11).
+"""Calibration accuracy against the true simulated camera over the reconstruction volume.
 
-RMS reprojection error on a regular grid filling the reconstruction volume (design.md: X +-20, Y 0..50,
+RMS reprojection error on a regular grid filling the reconstruction volume (docs/conventions.md: X +-20, Y 0..50,
 Z +-20 mm) in the global frame, over the points the true camera sees in its image and that lie at least
 ``glass_clearance_mm`` inside the enclosure's inner surface: the volume reaches the glass on the outer
 side, where no flame burns and where the refracted mapping bends sharply.

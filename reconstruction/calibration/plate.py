@@ -1,13 +1,13 @@
 """The calibration plate: its dot lattice (plate frame) and its placement in the global frame.
 
 A dual-plane plate carries a square lattice of dots on its front plane and a second lattice on a back
-plane ``plane_gap_mm`` behind it, offset by half a pitch in both directions (design.md: 11 x 11 dots in
+plane ``plane_gap_mm`` behind it, offset by half a pitch in both directions (docs/conventions.md: 11 x 11 dots in
 front, 10 x 10 behind, 10 mm pitch, planes 2 mm apart). Plate frame: ``x`` along the dot rows, ``y`` up
 the dot columns, ``z`` the plate normal pointing out of the front face; the origin is the centre of the
 origin dot (default the central front dot), the front plane is ``z = 0`` and the back plane
 ``z = -plane_gap_mm``. Row 0 is the bottom row, column 0 the ``-x`` column.
 
-:class:`PlatePlacement` puts the plate in the global frame (design.md: Y up the burner axis, origin at
+:class:`PlatePlacement` puts the plate in the global frame (docs/conventions.md: Y up the burner axis, origin at
 the bluff-body centre on the dump plane). The default stands the plate vertical with its front face
 towards the camera at theta = 0: plate x = global X, y = Y, z = Z, so the planes are Z = 0 and
 Z = -2 mm. ``yaw_deg`` turns it about the vertical so that it faces a camera at that view angle.
@@ -80,7 +80,7 @@ class PlateDots:
 
 @dataclass(frozen=True)
 class DualPlanePlate:
-    """Geometry of a dual-plane dot calibration plate (defaults: design.md's plate).
+    """Geometry of a dual-plane dot calibration plate (defaults: the campaign plate of docs/conventions.md).
 
     ``origin_marker_diameter_mm`` is the diameter of a larger dot marking the origin (``None``: the plate
     has no marker and the operator gives the origin dot in the image, as in the thesis). The dot and
@@ -176,7 +176,7 @@ class DualPlanePlate:
         return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()})
 
 
-# Plates by name. "design-dual-plane" is design.md's campaign plate; "phantom-fine" is ours, sized for the
+# Plates by name. "design-dual-plane" is the campaign plate of docs/conventions.md; "phantom-fine" is ours, sized for the
 # thesis phantom set-up (a 33 mm field of view at ~12 px/mm, where the campaign plate shows only ~3x3 dots).
 PLATES: dict[str, DualPlanePlate] = {
     "design-dual-plane": DualPlanePlate(),

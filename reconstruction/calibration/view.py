@@ -207,7 +207,7 @@ def calibrate_view(
 ) -> ViewCalibration:
     """Calibrate one view from a (mean) calibration image, or several with the plate moved between them.
 
-    ``placements`` gives the plate's position for each image (default: design.md's placement). The
+    ``placements`` gives the plate's position for each image (default: the placement in the global frame of docs/conventions.md). The
     operator hints (``origin_px``...) are one point for every image or one per image; without them the
     plate's origin marker is used. ``view_angle_deg`` (optional) resolves wide-view parallax. Raises
     :class:`CalibrationError` naming ``view`` when too few dots are found or the fit is impossible.

@@ -1,6 +1,6 @@
 """The camera interface every model implements, and the rational form the projector kernels use.
 
-A camera maps world points (mm, global frame of design.md: Y up the burner axis) to pixel coordinates
+A camera maps world points (mm, global frame of docs/conventions.md: Y up the burner axis) to pixel coordinates
 ``(u, v)``: u to the right (column), v down (row), pixel centres at integer coordinates, so pixel
 ``(row, col)`` covers ``u in [col - 0.5, col + 0.5)``. ``image_shape`` is ``(rows, cols)``.
 

@@ -46,7 +46,7 @@ class PinholeCamera:
         """A camera at ``position_mm`` aimed at ``target_mm`` (image v down, u to the right).
 
         ``principal_point_px`` is ``(u0, v0)``; default the image centre ``((cols-1)/2, (rows-1)/2)``.
-        With Y up, a camera on +Z looking at the origin sees +X to the right (design.md's convention).
+        With Y up, a camera on +Z looking at the origin sees +X to the right (the convention of docs/conventions.md).
         """
         c = np.asarray(position_mm, dtype=np.float64)
         forward = np.asarray(target_mm, dtype=np.float64) - c

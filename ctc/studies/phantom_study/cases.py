@@ -128,7 +128,7 @@ def _truth(phantom: str) -> np.ndarray:
 
 
 def calibration_api():
-    """The plate calibration and plate renderer (issue 5's calibration part), or a clear :class:`StudyError`."""
+    """The plate calibration and plate renderer (the calibration part of the package), or a clear :class:`StudyError`."""
     try:
         from reconstruction.calibration import DualPlanePlate, PlatePlacement, calibrate_view
         from sim.plate import render_plate

@@ -36,7 +36,7 @@ class DomainSection(Section):
 
 
 class CamerasSection(Section):
-    """Pinhole cameras on an arc in the XZ plane aimed at the origin (thesis 2.1.5, design.md)."""
+    """Pinhole cameras on an arc in the XZ plane aimed at the origin (thesis 2.1.5, docs/conventions.md)."""
 
     distance_mm: PositiveFloat = 1000.0
     focal_length_mm: PositiveFloat = 30.0
@@ -206,7 +206,7 @@ class AlgorithmStudy(Section):
 
 
 class ExperimentStudy(Section):
-    """The experiment's own layout (design.md): 13 or 15 views over 120/140 degrees, 600 mm, 7 px/mm."""
+    """The experiment's own layout (docs/conventions.md): 13 or 15 views over 120/140 degrees, 600 mm, 7 px/mm."""
 
     enabled: bool = True
     phantoms: list[PhantomName] = Field(default_factory=lambda: ["abel", "tilted", "one_sided", "multi_lobe"],

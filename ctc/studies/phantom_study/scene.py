@@ -3,7 +3,7 @@
 Two camera rigs: ``phantom`` (the thesis's phantom set-up, :class:`~.config.CamerasSection`) and
 ``experiment`` (the experiment's 600 mm, 7 px/mm layout, :class:`~.config.ExperimentStudy`). View k
 (0-based) of an arc of ``n`` views over ``beta`` sits at ``theta_k = -beta/2 + k beta/(n-1)``, at
-``(r sin theta, 0, r cos theta)`` looking at the origin (design.md).
+``(r sin theta, 0, r cos theta)`` looking at the origin (docs/conventions.md).
 
 Axisymmetric shortcut: every camera of an arc is the theta = 0 camera turned about the Y axis, so a
 phantom that is axisymmetric about Y looks the same from every view; for those phantoms one image is

@@ -99,7 +99,7 @@ def algorithm_cases(config: StudyConfig) -> list[Case]:
 
 
 def experiment_cases(config: StudyConfig) -> list[Case]:
-    """The experiment's layouts at 600 mm and 7 px/mm (design.md), per phantom and method."""
+    """The experiment's layouts at 600 mm and 7 px/mm (docs/conventions.md), per phantom and method."""
     s = config.experiment
     base = _base(config)
     cases = []
