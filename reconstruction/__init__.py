@@ -7,6 +7,7 @@ from foundation.lazy_exports import lazy_exports
 
 __all__ = [
     "METHODS",
+    "METHOD_NAMES",
     "PLATES",
     "CalibrationError",
     "Camera",
@@ -79,7 +80,8 @@ lazy_exports(
         "smooth": ".postprocess",
         "Projector": ".projectors.matrix_free",
         "quality": ".quality",
-        "METHODS": ".reconstruct",
+        "METHODS": ".algorithms.registry",
+        "METHOD_NAMES": ".algorithms.registry",
         "reconstruct": ".reconstruct",
     },
 )

@@ -14,6 +14,7 @@ from tqdm.auto import tqdm
 
 from reconstruction.algorithms.first_guess import carrying_the_images_light, mfg, skip_faint, uniform
 from reconstruction.algorithms.mart import mart_sweep
+from reconstruction.algorithms.registry import METHOD_NAMES, METHODS
 from reconstruction.algorithms.sart import row_sums, sart_sweep, sirt_iteration
 from reconstruction.algorithms.smart import smart_iteration
 from reconstruction.cameras.base import Camera
@@ -23,7 +24,6 @@ from reconstruction.projectors.matrix_free import Projector
 
 log = logging.getLogger(__name__)
 
-METHODS = ("mart", "smart", "sart", "sirt")
 FIRST_GUESSES = ("mfg", "uniform")
 ADDITIVE_METHODS = ("sart", "sirt")  # they start from a guess whose projections carry the images' light
 MAX_RELAXATION = 2.0
@@ -61,7 +61,7 @@ def reconstruct(
       its measured effect on speed and Q.
     """
     if method not in METHODS:
-        raise ReconstructionError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+        raise ReconstructionError(f"method = {method!r}: must be one of {', '.join(METHOD_NAMES)}")
     if first_guess not in FIRST_GUESSES:
         raise ReconstructionError(f"first_guess = {first_guess!r}: must be one of {', '.join(FIRST_GUESSES)}")
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 0:
@@ -92,24 +92,17 @@ def reconstruct(
             "the first guess is zero everywhere: no voxel is seen by positive pixels in every camera "
             "(check that the cameras and the grid describe the same frame)"
         )
-    per_view = method in ("mart", "sart")
+    per_view = METHODS[method].view_by_view
     total = iterations * (len(order) if per_view else 1)
     log.info("reconstruct: %s, %d iterations, mu = %g, %d views, grid %s", method, iterations,
              relaxation, projector.n_views, grid.shape)
     with tqdm(total=total, desc=method.upper(), unit="view" if per_view else "it",
               disable=not progress) as bar:
-        rows = row_sums(projector) if method in ("sart", "sirt") else None
+        rows = row_sums(projector) if METHODS[method].row_sums else None
+        update = _UPDATES[method]
         for done in range(1, iterations + 1):
-            if method == "mart":
-                mart_sweep(projector, volume, stack, positive, relaxation, order, on_view=bar.update)
-            elif method == "smart":
-                smart_iteration(projector, volume, stack, positive, relaxation)
-                bar.update()
-            elif method == "sart":
-                sart_sweep(projector, volume, stack, projector.valid, rows, relaxation, order,
-                           on_view=bar.update)
-            else:
-                sirt_iteration(projector, volume, stack, projector.valid, rows, relaxation)
+            update(projector, volume, stack, positive, rows, relaxation, order, bar.update)
+            if not per_view:
                 bar.update()
             if on_iteration is not None:
                 on_iteration(done, volume)
@@ -125,3 +118,23 @@ def _view_order(view_order: Sequence[int] | None, n_views: int) -> list[int]:
             f"view_order = {list(view_order)!r}: must be a non-empty list of view indices in 0..{n_views - 1}"
         )
     return order
+
+
+def _mart(projector, volume, stack, positive, rows, relaxation, order, on_view) -> None:
+    mart_sweep(projector, volume, stack, positive, relaxation, order, on_view=on_view)
+
+
+def _smart(projector, volume, stack, positive, rows, relaxation, order, on_view) -> None:
+    smart_iteration(projector, volume, stack, positive, relaxation)
+
+
+def _sart(projector, volume, stack, positive, rows, relaxation, order, on_view) -> None:
+    sart_sweep(projector, volume, stack, projector.valid, rows, relaxation, order, on_view=on_view)
+
+
+def _sirt(projector, volume, stack, positive, rows, relaxation, order, on_view) -> None:
+    sirt_iteration(projector, volume, stack, projector.valid, rows, relaxation)
+
+
+_UPDATES: dict[str, Callable[..., None]] = {"mart": _mart, "smart": _smart, "sart": _sart, "sirt": _sirt}
+"""One iteration of each method of the registry (view-by-view methods report each view to ``on_view``)."""

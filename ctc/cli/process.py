@@ -15,6 +15,7 @@ from ctc.cli.arguments import (
 )
 from ctc.cli.common import print_json
 from foundation.errors import ConfigError
+from reconstruction.algorithms.registry import METHOD_NAMES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("campaign", type=existing_dir, nargs="?", metavar="CAMPAIGN_DIR", help="the campaign directory")
     parser.add_argument("--config", type=existing_file, metavar="PROCESS.toml", help="processing config (default: built-in)")
     parser.add_argument("--phases", type=bounded(int, 1, 360), default=None, help="phase bins (overrides phase.bins)")
-    parser.add_argument("--method", choices=("mart", "smart", "sart", "sirt"), default=None,
+    parser.add_argument("--method", choices=METHOD_NAMES, default=None,
                         help="reconstruction method (overrides reconstruction.method)")  # fmt: skip
     parser.add_argument("--out", type=output_dir, default=None, help="output directory (default CAMPAIGN_DIR/processed)")
     parser.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",

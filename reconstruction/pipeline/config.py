@@ -27,9 +27,8 @@ from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_v
 
 from foundation.config.base import Section
 from foundation.config.loader import parse_toml, read_text, validate
+from reconstruction.algorithms.registry import MethodName
 from reconstruction.preprocess.config import STEP_INPUTS, PreprocessConfig
-
-METHODS = ("mart", "smart", "sart", "sirt")
 
 
 class PhaseSection(Section):
@@ -65,7 +64,7 @@ class GridSection(Section):
 class ReconstructionSection(Section):
     """The tomographic solver and the final treatment of the volumes."""
 
-    method: Literal["mart", "smart", "sart", "sirt"] = "mart"
+    method: MethodName = "mart"
     iterations: int = Field(5, ge=0, le=1000)
     relaxation: float = Field(1.0, gt=0.0, le=2.0)
     smooth_sigma_voxels: float = Field(2.0, ge=0.0, le=50.0, description="Gaussian smoothing; 0 = off")

@@ -18,8 +18,9 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, model_
 
 from foundation.config.base import Section
 from foundation.config.loader import parse_toml, read_text, validate
+from reconstruction.algorithms.registry import MethodName
 
-Method = Literal["mart", "smart", "sart", "sirt"]
+Method = MethodName
 PhantomName = Literal["abel", "conical", "tilted", "one_sided", "multi_lobe"]
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 ViewCount = Annotated[int, Field(ge=2, le=90)]
