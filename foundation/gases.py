@@ -1,7 +1,9 @@
 """The Alicat gas table (index -> formula) and the combustion facts the flow maths needs.
 
-Indices are Alicat's standard gas numbers (``docs/protocols.md``). ``STOICH_O2_PER_FUEL`` is the
-number of O2 molecules per fuel molecule for complete combustion (CxHy: x + y/4).
+Indices are Alicat's standard gas numbers (``docs/protocols.md``), as the rig file and the driver use
+them; the emulator has its own table, written separately from the manual (``sim/alicat_gases.py``).
+``STOICH_O2_PER_FUEL`` is the number of O2 molecules per fuel molecule for complete combustion
+(CxHy: x + y/4).
 """
 
 from __future__ import annotations

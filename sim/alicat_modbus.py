@@ -27,7 +27,7 @@ from pymodbus.constants import ExcCodes
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from foundation.gases import ALICAT_GAS_BY_INDEX, ALICAT_GAS_INDEX
+from sim.alicat_gases import GAS_BY_NUMBER, NUMBER_OF_GAS
 from sim.null_modem import NullModem
 from sim.rig_model import STANDARD_PRESSURE_PSIA, SimRig
 
@@ -181,7 +181,7 @@ class AlicatModbusServer:
         if mass > channel.full_scale_slpm:
             status |= 1 << STATUS_BIT["MOV"]
         put(1001, [unit.last_result])
-        put(1200, [ALICAT_GAS_INDEX[channel.gas]])
+        put(1200, [NUMBER_OF_GAS[channel.gas]])
         put(1201, [status >> 16 & 0xFFFF, status & 0xFFFF])
         put(1203, float_registers(pressure))
         put(1205, float_registers(21.9))
@@ -209,9 +209,9 @@ class AlicatModbusServer:
         t = self.model.now()
         channel = self.model.flows[unit.channel]
         if command == 1:
-            if argument not in ALICAT_GAS_BY_INDEX:
+            if argument not in GAS_BY_NUMBER:
                 return INVALID_SETTING
-            channel.gas = ALICAT_GAS_BY_INDEX[argument]
+            channel.gas = GAS_BY_NUMBER[argument]
             return OK
         if command == 4:
             return OK if argument in (0, 1, 2) else INVALID_SETTING

@@ -30,33 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from foundation.gases import ALICAT_GAS_BY_INDEX
+from sim.alicat_gases import GAS_BY_NUMBER, LONG_NAME
 from sim.rig_model import STANDARD_PRESSURE_PSIA, SimRig
 
 log = logging.getLogger(__name__)
-
-GAS_LONG_NAMES = {
-    "Air": "Air",
-    "Ar": "Argon",
-    "CH4": "Methane",
-    "CO": "Carbon Monoxide",
-    "CO2": "Carbon Dioxide",
-    "C2H6": "Ethane",
-    "H2": "Hydrogen",
-    "He": "Helium",
-    "N2": "Nitrogen",
-    "N2O": "Nitrous Oxide",
-    "Ne": "Neon",
-    "O2": "Oxygen",
-    "C3H8": "Propane",
-    "n-C4H10": "normal-Butane",
-    "C2H2": "Acetylene",
-    "C2H4": "Ethylene",
-    "i-C4H10": "iso-Butane",
-    "Kr": "Krypton",
-    "Xe": "Xenon",
-    "SF6": "Sulfur Hexafluoride",
-}
 
 FAULTS = ("silence", "garbled", "slow", "reject", "foreign", "nul")
 
@@ -257,11 +234,11 @@ class AlicatBus:
         if head in ("GS", "G"):
             if head == "GS" and not d.modern:
                 return ["?"]
-            if not arg.isdigit() or int(arg) not in ALICAT_GAS_BY_INDEX:
+            if not arg.isdigit() or int(arg) not in GAS_BY_NUMBER:
                 return ["?"]
-            channel.gas = ALICAT_GAS_BY_INDEX[int(arg)]
+            channel.gas = GAS_BY_NUMBER[int(arg)]
             if head == "GS":
-                return [f"{uid} {int(arg)} {channel.gas} {GAS_LONG_NAMES[channel.gas]}"]
+                return [f"{uid} {int(arg)} {channel.gas} {LONG_NAME[channel.gas]}"]
             return [self._frame(unit)]
         if cmd == "T":
             unit.tare_offset_slpm = -channel.reading_slpm()  # a tare with gas flowing zeroes wrongly

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from foundation.config.forcing import Fgen
+from sim.tga1244_commands import UnitSpelling, unit_speaking
 
 log = logging.getLogger(__name__)
 
@@ -148,9 +149,9 @@ class TGA1244Emulator:
     def __init__(
         self,
         *,
-        high_z_token: str = "OPEN",
-        freq_mnemonic: str = "WAVFREQ",
-        readback: bool = True,
+        high_z_token: str = UnitSpelling.high_z_token,
+        freq_mnemonic: str = UnitSpelling.freq_mnemonic,
+        readback: bool = UnitSpelling.readback,
         ampunit: bool = True,
         error_queries: bool = True,
         command_time_s: float = 0.0,
@@ -188,11 +189,12 @@ class TGA1244Emulator:
 
     @classmethod
     def from_config(cls, fgen: Fgen, **options: Any) -> TGA1244Emulator:
-        """An emulated unit that speaks the command spellings the rig's ``fgen.commands`` expects."""
-        commands = fgen.commands
-        options.setdefault("high_z_token", commands.high_z_token)
-        options.setdefault("freq_mnemonic", commands.freq_mnemonic)
-        options.setdefault("readback", commands.readback)
+        """An emulated unit of :mod:`sim.tga1244_commands` that speaks the spellings the rig's driver
+        sends (``fgen.commands``); spellings no manual gives are refused (:class:`ConfigError`)."""
+        unit = unit_speaking(fgen.commands)
+        options.setdefault("high_z_token", unit.high_z_token)
+        options.setdefault("freq_mnemonic", unit.freq_mnemonic)
+        options.setdefault("readback", unit.readback)
         return cls(**options)
 
     # --- life cycle ----------------------------------------------------------------------------
