@@ -24,12 +24,12 @@ from pathlib import Path
 
 from pydantic import Field
 
-from acquisition.protocols import ForcingOutput
 from acquisition.tuning import TuningResult
 from foundation.config.base import Section
 from foundation.config.loader import parse_toml, read_text, validate
 from foundation.errors import ConfigError
 from foundation.runfile import utc_now
+from instruments.forcing import ForcingOutput
 
 
 class ChannelSetting(Section):

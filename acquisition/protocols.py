@@ -1,7 +1,8 @@
-"""The two capabilities forcing tuning needs, as small Protocols (any device with the methods fits).
+"""The acquisition layer's own capability: a pressure recorder (any object with the methods fits).
 
-The TGA1244 driver implements :class:`ForcingOutput`; the pressure DAQ (through the Kulite chain)
-implements :class:`PressureRecorder`. The tuning never knows whether they are real or simulated.
+The pressure DAQ through the Kulite chain (:class:`acquisition.pressure_recorder.DaqPressureRecorder`)
+implements :class:`PressureRecorder`; the forcing it tunes is :class:`instruments.forcing.ForcingOutput`.
+The tuning never knows whether they are real or simulated.
 """
 
 from __future__ import annotations
@@ -10,29 +11,6 @@ from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-
-
-@runtime_checkable
-class ForcingOutput(Protocol):
-    """A multi-channel sine generator feeding the speaker amplifier."""
-
-    def set_channel(
-        self,
-        channel: int,
-        *,
-        freq_hz: float | None = None,
-        amplitude_vpp: float | None = None,
-        phase_deg: float | None = None,
-        output: bool | None = None,
-    ) -> None:
-        """Change what ``channel`` sends (``None`` leaves a setting unchanged). ``amplitude_vpp`` is the
-        real Vpp at the amplifier input; ``phase_deg`` is relative to the phase-locked master channel
-        (positive advances); the implementation refuses values outside the rig's limits."""
-        ...
-
-    def outputs_off(self) -> None:
-        """Switch every output off; must always work."""
-        ...
 
 
 @runtime_checkable

@@ -29,12 +29,13 @@ from typing import Any
 import numpy as np
 
 from acquisition.mode_response import ModeResponse, probe_design
-from acquisition.protocols import ForcingOutput, PressureRecorder
+from acquisition.protocols import PressureRecorder
 from acquisition.tuning_log import TuningRunLog
 from analysis.modes import analyse_mode
 from foundation.clock import Clock
 from foundation.config.forcing import Speakers
 from foundation.errors import CtcError
+from instruments.forcing import ForcingOutput
 
 log = logging.getLogger(__name__)
 

@@ -1,7 +1,10 @@
-"""The forcing interface: what tuning and the sequencer need from a multi-channel signal source.
+"""The forcing interfaces: what tuning and the sequencer need from a multi-channel signal source.
 
-Any device with these methods fits (the TGA1244 driver, a future other generator). Amplitudes are
-always the REAL peak-to-peak voltage at the amplifier input, whatever load setting the device uses.
+:class:`ForcingOutput` is the capability the tuning and a forcing setting use (set a channel, switch
+everything off); :class:`Forcing` is the whole device the sequencer opens (its channels, its amplitude
+limit, phase locking). Any device with these methods fits (the TGA1244 driver, the simulator's forcing
+adapter, a future other generator). Amplitudes are always the REAL peak-to-peak voltage at the amplifier
+input, whatever load setting the device uses.
 """
 
 from __future__ import annotations
@@ -10,16 +13,8 @@ from typing import Protocol, runtime_checkable
 
 
 @runtime_checkable
-class Forcing(Protocol):
+class ForcingOutput(Protocol):
     """A multi-channel sine source feeding the speaker amplifier."""
-
-    channels: tuple[int, ...]
-    """Channel numbers the device offers (1-based)."""
-
-    @property
-    def amplitude_limit_vpp(self) -> float:
-        """Largest real Vpp this device will accept now (the configured or the unverified ceiling)."""
-        ...
 
     def set_channel(
         self,
@@ -32,17 +27,31 @@ class Forcing(Protocol):
     ) -> None:
         """Change the given settings of one channel (``None`` leaves a setting as it is).
 
-        Limits are checked before anything is sent; a refused or rejected setting raises a
-        :class:`foundation.errors.CtcError` subclass.
+        ``amplitude_vpp`` is the real Vpp at the amplifier input; ``phase_deg`` is relative to the
+        phase-locked master channel (positive advances). Limits are checked before anything is sent; a
+        refused or rejected setting raises a :class:`foundation.errors.CtcError` subclass.
         """
-        ...
-
-    def lock_phases(self) -> None:
-        """Lock the channels' phases to one master so that ``phase_deg`` is relative to it."""
         ...
 
     def outputs_off(self) -> None:
         """Turn every output off (best effort on every channel; raises only after trying all)."""
+        ...
+
+
+@runtime_checkable
+class Forcing(ForcingOutput, Protocol):
+    """The forcing device as the sequencer opens it."""
+
+    channels: tuple[int, ...]
+    """Channel numbers the device offers (1-based)."""
+
+    @property
+    def amplitude_limit_vpp(self) -> float:
+        """Largest real Vpp this device will accept now (the configured or the unverified ceiling)."""
+        ...
+
+    def lock_phases(self) -> None:
+        """Lock the channels' phases to one master so that ``phase_deg`` is relative to it."""
         ...
 
     def confirm_outputs_off(self) -> bool:

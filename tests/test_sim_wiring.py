@@ -18,7 +18,7 @@ import numpy as np
 
 from acquisition.instrument_snapshot import read_snapshot
 from acquisition.pressure_recorder import DaqPressureRecorder
-from acquisition.protocols import ForcingOutput, PressureRecorder
+from acquisition.protocols import PressureRecorder
 from analysis.frame_times import frame_times, gate_centres
 from analysis.modes import analyse_mode
 from ctc.cli.main import main
@@ -29,6 +29,7 @@ from foundation.runfile import RunWriter, open_run
 from instruments.camera import CameraSettings, open_camera
 from instruments.camera.sync import camera_run_attrs
 from instruments.daq import open_daq
+from instruments.forcing import ForcingOutput
 from instruments.kulite import KuliteChain
 from instruments.solenoid import FuelSolenoid
 from instruments.tga1244 import TGA1244

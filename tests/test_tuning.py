@@ -14,7 +14,7 @@ import pytest
 
 from acquisition.forcing_setting import ForcingSetting, apply_setting, load_setting, save_setting
 from acquisition.mode_response import ModeResponse, probe_design
-from acquisition.protocols import ForcingOutput, PressureRecorder
+from acquisition.protocols import PressureRecorder
 from acquisition.tuning import (
     DriveGroup,
     TuningError,
@@ -31,6 +31,7 @@ from foundation.config import default_sim_rig
 from foundation.errors import ConfigError
 from foundation.runfile import RunWriter, open_run
 from instruments.daq import DaqError
+from instruments.forcing import ForcingOutput
 from instruments.tga1244 import FgenError
 from sim.forcing_adapters import SimForcingRig
 
