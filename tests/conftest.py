@@ -16,3 +16,11 @@ settings.load_profile("ctc")
 def sim_rig():
     """A fresh copy of the embedded default simulated rig config."""
     return default_sim_rig()
+
+
+def pytest_collection_modifyitems(items):
+    """Every test gets its tier (``unit`` or ``integration``, see ``tests/tiers.py``)."""
+    from tiers import assign_tier
+
+    for item in items:
+        assign_tier(item)
