@@ -24,12 +24,17 @@ import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from foundation.clock import Clock, SystemClock
 from foundation.config import RigConfig
 from foundation.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
+
+if TYPE_CHECKING:
+    from sim.annulus import AnnulusAcoustics
+    from sim.flame_camera import CameraStand
 
 STANDARD_PRESSURE_PSIA = 14.696
 """Atmospheric pressure: what the burners exhaust into and what the MFCs' inlets roughly see."""
@@ -237,9 +242,9 @@ class SimRig:
     """The simulated rig's physical state; emulators read and drive it at the clock's time.
 
     Attributes: ``clock``; ``flows`` (a :class:`FlowChannel` per MFC name of the rig config);
-    ``relay`` (:class:`WatchdogRelay`); ``combustion`` (:class:`Combustion`). Later sub-models
-    (acoustics, flame emission) are added as attributes and advanced by :meth:`advance` when they
-    define ``advance(t_s)``; register them with :meth:`add_submodel`.
+    ``relay`` (:class:`WatchdogRelay`); ``combustion`` (:class:`Combustion`); ``acoustics`` and
+    ``camera_stand``, typed sub-models that ``sim.serve`` attaches (``None`` until then);
+    ``frame_source``.
     """
 
     def __init__(self, rig: RigConfig, clock: Clock | None = None, seed: int | None = None) -> None:
@@ -277,7 +282,12 @@ class SimRig:
             reference_temperature_c=rig.reference_conditions.temperature_c,
             reference_pressure_psia=rig.reference_conditions.pressure_psia,
         )
-        self._submodels: list[object] = []
+        self.acoustics: AnnulusAcoustics | None = None
+        """The annulus acoustics; :meth:`advance` makes them hot while the flame burns (or always when
+        ``chamber_always_hot``, the rig file's ``sim.chamber_hot``), so a DAQ read sees the present flame."""
+        self.chamber_always_hot = False
+        self.camera_stand: CameraStand | None = None
+        """Where the camera stands and whether the calibration plate is in (the camera's view)."""
         self.frame_source: Callable[[np.ndarray, tuple[int, int]], np.ndarray] | None = None
         """What the simulated camera sees: ``frame_source(times_s, (rows, cols)) -> uint16 (n, rows, cols)``
         at each exposure centre (``sim.serve`` installs :class:`sim.flame_frames.SyntheticFlameFrames`;
@@ -332,11 +342,6 @@ class SimRig:
             for name in self.config.mfc_units("fuel"):
                 self.flows[name].max_flow_fraction = 1.25
 
-    def add_submodel(self, name: str, model: object) -> None:
-        """Attach another physics object as ``self.<name>``; its ``advance(t_s)`` runs with the rig's."""
-        setattr(self, name, model)
-        self._submodels.append(model)
-
     def now(self) -> float:
         return self.clock.now()
 
@@ -350,10 +355,8 @@ class SimRig:
             self.combustion.update(self._role_flow("air"), self._role_flow("fuel"))
             if was_lit and not self.combustion.lit:
                 self.flame_events.append((t, False))
-            for model in self._submodels:
-                advance = getattr(model, "advance", None)
-                if advance is not None:
-                    advance(t)
+            if self.acoustics is not None:
+                self.acoustics.hot = self.chamber_always_hot or self.combustion.lit
             return t
 
     def _role_flow(self, role: str) -> float:

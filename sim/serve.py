@@ -177,36 +177,19 @@ def start_alicat_modbus(ctx: ServeContext) -> None:
                 ctx.set(f"mfc.{name}.tcp_port", server.address[1])
 
 
-class ChamberHeat:
-    """Sub-model coupling: the chamber's acoustics are hot while the flame burns (or ``sim.chamber_hot``).
-
-    Runs in :meth:`SimRig.advance` after the combustion update, so anything that advances the rig (a
-    DAQ read, an MFC poll) sees the acoustics in the flame's present state.
-    """
-
-    def __init__(self, model: SimRig, acoustics: AnnulusAcoustics, always_hot: bool = False) -> None:
-        self.model = model
-        self.acoustics = acoustics
-        self.always_hot = always_hot
-
-    def advance(self, t_s: float) -> None:
-        self.acoustics.hot = self.always_hot or self.model.combustion.lit
-
-
 def start_acoustics(ctx: ServeContext) -> None:
     """The annulus acoustics as ``model.acoustics``, hot while the flame burns, and the default frame
     source ``model.frame_source`` (a synthetic flame following the acoustic phase at the first burner)."""
     model, rig = ctx.model, ctx.rig
     acoustics = AnnulusAcoustics.from_rig(rig)
-    model.add_submodel("acoustics", acoustics)
-    model.add_submodel("chamber_heat", ChamberHeat(model, acoustics, rig.sim.chamber_hot))
+    model.acoustics, model.chamber_always_hot = acoustics, rig.sim.chamber_hot
     try:
         stand = CameraStand(rig, rig.sim.view_angle_deg)
     except ValueError as exc:
         from foundation.errors import ConfigError
 
         raise ConfigError(f"sim.view_angle_deg = {rig.sim.view_angle_deg}: {exc}") from exc
-    model.add_submodel("camera_stand", stand)
+    model.camera_stand = stand
     sensor = ctx.devices["sensor"] = SimSensor(rig.sim.camera_defects, rig.sim.seed)
     if rig.sim.frame_source == "flame":
         model.frame_source = FlameFrames(
