@@ -37,6 +37,13 @@ INTEGRATION_MODULES = frozenset(
         "test_sim_flame",
         "test_sim_views",
         "test_sim_wiring",
+        # arriving with the branches developed beside this one (end to end by their nature)
+        "test_flame_faults",
+        "test_flame_sigkill",
+        "test_readme_commands",
+        "test_reconstruction_accuracy",
+        "test_rig_live_check",
+        "test_run_integrity",
     }
 )
 TIERS = ("unit", "integration")
