@@ -15,9 +15,9 @@ import logging
 from collections.abc import Mapping
 from typing import Any
 
-import ctc
 from acquisition.devices import RigDevices
 from foundation.runfile import RunWriter, utc_now
+from foundation.version import __version__
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +52,7 @@ def take_snapshot(devices: RigDevices | Mapping[str, Any]) -> dict[str, Any]:
         found = _rig_devices(devices)
     else:
         found = {role: device_identity(device) for role, device in devices.items()}
-    return {"package_version": ctc.__version__, "taken_utc": utc_now(), "devices": found}
+    return {"package_version": __version__, "taken_utc": utc_now(), "devices": found}
 
 
 def _rig_devices(devices: RigDevices) -> dict[str, Any]:

@@ -17,10 +17,9 @@ import h5py
 import numpy as np
 
 from acquisition.validity import ValidityLimits, Verdict, judge_calibration_run, judge_hot_run
+from analysis.dots import detect_dots
 from foundation.errors import CtcError
-from foundation.runfile import RunWriter
-from reconstruction.calibration.detect import detect_dots
-from reconstruction.calibration.runs import mean_frame
+from foundation.runfile import RunWriter, mean_frame
 
 log = logging.getLogger(__name__)
 

@@ -426,3 +426,15 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+MEAN_CHUNK_FRAMES = 16
+"""Frames read at a time by :func:`mean_frame`."""
+
+
+def mean_frame(frames: h5py.Dataset) -> np.ndarray:
+    """Mean (rows, cols) float64 of a frames dataset (n, rows, cols), read in chunks."""
+    total = np.zeros(frames.shape[1:], dtype=np.float64)
+    for start in range(0, frames.shape[0], MEAN_CHUNK_FRAMES):
+        total += frames[start : start + MEAN_CHUNK_FRAMES].astype(np.float64).sum(axis=0)
+    return total / max(1, frames.shape[0])

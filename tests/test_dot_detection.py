@@ -7,7 +7,8 @@ import pytest
 from _calib_setup import phantom_camera
 from scipy.spatial import cKDTree
 
-from reconstruction.calibration import PLATES, CalibrationError, DualPlanePlate, detect_dots
+from analysis.dots import DotImageError, detect_dots
+from reconstruction.calibration import PLATES, DualPlanePlate
 from sim.plate import defocus_sigma, render_plate, uneven_illumination
 
 
@@ -61,9 +62,9 @@ def test_dark_dots_on_a_bright_plate_and_depth_dependent_blur() -> None:
 
 def test_unusable_images_are_refused() -> None:
     with pytest.raises(
-        CalibrationError, match="view 'theta=10': the calibration image contains NaN or infinite"
+        DotImageError, match="view 'theta=10': the calibration image contains NaN or infinite"
     ):
         detect_dots(np.full((50, 50), np.nan), view="theta=10")
-    with pytest.raises(CalibrationError, match="must be 2D"):
+    with pytest.raises(DotImageError, match="must be 2D"):
         detect_dots(np.zeros((3, 50, 50)))
     assert len(detect_dots(np.random.default_rng(0).normal(20, 2, (100, 100)))) == 0

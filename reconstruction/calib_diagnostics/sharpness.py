@@ -28,7 +28,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter, sobel
 from scipy.spatial import cKDTree
 
-from reconstruction.calibration.detect import DetectedDots, detect_dots
+from analysis.dots import DetectedDots, detect_dots
 from reconstruction.cameras.errors import CalibrationError
 
 SMOOTH_PX = 0.7

@@ -37,8 +37,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
+from analysis.dots import detect_dots
 from reconstruction.calib_diagnostics.framed import FramedCamera, PlatePose
-from reconstruction.calibration.detect import detect_dots
 from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
 from reconstruction.calibration.view import PlateObservation, ViewCalibration, fit_camera, observe_plate
 from reconstruction.cameras.errors import CalibrationError

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reconstruction.calibration.detect import DetectedDots
+from analysis.dots import DetectedDots
 from reconstruction.calibration.plate import BACK, FRONT, DualPlanePlate
 from reconstruction.cameras.errors import CalibrationError
 

@@ -11,16 +11,14 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
-from foundation.runfile import open_run
+from foundation.runfile import mean_frame, open_run
 from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
 from reconstruction.calibration.view import ViewCalibration, calibrate_view
 from reconstruction.cameras.errors import CalibrationError
 
 CALIBRATION_KINDS = ("calibration", "calibration_repeat")
-CHUNK_FRAMES = 16
 
 
 @dataclass(frozen=True)
@@ -37,14 +35,6 @@ class CalibrationImage:
         if self.view_angle_deg is None:
             return Path(self.source).stem
         return f"theta={self.view_angle_deg:+.0f}"
-
-
-def mean_frame(frames: h5py.Dataset) -> np.ndarray:
-    """Mean (rows, cols) float64 of a frames dataset (n, rows, cols), read in chunks."""
-    total = np.zeros(frames.shape[1:], dtype=np.float64)
-    for start in range(0, frames.shape[0], CHUNK_FRAMES):
-        total += frames[start : start + CHUNK_FRAMES].astype(np.float64).sum(axis=0)
-    return total / max(1, frames.shape[0])
 
 
 def mean_calibration_image(path: str | Path) -> CalibrationImage:

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from analysis.dots import DetectedDots, DetectorSettings, DotImageError, detect_dots
 from reconstruction.calibration.assign import assign_dots
-from reconstruction.calibration.detect import DetectedDots, DetectorSettings, detect_dots
 from reconstruction.calibration.pinhole_fit import fit_pinhole
 from reconstruction.calibration.plate import PLANE_NAMES, DualPlanePlate, PlateDots, PlatePlacement
 from reconstruction.cameras.errors import CalibrationError
@@ -83,7 +83,10 @@ def observe_plate(
     ``view_angle_deg`` is the rig's view angle of the camera (the plate's yaw is subtracted here).
     """
     placement = placement or PlatePlacement()
-    detected = detect_dots(image, dots_bright=plate.dots_bright, settings=settings, view=view)
+    try:
+        detected = detect_dots(image, dots_bright=plate.dots_bright, settings=settings, view=view)
+    except DotImageError as exc:  # an unusable image: the view cannot be calibrated
+        raise CalibrationError(str(exc)) from exc
     if len(detected) < MIN_DOTS_PER_PLANE * MIN_PLANES:
         raise CalibrationError(
             f"view {view!r}: found {len(detected)} dots in the calibration image, at least "

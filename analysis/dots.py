@@ -24,7 +24,11 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reconstruction.cameras.errors import CalibrationError
+from analysis.errors import SignalInputError
+
+
+class DotImageError(SignalInputError):
+    """A dot-plate image that cannot be searched for dots (not 2D, NaN or infinite pixels)."""
 
 BACKGROUND_PERCENTILE = 20  # of a dot's cell: its dark gaps to the neighbours
 WINDOW_GROUP_PX = 4  # dots whose window half-sizes round up to the same multiple of this share a pass
@@ -197,14 +201,14 @@ def detect_dots(
     """All dots in a (mean) calibration image (2D array, any numeric type).
 
     ``dots_bright``: white dots on a dark plate (else the image is inverted first). Raises
-    :class:`CalibrationError` naming ``view`` if the image is unusable.
+    :class:`DotImageError` naming ``view`` if the image is unusable.
     """
     settings = settings or DetectorSettings()
     img = np.asarray(image, dtype=np.float64)
     if img.ndim != 2 or min(img.shape) < 8:
-        raise CalibrationError(f"view {view!r}: a calibration image must be 2D (rows, cols), got {img.shape}")
+        raise DotImageError(f"view {view!r}: a calibration image must be 2D (rows, cols), got {img.shape}")
     if not np.all(np.isfinite(img)):
-        raise CalibrationError(f"view {view!r}: the calibration image contains NaN or infinite pixels")
+        raise DotImageError(f"view {view!r}: the calibration image contains NaN or infinite pixels")
     if not dots_bright:
         img = img.max() - img
     flat, _ = flatten_background(img, settings.max_diameter_px)
