@@ -17,7 +17,6 @@ import h5py
 import numpy as np
 
 from acquisition.validity import ValidityLimits, Verdict, judge_calibration_run, judge_hot_run
-from analysis.dots import detect_dots
 from foundation.errors import CtcError
 from foundation.runfile import RunWriter, mean_frame
 
@@ -44,6 +43,9 @@ def judge_file(
 ) -> Verdict:
     """The verdict on the run of ``kind`` in the open file ``f`` (kinds without a rule: valid)."""
     if kind in CALIBRATION_KINDS:
+        # OpenCV and SciPy load when a plate is judged, not for `ctc --help`
+        from analysis.dots import detect_dots
+
         try:
             dots = len(detect_dots(mean_frame(f["camera/frames"]), view=kind))
         except CtcError as exc:

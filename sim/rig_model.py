@@ -330,7 +330,7 @@ class SimRig:
                     channel.max_flow_fraction = wanted / channel.full_scale_slpm
             if kind != "lean_blowout":  # a lean mixture blows out by itself once phi passes the lean limit
                 self.combustion.lit = False
-                self.flame_events.append((now, False))
+                self._note_flame(now)
             self.flameouts.append((now, kind))
             return now
 
@@ -351,10 +351,8 @@ class SimRig:
             t = self.clock.now() if t_s is None else t_s
             for channel in self.flows.values():
                 channel.advance(t)
-            was_lit = self.combustion.lit
             self.combustion.update(self._role_flow("air"), self._role_flow("fuel"))
-            if was_lit and not self.combustion.lit:
-                self.flame_events.append((t, False))
+            self._note_flame(t)
             if self.acoustics is not None:
                 self.acoustics.hot = self.chamber_always_hot or self.combustion.lit
             return t
@@ -406,8 +404,15 @@ class SimRig:
             air, fuel = self._role_flow("air"), self._role_flow("fuel")
             if self.igniter_works and self.combustion.flammable(air, fuel) and not self.combustion.lit:
                 self.combustion.lit = True
-                self.flame_events.append((self.clock.now(), True))
+                self._note_flame(self.clock.now())
             return self.combustion.lit
+
+    def _note_flame(self, t_s: float) -> None:
+        """Record a change of the flame since the last record (however it changed: ignition, flame-out,
+        or a test setting ``combustion.lit``)."""
+        last = self.flame_events[-1][1] if self.flame_events else False
+        if self.combustion.lit != last:
+            self.flame_events.append((t_s, self.combustion.lit))
 
     def lit_at(self, times_s: np.ndarray) -> np.ndarray:
         """Whether the flame burned at each of ``times_s`` (clock s, at most now), as a bool array."""

@@ -112,8 +112,9 @@ def test_frames_downloaded_after_the_extinguish_keep_the_flame(bench, tmp_path):
     assert signal.shape == (6,) and np.all(signal > ValidityLimits().flame_margin_counts)
 
 
-def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp_path):
-    """The flame goes out while the unforced run records (no trip): the run is closed invalid with its
+def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp_path, monkeypatch):
+    """The flame goes out while the unforced run records, unseen by a flame monitor that cannot tell at
+    that moment (as the pressure detector while the DAQ does not record: no samples, no trip): the run is closed invalid with its
     reasons, the fuel is shut off, the operator is told and asked to record it again; the rig is started
     up again and the second recording is complete; the invalid file is kept aside."""
     save_setting(tmp_path / "cold.toml", ForcingSetting(
@@ -126,10 +127,18 @@ def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp
     model = bench.model
     records = []
 
+    blind: list[bool] = []
+    sensor = bench.devices.flame.target
+    seen = sensor.flame_lit
+    monkeypatch.setattr(sensor, "flame_lit", lambda: None if blind else seen())
+
     def hook(step):
+        if step == "extinguish":
+            blind.clear()  # the monitor sees again from the shut-down on
         if step == "unforced: record":
             records.append(step)
             if len(records) == 1:
+                blind.append(True)
                 with model.lock:
                     model.combustion.lit = False  # blown out, fuel still flowing
 
