@@ -33,7 +33,7 @@ COMMANDS = ("ctc ", ".venv/bin/ctc ", "python ", "python3 ", "kill ")
 NOT_RUN = {
     "python3 -m venv .venv && .venv/bin/pip install -q -e . && .venv/bin/ctc demo":
         "the full default demo (minutes of recording and processing); its parts run in tests/test_demo.py",
-    "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/ruff check . && .venv/bin/pytest":
+    "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/ruff check . && .venv/bin/lint-imports --no-cache && .venv/bin/pytest":
         "runs this test suite",
     "ctc fgen --rig rig.toml --resource ASRL/dev/ttyUSB1::INSTR":
         "needs the real function generator on a serial port",
