@@ -337,10 +337,10 @@ class InterlockMonitor:
             self.on_burning()
         if self.flame is None:
             return None
+        now = self.clock.now()  # stamped before the read: a flame seen lit was lit at this time at least
         seen = self.flame.flame_lit()
         if seen is None:
             return None
-        now = self.clock.now()
         with self._lock:
             self._flame_samples.append((now, bool(seen)))
             since = self._flame_since
