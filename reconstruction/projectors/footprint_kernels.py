@@ -30,7 +30,7 @@ NODE_VOXELS = 16  # exact Jacobian every this many voxels along a column
 N_POLYS = 9  # U, V, W, dU/dx, dV/dx, dW/dx, dU/dy, dV/dy, dW/dy
 
 
-@numba.njit(inline="always", **JIT)
+@numba.njit(**JIT)
 def column_polys(coeffs, x, y, out):
     """z-cubic coefficients ``out[view, q, c]`` of the nine parts (see :data:`N_POLYS`) at ``(x, y)``."""
     nv = coeffs.shape[0]
@@ -69,7 +69,7 @@ def _cubic_dz(p, v, q, z):
     return (3.0 * p[v, q, 3] * z + 2.0 * p[v, q, 2]) * z + p[v, q, 1]
 
 
-@numba.njit(inline="always", **JIT)
+@numba.njit(**JIT)
 def footprint_at(polys, v, z, h):
     """``(w, hu, hv, A, F)`` of a voxel at depth ``z`` of the column (exact Jacobian)."""
     uu = _cubic(polys, v, 0, z)
@@ -111,7 +111,7 @@ def _trapezoid(s0, s1, s2):
     return a, math.sqrt(rest) if rest > 0.0 else 0.0
 
 
-@numba.njit(inline="always", **JIT)
+@numba.njit(**JIT)
 def project_column(polys, v, z0, h, lo, hi, cols):
     """Centres, denominators and footprints of the voxels ``lo..hi-1`` of a column in view ``v``.
 
@@ -217,7 +217,7 @@ def fast_exp(x):
     return p
 
 
-@numba.njit(inline="always", **JIT)
+@numba.njit(**JIT)
 def column_buffers(nz):
     """Per-thread column arrays (9, ``nz``): u, v, w, au, bu, av, bv, A, F (see :func:`project_column`)."""
     return np.empty((9, nz))

@@ -41,7 +41,7 @@ __all__ = ["ADDITIVE", "BACK", "MART", "MAX_TAPS", "MFG", "SMART", "forward", "g
            "mart_step", "weights"]
 
 
-@numba.njit(inline="always", **JIT)
+@numba.njit(**JIT)
 def _nonzero_range(column):
     """``(lo, hi)``: the first non-zero voxel of a column and one past the last (``(0, 0)`` if none)."""
     n = column.shape[0]
