@@ -165,7 +165,10 @@ class CorrectionChain:
         if not self.frame_steps:
             return frames.astype(np.float32)
         out = np.empty(frames.shape, np.float32)
-        correct_chunk(np.ascontiguousarray(frames), self._dark, self._c2, self._c3, out)
+        # the kernel reads every pixel as float32: raw uint16 frames as they are, anything else as float32
+        # (the same values, and one compiled variant fewer)
+        raw = np.ascontiguousarray(frames, dtype=np.uint16 if frames.dtype == np.uint16 else np.float32)
+        correct_chunk(raw, self._dark, self._c2, self._c3, out)
         return out
 
     def image_stage(self, images: np.ndarray) -> CorrectedImages:
