@@ -17,8 +17,9 @@ import h5py
 import numpy as np
 
 from acquisition.validity import ValidityLimits, Verdict, judge_calibration_run, judge_hot_run
-from foundation.errors import CtcError
-from foundation.runfile import RunWriter, mean_frame
+from foundation.errors import CtcError, RunFileError
+from foundation.run_reader import RunReader, mean_frame
+from foundation.runfile import RunWriter
 
 log = logging.getLogger(__name__)
 
@@ -101,9 +102,9 @@ def background_signal(paths: Sequence) -> float:
     levels = [0.0]
     for path in paths:
         try:
-            with h5py.File(path, "r") as f:
-                if SIGNAL_DATASET in f and f[SIGNAL_DATASET].size:
-                    levels.append(float(np.mean(f[SIGNAL_DATASET][...])))
-        except OSError as exc:
-            log.warning("%s: no background level: %s", path, exc)
+            with RunReader(path) as run:
+                if run.has(SIGNAL_DATASET) and run.dataset(SIGNAL_DATASET).size:
+                    levels.append(float(np.mean(run.dataset(SIGNAL_DATASET)[...])))
+        except RunFileError as exc:
+            log.warning("no background level: %s", exc)
     return max(levels)

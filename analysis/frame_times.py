@@ -38,7 +38,8 @@ import h5py
 import numpy as np
 
 from foundation.errors import RunFileError
-from foundation.runfile import open_run, utc_now
+from foundation.run_reader import RunReader
+from foundation.runfile import utc_now
 
 log = logging.getLogger(__name__)
 
@@ -179,8 +180,8 @@ def _as_file(run: str | Path | h5py.File | h5py.Group) -> Iterator[h5py.File | h
     if isinstance(run, (h5py.File, h5py.Group)):
         yield run
     else:
-        with open_run(run, allow_partial=True) as f:
-            yield f
+        with RunReader(run, allow_partial=True) as reader:
+            yield reader.file
 
 
 def frame_times(run: str | Path | h5py.File | h5py.Group) -> tuple[np.ndarray, np.ndarray]:

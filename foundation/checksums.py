@@ -63,12 +63,25 @@ def verify_checksums(path: str | Path) -> list[str]:
     """Problems found in the run file at ``path`` (empty: every dataset is as written at close)."""
     try:
         with h5py.File(path, "r") as f:
-            stored = f.attrs.get(CHECKSUMS_ATTR, None)
-            if stored is None:
-                return ["no dataset checksums recorded at close"]
-            expected = json.loads(stored)
-            found = file_checksums(f)
-    except (OSError, RuntimeError, ValueError, KeyError) as exc:  # h5py raises these for damaged data
+            return checksum_problems(f)
+    except (OSError, RuntimeError) as exc:  # h5py raises these for a damaged file
+        return [f"cannot be read: {exc}"]
+
+
+def stored_checksums(f: h5py.File) -> dict[str, str] | None:
+    """The checksums stored at close in the open file (``None`` when none were)."""
+    stored = f.attrs.get(CHECKSUMS_ATTR, None)
+    return None if stored is None else dict(json.loads(stored))
+
+
+def checksum_problems(f: h5py.File) -> list[str]:
+    """Problems found in the open run file (empty: every dataset is as written at close)."""
+    try:
+        expected = stored_checksums(f)
+        if expected is None:
+            return ["no dataset checksums recorded at close"]
+        found = file_checksums(f)
+    except (OSError, RuntimeError, ValueError, KeyError, TypeError) as exc:  # h5py raises these for damaged data
         return [f"cannot be read: {exc}"]
     problems = [f"{name}: missing" for name in expected if name not in found]
     problems += [f"{name}: not in the file when it was closed" for name in found if name not in expected]

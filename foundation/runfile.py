@@ -380,7 +380,8 @@ class RunInfo:
         return self.status == "complete"
 
 
-def _open_tolerant(path: Path) -> h5py.File:
+def open_tolerant(path: Path) -> h5py.File:
+    """Open ``path`` read-only, retrying as an SWMR file when a normal open fails."""
     try:
         return h5py.File(path, "r")
     except (OSError, RuntimeError):
@@ -394,8 +395,8 @@ def inspect_run(path: str | Path) -> RunInfo:
         raise RunFileError(f"no run file at {path}")
     named_partial = path.name.endswith(PARTIAL_SUFFIX)
     try:
-        with _open_tolerant(path) as f:
-            attrs = {k: _plain(v) for k, v in f.attrs.items()}
+        with open_tolerant(path) as f:
+            attrs = {k: plain(v) for k, v in f.attrs.items()}
     except (OSError, RuntimeError) as exc:  # h5py raises either for a damaged file
         return RunInfo(path, "partial", readable=False, error=f"HDF5 cannot open it: {exc}")
     status = str(attrs.get("status", "partial"))
@@ -416,25 +417,14 @@ def open_run(path: str | Path, *, allow_partial: bool = False) -> Iterator[h5py.
         raise RunFileError(f"{info.path} is {info.status}" + (f" ({info.error})" if info.error else ""))
     if not info.readable:
         raise RunFileError(f"{info.path} cannot be read: {info.error}")
-    with _open_tolerant(Path(path)) as f:
+    with open_tolerant(Path(path)) as f:
         yield f
 
 
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
+    """An HDF5 attribute value as plain Python (bytes decoded, NumPy scalars unwrapped)."""
     if isinstance(value, bytes):
         return value.decode()
     if isinstance(value, np.generic):
         return value.item()
     return value
-
-
-MEAN_CHUNK_FRAMES = 16
-"""Frames read at a time by :func:`mean_frame`."""
-
-
-def mean_frame(frames: h5py.Dataset) -> np.ndarray:
-    """Mean (rows, cols) float64 of a frames dataset (n, rows, cols), read in chunks."""
-    total = np.zeros(frames.shape[1:], dtype=np.float64)
-    for start in range(0, frames.shape[0], MEAN_CHUNK_FRAMES):
-        total += frames[start : start + MEAN_CHUNK_FRAMES].astype(np.float64).sum(axis=0)
-    return total / max(1, frames.shape[0])

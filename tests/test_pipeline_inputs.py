@@ -7,7 +7,7 @@ import pytest
 from pipeline_setup import SIM, write_forced
 
 from foundation.errors import ConfigError
-from foundation.runfile import open_run
+from foundation.run_reader import RunReader
 from reconstruction.pipeline import PipelineError, ViewSkipped, config_from_toml, dask_client
 from reconstruction.pipeline.config import PhaseSection, ProcessConfig
 from reconstruction.pipeline.scheduler import is_loopback
@@ -22,7 +22,7 @@ def _circular_error_deg(a, b):
 @pytest.mark.parametrize("reference", ["pressure", "drive_fit"])
 def test_frame_phase_follows_the_true_flame_phase_with_filter_delay_and_drift(tmp_path, reference):
     path = write_forced(tmp_path / "forced.h5")
-    with open_run(path) as f:
+    with RunReader(path) as f:
         vp = run_phases(f, PhaseSection(reference=reference, freq_hz=SIM.freq_hz), str(path))
     truth = SIM.true_flame_phase_deg(SIM.true_frame_times_s(0))
     ok = vp.bin_index >= 0
@@ -38,7 +38,7 @@ def test_frame_phase_follows_the_true_flame_phase_with_filter_delay_and_drift(tm
 
 def test_ignoring_the_filter_delay_would_be_caught(tmp_path):
     path = write_forced(tmp_path / "forced.h5")
-    with open_run(path) as f:
+    with RunReader(path) as f:
         vp = run_phases(f, PhaseSection(), str(path))
     truth = SIM.true_flame_phase_deg(SIM.true_frame_times_s(0))
     ok = vp.bin_index >= 0
@@ -50,7 +50,7 @@ def test_ignoring_the_filter_delay_would_be_caught(tmp_path):
 def test_nodal_bins_follow_the_turning_nodal_line(tmp_path):
     sim = SyntheticCampaign(n_frames=1500, nodal_drift_rad_s=100.0)
     path = write_forced(tmp_path / "forced.h5", sim)
-    with open_run(path) as f:
+    with RunReader(path) as f:
         vp = run_phases(f, PhaseSection(bins=4, nodal_bins=3, freq_hz=sim.freq_hz), str(path))
     assert vp.n_bins == 12
     nodal = vp.bin_index[vp.bin_index >= 0] % 3
@@ -64,22 +64,22 @@ def test_nodal_bins_follow_the_turning_nodal_line(tmp_path):
 
 def test_pressure_shorter_than_the_frames_is_refused(tmp_path):
     path = write_forced(tmp_path / "forced.h5", pressure_s=0.02)
-    with open_run(path) as f, pytest.raises(ViewSkipped, match="pressure record .* is shorter than the frames"):
+    with RunReader(path) as f, pytest.raises(ViewSkipped, match="pressure record .* is shorter than the frames"):
         run_phases(f, PhaseSection(), str(path))
 
 
 def test_wrong_units_are_refused(tmp_path):
     path = write_forced(tmp_path / "forced.h5", pressure_units="kPa")
-    with open_run(path) as f, pytest.raises(ViewSkipped, match=r"/daq/pressure_pa has units = 'kPa', expected 'Pa'"):
+    with RunReader(path) as f, pytest.raises(ViewSkipped, match=r"/daq/pressure_pa has units = 'kPa', expected 'Pa'"):
         run_phases(f, PhaseSection(), str(path))
 
 
 def test_missing_pulses_and_unknown_reference_are_refused(tmp_path):
     path = write_forced(tmp_path / "a.h5", pulses=False)
-    with open_run(path) as f, pytest.raises(ViewSkipped, match="no exposure pulses"):
+    with RunReader(path) as f, pytest.raises(ViewSkipped, match="no exposure pulses"):
         run_phases(f, PhaseSection(), str(path))
     path = write_forced(tmp_path / "b.h5", names=("A", "B", "C"))
-    with open_run(path) as f, pytest.raises(ViewSkipped, match="reference_sensor = 'P1' is not among"):
+    with RunReader(path) as f, pytest.raises(ViewSkipped, match="reference_sensor = 'P1' is not among"):
         run_phases(f, PhaseSection(), str(path))
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from acquisition.tuning_plot import plot_tuning
 from ctc.demo.run import DemoOutcome
 from foundation.layout import view_dir_name
+from foundation.run_reader import RunReader
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -24,8 +25,8 @@ def _rel(path: Path, base: Path) -> str:
 def _hot_tunings(campaign_dir: Path) -> list[tuple[str, dict]]:
     rows = []
     for path in sorted((campaign_dir / "tuning").glob("hot_*.h5")):
-        with h5py.File(path, "r") as f:
-            result = f["forcing"].attrs.get("result_json")
+        with RunReader(path) as run:
+            result = run.group_attrs("forcing").get("result_json")
         if result is not None:
             rows.append((path.stem.removeprefix("hot_"), json.loads(result)))
     return sorted(rows, key=lambda row: _angle_of(row[0]))  # by view angle: -60 before +0 before +60

@@ -7,13 +7,13 @@ attributes.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from foundation.runfile import mean_frame, open_run
+from foundation.errors import RunFileError
+from foundation.run_reader import RunReader
 from reconstruction.calibration.plate import DualPlanePlate, PlatePlacement
 from reconstruction.calibration.view import ViewCalibration, calibrate_view
 from reconstruction.cameras.errors import CalibrationError
@@ -39,20 +39,19 @@ class CalibrationImage:
 
 def mean_calibration_image(path: str | Path) -> CalibrationImage:
     """Average the frames of a complete calibration run file (read in chunks, float64)."""
-    with open_run(path) as f:
-        kind = str(f.attrs.get("kind", ""))
-        if kind not in CALIBRATION_KINDS:
+    with RunReader(path) as run:
+        if run.kind not in CALIBRATION_KINDS:
             raise CalibrationError(
-                f"{path}: run kind = {kind!r} is not a calibration run {CALIBRATION_KINDS}"
+                f"{path}: run kind = {run.kind!r} is not a calibration run {CALIBRATION_KINDS}"
             )
-        if "camera/frames" not in f or f["camera/frames"].shape[0] == 0:
-            raise CalibrationError(f"{path}: the calibration run holds no camera frames")
-        frames = f["camera/frames"]
-        angle = float(f.attrs.get("view_angle_deg", math.nan))
+        try:
+            frames = run.frames()
+        except RunFileError as exc:
+            raise CalibrationError(f"{exc} (the calibration run holds no camera frames)") from None
         return CalibrationImage(
-            image=mean_frame(frames),
-            view_angle_deg=None if math.isnan(angle) else angle,
-            n_frames=int(frames.shape[0]),
+            image=frames.mean_counts(),
+            view_angle_deg=run.metadata().view_angle_deg,
+            n_frames=frames.count,
             source=str(path),
         )
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import h5py
 import numpy as np
 
+from foundation.run_reader import RunReader
 from reconstruction.pipeline.config import ProcessConfig
 from reconstruction.pipeline.volumes import grid_of
 
@@ -21,7 +21,8 @@ def needed_bytes(forced_paths: Sequence[Path], config: ProcessConfig) -> int:
     volumes = (n_bins + 1) * int(np.prod(grid_of(config).shape)) * 4 * 2
     views = 0
     for path in forced_paths:
-        with h5py.File(path, "r") as f:
-            n, rows, cols = f["camera/frames"].shape
+        with RunReader(path) as run:
+            frames = run.frames(required=False)
+            n, (rows, cols) = frames.count, frames.image_shape
         views += 2 * (n_bins + 2) * rows * cols * 8 + n * 16
     return volumes + views

@@ -10,30 +10,21 @@ span less than ``views.min_arc_deg``, is an error.
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
-
 from foundation.checksums import verify_checksums
 from foundation.layout import CampaignLayout, view_dir_name
-from foundation.runfile import inspect_run, partial_path
+from foundation.run_reader import RunReader
+from foundation.runfile import partial_path
 from reconstruction.pipeline.config import ViewsSection
-from reconstruction.pipeline.errors import PipelineError, ViewSkipped
+from reconstruction.pipeline.errors import PipelineError
 
 log = logging.getLogger(__name__)
 
 CALIBRATION_KINDS = ("calibration", "calibration_repeat")
-EXPECTED_UNITS = {
-    "camera/frames": "counts",
-    "camera/frame_time_s": "s",
-    "daq/pressure_pa": "Pa",
-    "daq/exposure_v": "V",
-}
-"""Datasets the pipeline reads and the ``units`` attribute each must carry."""
 
 
 @dataclass(frozen=True)
@@ -96,7 +87,8 @@ def run_problem(layout: CampaignLayout, angle_deg: float, kind: str) -> str:
     state = layout.run_state(angle_deg, kind)
     path = layout.run_path(angle_deg, kind)
     if state == "invalid":
-        reasons = json.loads(str(inspect_run(partial_path(path)).attrs.get("invalid_reasons", "[]")))
+        with RunReader(partial_path(path), allow_partial=True) as run:
+            reasons = run.metadata().invalid_reasons
         return f"{kind} run is invalid: {'; '.join(reasons)}"
     if state != "complete":
         return f"{kind} run is {state}"
@@ -108,23 +100,7 @@ def run_problem(layout: CampaignLayout, angle_deg: float, kind: str) -> str:
 
 def flameless(path: Path) -> str:
     """"" unless the run's validity record counts flameless frames (then: how many)."""
-    with h5py.File(path, "r") as f:
-        if "validity" not in f:
-            return ""
-        count = int(f["validity"].attrs.get("flameless_frames", -1))
-        frames = int(f["camera/frames"].shape[0]) if "camera/frames" in f else 0
+    with RunReader(path) as run:
+        count = int(run.group_attrs("validity").get("flameless_frames", -1))
+        frames = run.frames(required=False).count if count > 0 else 0
     return f"forced run is flameless: {count} of {frames} frames carry no flame signal" if count > 0 else ""
-
-
-def check_units(f: h5py.File, names: tuple[str, ...], source: str) -> None:
-    """Refuse a run whose datasets are missing or carry other units than :data:`EXPECTED_UNITS`."""
-    for name in names:
-        if name not in f:
-            raise ViewSkipped(f"{source}: no /{name} dataset")
-        units = f[name].attrs.get("units", None)
-        if isinstance(units, bytes):
-            units = units.decode()
-        if units != EXPECTED_UNITS[name]:
-            raise ViewSkipped(
-                f"{source}: /{name} has units = {units!r}, expected {EXPECTED_UNITS[name]!r}"
-            )

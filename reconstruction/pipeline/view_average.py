@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from foundation.runfile import open_run
+from foundation.run_reader import RunReader
 from reconstruction.pipeline import cache
 from reconstruction.pipeline.config import ProcessConfig, config_from_toml
 from reconstruction.pipeline.view_phase import run_phases
@@ -117,14 +117,13 @@ def average_view(angle_deg: float, forced_path: str, config_toml: str, cache_dir
             log.info("view %+.1f deg: averages reused from %s", angle_deg, target)
             return _load(hit)
     source = str(path)
-    with open_run(path) as f:
-        vp = run_phases(f, config.phase, source)
-        frames = f["camera/frames"]
-        raw_shape = np.asarray(frames.shape[1:], dtype=np.int64)
-        bins, means = corrected_bin_images(frames, chain, vp.bin_index, vp.n_bins, config.averaging.chunk_frames)
-        snippet = f["daq/pressure_pa"][: int(SNIPPET_CYCLES * f["daq"].attrs["sample_rate_hz"] / vp.freq_hz)]
-        names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["daq"].attrs["sensor_names"]]
-        rate = float(f["daq"].attrs["sample_rate_hz"])
+    with RunReader(path) as run:
+        vp = run_phases(run, config.phase, source)
+        frames = run.frames()
+        raw_shape = np.asarray(frames.image_shape, dtype=np.int64)
+        bins, means = corrected_bin_images(frames.data, chain, vp.bin_index, vp.n_bins, config.averaging.chunk_frames)
+    names, rate = list(vp.pressure.sensor_names), vp.pressure.sample_rate_hz
+    snippet = vp.pressure.pressure_pa[: int(SNIPPET_CYCLES * rate / vp.freq_hz)]
     result = ViewAverage(
         angle_deg=float(angle_deg),
         mean=chain.image_stage(means.mean).images,

@@ -21,15 +21,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import h5py
 import numpy as np
 
 from analysis.frame_times import frame_timing
 from analysis.modes import ModeAnalysis, analyse_mode
 from analysis.phase import FramePhases, acoustic_delay_deg, frame_phases
+from foundation.errors import RunFileError
+from foundation.run_reader import EXPOSURE, RunPressure, RunReader
 from reconstruction.pipeline.config import PhaseSection
 from reconstruction.pipeline.errors import ViewSkipped
-from reconstruction.pipeline.inputs import check_units
 
 
 @dataclass(frozen=True)
@@ -47,53 +47,49 @@ class ViewPhases:
     timing: str
     mode: ModeAnalysis
     pressure_t0_s: float
+    pressure: RunPressure
+    """The run's pressures the phases come from."""
 
 
-def _attr(group: h5py.Group, name: str, source: str):
-    if name not in group.attrs:
-        raise ViewSkipped(f"{source}: /{group.name.strip('/')} has no {name} attribute")
-    return group.attrs[name]
+def run_pressure(run: RunReader) -> RunPressure:
+    """The forced run's pressures, its frames and pulses checked; a missing or mis-stated one skips the view."""
+    try:
+        run.frames()
+        run.dataset(EXPOSURE, units="V", ndim=1)
+        return run.pressure()
+    except RunFileError as exc:
+        raise ViewSkipped(str(exc)) from None
 
 
-def _names(value) -> list[str]:
-    return [v.decode() if isinstance(v, bytes) else str(v) for v in np.atleast_1d(value)]
-
-
-def run_phases(f: h5py.File, cfg: PhaseSection, source: str) -> ViewPhases:
-    """Phase and bin of every frame of the open forced run ``f``."""
-    check_units(f, ("camera/frames", "daq/pressure_pa", "daq/exposure_v"), source)
-    daq = f["daq"]
-    rate = float(_attr(daq, "sample_rate_hz", source))
-    delay_samples = float(_attr(daq, "filter_delay_samples", source))
-    names = _names(_attr(daq, "sensor_names", source))
-    angles = np.asarray(_attr(daq, "sensor_angles_deg", source), dtype=float)
-    pressure = np.asarray(f["daq/pressure_pa"][...], dtype=np.float64)
-    if pressure.ndim != 2 or pressure.shape[1] != len(names):
-        raise ViewSkipped(f"{source}: /daq/pressure_pa shaped {pressure.shape} for sensors {names}")
+def run_phases(run: RunReader, cfg: PhaseSection, source: str) -> ViewPhases:
+    """Phase and bin of every frame of the open forced run."""
+    recorded = run_pressure(run)
+    rate, names, angles = recorded.sample_rate_hz, list(recorded.sensor_names), recorded.sensor_angles_deg
+    pressure = recorded.pressure_pa
     if cfg.reference_sensor not in names:
         raise ViewSkipped(
             f"{source}: phase.reference_sensor = {cfg.reference_sensor!r} is not among the sensors {names}"
         )
-    times, _, report = frame_timing(f)
+    times, _, report = frame_timing(run.file)
     if report.source != "exposure_pulses":
         raise ViewSkipped(
             f"{source}: no exposure pulses on /daq/exposure_v: frame times would come from the camera clock, "
             "which drifts against the pressure's (see docs/camera.md); refusing to phase-average"
         )
-    t0 = -delay_samples / rate
-    t_end = t0 + (pressure.shape[0] - 1) / rate
+    t0 = recorded.t0_s
+    t_end = t0 + recorded.duration_s
     if times[-1] > t_end or times[0] < t0:
         raise ViewSkipped(
             f"{source}: the pressure record ({t0:.4f}..{t_end:.4f} s) is shorter than the frames "
             f"({times[0]:.4f}..{times[-1]:.4f} s)"
         )
     freq = cfg.freq_hz
-    if freq is None and "forcing" in f and "freq_hz" in f["forcing"].attrs:
-        freq = float(f["forcing"].attrs["freq_hz"])  # the generator's setting
+    if freq is None and "freq_hz" in run.group_attrs("forcing"):
+        freq = float(run.group_attrs("forcing")["freq_hz"])  # the generator's setting
     mode = analyse_mode(pressure, angles, rate, freq_hz=freq or None)
     freq = freq or mode.freq_hz
     delay = acoustic_delay_deg(freq, cfg.sensor_to_flame_mm, cfg.speed_of_sound_m_s) + cfg.extra_offset_deg
-    reference = pressure[:, names.index(cfg.reference_sensor)]
+    reference = recorded.sensor(cfg.reference_sensor)
     phases = frame_phases(times, reference, rate, freq, n_bins=cfg.bins, pressure_t0_s=t0,
                           phase_offset_deg=delay, envelope_threshold=cfg.envelope_threshold,
                           edge_cycles=cfg.edge_cycles)  # fmt: skip
@@ -103,7 +99,7 @@ def run_phases(f: h5py.File, cfg: PhaseSection, source: str) -> ViewPhases:
     if cfg.nodal_bins > 1:
         bins = _with_nodal_bins(bins, times, mode, t0, cfg.nodal_bins)
     return ViewPhases(phases, bins, cfg.bins * cfg.nodal_bins, freq, delay, times,
-                      report.source, mode, t0)  # fmt: skip
+                      report.source, mode, t0, recorded)  # fmt: skip
 
 
 def _drive_fit_phases(

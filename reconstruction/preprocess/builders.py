@@ -18,11 +18,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import h5py
 import numpy as np
 
+from foundation.errors import RunFileError
 from foundation.layout import CampaignLayout
-from foundation.runfile import open_run
+from foundation.run_reader import RunFrames, RunReader
 from reconstruction.averaging import BinMeans, stream_bin_means
 from reconstruction.errors import ReconstructionInputError
 from reconstruction.preprocess.chain import CorrectionInputs
@@ -34,27 +34,27 @@ FULL_SCALE_FRACTION = 0.97
 """A flat pixel whose mean reaches this fraction of the camera's full scale is left out of its fit."""
 
 
-def _open_frames(f: h5py.File, path: str | Path, kind: str) -> h5py.Dataset:
-    actual = str(f.attrs.get("kind", ""))
-    if actual != kind:
-        raise ReconstructionInputError(f"{path} is a {actual!r} run; a {kind!r} run is needed here")
-    if "frames" not in f["camera"] or f["camera/frames"].shape[0] == 0:
-        raise ReconstructionInputError(f"{path} holds no /camera/frames")
-    return f["camera/frames"]
+def _frames(run: RunReader, kind: str) -> RunFrames:
+    if run.kind != kind:
+        raise ReconstructionInputError(f"{run.path} is a {run.kind!r} run; a {kind!r} run is needed here")
+    try:
+        return run.frames()
+    except RunFileError as exc:
+        raise ReconstructionInputError(str(exc)) from None
 
 
-def _source(path: str | Path, kind: str, means: BinMeans, frames: h5py.Dataset) -> dict:
+def _source(path: str | Path, kind: str, means: BinMeans, frames: RunFrames) -> dict:
     return {
         "path": str(path), "kind": kind, "frames": means.frames_read, "checksum": means.checksum,
-        "bit_depth": int(frames.attrs.get("bit_depth", 16)),
+        "bit_depth": frames.bit_depth,
     }
 
 
 def run_mean(path: str | Path, kind: str, chunk_frames: int = 256) -> tuple[np.ndarray, dict]:
     """Mean frame of the run at ``path`` (refused unless complete and of ``kind``) and its provenance."""
-    with open_run(path) as f:
-        frames = _open_frames(f, path, kind)
-        means = stream_bin_means(frames, chunk_frames=chunk_frames)
+    with RunReader(path) as run:
+        frames = _frames(run, kind)
+        means = stream_bin_means(frames.data, chunk_frames=chunk_frames)
         return means.mean, _source(path, kind, means, frames)
 
 
@@ -65,24 +65,24 @@ def flat_level_means(path: str | Path, chunk_frames: int = 256) -> tuple[np.ndar
     ``units``); its frames are averaged per level in one streamed pass. A single-level run carries its
     level as a ``/camera`` attribute (:data:`LEVEL_ATTRS`); without one its level is ``None``.
     """
-    with open_run(path) as f:
-        frames = _open_frames(f, path, "flat")
-        camera = f["camera"]
-        if isinstance(camera.get("flat_level"), h5py.Dataset):
-            per_frame = camera["flat_level"][()]
-            if per_frame.shape != (frames.shape[0],):
+    with RunReader(path) as run:
+        frames = _frames(run, "flat")
+        if run.has("camera/flat_level"):
+            level = run.dataset("camera/flat_level")
+            per_frame = level[()]
+            if per_frame.shape != (frames.count,):
                 raise ReconstructionInputError(
-                    f"{path}: /camera/flat_level has {per_frame.shape[0]} entries for {frames.shape[0]} frames"
+                    f"{path}: /camera/flat_level has {per_frame.shape[0]} entries for {frames.count} frames"
                 )
             levels, index = np.unique(per_frame, return_inverse=True)
-            means = stream_bin_means(frames, index, len(levels), chunk_frames)
-            units = str(camera["flat_level"].attrs.get("units", "relative"))
+            means = stream_bin_means(frames.data, index, len(levels), chunk_frames)
+            units = str(level.attrs.get("units", "relative"))
             return means.bin_means, [float(v) for v in levels], units, _source(path, "flat", means, frames)
-        means = stream_bin_means(frames, chunk_frames=chunk_frames)
+        means = stream_bin_means(frames.data, chunk_frames=chunk_frames)
         source = _source(path, "flat", means, frames)
         for attr, units in LEVEL_ATTRS:
-            if attr in camera.attrs:
-                return means.mean[None], [float(camera.attrs[attr])], units, source
+            if attr in frames.settings:
+                return means.mean[None], [float(frames.settings[attr])], units, source
         return means.mean[None], [None], "relative", source
 
 
