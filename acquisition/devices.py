@@ -14,28 +14,11 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
-from instruments.camera.interface import Camera
-from instruments.daq.base import PressureDaq
-from instruments.forcing import Forcing
-from instruments.mfc import MFC
-from instruments.solenoid import FuelSolenoid
+from instruments.protocols import MFC, Camera, FlameSensor, Forcing, PressureDaq, Solenoid
 
 device_log = logging.getLogger("ctc.devices")
-
-
-@runtime_checkable
-class FlameSensor(Protocol):
-    """What tells the sequencer whether the flame burns (a UV flame detector; the simulator's state).
-
-    ``ignite()`` sparks the igniter where the rig has one; both return ``None`` when the rig cannot say,
-    and then the operator's confirmation is the only evidence.
-    """
-
-    def ignite(self) -> bool | None: ...
-
-    def flame_lit(self) -> bool | None: ...
 
 
 def _short(value: Any, limit: int = 200) -> str:
@@ -83,7 +66,7 @@ class RigDevices:
     """Everything one acquisition drives; absent devices are ``None``. Whoever opened them closes them."""
 
     mfcs: Mapping[str, MFC]
-    solenoid: FuelSolenoid
+    solenoid: Solenoid
     camera: Camera | None = None
     daq: PressureDaq | None = None
     forcing: Forcing | None = None

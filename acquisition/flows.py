@@ -26,7 +26,7 @@ from foundation.clock import Clock
 from foundation.config import RigConfig
 from foundation.errors import SafetyError
 from foundation.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
-from instruments.mfc import MFC
+from instruments.protocols import MFC
 
 log = logging.getLogger(__name__)
 

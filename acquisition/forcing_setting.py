@@ -29,7 +29,7 @@ from foundation.config.base import Section
 from foundation.config.loader import parse_toml, read_text, validate
 from foundation.errors import ConfigError
 from foundation.runfile import utc_now
-from instruments.forcing import ForcingOutput
+from instruments.protocols import ForcingOutput
 
 
 class ChannelSetting(Section):

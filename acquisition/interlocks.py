@@ -44,7 +44,6 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -52,7 +51,8 @@ from acquisition.flows import minimum_air_slpm, stoich_fuel_air
 from acquisition.pressure_recorder import peak_amplitude_pa
 from foundation.clock import Clock
 from foundation.config import RigConfig
-from instruments.mfc import MFC, MFCReading
+from instruments.mfc import MFCReading
+from instruments.protocols import MFC, FlameSensor
 
 log = logging.getLogger(__name__)
 
@@ -114,12 +114,6 @@ FLAME_LOG_SAMPLES = 200_000
 """Flame samples kept (over five hours at the default 0.1 s period)."""
 
 
-class FlameReader(Protocol):
-    """What the monitor reads of a flame monitor: ``None`` when it cannot say now."""
-
-    def flame_lit(self) -> bool | None: ...
-
-
 @dataclass(frozen=True)
 class Trip:
     """Why the interlocks tripped."""
@@ -141,7 +135,7 @@ class InterlockMonitor:
         *,
         period_s: float = 0.1,
         on_readings: Callable[[float, dict[str, MFCReading | None]], None] | None = None,
-        flame: FlameReader | None = None,
+        flame: FlameSensor | None = None,
     ) -> None:
         self.rig = rig
         self.mfcs = mfcs

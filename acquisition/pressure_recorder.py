@@ -16,8 +16,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from instruments.daq import PressureDaq
 from instruments.kulite import KuliteChain
+from instruments.protocols import PressureDaq
 
 log = logging.getLogger(__name__)
 

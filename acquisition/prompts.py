@@ -2,7 +2,7 @@
 
 Every prompt has a default (Enter accepts it) and a way to abort (``a``/``abort``, or end of input).
 :class:`ConsolePrompter` asks on the terminal; :class:`AutoPrompter` answers every prompt with its
-default, for unattended runs; the command line allows it only on a fully simulated rig (a hot rig is
+default, for unattended runs (both are :class:`acquisition.protocols.Prompter`); the command line allows it only on a fully simulated rig (a hot rig is
 watched at all times).
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import sys
-from typing import Protocol, TextIO
+from typing import TextIO
 
 from foundation.errors import CtcError
 
@@ -19,12 +19,6 @@ log = logging.getLogger(__name__)
 
 class PromptAborted(CtcError):
     """The operator chose to abort at a prompt."""
-
-
-class Prompter(Protocol):
-    """Ask the operator; returns True for yes/done, False for no."""
-
-    def ask(self, message: str, *, default: bool = True) -> bool: ...
 
 
 class ConsolePrompter:

@@ -1,8 +1,12 @@
-"""The acquisition layer's own capability: a pressure recorder (any object with the methods fits).
+"""The acquisition layer's own Protocols (the devices' are in :mod:`instruments.protocols`).
 
-The pressure DAQ through the Kulite chain (:class:`acquisition.pressure_recorder.DaqPressureRecorder`)
-implements :class:`PressureRecorder`; the forcing it tunes is :class:`instruments.forcing.ForcingOutput`.
-The tuning never knows whether they are real or simulated.
+- :class:`PressureRecorder`: the pressure DAQ through the Kulite chain
+  (:class:`acquisition.pressure_recorder.DaqPressureRecorder`, or the simulator's
+  :class:`sim.forcing_adapters.SimPressureRecorder`); the forcing it tunes is
+  :class:`instruments.protocols.ForcingOutput`. The tuning never knows whether they are real or simulated.
+- :class:`Prompter`: the operator's answers (:mod:`acquisition.prompts`, or the simulated operator).
+
+The hot tuning's callable type, ``acquisition.hot_tuning.Tuner``, stays beside its implementation.
 """
 
 from __future__ import annotations
@@ -26,3 +30,9 @@ class PressureRecorder(Protocol):
         """Record ``duration_s`` seconds now: ``(pressure_pa (samples, sensors), sample_rate_hz)``,
         with the actual (coerced) sample rate."""
         ...
+
+
+class Prompter(Protocol):
+    """Ask the operator; returns True for yes/done, False for no."""
+
+    def ask(self, message: str, *, default: bool = True) -> bool: ...

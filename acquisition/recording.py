@@ -35,11 +35,11 @@ from analysis.frame_times import describe, frame_timing, write_frame_timing
 from foundation.config import RigConfig
 from foundation.errors import CtcError
 from foundation.runfile import RunWriter
-from instruments.camera.interface import Camera
 from instruments.camera.settings import CameraSettings, DeviceLists, check_device_lists
 from instruments.camera.sync import camera_run_attrs, sync_plan
 from instruments.kulite import KuliteChain
 from instruments.mfc import MFCReading
+from instruments.protocols import Camera
 
 log = logging.getLogger(__name__)
 

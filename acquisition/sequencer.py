@@ -45,7 +45,8 @@ from acquisition.interrupts import OperatorInterrupt, OperatorStop
 from acquisition.mfc_log import MfcLog
 from acquisition.plan import CampaignPlan, View
 from acquisition.procedures import IgnitionError, ensure_hot_time, extinguish, safe_start, safe_stop, shutdown
-from acquisition.prompts import PromptAborted, Prompter
+from acquisition.prompts import PromptAborted
+from acquisition.protocols import Prompter
 from acquisition.recording import (
     DAQ_MARGIN_S,
     RunRequest,

@@ -20,7 +20,7 @@ from acquisition.hot_ledger import HotTimeLedger
 from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt
 from acquisition.mfc_log import MfcLog
-from acquisition.prompts import Prompter
+from acquisition.protocols import Prompter
 from foundation.clock import Clock
 from foundation.config import RigConfig
 from foundation.errors import SafetyError

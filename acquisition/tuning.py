@@ -35,7 +35,7 @@ from analysis.modes import analyse_mode
 from foundation.clock import Clock
 from foundation.config.forcing import Speakers
 from foundation.errors import CtcError
-from instruments.forcing import ForcingOutput
+from instruments.protocols import ForcingOutput
 
 log = logging.getLogger(__name__)
 

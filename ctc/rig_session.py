@@ -12,7 +12,7 @@ import logging
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 
-from acquisition.devices import FlameSensor, RigDevices, logged_devices
+from acquisition.devices import RigDevices, logged_devices
 from acquisition.pressure_recorder import DaqPressureRecorder
 from ctc.live_endpoints import live_rig
 from foundation.clock import Clock
@@ -20,9 +20,10 @@ from foundation.config import RigConfig
 from foundation.errors import ConfigError
 from instruments.alicat.factory import open_mfc
 from instruments.camera import open_camera
-from instruments.daq import PressureDaq, open_daq
+from instruments.daq import open_daq
 from instruments.digital import open_solenoid_line
 from instruments.kulite import KuliteChain
+from instruments.protocols import FlameSensor, PressureDaq
 from instruments.solenoid import FuelSolenoid
 from instruments.tga1244 import TGA1244
 

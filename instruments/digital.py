@@ -1,4 +1,4 @@
-"""Digital output lines: the small interface the fuel solenoid's heartbeat is built on.
+"""Digital output lines (:class:`instruments.protocols.DigitalLine`): what the fuel solenoid's heartbeat writes.
 
 Backends (``solenoid.backend``): ``sim``, :class:`SimLinkDigitalLine`, drives the simulated relay of
 ``ctc sim serve`` through the simulator link (method ``digital.write``); ``nidaqmx`` opens the line in
@@ -8,30 +8,15 @@ its own DAQmx task (:class:`instruments.daq.nidaqmx_backend.NidaqmxDigitalLine`,
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
 
 from foundation.config import RigConfig
 from foundation.errors import ConfigError, CtcError
 from foundation.simlink import SimLinkClient, SimLinkError
+from instruments.protocols import DigitalLine
 
 
 class DigitalLineError(CtcError):
     """A digital output could not be written."""
-
-
-@runtime_checkable
-class DigitalLine(Protocol):
-    """One digital output line."""
-
-    name: str
-
-    def write(self, level: bool) -> None:
-        """Drive the line high (True) or low (False)."""
-        ...
-
-    def close(self) -> None:
-        """Release the line (it is left as last written)."""
-        ...
 
 
 class SimLinkDigitalLine:

@@ -14,8 +14,8 @@ import threading
 from collections.abc import Callable
 
 from foundation.config.pressure import BASE_RATE_HZ
-from instruments.daq import PressureDaq
 from instruments.flame import FlameSensorError
+from instruments.protocols import PressureDaq
 
 READ_RATE_HZ = BASE_RATE_HZ / 31
 """The slowest rate of an NI 9234-class module: a poll of 16 samples lasts about 10 ms."""

@@ -1,14 +1,13 @@
-"""The mass flow controller interface every MFC driver offers, and its reading.
+"""The reading every mass flow controller driver returns, and flow-unit conversions.
 
-Procedures and interlocks use only this interface, so a serial Alicat, a Modbus Alicat (or any other
-controller with these methods) fit the same code (a structural Protocol, as in Bluesky's protocols).
+The interface the drivers offer is :class:`instruments.protocols.MFC`: procedures and interlocks use
+only it, so a serial Alicat, a Modbus Alicat (or any other controller with its methods) fit the same code.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 FLOW_UNIT_TO_SLPM = {"SLPM": 1.0, "SCCM": 1e-3, "SL/M": 1.0, "SCCS": 60e-3, "SLPH": 1.0 / 60.0}
 """Factors from mass-flow units to standard litres per minute."""
@@ -65,51 +64,3 @@ class MFCReading:
         }
 
 
-@runtime_checkable
-class MFC(Protocol):
-    """A mass flow controller (or meter: setpoint methods raise)."""
-
-    name: str
-    full_scale_slpm: float | None
-
-    @property
-    def firmware(self) -> str:
-        """Firmware version as the unit reports it (e.g. ``'10v20'``)."""
-        ...
-
-    @property
-    def units(self) -> Mapping[str, str]:
-        """Unit of each quantity of :class:`MFCReading` (``pressure``, ``mass_flow``, ...)."""
-        ...
-
-    def read(self) -> MFCReading:
-        """Poll the unit."""
-        ...
-
-    def set_flow_slpm(self, flow_slpm: float) -> None:
-        """Set the mass-flow setpoint (SLPM), verified against the unit's reply."""
-        ...
-
-    def set_gas(self, gas: str | int) -> None:
-        """Select the gas by short name (``'C2H4'``) or Alicat index."""
-        ...
-
-    def tare(self) -> None:
-        """Zero the flow reading (only with no gas flowing)."""
-        ...
-
-    def hold(self) -> None:
-        """Hold the valve at its present position."""
-        ...
-
-    def close_valve(self) -> None:
-        """Hold the valve closed."""
-        ...
-
-    def cancel_hold(self) -> None:
-        """Return to closed-loop control of the setpoint."""
-        ...
-
-    def close(self) -> None:
-        """Release the link."""
-        ...

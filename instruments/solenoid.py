@@ -15,7 +15,7 @@ import threading
 import time
 
 from foundation.clock import Clock
-from instruments.digital import DigitalLine
+from instruments.protocols import DigitalLine
 
 log = logging.getLogger(__name__)
 

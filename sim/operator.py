@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import re
 
-from acquisition.prompts import Prompter
+from acquisition.protocols import Prompter
 from foundation.simlink import SimLinkClient
 
 log = logging.getLogger(__name__)

@@ -40,7 +40,7 @@ def test_float_packing_is_big_endian_high_word_first():
 
 
 def test_setpoint_and_reading(served, air):
-    from instruments.mfc import MFC
+    from instruments.protocols import MFC
 
     assert isinstance(air, MFC)
     model, _ = served

@@ -18,7 +18,7 @@ from instruments.alicat import (
 )
 from instruments.alicat.protocol import AlicatProtocol
 from instruments.alicat.transport import SerialTransport
-from instruments.mfc import MFC
+from instruments.protocols import MFC
 from sim.alicat_serial import DIALECTS, AlicatBus, EmulatedUnit
 from sim.rig_model import SimRig
 

@@ -24,7 +24,8 @@ from foundation.config.pressure import Daq
 from instruments.alicat.factory import open_mfc
 from instruments.camera import open_camera
 from instruments.daq import open_daq
-from instruments.digital import DigitalLine, open_solenoid_line
+from instruments.digital import open_solenoid_line
+from instruments.protocols import DigitalLine
 from sim.serve import running_sim_rig
 
 SCHEMA_VALUES = [

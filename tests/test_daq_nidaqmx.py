@@ -16,8 +16,9 @@ from nidaqmx.task.channels import AIChannel, COChannel
 from nidaqmx.task.collections import AIChannelCollection, COChannelCollection, DOChannelCollection
 from nidaqmx.task.triggering import StartTrigger, Triggers
 
-from instruments.daq import DaqError, DaqOverrunError, DaqTimeoutError, DaqUnavailableError, PressureDaq
+from instruments.daq import DaqError, DaqOverrunError, DaqTimeoutError, DaqUnavailableError
 from instruments.daq.nidaqmx_backend import CONTINUOUS_BUFFER_S, NidaqmxDaq
+from instruments.protocols import PressureDaq
 
 
 def _double(cls, **attributes):
@@ -199,7 +200,8 @@ def test_identity_reads_product_and_serial(nidaqmx):
 
 def test_solenoid_line_opens_on_the_nidaqmx_backend(nidaqmx):
     from foundation.config import default_sim_rig
-    from instruments.digital import DigitalLine, open_solenoid_line
+    from instruments.digital import open_solenoid_line
+    from instruments.protocols import DigitalLine
 
     rig = default_sim_rig()
     rig.solenoid.backend = "nidaqmx"

@@ -7,8 +7,9 @@ import pytest
 
 from foundation.clock import ManualClock
 from foundation.simlink import SimLinkServer
-from instruments.daq import DaqError, DaqOverrunError, DaqTimeoutError, PressureDaq
+from instruments.daq import DaqError, DaqOverrunError, DaqTimeoutError
 from instruments.daq.simlink_backend import SimLinkDaq
+from instruments.protocols import PressureDaq
 from sim.daq import SimDaq, coerce_rate_hz
 
 FREQ_HZ = 955.0

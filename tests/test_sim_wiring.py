@@ -29,8 +29,8 @@ from foundation.runfile import RunWriter, open_run
 from instruments.camera import CameraSettings, open_camera
 from instruments.camera.sync import camera_run_attrs
 from instruments.daq import open_daq
-from instruments.forcing import ForcingOutput
 from instruments.kulite import KuliteChain
+from instruments.protocols import ForcingOutput
 from instruments.solenoid import FuelSolenoid
 from instruments.tga1244 import TGA1244
 from sim.frame_sources import IntensifierNoise

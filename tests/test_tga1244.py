@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from foundation.config.forcing import Fgen, FgenCommands, FgenLimits
-from instruments.forcing import Forcing
+from instruments.protocols import Forcing
 from instruments.tga1244 import TGA1244, FgenError, FgenLimitError, FgenNoReplyError, FgenRejectedError
 from sim.tga1244 import ERR_OUT_OF_RANGE, ERR_UNKNOWN_COMMAND, TGA1244Emulator
 

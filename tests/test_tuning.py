@@ -31,7 +31,7 @@ from foundation.config import default_sim_rig
 from foundation.errors import ConfigError
 from foundation.runfile import RunWriter, open_run
 from instruments.daq import DaqError
-from instruments.forcing import ForcingOutput
+from instruments.protocols import ForcingOutput
 from instruments.tga1244 import FgenError
 from sim.forcing_adapters import SimForcingRig
 

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from acquisition.campaign_log import campaign_log
 from acquisition.plan import CampaignPlan, check_plan_against_rig, load_plan, resolve_rig_path
-from acquisition.prompts import ConsolePrompter, Prompter
+from acquisition.prompts import ConsolePrompter
+from acquisition.protocols import Prompter
 from acquisition.sequencer import Acquisition
 from ctc.cli.arguments import existing_file, finite_float
 from ctc.cli.common import add_rig_options, print_json, resolve_rig

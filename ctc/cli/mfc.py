@@ -34,7 +34,8 @@ from foundation.config import RigConfig, default_sim_rig, load_rig
 from foundation.config.flow import MFCUnit
 from foundation.errors import ConfigError, SafetyError
 from instruments.alicat.factory import open_mfc
-from instruments.mfc import MFC, MFCReading
+from instruments.mfc import MFCReading
+from instruments.protocols import MFC
 
 log = logging.getLogger(__name__)
 

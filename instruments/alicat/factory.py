@@ -8,7 +8,7 @@ from instruments.alicat.device import AlicatMFC
 from instruments.alicat.modbus import AlicatModbusMFC
 from instruments.alicat.protocol import AlicatProtocol
 from instruments.alicat.transport import open_shared, release
-from instruments.mfc import MFC
+from instruments.protocols import MFC
 
 
 def open_mfc(

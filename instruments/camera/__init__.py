@@ -10,11 +10,11 @@ from instruments.camera.errors import (
     PdcError,
     PdcUnavailableError,
 )
-from instruments.camera.interface import Camera, FrameSink, RecordingInfo
+from instruments.camera.interface import FrameSink, RecordingInfo
 from instruments.camera.settings import CameraSettings, DeviceLists, check_capabilities, check_device_lists
+from instruments.protocols import Camera
 
 __all__ = [
-    "Camera",
     "CameraError",
     "CameraSettings",
     "CameraSettingsError",

@@ -1,4 +1,5 @@
-"""The camera interface every backend (Photron PDC, simulated) implements.
+"""What a camera recording leaves: the records of :class:`instruments.protocols.Camera`, which every
+backend (Photron PDC, simulated) implements.
 
 The life of a recording::
 
@@ -19,12 +20,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from instruments.camera.errors import CameraError
-from instruments.camera.settings import CameraSettings, DeviceLists
+from instruments.camera.settings import CameraSettings
 
 FrameSink = Callable[[np.ndarray], object]
 """Receives chunks of frames ``(n, rows, cols)`` uint16."""
@@ -56,38 +56,3 @@ def check_recorded(recording: RecordingInfo, settings: CameraSettings) -> Record
     return recording
 
 
-@runtime_checkable
-class Camera(Protocol):
-    """A high-speed camera that records into its own memory and is read out afterwards."""
-
-    def device_lists(self) -> DeviceLists:
-        """What the connected camera offers (rates, resolutions, shutters, trigger modes)."""
-        ...
-
-    def configure(self, settings: CameraSettings) -> None:
-        """Apply ``settings`` (rate, shutter, resolution, trigger mode, frame count); camera in LIVE."""
-        ...
-
-    def arm(self) -> None:
-        """Make the camera wait for its trigger (RECREADY)."""
-        ...
-
-    def trigger(self) -> None:
-        """Software trigger (only when ``settings.trigger_source == "software"``)."""
-        ...
-
-    def wait_recorded(self, timeout_s: float) -> RecordingInfo:
-        """Block until the recording ends; :class:`CameraTimeoutError` after ``timeout_s``."""
-        ...
-
-    def download(self, sink: FrameSink, chunk_frames: int = 256) -> int:
-        """Read the recorded frames out in chunks into ``sink``; returns the number of frames."""
-        ...
-
-    def stop(self) -> None:
-        """End any recording now and return to LIVE (an armed camera stops waiting for its trigger)."""
-        ...
-
-    def close(self) -> None:
-        """Release the camera (leaves it in LIVE)."""
-        ...

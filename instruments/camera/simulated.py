@@ -1,4 +1,4 @@
-"""The simulated-camera backend: the :class:`~instruments.camera.interface.Camera` interface over simlink.
+"""The simulated-camera backend: the :class:`~instruments.protocols.Camera` interface over simlink.
 
 The simulated camera (``sim/camera_server.py``) is to this client what the PDC SDK is to the Photron
 backend: this module knows only the ``camera.*`` simlink methods, never the simulator's code. The

@@ -7,9 +7,8 @@ from instruments.daq.base import (
     DaqTimeoutError,
     DaqTiming,
     DaqUnavailableError,
-    DigitalOutput,
-    PressureDaq,
 )
+from instruments.protocols import PressureDaq
 
 __all__ = [
     "DaqError",
@@ -17,8 +16,6 @@ __all__ = [
     "DaqTimeoutError",
     "DaqTiming",
     "DaqUnavailableError",
-    "DigitalOutput",
-    "PressureDaq",
     "open_daq",
 ]
 

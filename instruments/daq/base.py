@@ -1,4 +1,4 @@
-"""The pressure DAQ interface (a Protocol), its timing record and its typed errors.
+"""The pressure DAQ's timing record and typed errors (the interface is :class:`instruments.protocols.PressureDaq`).
 
 Every backend (NI-DAQmx, the simulator link) gives the same things: analog input channels at a rate
 the device coerces (read it back from :class:`DaqTiming`, never assume the request), finite or
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -108,64 +107,6 @@ class DaqTiming:
             "filter_delay_s": self.filter_delay_s,
             "filter_delay_samples": self.filter_delay_samples,
         }
-
-
-@runtime_checkable
-class DigitalOutput(Protocol):
-    """One digital output line (what the fuel solenoid's heartbeat writes)."""
-
-    name: str
-    """Full physical name of the line (also makes it an :class:`instruments.digital.DigitalLine`)."""
-
-    def write(self, value: bool) -> None: ...
-
-    def close(self) -> None: ...
-
-
-@runtime_checkable
-class PressureDaq(Protocol):
-    """A dynamic-signal DAQ recording the Kulite pressures and the camera's exposure pulses."""
-
-    timing: DaqTiming | None
-    """The last accepted configuration (``None`` before :meth:`configure`)."""
-
-    def configure(
-        self,
-        channels: Sequence[str],
-        sample_rate_hz: float,
-        *,
-        samples_per_channel: int | None = None,
-        start_trigger: str | None = None,
-        range_v: float = 5.0,
-    ) -> DaqTiming:
-        """Set up analog input on ``channels`` (e.g. ``"ai0"``); ``samples_per_channel=None``: continuous."""
-        ...
-
-    def start(self) -> None:
-        """Arm the acquisition (it starts now, or at the start trigger's rising edge)."""
-        ...
-
-    def read(self, samples_per_channel: int, timeout_s: float = 10.0) -> np.ndarray:
-        """The next samples as float64 volts shaped ``(channels, samples_per_channel)``."""
-        ...
-
-    def stop(self) -> None:
-        """Stop the acquisition (the configuration stays)."""
-        ...
-
-    def pulse(
-        self, counter: str, *, high_time_s: float, low_time_s: float = 1e-3, terminal: str | None = None
-    ) -> None:
-        """Emit one TTL pulse of ``high_time_s`` from ``counter`` (e.g. ``"ctr0"``), on ``terminal``."""
-        ...
-
-    def digital_line(self, line: str) -> DigitalOutput:
-        """A digital output line (full physical name, e.g. ``"Dev1/port0/line0"``)."""
-        ...
-
-    def close(self) -> None:
-        """Release the device."""
-        ...
 
 
 def check_request(channels: Sequence[str], sample_rate_hz: float, samples_per_channel: int | None) -> None:

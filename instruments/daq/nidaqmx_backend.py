@@ -59,14 +59,14 @@ class NidaqmxDigitalLine:
     def __init__(self, nidaqmx: Any, line: str) -> None:
         self._nidaqmx = nidaqmx
         self.line = line
-        self.name = line  # the DigitalLine interface of instruments/digital.py (the solenoid's heartbeat)
+        self.name = line  # instruments.protocols.DigitalLine (the solenoid's heartbeat can use it)
         with _translated(nidaqmx):
             self._task = nidaqmx.Task()
             self._task.do_channels.add_do_chan(line)
 
-    def write(self, value: bool) -> None:
+    def write(self, level: bool) -> None:
         with _translated(self._nidaqmx):
-            self._task.write(bool(value))
+            self._task.write(bool(level))
 
     def close(self) -> None:
         with _translated(self._nidaqmx):
@@ -95,7 +95,7 @@ def _first_line(exc: BaseException) -> str:
 
 
 class NidaqmxDaq:
-    """A :class:`~instruments.daq.base.PressureDaq` on an NI device (``device``: e.g. ``"Dev1"``)."""
+    """A :class:`~instruments.protocols.PressureDaq` on an NI device (``device``: e.g. ``"Dev1"``)."""
 
     def __init__(self, device: str = "Dev1") -> None:
         self._nidaqmx = _import_nidaqmx()

@@ -39,17 +39,17 @@ class SimLinkDigitalLine:
         self._client = client
         self._method = f"{prefix}.line_write"
         self.line = line
-        self.name = line  # the DigitalLine interface of instruments/digital.py (the solenoid's heartbeat)
+        self.name = line  # instruments.protocols.DigitalLine (the solenoid's heartbeat can use it)
 
-    def write(self, value: bool) -> None:
-        _call(self._client, self._method, {"line": self.line, "value": bool(value)})
+    def write(self, level: bool) -> None:
+        _call(self._client, self._method, {"line": self.line, "value": bool(level)})
 
     def close(self) -> None:
         """Nothing to release (the link belongs to the DAQ)."""
 
 
 class SimLinkDaq:
-    """A :class:`~instruments.daq.base.PressureDaq` reached over a :class:`SimLinkClient`."""
+    """A :class:`~instruments.protocols.PressureDaq` reached over a :class:`SimLinkClient`."""
 
     def __init__(self, client: SimLinkClient, *, prefix: str = "daq", owns_client: bool = False) -> None:
         self._client = client
