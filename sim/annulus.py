@@ -129,6 +129,62 @@ class NodalDrift:
         return out
 
 
+def envelopes(
+    a_plus: complex, a_minus: complex, azimuth_deg: np.ndarray | float, nodal_angle_rad: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Complex pressure ``P`` and azimuthal velocity ``U`` (Pa, ``rho c u``, ACW positive) of the mode
+    ``(a+, a-)`` at ``azimuth_deg`` for the nodal angle Phi: ``P = a+ e^{i theta} e^{-i Phi} + a- e^{-i theta}
+    e^{i Phi}`` (the pressure at a sensor, or at a flame), ``U`` the same with the CW wave negated."""
+    theta = np.radians(azimuth_deg)
+    turn = np.exp(1j * np.asarray(nodal_angle_rad, dtype=np.float64))
+    acw = a_plus * np.exp(1j * theta) / turn
+    cw = a_minus * np.exp(-1j * theta) * turn
+    return np.atleast_1d(acw + cw), np.atleast_1d(acw - cw)
+
+
+def mode_pressures_pa(
+    waves: Sequence[tuple[float, complex, complex]],
+    azimuths_deg: np.ndarray,
+    t_s: np.ndarray,
+    nodal_angle_rad: np.ndarray,
+    factor: np.ndarray | float = 1.0,
+) -> np.ndarray:
+    """Pressure (samples, azimuths) Pa of the waves ``(freq_hz, a+, a-)`` at ``azimuths_deg`` and times
+    ``t_s``, the mode turned by ``nodal_angle_rad`` (one per time); each azimuth's phasor times ``factor``."""
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    azimuths = np.asarray(azimuths_deg, dtype=float).reshape(1, -1)
+    out = np.zeros((t.size, azimuths.size))
+    turn = np.asarray(nodal_angle_rad, dtype=float).reshape(-1, 1)
+    for freq, a_plus, a_minus in waves:
+        phasor, _ = envelopes(a_plus, a_minus, azimuths, turn)
+        out += np.real(phasor * factor * np.exp(-2j * np.pi * freq * t)[:, None])
+    return out
+
+
+@dataclass(frozen=True)
+class FixedMode:
+    """A forced mode given by its two waves rather than by speaker drives: ``a+`` and ``a-`` (Pa) at one
+    frequency, the nodal line turning at a constant rate. It answers :meth:`waves` and
+    :meth:`nodal_drift_angle_rad` as :class:`AnnulusAcoustics` does, so the flame's coupling
+    (:class:`sim.flame.FlameAcoustics`) takes either (the synthetic campaign uses this one)."""
+
+    freq_hz: float
+    a_plus_pa: complex
+    a_minus_pa: complex
+    nodal_drift_rad_s: float = 0.0
+
+    def waves(self) -> list[tuple[float, complex, complex]]:
+        return [(float(self.freq_hz), complex(self.a_plus_pa), complex(self.a_minus_pa))]
+
+    def nodal_drift_angle_rad(self, t_s: np.ndarray) -> np.ndarray:
+        return self.nodal_drift_rad_s * np.asarray(t_s, dtype=np.float64)
+
+    def pressures_pa(self, t_s: np.ndarray, azimuths_deg: Sequence[float]) -> np.ndarray:
+        """Noise-free pressure (samples, azimuths) Pa at ``azimuths_deg``."""
+        t = np.asarray(t_s, dtype=np.float64).reshape(-1)
+        return mode_pressures_pa(self.waves(), np.asarray(azimuths_deg), t, self.nodal_drift_angle_rad(t))
+
+
 def _uniform(rng: np.random.Generator, half_width: float, n: int) -> np.ndarray:
     return rng.uniform(-half_width, half_width, n) if half_width > 0 else np.zeros(n)
 
@@ -297,14 +353,9 @@ class AnnulusAcoustics:
 
     def _field(self, t_s: np.ndarray, factor: np.ndarray) -> np.ndarray:
         t = np.asarray(t_s, dtype=float).reshape(-1)
-        theta = np.deg2rad(self.sensor_angles_deg)
-        out = np.zeros((t.size, theta.size))
         waves = self.waves()
-        if waves:
-            turn = np.exp(1j * self.nodal_drift_angle_rad(t))[:, None]
-            for freq, a_plus, a_minus in waves:
-                phasor = (a_plus * np.exp(1j * theta)) / turn + (a_minus * np.exp(-1j * theta)) * turn
-                out += np.real(phasor * factor * np.exp(-2j * np.pi * freq * t)[:, None])
+        turn = self.nodal_drift_angle_rad(t) if waves else np.zeros(t.size)
+        out = mode_pressures_pa(waves, self.sensor_angles_deg, t, turn, factor)
         noise = self.params.hot_noise_pa if self.hot else self.params.noise_pa
         if noise > 0:
             with self._lock:

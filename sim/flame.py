@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reconstruction.grid import Grid
-from sim.annulus import AnnulusAcoustics
+from sim.annulus import AnnulusAcoustics, FixedMode, envelopes
 
 N_BASIS = 5
 """Basis fields: the mean, then heat release (cos, sin) and transverse response (cos, sin)."""
@@ -167,7 +167,7 @@ def combine(basis: np.ndarray, coefficients: Sequence[float]) -> np.ndarray:
 
 
 class FlameAcoustics:
-    """The acoustic field at the investigated flame, from :class:`AnnulusAcoustics`.
+    """The acoustic field at the investigated flame, from :class:`AnnulusAcoustics` (or a :class:`FixedMode`).
 
     With the mode ``p(theta, t) = Re{(a+ e^{i theta} e^{-i Phi} + a- e^{-i theta} e^{i Phi}) e^{-i omega t}}``
     the pressure at the flame's azimuth is ``P = a+ e^{i theta_f} e^{-i Phi} + a- e^{-i theta_f} e^{i Phi}``
@@ -176,7 +176,7 @@ class FlameAcoustics:
     used. ``Phi`` is the nodal-line drift of the acoustics model.
     """
 
-    def __init__(self, acoustics: AnnulusAcoustics, flame_azimuth_deg: float = 0.0) -> None:
+    def __init__(self, acoustics: AnnulusAcoustics | FixedMode, flame_azimuth_deg: float = 0.0) -> None:
         self.acoustics = acoustics
         self.flame_azimuth_deg = float(flame_azimuth_deg)
 
@@ -201,17 +201,6 @@ class FlameAcoustics:
         t = np.asarray(times_s, dtype=np.float64).reshape(-1)
         p, _, freq = self.at(t)
         return np.mod(2 * np.pi * freq * t - np.angle(p), 2 * np.pi)
-
-
-def envelopes(
-    a_plus: complex, a_minus: complex, azimuth_deg: float, nodal_angle_rad: np.ndarray | float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Complex pressure ``P`` and azimuthal velocity ``U`` (Pa) at ``azimuth_deg`` for nodal angle Phi."""
-    theta = np.radians(azimuth_deg)
-    turn = np.exp(1j * np.asarray(nodal_angle_rad, dtype=np.float64))
-    acw = a_plus * np.exp(1j * theta) / turn
-    cw = a_minus * np.exp(-1j * theta) * turn
-    return np.atleast_1d(acw + cw), np.atleast_1d(acw - cw)
 
 
 def state_coefficients(

@@ -4,16 +4,17 @@ For every view angle it writes, with the run-file writer:
 
 - ``calibration.h5``: frames of a dual-plane dot plate rendered by :func:`sim.plate.render_plate`
   through the view's true :class:`~reconstruction.cameras.pinhole.PinholeCamera` (``look_at`` the burner axis);
-- ``forced.h5``: frames of a phase-dependent flame sampled at each frame's *true* phase, the pressures
+- ``forced.h5``: frames of the forced flame as it is at each frame's *true* time (gate centre), the pressures
   P1-P3 at 51.2 kS/s delayed by the DAQ filter, and the camera's exposure pulses
   (:func:`sim.exposure_pulses.exposure_voltage`) with the camera clock 50 ppm off the DAQ clock.
 
-The flame. ``V(phi) = V0 (1 + m cos(phi - k x))``: a conical sheet (``ConicalSheetPhantom``) whose heat
-release oscillates by ``m`` over the forcing cycle with a phase that varies across X (so the left and
-right halves are out of step, the thesis's figure 5.11). It varies continuously with phase and is linear
-in ``(1, cos phi, sin phi)``, so a frame is exactly ``R0 + cos(phi) Rc + sin(phi) Rs`` with the three
-components rendered once per view by :func:`sim.render.render`, and the truth averaged over any set of
-frames is ``V0 + mean(cos) Vc + mean(sin) Vs`` (:meth:`SyntheticCampaign.truth`).
+The flame is the simulated rig's: a :class:`sim.flame.VFlame` (here a small one, to fit the small
+images) driven through :class:`sim.flame.FlameAcoustics` by the mode below, so its heat release
+follows the pressure at the flame and its two halves respond in opposite senses to the transverse
+velocity (they are out of step, the thesis's figure 5.11). The field is ``B0 + sum_k c_k(t) B_k`` with
+five basis fields (:meth:`VFlame.basis`), so a frame is exactly the same sum of the five basis images
+rendered once per view by :func:`sim.flame_camera.render_basis` (as the rig's flame camera does), and the truth averaged over any set of frames is
+the field of their mean coefficients (:meth:`SyntheticCampaign.truth`).
 
 Camera defects (``camera_defects = True``): the forced frames go through one
 :class:`sim.camera_defects.CameraDefects` camera (seeded by ``seed``; its own random stream, so the
@@ -21,16 +22,18 @@ light of every frame is the same as without defects), and every view gets a ``da
 ``background.h5`` run, the campaign one ``flat.h5`` stepped through ``flat_gates_s`` with the level of
 every frame in ``/camera/flat_level`` (s): what the correction chain needs (docs/preprocessing.md).
 
-The acoustics. Two counter-rotating waves with a turning nodal line, in the convention of docs/conventions.md:
-``p_k(t) = Re{(a+ e^{-i Omega t} e^{i theta_k} + a- e^{i Omega t} e^{-i theta_k}) e^{-i omega t}}``. The
-true phase of sensor k is ``omega t - arg(c_k(t))`` (the analytic phase of ``p_k``), and the flame's is
-P1's plus ``omega L / c`` (the acoustic delay over ``sensor_to_flame_mm``): the definition the pipeline
-estimates.
+The acoustics are the rig's mode (:class:`sim.annulus.FixedMode`: the two waves given directly instead
+of through the speakers), two counter-rotating waves with a turning nodal line, in the convention of
+docs/conventions.md: ``p_k(t) = Re{(a+ e^{-i Omega t} e^{i theta_k} + a- e^{i Omega t} e^{-i theta_k})
+e^{-i omega t}}`` (:func:`sim.annulus.envelopes`). The true phase of sensor k is ``omega t - arg(c_k(t))``
+(the analytic phase of ``p_k``), and the flame's is P1's plus ``omega L / c`` (the acoustic delay over
+``sensor_to_flame_mm``): the definition the pipeline estimates. So the flame sees P1's mode delayed by
+that much.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -40,15 +43,22 @@ from foundation.runfile import RunWriter
 from reconstruction.calibration import DualPlanePlate, PlatePlacement
 from reconstruction.cameras.pinhole import PinholeCamera
 from reconstruction.grid import Grid
-from reconstruction.phantoms import ConicalSheetPhantom
+from sim.annulus import FixedMode, envelopes
 from sim.camera_defects import CameraDefects
 from sim.exposure_pulses import exposure_voltage
+from sim.flame import FlameAcoustics, VFlame, combine
+from sim.flame_camera import render_basis
 from sim.plate import render_plate
-from sim.render import render
 
 SENSOR_NAMES = ("P1", "P2", "P3")
 FLOOR = 0.02
 """Flame values below this fraction of the sheet's peak are zero (also in the truth)."""
+SMALL_FLAME = VFlame(
+    bluff_body_diameter_mm=5.0, half_angle_deg=17.0, thickness_mm=2.0, length_mm=18.0, base_mm=(0.0, 1.0, 0.0),
+    heat_release_gain=0.4, transverse_gain=0.5, saturation_pa=100.0, heat_release_speed_m_s=100.0, cutoff=FLOOR,
+)  # fmt: skip
+"""A 5 mm bluff body's flame in a 20 mm cube, strongly modulated (saturated well below the mode's
+pressure at the flame, so the response is steady as the nodal line turns)."""
 
 
 @dataclass(frozen=True)
@@ -75,16 +85,9 @@ class SyntheticCampaign:
     pressure_noise_pa: float = 5.0
     sensor_to_flame_mm: float = 45.0
     speed_of_sound_m_s: float = 347.0
-    modulation: float = 0.5
-    phase_gradient_deg_per_mm: float = 9.0
     peak_counts: float = 2000.0
     truth_grid: Grid = field(default_factory=lambda: Grid((-10, 10), (0, 20), (-10, 10), voxels_per_mm=4))
-    flame: ConicalSheetPhantom = field(
-        default_factory=lambda: ConicalSheetPhantom(
-            base_radius_mm=2.5, half_angle_deg=17.0, thickness_mm=2.0, length_mm=18.0,
-            base_mm=(0.0, 1.0, 0.0), axis_clear_mm=0.8, threshold=0.0,
-        )
-    )  # fmt: skip
+    flame: VFlame = SMALL_FLAME
     calibration_frames: int = 4
     seed: int = 1
     camera_defects: bool = False
@@ -121,36 +124,46 @@ class SyntheticCampaign:
         return PlatePlacement((0.0, self.aim_y_mm, 0.0))
 
     # -- flame -----------------------------------------------------------------------------------
-    def flame_components(self, grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(V0, Vc, Vs)`` on ``grid``: ``V(phi) = V0 + cos(phi) Vc + sin(phi) Vs``."""
-        x, y, z = grid.centres_mm()
-        v0 = self.flame.evaluate(np.stack([x.ravel(), y.ravel(), z.ravel()], 1)).reshape(grid.shape)
-        v0[v0 < FLOOR * v0.max()] = 0.0  # the sheet's far Gaussian tails: nothing to render
-        k = np.radians(self.phase_gradient_deg_per_mm) * x
-        m = self.modulation
-        return (v0.astype(np.float32), (m * v0 * np.cos(k)).astype(np.float32),
-                (m * v0 * np.sin(k)).astype(np.float32))  # fmt: skip
+    def flame_basis(self, grid: Grid) -> np.ndarray:
+        """The flame's five basis fields on ``grid``: float32 ``(5, nx, ny, nz)``."""
+        return self.flame.basis(grid, self.freq_hz)
 
-    def truth(self, grid: Grid, phases_deg: np.ndarray) -> np.ndarray:
-        """The flame averaged over frames at ``phases_deg``, sampled on ``grid`` (float32)."""
-        v0, vc, vs = self.flame_components(grid)
-        ph = np.radians(np.asarray(phases_deg, dtype=np.float64))
-        if ph.size == 0:
-            return v0
-        return v0 + np.float32(np.cos(ph).mean()) * vc + np.float32(np.sin(ph).mean()) * vs
+    def frame_coefficients(self, t_s: np.ndarray) -> np.ndarray:
+        """The flame's coefficients ``(n, 4)`` at times ``t_s`` (the rig's coupling of flame and mode)."""
+        t = np.asarray(t_s, dtype=np.float64).reshape(-1)
+        p, u, freq = self.flame_acoustics.at(t)
+        return self.flame.coefficients(p, u, 2 * np.pi * freq * t)
+
+    def truth(self, grid: Grid, frame_times_s: np.ndarray) -> np.ndarray:
+        """The flame averaged over frames at ``frame_times_s`` (the mean flame for none), on ``grid`` (float32)."""
+        basis = self.flame_basis(grid)
+        t = np.asarray(frame_times_s, dtype=np.float64).reshape(-1)
+        if t.size == 0:
+            return basis[0]
+        return combine(basis, self.frame_coefficients(t).mean(axis=0))
 
     # -- acoustics -------------------------------------------------------------------------------
+    @property
+    def mode(self) -> FixedMode:
+        """The forced mode the sensors see."""
+        return FixedMode(self.freq_hz, self.a_plus_pa, self.a_minus_pa, self.nodal_drift_rad_s)
+
+    @property
+    def flame_acoustics(self) -> FlameAcoustics:
+        """The mode at the flame: P1's, delayed by the acoustic delay."""
+        delay = np.exp(-1j * np.radians(self.acoustic_delay_deg))
+        delayed = replace(self.mode, a_plus_pa=self.a_plus_pa * delay, a_minus_pa=self.a_minus_pa * delay)
+        return FlameAcoustics(delayed, self.sensor_angles_deg[0])
+
     def sensor_phasors(self, t_s: np.ndarray) -> np.ndarray:
         """``c_k(t)`` (samples, sensors), Pa."""
-        t = np.asarray(t_s, dtype=np.float64)[:, None]
-        theta = np.radians(np.asarray(self.sensor_angles_deg))[None, :]
-        turn = self.nodal_drift_rad_s * t
-        return self.a_plus_pa * np.exp(1j * (theta - turn)) + self.a_minus_pa * np.exp(-1j * (theta - turn))
+        t = np.asarray(t_s, dtype=np.float64).reshape(-1, 1)
+        angles = np.asarray(self.sensor_angles_deg).reshape(1, -1)
+        return envelopes(self.a_plus_pa, self.a_minus_pa, angles, self.mode.nodal_drift_angle_rad(t))[0]
 
     def pressure_pa(self, t_s: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """The sensors' pressures (samples, sensors) at times ``t_s``, with white noise if ``rng``."""
-        t = np.asarray(t_s, dtype=np.float64)
-        p = np.real(self.sensor_phasors(t) * np.exp(-2j * np.pi * self.freq_hz * t)[:, None])
+        p = self.mode.pressures_pa(t_s, self.sensor_angles_deg)
         if rng is not None:
             p = p + self.pressure_noise_pa * rng.standard_normal(p.shape)
         return p
@@ -161,9 +174,7 @@ class SyntheticCampaign:
 
     def true_flame_phase_deg(self, t_s: np.ndarray) -> np.ndarray:
         """The flame's phase at times ``t_s``: P1's analytic phase plus the acoustic delay, in [0, 360)."""
-        t = np.asarray(t_s, dtype=np.float64)
-        sensor = 2 * np.pi * self.freq_hz * t - np.angle(self.sensor_phasors(t)[:, 0])
-        return np.mod(np.degrees(sensor) + self.acoustic_delay_deg, 360.0)
+        return np.degrees(self.flame_acoustics.phase_rad(t_s))
 
     # -- timing ----------------------------------------------------------------------------------
     def exposure_starts_s(self, view_index: int) -> np.ndarray:
@@ -182,18 +193,17 @@ class SyntheticCampaign:
         layout = CampaignLayout(Path(root))
         rng = np.random.default_rng(self.seed)
         grid = self.truth_grid
-        components = self.flame_components(grid)
         cameras = [self.camera(theta) for theta in self.views_deg]
-        rendered = [render(v, grid, cameras) for v in components]  # [component][view]
-        gain = self.peak_counts / max(float((r0 + np.hypot(rc, rs)).max())
-                                      for r0, rc, rs in zip(*rendered, strict=True))  # fmt: skip
+        basis = self.flame_basis(grid)
+        rendered = np.stack([render_basis(basis, grid, camera, depth_blur=False) for camera in cameras])  # [view][field]
+        brightest = rendered[:, 0] + np.hypot(rendered[:, 1], rendered[:, 2]) + np.hypot(rendered[:, 3], rendered[:, 4])
+        gain = self.peak_counts / float(brightest.max())
         defects = CameraDefects(self.image_shape, seed=self.seed) if self.camera_defects else None
         if defects is not None:
             self._write_flat(layout, defects)
         for index, theta in enumerate(self.views_deg):
             self._write_calibration(layout, theta, cameras[index], rng)
-            images = [gain * rendered[c][index] for c in range(3)]
-            self._write_forced(layout, index, theta, images, rng, defects)
+            self._write_forced(layout, index, theta, gain * rendered[index], rng, defects)
             if defects is not None:
                 for kind, stack in (("dark", defects.dark_stack), ("background", defects.background_stack)):
                     self._write_frames(layout.run_path(theta, kind), kind, theta, stack(self.dark_frames))
@@ -239,7 +249,7 @@ class SyntheticCampaign:
         pressure = self.pressure_pa(signal_t, rng).astype(np.float32)
         exposure = exposure_voltage(starts, self.gate_s, sample_rate_hz=fs, n_samples=n_samples,
                                     filter_delay_samples=self.filter_delay_samples).astype(np.float32)  # fmt: skip
-        phase = np.radians(self.true_flame_phase_deg(centres))
+        coefficients = self.frame_coefficients(centres)
         rows, cols = self.image_shape
         path = layout.run_path(theta, "forced")
         with RunWriter(path, "forced", view_angle_deg=theta, overwrite=True) as run:
@@ -247,9 +257,7 @@ class SyntheticCampaign:
                               trigger_time_s=0.0)  # fmt: skip
             nominal = self.camera_delay_s + np.arange(self.n_frames) / self.frame_rate_hz + self.gate_s / 2
             for start in range(0, self.n_frames, 64):
-                ph = phase[start : start + 64]
-                mean = (images[0][None] + np.cos(ph)[:, None, None] * images[1][None]
-                        + np.sin(ph)[:, None, None] * images[2][None])  # fmt: skip
+                mean = images[0][None] + np.tensordot(coefficients[start : start + 64], images[1:], axes=1)
                 frames = np.clip(rng.poisson(np.clip(mean, 0, None)), 0, 4095).astype(np.uint16)
                 run.append_frames(frames if defects is None else defects.apply(frames), nominal[start : start + 64])
             run.write_dataset("daq/pressure_pa", pressure, "Pa")

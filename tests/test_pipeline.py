@@ -51,18 +51,19 @@ def _circular_error_deg(a, b):
 
 
 def _true_phases(f):
-    """Per view: (true flame phase of every frame, the bin the pipeline gave it)."""
+    """Per view: (true time and flame phase of every frame, the phase and bin the pipeline gave it)."""
     out = {}
     for i, theta in enumerate(SIM.views_deg):
         g = f[f"views/phases/{view_dir_name(theta)}"]
-        out[theta] = (SIM.true_flame_phase_deg(SIM.true_frame_times_s(i)), g["phase_deg"][...], g["bin_index"][...])
+        times = SIM.true_frame_times_s(i)
+        out[theta] = (times, SIM.true_flame_phase_deg(times), g["phase_deg"][...], g["bin_index"][...])
     return out
 
 
 def test_frame_phases_are_within_5_degrees_of_the_truth(processed):
     out, _ = processed
     with h5py.File(out / "results.h5") as f:
-        for truth, phase, bins in _true_phases(f).values():
+        for _, truth, phase, bins in _true_phases(f).values():
             ok = bins >= 0
             assert ok.sum() >= 0.9 * SIM.n_frames
             assert _circular_error_deg(phase[ok], truth[ok]).max() < 5.0
@@ -75,10 +76,10 @@ def test_every_phase_volume_matches_the_truth_of_its_frames(processed):
         bins, mean = f["volumes/bins"][...], f["volumes/mean"][...]
         phases = _true_phases(f)
     assert bins.shape == (12, *grid.shape)
-    truths = [SIM.truth(grid, np.concatenate([t[b == k] for t, _, b in phases.values()])) for k in range(12)]
+    truths = [SIM.truth(grid, np.concatenate([t[b == k] for t, _, _, b in phases.values()])) for k in range(12)]
     qs = [quality(bins[k], truths[k]) for k in range(12)]
     assert min(qs) >= 0.9, qs
-    used = np.concatenate([truth[b >= 0] for truth, _, b in phases.values()])
+    used = np.concatenate([t[b >= 0] for t, _, _, b in phases.values()])
     assert quality(mean, SIM.truth(grid, used)) >= 0.9
     # each volume is closer to its own bin's truth than to the opposite phase's (not 12 copies of the mean)
     assert all(quality(bins[k], truths[(k + 6) % 12]) < qs[k] for k in range(12))
