@@ -115,6 +115,7 @@ def test_abel_phantom_on_a_grid_is_axisymmetric_thresholded_and_placed(abel):
     assert one[0, 0, 0] == pytest.approx(0.5 * (section.values[row, k] + section.values[row + 1, k]), rel=1e-5)
 
 
+@pytest.mark.integration  # renders a large side image (the line-integral kernels compile cold)
 def test_abel_phantom_forward_projections_match_the_side_image(abel):
     image, base_row, volume, section = abel
     assert forward_check(section) < FORWARD_CHECK_TOLERANCE  # exact forward Abel transform (0.0038)

@@ -125,6 +125,7 @@ def test_model_limit_through_the_glass_at_70_degrees() -> None:
     assert fit.lowest_denominator(*zip(*RECONSTRUCTION_VOLUME_MM, strict=True)) < 0.0
 
 
+@pytest.mark.integration  # compiles the projector kernels
 def test_projector_is_adjoint_with_rational_cameras() -> None:
     grid = Grid((-4, 4), (-4, 4), (-4, 4), voxels_per_mm=4)
     cams = []

@@ -3,7 +3,8 @@
 Integration tests run several parts together (the simulated rig served on real endpoints, the sequencer
 on it, a whole pipeline, a reconstruction of a phantom, the ``ctc`` command in a subprocess) or are the
 suite's heaviest; everything else is a unit test. A new test module is a unit module unless it is listed
-here; a single test can say ``@pytest.mark.integration`` (or ``unit``) itself.
+here; a single test can say ``@pytest.mark.integration`` (or ``unit``) itself (the few unit-module tests
+that need the projector kernels do: their cold compile alone is a minute, the quick loop's budget is two).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ INTEGRATION_MODULES = frozenset(
         "test_pipeline_preprocess",
         "test_pipeline_self_calibration",
         "test_polynomial_reconstruction",
+        "test_projector",  # the projector kernels' numba compile (a minute cold) and 64^3 adjoint checks
+        "test_projector_accuracy",
         "test_preprocess_reconstruction",
         "test_self_calibration",
         "test_sequencer_flat",
