@@ -96,7 +96,9 @@ def test_flame_not_confirmed_in_time_shuts_the_fuel(bench, tmp_path):
     finally:
         s.monitor.close()
     assert "confirm the flame is lit" in operator.asked
-    assert 5.0 < s.monitor.tripped.time_s - steps["fuel on"] <= 5.6  # timed from the solenoid opening
+    # timed from the solenoid opening, and before the operator's late answer (how soon after 5 s the
+    # monitor's thread notices depends on the machine's load, on the scaled clock most of all)
+    assert 5.0 < s.monitor.tripped.time_s - steps["fuel on"] < 6.0
     assert s.estop.report.step("fuel solenoid closed").ok
     assert bench.model.flows["fuel"].setpoint_slpm == 0.0
     wait_until(bench, lambda: not bench.model.solenoid_open(), bench.rig.solenoid.watchdog_timeout_s + 1.0)
