@@ -64,6 +64,7 @@ def test_a_voxel_renders_where_the_camera_projects_it_with_the_gaussian_spread()
     assert 0.8**2 < var_u < 0.8**2 + 1.5**2
 
 
+@pytest.mark.integration  # compiles the projector kernels to compare with them
 def test_render_is_not_the_projector():
     """The data model differs from the reconstruction's operator (no inverse crime)."""
     x, y, z = GRID.centres_mm()
