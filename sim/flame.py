@@ -1,7 +1,7 @@
 """The simulated flame: the OH* field of a bluff-body V-flame and its response to the azimuthal mode.
 
 Mean field (:class:`VFlame`): a hollow conical sheet (the time-averaged flame brush) anchored on the rim
-of the 13 mm bluff body at the dump plane and opening downstream, in the form of
+of the 13 mm bluff body at the dump plane and opening downstream, evaluated by
 :class:`reconstruction.phantoms.ConicalSheetPhantom` (sheet radius ``r_c(s) = 6.5 mm + s tan(alpha)``,
 Gaussian across the sheet, ``sin^2`` envelope along it), but not thresholded, so that it is smooth and
 every perturbation below stays inside its support. ``base_mm`` and ``axis`` move and tilt it (an
@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reconstruction.grid import Grid
+from reconstruction.phantoms import ConicalSheetPhantom
 from sim.annulus import AnnulusAcoustics, FixedMode, envelopes
 
 N_BASIS = 5
@@ -107,14 +108,18 @@ class VFlame:
     def sheet_radius_mm(self, s_mm: np.ndarray) -> np.ndarray:
         return self.bluff_body_diameter_mm / 2 + np.asarray(s_mm) * np.tan(np.radians(self.half_angle_deg))
 
+    @property
+    def sheet(self) -> ConicalSheetPhantom:
+        """The mean flame brush as the reconstruction's conical-sheet phantom (one formula for both)."""
+        return ConicalSheetPhantom(
+            base_radius_mm=self.bluff_body_diameter_mm / 2, half_angle_deg=self.half_angle_deg,
+            thickness_mm=self.thickness_mm, length_mm=self.length_mm, base_mm=self.base_mm, axis=self.axis,
+            axis_clear_mm=0.0, threshold=0.0,
+        )  # fmt: skip
+
     def mean(self, points_mm: np.ndarray) -> np.ndarray:
         """The mean OH* field (peak about 1) at points (N, 3) mm."""
-        s, r, _ = self._frame(points_mm)
-        alpha = np.radians(self.half_angle_deg)
-        d = (r - self.sheet_radius_mm(s)) * np.cos(alpha)
-        sheet = np.exp(-4.0 * np.log(2.0) * (d / self.thickness_mm) ** 2)
-        envelope = np.sin(np.pi * np.clip(s, 0.0, self.length_mm) / self.length_mm) ** 2
-        value = sheet * envelope
+        value = self.sheet.evaluate(points_mm)
         return np.where(value < self.cutoff, 0.0, value)
 
     def basis_at(self, points_mm: np.ndarray, freq_hz: float) -> np.ndarray:
