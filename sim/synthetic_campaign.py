@@ -43,7 +43,7 @@ from foundation.runfile import RunWriter
 from reconstruction.calibration import DualPlanePlate, PlatePlacement
 from reconstruction.cameras.pinhole import PinholeCamera
 from reconstruction.grid import Grid
-from sim.annulus import FixedMode, envelopes
+from sim.annulus import FixedMode
 from sim.camera_defects import CameraDefects
 from sim.exposure_pulses import exposure_voltage
 from sim.flame import FlameAcoustics, VFlame, combine
@@ -154,12 +154,6 @@ class SyntheticCampaign:
         delay = np.exp(-1j * np.radians(self.acoustic_delay_deg))
         delayed = replace(self.mode, a_plus_pa=self.a_plus_pa * delay, a_minus_pa=self.a_minus_pa * delay)
         return FlameAcoustics(delayed, self.sensor_angles_deg[0])
-
-    def sensor_phasors(self, t_s: np.ndarray) -> np.ndarray:
-        """``c_k(t)`` (samples, sensors), Pa."""
-        t = np.asarray(t_s, dtype=np.float64).reshape(-1, 1)
-        angles = np.asarray(self.sensor_angles_deg).reshape(1, -1)
-        return envelopes(self.a_plus_pa, self.a_minus_pa, angles, self.mode.nodal_drift_angle_rad(t))[0]
 
     def pressure_pa(self, t_s: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """The sensors' pressures (samples, sensors) at times ``t_s``, with white noise if ``rng``."""
