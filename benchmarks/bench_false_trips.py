@@ -2,15 +2,15 @@
 
 Drives the simulated rig as the README's rehearsal does: ``ctc sim serve`` in one process, one
 ``ctc acquire --yes`` per sitting in another (a different view each time; calibration, unforced run,
-hot tuning, forced run, shutdown). The bench rig is the embedded simulated rig (clock x10, heartbeat
-0.1 s, watchdog 4.5 s) with a 30 s cool-down so that a sitting takes seconds, not minutes, and the
+hot tuning, forced run, shutdown). The bench rig is the embedded simulated rig (clock x10; heartbeat
+0.1 s and watchdog 1 s, both real time) with a 30 s cool-down so that a sitting takes seconds, not minutes, and the
 camera read out in chunks of 32 frames with a 60 s reply timeout (the simulated camera renders on the
 same busy cores; its timeouts are not what is measured). First one
 sitting on the machine as it is (the baseline), then ``--sittings`` sittings with one busy-loop process
 per core besides. Prints, per phase, the trips (a sitting whose emergency stop fired), the worst real
 time between two heartbeat edges the acquiring process wrote (``FuelSolenoid`` logs it at each close in
 ``campaign.log``), the false fuel-offs (relay dropouts while the heartbeat still ran: the fuel cut
-without a trip), the real-time margin the rig leaves ((watchdog - period) / clock speed) and the ratio of
+without a trip), the real-time margin the rig leaves (watchdog - period) and the ratio of
 that margin to the worst gap beyond the period. Exits 1 unless the loaded sittings had neither. Not run
 by the tests.
 
@@ -101,7 +101,7 @@ def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[i
     return trips, notes
 
 
-def _phase(name: str, views: list[float], plan: Path, live: Path, link: str, log_at: int) -> tuple:
+def _phase(name: str, views: list[float], plan: Path, live: Path, link: str, log_at: int, watchdog_s: float) -> tuple:
     """One sitting per view: (name, sittings, trips, false fuel-offs, worst heartbeat gap s, load, log end).
 
     Each heartbeat train ends in one relay dropout a watchdog time after its close; a dropout more is the
@@ -109,7 +109,7 @@ def _phase(name: str, views: list[float], plan: Path, live: Path, link: str, log
     print(f"{name}: {len(views)} sitting(s), load average {os.getloadavg()[0]:.1f}", flush=True)
     dropouts = _relay_dropouts(link)
     trips, _ = _sittings(len(views), views, plan, live)
-    time.sleep(1.0)  # the last train's dropout, a watchdog time after its close
+    time.sleep(watchdog_s + 0.5)  # the last train's dropout, a watchdog time (real) after its close
     gap_s, trains, log_at = _log_since(plan.parent / "campaign.log", log_at)
     false_offs = _relay_dropouts(link) - dropouts - trains
     return name, len(views), trips, false_offs, gap_s, os.getloadavg()[0], log_at
@@ -136,22 +136,22 @@ def main(argv: list[str] | None = None) -> int:
     plan = args.out / "campaign.toml"
     plan.write_text(PLAN.format(views=", ".join(f"{{angle_deg = {a}}}" for a in VIEWS_DEG)), encoding="utf-8")
     speed, solenoid = rig.sim.clock_speed, rig.solenoid
-    margin_real_s = (solenoid.watchdog_timeout_s - solenoid.heartbeat_period_s) / speed
+    margin_real_s = solenoid.watchdog_timeout_s - solenoid.heartbeat_period_s  # real seconds at any speed
     server = _ctc("sim", "serve", "--rig", str(rig_path), "--write-rig", str(live), stdout=subprocess.PIPE,
                   stderr=subprocess.DEVNULL)  # fmt: skip
     try:
         link = json.loads(server.stdout.readline())["simlink"]
         print(f"bench rig: clock x{speed:g}, heartbeat {solenoid.heartbeat_period_s:g} s, watchdog "
               f"{solenoid.watchdog_timeout_s:g} s: real-time margin {margin_real_s * 1000:.0f} ms")  # fmt: skip
-        baseline = _phase("baseline (no extra load)", [VIEWS_DEG[-1]], plan, live, link, 0)
+        baseline = _phase("baseline (no extra load)", [VIEWS_DEG[-1]], plan, live, link, 0, solenoid.watchdog_timeout_s)
         with busy_cores() as busy:
             loaded = _phase(f"loaded ({busy} busy processes)", VIEWS_DEG[: args.sittings], plan, live, link,
-                            baseline[-1])  # fmt: skip
+                            baseline[-1], solenoid.watchdog_timeout_s)  # fmt: skip
         results = [baseline[:-1], loaded[:-1]]
         print()
         print(f"{'phase':<32} {'sittings':>8} {'trips':>6} {'false fuel-offs':>15} {'worst gap ms':>13} "
               f"{'margin/excess':>14} {'load':>5}")  # fmt: skip
-        period_real_s = solenoid.heartbeat_period_s / speed
+        period_real_s = solenoid.heartbeat_period_s
         for phase, count, trips, false_offs, gap_s, load in results:
             excess_s = max(gap_s - period_real_s, 1e-6)
             print(f"{phase:<32} {count:>8} {trips:>6} {false_offs:>15} {gap_s * 1000:>13.0f} "

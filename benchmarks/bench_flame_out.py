@@ -26,7 +26,7 @@ LIMIT_S = 0.5
 
 def main(sittings: int = 6, clock_speed: float = 4.0) -> None:
     rows = []
-    with sim_bench(fast_rig(clock_speed=clock_speed, watchdog_timeout_s=2.0)) as bench:
+    with sim_bench(fast_rig(clock_speed=clock_speed)) as bench:
         model, fuel = bench.model, bench.model.flows["fuel"]
         for i in range(sittings):
             kind = FLAMEOUT_KINDS[i % len(FLAMEOUT_KINDS)]

@@ -30,7 +30,7 @@ def _phase(speed: float, seconds: float) -> tuple[float, int, float]:
     clock = ScaledClock(speed)
     with running_sim_rig(default_sim_rig(), clock) as (rig, model):
         line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
-        solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, clock)
+        solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
         solenoid.open()
         time.sleep(seconds)
         dropouts = model.relay.dropouts
@@ -44,8 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per real second (1)")
     parser.add_argument("--seconds", type=float, default=60.0, help="real seconds per phase (60)")
     args = parser.parse_args(argv)
-    period_s = default_sim_rig().solenoid.heartbeat_period_s / args.speed
-    print(f"heartbeat period {period_s * 1000:.0f} ms of real time (x{args.speed:g}), {args.seconds:g} s per phase")
+    period_s = default_sim_rig().solenoid.heartbeat_period_s  # real seconds at any clock speed
+    print(f"heartbeat period {period_s * 1000:.0f} ms of real time (rig clock x{args.speed:g}), {args.seconds:g} s per phase")
     baseline = _phase(args.speed, args.seconds)
     with busy_cores() as busy:
         loaded = _phase(args.speed, args.seconds)

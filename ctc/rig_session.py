@@ -83,7 +83,7 @@ def open_devices(rig: RigConfig, clock: Clock, stack: ExitStack) -> RigDevices:
         _release(stack, f"mfc.{name}", mfcs[name].close)
     line = open_solenoid_line(rig)
     _release(stack, "line", line.close)
-    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, clock)
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
     _release(stack, "solenoid", solenoid.close)
     camera = open_camera(rig.camera, clock=clock)
     _release(stack, "camera", camera.close)

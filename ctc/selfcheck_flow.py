@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ctc.selfcheck_result import Check
-from foundation.clock import ScaledClock
+from foundation.clock import ScaledClock, real_margin_s
 from foundation.config import RigConfig
 
 
@@ -27,12 +27,12 @@ def check_flow_control(rig: RigConfig, workdir: Path) -> Check:
         try:
             set_air(live, setpoints, mfcs, clock)
             set_fuel(live, setpoints, mfcs)
-            solenoid = FuelSolenoid(open_solenoid_line(live), live.solenoid.heartbeat_period_s, clock)
+            solenoid = FuelSolenoid(open_solenoid_line(live), live.solenoid.heartbeat_period_s)
             solenoid.open()
             clock.sleep(3.0)
             fuel_on, phi = model.fuel_slpm(), model.phi()
             solenoid.close()
-            clock.sleep(live.solenoid.watchdog_timeout_s + 3.0)
+            clock.sleep(real_margin_s(clock, live.solenoid.watchdog_timeout_s) + 3.0)  # the relay's real-time watchdog
             fuel_off = model.fuel_slpm()
             for name in live.mfc_units("fuel"):
                 mfcs[name].set_flow_slpm(0.0)

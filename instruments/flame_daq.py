@@ -13,11 +13,11 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-from foundation.config.pressure import BASE_RATE_HZ
+from foundation.config.pressure import SLOWEST_RATE_HZ
 from instruments.daq import PressureDaq
 from instruments.flame import FlameSensorError
 
-READ_RATE_HZ = BASE_RATE_HZ / 31
+READ_RATE_HZ = SLOWEST_RATE_HZ
 """The slowest rate of an NI 9234-class module: a poll of 16 samples lasts about 10 ms."""
 
 

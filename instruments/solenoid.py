@@ -6,6 +6,12 @@ process closes the fuel in hardware. :class:`FuelSolenoid` runs the heartbeat in
 may flow: :meth:`FuelSolenoid.open` starts it, :meth:`FuelSolenoid.close` stops it and drives the line
 low. Closing never depends on the heartbeat thread being alive, and never raises before the heartbeat
 has stopped: the worst a failed close can do is leave the relay to drop out by its watchdog.
+
+The heartbeat and the watchdog are real-time things on every rig, simulated or not: the heartbeat guards
+against a process that is not running, and how late a busy machine schedules a thread does not shrink
+when a simulated clock runs faster. So the period is in real seconds and the thread is paced by
+:func:`time.monotonic`, never by the rig's clock (the simulated relay counts its watchdog in real time
+too: ``docs/safety.md``).
 """
 
 from __future__ import annotations
@@ -14,7 +20,6 @@ import logging
 import threading
 import time
 
-from foundation.clock import Clock
 from instruments.digital import DigitalLine
 
 log = logging.getLogger(__name__)
@@ -23,16 +28,15 @@ log = logging.getLogger(__name__)
 class FuelSolenoid:
     """Heartbeat driver of the fuel solenoid's relay on one digital line.
 
-    ``heartbeat_period_s`` is the period of the square wave (one rising edge per period), on ``clock``
-    time; it must be well below the relay's watchdog time (the config checks that).
+    ``heartbeat_period_s`` is the period of the square wave (one rising edge per period) in real seconds;
+    it must be well below the relay's watchdog time (the config checks that).
     """
 
-    def __init__(self, line: DigitalLine, heartbeat_period_s: float, clock: Clock) -> None:
+    def __init__(self, line: DigitalLine, heartbeat_period_s: float) -> None:
         if not heartbeat_period_s > 0:
             raise ValueError(f"heartbeat_period_s = {heartbeat_period_s!r}: must be > 0")
         self.line = line
         self.heartbeat_period_s = heartbeat_period_s
-        self.clock = clock
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
@@ -78,19 +82,23 @@ class FuelSolenoid:
         log.info("fuel solenoid: closed (worst heartbeat gap %.0f ms of real time)", 1000 * self.worst_gap_real_s)
 
     def _beat(self) -> None:
+        """Toggle the line every half period on a real-time schedule (a late edge does not push the
+        following ones later; after a stall the schedule restarts from now)."""
         half = self.heartbeat_period_s / 2.0
         level = False
         last_rising: float | None = None
+        due = time.monotonic()
         try:
             while not self._stop.is_set():
                 level = not level
                 self.line.write(level)
+                now = time.monotonic()
                 if level:
-                    now = time.monotonic()
                     if last_rising is not None:
                         self.worst_gap_real_s = max(self.worst_gap_real_s, now - last_rising)
                     last_rising = now
-                self.clock.sleep(half)
+                due = max(due + half, now)
+                self._stop.wait(due - now)
         except Exception as exc:
             self.fault = exc
             log.error("fuel solenoid: heartbeat stopped by %s; the relay drops out", exc)

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from foundation.clock import Clock, SystemClock
+from foundation.clock import Clock, SystemClock, real_margin_s
 from foundation.config import RigConfig
 from foundation.gases import O2_MOLE_FRACTION_IN_AIR, STOICH_O2_PER_FUEL
 
@@ -140,6 +140,8 @@ class WatchdogRelay:
     for ``timeout_s``; with no rising edge for longer than that the relay drops out and the solenoid
     closes. Nothing but a fresh train of edges re-energises it, so a process that dies, hangs or stops
     its heartbeat closes the fuel within ``timeout_s``. ``dropouts`` counts the times it dropped out.
+    Times are the rig clock's; :class:`SimRig` sets ``timeout_s`` to the rig's watchdog of real time in
+    clock time (``clock_speed`` times longer on a simulated clock).
     """
 
     timeout_s: float = 0.5
@@ -253,7 +255,9 @@ class SimRig:
         self.lock = threading.RLock()
         base_seed = seed if seed is not None else (rig.sim.seed if rig.sim else 0)
         seeds = np.random.SeedSequence(base_seed).spawn(len(rig.mfc) + 1)
-        self.relay = WatchdogRelay(timeout_s=rig.solenoid.watchdog_timeout_s)
+        # the relay's watchdog is real time, as on the rig: a process scheduled late by a busy machine is
+        # not late by less because the simulation runs faster (docs/safety.md, heartbeat and watchdog)
+        self.relay = WatchdogRelay(timeout_s=real_margin_s(self.clock, rig.solenoid.watchdog_timeout_s))
         self._supply_cut: tuple[float, float] | None = None
         """An injected fuel supply interruption: ``(from_s, until_s)`` of the rig clock."""
         self.flameouts: list[tuple[float, str]] = []

@@ -12,7 +12,7 @@ from acquisition.devices import RigDevices, logged_devices
 from acquisition.plan import CampaignPlan
 from acquisition.sequencer import Acquisition
 from ctc.rig_session import open_devices
-from foundation.clock import ScaledClock
+from foundation.clock import ScaledClock, real_margin_s
 from foundation.config import RigConfig, default_sim_rig
 from foundation.config.loader import validate
 from foundation.config.writer import dump_toml
@@ -70,9 +70,9 @@ def write_small_plan(
 def fast_rig(clock_speed: float | None = None, watchdog_timeout_s: float | None = None, **safety: Any) -> RigConfig:
     """The default simulated rig with short cool-downs (and ``safety`` overrides).
 
-    Simulated time runs ``clock_speed`` times faster than real time, so the relay's watchdog is
-    ``watchdog_timeout_s / clock_speed`` real seconds; the rig check wants 0.4 s of real time beyond the
-    heartbeat period (the default rig's 4.5 s at x10 keeps 0.44 s: ``docs/safety.md``).
+    Simulated time runs ``clock_speed`` times faster than real time; the heartbeat and the relay's
+    watchdog (``watchdog_timeout_s``) stay real seconds (:attr:`SimBench.watchdog_s` is the watchdog in
+    clock time; ``docs/safety.md``).
     """
     data = default_sim_rig().model_dump(mode="json", exclude_none=True)
     data["safety"].update({"cool_down_s": 0.5, "hot_run_max_s": 60.0, **safety})
@@ -107,6 +107,11 @@ class SimBench:
     @property
     def model(self):
         return self.services.model
+
+    @property
+    def watchdog_s(self) -> float:
+        """The relay's watchdog (real seconds in the rig file) in this bench's clock time."""
+        return real_margin_s(self.clock, self.rig.solenoid.watchdog_timeout_s)
 
     def device(self, name: str):
         return self.services.devices[name]

@@ -124,7 +124,7 @@ def test_one_view_then_resume_then_overwrite(live, tmp_path, capsys):
     assert status["views"][0]["runs"]["forced"] == "complete"
     assert status["pending"] == [{"angle_deg": 0.0, "kind": k} for k in ("calibration", "unforced", "forced")]
     wait_until(bench, lambda: bench.model.air_slpm() < 1.0 and not bench.model.solenoid_open(),
-               bench.rig.solenoid.watchdog_timeout_s + 1.0)  # shut down  # fmt: skip
+               bench.watchdog_s + 1.0)  # shut down  # fmt: skip
 
 
 def test_console_prompts_have_a_default_and_a_way_to_abort():

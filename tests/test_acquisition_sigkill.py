@@ -111,10 +111,10 @@ def test_sigkill_at_any_step(live, steps, tmp_path_factory, data):
     killed_s = bench.clock.now()
     model = bench.model
     was_open = model.solenoid_open()
-    wait_until(bench, lambda: not model.solenoid_open(), bench.rig.solenoid.watchdog_timeout_s + 1.0)
+    wait_until(bench, lambda: not model.solenoid_open(), bench.watchdog_s + 1.0)
     if was_open:  # the heartbeat died with the process: the relay drops out by its watchdog
         dropout_s = model.relay.last_rising_s + model.relay.timeout_s
-        assert dropout_s - killed_s <= bench.rig.solenoid.watchdog_timeout_s
+        assert dropout_s - killed_s <= bench.watchdog_s
     wait_until(bench, lambda: model.fuel_slpm() < 0.25, 3.0)
     states = {k: layout.run_state(-30.0, k) for k in KINDS}
     current = next((i for i, k in enumerate(KINDS) if states[k] != "complete"), len(KINDS))

@@ -66,6 +66,29 @@ def test_rig_check_and_show(capsys, tmp_path):
     assert all(c["value"] <= c["ceiling"] for c in out["ceilings"])
 
 
+def test_rig_check_prints_the_flame_monitor_and_its_ceilings(capsys, tmp_path):
+    assert main(["rig", "show"]) == 0
+    template = capsys.readouterr().out
+    path = tmp_path / "rig.toml"
+    flame = '\n[flame_monitor]\nbackend = "daq"\nchannel = "ai7"\nthreshold_v = 1.5\npolarity = "low"\nsamples = 32\n'
+    path.write_text(template + flame)
+    assert main(["rig", "check", "--rig", str(path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    monitor = out["flame_monitor"]
+    assert monitor["backend"] == "daq" and monitor["configured"] == "daq"
+    assert monitor["settings"]["channel"] == "ai7" and monitor["settings"]["threshold_v"] == 1.5
+    assert monitor["settings"]["polarity"] == "low" and monitor["settings"]["samples"] == 32
+    ceilings = {c["key"]: c for c in out["ceilings"]}
+    assert ceilings["flame_monitor.samples"]["value"] == 32 and ceilings["flame_monitor.samples"]["ceiling"] == 82
+    assert ceilings["flame_monitor.threshold_v"]["ceiling"] == 5.0
+    assert {"flame_monitor.noise_threshold_pa", "flame_monitor.max_age_s"} <= set(ceilings)
+    # a reading longer than half the interlock period is refused, naming the key and its ceiling
+    path.write_text(template + flame.replace("samples = 32", "samples = 1000"))
+    assert main(["rig", "check", "--rig", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "flame_monitor.samples = 1000: above its ceiling 82" in err and len(err.splitlines()) == 1
+
+
 def test_rig_commands_need_a_rig(capsys):
     assert main(["selfcheck"]) == 2
     assert "one of the arguments --rig --sim is required" in capsys.readouterr().err

@@ -236,7 +236,7 @@ def test_manual_commands_carry_the_interlocks_whatever_the_spelling(capsys, sim_
         assert model.flows["fuel"].setpoint_slpm == 0.0
         # fuel flowing at 10 SLPM with enough air: the air cannot be cut under it
         solenoid = FuelSolenoid(
-            SimLinkDigitalLine.connect(live.sim.link, live.solenoid.line), live.solenoid.heartbeat_period_s, clock
+            SimLinkDigitalLine.connect(live.sim.link, live.solenoid.line), live.solenoid.heartbeat_period_s
         )
         solenoid.open()
         try:

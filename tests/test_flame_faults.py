@@ -42,9 +42,8 @@ FLAME_PHASES = ("ignition", "unforced", "hot_tuning", "forced_recording", "force
 @pytest.fixture(scope="module")
 def bench():
     # simulated time at x4: the 0.5 s limit is 125 ms of real time for the flame thread and the stop on
-    # a loaded two-core machine; a 2 s watchdog, so that a spurious drop-out of the heartbeat (its real-
-    # time margin is not what these cases test) never puts the flame out where none was injected
-    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=2.0)) as b:
+    # a loaded two-core machine (the heartbeat and the relay's watchdog are real time at any speed)
+    with sim_bench(fast_rig(clock_speed=4.0)) as b:
         yield b
 
 
@@ -229,7 +228,7 @@ def test_a_fuel_mfc_silent_at_fuel_on_and_no_flame_trips_within_the_ignition_tim
     # the silent unit cannot be told zero: the solenoid's relay cuts the fuel, its watchdog time later
     (unlit,) = unburnt_intervals(bench.model, since_s=start_s)
     assert not report.step("fuel fuel setpoint zero").ok
-    watchdog = bench.rig.solenoid.watchdog_timeout_s
+    watchdog = bench.watchdog_s
     assert unlit.cause == "ignition" and unlit.duration_s <= timeout + UNBURNT_MAX_S + watchdog
 
 

@@ -22,7 +22,7 @@ UNFORCED_ONLY = '{angle_deg = 0.0, runs = ["unforced"]}'
 
 
 def rig_with(flame_monitor: dict) -> RigConfig:
-    data = fast_rig(clock_speed=4.0, watchdog_timeout_s=2.0).model_dump(mode="json", exclude_none=True)
+    data = fast_rig(clock_speed=4.0).model_dump(mode="json", exclude_none=True)
     data["flame_monitor"] = flame_monitor
     return validate(RigConfig, data, "<flame monitor test rig>")
 

@@ -18,7 +18,7 @@ from test_acquisition_sigkill import ctc, kill_at
 
 from acquisition.forcing_setting import save_setting
 from acquisition.hot_ledger import LEDGER_NAME
-from foundation.clock import ScaledClock
+from foundation.clock import ScaledClock, real_margin_s
 from foundation.layout import CampaignLayout
 from sim.serve import serving
 
@@ -39,9 +39,7 @@ class Killed:
 
 @pytest.fixture(scope="module")
 def killed(tmp_path_factory):
-    # x4 with a 2 s watchdog: 0.5 s of real time for the heartbeat on a loaded machine (a spurious drop-out
-    # puts the flame out, and the resume would trip on it; the heartbeat's margin is not tested here)
-    rig = fast_rig(clock_speed=4.0, watchdog_timeout_s=2.0, cool_down_s=COOL_DOWN_S)
+    rig = fast_rig(clock_speed=4.0, cool_down_s=COOL_DOWN_S)
     clock = ScaledClock(rig.sim.clock_speed)
     folder = tmp_path_factory.mktemp("killed")
     with serving(rig, clock) as services:
@@ -56,7 +54,8 @@ def killed(tmp_path_factory):
         process = ctc(*args)
         kill_at(process, layout.log_path, lambda steps: "forced: record" in steps)
         result = Killed(model, clock.now())
-        wait_until(SimpleNamespace(clock=clock), lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
+        wait_until(SimpleNamespace(clock=clock), lambda: not model.solenoid_open(),
+                   real_margin_s(clock, rig.solenoid.watchdog_timeout_s) + 1.0)  # fmt: skip
         result.after_kill = {
             "outputs_on": [n for n, o in fgen.outputs().items() if o.output_on],
             "fuel_setpoint_slpm": model.flows["fuel"].setpoint_slpm,

@@ -17,7 +17,7 @@ from acquisition.interlocks import CommunicationWindow, InterlockMonitor
 from acquisition.plan import load_plan
 from acquisition.procedures import start_up
 from acquisition.session import EmergencyStopped
-from foundation.clock import ManualClock
+from foundation.clock import ManualClock, real_margin_s
 from instruments.mfc import MFCReading
 
 BUS = "alicat:sim://alicat"
@@ -26,7 +26,7 @@ BUS = "alicat:sim://alicat"
 @pytest.fixture(scope="module")
 def bench():
     # a slow clock: the 1.75 s watchdog leaves 0.4 s of real time for the heartbeat on a loaded machine
-    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=1.75, hot_run_max_s=20.0)) as b:
+    with sim_bench(fast_rig(clock_speed=4.0, hot_run_max_s=20.0)) as b:
         yield b
 
 
@@ -111,10 +111,10 @@ def test_interlock_trips_and_fuel_is_off_within_half_a_second(bench, tmp_path, f
         assert model.flows["fuel"].setpoint_slpm == 0.0
     # the heartbeat stops at once (at most one more edge): the relay drops out its watchdog time later,
     # and from that moment no fuel flows (the solenoid is in the fuel line)
-    watchdog_s = bench.rig.solenoid.watchdog_timeout_s
+    watchdog_s = bench.watchdog_s
     wait_until(bench, lambda: not model.solenoid_open(), watchdog_s + 1.0)
     dropout_s = model.relay.closed_since(model.now())
-    assert dropout_s - report.trip_time_s <= watchdog_s + bench.rig.solenoid.heartbeat_period_s
+    assert dropout_s - report.trip_time_s <= watchdog_s + real_margin_s(bench.clock, bench.rig.solenoid.heartbeat_period_s)
     assert model.fuel_slpm() == 0.0 and model.flows["fuel"].flow_slpm == 0.0
     wait_until(bench, lambda: model.air_slpm() > 50.0, 3.0)  # air left on to purge
     assert not model.flame_lit

@@ -65,7 +65,7 @@ def test_start_up_lights_the_flame_and_shutdown_ends_with_everything_off(bench, 
         s.monitor.close()
     assert s.steps[-3:] == ["extinguish", "cool down", "air off"]
     assert model.flows["fuel"].setpoint_slpm == 0.0
-    wait_until(bench, lambda: not model.solenoid_open() and model.air_slpm() < 1.0, bench.rig.solenoid.watchdog_timeout_s + 1.0)
+    wait_until(bench, lambda: not model.solenoid_open() and model.air_slpm() < 1.0, bench.watchdog_s + 1.0)
     assert not model.flame_lit and s.estop.report is None
 
 
@@ -99,7 +99,7 @@ def test_flame_not_confirmed_in_time_shuts_the_fuel(bench, tmp_path):
     assert 5.0 < s.monitor.tripped.time_s - steps["fuel on"] <= 5.6  # timed from the solenoid opening
     assert s.estop.report.step("fuel solenoid closed").ok
     assert bench.model.flows["fuel"].setpoint_slpm == 0.0
-    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.rig.solenoid.watchdog_timeout_s + 1.0)
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 1.0)
     assert bench.model.air_slpm() >= 0.99 * bench.rig.safety.purge_air_slpm  # air kept on, at purge
 
 
@@ -183,6 +183,6 @@ def _emergency_stop_order(bench, tmp_path):
     assert aborted == ["emergency stop: test stop"]
     assert report.steps[1].time_s - report.trip_time_s <= 0.5
     assert bench.model.flows["fuel"].setpoint_slpm == 0.0
-    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.rig.solenoid.watchdog_timeout_s + 1.0)
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 1.0)
     wait_until(bench, lambda: abs(bench.model.air_slpm() - 100.0) < 5.0)  # air left on at purge
     assert s.estop("again") is report  # idempotent

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from foundation.clock import ManualClock
+from foundation.clock import ManualClock, ScaledClock
 from sim.rig_model import SimRig
 
 
@@ -38,6 +38,20 @@ def test_hold_closed_and_position(model):
     model.clock.advance(5.0)
     model.advance()
     assert air.flow_slpm == pytest.approx(0.0, abs=0.1)
+
+
+def test_the_relays_watchdog_is_real_time_on_a_fast_clock(sim_rig):
+    """At x10 a heartbeat gap of half the watchdog's real time (five watchdogs of simulated time) holds
+    the relay; a gap beyond the watchdog's real time drops it (times here are the rig clock's)."""
+    model = SimRig(sim_rig, ScaledClock(10.0))
+    watchdog_s = sim_rig.solenoid.watchdog_timeout_s
+    relay = model.relay
+    relay.write(0.0, True)
+    relay.write(1.0, False)
+    assert relay.is_open(10.0 * 0.5 * watchdog_s)
+    relay.write(10.0 * 0.5 * watchdog_s, True)
+    assert relay.is_open(10.0 * 1.4 * watchdog_s) and relay.dropouts == 0
+    assert not relay.is_open(10.0 * 1.6 * watchdog_s) and relay.dropouts == 1
 
 
 def test_fuel_flows_only_through_an_energised_relay(model):

@@ -74,7 +74,7 @@ def check_rig_safe(bench):
     model = bench.model
     # the relay drops out a watchdog time after the last heartbeat edge
     wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25,
-               bench.rig.solenoid.watchdog_timeout_s + 1.0)  # fmt: skip
+               bench.watchdog_s + 1.0)  # fmt: skip
     assert model.flows["fuel"].setpoint_slpm == 0.0
     wait_until(bench, lambda: model.air_slpm() > 50.0, 3.0)  # air left flowing to purge and cool
 
@@ -105,7 +105,7 @@ def test_ctrl_c_at_any_step_finishes_the_safe_shutdown(bench, steps, tmp_path_fa
     if all(state == "complete" for state in states.values()):
         # Ctrl-C during the final shutdown: the view is complete and the rig shut down normally
         wait_until(bench, lambda: not bench.model.solenoid_open() and bench.model.fuel_slpm() < 0.25,
-                   bench.rig.solenoid.watchdog_timeout_s + 1.0)  # fmt: skip
+                   bench.watchdog_s + 1.0)  # fmt: skip
     else:
         check_rig_safe(bench)
 

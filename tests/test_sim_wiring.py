@@ -23,6 +23,7 @@ from analysis.frame_times import frame_times, gate_centres
 from analysis.modes import analyse_mode
 from ctc.cli.main import main
 from ctc.cli.tune import apply_hot, forcing_devices
+from foundation.clock import real_margin_s
 from foundation.config import default_sim_rig, default_sim_rig_path, load_rig
 from foundation.config.writer import dump_toml
 from foundation.runfile import RunWriter, open_run
@@ -222,7 +223,7 @@ def test_flame_lit_through_the_daq_heartbeat_makes_the_acoustics_hot():
         assert model.acoustics.hot is False
         daq = open_daq(live.daq)
         solenoid = FuelSolenoid(
-            daq.digital_line(live.solenoid.line), live.solenoid.heartbeat_period_s, model.clock
+            daq.digital_line(live.solenoid.line), live.solenoid.heartbeat_period_s
         )
         try:
             solenoid.open()
@@ -237,7 +238,7 @@ def test_flame_lit_through_the_daq_heartbeat_makes_the_acoustics_hot():
             frames = model.frame_source(np.array([model.now()]), (64, 64))
             assert frames.max() > 500  # the flame shows once lit
             solenoid.close()
-            model.clock.sleep(live.solenoid.watchdog_timeout_s + 1.0)  # relay drops out, the fuel line empties, the flame goes out
+            model.clock.sleep(real_margin_s(model.clock, live.solenoid.watchdog_timeout_s) + 1.0)  # relay drops out, the fuel line empties, the flame goes out
             assert not model.flame_lit  # (reading the state advances the rig)
             assert model.acoustics.hot is False
         finally:

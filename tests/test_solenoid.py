@@ -43,7 +43,7 @@ def _wait(predicate, timeout_s: float) -> float:
 def test_heartbeat_holds_the_relay_and_close_drops_it(live):
     rig, model = live
     line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
-    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, SystemClock())
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
     assert not model.solenoid_open()
     solenoid.open()
     _wait(model.solenoid_open, 0.5)
@@ -59,7 +59,7 @@ def test_heartbeat_holds_the_relay_and_close_drops_it(live):
 def test_close_works_after_the_heartbeat_died(live):
     rig, model = live
     line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
-    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, SystemClock())
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
     solenoid.open()
     _wait(model.solenoid_open, 0.5)
     line.client.close()  # the link breaks under the heartbeat thread
@@ -79,13 +79,10 @@ def test_wrong_line_name_is_an_error(live):
 
 CHILD = """
 import sys, time
-from foundation.clock import SystemClock
-from foundation.config import RigConfig
-from foundation.config.loader import validate
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 line = SimLinkDigitalLine.connect(sys.argv[1], sys.argv[2])
-solenoid = FuelSolenoid(line, float(sys.argv[3]), SystemClock())
+solenoid = FuelSolenoid(line, float(sys.argv[3]))
 solenoid.open()
 print("open", flush=True)
 time.sleep(60)

@@ -1,7 +1,9 @@
 """``ctc rig check|show``: validate a rig file, or print the embedded default simulated rig.
 
-``check`` prints, with the summary, every ceiling it applied to the safety values (key, the rig's value,
-the ceiling and its reason); a rig above any of them is refused before anything is printed.
+``check`` prints, with the summary, the flame monitor in use with the settings its backend reads, and
+every ceiling it applied to the safety values (key, the rig's value, the ceiling and its reason; the
+flame monitor's are the ``flame_monitor.*`` keys); a rig above any of them is refused before anything is
+printed.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import argparse
 
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
 from ctc.cli.rig_live import run_live_check
-from foundation.config import default_sim_rig_path
+from foundation.config import RigConfig, default_sim_rig_path
 from foundation.config.ceilings import applied_ceilings
 from foundation.config.reference import markdown_reference
 
@@ -45,10 +47,30 @@ def run_check(args: argparse.Namespace) -> int:
             },
             "sensors": [s.name for s in rig.sensors],
             "view_angle_range_deg": [rig.camera.hinge.min_angle_deg, rig.camera.hinge.max_angle_deg],
+            "flame_monitor": flame_monitor_summary(rig),
             "ceilings": [ceiling.as_dict() for ceiling in applied_ceilings(rig)],
         }
     )
     return 0
+
+
+FLAME_SETTINGS = {
+    "sim": (),
+    "daq": ("channel", "threshold_v", "polarity", "samples", "daq_backend", "device", "endpoint"),
+    "pressure": ("noise_threshold_pa", "max_age_s"),
+    "none": (),
+}
+"""The ``[flame_monitor]`` keys each backend reads."""
+
+
+def flame_monitor_summary(rig: RigConfig) -> dict[str, object]:
+    """The flame monitor in use (``auto`` resolved) and the settings its backend reads."""
+    backend, config = rig.flame_backend, rig.flame_monitor
+    return {
+        "backend": backend,
+        "configured": config.backend,
+        "settings": {key: getattr(config, key) for key in FLAME_SETTINGS[backend]},
+    }
 
 
 def run_show(args: argparse.Namespace) -> int:

@@ -14,6 +14,8 @@ from collections import defaultdict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from foundation.config.pressure import SLOWEST_RATE_HZ, Daq
+
 if TYPE_CHECKING:
     from foundation.config.rig import RigConfig
 
@@ -46,6 +48,17 @@ COMM_WINDOW_CEILING_POLLS = 20
 
 LATE_REPLY_CEILING_S = 0.5
 """Ours: a reply later than the Alicat reply timeout (0.5 s) is no reply."""
+
+INTERLOCK_PERIOD_S = 0.1
+"""The interlock monitor's period (``acquisition.interlocks.InterlockMonitor``): MFC polls and flame reads."""
+
+FLAME_READ_CEILING_S = INTERLOCK_PERIOD_S / 2
+"""Ours: one flame-detector reading lasts at most half the interlock period, so a flame-out is seen within
+one period (``flame_monitor.samples`` at the module's slowest rate)."""
+
+FLAME_VERDICT_AGE_CEILING_S = 1.0
+"""Ours: the combustion-noise verdict is trusted at most 1 s (ten 0.1 s DAQ blocks): a flame-out is then
+seen within a second of the last block however late the recorder's blocks come; older, it says nothing."""
 
 PHI_MAX_CEILING = 1.5
 """Ours: the rich limit sets the least air for the fuel (flashback side); beyond 1.5 the unburnt fuel
@@ -81,7 +94,6 @@ def measurable_pressure_pa(rig: RigConfig) -> float:
 def applied_ceilings(rig: RigConfig) -> list[Ceiling]:
     """Every ceiling with this rig's value."""
     safety, solenoid = rig.safety, rig.solenoid
-    speed = rig.sim.clock_speed if rig.sim is not None else 1.0
     air_scale = sum(u.full_scale_slpm for u in rig.mfc_units("air").values())
     return [
         Ceiling("safety.ignition_timeout_s", safety.ignition_timeout_s, HAZOP_IGNITION_TIMEOUT_S,
@@ -91,10 +103,9 @@ def applied_ceilings(rig: RigConfig) -> list[Ceiling]:
         Ceiling("solenoid.watchdog_timeout_s", solenoid.watchdog_timeout_s, WATCHDOG_CEILING_S,
                 "HAZOP: a dead process's fuel is cut by the relay within the 5 s allowed unlit"),
         Ceiling("solenoid.heartbeat_period_s", solenoid.heartbeat_period_s,
-                solenoid.watchdog_timeout_s - HEARTBEAT_MARGIN_REAL_S * speed,
-                f"watchdog_timeout_s less {HEARTBEAT_MARGIN_REAL_S:g} s of real time"
-                + (f" (x{speed:g} simulated)" if speed != 1.0 else "")
-                + ": the worst heartbeat gap measured with both cores busy, and half again"),
+                solenoid.watchdog_timeout_s - HEARTBEAT_MARGIN_REAL_S,
+                f"watchdog_timeout_s less {HEARTBEAT_MARGIN_REAL_S:g} s (real time, also on a simulated rig): "
+                "the worst heartbeat gap measured with both cores busy, and half again"),
         Ceiling("safety.purge_air_slpm", safety.purge_air_slpm, air_scale,
                 "device rating: the air MFCs' full scales together (mfc.*.full_scale_slpm)"),
         Ceiling("fgen.limits.max_amplitude_vpp", rig.fgen.limits.max_amplitude_vpp,
@@ -115,6 +126,25 @@ def applied_ceilings(rig: RigConfig) -> list[Ceiling]:
                 "the window remembers at most 2 s of polls at the 0.1 s interlock period"),
         Ceiling("safety.late_reply_s", safety.late_reply_s, LATE_REPLY_CEILING_S,
                 "a reply later than the Alicat reply timeout is no reply"),
+        *flame_monitor_ceilings(rig),
+    ]  # fmt: skip
+
+
+def flame_monitor_ceilings(rig: RigConfig) -> list[Ceiling]:
+    """The ceilings of ``[flame_monitor]``: the detector's reading time and range, the noise verdict."""
+    flame = rig.flame_monitor
+    module_range_v = Daq.model_fields["range_v"].default  # the second module is opened at the default range
+    return [
+        Ceiling("flame_monitor.samples", flame.samples, int(FLAME_READ_CEILING_S * SLOWEST_RATE_HZ),
+                f"a reading at {SLOWEST_RATE_HZ:.1f} S/s lasts at most half the {INTERLOCK_PERIOD_S:g} s "
+                "interlock period: a flame-out is seen within one period"),
+        Ceiling("flame_monitor.threshold_v", abs(flame.threshold_v), module_range_v,
+                f"device rating: a threshold (its magnitude) beyond the module's +-{module_range_v:g} V range is "
+                "never crossed (with polarity 'low' the monitor would always see a flame)"),
+        Ceiling("flame_monitor.noise_threshold_pa", flame.noise_threshold_pa, measurable_pressure_pa(rig),
+                "device rating: above the pressure chains' clip level the combustion noise cannot reach it"),
+        Ceiling("flame_monitor.max_age_s", flame.max_age_s, FLAME_VERDICT_AGE_CEILING_S,
+                "a noise verdict older than 1 s (ten DAQ blocks) is no view of the flame"),
     ]  # fmt: skip
 
 

@@ -85,10 +85,12 @@ class Solenoid(Section):
 
     backend: Literal["sim", "nidaqmx"] = "sim"
     line: str = Field("Dev1/port0/line0", description="digital output line driving the heartbeat")
-    heartbeat_period_s: PositiveFloat = 0.1
+    heartbeat_period_s: PositiveFloat = Field(
+        0.1, description="period of the heartbeat square wave, real seconds (also on a simulated rig)"
+    )
     watchdog_timeout_s: PositiveFloat = Field(
-        1.0, description="relay drops out after this long without heartbeat (at most 5 s; at least the "
-        "heartbeat period plus 0.4 s of real time: docs/safety.md)"
+        1.0, description="relay drops out after this long without heartbeat, real seconds also on a simulated "
+        "rig (at most 5 s; at least the heartbeat period plus the measured jitter margin: docs/safety.md)"
     )
 
     @model_validator(mode="after")

@@ -11,6 +11,9 @@ from foundation.config.base import Section
 BASE_RATE_HZ = 51200.0
 """NI 9234-class base rate; the allowed rates are this divided by 1..31."""
 
+SLOWEST_RATE_HZ = BASE_RATE_HZ / 31
+"""The slowest rate of an NI 9234-class module (about 1651.6 S/s)."""
+
 
 class Daq(Section):
     """The dynamic signal acquisition device recording pressures and the camera's exposure pulses."""
@@ -35,7 +38,7 @@ class Daq(Section):
         divisor = BASE_RATE_HZ / self.sample_rate_hz
         if not 1 <= round(divisor) <= 31:
             raise ValueError(
-                f"sample_rate_hz = {self.sample_rate_hz} is outside {BASE_RATE_HZ / 31:.1f}..{BASE_RATE_HZ:.0f}"
+                f"sample_rate_hz = {self.sample_rate_hz} is outside {SLOWEST_RATE_HZ:.1f}..{BASE_RATE_HZ:.0f}"
             )
         return self
 

@@ -19,9 +19,8 @@ class Sim(Section):
     seed: int = Field(2018, ge=0, description="seed of every random choice of the simulator")
     clock_speed: PositiveFloat = Field(
         10.0,
-        description="simulated seconds per real second (the relay's watchdog runs in simulated time: the rig "
-        "check keeps (solenoid.watchdog_timeout_s - heartbeat_period_s) / clock_speed at 0.4 s of real time "
-        "or more)",
+        description="simulated seconds per real second (the solenoid's heartbeat and the relay's watchdog stay "
+        "real seconds at any speed: docs/safety.md)",
     )
     link: str = Field(
         "sim://simlink",
