@@ -292,6 +292,8 @@ def _record_synced(
                 bar.update(n)
         finally:
             daq.stop()
+    if daq.simulated_trigger_time_s is not None:  # ties the record to the simulator's clock (its truth)
+        writer.set_attrs("daq", simulated_trigger_time_s=daq.simulated_trigger_time_s)
     s.checkpoint()
     # the whole record through the chain at once: the phase corrections need whole records
     with writer.locked() as f:

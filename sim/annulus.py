@@ -66,8 +66,10 @@ class ChannelDrive:
 class NodalDrift:
     """Angle ``Phi(t)`` of the nodal line: integral of a rate wandering about its mean.
 
-    Generated lazily on a grid of ``step_s`` from the first time asked for, forward and backward, so any
-    time (in any order) gets the same value; linear interpolation between grid points.
+    Generated lazily on a grid of ``step_s`` from ``origin_s`` (the clock's zero), forward and backward,
+    each direction from its own random stream, so any time (in any order) gets the same value, and the
+    path is a function of the seed and the time alone: another process with the same seed regenerates it
+    (the truth of a recorded campaign, ``ctc/sim_truth.py``). Linear interpolation between grid points.
     """
 
     def __init__(
@@ -77,25 +79,28 @@ class NodalDrift:
         correlation_s: float,
         rng: np.random.Generator,
         step_s: float = 0.005,
+        origin_s: float = 0.0,
     ) -> None:
         self.mean_rate_rad_s = float(mean_rate_rad_s)
         self._std = float(rate_std_rad_s)
         self._rho = float(np.exp(-step_s / correlation_s))
         self._step_s = float(step_s)
-        self._rng = rng
-        self._origin_s: float | None = None
+        self._origin_s = float(origin_s)
+        start = self.mean_rate_rad_s + self._std * rng.standard_normal()
+        self._fwd_rng, self._bwd_rng = rng.spawn(2)
         # index 0 is the origin; _fwd[n] at origin + n step, _bwd[n] at origin - n step
-        self._fwd_rate = self._bwd_rate = np.zeros(0)
-        self._fwd_angle = self._bwd_angle = np.zeros(0)
+        self._fwd_rate = self._bwd_rate = np.array([start])
+        self._fwd_angle = self._bwd_angle = np.array([0.0])
 
     def _extend(
-        self, rate: np.ndarray, angle: np.ndarray, count: int, sign: float
+        self, rate: np.ndarray, angle: np.ndarray, count: int, sign: float, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Grow one direction's grid to at least ``count`` points."""
+        """Grow one direction's grid to at least ``count`` points (the stream's draws do not depend on how
+        the growth is split)."""
         if rate.size >= count:
             return rate, angle
         new = max(count - rate.size, 2048)
-        noise = self._rng.standard_normal(new) * self._std * np.sqrt(1.0 - self._rho**2)
+        noise = rng.standard_normal(new) * self._std * np.sqrt(1.0 - self._rho**2)
         last = rate[-1] - self.mean_rate_rad_s
         wander, _ = lfilter([1.0], [1.0, -self._rho], noise, zi=[self._rho * last])
         new_rate = self.mean_rate_rad_s + wander
@@ -108,19 +113,14 @@ class NodalDrift:
         t = np.asarray(t_s, dtype=float)
         if t.size == 0:
             return np.zeros_like(t)
-        if self._origin_s is None:
-            self._origin_s = float(t.min())
-            start = self.mean_rate_rad_s + self._std * self._rng.standard_normal()
-            self._fwd_rate = self._bwd_rate = np.array([start])
-            self._fwd_angle = self._bwd_angle = np.array([0.0])
         u = (t - self._origin_s) / self._step_s
         if u.max() >= 0:
             self._fwd_rate, self._fwd_angle = self._extend(
-                self._fwd_rate, self._fwd_angle, int(np.ceil(u.max())) + 2, 1.0
+                self._fwd_rate, self._fwd_angle, int(np.ceil(u.max())) + 2, 1.0, self._fwd_rng
             )
         if u.min() < 0:
             self._bwd_rate, self._bwd_angle = self._extend(
-                self._bwd_rate, self._bwd_angle, int(np.ceil(-u.min())) + 2, -1.0
+                self._bwd_rate, self._bwd_angle, int(np.ceil(-u.min())) + 2, -1.0, self._bwd_rng
             )
         out = np.empty_like(u)
         ahead = u >= 0

@@ -129,6 +129,10 @@ class PressureDaq(Protocol):
     timing: DaqTiming | None
     """The last accepted configuration (``None`` before :meth:`configure`)."""
 
+    simulated_trigger_time_s: float | None
+    """A simulated DAQ: its last start trigger on the simulator's clock (from the first read after it),
+    which ties the record to the simulator's own time (``ctc sim truth-q``); ``None`` on hardware."""
+
     def configure(
         self,
         channels: Sequence[str],

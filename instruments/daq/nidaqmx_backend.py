@@ -101,6 +101,7 @@ class NidaqmxDaq:
         self._nidaqmx = _import_nidaqmx()
         self.device = device
         self.timing: DaqTiming | None = None
+        self.simulated_trigger_time_s: float | None = None  # hardware: no simulator clock
         self._task: Any = None
         self._reader: Any = None
 

@@ -56,6 +56,7 @@ class SimLinkDaq:
         self._prefix = prefix
         self._owns_client = owns_client
         self.timing: DaqTiming | None = None
+        self.simulated_trigger_time_s: float | None = None
 
     @classmethod
     def connect(cls, host: str, port: int, *, prefix: str = "daq", timeout_s: float = 30.0) -> SimLinkDaq:
@@ -115,6 +116,8 @@ class SimLinkDaq:
             self._method("read"),
             {"samples_per_channel": int(samples_per_channel), "timeout_s": timeout_s},
         )
+        if result.get("trigger_time_s") is not None:
+            self.simulated_trigger_time_s = float(result["trigger_time_s"])
         shape = tuple(result["shape"])
         expected = (len(self.timing.channels), int(samples_per_channel))
         if shape != expected or len(payload) != 8 * expected[0] * expected[1]:
