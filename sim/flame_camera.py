@@ -36,6 +36,7 @@ import scipy.ndimage
 from foundation.config import RigConfig
 from reconstruction.calibration.plate import PLATES, DualPlanePlate, PlatePlacement
 from reconstruction.grid import Grid
+from sim.annulus import AnnulusAcoustics
 from sim.flame import N_BASIS, FlameAcoustics, VFlame
 from sim.frame_sources import IntensifierNoise
 from sim.line_integral import (
@@ -89,6 +90,11 @@ def view_camera(
     )
     glass = Enclosure.from_rig(rig) if enclosure else None
     return RefractedCamera(base, glass, wavelength_nm, lens=lens, pixel_pitch_mm=pitch_mm)
+
+
+def flame_acoustics(rig: RigConfig, acoustics: AnnulusAcoustics) -> FlameAcoustics:
+    """The acoustic field at the investigated flame: the first burner's azimuth."""
+    return FlameAcoustics(acoustics, rig.burners.azimuths_deg[0])
 
 
 def tabulated(camera: RefractedCamera, box_mm=FLAME_BOX_MM, step_mm: float = 2.0) -> TabulatedCamera:

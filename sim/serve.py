@@ -34,8 +34,7 @@ from sim.annulus import AnnulusAcoustics
 from sim.camera_server import SimCamera, serve_camera
 from sim.daq import SimDaq
 from sim.exposure_pulses import exposure_voltage
-from sim.flame import FlameAcoustics
-from sim.flame_camera import CameraStand, FlameFrames, PlateFrames
+from sim.flame_camera import CameraStand, FlameFrames, PlateFrames, flame_acoustics
 from sim.flame_frames import SyntheticFlameFrames
 from sim.rig_model import SimRig
 from sim.sensor import SimSensor
@@ -194,7 +193,7 @@ def start_acoustics(ctx: ServeContext) -> None:
     if rig.sim.frame_source == "flame":
         model.frame_source = FlameFrames(
             rig,
-            FlameAcoustics(acoustics, rig.burners.azimuths_deg[0]),
+            flame_acoustics(rig, acoustics),
             lambda: model.flame_lit,
             lambda: stand.view_angle_deg,
             lit_at=model.lit_at,

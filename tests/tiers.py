@@ -35,6 +35,7 @@ INTEGRATION_MODULES = frozenset(
         "test_sequencer_flat",
         "test_sequencer_properties",
         "test_sim_flame",
+        "test_sim_truth_q",
         "test_sim_views",
         "test_sim_wiring",
         # arriving with the branches developed beside this one (end to end by their nature)

@@ -3,6 +3,10 @@
 ``--ready-file PATH`` is written (atomically, the endpoints as JSON with the server's pid) once every
 device serves, and removed when the server stops; ``ctc sim wait PATH`` returns as soon as a live
 server has written it, so a script starts the server in the background and waits for exactly that.
+
+``ctc sim truth-q CAMPAIGN_DIR`` prints Q of the volumes ``ctc process`` made of a campaign recorded on
+the simulated rig (with ``sim.frame_source = "flame"``) against the simulator's truth, regenerated from
+the run files (``ctc/sim_truth.py``).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import threading
 import time
 from pathlib import Path
 
-from ctc.cli.arguments import output_file, positive_float
+from ctc.cli.arguments import existing_dir, output_file, positive_float
 from ctc.cli.common import print_json
 from foundation.config import default_sim_rig, load_rig
 from foundation.config.writer import dump_toml
@@ -46,6 +50,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     wait.add_argument("--timeout-s", type=positive_float, default=120.0,
                       help="give up after this many real seconds (default 120)")
     wait.set_defaults(func=run_wait)
+    truth = actions.add_parser(
+        "truth-q", help="Q of a processed simulated campaign's mean and phase volumes against the truth"
+    )
+    truth.add_argument("campaign", type=existing_dir, metavar="CAMPAIGN_DIR", help="the recorded campaign")
+    truth.add_argument("--results", type=Path, default=None, metavar="RESULTS.h5",
+                       help="the results of `ctc process` (default CAMPAIGN_DIR/processed/results.h5)")  # fmt: skip
+    truth.set_defaults(func=run_truth_q)
 
 
 def run_serve(args: argparse.Namespace) -> int:
@@ -119,4 +130,12 @@ def run_wait(args: argparse.Namespace) -> int:
             )
         time.sleep(0.05)
     print(f"ctc sim serve (pid {pid}) is serving: {args.ready_file}", file=sys.stderr)
+    return 0
+
+
+def run_truth_q(args: argparse.Namespace) -> int:
+    from ctc.sim_truth import truth_q
+
+    results = args.results or args.campaign / "processed" / "results.h5"
+    print_json(truth_q(args.campaign, results))
     return 0
