@@ -3,7 +3,7 @@
 Drives the simulated rig as the README's rehearsal does: ``ctc sim serve`` in one process, one
 ``ctc acquire --yes`` per sitting in another (a different view each time; calibration, unforced run,
 hot tuning, forced run, shutdown). The bench rig is the embedded simulated rig (clock x10; heartbeat
-0.1 s and watchdog 1 s, both real time) with a 30 s cool-down so that a sitting takes seconds, not minutes, and the
+0.1 s and watchdog 1.5 s, both real time) with a 30 s cool-down so that a sitting takes seconds, not minutes, and the
 camera read out in chunks of 32 frames with a 60 s reply timeout (the simulated camera renders on the
 same busy cores; its timeouts are not what is measured). First one
 sitting on the machine as it is (the baseline), then ``--sittings`` sittings with one busy-loop process

@@ -129,7 +129,7 @@ def _without_table(name: str) -> str:
         # the dangerous rigs `ctc rig check` accepted
         (('unit_id = "B"', 'unit_id = "A"'), "mfc.air1, mfc.air2: the same unit_id 'A' on the bus 'sim://alicat'"),
         (("purge_air_slpm = 100.0", "purge_air_slpm = 10000.0"), "safety.purge_air_slpm = 10000: above its ceiling 600"),
-        (("watchdog_timeout_s = 1.0", "watchdog_timeout_s = 1e9"), "solenoid.watchdog_timeout_s = 1e+09: above its ceiling 5 (HAZOP"),
+        (("watchdog_timeout_s = 1.5", "watchdog_timeout_s = 1e9"), "solenoid.watchdog_timeout_s = 1e+09: above its ceiling 5 (HAZOP"),
         (("hot_run_max_s = 120.0", "hot_run_max_s = inf"), "safety.hot_run_max_s = inf: Input should be a finite number"),
         (("ignition_timeout_s = 5.0", "ignition_timeout_s = 1e6"), "safety.ignition_timeout_s = 1e+06: above its ceiling 5 (HAZOP"),
         (("flow_tolerance_fraction = 0.05", "flow_tolerance_fraction = 5"), "safety.flow_tolerance_fraction = 5: above its ceiling 0.2"),
@@ -137,7 +137,7 @@ def _without_table(name: str) -> str:
         (('exposure_channel = "ai3"', 'exposure_channel = "ai1"'), "daq.exposure_channel = 'ai1': already wired to sensors.P2.channel"),
         (("max_pressure_amplitude_pa = 1000.0", "max_pressure_amplitude_pa = 2000.0"), "above its ceiling 1166.67 (device rating"),
         (("phi_max = 1.3", "phi_max = nan"), "safety.phi_max = nan: Input should be a finite number"),
-        (("watchdog_timeout_s = 1.0", "watchdog_timeout_s = 0.45"), "solenoid.heartbeat_period_s = 0.1: above its ceiling 0.05 (watchdog_timeout_s less 0.4 s (real time, also on a simulated rig)"),
+        (("watchdog_timeout_s = 1.5", "watchdog_timeout_s = 1.35"), "solenoid.heartbeat_period_s = 0.1: above its ceiling 0.05 (watchdog_timeout_s less 1.3 s (real time, also on a simulated rig)"),
         (("max_failed_polls = 3", "max_failed_polls = 30"), "max_failed_polls = 30 must not exceed comm_window_polls = 10"),
     ],
 )

@@ -23,9 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture
 def live(sim_rig):
-    """The default simulated rig in real time (clock speed 1, watchdog 1 s, heartbeat 0.1 s)."""
+    """The default simulated rig in real time (clock speed 1, watchdog 1.5 s, heartbeat 0.1 s)."""
     data = sim_rig.model_dump(mode="json", exclude_none=True)
-    data["solenoid"]["watchdog_timeout_s"] = 1.0
     data["sim"]["clock_speed"] = 1.0
     with running_sim_rig(validate(RigConfig, data, "<real-time rig>"), SystemClock()) as (rig, model):
         yield rig, model

@@ -28,10 +28,11 @@ HAZOP_HOT_RUN_S = 120.0
 WATCHDOG_CEILING_S = HAZOP_IGNITION_TIMEOUT_S
 """Ours: a dead process's fuel is cut by the relay within the HAZOP's 5 s of unlit fuel."""
 
-HEARTBEAT_MARGIN_REAL_S = 0.4
-"""Least real time between the heartbeat's period and the relay's watchdog: the worst heartbeat gap
-beyond its period measured with both cores busy (0.27 s) and half as much again
-(``benchmarks/bench_false_trips.py``, docs/safety.md)."""
+HEARTBEAT_MARGIN_REAL_S = 1.3
+"""Least real time between the heartbeat's period and the relay's watchdog (real seconds on every rig):
+the worst heartbeat gap beyond its period measured in rehearsal sittings with both cores kept busy by
+other work (0.87 s, load 8-10: ``benchmarks/bench_false_trips.py``) and half as much again
+(docs/safety.md)."""
 
 FLOW_TOLERANCE_CEILING = 0.2
 """Ours: an MFC 20 % off its setpoint moves phi 0.95 to 0.79 or 1.19; beyond it the deviation rule

@@ -89,7 +89,7 @@ class Solenoid(Section):
         0.1, description="period of the heartbeat square wave, real seconds (also on a simulated rig)"
     )
     watchdog_timeout_s: PositiveFloat = Field(
-        1.0, description="relay drops out after this long without heartbeat, real seconds also on a simulated "
+        1.5, description="relay drops out after this long without heartbeat, real seconds also on a simulated "
         "rig (at most 5 s; at least the heartbeat period plus the measured jitter margin: docs/safety.md)"
     )
 
