@@ -5,8 +5,8 @@ The application layer joins what the layers below keep apart: the run files (fou
 simulator's truth regenerated from them (:mod:`sim.recorded_truth`) and the results of ``ctc process``
 with the reconstruction's quality measure (reconstruction never imports sim). For every view the
 results used, each frame of its forced run gets its true coefficients; the truth of the mean volume is
-the field of all those frames, the truth of a phase bin the field of the frames ``ctc process`` put in
-that bin (``/views/phases/view_*/bin_index`` of the results), pooled over the views as the
+the field of the frames ``ctc process`` binned (those whose phase is well defined), the truth of a phase
+bin the field of the frames it put in that bin (``/views/phases/view_*/bin_index`` of the results), pooled over the views as the
 reconstruction pools their images.
 """
 
@@ -83,16 +83,16 @@ def truth_q(campaign_dir: Path, results_path: Path) -> dict[str, object]:
                 f"{bin_index[view.angle_deg].shape[0]} in the results: process the campaign again"
             )
     freq_hz = max(v.freq_hz for v in views)
-    everything = np.concatenate([v.coefficients for v in views])
+    binned = np.concatenate([v.coefficients[bin_index[v.angle_deg] >= 0] for v in views])  # the mean's frames
     used = [k for k in range(len(labels)) if reconstructed[k]]
     in_bin = [np.concatenate([v.coefficients[bin_index[v.angle_deg] == k] for v in views]) for k in used]
-    truths = truth_volumes(grid, freq_hz, [everything, *in_bin])
+    truths = truth_volumes(grid, freq_hz, [binned, *in_bin])
     q_bins = {labels[k]: round(quality(bins[k], truth), 4) for k, truth in zip(used, truths[1:], strict=True)}
     return {
         "campaign": str(campaign_dir),
         "results": str(results_path),
         "views_deg": angles,
-        "frames": int(everything.shape[0]),
+        "frames": int(binned.shape[0]),
         "forcing_freq_hz": freq_hz,
         "q_mean": round(quality(mean, truths[0]), 4),
         "q_bins": q_bins,

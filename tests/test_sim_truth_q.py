@@ -29,19 +29,19 @@ views = [{views}]
 [calibration]
 images = 2
 [forced]
-frames = 40
+frames = {frames}
 frame_rate_hz = 10000
 """
 
 
-def record(folder, views_deg, runs, camera=""):
+def record(folder, views_deg, runs, camera="", frames=40):
     """Record ``runs`` of every view on the flame-rendering simulated rig; the truth the served camera
     logged for its frames."""
     data = fast_rig().model_dump(mode="json", exclude_none=True)
     data["sim"].update({"frame_source": "flame", "flame_voxels_per_mm": 1.0})
     rig = validate(RigConfig, data, "<flame-camera rig>")
     views = ", ".join(f"{{angle_deg = {a}, runs = {json.dumps(runs)}}}" for a in views_deg)
-    (folder / "campaign.toml").write_text(PLAN.format(views=views, camera=camera) + SAVED_FORCING, encoding="utf-8")
+    (folder / "campaign.toml").write_text(PLAN.format(views=views, camera=camera, frames=frames) + SAVED_FORCING, encoding="utf-8")
     save_setting(folder / "saved.toml", saved_setting(0.8))
     plan = load_plan(folder / "campaign.toml")
     with sim_bench(rig) as bench:
@@ -87,13 +87,13 @@ def test_truth_q_names_what_is_missing(forced_runs, capsys, tmp_path):
 @pytest.mark.slow
 def test_process_then_truth_q_prints_q_of_the_mean_and_every_phase_volume(tmp_path, capsys):
     views_deg = (-30.0, 0.0, 30.0)
-    record(tmp_path, views_deg, ["calibration", "forced"])
+    record(tmp_path, views_deg, ["calibration", "forced"], frames=200)  # frames well inside the pressure record
     out = tmp_path / "processed"
     assert main(["process", str(tmp_path), "--serial", "--phases", "4", "--out", str(out)]) == 0
     capsys.readouterr()
     assert main(["sim", "truth-q", str(tmp_path), "--results", str(out / "results.h5")]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["views_deg"] == list(views_deg) and result["frames"] == len(views_deg) * 40
+    assert result["views_deg"] == list(views_deg) and 0 < result["frames"] <= len(views_deg) * 200
     assert len(result["q_bins"]) == 4
     assert result["q_mean"] > 0.8, result
     assert result["q_bins_min"] > 0.6, result
