@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import glob
 import io
+import json
 import os
 import re
 import shlex
@@ -41,6 +42,9 @@ NOT_RUN = {
         "needs a dask.distributed scheduler with TLS certificates",
     "ctc sim serve --write-rig live.toml":
         "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
+    "ctc sim serve --frame-source flame --write-rig live.toml":
+        "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
+    "ctc process . --out processed": "run by test_record_a_campaign (processes the recorded rehearsal)",
     "ctc acquire --config campaign.toml": "run by test_record_a_campaign (needs the served rig)",
     "ctc campaign status --config campaign.toml": "run by test_record_a_campaign",
     "ctc campaign run --config campaign.toml": "run by test_record_a_campaign",
@@ -209,21 +213,26 @@ def _section_toml(heading: str) -> str:
 
 @pytest.mark.slow
 def test_record_a_campaign(fresh_copy):
-    """README "Record a campaign": the served rig in the background, the plan, one view, status, the rest."""
+    """README "Record a campaign": the served rig in the background, the plan, one view, status, the rest,
+    then the processing and its score against the simulator's truth."""
     folder = fresh_copy / "rehearsal"
     folder.mkdir(exist_ok=True)
     (folder / "campaign.toml").write_text(_section_toml("## Record a campaign"), encoding="utf-8")
     script = "\n".join([
-        "ctc sim serve --write-rig live.toml --ready-file live.ready &",
+        "ctc sim serve --frame-source flame --write-rig live.toml --ready-file live.ready &",
         "ctc sim wait live.ready",
         "yes '' | ctc acquire --config campaign.toml --rig live.toml --view-angle-deg -30 --no-progress",
         "ctc campaign status --config campaign.toml",
         "ctc campaign run --config campaign.toml --rig live.toml --yes --no-progress",
         "kill %1", "wait",
+        "ctc process . --out processed",
+        "ctc sim truth-q . --results processed/results.h5 > truth-q.json",
     ])  # fmt: skip
     for _ in range(2):
         result = _bash(script, folder, fresh_copy, timeout_s=3600)
         assert _failures(result.stderr) == [] and "Traceback" not in result.stderr, result.stderr[-3000:]
+    scores = json.loads((folder / "truth-q.json").read_text(encoding="utf-8"))
+    assert scores["views_deg"] == [-30.0, 0.0, 30.0] and scores["q_mean"] > 0.8, scores
 
 
 def test_the_processing_defaults_shown_in_the_docs_are_the_built_in_ones():

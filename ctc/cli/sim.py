@@ -41,6 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="OUT.toml",
         help="write the rig config with the live endpoints here",
     )
+    serve.add_argument("--frame-source", choices=("synthetic", "flame"), default=None,
+                       help="what the simulated camera sees (overrides sim.frame_source): 'flame' renders the "
+                       "3D V-flame through the enclosure, whose truth `ctc sim truth-q` scores against")  # fmt: skip
     serve.add_argument("--duration-s", type=positive_float, default=None, help="stop after this many real seconds")
     serve.add_argument("--ready-file", type=output_file, default=None, metavar="PATH",
                        help="write this file once every device serves (removed on exit); see `ctc sim wait`")
@@ -63,6 +66,10 @@ def run_serve(args: argparse.Namespace) -> int:
     from sim.serve import serving
 
     rig = load_rig(args.rig) if args.rig else default_sim_rig()
+    if args.frame_source is not None:
+        if rig.sim is None:
+            raise CtcError(f"--frame-source: {args.rig} is a real rig (no [sim] table)")
+        rig.sim.frame_source = args.frame_source
     stop = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
     ready: Path | None = args.ready_file
