@@ -9,8 +9,8 @@ same busy cores; its timeouts are not what is measured). First one
 sitting on the machine as it is (the baseline), then ``--sittings`` sittings with one busy-loop process
 per core besides. Prints, per phase, the trips (a sitting whose emergency stop fired), the worst real
 time between two heartbeat edges the acquiring process wrote (``FuelSolenoid`` logs it at each close in
-``campaign.log``), the false fuel-offs (relay dropouts while the heartbeat still ran: the fuel cut
-without a trip), the real-time margin the rig leaves (watchdog - period) and the ratio of
+``campaign.log``), the false fuel-offs (relay dropouts beyond one per heartbeat train: the fuel cut
+while the heartbeat still ran), the real-time margin the rig leaves (watchdog - period) and the ratio of
 that margin to the worst gap beyond the period. Exits 1 unless the loaded sittings had neither. Not run
 by the tests.
 
@@ -104,14 +104,15 @@ def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[i
 def _phase(name: str, views: list[float], plan: Path, live: Path, link: str, log_at: int, watchdog_s: float) -> tuple:
     """One sitting per view: (name, sittings, trips, false fuel-offs, worst heartbeat gap s, load, log end).
 
-    Each heartbeat train ends in one relay dropout a watchdog time after its close; a dropout more is the
-    relay cutting the fuel while the heartbeat still ran (a gap longer than the watchdog)."""
+    Each heartbeat train ends in at most one relay dropout, a watchdog time after its close (none when the
+    next train starts sooner); a dropout more is the relay cutting the fuel while the heartbeat still ran
+    (a gap longer than the watchdog). A lit flame put out so also trips the flame interlock."""
     print(f"{name}: {len(views)} sitting(s), load average {os.getloadavg()[0]:.1f}", flush=True)
     dropouts = _relay_dropouts(link)
     trips, _ = _sittings(len(views), views, plan, live)
     time.sleep(watchdog_s + 0.5)  # the last train's dropout, a watchdog time (real) after its close
     gap_s, trains, log_at = _log_since(plan.parent / "campaign.log", log_at)
-    false_offs = _relay_dropouts(link) - dropouts - trains
+    false_offs = max(0, _relay_dropouts(link) - dropouts - trains)
     return name, len(views), trips, false_offs, gap_s, os.getloadavg()[0], log_at
 
 

@@ -59,7 +59,8 @@ def fault_until_trip(bench, name, action):
 def assert_safe(bench):
     model = bench.model
     wait_until(
-        bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25 and model.air_slpm() > 50, 5.0
+        bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25 and model.air_slpm() > 50,
+        bench.watchdog_s + 5.0,  # the relay drops out a watchdog of real time after the last edge
     )
 
 

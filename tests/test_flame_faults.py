@@ -134,7 +134,7 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
         assert set(result.runs.values()) == {"complete"}, model.relay.switches
     s = acquisition.session
     bench.device(BUS).clear_faults()
-    wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25, 5.0)
+    wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25, bench.watchdog_s + 5.0)
 
     # no fuel unburnt beyond the limits
     for interval in unburnt_intervals(model, since_s=start_s):
@@ -165,7 +165,7 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
 
 
 def view_with(bench, tmp_path, hook):
-    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)  # the last case's relay has dropped out
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0)  # the last case's relay
     save_setting(tmp_path / "saved.toml", saved_setting(0.6))
     plan = load_plan(write_small_plan(tmp_path, extra=SAVED_FORCING))
     acquisition = bench.acquisition(plan, tmp_path, on_step=hook)
@@ -212,14 +212,14 @@ def test_a_fuel_mfc_silent_at_fuel_on_and_no_flame_trips_within_the_ignition_tim
         link.call("rig.igniter", {"works": False})
         bench.device(BUS).inject("C", "silence", count=None)
 
-    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0)
     start_s = bench.clock.now()
     try:
         s = view_with(bench, tmp_path, at("ignite", dead_start))
     finally:
         link.call("rig.igniter", {"works": True})
     bench.device(BUS).clear_faults()
-    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0)
     timeout = bench.rig.safety.ignition_timeout_s
     report = s.estop.report
     assert report is not None and report.steps[0].name == "fuel solenoid closed"

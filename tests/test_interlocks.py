@@ -5,8 +5,7 @@ reads back zero) within 0.5 s of simulated time, and the air is left on to purge
 "Off" is the physical fuel flow of the rig model: the fuel MFC's valve follows its zero setpoint within
 about 0.1 s, and the solenoid cuts the fuel to exactly zero when its relay drops out
 (``tests/test_rig_model.py``), a watchdog time after the last heartbeat edge, whatever the fuel MFC
-does. The bench's watchdog (1.75 s at x4) is the least that keeps the 0.4 s of real time the heartbeat
-needs on a loaded machine (``foundation.config.ceilings``)."""
+does. The heartbeat and the watchdog are real time at any clock speed (``docs/safety.md``)."""
 
 from __future__ import annotations
 
@@ -25,7 +24,7 @@ BUS = "alicat:sim://alicat"
 
 @pytest.fixture(scope="module")
 def bench():
-    # a slow clock: the 1.75 s watchdog leaves 0.4 s of real time for the heartbeat on a loaded machine
+    # a slow clock: the 0.5 s limits are 125 ms of real time for the monitor and the stop
     with sim_bench(fast_rig(clock_speed=4.0, hot_run_max_s=20.0)) as b:
         yield b
 

@@ -50,7 +50,7 @@ def test_heartbeat_holds_the_relay_and_close_drops_it(live):
     assert model.solenoid_open() and model.relay.dropouts == 0 and solenoid.is_open
     solenoid.close()
     assert not solenoid.is_open
-    elapsed = _wait(lambda: not model.solenoid_open(), 2.0)
+    elapsed = _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
     assert elapsed <= rig.solenoid.watchdog_timeout_s + 0.05
     line.close()
 
@@ -65,7 +65,7 @@ def test_close_works_after_the_heartbeat_died(live):
     _wait(lambda: not solenoid.is_open, 1.0)
     assert isinstance(solenoid.fault, DigitalLineError)
     solenoid.close()  # must not raise although the line is gone
-    _wait(lambda: not model.solenoid_open(), 2.0)
+    _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
 
 
 def test_wrong_line_name_is_an_error(live):
@@ -105,7 +105,7 @@ def test_a_killed_process_closes_the_fuel(live):
         os.kill(child.pid, signal.SIGKILL)
         killed = time.monotonic()
         child.wait(5.0)
-        _wait(lambda: not model.solenoid_open(), 2.0)
+        _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
         assert time.monotonic() - killed <= rig.solenoid.watchdog_timeout_s + 0.1
         assert model.relay.dropouts == 1
     finally:
