@@ -12,6 +12,7 @@ reconstruction pools their images.
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,8 +23,10 @@ from foundation.config.loader import load_rig_text
 from foundation.layout import CampaignLayout, view_dir_name
 from foundation.runfile import open_run
 from reconstruction.grid import Grid
+from reconstruction.pipeline.config import ProcessConfig
 from reconstruction.quality import quality
 from sim.annulus import ChannelDrive
+from sim.flame_camera import PlateState
 from sim.recorded_truth import TruthUnavailableError, check_truth_rig, frame_coefficients, truth_volumes
 
 
@@ -59,6 +62,19 @@ def forced_run_truth(path: Path, angle_deg: float) -> ViewTruth:
     return ViewTruth(angle_deg, coefficients, freq_hz)
 
 
+def check_plate_placement(config_toml: str, results_path: Path) -> None:
+    """The volumes are in the truth's frame only when the calibration placed the plate where the simulated
+    rig puts it (``[calibration] placement_origin_mm``); else name the setting to process with."""
+    placed = tuple(ProcessConfig.model_validate(tomllib.loads(config_toml)).calibration.placement_origin_mm)
+    sim_plate = tuple(PlateState().placement.origin_mm)
+    if not np.allclose(placed, sim_plate):
+        raise TruthUnavailableError(
+            f"{results_path}: calibrated with the plate at {list(placed)} mm, but the simulated rig's plate sits "
+            f"at {list(sim_plate)} mm: the volumes are not in the truth's frame; process with [calibration] "
+            f"placement_origin_mm = {list(sim_plate)}"
+        )
+
+
 def truth_q(campaign_dir: Path, results_path: Path) -> dict[str, object]:
     """Q of the mean volume and of every reconstructed phase volume of ``results_path`` against the
     simulator's truth of the campaign at ``campaign_dir`` (:class:`TruthUnavailableError` naming what is
@@ -67,6 +83,7 @@ def truth_q(campaign_dir: Path, results_path: Path) -> dict[str, object]:
         raise TruthUnavailableError(f"{results_path}: no results file; run `ctc process {campaign_dir}` first")
     layout = CampaignLayout(campaign_dir)
     with h5py.File(results_path, "r") as f:
+        check_plate_placement(str(f.attrs["config_toml"]), results_path)
         g = f["grid"].attrs
         grid = Grid(tuple(g["x_mm"]), tuple(g["y_mm"]), tuple(g["z_mm"]), voxels_per_mm=float(g["voxels_per_mm"]))
         mean = f["volumes/mean"][...]

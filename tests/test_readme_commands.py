@@ -44,7 +44,8 @@ NOT_RUN = {
         "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
     "ctc sim serve --frame-source flame --write-rig live.toml":
         "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
-    "ctc process . --out processed": "run by test_record_a_campaign (processes the recorded rehearsal)",
+    "ctc process . --config process.toml --out processed":
+        "run by test_record_a_campaign (processes the recorded rehearsal)",
     "ctc acquire --config campaign.toml": "run by test_record_a_campaign (needs the served rig)",
     "ctc campaign status --config campaign.toml": "run by test_record_a_campaign",
     "ctc campaign run --config campaign.toml": "run by test_record_a_campaign",
@@ -225,7 +226,8 @@ def test_record_a_campaign(fresh_copy):
         "ctc campaign status --config campaign.toml",
         "ctc campaign run --config campaign.toml --rig live.toml --yes --no-progress",
         "kill %1", "wait",
-        "ctc process . --out processed",
+        "printf '[calibration]\\nplacement_origin_mm = [0.0, 25.0, 0.0]\\n' > process.toml",
+        "ctc process . --config process.toml --out processed",
         "ctc sim truth-q . --results processed/results.h5 > truth-q.json",
     ])  # fmt: skip
     for _ in range(2):

@@ -89,7 +89,9 @@ def test_process_then_truth_q_prints_q_of_the_mean_and_every_phase_volume(tmp_pa
     views_deg = (-30.0, 0.0, 30.0)
     record(tmp_path, views_deg, ["calibration", "forced"], frames=200)  # frames well inside the pressure record
     out = tmp_path / "processed"
-    assert main(["process", str(tmp_path), "--serial", "--phases", "4", "--out", str(out)]) == 0
+    config = tmp_path / "process.toml"  # the simulated rig's plate sits 25 mm up the burner axis
+    config.write_text("[calibration]\nplacement_origin_mm = [0.0, 25.0, 0.0]\n", encoding="utf-8")
+    assert main(["process", str(tmp_path), "--serial", "--phases", "4", "--config", str(config), "--out", str(out)]) == 0
     capsys.readouterr()
     assert main(["sim", "truth-q", str(tmp_path), "--results", str(out / "results.h5")]) == 0
     result = json.loads(capsys.readouterr().out)
