@@ -15,11 +15,12 @@ from test_acquisition_faults import saved_setting
 from acquisition.forcing_setting import save_setting
 from acquisition.plan import load_plan
 from ctc.cli.main import main
-from ctc.sim_truth import forced_run_truth
+from ctc.sim_truth import check_plate_placement, forced_run_truth
 from foundation.config import RigConfig
 from foundation.config.loader import validate
 from foundation.layout import CampaignLayout
 from foundation.runfile import open_run
+from reconstruction.pipeline.config import ProcessConfig
 from sim.recorded_truth import TruthUnavailableError
 
 PLAN = """
@@ -99,3 +100,10 @@ def test_process_then_truth_q_prints_q_of_the_mean_and_every_phase_volume(tmp_pa
     assert len(result["q_bins"]) == 4
     assert result["q_mean"] > 0.8, result
     assert result["q_bins_min"] > 0.6, result
+
+
+def test_volumes_calibrated_with_the_plate_elsewhere_are_refused_naming_the_setting(tmp_path):
+    with pytest.raises(TruthUnavailableError, match=r"placement_origin_mm = \[0\.0, 25\.0, 0\.0\]"):
+        check_plate_placement(ProcessConfig().to_toml(), tmp_path / "results.h5")
+    placed = ProcessConfig.model_validate({"calibration": {"placement_origin_mm": [0.0, 25.0, 0.0]}})
+    check_plate_placement(placed.to_toml(), tmp_path / "results.h5")  # the simulated rig's placement: accepted
