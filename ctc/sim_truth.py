@@ -3,15 +3,15 @@ simulated rig (``ctc sim truth-q``).
 
 The application layer joins what the layers below keep apart: the run files (foundation), the
 simulator's truth regenerated from them (:mod:`sim.recorded_truth`) and the results of ``ctc process``
-with the reconstruction's quality measure (reconstruction never imports sim). For every view the
-results used, each frame of its forced run gets its true coefficients; the truth of the mean volume is
-the field of the frames ``ctc process`` binned (those whose phase is well defined), the truth of a phase
-bin the field of the frames it put in that bin (``/views/phases/view_*/bin_index`` of the results), pooled over the views as the
-reconstruction pools their images.
+(reconstruction never imports sim). For every view the results used, each frame of its forced run
+gets its true coefficients, and the demo's scorer (:func:`ctc.demo.scoring.score_against`) takes it
+from there: the truth of a phase bin is the field of the frames ``ctc process`` put in that bin, pooled
+over the views, that of the mean volume the field of every binned frame.
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,15 +19,15 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ctc.demo.scoring import score_against
 from foundation.config.loader import load_rig_text
-from foundation.layout import CampaignLayout, view_dir_name
+from foundation.layout import CampaignLayout
 from foundation.runfile import open_run
-from reconstruction.grid import Grid
 from reconstruction.pipeline.config import ProcessConfig
-from reconstruction.quality import quality
 from sim.annulus import ChannelDrive
+from sim.flame import VFlame
 from sim.flame_camera import PlateState
-from sim.recorded_truth import TruthUnavailableError, check_truth_rig, frame_coefficients, truth_volumes
+from sim.recorded_truth import TruthUnavailableError, check_truth_rig, frame_coefficients
 
 
 @dataclass(frozen=True)
@@ -84,34 +84,28 @@ def truth_q(campaign_dir: Path, results_path: Path) -> dict[str, object]:
     layout = CampaignLayout(campaign_dir)
     with h5py.File(results_path, "r") as f:
         check_plate_placement(str(f.attrs["config_toml"]), results_path)
-        g = f["grid"].attrs
-        grid = Grid(tuple(g["x_mm"]), tuple(g["y_mm"]), tuple(g["z_mm"]), voxels_per_mm=float(g["voxels_per_mm"]))
-        mean = f["volumes/mean"][...]
-        bins = f["volumes/bins"][...]
         labels = [str(label) for label in f["volumes/bins"].attrs["labels"]]
-        reconstructed = np.asarray(f["volumes/bins"].attrs["reconstructed"], dtype=bool)
         angles = [float(a) for a in f["views/angle_deg"][...]]
-        bin_index = {a: f[f"views/phases/{view_dir_name(a)}/bin_index"][...] for a in angles}
-    views = [forced_run_truth(layout.run_path(a, "forced"), a) for a in angles]
-    for view in views:
-        if view.coefficients.shape[0] != bin_index[view.angle_deg].shape[0]:
+    views = {a: forced_run_truth(layout.run_path(a, "forced"), a) for a in angles}
+
+    def coefficients_of(angle_deg: float, frames: int) -> np.ndarray:
+        coefficients = views[angle_deg].coefficients
+        if coefficients.shape[0] != frames:
             raise TruthUnavailableError(
-                f"view {view.angle_deg:+.1f} deg: {view.coefficients.shape[0]} frames in the forced run, "
-                f"{bin_index[view.angle_deg].shape[0]} in the results: process the campaign again"
+                f"view {angle_deg:+.1f} deg: {coefficients.shape[0]} frames in the forced run, {frames} in "
+                f"the results: process the campaign again"
             )
-    freq_hz = max(v.freq_hz for v in views)
-    binned = np.concatenate([v.coefficients[bin_index[v.angle_deg] >= 0] for v in views])  # the mean's frames
-    used = [k for k in range(len(labels)) if reconstructed[k]]
-    in_bin = [np.concatenate([v.coefficients[bin_index[v.angle_deg] == k] for v in views]) for k in used]
-    truths = truth_volumes(grid, freq_hz, [binned, *in_bin])
-    q_bins = {labels[k]: round(quality(bins[k], truth), 4) for k, truth in zip(used, truths[1:], strict=True)}
+        return coefficients
+
+    scores = score_against(results_path, coefficients_of, VFlame(), max(v.freq_hz for v in views.values()))
+    q_bins = {label: round(q, 4) for label, q in zip(labels, scores.q_bins, strict=True) if not math.isnan(q)}
     return {
         "campaign": str(campaign_dir),
         "results": str(results_path),
         "views_deg": angles,
-        "frames": int(binned.shape[0]),
-        "forcing_freq_hz": freq_hz,
-        "q_mean": round(quality(mean, truths[0]), 4),
+        "frames": int(sum(scores.frames_per_bin)),
+        "forcing_freq_hz": max(v.freq_hz for v in views.values()),
+        "q_mean": round(scores.q_mean, 4),
         "q_bins": q_bins,
         "q_bins_min": min(q_bins.values(), default=None),
     }

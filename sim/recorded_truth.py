@@ -18,9 +18,7 @@ import numpy as np
 
 from foundation.config import RigConfig
 from foundation.errors import CtcError
-from reconstruction.grid import Grid
 from sim.annulus import AnnulusAcoustics, ChannelDrive
-from sim.flame import VFlame, combine
 from sim.flame_camera import FlameFrames, flame_acoustics
 
 
@@ -50,10 +48,3 @@ def frame_coefficients(
     acoustics.hot = True  # the frames were recorded with the flame lit
     frames = FlameFrames(rig, flame_acoustics(rig, acoustics), lambda: True, lambda: 0.0)
     return frames.coefficients(np.asarray(times_s, dtype=np.float64))
-
-
-def truth_volumes(grid: Grid, freq_hz: float, frame_sets: list[np.ndarray]) -> list[np.ndarray]:
-    """The true field averaged over each set of frames (rows of coefficients) on ``grid``: the flame is
-    linear in the coefficients, so each is the field of its set's mean (:func:`sim.flame.phase_bin_truth`)."""
-    basis = VFlame().basis(grid, freq_hz)
-    return [combine(basis, np.asarray(c, dtype=np.float64).reshape(-1, 4).mean(axis=0)) for c in frame_sets]

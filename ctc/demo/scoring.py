@@ -9,6 +9,7 @@ reconstruction's own grid.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,6 +54,17 @@ def forcing_frequency(truth_log: list[TruthRecord]) -> float:
 
 def score(results_path: Path, truth_log: list[TruthRecord], flame: VFlame) -> Scores:
     """Q of the results file's mean and phase volumes against the truth of the frames in each bin."""
+    return score_against(
+        results_path, lambda angle, n: forced_coefficients(truth_log, angle, n), flame, forcing_frequency(truth_log)
+    )
+
+
+def score_against(
+    results_path: Path, coefficients_of: Callable[[float, int], np.ndarray], flame: VFlame, freq_hz: float
+) -> Scores:
+    """Q of the results file's volumes against the truth, ``coefficients_of(view angle, frames)`` giving
+    the true coefficients ``(frames, 4)`` of each view's forced frames in order (the simulator's log, or
+    regenerated from the run files: ``ctc/sim_truth.py``)."""
     with h5py.File(results_path, "r") as f:
         g = f["grid"].attrs
         grid = Grid(tuple(g["x_mm"]), tuple(g["y_mm"]), tuple(g["z_mm"]), float(g["voxels_per_mm"]))
@@ -68,12 +80,12 @@ def score(results_path: Path, truth_log: list[TruthRecord], flame: VFlame) -> Sc
     sums = np.zeros((n_bins, 4))
     counts = np.zeros(n_bins, int)
     for angle, bin_index in per_view.items():
-        coefficients = forced_coefficients(truth_log, angle, bin_index.size)
+        coefficients = coefficients_of(angle, bin_index.size)
         for k in range(n_bins):
             chosen = bin_index == k
             sums[k] += coefficients[chosen].sum(axis=0)
             counts[k] += int(chosen.sum())
-    basis = flame.basis(grid, forcing_frequency(truth_log))
+    basis = flame.basis(grid, freq_hz)
     q_bins = []
     for k in range(n_bins):
         if counts[k] == 0 or not reconstructed[k]:
