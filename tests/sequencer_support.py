@@ -67,6 +67,11 @@ def write_small_plan(
     return path
 
 
+def relay_watchdog_s(bench) -> float:
+    """The relay's watchdog (real seconds in the rig file) in the clock time of ``bench`` (``clock``, ``rig``)."""
+    return real_margin_s(bench.clock, bench.rig.solenoid.watchdog_timeout_s)
+
+
 def fast_rig(clock_speed: float | None = None, watchdog_timeout_s: float | None = None, **safety: Any) -> RigConfig:
     """The default simulated rig with short cool-downs (and ``safety`` overrides).
 
@@ -110,8 +115,7 @@ class SimBench:
 
     @property
     def watchdog_s(self) -> float:
-        """The relay's watchdog (real seconds in the rig file) in this bench's clock time."""
-        return real_margin_s(self.clock, self.rig.solenoid.watchdog_timeout_s)
+        return relay_watchdog_s(self)
 
     def device(self, name: str):
         return self.services.devices[name]

@@ -17,7 +17,15 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from sequencer_support import fast_rig, rig_toml, sim_bench, wait_until, write_plan, write_small_plan
+from sequencer_support import (
+    fast_rig,
+    relay_watchdog_s,
+    rig_toml,
+    sim_bench,
+    wait_until,
+    write_plan,
+    write_small_plan,
+)
 
 import ctc.rig_session  # noqa: F401  (registers the simulated camera, DAQ and generator)
 from acquisition.plan import load_plan
@@ -75,6 +83,10 @@ class Served:
     @property
     def rig(self):
         return self.services.rig
+
+    @property
+    def watchdog_s(self) -> float:
+        return relay_watchdog_s(self)
 
 
 @pytest.fixture(scope="module")
