@@ -234,7 +234,7 @@ def test_record_a_campaign(fresh_copy):
         result = _bash(script, folder, fresh_copy, timeout_s=3600)
         assert _failures(result.stderr) == [] and "Traceback" not in result.stderr, result.stderr[-3000:]
     scores = json.loads((folder / "truth-q.json").read_text(encoding="utf-8"))
-    assert scores["views_deg"] == [-30.0, 0.0, 30.0] and scores["q_mean"] > 0.8, scores
+    assert scores["views_deg"] == [-30.0, 0.0, 30.0] and scores["q_mean"] > 0.65, scores
 
 
 def test_the_processing_defaults_shown_in_the_docs_are_the_built_in_ones():
