@@ -17,7 +17,15 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from sequencer_support import fast_rig, rig_toml, sim_bench, wait_until, write_plan, write_small_plan
+from sequencer_support import (
+    fast_rig,
+    relay_watchdog_s,
+    rig_toml,
+    sim_bench,
+    wait_until,
+    write_plan,
+    write_small_plan,
+)
 
 import ctc.rig_session  # noqa: F401  (registers the simulated camera, DAQ and generator)
 from acquisition.plan import load_plan
@@ -76,6 +84,10 @@ class Served:
     def rig(self):
         return self.services.rig
 
+    @property
+    def watchdog_s(self) -> float:
+        return relay_watchdog_s(self)
+
 
 @pytest.fixture(scope="module")
 def steps(tmp_path_factory):
@@ -111,10 +123,10 @@ def test_sigkill_at_any_step(live, steps, tmp_path_factory, data):
     killed_s = bench.clock.now()
     model = bench.model
     was_open = model.solenoid_open()
-    wait_until(bench, lambda: not model.solenoid_open(), bench.rig.solenoid.watchdog_timeout_s + 1.0)
+    wait_until(bench, lambda: not model.solenoid_open(), bench.watchdog_s + 1.0)
     if was_open:  # the heartbeat died with the process: the relay drops out by its watchdog
         dropout_s = model.relay.last_rising_s + model.relay.timeout_s
-        assert dropout_s - killed_s <= bench.rig.solenoid.watchdog_timeout_s
+        assert dropout_s - killed_s <= bench.watchdog_s
     wait_until(bench, lambda: model.fuel_slpm() < 0.25, 3.0)
     states = {k: layout.run_state(-30.0, k) for k in KINDS}
     current = next((i for i, k in enumerate(KINDS) if states[k] != "complete"), len(KINDS))

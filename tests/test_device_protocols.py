@@ -106,5 +106,5 @@ def test_devices_built_without_hardware_pass_isinstance():
     assert isinstance(AcousticFlameDetector(clock, noise_threshold_pa=50.0), protocols.FlameSensor)
     line = SimLinkDaqLine(client=None, line="Dev1/port0/line0")  # type: ignore[arg-type]
     assert isinstance(line, protocols.DigitalLine)
-    assert isinstance(FuelSolenoid(line, 0.05, clock), protocols.Solenoid)
+    assert isinstance(FuelSolenoid(line, 0.05), protocols.Solenoid)
     assert not isinstance(line, protocols.Solenoid)  # the check can fail: a line is no valve

@@ -42,9 +42,8 @@ FLAME_PHASES = ("ignition", "unforced", "hot_tuning", "forced_recording", "force
 @pytest.fixture(scope="module")
 def bench():
     # simulated time at x4: the 0.5 s limit is 125 ms of real time for the flame thread and the stop on
-    # a loaded two-core machine; a 2 s watchdog, so that a spurious drop-out of the heartbeat (its real-
-    # time margin is not what these cases test) never puts the flame out where none was injected
-    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=2.0)) as b:
+    # a loaded two-core machine (the heartbeat and the relay's watchdog are real time at any speed)
+    with sim_bench(fast_rig(clock_speed=4.0)) as b:
         yield b
 
 
@@ -135,7 +134,7 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
         assert set(result.runs.values()) == {"complete"}, model.relay.switches
     s = acquisition.session
     bench.device(BUS).clear_faults()
-    wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25, 5.0)
+    wait_until(bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25, bench.watchdog_s + 5.0)
 
     # no fuel unburnt beyond the limits
     for interval in unburnt_intervals(model, since_s=start_s):
@@ -166,7 +165,7 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
 
 
 def view_with(bench, tmp_path, hook):
-    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)  # the last case's relay has dropped out
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0)  # the last case's relay
     save_setting(tmp_path / "saved.toml", saved_setting(0.6))
     plan = load_plan(write_small_plan(tmp_path, extra=SAVED_FORCING))
     acquisition = bench.acquisition(plan, tmp_path, on_step=hook)
@@ -213,14 +212,14 @@ def test_a_fuel_mfc_silent_at_fuel_on_and_no_flame_trips_within_the_ignition_tim
         link.call("rig.igniter", {"works": False})
         bench.device(BUS).inject("C", "silence", count=None)
 
-    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0)
     start_s = bench.clock.now()
     try:
         s = view_with(bench, tmp_path, at("ignite", dead_start))
     finally:
         link.call("rig.igniter", {"works": True})
     bench.device(BUS).clear_faults()
-    wait_until(bench, lambda: not bench.model.solenoid_open(), 5.0)
+    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0)
     timeout = bench.rig.safety.ignition_timeout_s
     report = s.estop.report
     assert report is not None and report.steps[0].name == "fuel solenoid closed"
@@ -229,7 +228,7 @@ def test_a_fuel_mfc_silent_at_fuel_on_and_no_flame_trips_within_the_ignition_tim
     # the silent unit cannot be told zero: the solenoid's relay cuts the fuel, its watchdog time later
     (unlit,) = unburnt_intervals(bench.model, since_s=start_s)
     assert not report.step("fuel fuel setpoint zero").ok
-    watchdog = bench.rig.solenoid.watchdog_timeout_s
+    watchdog = bench.watchdog_s
     assert unlit.cause == "ignition" and unlit.duration_s <= timeout + UNBURNT_MAX_S + watchdog
 
 

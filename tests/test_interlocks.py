@@ -5,8 +5,7 @@ reads back zero) within 0.5 s of simulated time, and the air is left on to purge
 "Off" is the physical fuel flow of the rig model: the fuel MFC's valve follows its zero setpoint within
 about 0.1 s, and the solenoid cuts the fuel to exactly zero when its relay drops out
 (``tests/test_rig_model.py``), a watchdog time after the last heartbeat edge, whatever the fuel MFC
-does. The bench's watchdog (1.75 s at x4) is the least that keeps the 0.4 s of real time the heartbeat
-needs on a loaded machine (``foundation.config.ceilings``)."""
+does. The heartbeat and the watchdog are real time at any clock speed (``docs/safety.md``)."""
 
 from __future__ import annotations
 
@@ -17,7 +16,7 @@ from acquisition.interlocks import CommunicationWindow, InterlockMonitor
 from acquisition.plan import load_plan
 from acquisition.procedures import start_up
 from acquisition.session import EmergencyStopped
-from foundation.clock import ManualClock
+from foundation.clock import ManualClock, real_margin_s
 from instruments.mfc import MFCReading
 
 BUS = "alicat:sim://alicat"
@@ -25,8 +24,8 @@ BUS = "alicat:sim://alicat"
 
 @pytest.fixture(scope="module")
 def bench():
-    # a slow clock: the 1.75 s watchdog leaves 0.4 s of real time for the heartbeat on a loaded machine
-    with sim_bench(fast_rig(clock_speed=4.0, watchdog_timeout_s=1.75, hot_run_max_s=20.0)) as b:
+    # a slow clock: the 0.5 s limits are 125 ms of real time for the monitor and the stop
+    with sim_bench(fast_rig(clock_speed=4.0, hot_run_max_s=20.0)) as b:
         yield b
 
 
@@ -111,10 +110,10 @@ def test_interlock_trips_and_fuel_is_off_within_half_a_second(bench, tmp_path, f
         assert model.flows["fuel"].setpoint_slpm == 0.0
     # the heartbeat stops at once (at most one more edge): the relay drops out its watchdog time later,
     # and from that moment no fuel flows (the solenoid is in the fuel line)
-    watchdog_s = bench.rig.solenoid.watchdog_timeout_s
+    watchdog_s = bench.watchdog_s
     wait_until(bench, lambda: not model.solenoid_open(), watchdog_s + 1.0)
     dropout_s = model.relay.closed_since(model.now())
-    assert dropout_s - report.trip_time_s <= watchdog_s + bench.rig.solenoid.heartbeat_period_s
+    assert dropout_s - report.trip_time_s <= watchdog_s + real_margin_s(bench.clock, bench.rig.solenoid.heartbeat_period_s)
     assert model.fuel_slpm() == 0.0 and model.flows["fuel"].flow_slpm == 0.0
     wait_until(bench, lambda: model.air_slpm() > 50.0, 3.0)  # air left on to purge
     assert not model.flame_lit

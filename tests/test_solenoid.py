@@ -23,9 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture
 def live(sim_rig):
-    """The default simulated rig in real time (clock speed 1, watchdog 1 s, heartbeat 0.1 s)."""
+    """The default simulated rig in real time (clock speed 1, watchdog 1.5 s, heartbeat 0.1 s)."""
     data = sim_rig.model_dump(mode="json", exclude_none=True)
-    data["solenoid"]["watchdog_timeout_s"] = 1.0
     data["sim"]["clock_speed"] = 1.0
     with running_sim_rig(validate(RigConfig, data, "<real-time rig>"), SystemClock()) as (rig, model):
         yield rig, model
@@ -43,7 +42,7 @@ def _wait(predicate, timeout_s: float) -> float:
 def test_heartbeat_holds_the_relay_and_close_drops_it(live):
     rig, model = live
     line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
-    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, SystemClock())
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
     assert not model.solenoid_open()
     solenoid.open()
     _wait(model.solenoid_open, 0.5)
@@ -51,7 +50,7 @@ def test_heartbeat_holds_the_relay_and_close_drops_it(live):
     assert model.solenoid_open() and model.relay.dropouts == 0 and solenoid.is_open
     solenoid.close()
     assert not solenoid.is_open
-    elapsed = _wait(lambda: not model.solenoid_open(), 2.0)
+    elapsed = _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
     assert elapsed <= rig.solenoid.watchdog_timeout_s + 0.05
     line.close()
 
@@ -59,14 +58,14 @@ def test_heartbeat_holds_the_relay_and_close_drops_it(live):
 def test_close_works_after_the_heartbeat_died(live):
     rig, model = live
     line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
-    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s, SystemClock())
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
     solenoid.open()
     _wait(model.solenoid_open, 0.5)
     line.client.close()  # the link breaks under the heartbeat thread
     _wait(lambda: not solenoid.is_open, 1.0)
     assert isinstance(solenoid.fault, DigitalLineError)
     solenoid.close()  # must not raise although the line is gone
-    _wait(lambda: not model.solenoid_open(), 2.0)
+    _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
 
 
 def test_wrong_line_name_is_an_error(live):
@@ -79,13 +78,10 @@ def test_wrong_line_name_is_an_error(live):
 
 CHILD = """
 import sys, time
-from foundation.clock import SystemClock
-from foundation.config import RigConfig
-from foundation.config.loader import validate
 from instruments.digital import SimLinkDigitalLine
 from instruments.solenoid import FuelSolenoid
 line = SimLinkDigitalLine.connect(sys.argv[1], sys.argv[2])
-solenoid = FuelSolenoid(line, float(sys.argv[3]), SystemClock())
+solenoid = FuelSolenoid(line, float(sys.argv[3]))
 solenoid.open()
 print("open", flush=True)
 time.sleep(60)
@@ -109,7 +105,7 @@ def test_a_killed_process_closes_the_fuel(live):
         os.kill(child.pid, signal.SIGKILL)
         killed = time.monotonic()
         child.wait(5.0)
-        _wait(lambda: not model.solenoid_open(), 2.0)
+        _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
         assert time.monotonic() - killed <= rig.solenoid.watchdog_timeout_s + 0.1
         assert model.relay.dropouts == 1
     finally:
