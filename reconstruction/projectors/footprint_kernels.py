@@ -15,6 +15,13 @@ The Jacobian is evaluated exactly at nodes every :data:`NODE_VOXELS` voxels alon
 linearly interpolated between them (the magnification of a camera 600 mm away departs from linear by
 less than 2e-6 over 2 mm of depth); a column whose nodes include a point behind the camera is evaluated
 voxel by voxel. :func:`axis_weights` integrates a trapezoid over the pixels it touches.
+
+The common case, a column whose footprints are at most 2 px wide along both axes (the experiment's
+0.875 px voxels, up to 1.24 px wide at 60 degrees), takes a closed form: each voxel touches at most 3
+pixels per axis, so :func:`project_column` stores, per voxel, the first of 3 pixels per axis and their
+3 x 2 overlaps (:func:`_three_taps`, loops without branches that vectorise) and the kernels splat and
+gather 3 x 3 pixels without a loop over taps. Overlaps of pixels a footprint does not reach are exactly
+0, so both forms give the same weights.
 """
 
 from __future__ import annotations
@@ -24,10 +31,12 @@ import math
 import numba
 import numpy as np
 
-JIT = dict(nogil=True, cache=True, fastmath=True)
+JIT = dict(nogil=True, cache=True, fastmath=True, error_model="numpy")
 MAX_TAPS = 64  # pixels per axis a footprint may touch (a voxel projected 63 px wide)
 NODE_VOXELS = 16  # exact Jacobian every this many voxels along a column
 N_POLYS = 9  # U, V, W, dU/dx, dV/dx, dW/dx, dU/dy, dV/dy, dW/dy
+N_COLUMN = 17  # rows of the column buffer: u, v, w, au, bu, av, bv, A, F, 3 + 3 overlaps, first col, row
+TAPS = 9  # first row of the closed form's overlaps in the column buffer (see project_column)
 
 
 @numba.njit(**JIT)
@@ -112,70 +121,121 @@ def _trapezoid(s0, s1, s2):
 
 
 @numba.njit(**JIT)
-def project_column(polys, v, z0, h, lo, hi, cols):
-    """Centres, denominators and footprints of the voxels ``lo..hi-1`` of a column in view ``v``.
+def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
+    """Centres, denominators and footprints of the voxels ``lo..hi-1`` of a column in view ``v``
+    (``rows x n_cols`` px); True if the column takes the closed form (see the module's docstring).
 
-    Voxel ``iz`` is at depth ``z0 + h * iz``. ``cols`` (:func:`column_buffers`) receives, at
-    ``lo..hi-1``: u, v, w, then the footprint (see :func:`footprint_at`) au, bu, av, bv, A, F.
+    Voxel ``iz`` is at depth ``z0 + h * iz``. ``cols`` (:func:`thread_buffers`) receives, at
+    ``lo..hi-1``: u, v, w, then the footprint (see :func:`footprint_at`) au, bu, av, bv, A, F, and for
+    the closed form the overlaps of 3 columns and 3 rows of pixels and the first column and row.
+    The loops over voxels are functions of 1-D arrays, not inlined, without min/max reductions and
+    without ``math.floor`` (which returns an int): that is what lets LLVM vectorise them.
     """
-    us, vs, ws = cols[0], cols[1], cols[2]
-    a0, a1, a2, a3 = polys[v, 0, 0], polys[v, 0, 1], polys[v, 0, 2], polys[v, 0, 3]
-    b0, b1, b2, b3 = polys[v, 1, 0], polys[v, 1, 1], polys[v, 1, 2], polys[v, 1, 3]
-    c0, c1, c2, c3 = polys[v, 2, 0], polys[v, 2, 1], polys[v, 2, 2], polys[v, 2, 3]
-    for iz in range(lo, hi):  # branch-free: vectorises
+    p = polys[v]
+    behind = _centres(cols[0], cols[1], cols[2], p[0, 0], p[0, 1], p[0, 2], p[0, 3], p[1, 0], p[1, 1],
+                       p[1, 2], p[1, 3], p[2, 0], p[2, 1], p[2, 2], p[2, 3], z0, h, lo, hi)
+    if _column_footprints(polys, v, z0, h, lo, hi, cols[3], cols[4], cols[5], cols[6], cols[7], cols[8]):
+        if behind > 0 or rows < 3 or n_cols < 3:
+            return False
+        wide_u = _three_taps(cols[0], cols[3], cols[4], cols[TAPS], cols[TAPS + 1], cols[TAPS + 2],
+                             cols[TAPS + 6], n_cols, lo, hi)
+        wide_v = _three_taps(cols[1], cols[5], cols[6], cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5],
+                             cols[TAPS + 7], rows, lo, hi)
+        return wide_u == 0 and wide_v == 0
+    for iz in range(lo, hi):  # a pole of the camera near the column: every voxel exactly
+        f = footprint_at(polys, v, z0 + h * iz, h)
+        for q in range(6):
+            cols[3 + q][iz] = f[1 + q]
+    return False
+
+
+@numba.njit(**JIT)
+def _centres(us, vs, ws, a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, z0, h, lo, hi):
+    """Projected centres ``us, vs`` and denominators ``ws`` of voxels ``lo..hi-1``; how many are behind
+    the camera (``w <= 0``)."""
+    behind = 0
+    for iz in range(lo, hi):
         z = z0 + h * iz
         w = ((c3 * z + c2) * z + c1) * z + c0
         ws[iz] = w
         inv = 1.0 / w
         us[iz] = (((a3 * z + a2) * z + a1) * z + a0) * inv
         vs[iz] = (((b3 * z + b2) * z + b1) * z + b0) * inv
-    # footprints: exact at nodes lo, lo + NODE_VOXELS, ..., hi - 1, linear in between
+        behind += w <= 0.0
+    return behind
+
+
+@numba.njit(**JIT)
+def _column_footprints(polys, v, z0, h, lo, hi, au, bu, av, bv, amp, frac):
+    """Footprints exact at nodes lo, lo + NODE_VOXELS, ..., hi - 1 and linear in between; False if a
+    node is behind the camera."""
     start = lo
-    ok = True
     n_prev = footprint_at(polys, v, z0 + h * lo, h)
     if n_prev[0] <= 0.0:
-        ok = False
-    while start < hi - 1 and ok:
+        return False
+    while start < hi - 1:
         end = min(start + NODE_VOXELS, hi - 1)
         n_next = footprint_at(polys, v, z0 + h * end, h)
         if n_next[0] <= 0.0:
-            ok = False
-            break
+            return False
         inv_len = 1.0 / (end - start)
-        for q in range(6):
-            first = n_prev[1 + q]
-            slope = (n_next[1 + q] - first) * inv_len
-            out = cols[3 + q]
-            for iz in range(start, end):
-                out[iz] = first + (iz - start) * slope
+        s1 = (n_next[1] - n_prev[1]) * inv_len
+        s2 = (n_next[2] - n_prev[2]) * inv_len
+        s3 = (n_next[3] - n_prev[3]) * inv_len
+        s4 = (n_next[4] - n_prev[4]) * inv_len
+        s5 = (n_next[5] - n_prev[5]) * inv_len
+        s6 = (n_next[6] - n_prev[6]) * inv_len
+        for iz in range(start, end):  # vectorises
+            d = iz - start
+            au[iz] = n_prev[1] + d * s1
+            bu[iz] = n_prev[2] + d * s2
+            av[iz] = n_prev[3] + d * s3
+            bv[iz] = n_prev[4] + d * s4
+            amp[iz] = n_prev[5] + d * s5
+            frac[iz] = n_prev[6] + d * s6
         start = end
         n_prev = n_next
-    if ok:
-        for q in range(6):
-            cols[3 + q][hi - 1] = n_prev[1 + q]
-        return
-    for iz in range(lo, hi):  # a pole of the camera near the column: every voxel exactly
-        f = footprint_at(polys, v, z0 + h * iz, h)
-        for q in range(6):
-            cols[3 + q][iz] = f[1 + q]
+    au[hi - 1], bu[hi - 1], av[hi - 1], bv[hi - 1], amp[hi - 1], frac[hi - 1] = n_prev[1:]
+    return True
+
+
+@numba.njit(**JIT)
+def _three_taps(centre, a, b, ov0, ov1, ov2, first, n, lo, hi):
+    """The closed form along one axis for voxels ``lo..hi-1``: overlaps ``ov0, ov1, ov2`` of each
+    trapezoid ``box(a) * box(b)`` at ``centre`` with pixels ``first..first+2``, ``first`` its first pixel
+    clamped to ``0..n-3`` (pixels outside ``0..n-1`` carry nothing; a clamped ``first`` drops them).
+    Returns how many are wider than 2 px (``a + b``): the overlaps hold only if none is."""
+    wide = 0
+    for iz in range(lo, hi):
+        c = centre[iz]
+        ai = a[iz]
+        bi = b[iz]
+        inv_2b = 0.5 / max(bi, 1e-12)
+        k = min(max(np.floor(c - 0.5 * (ai + bi) + 0.5), 0.0), n - 3.0)
+        t = k - 0.5 - c
+        k0 = _cdf(t, ai, bi, inv_2b)
+        k1 = _cdf(t + 1.0, ai, bi, inv_2b)
+        k2 = _cdf(t + 2.0, ai, bi, inv_2b)
+        k3 = _cdf(t + 3.0, ai, bi, inv_2b)
+        ov0[iz] = k1 - k0
+        ov1[iz] = k2 - k1
+        ov2[iz] = k3 - k2
+        first[iz] = k
+        wide += ai + bi > 2.0
+    return wide
 
 
 @numba.njit(inline="always", **JIT)
-def _cdf(t, a, b):
-    """Integral up to ``t`` of the trapezoid ``box(a) * box(b)`` of height 1 (area ``a``) centred at 0."""
-    q = 0.5 * (a + b)
-    if t <= -q:
-        return 0.0
-    if t >= q:
-        return a
-    p = 0.5 * (a - b)
-    if t < -p:
-        d = t + q
-        return d * d / (2.0 * b)
-    if t <= p:
-        return t + 0.5 * a
-    d = q - t
-    return a - d * d / (2.0 * b)
+def _cdf(t, a, b, inv_2b):
+    """Integral up to ``t`` of the trapezoid ``box(a) * box(b)`` of height 1 (area ``a``) centred at 0,
+    ``a >= b``, without branches: the cumulative of ``box(a)``, ``clamp(t + a/2, 0, a)``, plus the
+    rounding of each of its edges by ``box(b)``, ``+- max(0, b/2 - |t -+ a/2|)^2 / (2 b)``. ``inv_2b``
+    is ``1 / (2 b)``, or any finite value when ``b = 0``."""
+    lo = t + 0.5 * a
+    hi = t - 0.5 * a
+    r_lo = max(0.5 * b - abs(lo), 0.0)
+    r_hi = max(0.5 * b - abs(hi), 0.0)
+    return min(max(lo, 0.0), a) + (r_lo * r_lo - r_hi * r_hi) * inv_2b
 
 
 @numba.njit(inline="always", **JIT)
@@ -195,12 +255,13 @@ def axis_weights(centre, a, b, n, out):
         hi = lo + MAX_TAPS - 1
     if hi < lo:
         return lo, 0
-    prev = 0.0 if lo == first else _cdf(lo - 0.5 - centre, a, b)
+    inv_2b = 0.5 / max(b, 1e-12)
+    prev = 0.0 if lo == first else _cdf(lo - 0.5 - centre, a, b, inv_2b)
     for k in range(lo, hi):
-        nxt = _cdf(k + 0.5 - centre, a, b)
+        nxt = _cdf(k + 0.5 - centre, a, b, inv_2b)
         out[k - lo] = nxt - prev
         prev = nxt
-    top = a if hi == last else _cdf(hi + 0.5 - centre, a, b)
+    top = a if hi == last else _cdf(hi + 0.5 - centre, a, b, inv_2b)
     out[hi - lo] = top - prev
     return lo, hi - lo + 1
 
@@ -218,6 +279,8 @@ def fast_exp(x):
 
 
 @numba.njit(**JIT)
-def column_buffers(nz):
-    """Per-thread column arrays (9, ``nz``): u, v, w, au, bu, av, bv, A, F (see :func:`project_column`)."""
-    return np.empty((9, nz))
+def thread_buffers(n_views, nz):
+    """Per-thread buffers of a kernel: column polynomials (``n_views``, :data:`N_POLYS`, 4), column
+    arrays (:data:`N_COLUMN`, ``nz``, see :func:`project_column`), the overlaps (2, :data:`MAX_TAPS`)
+    of a footprint outside the closed form along u and v, and two sums per voxel (2, ``nz``)."""
+    return np.empty((n_views, N_POLYS, 4)), np.empty((N_COLUMN, nz)), np.empty((2, MAX_TAPS)), np.empty((2, nz))

@@ -4,8 +4,10 @@ Every kernel walks the volume voxel by voxel, in parallel over ``ix``. For one c
 one view, :mod:`reconstruction.projectors.footprint_kernels` gives each voxel its projected centre and its own
 footprint (half widths ``hu, hv``, amplitude ``A``, ``F = 1 / (4 hu hv)``); the weight of pixel ``i``
 is ``w_ij = A * ov_u * ov_v``, the product of the box's overlaps with the pixel along u and v.
-:func:`_splat` (forward) and :func:`_sums` (gathers) evaluate the same overlaps in the same order of
-cases, and :func:`weights` the same formula, so the operators are exact adjoints of each other.
+:func:`splat_column` (forward) and :func:`sums_column` (gathers) use the same overlaps (the closed
+form's 3 x 3 pixels, or :func:`axis_weights` for wider footprints), and :func:`weights` the same
+ones, so the operators are exact adjoints of each other. The per-voxel loops are functions of a
+column, compiled once and shared by the kernels (numba-level inlining multiplies compile time).
 
 Gather modes use either ``w_ij`` (BACK, SMART, ADDITIVE: sums that the update normalises itself) or the
 footprint fractions ``w_ij / a_j = F * ov_u * ov_v`` that sum to 1 (MART, MFG: a weighted geometric
@@ -22,12 +24,12 @@ import numpy as np
 from reconstruction.projectors.footprint_kernels import (
     JIT,
     MAX_TAPS,
-    N_POLYS,
+    TAPS,
     axis_weights,
-    column_buffers,
     column_polys,
     fast_exp,
     project_column,
+    thread_buffers,
 )
 
 # Modes of :func:`gather`.
@@ -54,34 +56,93 @@ def _nonzero_range(column):
     return lo, hi
 
 
-@numba.njit(inline="always", **JIT)
-def _splat(img, cols, iz, value, rows, n_cols, wu, wv):
-    """Add ``value * ov_u * ov_v`` of voxel ``iz``'s footprint (column buffers ``cols``) to ``img``."""
-    c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
-    r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
-    for r in range(nr):
-        er = wv[r] * value
-        for c in range(nc):
-            img[r_lo + r, c_lo + c] += er * wu[c]
+@numba.njit(**JIT)
+def splat_column(img, column, cols, lo, hi, rows, n_cols, closed, taps):
+    """Add ``E * A * ov_u * ov_v`` of every non-zero voxel ``lo..hi-1`` of ``column`` (its column
+    buffers ``cols``, closed form or not) to ``img``."""
+    amps = cols[7]
+    if closed:
+        first_c = cols[TAPS + 6]
+        first_r = cols[TAPS + 7]
+        ou0, ou1, ou2 = cols[TAPS], cols[TAPS + 1], cols[TAPS + 2]
+        ov0, ov1, ov2 = cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5]
+        for iz in range(lo, hi):
+            e = column[iz]
+            if e == 0.0:
+                continue
+            e *= amps[iz]
+            c = int(first_c[iz])
+            r = int(first_r[iz])
+            u0 = e * ou0[iz]
+            u1 = e * ou1[iz]
+            u2 = e * ou2[iz]
+            for k, ov in enumerate((ov0[iz], ov1[iz], ov2[iz])):
+                img[r + k, c] += ov * u0
+                img[r + k, c + 1] += ov * u1
+                img[r + k, c + 2] += ov * u2
+        return
+    wu = taps[0]
+    wv = taps[1]
+    ws = cols[2]
+    for iz in range(lo, hi):
+        e = column[iz]
+        if e == 0.0 or ws[iz] <= 0.0:
+            continue
+        e *= amps[iz]
+        c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
+        r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
+        for r in range(nr):
+            er = wv[r] * e
+            for c in range(nc):
+                img[r_lo + r, c_lo + c] += er * wu[c]
 
 
-@numba.njit(inline="always", **JIT)
-def _sums(im, va, cols, iz, rows, n_cols, need_den, wu, wv):
-    """``(sum ov_u ov_v im, sum ov_u ov_v va)`` over voxel ``iz``'s footprint (no amplitude)."""
-    c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
-    r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
-    n_sum = 0.0
-    d_sum = 0.0
-    for r in range(nr):
-        row_n = 0.0
-        row_d = 0.0
-        for c in range(nc):
-            row_n += wu[c] * im[r_lo + r, c_lo + c]
-            if need_den:
-                row_d += wu[c] * va[r_lo + r, c_lo + c]
-        n_sum += wv[r] * row_n
-        d_sum += wv[r] * row_d
-    return n_sum, d_sum
+@numba.njit(**JIT)
+def sums_column(im, va, cols, lo, hi, rows, n_cols, need_den, closed, taps, sums):
+    """``sums[0, iz] = sum ov_u ov_v im`` and (if ``need_den``) ``sums[1, iz] = sum ov_u ov_v va`` over
+    the footprint of each voxel ``lo..hi-1`` (no amplitude; 0 behind the camera)."""
+    num = sums[0]
+    den = sums[1]
+    if closed:
+        first_c = cols[TAPS + 6]
+        first_r = cols[TAPS + 7]
+        ou0, ou1, ou2 = cols[TAPS], cols[TAPS + 1], cols[TAPS + 2]
+        ov0, ov1, ov2 = cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5]
+        for iz in range(lo, hi):
+            c = int(first_c[iz])
+            r = int(first_r[iz])
+            u0 = ou0[iz]
+            u1 = ou1[iz]
+            u2 = ou2[iz]
+            n_sum = 0.0
+            d_sum = 0.0
+            for k, ov in enumerate((ov0[iz], ov1[iz], ov2[iz])):
+                n_sum += ov * (u0 * im[r + k, c] + u1 * im[r + k, c + 1] + u2 * im[r + k, c + 2])
+                if need_den:
+                    d_sum += ov * (u0 * va[r + k, c] + u1 * va[r + k, c + 1] + u2 * va[r + k, c + 2])
+            num[iz] = n_sum
+            den[iz] = d_sum
+        return
+    wu = taps[0]
+    wv = taps[1]
+    ws = cols[2]
+    for iz in range(lo, hi):
+        n_sum = 0.0
+        d_sum = 0.0
+        if ws[iz] > 0.0:
+            c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
+            r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
+            for r in range(nr):
+                row_n = 0.0
+                row_d = 0.0
+                for c in range(nc):
+                    row_n += wu[c] * im[r_lo + r, c_lo + c]
+                    if need_den:
+                        row_d += wu[c] * va[r_lo + r, c_lo + c]
+                n_sum += wv[r] * row_n
+                d_sum += wv[r] * row_d
+        num[iz] = n_sum
+        den[iz] = d_sum
 
 
 @numba.njit(parallel=True, **JIT)
@@ -96,12 +157,7 @@ def forward(vol, coeffs, geom, shapes, out):
     x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
     for ix in numba.prange(nx):
         acc = out[numba.get_thread_id()]
-        polys = np.empty((nv, N_POLYS, 4))
-        cb = column_buffers(nz)
-        ws = cb[2]
-        amps = cb[7]
-        wu = np.empty(MAX_TAPS)
-        wv = np.empty(MAX_TAPS)
+        polys, cb, taps, _ = thread_buffers(nv, nz)
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
@@ -112,13 +168,8 @@ def forward(vol, coeffs, geom, shapes, out):
             for v in range(nv):
                 rows = shapes[v, 0]
                 cols = shapes[v, 1]
-                img = acc[v]
-                project_column(polys, v, z0, h, lo, hi, cb)
-                for iz in range(lo, hi):
-                    e = column[iz]
-                    if e == 0.0 or ws[iz] <= 0.0:
-                        continue
-                    _splat(img, cb, iz, e * amps[iz], rows, cols, wu, wv)
+                closed = project_column(polys, v, z0, h, lo, hi, rows, cols, cb)
+                splat_column(acc[v], column, cb, lo, hi, rows, cols, closed, taps)
 
 
 @numba.njit(parallel=True, **JIT)
@@ -133,13 +184,10 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
     skip_zero = mode == MART
     need_den = mode == ADDITIVE
     for ix in numba.prange(nx):
-        polys = np.empty((1, N_POLYS, 4))
-        cb = column_buffers(nz)
+        polys, cb, taps, sums = thread_buffers(1, nz)
         ws = cb[2]
         amps = cb[7]
         fracs = cb[8]
-        wu = np.empty(MAX_TAPS)
-        wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
@@ -148,12 +196,14 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
                 continue
             column_polys(coeffs, x, y0 + iy * h, polys)
             target = out[ix, iy]
-            project_column(polys, 0, z0, h, lo, hi, cb)
+            closed = project_column(polys, 0, z0, h, lo, hi, rows, cols, cb)
+            sums_column(im, va, cb, lo, hi, rows, cols, need_den, closed, taps, sums)
             for iz in range(lo, hi):
                 e = column[iz]
                 if (skip_zero and e == 0.0) or ws[iz] <= 0.0:
                     continue
-                n_sum, d_sum = _sums(im, va, cb, iz, rows, cols, need_den, wu, wv)
+                n_sum = sums[0, iz]
+                d_sum = sums[1, iz]
                 if mode == BACK:
                     target[iz] += amps[iz] * n_sum
                 elif mode == MART:
@@ -180,42 +230,32 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
     vo = view_out if project else view_in
     rows_out = shapes[vo, 0]
     cols_out = shapes[vo, 1]
+    no_valid = np.zeros((1, 1), dtype=np.uint8)  # not read: no normalising sums
     for ix in numba.prange(nx):
         img = out[numba.get_thread_id()]
-        polys_in = np.empty((1, N_POLYS, 4))
-        polys_out = np.empty((1, N_POLYS, 4))
-        cb = column_buffers(nz)
+        polys, cb, taps, sums = thread_buffers(1, nz)
         ws = cb[2]
-        amps = cb[7]
         fracs = cb[8]
         gain = np.empty(nz)
-        wu = np.empty(MAX_TAPS)
-        wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
             lo, hi = _nonzero_range(column)
             if lo == hi:
                 continue
-            column_polys(coeffs[view_in:view_in + 1], x, y0 + iy * h, polys_in)
-            project_column(polys_in, 0, z0, h, lo, hi, cb)
+            column_polys(coeffs[view_in:view_in + 1], x, y0 + iy * h, polys)
+            closed = project_column(polys, 0, z0, h, lo, hi, rows_in, cols_in, cb)
+            sums_column(correction, no_valid, cb, lo, hi, rows_in, cols_in, False, closed, taps, sums)
+            num = sums[0]
             for iz in range(lo, hi):
-                g = 0.0
-                if column[iz] != 0.0 and ws[iz] > 0.0:
-                    n_sum, _ = _sums(correction, correction, cb, iz, rows_in, cols_in, False, wu, wv)
-                    g = mu * fracs[iz] * n_sum
-                gain[iz] = g
+                gain[iz] = mu * fracs[iz] * num[iz] if ws[iz] > 0.0 else 0.0
             for iz in range(lo, hi):  # vectorised
                 column[iz] = column[iz] * fast_exp(gain[iz])
             if not project:
                 continue
-            column_polys(coeffs[vo:vo + 1], x, y0 + iy * h, polys_out)  # the two views only
-            project_column(polys_out, 0, z0, h, lo, hi, cb)
-            for iz in range(lo, hi):
-                e = column[iz]
-                if e == 0.0 or ws[iz] <= 0.0:
-                    continue
-                _splat(img, cb, iz, e * amps[iz], rows_out, cols_out, wu, wv)
+            column_polys(coeffs[vo:vo + 1], x, y0 + iy * h, polys)  # the two views only
+            closed = project_column(polys, 0, z0, h, lo, hi, rows_out, cols_out, cb)
+            splat_column(img, column, cb, lo, hi, rows_out, cols_out, closed, taps)
 
 
 @numba.njit(parallel=True, **JIT)
@@ -232,8 +272,7 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
     skip_zero = mode == MART or mode == SMART
     need_den = mode == SMART or mode == ADDITIVE or mode == MFG
     for ix in numba.prange(nx):
-        polys = np.empty((nv, N_POLYS, 4))
-        cb = column_buffers(nz)
+        polys, cb, taps, sums = thread_buffers(nv, nz)
         ws = cb[2]
         amps = cb[7]
         fracs = cb[8]
@@ -243,8 +282,6 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
         prod = np.empty(nz)
         seen = np.empty(nz, dtype=np.int64)
         blank = np.empty(nz, dtype=np.uint8)
-        wu = np.empty(MAX_TAPS)
-        wv = np.empty(MAX_TAPS)
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
@@ -263,11 +300,13 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
                 cols = shapes[v, 1]
                 im = img[v]
                 va = valid[v]
-                project_column(polys, v, z0, h, lo, hi, cb)
+                closed = project_column(polys, v, z0, h, lo, hi, rows, cols, cb)
+                sums_column(im, va, cb, lo, hi, rows, cols, need_den, closed, taps, sums)
                 for iz in range(lo, hi):
                     if (skip_zero and column[iz] == 0.0) or blank[iz] or ws[iz] <= 0.0:
                         continue
-                    n_sum, d_sum = _sums(im, va, cb, iz, rows, cols, need_den, wu, wv)
+                    n_sum = sums[0, iz]
+                    d_sum = sums[1, iz]
                     if mode == MFG:
                         if d_sum > 0.0:  # a product, with its logarithm taken only when it gets extreme
                             seen[iz] += 1
@@ -317,24 +356,30 @@ def weights(shape, coeffs, geom, shapes, fractions, count_only, indptr, pixel, w
     rows = shapes[0, 0]
     cols = shapes[0, 1]
     for ix in numba.prange(nx):
-        polys = np.empty((1, N_POLYS, 4))
-        cb = column_buffers(nz)
+        polys, cb, taps, _ = thread_buffers(1, nz)
         ws = cb[2]
         amps = cb[7]
         fracs = cb[8]
-        wu = np.empty(MAX_TAPS)
-        wv = np.empty(MAX_TAPS)
+        wu = taps[0]
+        wv = taps[1]
         x = x0 + ix * h
         for iy in range(ny):
             column_polys(coeffs, x, y0 + iy * h, polys)
-            project_column(polys, 0, z0, h, 0, nz, cb)
+            closed = project_column(polys, 0, z0, h, 0, nz, rows, cols, cb)
             for iz in range(nz):
                 j = (ix * ny + iy) * nz + iz
                 n = 0
                 k = indptr[j]
                 if ws[iz] > 0.0:
-                    c_lo, nc = axis_weights(cb[0, iz], cb[3, iz], cb[4, iz], cols, wu)
-                    r_lo, nr = axis_weights(cb[1, iz], cb[5, iz], cb[6, iz], rows, wv)
+                    if closed:
+                        c_lo, nc = int(cb[TAPS + 6, iz]), 3
+                        r_lo, nr = int(cb[TAPS + 7, iz]), 3
+                        for t in range(3):
+                            wu[t] = cb[TAPS + t, iz]
+                            wv[t] = cb[TAPS + 3 + t, iz]
+                    else:
+                        c_lo, nc = axis_weights(cb[0, iz], cb[3, iz], cb[4, iz], cols, wu)
+                        r_lo, nr = axis_weights(cb[1, iz], cb[5, iz], cb[6, iz], rows, wv)
                     scale = fracs[iz] if fractions else amps[iz]
                     for r in range(nr):
                         for c in range(nc):
