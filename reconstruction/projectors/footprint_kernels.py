@@ -122,26 +122,23 @@ def _trapezoid(s0, s1, s2):
 
 @numba.njit(**JIT)
 def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
-    """Centres, denominators and footprints of the voxels ``lo..hi-1`` of a column in view ``v``
-    (``rows x n_cols`` px); True if the column takes the closed form (see the module's docstring).
+    """Footprints of the voxels ``lo..hi-1`` of a column in view ``v`` (``rows x n_cols`` px) into
+    ``cols`` (:func:`thread_buffers`); True if the column takes the closed form (module docstring).
 
-    Voxel ``iz`` is at depth ``z0 + h * iz``. ``cols`` (:func:`thread_buffers`) receives, at
-    ``lo..hi-1``: u, v, w, then the footprint (see :func:`footprint_at`) au, bu, av, bv, A, F, and for
-    the closed form the overlaps of 3 columns and 3 rows of pixels and the first column and row.
+    Voxel ``iz`` is at depth ``z0 + h * iz``. ``cols`` receives at ``lo..hi-1`` the amplitude A and
+    fraction F (rows 7, 8, see :func:`footprint_at`) and then, for the closed form, the overlaps of 3
+    columns and 3 rows of pixels and the first column and row (rows :data:`TAPS` on); otherwise the
+    centre u, v, the denominator w and the footprint au, bu, av, bv (rows 0 to 6).
     The loops over voxels are functions of 1-D arrays, not inlined, without min/max reductions and
     without ``math.floor`` (which returns an int): that is what lets LLVM vectorise them.
     """
+    if rows >= 3 and n_cols >= 3 and _closed_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
+        return True
     p = polys[v]
-    behind = _centres(cols[0], cols[1], cols[2], p[0, 0], p[0, 1], p[0, 2], p[0, 3], p[1, 0], p[1, 1],
-                       p[1, 2], p[1, 3], p[2, 0], p[2, 1], p[2, 2], p[2, 3], z0, h, lo, hi)
+    _centres(cols[0], cols[1], cols[2], p[0, 0], p[0, 1], p[0, 2], p[0, 3], p[1, 0], p[1, 1], p[1, 2], p[1, 3],
+             p[2, 0], p[2, 1], p[2, 2], p[2, 3], z0, h, lo, hi)
     if _column_footprints(polys, v, z0, h, lo, hi, cols[3], cols[4], cols[5], cols[6], cols[7], cols[8]):
-        if behind > 0 or rows < 3 or n_cols < 3:
-            return False
-        wide_u = _three_taps(cols[0], cols[3], cols[4], cols[TAPS], cols[TAPS + 1], cols[TAPS + 2],
-                             cols[TAPS + 6], n_cols, lo, hi)
-        wide_v = _three_taps(cols[1], cols[5], cols[6], cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5],
-                             cols[TAPS + 7], rows, lo, hi)
-        return wide_u == 0 and wide_v == 0
+        return False
     for iz in range(lo, hi):  # a pole of the camera near the column: every voxel exactly
         f = footprint_at(polys, v, z0 + h * iz, h)
         for q in range(6):
@@ -149,11 +146,87 @@ def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
     return False
 
 
+@numba.njit(inline="always", **JIT)
+def _closed_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
+    """The closed form of voxels ``lo..hi-1``, segment by segment between the footprint's nodes (as
+    :func:`_column_footprints`); False as soon as a voxel is behind the camera or wider than 2 px."""
+    p = polys[v]
+    pu = (p[0, 0], p[0, 1], p[0, 2], p[0, 3])
+    pv = (p[1, 0], p[1, 1], p[1, 2], p[1, 3])
+    pw = (p[2, 0], p[2, 1], p[2, 2], p[2, 3])
+    amp, frac = cols[7], cols[8]
+    u_taps = (cols[TAPS + 6], cols[TAPS], cols[TAPS + 1], cols[TAPS + 2])
+    v_taps = (cols[TAPS + 7], cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5])
+    start = lo
+    n_prev = footprint_at(polys, v, z0 + h * lo, h)
+    if n_prev[0] <= 0.0:
+        return False
+    while start <= hi - 1:  # the last segment is voxel hi - 1 alone, at its node
+        end = min(start + NODE_VOXELS, hi - 1)
+        if end > start:
+            n_next = footprint_at(polys, v, z0 + h * end, h)
+            if n_next[0] <= 0.0:
+                return False
+            inv_len = 1.0 / (end - start)
+        else:
+            end = hi
+            n_next = n_prev
+            inv_len = 0.0
+        slope = _slopes(n_next, n_prev, inv_len)
+        if (_closed_axis(pu, pw, z0, h, start, end, n_prev[1], slope[1], n_prev[2], slope[2], n_cols, *u_taps)
+                or _closed_axis(pv, pw, z0, h, start, end, n_prev[3], slope[3], n_prev[4], slope[4], rows, *v_taps)):
+            return False
+        _ramp2(amp, frac, start, end, n_prev[5], slope[5], n_prev[6], slope[6])
+        start = end
+        n_prev = n_next
+    return True
+
+
+@numba.njit(inline="always", **JIT)
+def _slopes(n_next, n_prev, inv_len):
+    """``(n_next - n_prev) * inv_len`` of two footprints (7-tuples, see :func:`footprint_at`)."""
+    return ((n_next[0] - n_prev[0]) * inv_len, (n_next[1] - n_prev[1]) * inv_len,
+            (n_next[2] - n_prev[2]) * inv_len, (n_next[3] - n_prev[3]) * inv_len,
+            (n_next[4] - n_prev[4]) * inv_len, (n_next[5] - n_prev[5]) * inv_len,
+            (n_next[6] - n_prev[6]) * inv_len)
+
+
+@numba.njit(**JIT)
+def _closed_axis(num, den, z0, h, start, end, a0, a_slope, b0, b_slope, n, first, ov0, ov1, ov2):
+    """The closed form along one image axis of voxels ``start..end-1``: centre ``num(z) / den(z)``
+    (cubics), footprint ``a, b = a0 + (iz - start) * a_slope, ...`` (as :func:`_column_footprints`),
+    overlaps of :func:`_three_taps`. Returns how many voxels are behind the camera or wider than 2 px."""
+    n0, n1, n2, n3 = num
+    d0, d1, d2, d3 = den
+    bad = 0
+    for iz in range(start, end):  # vectorises (at most 6 arrays written: LLVM's limit of alias checks)
+        z = z0 + h * iz
+        w = ((d3 * z + d2) * z + d1) * z + d0
+        centre = (((n3 * z + n2) * z + n1) * z + n0) / w
+        d = iz - start
+        a = a0 + d * a_slope
+        b = b0 + d * b_slope
+        k, o0, o1, o2 = _three_taps(centre, a, b, n)
+        first[iz] = k
+        ov0[iz] = o0
+        ov1[iz] = o1
+        ov2[iz] = o2
+        bad += (w <= 0.0) + (a + b > 2.0)
+    return bad
+
+
+@numba.njit(**JIT)
+def _ramp2(p, q, start, end, p0, p_slope, q0, q_slope):
+    """``p[iz] = p0 + (iz - start) * p_slope``, likewise ``q``, for ``iz`` in ``start..end-1``."""
+    for iz in range(start, end):
+        d = iz - start
+        p[iz] = p0 + d * p_slope
+        q[iz] = q0 + d * q_slope
+
+
 @numba.njit(**JIT)
 def _centres(us, vs, ws, a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, z0, h, lo, hi):
-    """Projected centres ``us, vs`` and denominators ``ws`` of voxels ``lo..hi-1``; how many are behind
-    the camera (``w <= 0``)."""
-    behind = 0
+    """Projected centres ``us, vs`` and denominators ``ws`` of voxels ``lo..hi-1``."""
     for iz in range(lo, hi):
         z = z0 + h * iz
         w = ((c3 * z + c2) * z + c1) * z + c0
@@ -161,8 +234,6 @@ def _centres(us, vs, ws, a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, z0, h, 
         inv = 1.0 / w
         us[iz] = (((a3 * z + a2) * z + a1) * z + a0) * inv
         vs[iz] = (((b3 * z + b2) * z + b1) * z + b0) * inv
-        behind += w <= 0.0
-    return behind
 
 
 @numba.njit(**JIT)
@@ -199,30 +270,19 @@ def _column_footprints(polys, v, z0, h, lo, hi, au, bu, av, bv, amp, frac):
     return True
 
 
-@numba.njit(**JIT)
-def _three_taps(centre, a, b, ov0, ov1, ov2, first, n, lo, hi):
-    """The closed form along one axis for voxels ``lo..hi-1``: overlaps ``ov0, ov1, ov2`` of each
-    trapezoid ``box(a) * box(b)`` at ``centre`` with pixels ``first..first+2``, ``first`` its first pixel
-    clamped to ``0..n-3`` (pixels outside ``0..n-1`` carry nothing; a clamped ``first`` drops them).
-    Returns how many are wider than 2 px (``a + b``): the overlaps hold only if none is."""
-    wide = 0
-    for iz in range(lo, hi):
-        c = centre[iz]
-        ai = a[iz]
-        bi = b[iz]
-        inv_2b = 0.5 / max(bi, 1e-12)
-        k = min(max(np.floor(c - 0.5 * (ai + bi) + 0.5), 0.0), n - 3.0)
-        t = k - 0.5 - c
-        k0 = _cdf(t, ai, bi, inv_2b)
-        k1 = _cdf(t + 1.0, ai, bi, inv_2b)
-        k2 = _cdf(t + 2.0, ai, bi, inv_2b)
-        k3 = _cdf(t + 3.0, ai, bi, inv_2b)
-        ov0[iz] = k1 - k0
-        ov1[iz] = k2 - k1
-        ov2[iz] = k3 - k2
-        first[iz] = k
-        wide += ai + bi > 2.0
-    return wide
+@numba.njit(inline="always", **JIT)
+def _three_taps(centre, a, b, n):
+    """``(first, ov0, ov1, ov2)``: overlaps of a trapezoid ``box(a) * box(b)`` at most 2 px wide at
+    ``centre`` with pixels ``first..first+2``, ``first`` its first pixel clamped to ``0..n-3`` (pixels
+    outside ``0..n-1`` carry nothing; a clamped ``first`` drops them)."""
+    inv_2b = 0.5 / max(b, 1e-12)
+    k = min(max(np.floor(centre - 0.5 * (a + b) + 0.5), 0.0), n - 3.0)
+    t = k - 0.5 - centre
+    k0 = _cdf(t, a, b, inv_2b)
+    k1 = _cdf(t + 1.0, a, b, inv_2b)
+    k2 = _cdf(t + 2.0, a, b, inv_2b)
+    k3 = _cdf(t + 3.0, a, b, inv_2b)
+    return k, k1 - k0, k2 - k1, k3 - k2
 
 
 @numba.njit(inline="always", **JIT)

@@ -185,7 +185,6 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
     need_den = mode == ADDITIVE
     for ix in numba.prange(nx):
         polys, cb, taps, sums = thread_buffers(1, nz)
-        ws = cb[2]
         amps = cb[7]
         fracs = cb[8]
         x = x0 + ix * h
@@ -200,7 +199,7 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
             sums_column(im, va, cb, lo, hi, rows, cols, need_den, closed, taps, sums)
             for iz in range(lo, hi):
                 e = column[iz]
-                if (skip_zero and e == 0.0) or ws[iz] <= 0.0:
+                if skip_zero and e == 0.0:
                     continue
                 n_sum = sums[0, iz]
                 d_sum = sums[1, iz]
@@ -234,7 +233,6 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
     for ix in numba.prange(nx):
         img = out[numba.get_thread_id()]
         polys, cb, taps, sums = thread_buffers(1, nz)
-        ws = cb[2]
         fracs = cb[8]
         gain = np.empty(nz)
         x = x0 + ix * h
@@ -248,7 +246,7 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
             sums_column(correction, no_valid, cb, lo, hi, rows_in, cols_in, False, closed, taps, sums)
             num = sums[0]
             for iz in range(lo, hi):
-                gain[iz] = mu * fracs[iz] * num[iz] if ws[iz] > 0.0 else 0.0
+                gain[iz] = mu * fracs[iz] * num[iz]
             for iz in range(lo, hi):  # vectorised
                 column[iz] = column[iz] * fast_exp(gain[iz])
             if not project:
@@ -273,7 +271,6 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
     need_den = mode == SMART or mode == ADDITIVE or mode == MFG
     for ix in numba.prange(nx):
         polys, cb, taps, sums = thread_buffers(nv, nz)
-        ws = cb[2]
         amps = cb[7]
         fracs = cb[8]
         num = np.empty(nz)
@@ -303,7 +300,7 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
                 closed = project_column(polys, v, z0, h, lo, hi, rows, cols, cb)
                 sums_column(im, va, cb, lo, hi, rows, cols, need_den, closed, taps, sums)
                 for iz in range(lo, hi):
-                    if (skip_zero and column[iz] == 0.0) or blank[iz] or ws[iz] <= 0.0:
+                    if (skip_zero and column[iz] == 0.0) or blank[iz]:
                         continue
                     n_sum = sums[0, iz]
                     d_sum = sums[1, iz]
@@ -370,7 +367,7 @@ def weights(shape, coeffs, geom, shapes, fractions, count_only, indptr, pixel, w
                 j = (ix * ny + iy) * nz + iz
                 n = 0
                 k = indptr[j]
-                if ws[iz] > 0.0:
+                if closed or ws[iz] > 0.0:
                     if closed:
                         c_lo, nc = int(cb[TAPS + 6, iz]), 3
                         r_lo, nr = int(cb[TAPS + 7, iz]), 3
