@@ -129,8 +129,9 @@ def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
     fraction F (rows 7, 8, see :func:`footprint_at`) and then, for the closed form, the overlaps of 3
     columns and 3 rows of pixels and the first column and row (rows :data:`TAPS` on); otherwise the
     centre u, v, the denominator w and the footprint au, bu, av, bv (rows 0 to 6).
-    The loops over voxels are functions of 1-D arrays, not inlined, without min/max reductions and
-    without ``math.floor`` (which returns an int): that is what lets LLVM vectorise them.
+    The loops over voxels are functions of 1-D arrays, not inlined, with unsigned indices (a signed
+    one costs a test for negative indices at every access), without min/max reductions and without
+    ``math.floor`` (which returns an int): that is what lets LLVM vectorise them.
     """
     if rows >= 3 and n_cols >= 3 and _closed_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
         return True
@@ -148,87 +149,48 @@ def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
 
 @numba.njit(inline="always", **JIT)
 def _closed_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
-    """The closed form of voxels ``lo..hi-1``, segment by segment between the footprint's nodes (as
-    :func:`_column_footprints`); False as soon as a voxel is behind the camera or wider than 2 px."""
-    p = polys[v]
-    pu = (p[0, 0], p[0, 1], p[0, 2], p[0, 3])
-    pv = (p[1, 0], p[1, 1], p[1, 2], p[1, 3])
-    pw = (p[2, 0], p[2, 1], p[2, 2], p[2, 3])
-    amp, frac = cols[7], cols[8]
-    u_taps = (cols[TAPS + 6], cols[TAPS], cols[TAPS + 1], cols[TAPS + 2])
-    v_taps = (cols[TAPS + 7], cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5])
-    start = lo
-    n_prev = footprint_at(polys, v, z0 + h * lo, h)
-    if n_prev[0] <= 0.0:
+    """The closed form of voxels ``lo..hi-1``: footprints as :func:`_column_footprints`, then one pass
+    per image axis; False if a voxel is behind the camera or wider than 2 px."""
+    if not _column_footprints(polys, v, z0, h, lo, hi, cols[3], cols[4], cols[5], cols[6], cols[7], cols[8]):
         return False
-    while start <= hi - 1:  # the last segment is voxel hi - 1 alone, at its node
-        end = min(start + NODE_VOXELS, hi - 1)
-        if end > start:
-            n_next = footprint_at(polys, v, z0 + h * end, h)
-            if n_next[0] <= 0.0:
-                return False
-            inv_len = 1.0 / (end - start)
-        else:
-            end = hi
-            n_next = n_prev
-            inv_len = 0.0
-        slope = _slopes(n_next, n_prev, inv_len)
-        if (_closed_axis(pu, pw, z0, h, start, end, n_prev[1], slope[1], n_prev[2], slope[2], n_cols, *u_taps)
-                or _closed_axis(pv, pw, z0, h, start, end, n_prev[3], slope[3], n_prev[4], slope[4], rows, *v_taps)):
-            return False
-        _ramp2(amp, frac, start, end, n_prev[5], slope[5], n_prev[6], slope[6])
-        start = end
-        n_prev = n_next
-    return True
-
-
-@numba.njit(inline="always", **JIT)
-def _slopes(n_next, n_prev, inv_len):
-    """``(n_next - n_prev) * inv_len`` of two footprints (7-tuples, see :func:`footprint_at`)."""
-    return ((n_next[0] - n_prev[0]) * inv_len, (n_next[1] - n_prev[1]) * inv_len,
-            (n_next[2] - n_prev[2]) * inv_len, (n_next[3] - n_prev[3]) * inv_len,
-            (n_next[4] - n_prev[4]) * inv_len, (n_next[5] - n_prev[5]) * inv_len,
-            (n_next[6] - n_prev[6]) * inv_len)
+    p = polys[v]
+    pw = (p[2, 0], p[2, 1], p[2, 2], p[2, 3])
+    bad = _closed_axis((p[0, 0], p[0, 1], p[0, 2], p[0, 3]), pw, z0, h, lo, hi, cols[3], cols[4], n_cols,
+                       cols[TAPS + 6], cols[TAPS], cols[TAPS + 1], cols[TAPS + 2])
+    return bad == 0 and _closed_axis((p[1, 0], p[1, 1], p[1, 2], p[1, 3]), pw, z0, h, lo, hi, cols[5], cols[6],
+                                     rows, cols[TAPS + 7], cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5]) == 0
 
 
 @numba.njit(**JIT)
-def _closed_axis(num, den, z0, h, start, end, a0, a_slope, b0, b_slope, n, first, ov0, ov1, ov2):
-    """The closed form along one image axis of voxels ``start..end-1``: centre ``num(z) / den(z)``
-    (cubics), footprint ``a, b = a0 + (iz - start) * a_slope, ...`` (as :func:`_column_footprints`),
-    overlaps of :func:`_three_taps`. Returns how many voxels are behind the camera or wider than 2 px."""
+def _closed_axis(num, den, z0, h, lo, hi, a, b, n, first, ov0, ov1, ov2):
+    """The closed form along one image axis of voxels ``lo..hi-1``: centre ``num(z) / den(z)`` (cubics),
+    footprint ``a, b``, overlaps of :func:`_three_taps`. Returns how many voxels are behind the camera
+    or wider than 2 px."""
     n0, n1, n2, n3 = num
     d0, d1, d2, d3 = den
     bad = 0
-    for iz in range(start, end):  # vectorises (at most 6 arrays written: LLVM's limit of alias checks)
-        z = z0 + h * iz
+    for i in range(np.uint64(hi - lo)):  # vectorises (6 arrays written at most: LLVM's alias checks)
+        iz = np.uint64(lo) + i
+        z = z0 + h * (lo + np.int64(i))
         w = ((d3 * z + d2) * z + d1) * z + d0
         centre = (((n3 * z + n2) * z + n1) * z + n0) / w
-        d = iz - start
-        a = a0 + d * a_slope
-        b = b0 + d * b_slope
-        k, o0, o1, o2 = _three_taps(centre, a, b, n)
+        ai = a[iz]
+        bi = b[iz]
+        k, o0, o1, o2 = _three_taps(centre, ai, bi, n)
         first[iz] = k
         ov0[iz] = o0
         ov1[iz] = o1
         ov2[iz] = o2
-        bad += (w <= 0.0) + (a + b > 2.0)
+        bad += (w <= 0.0) + (ai + bi > 2.0)
     return bad
-
-
-@numba.njit(**JIT)
-def _ramp2(p, q, start, end, p0, p_slope, q0, q_slope):
-    """``p[iz] = p0 + (iz - start) * p_slope``, likewise ``q``, for ``iz`` in ``start..end-1``."""
-    for iz in range(start, end):
-        d = iz - start
-        p[iz] = p0 + d * p_slope
-        q[iz] = q0 + d * q_slope
 
 
 @numba.njit(**JIT)
 def _centres(us, vs, ws, a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, z0, h, lo, hi):
     """Projected centres ``us, vs`` and denominators ``ws`` of voxels ``lo..hi-1``."""
-    for iz in range(lo, hi):
-        z = z0 + h * iz
+    for i in range(np.uint64(hi - lo)):
+        iz = np.uint64(lo) + i
+        z = z0 + h * (lo + np.int64(i))
         w = ((c3 * z + c2) * z + c1) * z + c0
         ws[iz] = w
         inv = 1.0 / w
@@ -256,8 +218,9 @@ def _column_footprints(polys, v, z0, h, lo, hi, au, bu, av, bv, amp, frac):
         s4 = (n_next[4] - n_prev[4]) * inv_len
         s5 = (n_next[5] - n_prev[5]) * inv_len
         s6 = (n_next[6] - n_prev[6]) * inv_len
-        for iz in range(start, end):  # vectorises
-            d = iz - start
+        for i in range(np.uint64(end - start)):  # vectorises
+            iz = np.uint64(start) + i
+            d = np.int64(i)
             au[iz] = n_prev[1] + d * s1
             bu[iz] = n_prev[2] + d * s2
             av[iz] = n_prev[3] + d * s3

@@ -32,6 +32,9 @@ from reconstruction.projectors.footprint_kernels import (
     thread_buffers,
 )
 
+ONE = np.uint64(1)
+TWO = np.uint64(2)
+
 # Modes of :func:`gather`.
 BACK = 0  # out += sum_v sum_i w_ij img_i
 MART = 1  # vol *= exp(mu * sum_v sum_i (w_ij / a_j) img_i)        (zero voxels skipped)
@@ -66,20 +69,22 @@ def splat_column(img, column, cols, lo, hi, rows, n_cols, closed, taps):
         first_r = cols[TAPS + 7]
         ou0, ou1, ou2 = cols[TAPS], cols[TAPS + 1], cols[TAPS + 2]
         ov0, ov1, ov2 = cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5]
-        for iz in range(lo, hi):
+        for i in range(np.uint64(hi - lo)):  # unsigned indices: no tests for negative ones
+            iz = np.uint64(lo) + i
             e = column[iz]
             if e == 0.0:
                 continue
             e *= amps[iz]
-            c = int(first_c[iz])
-            r = int(first_r[iz])
+            c0 = np.uint64(np.int64(first_c[iz]))
+            r0 = np.uint64(np.int64(first_r[iz]))
+            c1, c2, r1, r2 = c0 + ONE, c0 + TWO, r0 + ONE, r0 + TWO
             u0 = e * ou0[iz]
             u1 = e * ou1[iz]
             u2 = e * ou2[iz]
-            for k, ov in enumerate((ov0[iz], ov1[iz], ov2[iz])):
-                img[r + k, c] += ov * u0
-                img[r + k, c + 1] += ov * u1
-                img[r + k, c + 2] += ov * u2
+            for r, ov in ((r0, ov0[iz]), (r1, ov1[iz]), (r2, ov2[iz])):
+                img[r, c0] += ov * u0
+                img[r, c1] += ov * u1
+                img[r, c2] += ov * u2
         return
     wu = taps[0]
     wv = taps[1]
@@ -108,18 +113,20 @@ def sums_column(im, va, cols, lo, hi, rows, n_cols, need_den, closed, taps, sums
         first_r = cols[TAPS + 7]
         ou0, ou1, ou2 = cols[TAPS], cols[TAPS + 1], cols[TAPS + 2]
         ov0, ov1, ov2 = cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5]
-        for iz in range(lo, hi):
-            c = int(first_c[iz])
-            r = int(first_r[iz])
+        for i in range(np.uint64(hi - lo)):  # unsigned indices: no tests for negative ones
+            iz = np.uint64(lo) + i
+            c0 = np.uint64(np.int64(first_c[iz]))
+            r0 = np.uint64(np.int64(first_r[iz]))
+            c1, c2, r1, r2 = c0 + ONE, c0 + TWO, r0 + ONE, r0 + TWO
             u0 = ou0[iz]
             u1 = ou1[iz]
             u2 = ou2[iz]
             n_sum = 0.0
             d_sum = 0.0
-            for k, ov in enumerate((ov0[iz], ov1[iz], ov2[iz])):
-                n_sum += ov * (u0 * im[r + k, c] + u1 * im[r + k, c + 1] + u2 * im[r + k, c + 2])
+            for r, ov in ((r0, ov0[iz]), (r1, ov1[iz]), (r2, ov2[iz])):
+                n_sum += ov * (u0 * im[r, c0] + u1 * im[r, c1] + u2 * im[r, c2])
                 if need_den:
-                    d_sum += ov * (u0 * va[r + k, c] + u1 * va[r + k, c + 1] + u2 * va[r + k, c + 2])
+                    d_sum += ov * (u0 * va[r, c0] + u1 * va[r, c1] + u2 * va[r, c2])
             num[iz] = n_sum
             den[iz] = d_sum
         return
@@ -143,6 +150,14 @@ def sums_column(im, va, cols, lo, hi, rows, n_cols, need_den, closed, taps, sums
                 d_sum += wv[r] * row_d
         num[iz] = n_sum
         den[iz] = d_sum
+
+
+@numba.njit(**JIT)
+def update_column(column, fracs, num, mu, lo, hi):
+    """MART's update of voxels ``lo..hi-1``: ``E *= exp(mu * F * num)`` (vectorises)."""
+    for i in range(np.uint64(hi - lo)):
+        iz = np.uint64(lo) + i
+        column[iz] = column[iz] * fast_exp(mu * fracs[iz] * num[iz])
 
 
 @numba.njit(parallel=True, **JIT)
@@ -234,7 +249,6 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
         img = out[numba.get_thread_id()]
         polys, cb, taps, sums = thread_buffers(1, nz)
         fracs = cb[8]
-        gain = np.empty(nz)
         x = x0 + ix * h
         for iy in range(ny):
             column = vol[ix, iy]
@@ -245,10 +259,7 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
             closed = project_column(polys, 0, z0, h, lo, hi, rows_in, cols_in, cb)
             sums_column(correction, no_valid, cb, lo, hi, rows_in, cols_in, False, closed, taps, sums)
             num = sums[0]
-            for iz in range(lo, hi):
-                gain[iz] = mu * fracs[iz] * num[iz]
-            for iz in range(lo, hi):  # vectorised
-                column[iz] = column[iz] * fast_exp(gain[iz])
+            update_column(column, fracs, num, mu, lo, hi)
             if not project:
                 continue
             column_polys(coeffs[vo:vo + 1], x, y0 + iy * h, polys)  # the two views only
