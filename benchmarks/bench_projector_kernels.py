@@ -10,7 +10,8 @@
     ``reconstruction.projectors.matrix_free.SERIAL_BELOW_VOXEL_VIEWS``.
 (d) experiment scale, 41 M voxels (320 x 400 x 320), 13 views of 640 x 400 px, all pixels positive
     (a conical flame's projections plus a floor of 1e-3 of the peak, as after the pre-processing
-    chain's epsilon floor): MFG + 5 MART wall time and peak memory, in a subprocess. Targets: < 20 s
+    chain's epsilon floor): MFG + 5 MART wall time and peak memory, in a subprocess that loads the
+    images (made by another: sampling the phantom on 41 M voxels alone peaks at 5.6 GB). Targets: < 20 s
     on two cores, < 2 GB. With ``--skip-below S`` also with reconstruct's explicit rule (first-guess
     voxels below S times its maximum start at zero and are skipped), and (e) the rule's effect on Q
     on the reference phantom (target <= 0.001).
@@ -28,6 +29,7 @@ import os
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -241,12 +243,19 @@ def part_skip_quality(skip_below: float) -> dict:
     return {"q_all": q[0.0], "q_skip": q[skip_below]}
 
 
-def part_full(skip_below: float = 0.0) -> dict:
-    grid = Grid((-20, 20), (0, 50), (-20, 20), voxels_per_mm=8)
+FULL_GRID = dict(x_mm=(-20, 20), y_mm=(0, 50), z_mm=(-20, 20), voxels_per_mm=8)
+
+
+def part_images(path: str) -> None:
+    """The experiment-scale images of (d), saved to ``path`` (.npy)."""
+    grid = Grid(**FULL_GRID)
+    np.save(path, dense_images(Projector(cameras((400, 640)), grid), grid))
+
+
+def part_full(images_path: str, skip_below: float = 0.0) -> dict:
+    grid = Grid(**FULL_GRID)
     cams = cameras((400, 640))
-    projector = Projector(cams, grid)
-    images = dense_images(projector, grid)
-    del projector
+    images = np.load(images_path)
     warm_up()
     t0 = time.perf_counter()
     projector = Projector(cams, grid)
@@ -267,13 +276,17 @@ def part_full(skip_below: float = 0.0) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=["full"])
+    parser.add_argument("--part", choices=["full", "images"])
+    parser.add_argument("--images", help="(d)'s images file (.npy), for --part full and --part images")
     parser.add_argument("--skip-full", action="store_true")
     parser.add_argument("--skip-below", type=float, default=0.0,
                         help="also run (d) with reconstruct's skip_below rule at this value, and measure its Q effect")
     args = parser.parse_args()
     if args.part == "full":
-        print(json.dumps(part_full(args.skip_below)))
+        print(json.dumps(part_full(args.images, args.skip_below)))
+        return
+    if args.part == "images":
+        part_images(args.images)
         return
     print(f"bench_projector_kernels: numba {numba.__version__}, {numba.get_num_threads()} threads, "
           f"load average {os.getloadavg()[0]:.1f} (ratios are same-run; absolute times depend on the load)")
@@ -293,15 +306,18 @@ def main() -> None:
     print(f"    (load {os.getloadavg()[0]:.1f})")
     if args.skip_full:
         return
-    for skip in (0.0, args.skip_below) if args.skip_below > 0 else (0.0,):
-        out = subprocess.run([sys.executable, __file__, "--part", "full", "--skip-below", str(skip)], check=True,
-                             capture_output=True, text=True)
-        f = json.loads(out.stdout.strip().splitlines()[-1])
-        print(f"(d) {f['voxels'] / 1e6:.1f} M voxels, 13 views of 640x400 px, all pixels positive, skip_below "
-              f"{skip:g}: MFG {f['mfg_s']:.1f} s, MART " + ", ".join(f"{t:.1f}" for t in f["iterations_s"])
-              + f" s; total {f['total_s']:.1f} s   [target < 20 s]; peak memory {f['peak_memory_mb'] / 1024:.2f} GB"
-              f"   [target < 2 GB]; {100 * f['nonzero_after_mfg']:.0f} % of voxels non-zero after MFG  "
-              f"(load {os.getloadavg()[0]:.1f})")
+    with tempfile.TemporaryDirectory() as tmp:
+        images = Path(tmp) / "images.npy"
+        subprocess.run([sys.executable, __file__, "--part", "images", "--images", str(images)], check=True)
+        for skip in (0.0, args.skip_below) if args.skip_below > 0 else (0.0,):
+            out = subprocess.run([sys.executable, __file__, "--part", "full", "--images", str(images), "--skip-below",
+                                  str(skip)], check=True, capture_output=True, text=True)
+            f = json.loads(out.stdout.strip().splitlines()[-1])
+            print(f"(d) {f['voxels'] / 1e6:.1f} M voxels, 13 views of 640x400 px, all pixels positive, skip_below "
+                  f"{skip:g}: MFG {f['mfg_s']:.1f} s, MART " + ", ".join(f"{t:.1f}" for t in f["iterations_s"])
+                  + f" s; total {f['total_s']:.1f} s   [target < 20 s]; peak memory {f['peak_memory_mb'] / 1024:.2f} GB"
+                  f"   [target < 2 GB]; {100 * f['nonzero_after_mfg']:.0f} % of voxels non-zero after MFG  "
+                  f"(load {os.getloadavg()[0]:.1f})")
     if args.skip_below > 0:
         q = part_skip_quality(args.skip_below)
         print(f"(e) reference phantom, images floored at 1e-3 of their peak, MFG + 5 MART: Q {q['q_all']:.4f}, "
