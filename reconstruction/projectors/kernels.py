@@ -310,7 +310,8 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
                 va = valid[v]
                 closed = project_column(polys, v, z0, h, lo, hi, rows, cols, cb)
                 sums_column(im, va, cb, lo, hi, rows, cols, need_den, closed, taps, sums)
-                for iz in range(lo, hi):
+                for i in range(np.uint64(hi - lo)):  # unsigned: no tests for negative indices
+                    iz = np.uint64(lo) + i
                     if (skip_zero and column[iz] == 0.0) or blank[iz]:
                         continue
                     n_sum = sums[0, iz]
