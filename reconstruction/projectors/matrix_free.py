@@ -195,8 +195,10 @@ class Projector:
 
 SERIAL_BELOW_VOXEL_VIEWS = 250_000
 """Kernels on fewer voxel-views than this run on one thread. Measured (benchmarks/
-bench_projector_kernels.py, forward projection, 13 views, load average 6.5 on the 2-core machine): one
-thread 6x faster at 7 k voxel-views, 1.8x at 53 k, even near 180 k; two threads 1.5x faster at 430 k."""
+bench_projector_kernels.py part (c), forward projection, 13 views, 2-core machine): at load average 6.5,
+one thread 6x faster at 7 k voxel-views, 1.8x at 53 k, even near 180 k, two threads 1.5x faster at 430 k;
+with the closed-form kernels at load average 11, one thread 1.6x faster at 180 k, even at 430 k, two
+threads 1.2x faster from 1.4 M."""
 
 
 @contextmanager
