@@ -133,12 +133,14 @@ def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
     one costs a test for negative indices at every access), without min/max reductions and without
     ``math.floor`` (which returns an int): that is what lets LLVM vectorise them.
     """
-    if rows >= 3 and n_cols >= 3 and _closed_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
+    widest = _column_footprints(polys, v, z0, h, lo, hi, cols[3], cols[4], cols[5], cols[6], cols[7], cols[8])
+    if 0.0 <= widest <= 2.0 and rows >= 3 and n_cols >= 3 and _closed_taps(polys, v, z0, h, lo, hi, rows,
+                                                                            n_cols, cols):
         return True
     p = polys[v]
     _centres(cols[0], cols[1], cols[2], p[0, 0], p[0, 1], p[0, 2], p[0, 3], p[1, 0], p[1, 1], p[1, 2], p[1, 3],
              p[2, 0], p[2, 1], p[2, 2], p[2, 3], z0, h, lo, hi)
-    if _column_footprints(polys, v, z0, h, lo, hi, cols[3], cols[4], cols[5], cols[6], cols[7], cols[8]):
+    if widest >= 0.0:
         return False
     for iz in range(lo, hi):  # a pole of the camera near the column: every voxel exactly
         f = footprint_at(polys, v, z0 + h * iz, h)
@@ -148,11 +150,9 @@ def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
 
 
 @numba.njit(inline="always", **JIT)
-def _closed_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
-    """The closed form of voxels ``lo..hi-1``: footprints as :func:`_column_footprints`, then one pass
-    per image axis; False if a voxel is behind the camera or wider than 2 px."""
-    if not _column_footprints(polys, v, z0, h, lo, hi, cols[3], cols[4], cols[5], cols[6], cols[7], cols[8]):
-        return False
+def _closed_taps(polys, v, z0, h, lo, hi, rows, n_cols, cols):
+    """The closed form's overlaps of voxels ``lo..hi-1`` from their footprints (``cols``), one pass per
+    image axis; False if a voxel is behind the camera or wider than 2 px."""
     p = polys[v]
     pw = (p[2, 0], p[2, 1], p[2, 2], p[2, 3])
     bad = _closed_axis((p[0, 0], p[0, 1], p[0, 2], p[0, 3]), pw, z0, h, lo, hi, cols[3], cols[4], n_cols,
@@ -200,17 +200,20 @@ def _centres(us, vs, ws, a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, z0, h, 
 
 @numba.njit(**JIT)
 def _column_footprints(polys, v, z0, h, lo, hi, au, bu, av, bv, amp, frac):
-    """Footprints exact at nodes lo, lo + NODE_VOXELS, ..., hi - 1 and linear in between; False if a
-    node is behind the camera."""
+    """Footprints exact at nodes lo, lo + NODE_VOXELS, ..., hi - 1 and linear in between. Returns the
+    widest ``a + b`` along u or v (at a node: the widths are linear in between), or -1 if a node is
+    behind the camera."""
     start = lo
     n_prev = footprint_at(polys, v, z0 + h * lo, h)
     if n_prev[0] <= 0.0:
-        return False
+        return -1.0
+    widest = max(n_prev[1] + n_prev[2], n_prev[3] + n_prev[4])
     while start < hi - 1:
         end = min(start + NODE_VOXELS, hi - 1)
         n_next = footprint_at(polys, v, z0 + h * end, h)
         if n_next[0] <= 0.0:
-            return False
+            return -1.0
+        widest = max(widest, n_next[1] + n_next[2], n_next[3] + n_next[4])
         inv_len = 1.0 / (end - start)
         s1 = (n_next[1] - n_prev[1]) * inv_len
         s2 = (n_next[2] - n_prev[2]) * inv_len
@@ -230,7 +233,7 @@ def _column_footprints(polys, v, z0, h, lo, hi, au, bu, av, bv, amp, frac):
         start = end
         n_prev = n_next
     au[hi - 1], bu[hi - 1], av[hi - 1], bv[hi - 1], amp[hi - 1], frac[hi - 1] = n_prev[1:]
-    return True
+    return widest
 
 
 @numba.njit(inline="always", **JIT)
