@@ -198,7 +198,7 @@ SERIAL_BELOW_VOXEL_VIEWS = 250_000
 bench_projector_kernels.py part (c), forward projection, 13 views, 2-core machine): at load average 6.5,
 one thread 6x faster at 7 k voxel-views, 1.8x at 53 k, even near 180 k, two threads 1.5x faster at 430 k;
 with the closed-form kernels at load average 11, one thread 1.6x faster at 180 k, even at 430 k, two
-threads 1.2x faster from 1.4 M."""
+threads 1.2x faster from 1.4 M; at load average 1.8, even at 180 k, two threads 1.45x faster at 430 k."""
 
 
 @contextmanager
