@@ -80,7 +80,7 @@ class ClosedLoopTuner:
         groups = drive_groups(rig.speakers)
         clock = SessionClock(s)
         run_log = TuningRunLog(writer) if writer is not None else None
-        result = tune_forcing(forcing, recorder, groups, target, clock, options, run_log)
+        result = tune_forcing(forcing, recorder, groups, target, clock, options, run_log, s.feed)
         level = logging.INFO if result.converged else logging.WARNING
         log.log(
             level,

@@ -49,9 +49,11 @@ from typing import Protocol
 import numpy as np
 
 from acquisition.flows import minimum_air_slpm, stoich_fuel_air
+from acquisition.live import publish_flows, publish_pressure, publish_trip
 from acquisition.pressure_recorder import peak_amplitude_pa
 from foundation.clock import Clock
 from foundation.config import RigConfig
+from foundation.live_feed import LiveFeed
 from instruments.mfc import MFC, MFCReading
 
 log = logging.getLogger(__name__)
@@ -110,6 +112,9 @@ class CommunicationWindow:
         return None
 
 
+RULES = ("air", "phi", "deviation", "communication", "pressure", "hot_run", "flame", "ignition", "exception")
+"""The interlock rules, as the module docstring lists them (a trip's ``kind``)."""
+
 FLAME_LOG_SAMPLES = 200_000
 """Flame samples kept (over five hours at the default 0.1 s period)."""
 
@@ -142,8 +147,11 @@ class InterlockMonitor:
         period_s: float = 0.1,
         on_readings: Callable[[float, dict[str, MFCReading | None]], None] | None = None,
         flame: FlameReader | None = None,
+        feed: LiveFeed | None = None,
     ) -> None:
         self.rig = rig
+        self.feed = feed
+        """The live view's feed: every poll's flows, each pressure block and the trip go there."""
         self.mfcs = mfcs
         self.clock = clock
         self._trip_action = trip
@@ -238,10 +246,13 @@ class InterlockMonitor:
         """The latest pressure amplitude measured (from the recorder's DAQ blocks)."""
         self._pressure_amplitude_pa = float(amplitude_pa)
 
-    def report_pressure(self, pressure_pa: np.ndarray) -> None:
+    def report_pressure(self, pressure_pa: np.ndarray, sample_rate_hz: float | None = None) -> None:
         """A block of pressures ``(samples, sensors)`` just recorded: its amplitude for the pressure rule,
-        and the block itself for a flame monitor that listens to the combustion noise (``feed``)."""
+        and the block itself for a flame monitor that listens to the combustion noise (``feed``) and for
+        the live view (at ``sample_rate_hz``, by default the rig's DAQ rate)."""
         self.report_pressure_amplitude(peak_amplitude_pa(pressure_pa))
+        if self.feed is not None:
+            publish_pressure(self.feed, self.rig, pressure_pa, sample_rate_hz)
         feed = getattr(self.flame, "feed", None)
         if feed is not None:
             feed(pressure_pa)
@@ -262,6 +273,41 @@ class InterlockMonitor:
                 thread = threading.Thread(target=self._run, args=(check,), name=name, daemon=True)
                 self._threads[name] = thread
                 thread.start()
+
+    @property
+    def armed(self) -> bool:
+        """True while the checks run (from :meth:`arm` to :meth:`disarm`)."""
+        return self._armed.is_set() and not self._stop.is_set()
+
+    def rule_states(self) -> dict[str, str]:
+        """Each rule's state in words, for the operator (memory only: no device is read)."""
+        safety, now = self.rig.safety, self.clock.now()
+        tripped = self.tripped
+        with self._lock:
+            off = {name: now - since for name, since in self._off_since.items()}
+            phi_off = None if self._phi_off_since is None else now - self._phi_off_since
+            opened = self._opened_s
+        idle = "not checked (fuel cannot flow)"
+        if not self.armed:
+            states = dict.fromkeys(RULES, idle)
+        else:
+            hot = self.hot_elapsed_s()
+            amplitude = self._pressure_amplitude_pa
+            states = {
+                "air": "ok",
+                "phi": "ok" if phi_off is None else f"outside {safety.phi_min}..{safety.phi_max} for {phi_off:.1f} s",
+                "deviation": "ok" if not off else ", ".join(f"mfc.{n} off for {t:.1f} s" for n, t in off.items()),
+                "communication": "ok",
+                "pressure": f"{amplitude:.0f} of {safety.max_pressure_amplitude_pa:g} Pa",
+                "hot_run": f"{hot:.0f} of {safety.hot_run_max_s:g} s",
+                "flame": "flame lit" if self.flame_lit else "no flame expected",
+                "ignition": "waiting for the flame "
+                f"{now - opened:.1f} of {safety.ignition_timeout_s:g} s" if opened is not None else "ok",
+                "exception": "ok",
+            }
+        if tripped is not None:
+            states[tripped.kind] = f"TRIPPED: {tripped.reason}"
+        return states
 
     def disarm(self) -> None:
         """Fuel is verified off: stop checking (the thread waits for the next :meth:`arm`)."""
@@ -319,6 +365,10 @@ class InterlockMonitor:
             return self._trip("communication", lost)
         if self.on_readings is not None:
             self.on_readings(now, readings)
+        if self.feed is not None:
+            with self._lock:
+                expected = dict(self._expected)
+            publish_flows(self.feed, self.rig, readings, expected)
         return self._apply_rules(now, readings)
 
     def _check_flame(self) -> Trip | None:
@@ -429,6 +479,8 @@ class InterlockMonitor:
                 return self.tripped
             self.tripped = Trip(kind, reason, self.clock.now())
         log.critical("interlock %s tripped: %s", kind, reason)
+        if self.feed is not None:
+            publish_trip(self.feed, kind, reason)
         try:
             self._trip_action(f"interlock {kind}: {reason}")
         finally:

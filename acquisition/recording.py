@@ -286,7 +286,7 @@ def _record_synced(
                 volts = daq.read(n, timeout_s=10.0 + n / timing.sample_rate_hz)
                 writer.append("daq/pressure_v", volts[:-1].T)
                 writer.append("daq/exposure_v", volts[-1])
-                s.monitor.report_pressure(chain.pressures_pa(volts, channels))
+                s.monitor.report_pressure(chain.pressures_pa(volts, channels), timing.sample_rate_hz)
                 mfc_log.drain_into(writer)
                 done += n
                 bar.update(n)
@@ -313,6 +313,9 @@ def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSet
             writer.append_frames(frames)
             writer.append(SIGNAL_DATASET, flame_signal_counts(frames))
             bar.update(len(frames))
+            if s.feed is not None and len(frames):  # the camera's last frame, for the live view
+                s.feed.set("frame", {"image": np.array(frames[-1]), "run": writer.kind,
+                                     "done": bar.n, "total": settings.frame_count})  # fmt: skip
 
         camera.download(sink, chunk_frames=chunk)
 

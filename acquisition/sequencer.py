@@ -29,7 +29,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from acquisition.devices import RigDevices
@@ -42,6 +42,7 @@ from acquisition.hot_tuning import ClosedLoopTuner, Tuner
 from acquisition.instrument_snapshot import write_snapshot
 from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt, OperatorStop
+from acquisition.live import ForcingTap, SittingSampler, sample_sitting
 from acquisition.mfc_log import MfcLog
 from acquisition.plan import CampaignPlan, View
 from acquisition.procedures import IgnitionError, ensure_hot_time, extinguish, safe_start, safe_stop, shutdown
@@ -63,6 +64,7 @@ from foundation.config import RigConfig
 from foundation.config.writer import dump_toml
 from foundation.errors import ConfigError
 from foundation.layout import CampaignLayout, view_dir_name
+from foundation.live_feed import LiveFeed
 from foundation.runfile import RunWriter
 
 log = logging.getLogger(__name__)
@@ -116,6 +118,7 @@ class Acquisition:
         on_step: Callable[[str], None] | None = None,
         progress: bool = True,
         interlock_period_s: float = 0.1,
+        feed: LiveFeed | None = None,
     ) -> None:
         self.plan = plan
         self.plan_dir = Path(plan_dir)
@@ -132,6 +135,10 @@ class Acquisition:
         self.interlock_period_s = interlock_period_s
         self.setpoints = compute_setpoints(rig, plan.flow.velocity_m_s, plan.flow.phi)
         self.session: Session | None = None
+        self.feed = feed
+        """The live view's feed (``acquisition.live``): the sitting's state, steps, flows, pressures, frames."""
+        if feed is not None and devices.forcing is not None:
+            self.devices = replace(devices, forcing=ForcingTap(devices.forcing, feed))
 
     # -- planning -------------------------------------------------------------------------------
     def todo(self, view: View) -> list[str]:
@@ -181,6 +188,7 @@ class Acquisition:
             period_s=self.interlock_period_s,
             on_readings=mfc_log.add,
             flame=self.devices.flame,
+            feed=self.feed,
         )
         ledger = HotTimeLedger(self.plan_dir, self.clock)
         monitor.on_flame = ledger.flame
@@ -198,6 +206,7 @@ class Acquisition:
             progress=self.progress,
             mfc_log=mfc_log,
             ledger=ledger,
+            feed=self.feed,
         )
         return session
 
@@ -217,6 +226,7 @@ class Acquisition:
                 if self.layout.run_state(angle, kind, verify=True) != "complete":
                     result.set_aside += [str(p) for p in self.layout.set_aside_damaged(angle, kind)]
             s = self.session = self.new_session()
+            sampler = self._live_sitting(s, view, todo)
             try:
                 with s.interrupt:
                     self._sitting(s, view, todo, result)
@@ -224,8 +234,24 @@ class Acquisition:
             finally:
                 s.monitor.flame_on(False)  # every way out of a sitting has cut the fuel
                 s.monitor.close()
+                if sampler is not None:
+                    sampler.close()
+                    sample_sitting(self.feed, s)  # the sitting's last state stays on the page
         result.runs = {k: self._state(view, k) for k in kinds}
         return result
+
+    def _live_sitting(self, s: Session, view: View, todo: list[str]) -> SittingSampler | None:
+        """Publish the sitting (its view among the plan's, the runs to record) and start its sampler; the
+        live view's safe stop asks this sitting's interrupt, as a first Ctrl-C does."""
+        if self.feed is None:
+            return None
+        angles = [v.angle_deg for v in self.plan.views]
+        self.feed.set("sitting", {"campaign": self.plan.name, "view_angle_deg": view.angle_deg,
+                                  "view_index": angles.index(view.angle_deg), "views": angles, "runs": todo})  # fmt: skip
+        self.feed.on_stop(s.interrupt.request)
+        if self.feed.stop_requested is not None:  # asked for between two sittings
+            s.interrupt.request(self.feed.stop_requested)
+        return SittingSampler(self.feed, lambda: s).start()
 
     def _sitting(self, s: Session, view: View, todo: list[str], result: ViewResult) -> None:
         angle = view.angle_deg

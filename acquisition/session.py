@@ -24,6 +24,7 @@ from acquisition.prompts import Prompter
 from foundation.clock import Clock
 from foundation.config import RigConfig
 from foundation.errors import SafetyError
+from foundation.live_feed import LiveFeed
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +58,8 @@ class Session:
     """The campaign's hot-time ledger (flame and cool-down times that outlive the process)."""
     cool_down_owed_s: float = 0.0
     """Cool-down still owed before the first lighting of this sitting (from the ledger at its start)."""
+    feed: LiveFeed | None = None
+    """The live view's feed: each step and each countdown go there."""
 
     def checkpoint(self) -> None:
         """Raise if the emergency stop ran or the operator asked to stop."""
@@ -71,6 +74,8 @@ class Session:
         self.checkpoint()
         self.steps.append(name)
         log.info("step: %s", name)
+        if self.feed is not None:
+            self.feed.set("step", {"name": name, "number": len(self.steps)})
         if self.on_step is not None:
             self.on_step(name)
 
@@ -93,6 +98,8 @@ class Session:
         try:
             while (now := clock.now()) < end:
                 self.checkpoint()
+                if desc and self.feed is not None:
+                    self.feed.set("wait", {"desc": desc, "remaining_s": end - now, "total_s": duration_s})
                 clock.sleep(min(TICK_S, end - now))
                 if bar is not None:
                     done = min(round(duration_s), int(clock.now() - (end - duration_s)))
@@ -102,6 +109,8 @@ class Session:
         finally:
             if bar is not None:
                 bar.close()
+            if desc and self.feed is not None:
+                self.feed.set("wait", {"desc": desc, "remaining_s": 0.0, "total_s": duration_s})
 
     def ask(self, message: str, *, default: bool = True) -> bool:
         """Prompt the operator (checkpointing before and after)."""

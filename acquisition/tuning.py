@@ -23,11 +23,13 @@ The tuning talks to the generator and the DAQ only through :mod:`acquisition.pro
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from acquisition.live import publish_tuning_record
 from acquisition.mode_response import ModeResponse, probe_design
 from acquisition.protocols import PressureRecorder
 from acquisition.tuning_log import TuningRunLog
@@ -35,6 +37,7 @@ from analysis.modes import analyse_mode
 from foundation.clock import Clock
 from foundation.config.forcing import Speakers
 from foundation.errors import CtcError
+from foundation.live_feed import LiveFeed
 from instruments.forcing import ForcingOutput
 
 log = logging.getLogger(__name__)
@@ -139,6 +142,8 @@ class TuningStep:
     """Model's ``(|A+|, |A-|)`` for the drives (iterations only)."""
     limited: bool = False
     """The drives were scaled down to the Vpp limit."""
+    nodal_angle_deg: float = math.nan
+    """The nodal line's mean angle in [0, 180) deg; NaN when the smaller wave is too weak to place it."""
 
     @property
     def within_tolerance(self) -> bool:
@@ -210,9 +215,11 @@ class _Session:
         options: TuningOptions,
         clock: Clock,
         run_log: TuningRunLog | None,
+        feed: LiveFeed | None = None,
     ) -> None:
         self.output, self.recorder, self.groups = output, recorder, groups
         self.target, self.options, self.clock, self.run_log = target, options, clock, run_log
+        self.feed = feed
         self.angles = np.asarray(recorder.sensor_angles_deg, dtype=float)
         self.steps: list[TuningStep] = []
 
@@ -293,6 +300,7 @@ class _Session:
             error=float(error),
             predicted_pa=predicted,
             limited=limited,
+            nodal_angle_deg=float(result.nodal_angle_deg),
         )
         self.steps.append(step)
         log.info(
@@ -306,6 +314,8 @@ class _Session:
         )
         if self.run_log is not None:
             self.run_log.record_step(step, pressure, rate, self.angles)
+        if self.feed is not None:
+            publish_tuning_record(self.feed, self.target, step)
         return step
 
 
@@ -317,8 +327,10 @@ def tune_forcing(
     clock: Clock,
     options: TuningOptions | None = None,
     run_log: TuningRunLog | None = None,
+    feed: LiveFeed | None = None,
 ) -> TuningResult:
-    """Tune the forcing to ``target``; returns the best step and the history.
+    """Tune the forcing to ``target``; returns the best step and the history (each record also goes to
+    the live view's ``feed``).
 
     Any exception (including Ctrl-C) switches the generator outputs off before it propagates.
     """
@@ -331,7 +343,9 @@ def tune_forcing(
             f"max_iterations = {options.max_iterations}: {len(groups)} drive groups need "
             f"{len(probes)} probes and at least one iteration"
         )
-    session = _Session(output, recorder, groups, target, options, clock, run_log)
+    session = _Session(output, recorder, groups, target, options, clock, run_log, feed)
+    if feed is not None:
+        feed.clear_history("tuning")
     if run_log is not None:
         run_log.start(target, options, groups)
     try:

@@ -11,6 +11,7 @@ from foundation.config.flame_monitor import FlameMonitor
 from foundation.config.flow import Gases, MFCUnit, ReferenceConditions, Safety, Solenoid
 from foundation.config.forcing import Fgen, Speakers
 from foundation.config.geometry import Annulus, Burners, Enclosure
+from foundation.config.live_view import LiveView
 from foundation.config.pressure import Daq, Sensor, _default_sensors, check_sensor_names
 from foundation.config.sim import Sim
 
@@ -34,6 +35,7 @@ class RigConfig(Section):
     sensors: list[Sensor] = Field(default_factory=_default_sensors)
     camera: Camera = Field(default_factory=Camera)
     intensifier: Intensifier = Field(default_factory=Intensifier)
+    live_view: LiveView = Field(default_factory=LiveView)
     sim: Sim | None = Field(None, description="present only for a simulated rig")
 
     @field_validator("sensors")
