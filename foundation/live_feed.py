@@ -71,6 +71,7 @@ class LiveFeed:
         """Forget ``topic``'s history (a new tuning starts its own record list)."""
         with self._lock:
             self._history.pop(topic, None)
+            self._latest.pop(topic, None)
             self._version += 1
 
     # -- reading ----------------------------------------------------------------------------------

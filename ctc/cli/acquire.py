@@ -20,6 +20,7 @@ from acquisition.prompts import ConsolePrompter, Prompter
 from acquisition.sequencer import Acquisition
 from ctc.cli.arguments import existing_file, finite_float
 from ctc.cli.common import add_rig_options, print_json, resolve_rig
+from ctc.cli.live_options import add_live_options, live_view
 from ctc.live_endpoints import rig_clock
 from ctc.rig_session import rig_devices
 from foundation.config import RigConfig, default_sim_rig_path, load_rig
@@ -40,6 +41,7 @@ def add_acquire_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--overwrite", action="store_true", help="record complete runs again (default: skip)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_live_options(parser)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -74,6 +76,7 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
     layout = CampaignLayout(args.config.parent)
     with ExitStack() as stack:
         stack.enter_context(campaign_log(layout.log_path))
+        feed = stack.enter_context(live_view(args, rig, f"campaign {plan.name}"))
         live, devices = stack.enter_context(rig_devices(rig, clock))
         prompter: Prompter = ConsolePrompter()
         if rig.is_simulated:  # the simulated operator's hands do what the prompts ask (answered by --yes or you)
@@ -90,6 +93,7 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
             rig_toml=rig_toml,
             overwrite=args.overwrite,
             progress=not args.no_progress,
+            feed=feed,
         )
         acquisition.check_devices()
         yield acquisition

@@ -14,10 +14,12 @@ import signal
 import sys
 import threading
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 from ctc.cli.arguments import output_file, positive_float
 from ctc.cli.common import print_json
+from ctc.cli.live_options import add_live_options, live_view
 from foundation.config import default_sim_rig, load_rig
 from foundation.config.writer import dump_toml
 from foundation.errors import CtcError
@@ -40,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve.add_argument("--duration-s", type=positive_float, default=None, help="stop after this many real seconds")
     serve.add_argument("--ready-file", type=output_file, default=None, metavar="PATH",
                        help="write this file once every device serves (removed on exit); see `ctc sim wait`")
+    add_live_options(serve)
     serve.set_defaults(func=run_serve)
     wait = actions.add_parser("wait", help="wait until a `ctc sim serve --ready-file PATH` is serving")
     wait.add_argument("ready_file", type=Path, metavar="PATH", help="the --ready-file of `ctc sim serve`")
@@ -49,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_serve(args: argparse.Namespace) -> int:
+    from sim.live import ModelSampler
     from sim.serve import serving
 
     rig = load_rig(args.rig) if args.rig else default_sim_rig()
@@ -58,7 +62,10 @@ def run_serve(args: argparse.Namespace) -> int:
     if ready is not None:
         ready.unlink(missing_ok=True)  # a previous server's file never reads as this one's
     try:
-        with serving(rig) as services:
+        with serving(rig) as services, ExitStack() as stack:
+            feed = stack.enter_context(live_view(args, rig, f"simulated rig {rig.name}"))
+            if feed is not None:
+                stack.enter_context(ModelSampler(feed, services.model))
             header = (
                 f"Live endpoints of the simulated rig {rig.name!r}, written by `ctc sim serve`.\n"
                 "Valid while that process runs."

@@ -26,11 +26,13 @@ from pathlib import Path
 
 from acquisition.forcing_setting import ForcingSetting, save_setting
 from acquisition.instrument_snapshot import write_snapshot
+from acquisition.live import ForcingTap, publish_pressure
 from acquisition.tuning import TuningOptions, TuningTarget, drive_groups, tune_forcing
 from acquisition.tuning_log import TuningRunLog
 from acquisition.tuning_plot import plot_tuning
 from ctc.cli.arguments import bounded, non_negative_float, output_file, positive_float, positive_int
 from ctc.cli.common import add_rig_options, print_json, resolve_rig, rig_source
+from ctc.cli.live_options import add_live_options, live_view
 from ctc.live_endpoints import live_rig, needs_embedded_sim, rig_clock
 from ctc.rig_session import forcing_devices
 from foundation.config.rig import RigConfig
@@ -62,6 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--settle-s", type=non_negative_float, default=0.2, help="wait after each change, s (0.2)")
     parser.add_argument("--max-iterations", type=positive_int, default=10, help="records allowed, probes included")
     parser.add_argument("--leave-on", action="store_true", help="leave the best setting on (default: off)")
+    add_live_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -86,7 +89,15 @@ def run(args: argparse.Namespace) -> int:
         raise SafetyError(refused)
     target = TuningTarget(args.target_sr, args.amplitude_pa, args.freq_hz)
     clock = rig_clock(rig)
-    with live_rig(rig, clock) as live, forcing_devices(live) as (output, recorder):
+    with (
+        live_view(args, rig, f"tune-forcing {rig.name}") as feed,
+        live_rig(rig, clock) as live,
+        forcing_devices(live) as (output, recorder),
+    ):
+        if feed is not None:
+            output = ForcingTap(output, feed)
+            recorder.on_pressure = lambda block: publish_pressure(feed, rig, block, recorder.sample_rate_hz)
+            feed.set("step", {"name": f"tune the forcing to SR {target.spin_ratio:+.2f}, {target.amplitude_pa:g} Pa", "number": 1})
         options = TuningOptions(
             max_amplitude_vpp=min(rig.fgen.limits.max_amplitude_vpp, output.amplitude_limit_vpp),
             probe_vpp=args.probe_vpp,
@@ -118,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         ) as writer:
             write_snapshot(writer, {"fgen": output, "daq": recorder.daq})
             result = tune_forcing(
-                output, recorder, drive_groups(rig.speakers), target, clock, options, TuningRunLog(writer)
+                output, recorder, drive_groups(rig.speakers), target, clock, options, TuningRunLog(writer), feed
             )
     setting_path = args.setting or args.run_file.with_name(args.run_file.stem + "_setting.toml")
     save_setting(setting_path, ForcingSetting.from_result(result, "hot" if args.hot else "cold"))
