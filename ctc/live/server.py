@@ -178,8 +178,7 @@ class LiveServer:
         asyncio.set_event_loop(asyncio.new_event_loop())
         self._loop = tornado.ioloop.IOLoop.current()
         routes = [(r"/", PageHandler), (r"/ws", FeedSocket), (r"/stop", StopHandler)]
-        app = tornado.web.Application([(path, h, {"server": self}) for path, h in routes],
-                                      websocket_ping_interval=10.0)  # fmt: skip
+        app = tornado.web.Application([(path, h, {"server": self}) for path, h in routes])
         http = tornado.httpserver.HTTPServer(app, ssl_options=self.ssl_context, xheaders=False)
         http.add_sockets(self._sockets)
         tornado.ioloop.PeriodicCallback(self._push, self.push_period_s * 1000.0).start()
