@@ -1,0 +1,104 @@
+"""The live feed and the live view's server without a browser: bounded histories, the token on every
+route, the listening address, the frame's PNG."""
+
+from __future__ import annotations
+
+import json
+import urllib.error
+import urllib.request
+
+import cv2
+import numpy as np
+import pytest
+
+from ctc.cli.main import main
+from ctc.live.png import gray_png
+from ctc.live.server import TOKEN_HEADER, LiveServer
+from foundation.live_feed import LiveFeed
+
+
+def test_a_history_keeps_its_newest_entries_and_a_snapshot_is_a_copy():
+    feed = LiveFeed(history=3)
+    for i in range(5):
+        feed.append("tuning", i)
+    feed.set("mfc", {"air1": 1.0})
+    snap = feed.snapshot()
+    assert snap.history["tuning"] == [2, 3, 4] and snap.latest["tuning"][1] == 4
+    feed.append("tuning", 5)
+    assert snap.history["tuning"] == [2, 3, 4] and feed.snapshot().version == snap.version + 1
+
+
+def test_the_safe_stop_reaches_its_handler_once():
+    feed = LiveFeed()
+    assert not feed.request_stop("early")  # nothing to stop yet
+    calls: list[str] = []
+    feed.on_stop(calls.append)
+    assert feed.request_stop("page") and feed.request_stop("page again")
+    assert calls == ["page"] and feed.stop_requested == "page"
+
+
+@pytest.fixture(scope="module")
+def server():
+    feed = LiveFeed()
+    feed.on_stop(lambda reason: None)
+    live = LiveServer(feed, title="t").start()
+    yield live
+    live.close()
+
+
+def _status(url: str, method: str = "GET", headers: dict | None = None) -> int:
+    request = urllib.request.Request(url, method=method, headers=headers or {}, data=b"" if method == "POST" else None)
+    try:
+        with urllib.request.urlopen(request, timeout=5) as reply:
+            return reply.status
+    except urllib.error.HTTPError as exc:
+        return exc.code
+
+
+def test_every_route_refuses_a_request_without_the_token(server):
+    base = f"http://127.0.0.1:{server.port}"
+    assert server.url.startswith("http://127.0.0.1:") and len(server.token) >= 32
+    assert _status(f"{base}/") == 403
+    assert _status(f"{base}/?token=wrong") == 403
+    assert _status(f"{base}/ws") == 403
+    assert _status(f"{base}/ws?token=wrong", headers={"Connection": "Upgrade", "Upgrade": "websocket"}) == 403
+    assert _status(f"{base}/stop", "POST") == 403
+    assert server.feed.stop_requested is None
+    assert _status(server.url) == 200
+    assert _status(f"{base}/stop", "POST", {TOKEN_HEADER: server.token}) == 200
+    assert server.feed.stop_requested == "safe stop from the live view"
+
+
+def test_the_page_fetches_nothing_from_elsewhere(server):
+    with urllib.request.urlopen(server.url, timeout=5) as reply:
+        page = reply.read().decode()
+        policy = reply.headers["Content-Security-Policy"]
+    assert "uPlot" in page and "src=\"http" not in page and "<script src" not in page
+    assert "default-src 'none'" in policy
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--live-address", "0.0.0.0"], "--live-address 0.0.0.0: the live view listens on 127.0.0.1 only"),
+        (["--live-cert", "pyproject.toml"], "--live-cert and --live-key: give both"),
+    ],
+)
+def test_a_refused_address_is_one_line_naming_the_option(capsys, options, message):
+    assert main(["monitor", "--sim", "--duration-s", "1", *options]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+def test_the_frame_png_decodes_to_the_same_pixels():
+    image = (np.arange(48 * 64, dtype=np.uint32).reshape(48, 64) % 251).astype(np.uint8)
+    decoded = cv2.imdecode(np.frombuffer(gray_png(image), np.uint8), cv2.IMREAD_UNCHANGED)
+    assert decoded.shape == image.shape and np.array_equal(decoded, image)
+
+
+def test_a_topic_message_carries_its_stamp_and_value(server):
+    from ctc.live.message import MessageCache
+
+    server.feed.set("step", {"name": "air on", "number": 3})
+    texts = MessageCache().texts(server.feed.snapshot())
+    assert json.loads(texts["step"][1])["value"] == {"name": "air on", "number": 3}
