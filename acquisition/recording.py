@@ -307,15 +307,18 @@ def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSet
         total=settings.frame_count, desc="download", unit="frame", disable=None if s.progress else True
     ) as bar:
 
+        done = [0]  # frames downloaded so far
+
         def sink(frames: np.ndarray) -> None:
             s.checkpoint()
             guard_hot_time(s)
             writer.append_frames(frames)
             writer.append(SIGNAL_DATASET, flame_signal_counts(frames))
             bar.update(len(frames))
+            done[0] += len(frames)
             if s.feed is not None and len(frames):  # the camera's last frame, for the live view
                 s.feed.set("frame", {"image": np.array(frames[-1]), "run": writer.kind,
-                                     "done": bar.n, "total": settings.frame_count})  # fmt: skip
+                                     "done": done[0], "total": settings.frame_count})  # fmt: skip
 
         camera.download(sink, chunk_frames=chunk)
 

@@ -121,7 +121,8 @@
       text("frame-info", `last downloaded frame of the ${v.run} run (${v.done} of ${v.total}), ${v.shape[1]}×${v.shape[0]} px`);
       const centres = v.hist_counts.map((_, i) => (v.hist_edges[i] + v.hist_edges[i + 1]) / 2);
       plot("histogram", "plot-histogram", {
-        title: "histogram, counts", height: 220, scales: { x: { time: false }, y: { distr: 3 } },
+        title: "histogram of the frame's counts (log)", height: 220, scales: { x: { time: false }, y: { distr: 3 } },
+        axes: [{}, { size: 70 }],
         series: [{ label: "counts" }, { label: "pixels", stroke: COLOURS[0], fill: "#1f77b433", paths: uPlot.paths.bars({ size: [0.9] }) }],
       }, [centres, v.hist_counts.map((c) => Math.max(c, 0.5))]);
     },
