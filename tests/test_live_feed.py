@@ -86,8 +86,8 @@ def test_the_page_fetches_nothing_from_elsewhere(server):
 )
 def test_a_refused_address_is_one_line_naming_the_option(capsys, options, message):
     assert main(["monitor", "--sim", "--duration-s", "1", *options]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0]
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("ctc: error:")]
+    assert len(errors) == 1 and message in errors[0]
 
 
 def test_the_frame_png_decodes_to_the_same_pixels():

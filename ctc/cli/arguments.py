@@ -88,6 +88,18 @@ def host_port(text: str) -> str:
     return text
 
 
+def listen_address(text: str) -> str:
+    """An IPv4 or IPv6 address to listen on, or ``localhost``."""
+    import ipaddress
+
+    if text == "localhost":
+        return text
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected an IP address such as 127.0.0.1 (or localhost)") from None
+
+
 def scheduler_address(text: str) -> str:
     """A dask.distributed address ``tls://HOST:PORT`` or ``tcp://HOST:PORT`` (no user, path or query)."""
     from urllib.parse import urlsplit

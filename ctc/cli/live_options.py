@@ -15,7 +15,7 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from ctc.cli.arguments import bounded, existing_file
+from ctc.cli.arguments import bounded, existing_file, listen_address
 from foundation.config import RigConfig
 from foundation.errors import ConfigError
 from foundation.live_feed import LiveFeed
@@ -28,7 +28,7 @@ def add_live_options(parser: argparse.ArgumentParser, *, always: bool = False) -
     if not always:
         parser.add_argument("--live", action="store_true",
                             help="serve the operator's live view (a local web page; its URL is printed)")  # fmt: skip
-    parser.add_argument("--live-address", default=LOOPBACK, metavar="ADDR",
+    parser.add_argument("--live-address", type=listen_address, default=LOOPBACK, metavar="ADDR",
                         help="address the live view listens on (default 127.0.0.1; another needs TLS and "
                              "the rig's [live_view] allow_remote)")  # fmt: skip
     parser.add_argument("--live-port", type=bounded(int, 0, 65535), default=0, metavar="PORT",
