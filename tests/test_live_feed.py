@@ -14,6 +14,7 @@ import pytest
 from ctc.cli.main import main
 from ctc.live.png import gray_png
 from ctc.live.server import TOKEN_HEADER, LiveServer
+from foundation.errors import ConfigError
 from foundation.live_feed import LiveFeed
 
 
@@ -102,3 +103,33 @@ def test_a_topic_message_carries_its_stamp_and_value(server):
     server.feed.set("step", {"name": "air on", "number": 3})
     texts = MessageCache().texts(server.feed.snapshot())
     assert json.loads(texts["step"][1])["value"] == {"name": "air on", "number": 3}
+
+
+def test_a_remote_address_is_served_over_tls_with_the_token(tmp_path):
+    import argparse
+    import ssl
+    import subprocess
+
+    from ctc.cli.live_options import tls_context
+    from foundation.config import default_sim_rig
+
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=127.0.0.1",
+                    "-keyout", str(key), "-out", str(cert)], check=True, capture_output=True)  # fmt: skip
+    rig = default_sim_rig()
+    args = argparse.Namespace(live_address="0.0.0.0", live_cert=cert, live_key=key)
+    with pytest.raises(ConfigError, match="allow_remote = true"):
+        tls_context(args, rig)
+    rig.live_view.allow_remote = True
+    context = tls_context(args, rig)
+    live = LiveServer(LiveFeed(), title="t", address="127.0.0.1", ssl_context=context).start()
+    try:
+        assert live.url.startswith("https://")
+        client = ssl.create_default_context(cafile=str(cert))
+        client.check_hostname = False
+        with urllib.request.urlopen(live.url, timeout=5, context=client) as reply:
+            assert reply.status == 200
+        with pytest.raises(urllib.error.HTTPError, match="403"):
+            urllib.request.urlopen(live.url.split("?")[0], timeout=5, context=client)
+    finally:
+        live.close()
