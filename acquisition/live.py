@@ -28,7 +28,7 @@ import numpy as np
 from acquisition.flows import stoich_fuel_air, total_slpm_for_velocity
 from foundation.config import RigConfig
 from foundation.live_feed import LiveFeed
-from instruments.mfc import MFCReading
+from instruments.mfc import MFC, MFCReading
 
 if TYPE_CHECKING:
     from acquisition.session import Session
@@ -67,6 +67,19 @@ def publish_flows(
     feed: LiveFeed, rig: RigConfig, readings: Mapping[str, MFCReading | None], expected: Mapping[str, float]
 ) -> None:
     feed.set("mfc", flow_summary(rig, readings, expected))
+
+
+def poll_flows(feed: LiveFeed, rig: RigConfig, mfcs: Mapping[str, MFC]) -> None:
+    """Read every MFC once and publish the flows against each unit's own setpoint (for the live view
+    while no interlock thread polls them); a unit that does not answer shows as such, never raises."""
+    readings: dict[str, MFCReading | None] = {}
+    for name, mfc in mfcs.items():
+        try:
+            readings[name] = mfc.read()
+        except Exception as exc:
+            log.warning("live view: mfc.%s did not answer: %s", name, exc)
+            readings[name] = None
+    publish_flows(feed, rig, readings, {})
 
 
 def publish_pressure(feed: LiveFeed, rig: RigConfig, pressure_pa: np.ndarray, sample_rate_hz: float | None) -> None:

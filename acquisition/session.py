@@ -8,6 +8,8 @@ Every wait of a procedure goes through :meth:`Session.wait` and every step throu
 from __future__ import annotations
 
 import logging
+import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -19,6 +21,7 @@ from acquisition.flows import FlowSetpoints
 from acquisition.hot_ledger import HotTimeLedger
 from acquisition.interlocks import InterlockMonitor
 from acquisition.interrupts import OperatorInterrupt
+from acquisition.live import poll_flows
 from acquisition.mfc_log import MfcLog
 from acquisition.prompts import Prompter
 from foundation.clock import Clock
@@ -30,6 +33,8 @@ log = logging.getLogger(__name__)
 
 TICK_S = 0.1
 """Longest wait between two checkpoints, clock seconds."""
+LIVE_POLL_S = 1.0
+"""While the interlocks are disarmed, a wait reads the MFCs for the live view this often (real seconds)."""
 
 
 class EmergencyStopped(SafetyError):
@@ -60,6 +65,7 @@ class Session:
     """Cool-down still owed before the first lighting of this sitting (from the ledger at its start)."""
     feed: LiveFeed | None = None
     """The live view's feed: each step and each countdown go there."""
+    _live_polled_s: float = field(default=-math.inf, init=False, repr=False)
 
     def checkpoint(self) -> None:
         """Raise if the emergency stop ran or the operator asked to stop."""
@@ -98,8 +104,8 @@ class Session:
         try:
             while (now := clock.now()) < end:
                 self.checkpoint()
-                if desc and self.feed is not None:
-                    self.feed.set("wait", {"desc": desc, "remaining_s": end - now, "total_s": duration_s})
+                if self.feed is not None:
+                    self._live_tick(desc, end - now, duration_s)
                 clock.sleep(min(TICK_S, end - now))
                 if bar is not None:
                     done = min(round(duration_s), int(clock.now() - (end - duration_s)))
@@ -111,6 +117,16 @@ class Session:
                 bar.close()
             if desc and self.feed is not None:
                 self.feed.set("wait", {"desc": desc, "remaining_s": 0.0, "total_s": duration_s})
+
+    def _live_tick(self, desc: str | None, remaining_s: float, duration_s: float) -> None:
+        """The countdown for the live view; and the flows, which the interlock thread reads only while
+        fuel can flow (a cool-down's air, say, is shown too)."""
+        assert self.feed is not None
+        if desc:
+            self.feed.set("wait", {"desc": desc, "remaining_s": remaining_s, "total_s": duration_s})
+        if not self.monitor.armed and time.monotonic() - self._live_polled_s >= LIVE_POLL_S:
+            self._live_polled_s = time.monotonic()
+            poll_flows(self.feed, self.rig, self.devices.mfcs)
 
     def ask(self, message: str, *, default: bool = True) -> bool:
         """Prompt the operator (checkpointing before and after)."""

@@ -7,20 +7,16 @@ shown disarmed, since nothing here can let fuel flow.
 
 from __future__ import annotations
 
-import logging
 import threading
 
 from acquisition.devices import RigDevices
 from acquisition.interlocks import RULES
-from acquisition.live import publish_flows, publish_pressure
+from acquisition.live import poll_flows, publish_pressure
 from acquisition.pressure_recorder import DaqPressureRecorder
 from foundation.clock import Clock
 from foundation.config import RigConfig
 from foundation.live_feed import LiveFeed
 from instruments.kulite import KuliteChain
-from instruments.mfc import MFCReading
-
-log = logging.getLogger(__name__)
 
 PRESSURE_EVERY = 4
 """Periods between two pressure records."""
@@ -40,14 +36,7 @@ def watch_rig(
     feed.set("step", {"name": f"watching the rig {rig.name} (ctc monitor)", "number": 0})
     round_ = 0
     while not stop.is_set():
-        readings: dict[str, MFCReading | None] = {}
-        for name, mfc in devices.mfcs.items():
-            try:
-                readings[name] = mfc.read()
-            except Exception as exc:
-                log.warning("monitor: mfc.%s did not answer: %s", name, exc)
-                readings[name] = None
-        publish_flows(feed, rig, readings, {})
+        poll_flows(feed, rig, devices.mfcs)
         solenoid = devices.solenoid
         feed.set("solenoid", {"open": solenoid.is_open, "heartbeat_period_s": solenoid.heartbeat_period_s,
                               "worst_gap_real_s": solenoid.worst_gap_real_s, "fault": None})  # fmt: skip
