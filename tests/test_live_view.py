@@ -7,13 +7,17 @@ the interlock period stays bounded with ten pages open (the pages never delay th
 
 from __future__ import annotations
 
+import os
 import statistics
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from browser_support import chromium, text_of, wait_for
-from sequencer_support import fast_rig, sim_bench, write_plan
+from sequencer_support import fast_rig, rig_toml, sim_bench, write_plan
 
 from acquisition.live import ForcingTap, SittingSampler
 from acquisition.plan import load_plan
@@ -26,6 +30,8 @@ from foundation.live_feed import LiveFeed
 from instruments.kulite import KuliteChain
 
 pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -187,3 +193,72 @@ def test_ten_open_pages_do_not_delay_the_interlocks(bench, browser, live, sittin
     print(f"interlock period: median {1000 * median_alone:.1f} ms alone, {1000 * median_watched:.1f} ms with ten pages")
     # the pages may take CPU time from the interlock thread, never make it wait: a generous bound
     assert median_watched <= 2.0 * median_alone + 0.05
+
+
+CAMPAIGN_TOML = """
+name = "live"
+views = [{angle_deg = -30.0}]
+[camera]
+resolution = [256, 256]
+[calibration]
+images = 2
+[unforced]
+frames = 20
+frame_rate_hz = 100
+[forced]
+frames = 100
+frame_rate_hz = 10000
+"""
+
+WATCHED = {
+    "step": "step",
+    "solenoid-state": "solenoid",
+    "armed": "interlocks",
+    "flow-air1": "flows",
+    "spin-ratio": "tuning",
+    "frame-info": "camera",
+    "wait": "countdown",
+    "hot-time": "hot time",
+    "forcing": "generator",
+}
+"""The page's elements watched while the campaign runs (element id: what it shows)."""
+
+
+def test_campaign_run_live_shows_every_panel_change_as_the_campaign_runs(browser, tmp_path):
+    """``ctc campaign run --yes --live`` on the embedded simulated rig, in its own process: the printed URL, opened in the
+    browser, shows every panel change; the campaign completes as it would without the view."""
+    (tmp_path / "campaign.toml").write_text(CAMPAIGN_TOML, encoding="utf-8")
+    (tmp_path / "rig.toml").write_text(rig_toml(fast_rig(cool_down_s=20.0)), encoding="utf-8")  # 2 s of real time
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    argv = ["campaign", "run", "--config", "campaign.toml", "--rig", "rig.toml", "--yes", "--live", "--no-progress"]
+    process = subprocess.Popen([sys.executable, "-m", "ctc", *argv], cwd=tmp_path, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        url = None
+        while url is None:
+            line = process.stderr.readline()
+            assert line, "the command ended before printing the live view's URL"
+            if line.startswith("live view: "):
+                url = line.split(": ", 1)[1].strip()
+        assert url.startswith("http://127.0.0.1:") and "?token=" in url
+        browser.get(url)
+        seen: dict[str, set[str]] = {element: set() for element in WATCHED}
+        while process.poll() is None:
+            for element in WATCHED:
+                try:
+                    seen[element].add(text_of(browser, element))
+                except Exception:  # the server has gone at the end of the campaign
+                    break
+            time.sleep(0.05)
+        stderr = process.stderr.read()
+        stdout = process.stdout.read()
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.wait()
+    assert process.returncode == 0, stderr[-3000:]
+    assert '"forced": "complete"' in stdout
+    unchanged = [WATCHED[e] for e, texts in seen.items() if len(texts - {"", "–"}) < 2]
+    assert unchanged == [], f"panels that never changed: {unchanged}; seen: {seen}"
+    assert any(t.startswith("OPEN") for t in seen["solenoid-state"])
+    assert any(t.startswith("last downloaded frame of the forced run") for t in seen["frame-info"])
