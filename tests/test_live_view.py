@@ -29,8 +29,6 @@ from ctc.live.server import LiveServer
 from foundation.live_feed import LiveFeed
 from instruments.kulite import KuliteChain
 
-pytestmark = pytest.mark.integration
-
 ROOT = Path(__file__).resolve().parents[1]
 
 

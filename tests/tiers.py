@@ -25,6 +25,7 @@ INTEGRATION_MODULES = frozenset(
         "test_cli_flow",
         "test_demo",
         "test_interlocks",
+        "test_live_view",
         "test_phantom_study",
         "test_pipeline",
         "test_pipeline_preprocess",
