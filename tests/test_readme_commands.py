@@ -28,13 +28,13 @@ from ctc.cli.main import main
 REPO = Path(__file__).resolve().parents[1]
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
-COMMANDS = ("ctc ", ".venv/bin/ctc ", "python ", "python3 ", "kill ")
+COMMANDS = ("ctc ", ".venv/bin/ctc ", "python ", "python3 ", "kill ", "(command -v ")
 
 NOT_RUN = {
     "python3 -m venv .venv && .venv/bin/pip install -q -e . && .venv/bin/ctc demo":
         "the full default demo (minutes of recording and processing); its parts run in tests/test_demo.py",
-    "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/ruff check . && .venv/bin/lint-imports --no-cache && .venv/bin/pytest":
-        "runs this test suite",
+    "(command -v chromium >/dev/null || (apt-get update -q && apt-get install -y -q chromium chromium-driver)) && python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/ruff check . && .venv/bin/lint-imports --no-cache && .venv/bin/pytest":
+        "runs this test suite (after installing headless Chromium for the live view's browser tests)",
     "ctc fgen --rig rig.toml --resource ASRL/dev/ttyUSB1::INSTR":
         "needs the real function generator on a serial port",
     "ctc process /data/campaign --out /data/campaign/processed":
