@@ -21,7 +21,7 @@ import time
 from contextlib import ExitStack
 from pathlib import Path
 
-from ctc.cli.arguments import existing_dir, output_file, positive_float
+from ctc.cli.arguments import existing_dir, existing_file, output_file, positive_float
 from ctc.cli.common import print_json
 from ctc.cli.live_options import add_live_options, live_view
 from foundation.config import default_sim_rig, load_rig
@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "truth-q", help="Q of a processed simulated campaign's mean and phase volumes against the truth"
     )
     truth.add_argument("campaign", type=existing_dir, metavar="CAMPAIGN_DIR", help="the recorded campaign")
-    truth.add_argument("--results", type=Path, default=None, metavar="RESULTS.h5",
+    truth.add_argument("--results", type=existing_file, default=None, metavar="RESULTS.h5",
                        help="the results of `ctc process` (default CAMPAIGN_DIR/processed/results.h5)")  # fmt: skip
     truth.set_defaults(func=run_truth_q)
 
