@@ -74,9 +74,12 @@ def test_the_truth_is_regenerated_from_the_run_file_as_the_camera_served_it(forc
 
 def test_truth_q_names_what_is_missing(forced_runs, capsys, tmp_path):
     folder, _ = forced_runs
-    assert main(["sim", "truth-q", str(folder), "--results", str(tmp_path / "none.h5")]) == 2
+    assert main(["sim", "truth-q", str(folder)]) == 2  # not processed: no processed/results.h5
     err = capsys.readouterr().err.strip()
     assert err.startswith("ctc: error: ") and "no results file" in err and len(err.splitlines()) == 1
+    assert main(["sim", "truth-q", str(folder), "--results", str(tmp_path / "none.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ctc: error: ") and "none.h5': no such file" in err and len(err.splitlines()) == 1
     old = tmp_path / "forced.h5"  # a run recorded before the simulator's clock was kept
     shutil.copy(CampaignLayout(folder).run_path(30.0, "forced"), old)
     with h5py.File(old, "r+") as f:
