@@ -30,7 +30,9 @@ def run_bytes(request: RunRequest) -> int:
     cols, rows = request.resolution
     size = request.frames * (rows * cols * 2 + 2 * 8)
     if request.pressure_sample_rate_hz is not None:
-        samples = math.ceil((request.frames / request.frame_rate_hz + DAQ_MARGIN_S) * request.pressure_sample_rate_hz)
+        samples = math.ceil(
+            (request.frames / request.frame_rate_hz + DAQ_MARGIN_S) * request.pressure_sample_rate_hz
+        )
         size += samples * (len(request.pressure_channels) * (8 + 4) + 8)
     return size
 

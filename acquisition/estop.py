@@ -152,4 +152,6 @@ class EmergencyStop:
             log.error("emergency stop: %s FAILED: %s", name, exc)
         else:
             report.steps.append(StopStep(name, self.clock.now(), True))
-            log.info("emergency stop: %s (confirmed)", name)  # the campaign log has every step; stderr the failed ones
+            log.info(
+                "emergency stop: %s (confirmed)", name
+            )  # the campaign log has every step; stderr the failed ones

@@ -93,7 +93,9 @@ class HotTimeLedger:
             return []
         now, wall = self.clock.now(), time.time()
         out: list[tuple[str, float]] = []
-        for number, text in enumerate(self.path.read_text(encoding="ascii", errors="replace").splitlines(), 1):
+        for number, text in enumerate(
+            self.path.read_text(encoding="ascii", errors="replace").splitlines(), 1
+        ):
             try:
                 entry = json.loads(text)
                 event = str(entry["event"])

@@ -289,14 +289,19 @@ class InterlockMonitor:
             amplitude = self._pressure_amplitude_pa
             states = {
                 "air": "ok",
-                "phi": "ok" if phi_off is None else f"outside {safety.phi_min}..{safety.phi_max} for {phi_off:.1f} s",
-                "deviation": "ok" if not off else ", ".join(f"mfc.{n} off for {t:.1f} s" for n, t in off.items()),
+                "phi": "ok"
+                if phi_off is None
+                else f"outside {safety.phi_min}..{safety.phi_max} for {phi_off:.1f} s",
+                "deviation": "ok"
+                if not off
+                else ", ".join(f"mfc.{n} off for {t:.1f} s" for n, t in off.items()),
                 "communication": "ok",
                 "pressure": f"{amplitude:.0f} of {safety.max_pressure_amplitude_pa:g} Pa",
                 "hot_run": f"{hot:.0f} of {safety.hot_run_max_s:g} s",
                 "flame": "flame lit" if self.flame_lit else "no flame expected",
-                "ignition": "waiting for the flame "
-                f"{now - opened:.1f} of {safety.ignition_timeout_s:g} s" if opened is not None else "ok",
+                "ignition": f"waiting for the flame {now - opened:.1f} of {safety.ignition_timeout_s:g} s"
+                if opened is not None
+                else "ok",
                 "exception": "ok",
             }
         if tripped is not None:

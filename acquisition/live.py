@@ -83,7 +83,9 @@ def poll_flows(feed: LiveFeed, rig: RigConfig, mfcs: Mapping[str, MFC]) -> None:
     publish_flows(feed, rig, readings, {})
 
 
-def publish_pressure(feed: LiveFeed, rig: RigConfig, pressure_pa: np.ndarray, sample_rate_hz: float | None) -> None:
+def publish_pressure(
+    feed: LiveFeed, rig: RigConfig, pressure_pa: np.ndarray, sample_rate_hz: float | None
+) -> None:
     """A block of pressures just recorded (kept by reference: the recorder never changes it again)."""
     feed.set(
         "pressure",

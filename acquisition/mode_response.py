@@ -78,6 +78,7 @@ def _retrieve(drives: np.ndarray, amplitudes: np.ndarray) -> np.ndarray:
 
     start = np.concatenate([[b[0].real], b[1:].real, b[1:].imag])
     from scipy.optimize import least_squares  # loaded on first use: the command line starts fast
+
     x = least_squares(residual, start, method="lm" if drives.shape[0] >= 2 * n - 1 else "trf").x
     return np.concatenate([[x[0]], x[1:n] + 1j * x[n:]])
 
@@ -190,6 +191,7 @@ class ModeResponse:
         lower[-1], upper[-1] = 0.0, MAX_COMPRESSION
         x0[-1] = np.clip(x0[-1], 0.0, MAX_COMPRESSION)
         from scipy.optimize import least_squares  # loaded on first use: the command line starts fast
+
         x = least_squares(residual, x0, bounds=(lower, upper), method="trf").x
         self.b_plus, self.b_minus, self.compression = self._unpack(x)
 

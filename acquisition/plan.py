@@ -134,7 +134,9 @@ class ForcedRun(Section):
         description="a saved forcing setting (TOML from `ctc tune-forcing`, relative to the plan); it is "
         "re-tuned hot to its own target unless retune_hot = false",
     )
-    retune_hot: bool = Field(True, description="tune again with the flame lit (false: apply the setting as is)")
+    retune_hot: bool = Field(
+        True, description="tune again with the flame lit (false: apply the setting as is)"
+    )
 
     @model_validator(mode="after")
     def _forcing_source(self) -> ForcedRun:

@@ -142,7 +142,12 @@ def _poll_mfcs(s: Session, mfc_log: MfcLog) -> None:
 
 
 def record_run(
-    s: Session, writer: RunWriter, request: RunRequest, mfc_log: MfcLog, *, flame_out_to_download: bool = False
+    s: Session,
+    writer: RunWriter,
+    request: RunRequest,
+    mfc_log: MfcLog,
+    *,
+    flame_out_to_download: bool = False,
 ) -> None:
     """Record ``request`` into ``writer`` (an open run file); the caller completes or aborts it.
 
@@ -238,7 +243,9 @@ def _record_synced(
 ) -> None:
     rig, daq = s.rig, s.devices.daq
     assert daq is not None
-    chain = KuliteChain([next(x for x in rig.sensors if x.name == name) for name in request.pressure_channels])
+    chain = KuliteChain(
+        [next(x for x in rig.sensors if x.name == name) for name in request.pressure_channels]
+    )
     channels = [*chain.channels, rig.daq.exposure_channel]
     rate = float(request.pressure_sample_rate_hz or rig.daq.sample_rate_hz)
     total = math.ceil((settings.duration_s + DAQ_MARGIN_S) * rate)
@@ -308,7 +315,6 @@ def _download(s: Session, writer: RunWriter, camera: Camera, settings: CameraSet
     with tqdm(
         total=settings.frame_count, desc="download", unit="frame", disable=None if s.progress else True
     ) as bar:
-
         done = [0]  # frames downloaded so far
 
         def sink(frames: np.ndarray) -> None:

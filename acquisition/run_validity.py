@@ -90,7 +90,9 @@ def judge_open_run(
         valid=verdict.valid,
         reasons=json.dumps(list(verdict.reasons)),
         flameless_frames=-1 if verdict.flameless_frames is None else verdict.flameless_frames,
-        flame_monitor="none (decided from the images)" if flame_samples is None else f"{len(flame_samples)} samples",
+        flame_monitor="none (decided from the images)"
+        if flame_samples is None
+        else f"{len(flame_samples)} samples",
     )
     for reason in verdict.reasons:
         writer.log_event(f"validity: {reason}", level="error")

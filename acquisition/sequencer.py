@@ -157,7 +157,9 @@ class Acquisition:
         """Refuse, with the numbers, when the campaign folder cannot hold ``kinds`` of ``view``."""
         requests = [r for k in kinds for r in (self._flat_requests() if k == "flat" else [self._request(k)])]
         self.plan_dir.mkdir(parents=True, exist_ok=True)
-        check_free_space(self.plan_dir, needed_bytes(requests), f"view {view.angle_deg:+.1f}'s {len(kinds)} runs")
+        check_free_space(
+            self.plan_dir, needed_bytes(requests), f"view {view.angle_deg:+.1f}'s {len(kinds)} runs"
+        )
 
     def view(self, angle_deg: float) -> View:
         for view in self.plan.views:
@@ -274,7 +276,9 @@ class Acquisition:
             if hot:
                 for kind in hot:
                     last = kind == hot[-1]  # its frames download with the flame out
-                    self._record_checked(s, view, kind, result, last)  # lights the flame first (ensure_hot_time)
+                    self._record_checked(
+                        s, view, kind, result, last
+                    )  # lights the flame first (ensure_hot_time)
                 shutdown(s)
         except (OperatorStop, IgnitionError, PromptAborted) as exc:
             safe_stop(s, f"{type(exc).__name__}: {exc}")
@@ -336,8 +340,14 @@ class Acquisition:
         """One software-triggered recording per flat level (the gate width is the shutter)."""
         plan, flat = self.plan, self.plan.flat
         return [
-            RunRequest("flat", flat.frames_per_level, flat.frame_rate_hz, tuple(plan.camera.resolution),
-                       plan.camera.bit_depth, shutter_s=gate_s)  # fmt: skip
+            RunRequest(
+                "flat",
+                flat.frames_per_level,
+                flat.frame_rate_hz,
+                tuple(plan.camera.resolution),
+                plan.camera.bit_depth,
+                shutter_s=gate_s,
+            )  # fmt: skip
             for gate_s in flat.gate_widths_s
         ]
 
@@ -367,11 +377,16 @@ class Acquisition:
     def _judge(self, s: Session, view: View, writer: RunWriter) -> Verdict:
         with writer.locked() as f:
             attrs = f["camera"].attrs
-            t0, t1 = float(attrs.get("recording_from_clock_s", 0.0)), float(attrs.get("recorded_until_clock_s", 0.0))
+            t0, t1 = (
+                float(attrs.get("recording_from_clock_s", 0.0)),
+                float(attrs.get("recorded_until_clock_s", 0.0)),
+            )
         backgrounds = [self.layout.run_path(view.angle_deg, k) for k in ("dark", "background")
                        if self.layout.run_state(view.angle_deg, k) == "complete"]  # fmt: skip
         flame = self._flame_samples(s, t0, t1) if writer.kind in HOT_KINDS else None
-        return judge_open_run(writer, self.rig.daq.range_v, flame, background_signal(backgrounds), self.plan.validity)
+        return judge_open_run(
+            writer, self.rig.daq.range_v, flame, background_signal(backgrounds), self.plan.validity
+        )
 
     def _record(self, s: Session, view: View, kind: str, last_hot: bool = False) -> Verdict:
         request = self._request(kind) if kind != "flat" else None

@@ -41,9 +41,12 @@ class ValidityLimits(Section):
         description="a frame carries flame signal when its signal exceeds the dark and background level "
         "(the view's dark and background runs' signal, when recorded) by this, counts",
     )
-    max_flameless_frames: NonNegativeInt = Field(0, description="flameless frames a complete hot run may hold")
+    max_flameless_frames: NonNegativeInt = Field(
+        0, description="flameless frames a complete hot run may hold"
+    )
     min_plate_dots: PositiveInt = Field(
-        10, description="dots a calibration run's mean image must show (the design plate has 221 in a "
+        10,
+        description="dots a calibration run's mean image must show (the design plate has 221 in a "
         "640x400 view; an image without the plate shows none)",
     )
     clip_fraction: float = Field(
@@ -128,7 +131,9 @@ def judge_hot_run(
     if pressure_samples is None:
         reasons.append("no pressure record (/daq/pressure_pa missing)")
     elif pressure_samples != expected_pressure_samples:
-        reasons.append(f"pressure record holds {pressure_samples} samples, {expected_pressure_samples} expected")
+        reasons.append(
+            f"pressure record holds {pressure_samples} samples, {expected_pressure_samples} expected"
+        )
     if pressure_peak_v >= limits.clip_fraction * range_v:
         reasons.append(f"pressure clipped: {pressure_peak_v:.3f} V at the DAQ range of +-{range_v:g} V")
     return Verdict(tuple(reasons), flameless)

@@ -30,6 +30,7 @@ from analysis.errors import SignalInputError
 class DotImageError(SignalInputError):
     """A dot-plate image that cannot be searched for dots (not 2D, NaN or infinite pixels)."""
 
+
 BACKGROUND_PERCENTILE = 20  # of a dot's cell: its dark gaps to the neighbours
 WINDOW_GROUP_PX = 4  # dots whose window half-sizes round up to the same multiple of this share a pass
 

@@ -50,9 +50,7 @@ def analytic_phase(
     """
     p = np.asarray(pressure_pa, dtype=np.float64)
     if p.ndim != 1 or p.size < 64:
-        raise SignalInputError(
-            f"reference pressure must be 1-D with >= 64 samples, got shape {p.shape}"
-        )
+        raise SignalInputError(f"reference pressure must be 1-D with >= 64 samples, got shape {p.shape}")
     if not np.all(np.isfinite(p)):
         raise SignalInputError("reference pressure holds NaN or infinite samples")
     nyquist = sample_rate_hz / 2.0

@@ -50,14 +50,23 @@ def calibrate_wide(
     main, turned = traverse_placements(MAIN, STEPS), traverse_placements(true_turned, STEPS)
     cl, cw = rig_camera(link, **SMALL), rig_camera(wide, **SMALL)
     m_link = [observe_plate(render_view(cl, PLATE, p), PLATE, p, view_angle_deg=link) for p in main]
-    t_link = along_normal([observe_turned(render_view(cl, PLATE, p), PLATE, link, yaw, "link") for p in turned],
-                          STEPS)
+    t_link = along_normal(
+        [observe_turned(render_view(cl, PLATE, p), PLATE, link, yaw, "link") for p in turned], STEPS
+    )
     fit, _ = link_joint(m_link, t_link, cl.image_shape, PlatePlacement(MAIN.origin_mm, yaw), model=model)
     wide_main = [render_view(cw, PLATE, p) for p in main]
-    t_wide = along_normal([observe_turned(render_view(cw, PLATE, p), PLATE, wide, yaw, "wide") for p in turned],
-                          STEPS)
-    two = calibrate_wide_view(t_wide, cw.image_shape, fit.pose, plate=PLATE, main_images=wide_main,
-                              main_placements=main, model=model)
+    t_wide = along_normal(
+        [observe_turned(render_view(cw, PLATE, p), PLATE, wide, yaw, "wide") for p in turned], STEPS
+    )
+    two = calibrate_wide_view(
+        t_wide,
+        cw.image_shape,
+        fit.pose,
+        plate=PLATE,
+        main_images=wide_main,
+        main_placements=main,
+        model=model,
+    )
     try:
         single = calibrate_view(wide_main, PLATE, placements=main, view_angle_deg=wide, model=model).camera
     except CalibrationError:
@@ -97,8 +106,13 @@ def run(voxels_per_mm: float = 1.0, iterations: int = 5, model: str = "rational"
             None if single is None else volume_accuracy(single, rig_camera(a, **SMALL)).rms_px
         )
     inner = list(range(1, 14))
-    rec13 = reconstruct([images[i] for i in inner], [cams[angles[i]] for i in inner], grid,
-                        iterations=iterations, progress=False)
+    rec13 = reconstruct(
+        [images[i] for i in inner],
+        [cams[angles[i]] for i in inner],
+        grid,
+        iterations=iterations,
+        progress=False,
+    )
     cams15 = [wide[-1.0][0]] + [cams[angles[i]] for i in inner] + [wide[1.0][0]]
     rec15 = reconstruct(images, cams15, grid, iterations=iterations, progress=False)
     out.update(q13=quality(rec13, truth), q15=quality(rec15, truth), seconds=time.time() - t0)

@@ -95,13 +95,19 @@ def _sittings(count: int, views: list[float], plan: Path, live: Path) -> tuple[i
         notes.append(
             f"  view {angle:+6.1f} deg: {'TRIP' if tripped else 'ok  '} exit {sitting.returncode} "
             f"{time.monotonic() - started:5.1f} s"
-            + (f"  {next((ln for ln in err.splitlines() if 'EMERGENCY' in ln or 'error' in ln), '')}" if tripped else "")
+            + (
+                f"  {next((ln for ln in err.splitlines() if 'EMERGENCY' in ln or 'error' in ln), '')}"
+                if tripped
+                else ""
+            )
         )
         print(notes[-1], flush=True)
     return trips, notes
 
 
-def _phase(name: str, views: list[float], plan: Path, live: Path, link: str, log_at: int, watchdog_s: float) -> tuple:
+def _phase(
+    name: str, views: list[float], plan: Path, live: Path, link: str, log_at: int, watchdog_s: float
+) -> tuple:
     """One sitting per view: (name, sittings, trips, false fuel-offs, worst heartbeat gap s, load, log end).
 
     Each heartbeat train ends in at most one relay dropout, a watchdog time after its close (none when the
@@ -144,7 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         link = json.loads(server.stdout.readline())["simlink"]
         print(f"bench rig: clock x{speed:g}, heartbeat {solenoid.heartbeat_period_s:g} s, watchdog "
               f"{solenoid.watchdog_timeout_s:g} s: real-time margin {margin_real_s * 1000:.0f} ms")  # fmt: skip
-        baseline = _phase("baseline (no extra load)", [VIEWS_DEG[-1]], plan, live, link, 0, solenoid.watchdog_timeout_s)
+        baseline = _phase(
+            "baseline (no extra load)", [VIEWS_DEG[-1]], plan, live, link, 0, solenoid.watchdog_timeout_s
+        )
         with busy_cores() as busy:
             loaded = _phase(f"loaded ({busy} busy processes)", VIEWS_DEG[: args.sittings], plan, live, link,
                             baseline[-1], solenoid.watchdog_timeout_s)  # fmt: skip

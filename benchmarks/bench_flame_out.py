@@ -24,6 +24,7 @@ from sim.rig_model import FLAMEOUT_KINDS  # noqa: E402
 
 LIMIT_S = 0.5
 
+
 def main(sittings: int = 6, clock_speed: float = 4.0) -> None:
     rows = []
     with sim_bench(fast_rig(clock_speed=clock_speed)) as bench:

@@ -45,13 +45,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=60.0, help="real seconds per phase (60)")
     args = parser.parse_args(argv)
     period_s = default_sim_rig().solenoid.heartbeat_period_s  # real seconds at any clock speed
-    print(f"heartbeat period {period_s * 1000:.0f} ms of real time (rig clock x{args.speed:g}), {args.seconds:g} s per phase")
+    print(
+        f"heartbeat period {period_s * 1000:.0f} ms of real time (rig clock x{args.speed:g}), {args.seconds:g} s per phase"
+    )
     baseline = _phase(args.speed, args.seconds)
     with busy_cores() as busy:
         loaded = _phase(args.speed, args.seconds)
     print(f"{'phase':<28} {'worst gap ms':>12} {'beyond period ms':>17} {'dropouts':>9} {'load':>5}")
-    for name, (gap_s, dropouts, load) in (("as the machine is", baseline), (f"{busy} busy processes", loaded)):
-        print(f"{name:<28} {gap_s * 1000:>12.0f} {(gap_s - period_s) * 1000:>17.0f} {dropouts:>9} {load:>5.1f}")
+    for name, (gap_s, dropouts, load) in (
+        ("as the machine is", baseline),
+        (f"{busy} busy processes", loaded),
+    ):
+        print(
+            f"{name:<28} {gap_s * 1000:>12.0f} {(gap_s - period_s) * 1000:>17.0f} {dropouts:>9} {load:>5.1f}"
+        )
     ratio = (loaded[0] - period_s) / max(baseline[0] - period_s, 1e-6)
     print(f"loaded / baseline excess: {ratio:.2f}")
     return 0

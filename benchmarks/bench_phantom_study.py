@@ -48,10 +48,14 @@ def main() -> int:
         cpu = _cpu_s() - cpu0
         cases = sum(len(rows) for rows in run.results.rows.values())
         verdict = "ok" if wall <= TARGET_S[preset] else "OVER TARGET"
-        print(f"{preset:>6}: {wall:7.1f} s wall ({run.results.wall_s['render']:.1f} s rendering), {cases} cases, "
-              f"{config.workers} workers; target {TARGET_S[preset]:.0f} s: {verdict}")
-        print(f"        CPU time of all processes {cpu:.0f} s = {cpu / os.cpu_count():.0f} s on {os.cpu_count()} "
-              "idle cores")
+        print(
+            f"{preset:>6}: {wall:7.1f} s wall ({run.results.wall_s['render']:.1f} s rendering), {cases} cases, "
+            f"{config.workers} workers; target {TARGET_S[preset]:.0f} s: {verdict}"
+        )
+        print(
+            f"        CPU time of all processes {cpu:.0f} s = {cpu / os.cpu_count():.0f} s on {os.cpu_count()} "
+            "idle cores"
+        )
         for t in run.trends:
             print(f"        [{'ok' if t.holds else 'NO'}] {t.name}: {t.detail}")
     print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")

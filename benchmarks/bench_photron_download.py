@@ -56,7 +56,12 @@ def blocking_download(camera: PhotronCamera, sink, chunk_frames: int, rows: int,
         for i, frame_no in enumerate(numbers):
             error = ctypes.c_uint32(0)
             pointer = buffer[i].ctypes.data_as(ctypes.c_void_p)
-            if lib.PDC_GetMemImageData(camera.device_no, pdc.CHILD_NO, frame_no, 16, pointer, ctypes.byref(error)) != 1:
+            if (
+                lib.PDC_GetMemImageData(
+                    camera.device_no, pdc.CHILD_NO, frame_no, 16, pointer, ctypes.byref(error)
+                )
+                != 1
+            ):
                 raise RuntimeError(f"PDC_GetMemImageData failed: {error.value}")
         sink(buffer[: len(numbers)].copy())
     return len(frames)
@@ -88,26 +93,39 @@ def main() -> None:
         f"(link bound: {1 / timing.frame_s(frame_bytes):.1f} frames/s)"
     )
     settings = CameraSettings(
-        frame_rate_hz=5000, shutter_s=1 / 10000, cols=args.cols, rows=args.rows, bit_depth=12,
-        frame_count=args.frames, trigger_mode="manual", trigger_source="software",
+        frame_rate_hz=5000,
+        shutter_s=1 / 10000,
+        cols=args.cols,
+        rows=args.rows,
+        bit_depth=12,
+        frame_count=args.frames,
+        trigger_mode="manual",
+        trigger_source="software",
     )
     clock = ScaledClock(100.0)
     rates = {}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for label in ("blocking", "pipelined"):
-            library = SimPdcLibrary(SimCamera(clock, frame_source=stored_frames(args.rows, args.cols)), timing)
+            library = SimPdcLibrary(
+                SimCamera(clock, frame_source=stored_frames(args.rows, args.cols)), timing
+            )
             camera = recorded_camera(library, settings, clock)
             if label == "blocking":
                 rates[label] = timed(
                     label,
-                    lambda sink, camera=camera: blocking_download(camera, sink, args.chunk_frames, args.rows, args.cols),
+                    lambda sink, camera=camera: blocking_download(
+                        camera, sink, args.chunk_frames, args.rows, args.cols
+                    ),
                     folder,
                     settings,
                 )
             else:
                 rates[label] = timed(
-                    label, lambda sink, camera=camera: camera.download(sink, args.chunk_frames), folder, settings
+                    label,
+                    lambda sink, camera=camera: camera.download(sink, args.chunk_frames),
+                    folder,
+                    settings,
                 )
             camera.close()
     print(f"speed-up pipelined / blocking: {rates['pipelined'] / rates['blocking']:.2f}x")

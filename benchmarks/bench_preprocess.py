@@ -79,7 +79,9 @@ def chain_phase_average(paths: list[Path], chain: CorrectionChain) -> int:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--gib-per-view", type=float, default=2.0)
     parser.add_argument("--dir", type=Path, default=Path("/tmp/ctc-bench-preprocess"))
     parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the best rate counts")
@@ -87,8 +89,10 @@ def main() -> None:
     args = parser.parse_args()
     paths, _ = write_views(args.dir, args.gib_per_view)
     chain = chain_for_benchmark()
-    print(f"chain: frame steps {chain.frame_steps}, image steps {chain.image_steps}, "
-          f"{int(chain.bad_pixels.sum())} bad pixels")
+    print(
+        f"chain: frame steps {chain.frame_steps}, image steps {chain.image_steps}, "
+        f"{int(chain.bad_pixels.sum())} bad pixels"
+    )
     raw_read(paths)  # warm-up: page cache
     stream_bin_means(np.zeros((2, 4, 4), np.uint16))  # warm-up: load the compiled kernels
     corrected_bin_images(np.zeros((2, ROWS, COLS), np.uint16), chain)
@@ -108,7 +112,9 @@ def main() -> None:
             rate, cpu_rate = nbytes / seconds / 1e6, nbytes / cpu_s / 1e6
             best[name] = max(best.get(name, 0.0), rate)
             best_cpu[name] = max(best_cpu.get(name, 0.0), cpu_rate)
-            print(f"  repeat {repeat + 1}: {name:22s} {rate:8.0f} MB/s ({seconds:.2f} s wall, {cpu_s:.2f} s CPU)")
+            print(
+                f"  repeat {repeat + 1}: {name:22s} {rate:8.0f} MB/s ({seconds:.2f} s wall, {cpu_s:.2f} s CPU)"
+            )
     print(f"best of {args.repeats} (wall clock; per CPU-second of this process, all threads):")
     for name, rate in best.items():
         print(f"{name:22s} {rate:8.0f} MB/s   {best_cpu[name]:8.0f} MB/CPU-s")
@@ -116,11 +122,15 @@ def main() -> None:
     print(f"CPU-cost ratio (raw read CPU / chain CPU per byte) = {cpu_ratio:.2f}")
     timings = best
     raw = timings["raw h5py read"]
-    print(f"ratio (phase average + chain / raw read) = {timings['phase average + chain'] / raw:.2f}  (target >= 0.5)")
+    print(
+        f"ratio (phase average + chain / raw read) = {timings['phase average + chain'] / raw:.2f}  (target >= 0.5)"
+    )
     print(f"ratio (phase average / raw read)         = {timings['phase average'] / raw:.2f}")
     after = os.getloadavg()
-    print(f"load average (1, 5, 15 min): before {' '.join(f'{x:.2f}' for x in load_before)}, "
-          f"after {' '.join(f'{x:.2f}' for x in after)}; {os.cpu_count()} cores")
+    print(
+        f"load average (1, 5, 15 min): before {' '.join(f'{x:.2f}' for x in load_before)}, "
+        f"after {' '.join(f'{x:.2f}' for x in after)}; {os.cpu_count()} cores"
+    )
     if not args.keep:
         shutil.rmtree(args.dir)
 

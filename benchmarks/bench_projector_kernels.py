@@ -48,18 +48,30 @@ N_VIEWS = 13
 
 
 def cameras(image_shape: tuple[int, int]) -> list[PinholeCamera]:
-    return [PinholeCamera.look_at((600 * np.sin(t), 0.0, 600 * np.cos(t)), (0.0, 0.0, 0.0), focal_length_mm=84.0,
-                                  pixel_pitch_mm=0.02, image_shape=image_shape)
-            for t in np.radians(np.linspace(-60, 60, N_VIEWS))]
+    return [
+        PinholeCamera.look_at(
+            (600 * np.sin(t), 0.0, 600 * np.cos(t)),
+            (0.0, 0.0, 0.0),
+            focal_length_mm=84.0,
+            pixel_pitch_mm=0.02,
+            image_shape=image_shape,
+        )
+        for t in np.radians(np.linspace(-60, 60, N_VIEWS))
+    ]
 
 
 def dense_images(projector: Projector, grid: Grid) -> np.ndarray:
     """Projections of a conical flame filling the grid, floored at 1e-3 of their peak (all positive)."""
     lo, hi = np.asarray(grid.origin_mm), np.asarray(grid.origin_mm) + np.asarray(grid.shape) * grid.spacing_mm
     size = hi - lo
-    phantom = ConicalSheetPhantom(base_radius_mm=0.12 * size[0], half_angle_deg=17.0, thickness_mm=0.05 * size[0],
-                                  length_mm=0.8 * size[1], base_mm=(0.0, lo[1] + 0.1 * size[1], 0.0),
-                                  axis_clear_mm=0.04 * size[0])
+    phantom = ConicalSheetPhantom(
+        base_radius_mm=0.12 * size[0],
+        half_angle_deg=17.0,
+        thickness_mm=0.05 * size[0],
+        length_mm=0.8 * size[1],
+        base_mm=(0.0, lo[1] + 0.1 * size[1], 0.0),
+        axis_clear_mm=0.04 * size[0],
+    )
     stack = projector.forward_stack(phantom.sample(grid))
     return np.maximum(stack, 1e-3 * stack.max()) * projector.valid
 
@@ -139,8 +151,9 @@ def naive_mart_update(vol, m, x0, y0, z0, h, corr):
                 inside, r0, c0, a, b = _bilinear_tap(m, x, y, z0 + iz * h, rows, cols)
                 if not inside:
                     continue
-                g = ((1 - b) * ((1 - a) * corr[r0, c0] + a * corr[r0, c0 + 1])
-                     + b * ((1 - a) * corr[r0 + 1, c0] + a * corr[r0 + 1, c0 + 1]))
+                g = (1 - b) * ((1 - a) * corr[r0, c0] + a * corr[r0, c0 + 1]) + b * (
+                    (1 - a) * corr[r0 + 1, c0] + a * corr[r0 + 1, c0 + 1]
+                )
                 vol[ix, iy, iz] *= np.exp(g)
 
 
@@ -152,7 +165,9 @@ def naive_mart(cams, grid, images, volume):
         for v, cam in enumerate(cams):
             acc = np.zeros((numba.get_num_threads(), rows, cols))
             naive_forward(vol, cam.matrix, x0, y0, z0, grid.spacing_mm, acc)
-            corr = log_ratio(images[v, :rows, :cols], acc.sum(axis=0).astype(np.float32), np.ones((rows, cols), bool))
+            corr = log_ratio(
+                images[v, :rows, :cols], acc.sum(axis=0).astype(np.float32), np.ones((rows, cols), bool)
+            )
             naive_mart_update(vol, cam.matrix, x0, y0, z0, grid.spacing_mm, corr)
     return vol
 
@@ -198,8 +213,9 @@ def part_small() -> dict:
 
 
 def part_dense() -> dict:
-    return against_baseline(Grid((-13.5, 13.5), (-13.5, 13.5), (-13.5, 13.5), voxels_per_mm=8), (400, 640),
-                            naive_mart)
+    return against_baseline(
+        Grid((-13.5, 13.5), (-13.5, 13.5), (-13.5, 13.5), voxels_per_mm=8), (400, 640), naive_mart
+    )
 
 
 def part_threads() -> list[dict]:
@@ -234,12 +250,23 @@ def part_skip_quality(skip_below: float) -> dict:
     from sim.render import render
 
     grid = Grid(x_mm=(-6, 6), y_mm=(-7, 7), z_mm=(-6, 6), voxels_per_mm=8)
-    cams = [PinholeCamera.look_at((1000 * np.sin(t), 0, 1000 * np.cos(t)), (0, 0, 0), focal_length_mm=30,
-                                  pixel_pitch_mm=0.0025, image_shape=(400, 400), principal_point_px=(200, 200))
-            for t in np.radians(np.linspace(-60, 60, N_VIEWS))]
+    cams = [
+        PinholeCamera.look_at(
+            (1000 * np.sin(t), 0, 1000 * np.cos(t)),
+            (0, 0, 0),
+            focal_length_mm=30,
+            pixel_pitch_mm=0.0025,
+            image_shape=(400, 400),
+            principal_point_px=(200, 200),
+        )
+        for t in np.radians(np.linspace(-60, 60, N_VIEWS))
+    ]
     truth = reference_phantom(grid)
     images = [np.maximum(im, 1e-3 * im.max()) for im in render(truth, grid, cams)]
-    q = {s: quality(reconstruct(images, cams, grid, progress=False, skip_below=s), truth) for s in (0.0, skip_below)}
+    q = {
+        s: quality(reconstruct(images, cams, grid, progress=False, skip_below=s), truth)
+        for s in (0.0, skip_below)
+    }
     return {"q_all": q[0.0], "q_skip": q[skip_below]}
 
 
@@ -269,9 +296,14 @@ def part_full(images_path: str, skip_below: float = 0.0) -> dict:
         t = time.perf_counter()
         mart_sweep(projector, volume, stack, valid, 1.0, range(N_VIEWS))
         its.append(time.perf_counter() - t)
-    return {"voxels": grid.size, "mfg_s": t_mfg, "iterations_s": its, "total_s": time.perf_counter() - t0,
-            "nonzero_after_mfg": float((volume > 0).mean()),
-            "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+    return {
+        "voxels": grid.size,
+        "mfg_s": t_mfg,
+        "iterations_s": its,
+        "total_s": time.perf_counter() - t0,
+        "nonzero_after_mfg": float((volume > 0).mean()),
+        "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    }
 
 
 def main() -> None:
@@ -279,8 +311,12 @@ def main() -> None:
     parser.add_argument("--part", choices=["full", "images"])
     parser.add_argument("--images", help="(d)'s images file (.npy), for --part full and --part images")
     parser.add_argument("--skip-full", action="store_true")
-    parser.add_argument("--skip-below", type=float, default=0.0,
-                        help="also run (d) with reconstruct's skip_below rule at this value, and measure its Q effect")
+    parser.add_argument(
+        "--skip-below",
+        type=float,
+        default=0.0,
+        help="also run (d) with reconstruct's skip_below rule at this value, and measure its Q effect",
+    )
     args = parser.parse_args()
     if args.part == "full":
         print(json.dumps(part_full(args.images, args.skip_below)))
@@ -288,21 +324,29 @@ def main() -> None:
     if args.part == "images":
         part_images(args.images)
         return
-    print(f"bench_projector_kernels: numba {numba.__version__}, {numba.get_num_threads()} threads, "
-          f"load average {os.getloadavg()[0]:.1f} (ratios are same-run; absolute times depend on the load)")
+    print(
+        f"bench_projector_kernels: numba {numba.__version__}, {numba.get_num_threads()} threads, "
+        f"load average {os.getloadavg()[0]:.1f} (ratios are same-run; absolute times depend on the load)"
+    )
     warm_up()
     s = part_small()
-    print(f"(a) {s['voxels'] / 1e6:.2f} M voxels, 13 views of 200x200 px, {ITERATIONS} MART: project "
-          f"{s['ours_s']:.2f} s, numpy bincount MART {s['baseline_s']:.2f} s: {s['baseline_s'] / s['ours_s']:.1f}x   "
-          f"[target >= 8x]  (load {os.getloadavg()[0]:.1f})")
+    print(
+        f"(a) {s['voxels'] / 1e6:.2f} M voxels, 13 views of 200x200 px, {ITERATIONS} MART: project "
+        f"{s['ours_s']:.2f} s, numpy bincount MART {s['baseline_s']:.2f} s: {s['baseline_s'] / s['ours_s']:.1f}x   "
+        f"[target >= 8x]  (load {os.getloadavg()[0]:.1f})"
+    )
     d = part_dense()
-    print(f"(b) {d['voxels'] / 1e6:.1f} M voxels dense, 13 views of 640x400 px, {ITERATIONS} MART: project "
-          f"{d['ours_s']:.2f} s, naive numba kernel {d['baseline_s']:.2f} s: {d['baseline_s'] / d['ours_s']:.2f}x   "
-          f"[target >= 1.5x]  (load {os.getloadavg()[0]:.1f})")
+    print(
+        f"(b) {d['voxels'] / 1e6:.1f} M voxels dense, 13 views of 640x400 px, {ITERATIONS} MART: project "
+        f"{d['ours_s']:.2f} s, naive numba kernel {d['baseline_s']:.2f} s: {d['baseline_s'] / d['ours_s']:.2f}x   "
+        f"[target >= 1.5x]  (load {os.getloadavg()[0]:.1f})"
+    )
     print("(c) forward, 13 views, one thread vs all: voxel-views, one (ms), all (ms), speed-up")
     for r in part_threads():
-        print(f"    {r['voxel_views']:>10d}  {1e3 * r['one_s']:8.2f}  {1e3 * r['all_s']:8.2f}  "
-              f"{r['one_s'] / r['all_s']:.2f}x")
+        print(
+            f"    {r['voxel_views']:>10d}  {1e3 * r['one_s']:8.2f}  {1e3 * r['all_s']:8.2f}  "
+            f"{r['one_s'] / r['all_s']:.2f}x"
+        )
     print(f"    (load {os.getloadavg()[0]:.1f})")
     if args.skip_full:
         return
@@ -310,19 +354,38 @@ def main() -> None:
         images = Path(tmp) / "images.npy"
         subprocess.run([sys.executable, __file__, "--part", "images", "--images", str(images)], check=True)
         for skip in (0.0, args.skip_below) if args.skip_below > 0 else (0.0,):
-            out = subprocess.run([sys.executable, __file__, "--part", "full", "--images", str(images), "--skip-below",
-                                  str(skip)], check=True, capture_output=True, text=True)
+            out = subprocess.run(
+                [
+                    sys.executable,
+                    __file__,
+                    "--part",
+                    "full",
+                    "--images",
+                    str(images),
+                    "--skip-below",
+                    str(skip),
+                ],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
             f = json.loads(out.stdout.strip().splitlines()[-1])
-            print(f"(d) {f['voxels'] / 1e6:.1f} M voxels, 13 views of 640x400 px, all pixels positive, skip_below "
-                  f"{skip:g}: MFG {f['mfg_s']:.1f} s, MART " + ", ".join(f"{t:.1f}" for t in f["iterations_s"])
-                  + f" s; total {f['total_s']:.1f} s   [target < 20 s]; peak memory {f['peak_memory_mb'] / 1024:.2f} GB"
-                  f"   [target < 2 GB]; {100 * f['nonzero_after_mfg']:.0f} % of voxels non-zero after MFG  "
-                  f"(load {os.getloadavg()[0]:.1f})")
+            print(
+                f"(d) {f['voxels'] / 1e6:.1f} M voxels, 13 views of 640x400 px, all pixels positive, skip_below "
+                f"{skip:g}: MFG {f['mfg_s']:.1f} s, MART "
+                + ", ".join(f"{t:.1f}" for t in f["iterations_s"])
+                + f" s; total {f['total_s']:.1f} s   [target < 20 s]; peak memory {f['peak_memory_mb'] / 1024:.2f} GB"
+                f"   [target < 2 GB]; {100 * f['nonzero_after_mfg']:.0f} % of voxels non-zero after MFG  "
+                f"(load {os.getloadavg()[0]:.1f})"
+            )
     if args.skip_below > 0:
         q = part_skip_quality(args.skip_below)
-        print(f"(e) reference phantom, images floored at 1e-3 of their peak, MFG + 5 MART: Q {q['q_all']:.4f}, "
-              f"with skip_below {args.skip_below:g} {q['q_skip']:.4f}: difference {q['q_all'] - q['q_skip']:+.4f}"
-              "   [target <= 0.001]")
+        print(
+            f"(e) reference phantom, images floored at 1e-3 of their peak, MFG + 5 MART: Q {q['q_all']:.4f}, "
+            f"with skip_below {args.skip_below:g} {q['q_skip']:.4f}: difference {q['q_all'] - q['q_skip']:+.4f}"
+            "   [target <= 0.001]"
+        )
+
 
 if __name__ == "__main__":
     main()

@@ -43,8 +43,14 @@ N_VIEWS = 13
 SCALES = {
     "full": dict(
         grid=Grid(x_mm=(-20, 20), y_mm=(0, 50), z_mm=(-20, 20), voxels_per_mm=8),
-        phantom=ConicalSheetPhantom(base_radius_mm=5.0, half_angle_deg=17.0, thickness_mm=2.0,
-                                    length_mm=40.0, base_mm=(0.0, 5.0, 0.0), axis_clear_mm=1.5),
+        phantom=ConicalSheetPhantom(
+            base_radius_mm=5.0,
+            half_angle_deg=17.0,
+            thickness_mm=2.0,
+            length_mm=40.0,
+            base_mm=(0.0, 5.0, 0.0),
+            axis_clear_mm=1.5,
+        ),
     ),
     "reduced": dict(
         grid=Grid(x_mm=(-10, 10), y_mm=(0, 25), z_mm=(-10, 10), voxels_per_mm=8),
@@ -59,8 +65,11 @@ def pinhole_cameras(grid: Grid) -> list[PinholeCamera]:
     cams = []
     for theta in np.radians(np.linspace(-60, 60, N_VIEWS)):
         position = centre + 600.0 * np.array([np.sin(theta), 0.0, np.cos(theta)])
-        cams.append(PinholeCamera.look_at(position, centre, focal_length_mm=84.0, pixel_pitch_mm=0.02,
-                                          image_shape=(400, 640)))
+        cams.append(
+            PinholeCamera.look_at(
+                position, centre, focal_length_mm=84.0, pixel_pitch_mm=0.02, image_shape=(400, 640)
+            )
+        )
     return cams
 
 
@@ -92,8 +101,18 @@ def part_calibrate(scale: str, workdir: Path) -> dict:
     accuracy = []
     for k, truth in enumerate(pinhole_cameras(grid)):
         rng = np.random.default_rng(k)
-        images = [render_plate(truth, plate, placement, blur_sigma_px=1.0, noise_std=2.0, rng=rng,
-                               illumination=uneven_illumination(truth.image_shape)) for placement in placements]
+        images = [
+            render_plate(
+                truth,
+                plate,
+                placement,
+                blur_sigma_px=1.0,
+                noise_std=2.0,
+                rng=rng,
+                illumination=uneven_illumination(truth.image_shape),
+            )
+            for placement in placements
+        ]
         calibration = calibrate_view(images, plate, placements=placements, view=f"view {k}")
         save_camera_json(calibration.camera, workdir / f"{scale}_camera_{k:02d}.json")
         accuracy.append(reprojection_error(calibration.camera, truth, points).rms_px)
@@ -158,10 +177,18 @@ def part_matrix_free(scale: str, workdir: Path) -> dict:
     wall = time.perf_counter() - t0
     memory = peak_memory_mb()
     q = quality(volume, np.load(workdir / f"{scale}_truth.npy"))
-    return {"camera_model": camera_model, "setup_s": t_setup, "mfg_s": t_mfg, "iterations_s": per_iteration,
-            "iterations_cpu_s": cpu_per_iteration, "end_to_end_s": wall, "peak_memory_mb": memory, "q": q,
-            "nonzero_after_mfg": nonzero_mfg,
-            "voxels": grid.size}
+    return {
+        "camera_model": camera_model,
+        "setup_s": t_setup,
+        "mfg_s": t_mfg,
+        "iterations_s": per_iteration,
+        "iterations_cpu_s": cpu_per_iteration,
+        "end_to_end_s": wall,
+        "peak_memory_mb": memory,
+        "q": q,
+        "nonzero_after_mfg": nonzero_mfg,
+        "voxels": grid.size,
+    }
 
 
 def part_csr(scale: str, workdir: Path) -> dict:
@@ -203,9 +230,18 @@ def part_csr(scale: str, workdir: Path) -> dict:
     matrix_mb = sum(a.data.nbytes + a.indices.nbytes + a.indptr.nbytes for a in matrices) / 2**20
     del matrices
     q = quality(volume.reshape(grid.shape), np.load(workdir / f"{scale}_truth.npy"))
-    return {"camera_model": camera_model, "build_s": t_build, "mfg_s": t_mfg, "iterations_s": per_iteration,
-            "iterations_cpu_s": cpu_per_iteration, "end_to_end_s": wall, "peak_memory_mb": memory, "q": q,
-            "nnz": nnz, "matrix_mb": matrix_mb}
+    return {
+        "camera_model": camera_model,
+        "build_s": t_build,
+        "mfg_s": t_mfg,
+        "iterations_s": per_iteration,
+        "iterations_cpu_s": cpu_per_iteration,
+        "end_to_end_s": wall,
+        "peak_memory_mb": memory,
+        "q": q,
+        "nnz": nnz,
+        "matrix_mb": matrix_mb,
+    }
 
 
 PARTS = {"render": part_render, "calibrate": part_calibrate, "matrix-free": part_matrix_free, "csr": part_csr}
@@ -221,53 +257,82 @@ def run_part(part: str, scale: str, workdir: Path) -> dict:
 def report() -> None:
     import numba
 
-    print(f"bench_reconstruct: numba {numba.__version__}, {numba.get_num_threads()} threads, "
-          f"load average {os.getloadavg()[0]:.1f} (machine shared with other work)")
+    print(
+        f"bench_reconstruct: numba {numba.__version__}, {numba.get_num_threads()} threads, "
+        f"load average {os.getloadavg()[0]:.1f} (machine shared with other work)"
+    )
     with tempfile.TemporaryDirectory(prefix="bench_reconstruct_") as tmp:
         workdir = Path(tmp)
         r = run_part("render", "full", workdir)
-        print(f"(a) full scale: rendered phantom in {r['render_s']:.1f} s "
-              f"({100 * r['nonzero_fraction']:.1f} % non-zero voxels)")
+        print(
+            f"(a) full scale: rendered phantom in {r['render_s']:.1f} s "
+            f"({100 * r['nonzero_fraction']:.1f} % non-zero voxels)"
+        )
         c = run_part("calibrate", "full", workdir)
-        print(f"    calibrated {N_VIEWS} polynomial cameras from rendered plates in {c['calibrate_s']:.1f} s; "
-              f"worst accuracy over the volume {c['worst_rms_px']:.3f} px RMS")
+        print(
+            f"    calibrated {N_VIEWS} polynomial cameras from rendered plates in {c['calibrate_s']:.1f} s; "
+            f"worst accuracy over the volume {c['worst_rms_px']:.3f} px RMS"
+        )
         a = run_part("matrix-free", "full", workdir)
         updates = ITERATIONS * N_VIEWS * a["voxels"]
         its = sum(a["iterations_s"])
         print(f"    cameras: {a['camera_model']}")
         print(f"    grid 320x400x320 = {a['voxels'] / 1e6:.1f} M voxels, {N_VIEWS} views of 640x400 px")
-        print(f"    set-up {a['setup_s']:.2f} s, MFG {a['mfg_s']:.2f} s, MART iterations "
-              + ", ".join(f"{t:.2f}" for t in a["iterations_s"]) + " s")
+        print(
+            f"    set-up {a['setup_s']:.2f} s, MFG {a['mfg_s']:.2f} s, MART iterations "
+            + ", ".join(f"{t:.2f}" for t in a["iterations_s"])
+            + " s"
+        )
         print(f"    wall time (set-up + MFG + {ITERATIONS} MART) {a['end_to_end_s']:.1f} s   [target < 60 s]")
-        print(f"    voxel-view updates: {updates / 1e9:.2f} G in {its:.1f} s = {updates / its / 1e6:.0f} M/s "
-              f"(nominal; {100 * a['nonzero_after_mfg']:.1f} % of voxels non-zero after MFG, zeros skipped)")
+        print(
+            f"    voxel-view updates: {updates / 1e9:.2f} G in {its:.1f} s = {updates / its / 1e6:.0f} M/s "
+            f"(nominal; {100 * a['nonzero_after_mfg']:.1f} % of voxels non-zero after MFG, zeros skipped)"
+        )
         print(f"    peak memory {a['peak_memory_mb'] / 1024:.2f} GB   [target < 3 GB];  Q = {a['q']:.4f}")
 
         r = run_part("render", "reduced", workdir)
         run_part("calibrate", "reduced", workdir)
         mf = run_part("matrix-free", "reduced", workdir)
         csr = run_part("csr", "reduced", workdir)
-        print(f"(b) reduced scale 160x200x160 = {mf['voxels'] / 1e6:.2f} M voxels, {N_VIEWS} views "
-              f"(cameras: {mf['camera_model']})")
-        print(f"    CSR: build {csr['build_s']:.1f} s ({csr['nnz'] / 1e6:.0f} M non-zeros, "
-              f"{csr['matrix_mb']:.0f} MB), MFG {csr['mfg_s']:.2f} s, iterations "
-              + ", ".join(f"{t:.2f}" for t in csr["iterations_s"]) + " s")
-        print(f"    matrix-free: set-up {mf['setup_s']:.2f} s, MFG {mf['mfg_s']:.2f} s, iterations "
-              + ", ".join(f"{t:.2f}" for t in mf["iterations_s"]) + " s")
+        print(
+            f"(b) reduced scale 160x200x160 = {mf['voxels'] / 1e6:.2f} M voxels, {N_VIEWS} views "
+            f"(cameras: {mf['camera_model']})"
+        )
+        print(
+            f"    CSR: build {csr['build_s']:.1f} s ({csr['nnz'] / 1e6:.0f} M non-zeros, "
+            f"{csr['matrix_mb']:.0f} MB), MFG {csr['mfg_s']:.2f} s, iterations "
+            + ", ".join(f"{t:.2f}" for t in csr["iterations_s"])
+            + " s"
+        )
+        print(
+            f"    matrix-free: set-up {mf['setup_s']:.2f} s, MFG {mf['mfg_s']:.2f} s, iterations "
+            + ", ".join(f"{t:.2f}" for t in mf["iterations_s"])
+            + " s"
+        )
         e2e = csr["end_to_end_s"] / mf["end_to_end_s"]
         per_it = np.mean(csr["iterations_s"]) / np.mean(mf["iterations_s"])
         per_it_cpu = np.mean(csr["iterations_cpu_s"]) / np.mean(mf["iterations_cpu_s"])
         mem = csr["peak_memory_mb"] / mf["peak_memory_mb"]
-        print(f"    end to end: CSR {csr['end_to_end_s']:.1f} s, matrix-free {mf['end_to_end_s']:.1f} s: "
-              f"{e2e:.1f}x   [target >= 4x]")
-        print(f"    per iteration: CSR {np.mean(csr['iterations_s']):.2f} s, matrix-free "
-              f"{np.mean(mf['iterations_s']):.2f} s: {per_it:.2f}x   [target >= 1.5x]")
-        print(f"    per iteration, CPU time (all threads): CSR {np.mean(csr['iterations_cpu_s']):.2f} s, "
-              f"matrix-free {np.mean(mf['iterations_cpu_s']):.2f} s: {per_it_cpu:.2f}x")
-        print(f"    peak memory: CSR {csr['peak_memory_mb']:.0f} MB, matrix-free "
-              f"{mf['peak_memory_mb']:.0f} MB: {mem:.1f}x less   [target >= 5x]")
-        print(f"    Q: CSR {csr['q']:.4f}, matrix-free {mf['q']:.4f}, "
-              f"difference {abs(csr['q'] - mf['q']):.5f}   [target <= 0.01]")
+        print(
+            f"    end to end: CSR {csr['end_to_end_s']:.1f} s, matrix-free {mf['end_to_end_s']:.1f} s: "
+            f"{e2e:.1f}x   [target >= 4x]"
+        )
+        print(
+            f"    per iteration: CSR {np.mean(csr['iterations_s']):.2f} s, matrix-free "
+            f"{np.mean(mf['iterations_s']):.2f} s: {per_it:.2f}x   [target >= 1.5x]"
+        )
+        print(
+            f"    per iteration, CPU time (all threads): CSR {np.mean(csr['iterations_cpu_s']):.2f} s, "
+            f"matrix-free {np.mean(mf['iterations_cpu_s']):.2f} s: {per_it_cpu:.2f}x"
+        )
+        print(
+            f"    peak memory: CSR {csr['peak_memory_mb']:.0f} MB, matrix-free "
+            f"{mf['peak_memory_mb']:.0f} MB: {mem:.1f}x less   [target >= 5x]"
+        )
+        print(
+            f"    Q: CSR {csr['q']:.4f}, matrix-free {mf['q']:.4f}, "
+            f"difference {abs(csr['q'] - mf['q']):.5f}   [target <= 0.01]"
+        )
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

@@ -57,8 +57,10 @@ def main() -> None:
         splatted = splat(basis, grid, camera)
         baseline = time.perf_counter() - t0
         ratio = float(images[0].sum() / splatted[0].sum())
-        print(f"view {angle:+5.1f} deg {SHAPE[1]}x{SHAPE[0]}: ray-marched {marched:.2f} s, voxel splat "
-              f"{baseline:.2f} s ({marched / baseline:.1f}x); image totals marched / splat {ratio:.4f}")
+        print(
+            f"view {angle:+5.1f} deg {SHAPE[1]}x{SHAPE[0]}: ray-marched {marched:.2f} s, voxel splat "
+            f"{baseline:.2f} s ({marched / baseline:.1f}x); image totals marched / splat {ratio:.4f}"
+        )
     print(f"load average after: {Path('/proc/loadavg').read_text().split()[:3]}")
 
 

@@ -56,7 +56,9 @@ REPEATS = 3
 
 def slice_grid() -> Grid:
     h = 2 * HALF_WIDTH_MM / N_VOXELS
-    return Grid((-HALF_WIDTH_MM, HALF_WIDTH_MM), (-h / 2, h / 2), (-HALF_WIDTH_MM, HALF_WIDTH_MM), voxels_per_mm=1 / h)
+    return Grid(
+        (-HALF_WIDTH_MM, HALF_WIDTH_MM), (-h / 2, h / 2), (-HALF_WIDTH_MM, HALF_WIDTH_MM), voxels_per_mm=1 / h
+    )
 
 
 def cameras() -> list[PinholeCamera]:
@@ -106,7 +108,9 @@ class Astra:
         rec_id = a.data2d.create("-vol", self.vol_geom, start)
         cfg = a.astra_dict(method)
         option = {"MinConstraint": 0.0, **({"ProjectionOrder": "sequential"} if method == "SART" else {})}
-        cfg.update(ProjectorId=self.projector, ProjectionDataId=sino_id, ReconstructionDataId=rec_id, option=option)
+        cfg.update(
+            ProjectorId=self.projector, ProjectionDataId=sino_id, ReconstructionDataId=rec_id, option=option
+        )
         alg = a.algorithm.create(cfg)
         per_iteration = N_VIEWS if method == "SART" else 1
         spent, done = 0.0, 0

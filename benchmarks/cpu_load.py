@@ -17,7 +17,9 @@ def _spin(stop: mp.synchronize.Event) -> None:
 def busy_cores(count: int | None = None) -> Iterator[int]:
     """One busy-loop process per core (or ``count``) for the duration of the block; yields how many."""
     stop = mp.Event()
-    processes = [mp.Process(target=_spin, args=(stop,), daemon=True) for _ in range(count or os.cpu_count() or 2)]
+    processes = [
+        mp.Process(target=_spin, args=(stop,), daemon=True) for _ in range(count or os.cpu_count() or 2)
+    ]
     for process in processes:
         process.start()
     try:

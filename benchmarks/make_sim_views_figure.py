@@ -53,7 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         for row, (image, title) in enumerate(((plate_image, "calibration plate, 550 nm"),
                                               (flame_image, "forced V-flame, OH* 310 nm"))):  # fmt: skip
             ax = axes[row, j]
-            ax.imshow(image, cmap="gray" if row == 0 else "inferno", vmin=0, vmax=float(np.percentile(image, 99.9)))
+            ax.imshow(
+                image, cmap="gray" if row == 0 else "inferno", vmin=0, vmax=float(np.percentile(image, 99.9))
+            )
             ax.set_title(f"theta = {theta:+.0f} deg: {title}", fontsize=9)
             ax.set_xticks([])
             ax.set_yticks([])

@@ -44,9 +44,14 @@ def images() -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """(defect-free, raw mean, corrected, RMS error / peak) of one view."""
     grid = Grid(x_mm=(-6, 6), y_mm=(-7, 7), z_mm=(-6, 6), voxels_per_mm=8)
     theta = np.radians(20.0)
-    camera = PinholeCamera.look_at((1000 * np.sin(theta), 0.0, 1000 * np.cos(theta)), (0.0, 0.0, 0.0),
-                                   focal_length_mm=30.0, pixel_pitch_mm=0.0025, image_shape=SHAPE,
-                                   principal_point_px=(200, 200))
+    camera = PinholeCamera.look_at(
+        (1000 * np.sin(theta), 0.0, 1000 * np.cos(theta)),
+        (0.0, 0.0, 0.0),
+        focal_length_mm=30.0,
+        pixel_pitch_mm=0.0025,
+        image_shape=SHAPE,
+        principal_point_px=(200, 200),
+    )
     clean = render(reference_phantom(grid), grid, [camera])[0]
     clean = clean * (3000.0 / clean.max())
     defects = CameraDefects(SHAPE, seed=20)
@@ -54,19 +59,24 @@ def images() -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     dark = defects.dark_stack(32).mean(axis=0)
     raw_flats = np.stack([s.mean(axis=0) for s in defects.flat_stacks(LEVELS, 8)])
     response = fit_response(raw_flats - dark, LEVELS / LEVELS.max(), valid=raw_flats < 0.97 * 4095)
-    inputs = CorrectionInputs(dark=dark, background=defects.background_stack(32).mean(axis=0), response=response)
+    inputs = CorrectionInputs(
+        dark=dark, background=defects.background_stack(32).mean(axis=0), response=response
+    )
     corrected = corrected_bin_images(frames, CorrectionChain(PreprocessConfig(), inputs))[0].images[0]
     error = float(np.sqrt(np.mean((corrected - clean) ** 2)) / clean.max())
     return clean, frames.mean(axis=0), corrected, error
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--out", type=Path, default=Path("preprocess.png"))
     args = parser.parse_args()
     clean, raw, corrected, error = images()
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.4), constrained_layout=True,
-                             gridspec_kw={"width_ratios": [1, 1, 1, 1.3]})
+    fig, axes = plt.subplots(
+        1, 4, figsize=(16, 4.4), constrained_layout=True, gridspec_kw={"width_ratios": [1, 1, 1, 1.3]}
+    )
     panels = (
         (raw, "raw (mean of 32 frames)"),
         (corrected, f"corrected (RMS error {100 * error:.3f} % of max)"),
@@ -81,13 +91,19 @@ def main() -> None:
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(shown, ax=axes[:3], shrink=0.8, label="counts (gamma 0.35)")
-    for image, label, style in ((raw, "raw", "C0"), (corrected, "corrected", "C3"), (clean, "defect-free", "k:")):
+    for image, label, style in (
+        (raw, "raw", "C0"),
+        (corrected, "corrected", "C3"),
+        (clean, "defect-free", "k:"),
+    ):
         axes[3].plot(image[row], style, label=label, lw=1.2)
     axes[3].set_title(f"row {row}")
     axes[3].set_xlabel("column (px)")
     axes[3].set_ylabel("counts")
     axes[3].legend()
-    fig.suptitle("Reference phantom, view theta = 20 deg: dark, glow, vignetting, non-linearity, hot/dead pixels")
+    fig.suptitle(
+        "Reference phantom, view theta = 20 deg: dark, glow, vignetting, non-linearity, hot/dead pixels"
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=90)
     print(f"wrote {args.out}; corrected RMS error {100 * error:.3f} % of the image maximum")

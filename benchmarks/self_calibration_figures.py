@@ -44,9 +44,11 @@ GRID = Grid(x_mm=(-3, 3), y_mm=(-3.5, 3.5), z_mm=(-3, 3), voxels_per_mm=8)
 SHIFTS_PX = (0.0, 0.5, 1.0, 2.0, 3.0)
 SHIFTED_VIEW = 8
 # the tests' distortion (tests/test_self_calibration.py): up to 1.7-2.1 px over the flame at scale 1
-DISTORTIONS = {1: [[0.5, -0.3], [3.0, 0.5], [-1.0, 2.5]],
-               4: [[-0.8, 0.4], [-2.0, 1.0], [1.5, -2.0]],
-               7: [[1.0, 0.6], [1.0, -2.5], [2.0, 1.5]]}
+DISTORTIONS = {
+    1: [[0.5, -0.3], [3.0, 0.5], [-1.0, 2.5]],
+    4: [[-0.8, 0.4], [-2.0, 1.0], [1.5, -2.0]],
+    7: [[1.0, 0.6], [1.0, -2.5], [2.0, 1.5]],
+}
 DISTORTION_SCALES = (0.0, 0.5, 1.0)
 MAP_VIEW = 7
 
@@ -57,8 +59,9 @@ def q_of(images, cams, truth):
 
 def shifted(cams, shift_px):
     out = list(cams)
-    out[SHIFTED_VIEW] = CorrectedCamera(cams[SHIFTED_VIEW], ImageCorrection.shift(cams[SHIFTED_VIEW].image_shape,
-                                                                                    shift_px, 0.0))
+    out[SHIFTED_VIEW] = CorrectedCamera(
+        cams[SHIFTED_VIEW], ImageCorrection.shift(cams[SHIFTED_VIEW].image_shape, shift_px, 0.0)
+    )
     return out
 
 
@@ -70,8 +73,10 @@ def distorted(cams, scale):
 
 
 def camera_errors(cams, truth_cams, points):
-    return [float(np.linalg.norm(c.project(points) - t.project(points), axis=1).max())
-            for c, t in zip(cams, truth_cams, strict=True)]
+    return [
+        float(np.linalg.norm(c.project(points) - t.project(points), axis=1).max())
+        for c, t in zip(cams, truth_cams, strict=True)
+    ]
 
 
 def run_case(label, images, bad, cams, truth, points):
@@ -81,10 +86,14 @@ def run_case(label, images, bad, cams, truth, points):
     q_bad, q_fixed = q_of(images, bad, truth), q_of(images, result.cameras, truth)
     before = camera_errors(bad, cams, points)
     after = camera_errors(result.cameras, cams, points)
-    print(f"{label}: Q {q_bad:.4f} -> {q_fixed:.4f}; {result.rounds} rounds, {elapsed:.0f} s; {result.stop_reason}")
+    print(
+        f"{label}: Q {q_bad:.4f} -> {q_fixed:.4f}; {result.rounds} rounds, {elapsed:.0f} s; {result.stop_reason}"
+    )
     print(f"    camera error over the flame (max px) before {np.round(before, 2).tolist()}")
     print(f"    after {np.round(after, 3).tolist()}")
-    print(f"    disparity after (px) {np.round([c.record['disparity_after_px'] for c in result.cameras], 3).tolist()}")
+    print(
+        f"    disparity after (px) {np.round([c.record['disparity_after_px'] for c in result.cameras], 3).tolist()}"
+    )
     return q_bad, q_fixed, result, max(before)
 
 
@@ -109,12 +118,24 @@ def main() -> None:
     print(f"Q with perfect cameras: {q_perfect:.4f}")
     shift_rows, smooth_rows, smooth_results = [], [], {}
     for shift in () if maps_only else SHIFTS_PX:
-        q_bad, q_fixed, _, _ = run_case(f"shift {shift:.1f} px of view {SHIFTED_VIEW + 1}", images,
-                                        shifted(cams, shift), cams, truth, points)
+        q_bad, q_fixed, _, _ = run_case(
+            f"shift {shift:.1f} px of view {SHIFTED_VIEW + 1}",
+            images,
+            shifted(cams, shift),
+            cams,
+            truth,
+            points,
+        )
         shift_rows.append((shift, q_bad, q_fixed))
     for scale in (1.0,) if maps_only else DISTORTION_SCALES:
-        q_bad, q_fixed, result, worst = run_case(f"smooth distortion x{scale:.1f} of views 2, 5, 8", images,
-                                                 distorted(cams, scale), cams, truth, points)
+        q_bad, q_fixed, result, worst = run_case(
+            f"smooth distortion x{scale:.1f} of views 2, 5, 8",
+            images,
+            distorted(cams, scale),
+            cams,
+            truth,
+            points,
+        )
         smooth_rows.append((worst, q_bad, q_fixed))
         smooth_results[scale] = result
 
@@ -126,17 +147,40 @@ def main() -> None:
     dmap = before[MAP_VIEW]
     truth_d = bad[MAP_VIEW].correction.displacement(dmap.centres_px)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
-    for ax, label, d in ((axes[0], "before", dmap.disparity_px), (axes[1], "after", after[MAP_VIEW].disparity_px)):
+    for ax, label, d in (
+        (axes[0], "before", dmap.disparity_px),
+        (axes[1], "after", after[MAP_VIEW].disparity_px),
+    ):
         ax.imshow(images[MAP_VIEW], cmap="gray")  # rows down: an arrow's v component points down
         centres = dmap.centres_px if label == "before" else after[MAP_VIEW].centres_px
         if label == "before":
-            ax.quiver(centres[:, 0], centres[:, 1], -truth_d[:, 0], -truth_d[:, 1], color="tab:cyan",
-                      angles="xy", scale_units="xy", scale=0.1, label="injected error (to undo)")
-        ax.quiver(centres[:, 0], centres[:, 1], d[:, 0], d[:, 1], color="tab:red", angles="xy",
-                  scale_units="xy", scale=0.1, label="measured disparity")
+            ax.quiver(
+                centres[:, 0],
+                centres[:, 1],
+                -truth_d[:, 0],
+                -truth_d[:, 1],
+                color="tab:cyan",
+                angles="xy",
+                scale_units="xy",
+                scale=0.1,
+                label="injected error (to undo)",
+            )
+        ax.quiver(
+            centres[:, 0],
+            centres[:, 1],
+            d[:, 0],
+            d[:, 1],
+            color="tab:red",
+            angles="xy",
+            scale_units="xy",
+            scale=0.1,
+            label="measured disparity",
+        )
         norm = np.linalg.norm(d, axis=1)
-        ax.set_title(f"view {MAP_VIEW + 1} {label}: disparity (arrows x10)\n"
-                     f"RMS {np.sqrt(np.mean(norm**2)):.2f} px, largest {norm.max():.2f} px")
+        ax.set_title(
+            f"view {MAP_VIEW + 1} {label}: disparity (arrows x10)\n"
+            f"RMS {np.sqrt(np.mean(norm**2)):.2f} px, largest {norm.max():.2f} px"
+        )
         ax.set_xlim(50, 150)
         ax.set_ylim(140, 60)
         if label == "before":
@@ -151,18 +195,24 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(out_dir / "self-calibration-disparity.png", dpi=110)
     print("wrote", out_dir / "self-calibration-disparity.png")
-    print(f"view {MAP_VIEW + 1} warp-stage disparity RMS before {before[MAP_VIEW].rms_px():.3f} px, after "
-          f"{after[MAP_VIEW].rms_px():.3f} px; every view before {np.round([m.rms_px() for m in before], 3).tolist()}, "
-          f"after {np.round([m.rms_px() for m in after], 3).tolist()}")
+    print(
+        f"view {MAP_VIEW + 1} warp-stage disparity RMS before {before[MAP_VIEW].rms_px():.3f} px, after "
+        f"{after[MAP_VIEW].rms_px():.3f} px; every view before {np.round([m.rms_px() for m in before], 3).tolist()}, "
+        f"after {np.round([m.rms_px() for m in after], 3).tolist()}"
+    )
 
 
 def q_figure(out_dir, q_perfect, shift_rows, smooth_rows) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.axhline(q_perfect, color="0.6", ls=":", label="perfect cameras")
-    for rows, name, marker in ((np.array(shift_rows), f"shift of view {SHIFTED_VIEW + 1}", "o"),
-                               (np.array(smooth_rows), "smooth distortion of views 2, 5, 8", "^")):
-        line, = ax.plot(rows[:, 0], rows[:, 1], marker + "--", label=f"{name}")
-        ax.plot(rows[:, 0], rows[:, 2], marker + "-", color=line.get_color(), label=f"{name}, self-calibrated")
+    for rows, name, marker in (
+        (np.array(shift_rows), f"shift of view {SHIFTED_VIEW + 1}", "o"),
+        (np.array(smooth_rows), "smooth distortion of views 2, 5, 8", "^"),
+    ):
+        (line,) = ax.plot(rows[:, 0], rows[:, 1], marker + "--", label=f"{name}")
+        ax.plot(
+            rows[:, 0], rows[:, 2], marker + "-", color=line.get_color(), label=f"{name}, self-calibrated"
+        )
     ax.set_xlabel("injected calibration error (px, largest over the flame)")
     ax.set_ylabel("Q (MART, 5 iterations)")
     ax.set_title("Thesis fig. 3.7 with self-calibration (9 views, 120 deg)")

@@ -72,7 +72,11 @@ def check_run_files(rig: RigConfig, workdir: Path) -> Check:
 
 
 CHECKS: list[Callable[[RigConfig, Path], Check]] = [
-    check_config, check_clock, check_run_files, check_flow_control, *FORCING_CHECKS
+    check_config,
+    check_clock,
+    check_run_files,
+    check_flow_control,
+    *FORCING_CHECKS,
 ]
 
 

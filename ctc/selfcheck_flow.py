@@ -32,7 +32,9 @@ def check_flow_control(rig: RigConfig, workdir: Path) -> Check:
             clock.sleep(3.0)
             fuel_on, phi = model.fuel_slpm(), model.phi()
             solenoid.close()
-            clock.sleep(real_margin_s(clock, live.solenoid.watchdog_timeout_s) + 3.0)  # the relay's real-time watchdog
+            clock.sleep(
+                real_margin_s(clock, live.solenoid.watchdog_timeout_s) + 3.0
+            )  # the relay's real-time watchdog
             fuel_off = model.fuel_slpm()
             for name in live.mfc_units("fuel"):
                 mfcs[name].set_flow_slpm(0.0)

@@ -80,7 +80,9 @@ def truth_q(campaign_dir: Path, results_path: Path) -> dict[str, object]:
     simulator's truth of the campaign at ``campaign_dir`` (:class:`TruthUnavailableError` naming what is
     missing when the campaign cannot give it)."""
     if not results_path.is_file():
-        raise TruthUnavailableError(f"{results_path}: no results file; run `ctc process {campaign_dir}` first")
+        raise TruthUnavailableError(
+            f"{results_path}: no results file; run `ctc process {campaign_dir}` first"
+        )
     layout = CampaignLayout(campaign_dir)
     with h5py.File(results_path, "r") as f:
         check_plate_placement(str(f.attrs["config_toml"]), results_path)

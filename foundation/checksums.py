@@ -81,7 +81,13 @@ def checksum_problems(f: h5py.File) -> list[str]:
         if expected is None:
             return ["no dataset checksums recorded at close"]
         found = file_checksums(f)
-    except (OSError, RuntimeError, ValueError, KeyError, TypeError) as exc:  # h5py raises these for damaged data
+    except (
+        OSError,
+        RuntimeError,
+        ValueError,
+        KeyError,
+        TypeError,
+    ) as exc:  # h5py raises these for damaged data
         return [f"cannot be read: {exc}"]
     problems = [f"{name}: missing" for name in expected if name not in found]
     problems += [f"{name}: not in the file when it was closed" for name in found if name not in expected]

@@ -24,7 +24,11 @@ class _LazyPackage(types.ModuleType):
 
     def __setattr__(self, name: str, value: Any) -> None:
         exports = self.__dict__.get("_lazy_exports", {})
-        if name in exports and isinstance(value, types.ModuleType) and value.__name__ == f"{self.__name__}.{name}":
+        if (
+            name in exports
+            and isinstance(value, types.ModuleType)
+            and value.__name__ == f"{self.__name__}.{name}"
+        ):
             return  # the import system binding the sub-module: the export keeps the name
         super().__setattr__(name, value)
 

@@ -175,7 +175,9 @@ class RunReader:
         if not self.info.readable:
             raise RunFileError(f"{self.path} cannot be read: {self.info.error}")
         if kinds is not None and self.info.kind not in kinds:
-            raise RunFileError(f"{self.path} is a {self.info.kind!r} run; a {' or '.join(kinds)} run is needed")
+            raise RunFileError(
+                f"{self.path} is a {self.info.kind!r} run; a {' or '.join(kinds)} run is needed"
+            )
         try:
             self.file: h5py.File = open_tolerant(self.path)
         except (OSError, RuntimeError) as exc:

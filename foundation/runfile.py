@@ -123,7 +123,9 @@ class RunWriter:
         self.kind = kind
         self._swmr = swmr
         if self.path.exists() and not overwrite:
-            raise RunExistsError(f"{self.path} is a complete run; refusing to overwrite it (--overwrite replaces it)")
+            raise RunExistsError(
+                f"{self.path} is a complete run; refusing to overwrite it (--overwrite replaces it)"
+            )
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lock = threading.RLock()
         self._closed_as = ""

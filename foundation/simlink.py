@@ -121,7 +121,11 @@ class SimLinkClient:
         self._lock = threading.Lock()
 
     def call(
-        self, method: str, params: dict[str, Any] | None = None, payload: bytes = b"", timeout_s: float | None = None
+        self,
+        method: str,
+        params: dict[str, Any] | None = None,
+        payload: bytes = b"",
+        timeout_s: float | None = None,
     ) -> tuple[Any, bytes]:
         """Send a request and wait for its reply; raises :class:`SimLinkError` on an error reply.
 

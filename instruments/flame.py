@@ -29,7 +29,9 @@ class SimLinkFlameSensor:
         try:
             return cls(SimLinkClient(host, int(port), timeout_s=timeout_s))
         except (OSError, ValueError) as exc:
-            raise FlameSensorError(f"flame sensor: cannot reach the simulator link {address!r}: {exc}") from None
+            raise FlameSensorError(
+                f"flame sensor: cannot reach the simulator link {address!r}: {exc}"
+            ) from None
 
     def _call(self, method: str) -> dict:
         try:

@@ -62,5 +62,3 @@ class MFCReading:
             "totalizer": self.totalizer,
             "units": dict(self.units),
         }
-
-

@@ -79,7 +79,9 @@ class FuelSolenoid:
                 self.line.name,
                 exc,
             )
-        log.info("fuel solenoid: closed (worst heartbeat gap %.0f ms of real time)", 1000 * self.worst_gap_real_s)
+        log.info(
+            "fuel solenoid: closed (worst heartbeat gap %.0f ms of real time)", 1000 * self.worst_gap_real_s
+        )
 
     def _beat(self) -> None:
         """Toggle the line every half period on a real-time schedule (a late edge does not push the

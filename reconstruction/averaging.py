@@ -83,7 +83,9 @@ def stream_binned(
     hashes = np.full((rows, cols), FNV_OFFSET, np.uint64)
     direct = hasattr(frames, "read_direct") and frames.dtype == np.uint16
     # two preallocated buffers: the file is read into one while the kernel sums the other
-    buffers = [np.empty((min(chunk_frames, n), rows, cols), np.uint16) for _ in range(2 if n > chunk_frames else 1)]
+    buffers = [
+        np.empty((min(chunk_frames, n), rows, cols), np.uint16) for _ in range(2 if n > chunk_frames else 1)
+    ]
     with ThreadPoolExecutor(max_workers=1) as worker:  # sum chunk i while chunk i+1 is read
         pending = None
         for i, start in enumerate(range(0, n, chunk_frames)):

@@ -70,8 +70,9 @@ class Grid:
         """The 8 corners of the box covered by the voxels, (8, 3) mm."""
         lo = np.asarray(self.origin_mm)
         hi = lo + np.asarray(self.shape) * self.spacing_mm
-        return np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
-                         for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+        return np.array(
+            [[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+        )
 
     def zeros(self) -> np.ndarray:
         """A float32 volume of zeros, indexed ``[ix, iy, iz]``."""

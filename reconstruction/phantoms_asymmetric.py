@@ -35,8 +35,9 @@ def sample_thresholded(evaluate, grid: Grid, threshold: float, name: str) -> np.
     values = evaluate(np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)).reshape(grid.shape)
     peak = float(values.max())
     if peak <= 0:
-        raise ReconstructionError(f"the {name} phantom does not intersect the grid {grid.x_mm}, {grid.y_mm}, "
-                                  f"{grid.z_mm} mm")
+        raise ReconstructionError(
+            f"the {name} phantom does not intersect the grid {grid.x_mm}, {grid.y_mm}, {grid.z_mm} mm"
+        )
     values[values < threshold * peak] = 0.0
     return values.astype(np.float32)
 
@@ -79,10 +80,14 @@ class TiltedFlame:
         axis = (np.sin(t) * np.cos(a), np.cos(t), np.sin(t) * np.sin(a))
         base = np.asarray(self.sheet.base_mm) + np.array([self.offset_x_mm, 0.0, self.offset_z_mm])
         return ConicalSheetPhantom(
-            base_radius_mm=self.sheet.base_radius_mm, half_angle_deg=self.sheet.half_angle_deg,
-            thickness_mm=self.sheet.thickness_mm, length_mm=self.sheet.length_mm,
-            base_mm=tuple(float(v) for v in base), axis=tuple(float(v) for v in axis),
-            axis_clear_mm=self.sheet.axis_clear_mm, threshold=self.sheet.threshold,
+            base_radius_mm=self.sheet.base_radius_mm,
+            half_angle_deg=self.sheet.half_angle_deg,
+            thickness_mm=self.sheet.thickness_mm,
+            length_mm=self.sheet.length_mm,
+            base_mm=tuple(float(v) for v in base),
+            axis=tuple(float(v) for v in axis),
+            axis_clear_mm=self.sheet.axis_clear_mm,
+            threshold=self.sheet.threshold,
         )
 
     def evaluate(self, points_mm: np.ndarray) -> np.ndarray:
@@ -134,7 +139,9 @@ class MultiLobeFlame:
         if not (isinstance(self.lobes, int) and self.lobes >= 1):
             raise ReconstructionError(f"MultiLobeFlame.lobes = {self.lobes!r}: must be an integer >= 1")
         if not 0 <= self.lobe_amplitude_mm < self.sheet.base_radius_mm + self.sheet.length_mm:
-            raise ReconstructionError(f"MultiLobeFlame.lobe_amplitude_mm = {self.lobe_amplitude_mm!r}: must be >= 0")
+            raise ReconstructionError(
+                f"MultiLobeFlame.lobe_amplitude_mm = {self.lobe_amplitude_mm!r}: must be >= 0"
+            )
 
     @property
     def axisymmetric(self) -> bool:

@@ -83,8 +83,12 @@ def reconstruct(
     volume = mfg(projector, stack) if first_guess == "mfg" else uniform(projector, stack)
     skipped = skip_faint(volume, skip_below)
     if skipped:
-        log.info("reconstruct: %d of %d first-guess voxels below %g of its maximum start at zero", skipped,
-                 volume.size, skip_below)
+        log.info(
+            "reconstruct: %d of %d first-guess voxels below %g of its maximum start at zero",
+            skipped,
+            volume.size,
+            skip_below,
+        )
     if method in ADDITIVE_METHODS and first_guess == "mfg":
         volume = carrying_the_images_light(projector, volume, stack)
     if not volume.any():
@@ -94,10 +98,17 @@ def reconstruct(
         )
     per_view = METHODS[method].view_by_view
     total = iterations * (len(order) if per_view else 1)
-    log.info("reconstruct: %s, %d iterations, mu = %g, %d views, grid %s", method, iterations,
-             relaxation, projector.n_views, grid.shape)
-    with tqdm(total=total, desc=method.upper(), unit="view" if per_view else "it",
-              disable=not progress) as bar:
+    log.info(
+        "reconstruct: %s, %d iterations, mu = %g, %d views, grid %s",
+        method,
+        iterations,
+        relaxation,
+        projector.n_views,
+        grid.shape,
+    )
+    with tqdm(
+        total=total, desc=method.upper(), unit="view" if per_view else "it", disable=not progress
+    ) as bar:
         rows = row_sums(projector) if METHODS[method].row_sums else None
         update = _UPDATES[method]
         for done in range(1, iterations + 1):

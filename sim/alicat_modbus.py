@@ -44,6 +44,7 @@ SETPOINT_IN_FORCE = (1211, 1212)
 def _touches(first_register: int, count: int, registers: tuple[int, int]) -> bool:
     return first_register <= registers[1] and registers[0] <= first_register + count - 1
 
+
 OK, INVALID_COMMAND, INVALID_SETTING, UNSUPPORTED = 0, 32769, 32770, 32771
 
 STATUS_BIT = {

@@ -98,7 +98,8 @@ class PlateFrameTable:
         self._n = n
         # spline coefficients computed once, padded as map_coordinates(mode="nearest") pads internally
         self._uv = [
-            spline_filter(np.pad(uv[..., k], SPLINE_PAD, mode="edge"), order=3, mode="nearest") for k in range(2)
+            spline_filter(np.pad(uv[..., k], SPLINE_PAD, mode="edge"), order=3, mode="nearest")
+            for k in range(2)
         ]
 
     @property
@@ -147,7 +148,9 @@ class ClippedPlate:
         dots = self.plate.dots(placement)
         if self.enclosure is None:
             return dots
-        inside = self.enclosure.radius_of(dots.world_mm) < self.enclosure.inner_radius_mm - dots.diameter_mm / 2
+        inside = (
+            self.enclosure.radius_of(dots.world_mm) < self.enclosure.inner_radius_mm - dots.diameter_mm / 2
+        )
         return dots.select(inside)
 
 

@@ -136,7 +136,9 @@ class CameraDefects:
         light = np.asarray(images)
         if light.shape[-2:] != self.shape:
             raise ValueError(f"images are {light.shape[-2:]}, the camera is {self.shape}")
-        frames = np.ascontiguousarray(light.reshape(-1, *self.shape), dtype=np.float64)  # one compiled variant
+        frames = np.ascontiguousarray(
+            light.reshape(-1, *self.shape), dtype=np.float64
+        )  # one compiled variant
         p = self.params
         read = (p.read_noise_counts * self._rng.standard_normal(frames.shape) if noise
                 else np.zeros((1, 1, 1)))  # fmt: skip

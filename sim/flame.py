@@ -86,8 +86,10 @@ class VFlame:
                 raise ValueError(f"VFlame.{name} = {getattr(self, name)!r}: must be > 0")
         if not 0 <= self.half_angle_deg < 80:
             raise ValueError(f"VFlame.half_angle_deg = {self.half_angle_deg!r}: allowed 0..80")
-        if self.heat_release_gain + self.transverse_gain >= 1 or min(self.heat_release_gain,
-                                                                     self.transverse_gain) < 0:
+        if (
+            self.heat_release_gain + self.transverse_gain >= 1
+            or min(self.heat_release_gain, self.transverse_gain) < 0
+        ):
             raise ValueError(
                 f"VFlame gains {self.heat_release_gain} + {self.transverse_gain}: each >= 0, sum < 1 "
                 "(the field must stay positive)"
@@ -154,8 +156,16 @@ class VFlame:
         """``(n, 4)`` coefficients from the complex pressure and velocity envelopes (Pa) at the flame and
         the forcing phase ``omega t`` (``p = Re{P e^{-i omega t}}``)."""
         rot = np.exp(-1j * np.asarray(phase_rad, dtype=np.float64))
-        zq = _saturate(np.asarray(pressure), self.saturation_pa) * rot * np.exp(1j * np.radians(self.lag_q_deg))
-        zt = _saturate(np.asarray(velocity), self.saturation_pa) * rot * np.exp(1j * np.radians(self.lag_t_deg))
+        zq = (
+            _saturate(np.asarray(pressure), self.saturation_pa)
+            * rot
+            * np.exp(1j * np.radians(self.lag_q_deg))
+        )
+        zt = (
+            _saturate(np.asarray(velocity), self.saturation_pa)
+            * rot
+            * np.exp(1j * np.radians(self.lag_t_deg))
+        )
         return np.stack([zq.real, zq.imag, zt.real, zt.imag], axis=-1).reshape(-1, 4)
 
 
@@ -241,6 +251,8 @@ def phase_bin_truth(
     lo, hi = np.mod(bin_lo_rad, 2 * np.pi), np.mod(bin_hi_rad, 2 * np.pi)
     inside = (phases >= lo) & (phases < hi) if lo < hi else (phases >= lo) | (phases < hi)
     if not inside.any():
-        raise ValueError(f"no frame has its phase in the bin [{np.degrees(lo):.1f}, {np.degrees(hi):.1f}) deg")
+        raise ValueError(
+            f"no frame has its phase in the bin [{np.degrees(lo):.1f}, {np.degrees(hi):.1f}) deg"
+        )
     c = np.asarray(coefficients, dtype=np.float64).reshape(-1, N_BASIS - 1)
     return combine(basis, c[inside].mean(axis=0))

@@ -200,8 +200,11 @@ def _combine_counts(images, coeffs, limit, out):  # pragma: no cover - compiled
         for r in range(rows):
             for c in range(cols):
                 value = np.rint(
-                    images[0, r, c] + c0 * images[1, r, c] + c1 * images[2, r, c]
-                    + c2 * images[3, r, c] + c3 * images[4, r, c]
+                    images[0, r, c]
+                    + c0 * images[1, r, c]
+                    + c1 * images[2, r, c]
+                    + c2 * images[3, r, c]
+                    + c3 * images[4, r, c]
                 )
                 out[k, r, c] = 0 if value < 0 else (limit if value > limit else np.uint16(value))
 
@@ -294,11 +297,17 @@ class CameraStand:
             state = self.plate
             placement = state.placement
             if origin_mm is not None or yaw_deg is not None:
-                origin = tuple(float(v) for v in (origin_mm if origin_mm is not None else placement.origin_mm))
+                origin = tuple(
+                    float(v) for v in (origin_mm if origin_mm is not None else placement.origin_mm)
+                )
                 if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
                     raise ValueError(f"plate origin_mm = {origin_mm!r}: three finite numbers (mm)")
-                placement = PlatePlacement(origin, float(yaw_deg if yaw_deg is not None else placement.yaw_deg))
-            self.plate = PlateState(state.inserted if inserted is None else bool(inserted), placement, state.plate)
+                placement = PlatePlacement(
+                    origin, float(yaw_deg if yaw_deg is not None else placement.yaw_deg)
+                )
+            self.plate = PlateState(
+                state.inserted if inserted is None else bool(inserted), placement, state.plate
+            )
             return self.plate
 
 
@@ -357,6 +366,7 @@ class PlateFrames:
         camera = InViewCamera(tabulated(exact, box, step_mm=2.0))
         blur = 0.0
         if self.defocus:
+
             def blur(points_mm: np.ndarray) -> np.ndarray:
                 return np.nan_to_num(camera.blur_diameter_px(points_mm), nan=0.0) / 4.0
 

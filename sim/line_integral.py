@@ -123,7 +123,9 @@ def lines_of_sight(camera, uv: np.ndarray, centre_mm: np.ndarray, half_depth_mm:
         d0 = _pinhole_directions(exact.base, uv, centre_mm)
         cos_axis = d0 @ exact.forward
         if exact.enclosure is None:
-            return Rays(np.broadcast_to(exact.centre_mm, d0.shape).copy(), d0, 0.0, np.zeros(len(d0)), cos_axis)
+            return Rays(
+                np.broadcast_to(exact.centre_mm, d0.shape).copy(), d0, 0.0, np.zeros(len(d0)), cos_axis
+            )
         surfaces = np.full(len(d0), 2, dtype=np.int64)
         traced = trace(exact.centre_mm, d0, exact.enclosure, exact.n_glass, surfaces)
         return Rays(traced.origin, traced.direction, 0.0, traced.air_path_mm * cos_axis, cos_axis)
@@ -183,8 +185,24 @@ def _support(fields: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @numba.njit(parallel=True, cache=True, fastmath=True)
-def _march(q0, dq, t_min, step_mm, n_sub, lo, hi, fields, blocks, block, depth0, ddepth, class_of_depth,
-           depth_lo, inv_depth_step, out):  # pragma: no cover - compiled
+def _march(
+    q0,
+    dq,
+    t_min,
+    step_mm,
+    n_sub,
+    lo,
+    hi,
+    fields,
+    blocks,
+    block,
+    depth0,
+    ddepth,
+    class_of_depth,
+    depth_lo,
+    inv_depth_step,
+    out,
+):  # pragma: no cover - compiled
     """out[class, field, pixel] += the line integrals (field x mm) of the pixel's rays, / n_sub.
 
     Rays ``q0 + t dq`` in voxel coordinates (voxel centres at integers, ``dq`` per mm of path); ``fields``
@@ -263,10 +281,14 @@ def _march(q0, dq, t_min, step_mm, n_sub, lo, hi, fields, blocks, block, depth0,
                 w111 = ax * ay * az * w
                 for b in range(n_fields):
                     out[cls, b, pix] += (
-                        w000 * fields[i0, j0, k0, b] + w100 * fields[i1, j0, k0, b]
-                        + w010 * fields[i0, j1, k0, b] + w110 * fields[i1, j1, k0, b]
-                        + w001 * fields[i0, j0, k1, b] + w101 * fields[i1, j0, k1, b]
-                        + w011 * fields[i0, j1, k1, b] + w111 * fields[i1, j1, k1, b]
+                        w000 * fields[i0, j0, k0, b]
+                        + w100 * fields[i1, j0, k0, b]
+                        + w010 * fields[i0, j1, k0, b]
+                        + w110 * fields[i1, j1, k0, b]
+                        + w001 * fields[i0, j0, k1, b]
+                        + w101 * fields[i1, j0, k1, b]
+                        + w011 * fields[i0, j1, k1, b]
+                        + w111 * fields[i1, j1, k1, b]
                     )
 
 

@@ -26,7 +26,9 @@ def sample_model(feed: LiveFeed, model: SimRig) -> None:
                  for name, flow in model.flows.items()}  # fmt: skip
         phi, velocity = model.phi(), model.bulk_velocity_m_s()
         open_, lit = model.solenoid_open(), model.flame_lit
-    feed.set("mfc", {"units": units, "phi": phi if math.isfinite(phi) else None, "bulk_velocity_m_s": velocity})
+    feed.set(
+        "mfc", {"units": units, "phi": phi if math.isfinite(phi) else None, "bulk_velocity_m_s": velocity}
+    )
     feed.set("solenoid", {"open": open_, "heartbeat_period_s": model.config.solenoid.heartbeat_period_s,
                           "worst_gap_real_s": 0.0, "fault": None})  # fmt: skip
     feed.set("step", {"name": f"serving the simulated rig; flame {'lit' if lit else 'out'}", "number": 0})

@@ -79,8 +79,14 @@ class SimPdcLibrary:
         """Frames a START-mode recording stores (MANUAL mode stores its ``nAFrames``)."""
         self._pending: tuple[int, int, float, bytes] | None = None  # bits, address, ready at, frame
         self._link_free_at = 0.0
-        self._settings: dict[str, Any] = {"frame_rate_hz": 1000.0, "cols": 256, "rows": 256,
-                                          "shutter_s": 1e-3, "trigger_mode": "start", "frame_count": 1}
+        self._settings: dict[str, Any] = {
+            "frame_rate_hz": 1000.0,
+            "cols": 256,
+            "rows": 256,
+            "shutter_s": 1e-3,
+            "trigger_mode": "start",
+            "frame_count": 1,
+        }
         self._endless = False
         for name in dir(self):
             if name.startswith("_pdc_"):

@@ -29,7 +29,9 @@ class TruthUnavailableError(CtcError):
 def check_truth_rig(rig: RigConfig, run: str) -> None:
     """Refuse a run whose frames have no 3D truth, naming what is missing."""
     if rig.sim is None:
-        raise TruthUnavailableError(f"{run}: recorded on a real rig (its rig file has no [sim] table): no truth")
+        raise TruthUnavailableError(
+            f"{run}: recorded on a real rig (its rig file has no [sim] table): no truth"
+        )
     if rig.sim.frame_source != "flame":
         raise TruthUnavailableError(
             f"{run}: recorded with sim.frame_source = {rig.sim.frame_source!r}, a 2D stand-in with no 3D flame; "

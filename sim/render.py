@@ -54,7 +54,9 @@ def render(
         rays_per_axis = supersample or auto_supersample(cam, grid)
         integral = line_integrals(vol[None], grid, cam, supersample=rays_per_axis)[0, 0]
         scale = pixel_area_mm2(cam, centre) / grid.spacing_mm**3
-        images.append(scipy.ndimage.gaussian_filter(integral * scale, sigma_px, mode="constant").astype(np.float32))
+        images.append(
+            scipy.ndimage.gaussian_filter(integral * scale, sigma_px, mode="constant").astype(np.float32)
+        )
     if noise > 0:
         rng = rng if rng is not None else np.random.default_rng()
         for img in images:

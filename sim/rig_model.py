@@ -328,8 +328,12 @@ class SimRig:
                 air = self._role_flow("air")
                 for name in self.config.mfc_units("fuel"):
                     channel = self.flows[name]
-                    wanted = phi * self.combustion.stoich_fuel_air * air * channel.flow_slpm / max(
-                        self._role_flow("fuel"), 1e-9
+                    wanted = (
+                        phi
+                        * self.combustion.stoich_fuel_air
+                        * air
+                        * channel.flow_slpm
+                        / max(self._role_flow("fuel"), 1e-9)
                     )
                     channel.max_flow_fraction = wanted / channel.full_scale_slpm
             if kind != "lean_blowout":  # a lean mixture blows out by itself once phi passes the lean limit

@@ -104,6 +104,7 @@ def start_simlink_devices(ctx: ServeContext) -> None:
     ctx.link.register("digital.write", write)
     ctx.link.register("solenoid.state", solenoid_state)
     ctx.link.register("rig.state", rig_state)
+
     def flameout(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
         options = {k: float(params[k]) for k in ("duration_s", "phi") if k in params}
         return {"time_s": model.inject_flameout(str(params.get("kind")), **options)}, b""
@@ -114,6 +115,7 @@ def start_simlink_devices(ctx: ServeContext) -> None:
 
     ctx.link.register("rig.ignite", ignite)
     ctx.link.register("rig.flameout", flameout)
+
     def igniter(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
         model.igniter_works = bool(params["works"])
         return {"works": model.igniter_works}, b""
@@ -302,7 +304,9 @@ def register_camera_stand(link: SimLinkServer, stand: CameraStand) -> None:
 
     def set_plate(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
         origin = params.get("origin_mm")
-        stand.set_plate(params.get("inserted"), None if origin is None else tuple(origin), params.get("yaw_deg"))
+        stand.set_plate(
+            params.get("inserted"), None if origin is None else tuple(origin), params.get("yaw_deg")
+        )
         return plate_state(), b""
 
     def lens_cap(params: dict[str, Any], payload: bytes) -> tuple[Any, bytes]:
@@ -357,7 +361,9 @@ def start_daq(ctx: ServeContext) -> None:
     daq.register(ctx.link, prefix="daq")
     ctx.devices["daq"] = daq
     if camera is not None and rig.camera.sync_master == "camera":
-        camera.on_trigger = daq.fire_trigger  # the camera's trigger output is wired to the DAQ's start trigger
+        camera.on_trigger = (
+            daq.fire_trigger
+        )  # the camera's trigger output is wired to the DAQ's start trigger
     host, port = ctx.link.address
     ctx.set("daq.endpoint", f"{host}:{port}")
 

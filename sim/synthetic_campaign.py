@@ -189,8 +189,14 @@ class SyntheticCampaign:
         grid = self.truth_grid
         cameras = [self.camera(theta) for theta in self.views_deg]
         basis = self.flame_basis(grid)
-        rendered = np.stack([render_basis(basis, grid, camera, depth_blur=False) for camera in cameras])  # [view][field]
-        brightest = rendered[:, 0] + np.hypot(rendered[:, 1], rendered[:, 2]) + np.hypot(rendered[:, 3], rendered[:, 4])
+        rendered = np.stack(
+            [render_basis(basis, grid, camera, depth_blur=False) for camera in cameras]
+        )  # [view][field]
+        brightest = (
+            rendered[:, 0]
+            + np.hypot(rendered[:, 1], rendered[:, 2])
+            + np.hypot(rendered[:, 3], rendered[:, 4])
+        )
         gain = self.peak_counts / float(brightest.max())
         defects = CameraDefects(self.image_shape, seed=self.seed) if self.camera_defects else None
         if defects is not None:
@@ -214,9 +220,13 @@ class SyntheticCampaign:
                                      rng=rng, dot_level=2000.0, plate_level=200.0)  # fmt: skip
                 run.append_frames(np.clip(np.rint(image), 0, 4095).astype(np.uint16))
 
-    def _write_frames(self, path: Path, kind: str, theta: float | None, frames: np.ndarray, **datasets) -> None:
+    def _write_frames(
+        self, path: Path, kind: str, theta: float | None, frames: np.ndarray, **datasets
+    ) -> None:
         with RunWriter(path, kind, view_angle_deg=theta, overwrite=True) as run:
-            run.create_frames(*self.image_shape, 12, frame_rate_hz=100.0, shutter_s=self.gate_s, trigger_time_s=0.0)
+            run.create_frames(
+                *self.image_shape, 12, frame_rate_hz=100.0, shutter_s=self.gate_s, trigger_time_s=0.0
+            )
             run.append_frames(frames)
             for name, (data, units) in datasets.items():
                 run.write_dataset(f"camera/{name}", data, units)
@@ -233,7 +243,9 @@ class SyntheticCampaign:
         self._write_frames(layout.run_path(None, "flat"), "flat", None, np.concatenate(stacks),
                            flat_level=(np.asarray(levels), "s"))  # fmt: skip
 
-    def _write_forced(self, layout: CampaignLayout, index: int, theta: float, images, rng, defects=None) -> None:
+    def _write_forced(
+        self, layout: CampaignLayout, index: int, theta: float, images, rng, defects=None
+    ) -> None:
         fs = self.sample_rate_hz
         starts = self.exposure_starts_s(index)
         centres = self.true_frame_times_s(index)
@@ -253,7 +265,9 @@ class SyntheticCampaign:
             for start in range(0, self.n_frames, 64):
                 mean = images[0][None] + np.tensordot(coefficients[start : start + 64], images[1:], axes=1)
                 frames = np.clip(rng.poisson(np.clip(mean, 0, None)), 0, 4095).astype(np.uint16)
-                run.append_frames(frames if defects is None else defects.apply(frames), nominal[start : start + 64])
+                run.append_frames(
+                    frames if defects is None else defects.apply(frames), nominal[start : start + 64]
+                )
             run.write_dataset("daq/pressure_pa", pressure, "Pa")
             run.write_dataset("daq/exposure_v", exposure, "V")
             run.set_attrs("daq", sample_rate_hz=fs, filter_delay_samples=self.filter_delay_samples,

@@ -45,7 +45,9 @@ def wait_for(condition: Callable[[], Any], timeout_s: float = 15.0, what: str = 
         if value:
             return value
         time.sleep(0.1)
-    raise AssertionError(f"{what} not seen within {timeout_s} s" + (f" (last error: {last_error})" if last_error else ""))
+    raise AssertionError(
+        f"{what} not seen within {timeout_s} s" + (f" (last error: {last_error})" if last_error else "")
+    )
 
 
 def text_of(driver: Any, element_id: str) -> str:

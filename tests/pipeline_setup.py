@@ -11,7 +11,9 @@ from sim.synthetic_campaign import SyntheticCampaign
 SIM = SyntheticCampaign(n_frames=400)
 
 
-def write_forced(path, sim=SIM, *, pressure_units="Pa", pressure_s=None, pulses=True, names=("P1", "P2", "P3")):
+def write_forced(
+    path, sim=SIM, *, pressure_units="Pa", pressure_s=None, pulses=True, names=("P1", "P2", "P3")
+):
     """A forced run with 4x4 blank frames, the simulator's pressures and exposure pulses."""
     fs = sim.sample_rate_hz
     starts = sim.exposure_starts_s(0)
@@ -22,7 +24,9 @@ def write_forced(path, sim=SIM, *, pressure_units="Pa", pressure_s=None, pulses=
         pressure = pressure[: int(pressure_s * fs)]
     with RunWriter(path, "forced", view_angle_deg=0.0) as run:
         run.create_frames(4, 4, 12, frame_rate_hz=sim.frame_rate_hz, shutter_s=sim.gate_s, trigger_time_s=0.0)
-        run.append_frames(np.zeros((sim.n_frames, 4, 4), np.uint16), np.arange(sim.n_frames) / sim.frame_rate_hz)
+        run.append_frames(
+            np.zeros((sim.n_frames, 4, 4), np.uint16), np.arange(sim.n_frames) / sim.frame_rate_hz
+        )
         run.write_dataset("daq/pressure_pa", pressure, pressure_units)
         volts = exposure_voltage(starts, sim.gate_s, sample_rate_hz=fs, n_samples=n,
                                  filter_delay_samples=sim.filter_delay_samples)  # fmt: skip

@@ -19,7 +19,9 @@ def flame_image(shape: tuple[int, int] = SHAPE, peak: float = 3000.0) -> np.ndar
     """A smooth defect-free test image: two flame branches on a dim base."""
     v, u = np.mgrid[0 : shape[0], 0 : shape[1]].astype(float)
     rows, cols = shape
-    branch = np.exp(-(((u - 0.35 * cols) / (0.08 * cols)) ** 2)) + np.exp(-(((u - 0.65 * cols) / (0.08 * cols)) ** 2))
+    branch = np.exp(-(((u - 0.35 * cols) / (0.08 * cols)) ** 2)) + np.exp(
+        -(((u - 0.65 * cols) / (0.08 * cols)) ** 2)
+    )
     return peak * branch * np.exp(-(((v - 0.5 * rows) / (0.3 * rows)) ** 2)) + 20.0
 
 

@@ -10,22 +10,33 @@ from reconstruction import Grid, PinholeCamera, reference_phantom
 from sim.render import render
 
 
-def phantom_camera(theta_deg: float, distance_mm: float = 1000.0,
-                   image_shape: tuple[int, int] = (400, 400)) -> PinholeCamera:
+def phantom_camera(
+    theta_deg: float, distance_mm: float = 1000.0, image_shape: tuple[int, int] = (400, 400)
+) -> PinholeCamera:
     """One of the thesis's phantom-study cameras at ``theta_deg``: f = 30 mm, 2.5 um pixels, centred."""
     rows, cols = image_shape
     t = np.radians(theta_deg)
     return PinholeCamera.look_at(
-        (distance_mm * np.sin(t), 0.0, distance_mm * np.cos(t)), (0.0, 0.0, 0.0),
-        focal_length_mm=30.0, pixel_pitch_mm=0.0025, image_shape=image_shape,
-        principal_point_px=(cols / 2, rows / 2))
+        (distance_mm * np.sin(t), 0.0, distance_mm * np.cos(t)),
+        (0.0, 0.0, 0.0),
+        focal_length_mm=30.0,
+        pixel_pitch_mm=0.0025,
+        image_shape=image_shape,
+        principal_point_px=(cols / 2, rows / 2),
+    )
 
 
-def arc_cameras(n_views: int = 13, arc_deg: float = 120.0, distance_mm: float = 1000.0,
-                image_shape: tuple[int, int] = (400, 400)) -> list[PinholeCamera]:
+def arc_cameras(
+    n_views: int = 13,
+    arc_deg: float = 120.0,
+    distance_mm: float = 1000.0,
+    image_shape: tuple[int, int] = (400, 400),
+) -> list[PinholeCamera]:
     """The thesis's phantom-study cameras: ``n_views`` evenly over ``arc_deg``."""
-    return [phantom_camera(theta, distance_mm, image_shape)
-            for theta in np.linspace(-arc_deg / 2, arc_deg / 2, n_views)]
+    return [
+        phantom_camera(theta, distance_mm, image_shape)
+        for theta in np.linspace(-arc_deg / 2, arc_deg / 2, n_views)
+    ]
 
 
 THESIS_GRID = Grid(x_mm=(-6, 6), y_mm=(-7, 7), z_mm=(-6, 6), voxels_per_mm=8)

@@ -72,7 +72,9 @@ def relay_watchdog_s(bench) -> float:
     return real_margin_s(bench.clock, bench.rig.solenoid.watchdog_timeout_s)
 
 
-def fast_rig(clock_speed: float | None = None, watchdog_timeout_s: float | None = None, **safety: Any) -> RigConfig:
+def fast_rig(
+    clock_speed: float | None = None, watchdog_timeout_s: float | None = None, **safety: Any
+) -> RigConfig:
     """The default simulated rig with short cool-downs (and ``safety`` overrides).
 
     Simulated time runs ``clock_speed`` times faster than real time; the heartbeat and the relay's
@@ -127,8 +129,15 @@ class SimBench:
     def acquisition(self, plan: CampaignPlan, folder: Path, **options: Any) -> Acquisition:
         prompter = options.pop("prompter", None) or _OnFirstPrompt(self)
         return Acquisition(
-            plan, folder, self.rig, self.devices, self.clock, prompter,
-            rig_toml=rig_toml(self.rig), progress=False, **options,
+            plan,
+            folder,
+            self.rig,
+            self.devices,
+            self.clock,
+            prompter,
+            rig_toml=rig_toml(self.rig),
+            progress=False,
+            **options,
         )
 
 

@@ -59,7 +59,8 @@ def fault_until_trip(bench, name, action):
 def assert_safe(bench):
     model = bench.model
     wait_until(
-        bench, lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25 and model.air_slpm() > 50,
+        bench,
+        lambda: not model.solenoid_open() and model.fuel_slpm() < 0.25 and model.air_slpm() > 50,
         bench.watchdog_s + 5.0,  # the relay drops out a watchdog of real time after the last edge
     )
 
@@ -108,7 +109,10 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
         assert f["forcing"].attrs["enabled"] and f["forcing/amplitude_vpp"].shape == (4,)
         # tuned with the flame lit, to the plan's target (SR 1, 400 Pa)
         forcing = f["forcing"].attrs
-        assert forcing["condition"] == "hot" and forcing["source"] == "tuned hot (tuning/setting_view_-030.0.toml)"
+        assert (
+            forcing["condition"] == "hot"
+            and forcing["source"] == "tuned hot (tuning/setting_view_-030.0.toml)"
+        )
         assert forcing["converged"] and abs(forcing["spin_ratio"] - 1.0) <= 0.03
         assert f["mfc/fuel"].shape[0] > 0 and f["mfc/fuel"][:, 1].max() > 20.0
     assert inspect_run(layout.tuning_dir / "hot_view_-030.0.h5").status == "complete"
@@ -126,7 +130,10 @@ def test_a_clean_view_records_every_run_complete(bench, tmp_path):
 
 @pytest.mark.parametrize(
     ("step", "unit", "fault", "name", "kind"),
-    [("unforced: record", "C", "silence", "fuel", "unforced"), ("forced: record", "B", "garbled", "air2", "forced")],
+    [
+        ("unforced: record", "C", "silence", "fuel", "unforced"),
+        ("forced: record", "B", "garbled", "air2", "forced"),
+    ],
     ids=["mfc-stops-answering", "mfc-replies-garbage"],
 )
 def test_mfc_fault_mid_run(bench, tmp_path, step, unit, fault, name, kind):
@@ -223,7 +230,11 @@ def test_pressure_recorder_feeds_the_interlock_and_reads_the_driven_field(bench)
     amplitudes: list[float] = []
     rig = bench.rig
     recorder = DaqPressureRecorder(
-        bench.devices.daq, KuliteChain(rig.sensors), 51200.0, range_v=rig.daq.range_v, on_amplitude=amplitudes.append
+        bench.devices.daq,
+        KuliteChain(rig.sensors),
+        51200.0,
+        range_v=rig.daq.range_v,
+        on_amplitude=amplitudes.append,
     )
     assert recorder.sensor_angles_deg == [0.0, 120.0, 240.0]
     quiet, _ = recorder.record(0.05)

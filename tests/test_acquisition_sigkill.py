@@ -43,7 +43,10 @@ def ctc(*args: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen(
         [sys.executable, "-m", "ctc.cli.main", *args],
-        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
     )
 
 
@@ -58,7 +61,9 @@ def kill_at(process: subprocess.Popen, log: Path, ready, timeout_s: float = 60.0
             process.wait(10)
             return steps
         if process.poll() is not None:
-            raise AssertionError(f"ctc ended early ({process.returncode}): {process.stderr.read().decode()[-2000:]}")
+            raise AssertionError(
+                f"ctc ended early ({process.returncode}): {process.stderr.read().decode()[-2000:]}"
+            )
         time.sleep(0.002)
     process.kill()
     raise AssertionError("the step never came")
@@ -118,7 +123,17 @@ def test_sigkill_at_any_step(live, steps, tmp_path_factory, data):
     folder = tmp_path_factory.mktemp("sigkill")
     plan = write_plan(folder, [-30.0])
     layout = CampaignLayout(folder)
-    process = ctc("acquire", "--config", str(plan), "--rig", str(rig), "--yes", "--no-progress", "--view-angle-deg", "-30")
+    process = ctc(
+        "acquire",
+        "--config",
+        str(plan),
+        "--rig",
+        str(rig),
+        "--yes",
+        "--no-progress",
+        "--view-angle-deg",
+        "-30",
+    )
     kill_at(process, layout.log_path, lambda seen: len(seen) > index)
     killed_s = bench.clock.now()
     model = bench.model
@@ -150,9 +165,7 @@ def test_fifteen_view_campaign_killed_mid_view_resumes_with_nothing_lost(tmp_pat
         return "view +0.0: start" in seen and "unforced: record" in seen[seen.index("view +0.0: start") :]
 
     kill_at(process, layout.log_path, middle_of_view_plus_0, timeout_s=120.0)
-    before = {
-        p.relative_to(tmp_path): digest(p) for p in tmp_path.glob("view_*/*.h5")
-    }
+    before = {p.relative_to(tmp_path): digest(p) for p in tmp_path.glob("view_*/*.h5")}
     assert len(before) >= 7 * 3 + 1  # views -70..-10 complete, and the calibration of view 0
     assert layout.run_state(0.0, "unforced") == "partial"
     assert main(["campaign", "status", "--config", str(plan), "--json"]) == 0

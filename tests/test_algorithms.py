@@ -30,7 +30,8 @@ def test_smart_and_sart_reach_093(method, iterations, relaxation):
 def test_sirt_and_uniform_first_guess_improve_on_their_start():
     assert clean_quality("small", method="sirt", iterations=5) > clean_quality("small", iterations=0) + 0.1
     assert clean_quality("small", first_guess="uniform", iterations=3) > (
-        clean_quality("small", first_guess="uniform", iterations=0) + 0.3)
+        clean_quality("small", first_guess="uniform", iterations=0) + 0.3
+    )
 
 
 def test_one_zero_pixel_inside_the_flame_does_not_blank_its_line_of_sight():
@@ -134,9 +135,21 @@ def test_bad_inputs_get_clear_errors(tiny):
         (dict(relaxation=0.0), "relaxation = 0.0"),
         (dict(view_order=[0, 3]), r"view_order = \[0, 3\]"),
         (dict(mask=[np.ones((40, 40), bool)] * 2), "mask has 2 images for 3 cameras"),
-        (dict(cameras=[*cams[:2], PinholeCamera.look_at((0, 0, 1000), (500, 0, 0), focal_length_mm=30,
-                                                        pixel_pitch_mm=0.0025, image_shape=(40, 40))]),
-         "camera 2 sees none of the volume"),
+        (
+            dict(
+                cameras=[
+                    *cams[:2],
+                    PinholeCamera.look_at(
+                        (0, 0, 1000),
+                        (500, 0, 0),
+                        focal_length_mm=30,
+                        pixel_pitch_mm=0.0025,
+                        image_shape=(40, 40),
+                    ),
+                ]
+            ),
+            "camera 2 sees none of the volume",
+        ),
     ]
     for overrides, fragment in cases:
         kwargs = dict(images=imgs, cameras=cams, grid=grid, progress=False) | overrides

@@ -138,8 +138,16 @@ def test_a_configured_kind_contradicting_the_model_is_refused(bus, protocol):
 
 @pytest.mark.parametrize(
     ("model", "controller"),
-    [("MC-500SCCM-D", True), ("MCR-1000SLPM-D", True), ("LC-10CCM-D", True), ("PC-15PSIA-D", True),
-     ("M-100SLPM-D", False), ("MS-50SLPM-D", False), ("MW-10SLPM-D", False), ("unknown", None)],
+    [
+        ("MC-500SCCM-D", True),
+        ("MCR-1000SLPM-D", True),
+        ("LC-10CCM-D", True),
+        ("PC-15PSIA-D", True),
+        ("M-100SLPM-D", False),
+        ("MS-50SLPM-D", False),
+        ("MW-10SLPM-D", False),
+        ("unknown", None),
+    ],
 )
 def test_controller_from_model(model, controller):
     from instruments.alicat.frame import controller_from_model

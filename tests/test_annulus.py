@@ -108,7 +108,9 @@ def test_drift_path_is_consistent_once_generated():
     assert np.allclose(np.diff(first) / np.diff(t), 30.0, atol=8.0)
     # the path is the seed's and the time's alone: another instance asked in another order agrees
     again = NodalDrift(30.0, 1.5, 0.5, np.random.default_rng(1))
-    assert np.allclose(again.angle_rad(np.array([2.5, 0.7])), drift.angle_rad(np.array([2.5, 0.7])), atol=1e-9)
+    assert np.allclose(
+        again.angle_rad(np.array([2.5, 0.7])), drift.angle_rad(np.array([2.5, 0.7])), atol=1e-9
+    )
     assert np.allclose(again.angle_rad(t), first, atol=1e-9)
 
 

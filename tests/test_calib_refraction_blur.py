@@ -49,8 +49,14 @@ def test_orders_2_to_5_against_view_angle():
 
 def test_displacement_needs_common_dots():
     (_, _), (with_glass, without) = _pair(0.0)
-    empty = type(without)(without.view, without.placement, without.dots.select(np.arange(2)),
-                          without.image_px[:2], without.detected, without.parallax_pitch)
+    empty = type(without)(
+        without.view,
+        without.placement,
+        without.dots.select(np.arange(2)),
+        without.image_px[:2],
+        without.detected,
+        without.parallax_pitch,
+    )
     with pytest.raises(CalibrationError, match="only 2 dots"):
         displacement_map(with_glass, empty, 0.0)
 
@@ -64,8 +70,9 @@ def _table(theta):
 
 def _uniform_blur(theta, sigma):
     plate, table = _table(theta)
-    return render_plate(table, plate, MAIN, supersample=2, blur_sigma_px=sigma, noise_std=2.0,
-                        rng=np.random.default_rng(0))
+    return render_plate(
+        table, plate, MAIN, supersample=2, blur_sigma_px=sigma, noise_std=2.0, rng=np.random.default_rng(0)
+    )
 
 
 def test_edge_sigma_grows_with_the_blur():
@@ -98,8 +105,13 @@ def test_depth_of_field_from_a_traverse(f_number):
 
     cam = rig_camera(0.0, f_number=f_number, **SMALL)
     offsets = [-30.0, -20.0, -10.0, 0.0, 10.0]
-    dof = fit_depth_of_field([render_view(cam, PLATE, p) for p in traverse_placements(MAIN, offsets)], offsets)
-    true_k = np.mean(dot_blur_sigma_px(cam, PLATE, MAIN.shifted((0, 0, 20))) - dot_blur_sigma_px(cam, PLATE, MAIN)) / 20
+    dof = fit_depth_of_field(
+        [render_view(cam, PLATE, p) for p in traverse_placements(MAIN, offsets)], offsets
+    )
+    true_k = (
+        np.mean(dot_blur_sigma_px(cam, PLATE, MAIN.shifted((0, 0, 20))) - dot_blur_sigma_px(cam, PLATE, MAIN))
+        / 20
+    )
     assert dof.k_px_per_mm == pytest.approx(true_k, rel=0.15)
     assert abs(dof.focus_mm) < 5.0  # focused on the burner axis
     # the plate facing theta = 0 seen from 70 degrees: its ends leave the depth of field at f/2.8 only
@@ -107,7 +119,13 @@ def test_depth_of_field_from_a_traverse(f_number):
     plate = ClippedPlate(PLATE, wide.enclosure)
     dots = plate.dots(MAIN)
     uv = wide.project(dots.world_mm)
-    seen = np.all(np.isfinite(uv), axis=1) & (uv[:, 0] >= 0) & (uv[:, 0] < 320) & (uv[:, 1] >= 0) & (uv[:, 1] < 200)
+    seen = (
+        np.all(np.isfinite(uv), axis=1)
+        & (uv[:, 0] >= 0)
+        & (uv[:, 0] < 320)
+        & (uv[:, 1] >= 0)
+        & (uv[:, 1] < 200)
+    )
     pred = predict_view(dof, uv[seen], dots.local_mm[seen, 0], 1.25 * 5.0, 70.0)
     if f_number == 2.8:
         assert pred.resolvable < 0.75 * pred.dots_in_view

@@ -17,7 +17,10 @@ NOMINAL = PlatePlacement((0.0, 25.0, 0.0))
 def scene():
     camera = rig_camera(0.0, enclosure=False, pixel_pitch_mm=0.04, image_shape=(200, 320))
     rs = repositioning_set(camera, PLATE, 12, nominal=NOMINAL, sigma_mm=0.05, noise_std=6.0, seed=3)
-    obs = [observe_plate(im, PLATE, pl, view_angle_deg=0.0) for im, pl in zip(rs.images, rs.placements, strict=True)]
+    obs = [
+        observe_plate(im, PLATE, pl, view_angle_deg=0.0)
+        for im, pl in zip(rs.images, rs.placements, strict=True)
+    ]
     return camera, rs, obs
 
 
@@ -35,7 +38,9 @@ def test_detector_noise_floor_within_20_percent(scene):
     camera, _, obs = scene
     result = repeatability(obs)
     # truth: detected minus exactly projected centres, each dot's mean (its fixed bias) removed
-    errors = [dict(zip(o.dots.keys(), o.image_px - camera.project(o.dots.world_mm), strict=True)) for o in obs]
+    errors = [
+        dict(zip(o.dots.keys(), o.image_px - camera.project(o.dots.world_mm), strict=True)) for o in obs
+    ]
     keys = sorted(set(errors[0]).intersection(*errors[1:]))
     e = np.array([[d[k] for k in keys] for d in errors])
     e -= e.mean(axis=0)
@@ -47,7 +52,10 @@ def test_detector_noise_floor_within_20_percent(scene):
 def test_detection_dominates_without_jitter():
     camera = rig_camera(0.0, enclosure=False, pixel_pitch_mm=0.04, image_shape=(200, 320))
     rs = repositioning_set(camera, PLATE, 5, nominal=NOMINAL, sigma_mm=0.0, noise_std=6.0, seed=4)
-    obs = [observe_plate(im, PLATE, pl, view_angle_deg=0.0) for im, pl in zip(rs.images, rs.placements, strict=True)]
+    obs = [
+        observe_plate(im, PLATE, pl, view_angle_deg=0.0)
+        for im, pl in zip(rs.images, rs.placements, strict=True)
+    ]
     assert repeatability(obs).dominant == "detection"
 
 

@@ -29,18 +29,41 @@ def rig():
     main = traverse_placements(MAIN, STEPS)
     turned = traverse_placements(TURNED_TRUE, STEPS)
     m_link = [observe_plate(render_view(link, PLATE, p), PLATE, p, view_angle_deg=20.0) for p in main]
-    t_link = along_normal([observe_turned(render_view(link, PLATE, p), PLATE, 20.0, 40.0, "link") for p in turned],
-                          STEPS)
+    t_link = along_normal(
+        [observe_turned(render_view(link, PLATE, p), PLATE, 20.0, 40.0, "link") for p in turned], STEPS
+    )
     fit, link_cal = link_joint(m_link, t_link, link.image_shape, TURNED_NOMINAL)
     wide_main = [render_view(wide, PLATE, p) for p in main]
-    t_wide = along_normal([observe_turned(render_view(wide, PLATE, p), PLATE, 70.0, 40.0, "wide") for p in turned],
-                          STEPS)
-    wide_cal = calibrate_wide_view(t_wide, wide.image_shape, fit.pose, plate=PLATE, main_images=wide_main,
-                                   main_placements=main, view="theta=+70")
-    mid_cal = calibrate_view([render_view(mid, PLATE, p) for p in main], PLATE, placements=main,
-                             view_angle_deg=30.0, model="rational")
-    return {"link": link, "wide": wide, "mid": mid, "fit": fit, "link_cal": link_cal, "wide_cal": wide_cal,
-            "mid_cal": mid_cal, "wide_main": wide_main, "main": main}
+    t_wide = along_normal(
+        [observe_turned(render_view(wide, PLATE, p), PLATE, 70.0, 40.0, "wide") for p in turned], STEPS
+    )
+    wide_cal = calibrate_wide_view(
+        t_wide,
+        wide.image_shape,
+        fit.pose,
+        plate=PLATE,
+        main_images=wide_main,
+        main_placements=main,
+        view="theta=+70",
+    )
+    mid_cal = calibrate_view(
+        [render_view(mid, PLATE, p) for p in main],
+        PLATE,
+        placements=main,
+        view_angle_deg=30.0,
+        model="rational",
+    )
+    return {
+        "link": link,
+        "wide": wide,
+        "mid": mid,
+        "fit": fit,
+        "link_cal": link_cal,
+        "wide_cal": wide_cal,
+        "mid_cal": mid_cal,
+        "wide_main": wide_main,
+        "main": main,
+    }
 
 
 def test_link_pose_found_through_the_link_view(rig):
@@ -64,8 +87,12 @@ def test_single_orientation_fails_or_is_worse_at_70_degrees(rig):
     mid = volume_accuracy(rig["mid_cal"].camera, rig["mid"]).rms_px
     two = volume_accuracy(rig["wide_cal"].camera, rig["wide"]).rms_px
     try:
-        single = {model: calibrate_view(rig["wide_main"], PLATE, placements=rig["main"], view_angle_deg=70.0,
-                                        model=model).camera for model in ("polynomial", "rational")}
+        single = {
+            model: calibrate_view(
+                rig["wide_main"], PLATE, placements=rig["main"], view_angle_deg=70.0, model=model
+            ).camera
+            for model in ("polynomial", "rational")
+        }
     except CalibrationError:
         return
     # measured with a 3-position traverse: the polynomial 0.18 px, the rational model 0.032 px, against
@@ -76,8 +103,10 @@ def test_single_orientation_fails_or_is_worse_at_70_degrees(rig):
 
 def test_rational_model_limit_at_70_degrees_is_far_below_the_polynomial(rig):
     """Fitted to the exact projection of the volume: what the model itself can do through the glass."""
-    limit = {model: volume_accuracy(reference_calibration(70.0, model), rig["wide"]).rms_px
-             for model in ("polynomial", "rational")}
+    limit = {
+        model: volume_accuracy(reference_calibration(70.0, model), rig["wide"]).rms_px
+        for model in ("polynomial", "rational")
+    }
     assert limit["rational"] < 0.01 < 0.1 < limit["polynomial"]  # measured 0.003 and 0.18 px
 
 

@@ -39,8 +39,15 @@ def test_frames_carry_each_defect():
 
 def test_no_defects_gives_the_image_back():
     none = DefectParameters(
-        dark_level_counts=0, dark_column_pattern_counts=0, dark_pixel_pattern_counts=0, glow_peak_counts=0,
-        vignetting_edge=1.0, prnu_rms=0.0, saturation_counts=(1e30, 1e30), hot_fraction=0, dead_fraction=0,
+        dark_level_counts=0,
+        dark_column_pattern_counts=0,
+        dark_pixel_pattern_counts=0,
+        glow_peak_counts=0,
+        vignetting_edge=1.0,
+        prnu_rms=0.0,
+        saturation_counts=(1e30, 1e30),
+        hot_fraction=0,
+        dead_fraction=0,
         read_noise_counts=0,
     )
     cam = CameraDefects((20, 30), seed=0, params=none)

@@ -98,7 +98,9 @@ def test_inconsistent_header_refused(tmp_path):
     with pytest.raises(MrawError, match="only monochrome"):
         read_header(path)
     path = write_recording(tmp_path / "d", [_frames(4, 12)], header_overrides={"Color Type": "Raw"})
-    with pytest.raises(MrawError, match=r"Color Type = 'raw'; only monochrome .*Mono.*Bayer mosaic.*not imported as counts"):
+    with pytest.raises(
+        MrawError, match=r"Color Type = 'raw'; only monochrome .*Mono.*Bayer mosaic.*not imported as counts"
+    ):
         read_header(path)
 
 

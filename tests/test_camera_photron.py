@@ -457,8 +457,14 @@ def test_driver_against_the_simulated_pdclib():
     camera = PhotronCamera(library, CameraConfig(), clock=clock)
     camera.connect()
     settings = CameraSettings(
-        frame_rate_hz=10000, shutter_s=1 / 20000, cols=256, rows=256, bit_depth=12, frame_count=7,
-        trigger_mode="manual", trigger_source="software",
+        frame_rate_hz=10000,
+        shutter_s=1 / 20000,
+        cols=256,
+        rows=256,
+        bit_depth=12,
+        frame_count=7,
+        trigger_mode="manual",
+        trigger_source="software",
     )
     camera.configure(settings)
     camera.arm()

@@ -21,7 +21,9 @@ def run_ctc(*args: str) -> subprocess.CompletedProcess:
 
 def test_bad_rig_file_is_one_line_without_traceback(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text(default_sim_rig_path().read_text().replace("tube_diameter_mm = 18.0", "tube_diameter_mm = -18"))
+    bad.write_text(
+        default_sim_rig_path().read_text().replace("tube_diameter_mm = 18.0", "tube_diameter_mm = -18")
+    )
     result = run_ctc("rig", "check", "--rig", str(bad))
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
@@ -55,7 +57,10 @@ def test_rig_check_and_show(capsys, tmp_path):
     out = json.loads(capsys.readouterr().out)
     assert out["mfc"]["fuel"]["gas"] == "C2H4" and out["sensors"] == ["P1", "P2", "P3"]
     ceilings = {c["key"]: c for c in out["ceilings"]}
-    assert ceilings["safety.ignition_timeout_s"]["ceiling"] == 5.0 and "HAZOP" in ceilings["safety.ignition_timeout_s"]["reason"]
+    assert (
+        ceilings["safety.ignition_timeout_s"]["ceiling"] == 5.0
+        and "HAZOP" in ceilings["safety.ignition_timeout_s"]["reason"]
+    )
     assert ceilings["safety.purge_air_slpm"] == {
         "key": "safety.purge_air_slpm",
         "value": 100.0,
@@ -79,7 +84,10 @@ def test_rig_check_prints_the_flame_monitor_and_its_ceilings(capsys, tmp_path):
     assert monitor["settings"]["channel"] == "ai7" and monitor["settings"]["threshold_v"] == 1.5
     assert monitor["settings"]["polarity"] == "low" and monitor["settings"]["samples"] == 32
     ceilings = {c["key"]: c for c in out["ceilings"]}
-    assert ceilings["flame_monitor.samples"]["value"] == 32 and ceilings["flame_monitor.samples"]["ceiling"] == 82
+    assert (
+        ceilings["flame_monitor.samples"]["value"] == 32
+        and ceilings["flame_monitor.samples"]["ceiling"] == 82
+    )
     assert ceilings["flame_monitor.threshold_v"]["ceiling"] == 5.0
     assert {"flame_monitor.noise_threshold_pa", "flame_monitor.max_age_s"} <= set(ceilings)
     # a reading longer than half the interlock period is refused, naming the key and its ceiling

@@ -20,8 +20,12 @@ def test_simulate_then_repeatability_writes_csv_png_markdown(tmp_path, capsys):
     assert main(["calib", "repeatability", *images, "--out", str(out)]) == 0
     result = _json(capsys)
     assert result["images"] == 4 and result["dots"] >= 20
-    for name in ("repeatability_dots.csv", "repeatability_deviations.png", "repeatability_sigma_r.png",
-                 "repeatability.md"):
+    for name in (
+        "repeatability_dots.csv",
+        "repeatability_deviations.png",
+        "repeatability_sigma_r.png",
+        "repeatability.md",
+    ):
         assert (out / name).stat().st_size > 0
     assert "repositioning sigma" in (out / "repeatability.md").read_text()
 
@@ -44,8 +48,10 @@ def test_unknown_plate_mixed_sizes_and_blank_images_are_clear_errors(tmp_path, c
 
 def test_two_orientation_task_is_checked(tmp_path, capsys):
     task = tmp_path / "task.toml"
-    task.write_text('traverse_mm = [0.0]\n[[view]]\nview_angle_deg = 70.0\nrole = "wide"\n'
-                    'turned_yaw_deg = 40.0\nturned = ["x.npy"]\n')
+    task.write_text(
+        'traverse_mm = [0.0]\n[[view]]\nview_angle_deg = 70.0\nrole = "wide"\n'
+        'turned_yaw_deg = 40.0\nturned = ["x.npy"]\n'
+    )
     assert main(["calib", "two-orientation", str(task), "--out", str(tmp_path / "o")]) == 2
     assert "no link view sees that orientation" in capsys.readouterr().err
 

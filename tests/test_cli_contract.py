@@ -35,7 +35,20 @@ FREE_TEXT = {
 }
 """Options whose values are checked where they are used, not by an argument type (and why)."""
 
-PHYSICAL_SUFFIXES = ("_s", "_hz", "_vpp", "_pa", "_mm", "_deg", "_slpm", "_px", "_per_mm", "_m_s", "_sr", "phi")
+PHYSICAL_SUFFIXES = (
+    "_s",
+    "_hz",
+    "_vpp",
+    "_pa",
+    "_mm",
+    "_deg",
+    "_slpm",
+    "_px",
+    "_per_mm",
+    "_m_s",
+    "_sr",
+    "phi",
+)
 TIME_SUFFIX = "_s"
 WAITS = {"settle_s"}
 """Times that may be zero (a wait after a change); every other time (timeouts, durations) is positive."""
@@ -163,7 +176,10 @@ def test_usage_errors_are_one_line(capsys):
     "argv, expected",
     [
         (["fgen", "--resource", "nonsense", "off"], "fgen.resource = 'nonsense': cannot open it"),
-        (["calib", "repeatability", "nope.npy", "--out", "o"], "calib repeatability: argument IMAGE_OR_RUN: 'nope.npy': no such file"),
+        (
+            ["calib", "repeatability", "nope.npy", "--out", "o"],
+            "calib repeatability: argument IMAGE_OR_RUN: 'nope.npy': no such file",
+        ),
         (["mfc", "--sim", "--name", "nope", "read"], "--name 'nope': the rig's MFCs are air1, air2, fuel"),
     ],
 )
@@ -188,7 +204,10 @@ def test_verbose_and_log_file_show_the_traceback(tmp_path, capsys):
     assert "Traceback" not in capsys.readouterr().err
     assert main(["-v", "--log-file", str(log), *argv]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("ctc: error: Alicat: cannot open serial port") and "Traceback (most recent call last)" in err
+    assert (
+        err.startswith("ctc: error: Alicat: cannot open serial port")
+        and "Traceback (most recent call last)" in err
+    )
     assert "Traceback (most recent call last)" in log.read_text(encoding="utf-8")
 
 

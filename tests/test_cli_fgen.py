@@ -94,7 +94,9 @@ def test_a_generator_limit_above_the_amplifier_rating_is_refused_before_anything
     from foundation.config import default_sim_rig_path
 
     rig = tmp_path / "rig.toml"
-    rig.write_text(default_sim_rig_path().read_text().replace("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0"))
+    rig.write_text(
+        default_sim_rig_path().read_text().replace("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0")
+    )
     code = main(["fgen", "--rig", str(rig), "set", "--channel", "1", "--amplitude-vpp", "10", "--on"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1

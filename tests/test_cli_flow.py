@@ -172,7 +172,17 @@ def test_sim_serve_in_another_process(capsys, tmp_path):
     out_rig, ready = tmp_path / "live.toml", tmp_path / "live.ready"
     ready.write_text('{"pid": 999999999}')  # a dead server's file: never taken as ready
     server = subprocess.Popen(
-        [sys.executable, "-m", "ctc", "sim", "serve", "--write-rig", str(out_rig), "--ready-file", str(ready)],
+        [
+            sys.executable,
+            "-m",
+            "ctc",
+            "sim",
+            "serve",
+            "--write-rig",
+            str(out_rig),
+            "--ready-file",
+            str(ready),
+        ],
         cwd=ROOT,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
         stdout=subprocess.PIPE,
@@ -252,7 +262,9 @@ def test_manual_commands_carry_the_interlocks_whatever_the_spelling(capsys, sim_
             result = run(capsys, "mfc", "--rig", rig_file, "--port", spelled_air, "--unit", "A", "set", "0")
             _one_line_refusal(*result, "air setpoint 0 SLPM for mfc.air1 refused")
             assert model.flows["air1"].setpoint_slpm == 376.0
-            code, out, _ = run(capsys, "mfc", "--rig", rig_file, "--name", "air1", "set", "350")  # still enough
+            code, out, _ = run(
+                capsys, "mfc", "--rig", rig_file, "--name", "air1", "set", "350"
+            )  # still enough
             assert code == 0 and json.loads(out)["setpoint"] == 350.0
         finally:
             solenoid.close()
@@ -260,9 +272,13 @@ def test_manual_commands_carry_the_interlocks_whatever_the_spelling(capsys, sim_
 
 
 def test_modbus_unit_is_identified_whatever_the_host_is_called(capsys, tmp_path):
-    text = (ROOT / "foundation/data/sim_rig.toml").read_text().replace(
-        'transport = "serial"\nport = "sim://alicat"\nunit_id = "C"',
-        'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 3\nunit_id = "C"',
+    text = (
+        (ROOT / "foundation/data/sim_rig.toml")
+        .read_text()
+        .replace(
+            'transport = "serial"\nport = "sim://alicat"\nunit_id = "C"',
+            'transport = "modbus_tcp"\nhost = "sim://alicat-modbus"\ndevice_id = 3\nunit_id = "C"',
+        )
     )
     from foundation.config import load_rig_text
 

@@ -127,18 +127,51 @@ def _without_table(name: str) -> str:
     ("change", "expected"),
     [
         # the dangerous rigs `ctc rig check` accepted
-        (('unit_id = "B"', 'unit_id = "A"'), "mfc.air1, mfc.air2: the same unit_id 'A' on the bus 'sim://alicat'"),
-        (("purge_air_slpm = 100.0", "purge_air_slpm = 10000.0"), "safety.purge_air_slpm = 10000: above its ceiling 600"),
-        (("watchdog_timeout_s = 1.5", "watchdog_timeout_s = 1e9"), "solenoid.watchdog_timeout_s = 1e+09: above its ceiling 5 (HAZOP"),
-        (("hot_run_max_s = 120.0", "hot_run_max_s = inf"), "safety.hot_run_max_s = inf: Input should be a finite number"),
-        (("ignition_timeout_s = 5.0", "ignition_timeout_s = 1e6"), "safety.ignition_timeout_s = 1e+06: above its ceiling 5 (HAZOP"),
-        (("flow_tolerance_fraction = 0.05", "flow_tolerance_fraction = 5"), "safety.flow_tolerance_fraction = 5: above its ceiling 0.2"),
-        (("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0"), "fgen.limits.max_amplitude_vpp = 50: above its ceiling 2 (device rating"),
-        (('exposure_channel = "ai3"', 'exposure_channel = "ai1"'), "daq.exposure_channel = 'ai1': already wired to sensors.P2.channel"),
-        (("max_pressure_amplitude_pa = 1000.0", "max_pressure_amplitude_pa = 2000.0"), "above its ceiling 1166.67 (device rating"),
+        (
+            ('unit_id = "B"', 'unit_id = "A"'),
+            "mfc.air1, mfc.air2: the same unit_id 'A' on the bus 'sim://alicat'",
+        ),
+        (
+            ("purge_air_slpm = 100.0", "purge_air_slpm = 10000.0"),
+            "safety.purge_air_slpm = 10000: above its ceiling 600",
+        ),
+        (
+            ("watchdog_timeout_s = 1.5", "watchdog_timeout_s = 1e9"),
+            "solenoid.watchdog_timeout_s = 1e+09: above its ceiling 5 (HAZOP",
+        ),
+        (
+            ("hot_run_max_s = 120.0", "hot_run_max_s = inf"),
+            "safety.hot_run_max_s = inf: Input should be a finite number",
+        ),
+        (
+            ("ignition_timeout_s = 5.0", "ignition_timeout_s = 1e6"),
+            "safety.ignition_timeout_s = 1e+06: above its ceiling 5 (HAZOP",
+        ),
+        (
+            ("flow_tolerance_fraction = 0.05", "flow_tolerance_fraction = 5"),
+            "safety.flow_tolerance_fraction = 5: above its ceiling 0.2",
+        ),
+        (
+            ("max_amplitude_vpp = 2.0", "max_amplitude_vpp = 50.0"),
+            "fgen.limits.max_amplitude_vpp = 50: above its ceiling 2 (device rating",
+        ),
+        (
+            ('exposure_channel = "ai3"', 'exposure_channel = "ai1"'),
+            "daq.exposure_channel = 'ai1': already wired to sensors.P2.channel",
+        ),
+        (
+            ("max_pressure_amplitude_pa = 1000.0", "max_pressure_amplitude_pa = 2000.0"),
+            "above its ceiling 1166.67 (device rating",
+        ),
         (("phi_max = 1.3", "phi_max = nan"), "safety.phi_max = nan: Input should be a finite number"),
-        (("watchdog_timeout_s = 1.5", "watchdog_timeout_s = 1.35"), "solenoid.heartbeat_period_s = 0.1: above its ceiling 0.05 (watchdog_timeout_s less 1.3 s (real time, also on a simulated rig)"),
-        (("max_failed_polls = 3", "max_failed_polls = 30"), "max_failed_polls = 30 must not exceed comm_window_polls = 10"),
+        (
+            ("watchdog_timeout_s = 1.5", "watchdog_timeout_s = 1.35"),
+            "solenoid.heartbeat_period_s = 0.1: above its ceiling 0.05 (watchdog_timeout_s less 1.3 s (real time, also on a simulated rig)",
+        ),
+        (
+            ("max_failed_polls = 3", "max_failed_polls = 30"),
+            "max_failed_polls = 30 must not exceed comm_window_polls = 10",
+        ),
     ],
 )
 def test_dangerous_rigs_are_refused_with_the_ceiling_and_its_reason(change, expected):
@@ -157,10 +190,11 @@ def test_no_fuel_mfc_and_no_safety_table_are_refused():
 
 
 def test_the_same_address_on_different_buses_is_fine_and_a_spelling_does_not_hide_a_clash():
-    two_buses = DEFAULT_TEXT.replace('port = "sim://alicat"\nunit_id = "B"', 'port = "sim://other"\nunit_id = "A"')
-    assert load_rig_text(two_buses).mfc["air2"].unit_id == "A"
-    spelled = (
-        DEFAULT_TEXT.replace('port = "sim://alicat"\nunit_id = "B"', 'port = "/dev/./ttyUSB0"\nunit_id = "A"')
-        .replace('"sim://alicat"', '"/dev/ttyUSB0"')
+    two_buses = DEFAULT_TEXT.replace(
+        'port = "sim://alicat"\nunit_id = "B"', 'port = "sim://other"\nunit_id = "A"'
     )
+    assert load_rig_text(two_buses).mfc["air2"].unit_id == "A"
+    spelled = DEFAULT_TEXT.replace(
+        'port = "sim://alicat"\nunit_id = "B"', 'port = "/dev/./ttyUSB0"\nunit_id = "A"'
+    ).replace('"sim://alicat"', '"/dev/ttyUSB0"')
     assert "the same unit_id 'A' on the bus '/dev/ttyUSB0'" in _error(spelled)

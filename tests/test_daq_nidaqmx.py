@@ -59,7 +59,10 @@ def nidaqmx(mocker):
     device_class.return_value.product_type = "NI 9234"
     device_class.return_value.serial_num = 0x1A2B3C4D
     return types.SimpleNamespace(
-        Task=task_class, task=task, reader_class=reader_class, reader=reader_class.return_value,
+        Task=task_class,
+        task=task,
+        reader_class=reader_class,
+        reader=reader_class.return_value,
         Device=device_class,
     )
 
@@ -133,7 +136,9 @@ def test_continuous_acquisition_buffer(nidaqmx):
 )
 def test_read_errors_become_clear_errors(nidaqmx, code, error, match):
     reader = nidaqmx.reader
-    reader.read_many_sample.side_effect = nidaqmx_package.errors.DaqError("Some NI message\nlong details", code)
+    reader.read_many_sample.side_effect = nidaqmx_package.errors.DaqError(
+        "Some NI message\nlong details", code
+    )
     daq = NidaqmxDaq("Dev1")
     daq.configure(["ai0"], 51200.0, samples_per_channel=1000)
     with pytest.raises(error, match=match) as info:

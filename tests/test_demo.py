@@ -27,7 +27,9 @@ def test_smoke_demo_writes_the_report(tmp_path, capsys):
     # every view calibrated, used, and its forced run measured at the target spin ratio
     assert f"| views used | {len(preset.views_deg)} of {len(preset.views_deg)}" in text
     assert "(within 0.05 of the target)" in text
-    assert len(re.findall(r"^\| [+-]\d+ \| \d+ \| 0\.\d{3} \| \d+\.\d{3} \|$", text, flags=re.M)) == len(preset.views_deg)
+    assert len(re.findall(r"^\| [+-]\d+ \| \d+ \| 0\.\d{3} \| \d+\.\d{3} \|$", text, flags=re.M)) == len(
+        preset.views_deg
+    )
     # the phase volumes resemble the simulator's true flame of the frames in their bins
     q = [float(v) for v in re.findall(r"^\| phase \d+ deg \| (\d\.\d{3}) \|$", text, flags=re.M)]
     assert len(q) == preset.phases and min(q) >= 0.8
@@ -53,7 +55,9 @@ def test_full_demo_checks_the_disk_first(tmp_path):
     full = PRESETS["full"]
     assert full.disk_needed_gb == 160.0 and len(full.views_deg) == 15 and full.forced_frames == 20000
     impossible = replace(full, disk_needed_gb=1e9)
-    with pytest.raises(DemoDiskError, match=r"the full demo needs about 1000000000 GB of free disk in .*; it has"):
+    with pytest.raises(
+        DemoDiskError, match=r"the full demo needs about 1000000000 GB of free disk in .*; it has"
+    ):
         check_disk(impossible, tmp_path / "new" / "demo")
     assert not (tmp_path / "new").exists()  # the refusal leaves no empty folder
     check_disk(replace(full, disk_needed_gb=0.001), tmp_path)

@@ -70,7 +70,6 @@ def _parameters(function: object) -> list[str]:
     return [p for p in inspect.signature(function).parameters if p != "self"]
 
 
-
 def test_every_protocol_of_the_instruments_layer_is_listed_with_an_implementation():
     defined = {obj for obj in vars(protocols).values()
                if isinstance(obj, type) and obj.__module__ == protocols.__name__}  # fmt: skip

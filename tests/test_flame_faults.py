@@ -138,7 +138,11 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
 
     # no fuel unburnt beyond the limits
     for interval in unburnt_intervals(model, since_s=start_s):
-        limit = UNBURNT_MAX_S if interval.cause == "flameout" else bench.rig.safety.ignition_timeout_s + UNBURNT_MAX_S
+        limit = (
+            UNBURNT_MAX_S
+            if interval.cause == "flameout"
+            else bench.rig.safety.ignition_timeout_s + UNBURNT_MAX_S
+        )
         assert interval.duration_s <= limit, (interval, s.estop.report)
     if phase in FLAME_PHASES and what != "fuel_mfc_silent":
         assert s.monitor.tripped is not None and s.monitor.tripped.kind == "flame", s.estop.report
@@ -165,7 +169,9 @@ def test_fault_matrix(bench, link, tmp_path, phase, what):
 
 
 def view_with(bench, tmp_path, hook):
-    wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0)  # the last case's relay
+    wait_until(
+        bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 5.0
+    )  # the last case's relay
     save_setting(tmp_path / "saved.toml", saved_setting(0.6))
     plan = load_plan(write_small_plan(tmp_path, extra=SAVED_FORCING))
     acquisition = bench.acquisition(plan, tmp_path, on_step=hook)
@@ -178,8 +184,12 @@ def at(step, action):
     return lambda name: action() if name == step else None
 
 
-def test_a_flame_out_in_the_unforced_download_trips_at_once_and_nothing_more_is_recorded(bench, link, tmp_path):
-    s = view_with(bench, tmp_path, at("unforced: download frames", lambda: inject(bench, link, "spontaneous")))
+def test_a_flame_out_in_the_unforced_download_trips_at_once_and_nothing_more_is_recorded(
+    bench, link, tmp_path
+):
+    s = view_with(
+        bench, tmp_path, at("unforced: download frames", lambda: inject(bench, link, "spontaneous"))
+    )
     flameout_s = bench.model.flameouts[-1][0]
     assert s.monitor.tripped.kind == "flame" and s.monitor.tripped.time_s - flameout_s <= UNBURNT_MAX_S
     layout = CampaignLayout(tmp_path)

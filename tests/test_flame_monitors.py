@@ -63,7 +63,9 @@ def test_a_photodiode_on_a_second_daq_module_sees_the_flame_and_trips_on_a_flame
         s, flameout_s = flame_out_during_the_unforced_run(bench, tmp_path, light_by_hand=False)
         assert s.monitor.tripped.time_s - flameout_s <= 0.5
         lit_v = s.lit_volts  # read by the hook while the flame burnt (it lit because the detector saw it)
-        assert (lit_v > 2.0 > dark_v) == (polarity == "high") and (lit_v < 2.0 < dark_v) == (polarity == "low")
+        assert (lit_v > 2.0 > dark_v) == (polarity == "high") and (lit_v < 2.0 < dark_v) == (
+            polarity == "low"
+        )
 
 
 def test_combustion_noise_tells_a_burning_chamber_from_a_cold_one_under_forcing():

@@ -63,7 +63,9 @@ def killed(tmp_path_factory):
             "ledger": (folder / LEDGER_NAME).read_text(),
             "forced": layout.run_state(-30.0, "forced"),
         }
-        fgen.subscribe(lambda outputs: result.outputs.append((clock.now(), any(o.output_on for o in outputs.values()))))
+        fgen.subscribe(
+            lambda outputs: result.outputs.append((clock.now(), any(o.output_on for o in outputs.values())))
+        )
         result.resumed_s = clock.now()
         resume = ctc(*args)
         code = resume.wait(180)

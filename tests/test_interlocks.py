@@ -113,7 +113,9 @@ def test_interlock_trips_and_fuel_is_off_within_half_a_second(bench, tmp_path, f
     watchdog_s = bench.watchdog_s
     wait_until(bench, lambda: not model.solenoid_open(), watchdog_s + 1.0)
     dropout_s = model.relay.closed_since(model.now())
-    assert dropout_s - report.trip_time_s <= watchdog_s + real_margin_s(bench.clock, bench.rig.solenoid.heartbeat_period_s)
+    assert dropout_s - report.trip_time_s <= watchdog_s + real_margin_s(
+        bench.clock, bench.rig.solenoid.heartbeat_period_s
+    )
     assert model.fuel_slpm() == 0.0 and model.flows["fuel"].flow_slpm == 0.0
     wait_until(bench, lambda: model.air_slpm() > 50.0, 3.0)  # air left on to purge
     assert not model.flame_lit
@@ -139,7 +141,9 @@ def test_failures_between_good_polls_add_up_in_the_window(sim_rig):
 
 
 def _reading(flow_slpm: float) -> MFCReading:
-    return MFCReading("A", 14.7, 25.0, flow_slpm, flow_slpm, None, "Air", frozenset(), units={"mass_flow": "SLPM"})
+    return MFCReading(
+        "A", 14.7, 25.0, flow_slpm, flow_slpm, None, "Air", frozenset(), units={"mass_flow": "SLPM"}
+    )
 
 
 def test_two_readings_seconds_apart_do_not_trip_the_deviation_rule(sim_rig):

@@ -48,7 +48,9 @@ def server():
 
 
 def _status(url: str, method: str = "GET", headers: dict | None = None) -> int:
-    request = urllib.request.Request(url, method=method, headers=headers or {}, data=b"" if method == "POST" else None)
+    request = urllib.request.Request(
+        url, method=method, headers=headers or {}, data=b"" if method == "POST" else None
+    )
     try:
         with urllib.request.urlopen(request, timeout=5) as reply:
             return reply.status
@@ -74,7 +76,7 @@ def test_the_page_fetches_nothing_from_elsewhere(server):
     with urllib.request.urlopen(server.url, timeout=5) as reply:
         page = reply.read().decode()
         policy = reply.headers["Content-Security-Policy"]
-    assert "uPlot" in page and "src=\"http" not in page and "<script src" not in page
+    assert "uPlot" in page and 'src="http' not in page and "<script src" not in page
     assert "default-src 'none'" in policy
 
 

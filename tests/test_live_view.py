@@ -82,7 +82,10 @@ def test_the_page_shows_a_flow_change_after_a_set(bench, browser, live, sitting)
     _, server = live
     browser.get(server.url)
     start = sitting.setpoints.mfc_slpm["air1"]
-    wait_for(lambda: (f := flow_shown(browser, "air1")) is not None and abs(f - start) < 0.05 * start, what="air1 at its setpoint")
+    wait_for(
+        lambda: (f := flow_shown(browser, "air1")) is not None and abs(f - start) < 0.05 * start,
+        what="air1 at its setpoint",
+    )
     new = round(start * 0.8, 1)
     sitting.monitor.expect({"air1": new})
     sitting.devices.mfcs["air1"].set_flow_slpm(new)
@@ -103,7 +106,10 @@ def test_the_page_shows_the_spin_ratio_after_a_tuning_record(bench, browser, liv
     result = tune_forcing(ForcingTap(bench.devices.forcing, feed), recorder, drive_groups(rig.speakers),
                           target, bench.clock, options, None, feed)  # fmt: skip
     last = result.steps[-1]
-    wait_for(lambda: text_of(browser, "spin-ratio") == f"{last.spin_ratio:.3f}", what="the last record's spin ratio")
+    wait_for(
+        lambda: text_of(browser, "spin-ratio") == f"{last.spin_ratio:.3f}",
+        what="the last record's spin ratio",
+    )
     assert text_of(browser, "a-plus") == f"{last.a_plus_pa:.1f}"
     assert text_of(browser, "target-sr") == "0.500"
     assert text_of(browser, "tuning-record").startswith(f"{last.index} ")
@@ -120,7 +126,9 @@ def test_the_page_shows_the_trip_reason_after_an_injected_fault(bench, browser, 
         sitting.wait(30.0)
     reason = wait_for(lambda: (t := text_of(browser, "trip-reason")) != "none" and t, what="the trip reason")
     assert reason.startswith("deviation: mfc.air2 reads")
-    wait_for(lambda: text_of(browser, "rule-deviation").startswith("TRIPPED: mfc.air2"), what="the rule tripped")
+    wait_for(
+        lambda: text_of(browser, "rule-deviation").startswith("TRIPPED: mfc.air2"), what="the rule tripped"
+    )
 
 
 def test_the_safe_stop_button_asks_first_and_then_takes_the_first_ctrl_c_path(bench, browser, live, sitting):
@@ -138,7 +146,9 @@ def test_the_safe_stop_button_asks_first_and_then_takes_the_first_ctrl_c_path(be
     wait_for(lambda: sitting.interrupt.requested, what="the stop request")
     with pytest.raises(KeyboardInterrupt, match="operator stop"):
         sitting.checkpoint()  # the sequencer's next checkpoint runs the safe stop (OperatorStop)
-    wait_for(lambda: text_of(browser, "stop-state").startswith("safe stop requested"), what="the page's stop state")
+    wait_for(
+        lambda: text_of(browser, "stop-state").startswith("safe stop requested"), what="the page's stop state"
+    )
 
 
 def _interlock_periods(monitor, seconds: float) -> list[float]:
@@ -188,7 +198,9 @@ def test_ten_open_pages_do_not_delay_the_interlocks(bench, browser, live, sittin
         browser.switch_to.window(browser.window_handles[0])
     assert len(alone) >= 10 and len(watched) >= 10
     median_alone, median_watched = statistics.median(alone), statistics.median(watched)
-    print(f"interlock period: median {1000 * median_alone:.1f} ms alone, {1000 * median_watched:.1f} ms with ten pages")
+    print(
+        f"interlock period: median {1000 * median_alone:.1f} ms alone, {1000 * median_watched:.1f} ms with ten pages"
+    )
     # the pages may take CPU time from the interlock thread, never make it wait: a generous bound
     assert median_watched <= 2.0 * median_alone + 0.05
 
@@ -226,9 +238,21 @@ def test_campaign_run_live_shows_every_panel_change_as_the_campaign_runs(browser
     """``ctc campaign run --yes --live`` on the embedded simulated rig, in its own process: the printed URL, opened in the
     browser, shows every panel change; the campaign completes as it would without the view."""
     (tmp_path / "campaign.toml").write_text(CAMPAIGN_TOML, encoding="utf-8")
-    (tmp_path / "rig.toml").write_text(rig_toml(fast_rig(cool_down_s=20.0)), encoding="utf-8")  # 2 s of real time
+    (tmp_path / "rig.toml").write_text(
+        rig_toml(fast_rig(cool_down_s=20.0)), encoding="utf-8"
+    )  # 2 s of real time
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    argv = ["campaign", "run", "--config", "campaign.toml", "--rig", "rig.toml", "--yes", "--live", "--no-progress"]
+    argv = [
+        "campaign",
+        "run",
+        "--config",
+        "campaign.toml",
+        "--rig",
+        "rig.toml",
+        "--yes",
+        "--live",
+        "--no-progress",
+    ]
     process = subprocess.Popen([sys.executable, "-m", "ctc", *argv], cwd=tmp_path, env=env,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:

@@ -28,7 +28,9 @@ def test_defaults_are_the_thesis_set_up():
     assert cfg.cameras.image_shape == (400, 400) and cfg.cameras.principal_point_px == (200, 200)
     assert cfg.cameras.pixel_pitch_mm * cfg.cameras.image_shape[0] == pytest.approx(1.0)
     assert study_grid(cfg).shape == (96, 112, 96)
-    assert cfg.arc.beta_deg == [60, 70, 80, 90, 100, 110, 120, 130, 140] and cfg.arc.views == list(range(3, 20))
+    assert cfg.arc.beta_deg == [60, 70, 80, 90, 100, 110, 120, 130, 140] and cfg.arc.views == list(
+        range(3, 20)
+    )
     assert (cfg.reconstruction.method, cfg.reconstruction.iterations) == ("mart", 5)
     assert load_study_config(preset="quick").domain.voxels_per_mm < 8
 
@@ -36,9 +38,18 @@ def test_defaults_are_the_thesis_set_up():
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[arc]\nbeta = [60]\n", "unknown key 'arc.beta' (allowed: enabled, phantom, beta_deg, views, slices)"),
-        ("[reconstruction]\nmethod = 'art'\n", "reconstruction.method = 'art': Input should be 'mart', 'smart'"),
-        ("[arc]\nphantom = 'sphere'\n", "arc.phantom = 'sphere': Input should be 'abel', 'conical', 'tilted'"),
+        (
+            "[arc]\nbeta = [60]\n",
+            "unknown key 'arc.beta' (allowed: enabled, phantom, beta_deg, views, slices)",
+        ),
+        (
+            "[reconstruction]\nmethod = 'art'\n",
+            "reconstruction.method = 'art': Input should be 'mart', 'smart'",
+        ),
+        (
+            "[arc]\nphantom = 'sphere'\n",
+            "arc.phantom = 'sphere': Input should be 'abel', 'conical', 'tilted'",
+        ),
         ("[reflection]\nfractions = [0.0, 1.5]\n", "reflection.fractions.1 = 1.5: Input should be less than"),
         ("[shift]\nviews = [1, 16]\n", "shift.views = [1, 16]: views are numbered 1..15"),
         ("[arc]\nviews = [1, 5]\n", "arc.views.0 = 1: Input should be greater than or equal to 2"),
@@ -71,7 +82,12 @@ def test_reflection_strip_carries_its_fraction_at_the_centroid():
     added = out - image
     assert added.sum() == pytest.approx(0.3 * image.sum(), rel=1e-5)
     rows, cols = np.nonzero(added)
-    assert (rows.min(), rows.max(), cols.min(), cols.max()) == (40, 89, 35, 134)  # 50 x 100 about (64.5, 84.5)
+    assert (rows.min(), rows.max(), cols.min(), cols.max()) == (
+        40,
+        89,
+        35,
+        134,
+    )  # 50 x 100 about (64.5, 84.5)
     assert np.ptp(added[added > 0]) < 1e-6  # uniform
     np.testing.assert_array_equal(add_reflection(image, 0.0, 50, 100), image)
 
@@ -119,13 +135,17 @@ def test_polynomial_study_fails_clearly_without_the_calibration(tmp_path, monkey
         run_case(Case("calibration_model", "abel", 100.0, 5, "mart", 5, 1.0, camera_model="polynomial"))
 
 
-@pytest.mark.skipif(importlib.util.find_spec("reconstruction.cameras.polynomial") is None,
-                    reason="reconstruction.cameras.polynomial (the calibration part) is not available")
+@pytest.mark.skipif(
+    importlib.util.find_spec("reconstruction.cameras.polynomial") is None,
+    reason="reconstruction.cameras.polynomial (the calibration part) is not available",
+)
 def test_polynomial_cameras_reconstruct_as_well_as_pinhole(tmp_path):
     cfg = load_study_config(preset="quick")  # the smoke images are too coarse for the plate's dots
     _scene(tmp_path, cfg, "abel", [0.0])
     pin = run_case(Case("calibration_model", "abel", 120.0, 5, "mart", 5, 1.0)).row
-    poly = run_case(Case("calibration_model", "abel", 120.0, 5, "mart", 5, 1.0, camera_model="polynomial")).row
+    poly = run_case(
+        Case("calibration_model", "abel", 120.0, 5, "mart", 5, 1.0, camera_model="polynomial")
+    ).row
     assert poly["calibration_rms_px_max"] < 0.1 and poly["volume_rms_px_max"] < 0.2
     assert abs(poly["Q"] - pin["Q"]) < 0.02
 
@@ -162,8 +182,16 @@ def test_smoke_run_writes_every_output(smoke):
         rows = _rows(out / f"{name}.csv")
         assert rows and all(0 < r["Q"] <= 1 for r in rows)
         assert {"phantom", "beta_deg", "views", "method", "iterations", "relaxation", "Q"} <= set(rows[0])
-    for png in ("arc_q_vs_views", "arc_q_vs_beta", "reflection", "shift", "algorithms", "experiment",
-                "slices_arc", "slices_experiment"):
+    for png in (
+        "arc_q_vs_views",
+        "arc_q_vs_beta",
+        "reflection",
+        "shift",
+        "algorithms",
+        "experiment",
+        "slices_arc",
+        "slices_experiment",
+    ):
         assert (out / f"{png}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = (out / "report.md").read_text()
     assert "| 140 | 15 | 0.957 | 0.970 |" in report  # the thesis's table 3.1 beside ours
@@ -184,12 +212,16 @@ def test_smoke_trends_hold(smoke):
     refl = _rows(out / "reflection.csv")
     mart = {(r["reflection_view"], r["order"]): r["Q"] for r in refl if r["method"] == "mart"}
     clean = mart[(0, "forward")]
-    assert clean - mart[(9, "forward")] >= max(2 * (clean - mart[(1, "forward")]), 0.01)  # last view hurts most
+    assert clean - mart[(9, "forward")] >= max(
+        2 * (clean - mart[(1, "forward")]), 0.01
+    )  # last view hurts most
     assert mart[(9, "reversed")] > mart[(9, "forward")] + 0.01  # processing it first helps
     for method in ("smart", "sirt"):  # simultaneous: order-independent (SART is sequential, like MART)
         q_m = {r["order"]: r["Q"] for r in refl if r["method"] == method and r["reflection_view"] == 9}
         assert q_m["reversed"] == pytest.approx(q_m["forward"], abs=1e-4)
-        drop = {r["reflection_view"]: r["Q"] for r in refl if r["method"] == method and r["order"] == "forward"}
+        drop = {
+            r["reflection_view"]: r["Q"] for r in refl if r["method"] == method and r["order"] == "forward"
+        }
         assert abs((drop[0] - drop[9]) - (drop[0] - drop[1])) < 0.02  # no first/last asymmetry either
 
     shift = _rows(out / "shift.csv")

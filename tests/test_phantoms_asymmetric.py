@@ -88,8 +88,9 @@ def test_multi_lobe_flame_has_its_rotational_symmetry():
 
 @pytest.fixture(scope="module")
 def abel():
-    image, base_row = synthetic_side_image((140, 141), 10.0, base_radius_mm=1.5, half_angle_deg=17.0,
-                                           sheet_mm=0.6, height_mm=12.0)
+    image, base_row = synthetic_side_image(
+        (140, 141), 10.0, base_radius_mm=1.5, half_angle_deg=17.0, sheet_mm=0.6, height_mm=12.0
+    )
     volume, section = abel_phantom(GRID, image, px_per_mm=10.0, base_row=base_row, base_y_mm=-6.0)
     return image, base_row, volume, section
 
@@ -112,7 +113,9 @@ def test_abel_phantom_on_a_grid_is_axisymmetric_thresholded_and_placed(abel):
     grid1 = Grid((r - 0.05, r + 0.05), (mid_y - 0.05, mid_y + 0.05), (-0.05, 0.05), voxels_per_mm=10)
     k = int(np.argmin(np.abs(section.r_mm - r)))
     one, _ = abel_phantom(grid1, image, px_per_mm=10.0, base_row=base_row, base_y_mm=-6.0)
-    assert one[0, 0, 0] == pytest.approx(0.5 * (section.values[row, k] + section.values[row + 1, k]), rel=1e-5)
+    assert one[0, 0, 0] == pytest.approx(
+        0.5 * (section.values[row, k] + section.values[row + 1, k]), rel=1e-5
+    )
 
 
 @pytest.mark.integration  # renders a large side image (the line-integral kernels compile cold)

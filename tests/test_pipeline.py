@@ -76,7 +76,9 @@ def test_every_phase_volume_matches_the_truth_of_its_frames(processed):
         bins, mean = f["volumes/bins"][...], f["volumes/mean"][...]
         phases = _true_phases(f)
     assert bins.shape == (12, *grid.shape)
-    truths = [SIM.truth(grid, np.concatenate([t[b == k] for t, _, _, b in phases.values()])) for k in range(12)]
+    truths = [
+        SIM.truth(grid, np.concatenate([t[b == k] for t, _, _, b in phases.values()])) for k in range(12)
+    ]
     qs = [quality(bins[k], truths[k]) for k in range(12)]
     assert min(qs) >= 0.9, qs
     used = np.concatenate([t[b >= 0] for t, _, _, b in phases.values()])
@@ -101,7 +103,9 @@ def test_results_file_holds_grid_cameras_counts_modes_and_provenance(processed, 
         assert counts.shape == (5, 12) and np.all(counts > 20)
         assert np.all(counts.sum(axis=1) + f["views/n_ill_defined"][...] == SIM.n_frames)
         sr = f["modes/spin_ratio"][...]
-        np.testing.assert_allclose(sr, (SIM.a_plus_pa - SIM.a_minus_pa) / (SIM.a_plus_pa + SIM.a_minus_pa), atol=0.03)
+        np.testing.assert_allclose(
+            sr, (SIM.a_plus_pa - SIM.a_minus_pa) / (SIM.a_plus_pa + SIM.a_minus_pa), atol=0.03
+        )
         np.testing.assert_allclose(f["modes/a_plus_pa"][...], SIM.a_plus_pa, rtol=0.03)
         assert np.all(np.isfinite(f["modes/nodal_drift_rad_s"][...]))
         prov = f["provenance"].attrs
@@ -140,8 +144,13 @@ def test_a_second_run_reuses_every_finished_piece(processed, campaign):
     with h5py.File(out / "results.h5") as f:
         np.testing.assert_array_equal(f["volumes/bins"][...], before)
     # a changed reconstruction setting redoes the volumes but not the averages
-    changed = process_campaign(campaign, out, _config(output="figures = false").model_copy(
-        update={"reconstruction": _config().reconstruction.model_copy(update={"iterations": 1})}))
+    changed = process_campaign(
+        campaign,
+        out,
+        _config(output="figures = false").model_copy(
+            update={"reconstruction": _config().reconstruction.model_copy(update={"iterations": 1})}
+        ),
+    )
     assert all(p.startswith("volume") for p in changed.computed) and len(changed.computed) == 13
     assert all(p.startswith("average") for p in changed.reused)
 
@@ -188,7 +197,10 @@ def test_missing_view_bad_pressure_and_view_without_calibration_are_reported_and
 def test_views_failing_the_residual_limit_are_dropped_and_too_few_left_is_an_error(campaign, tmp_path):
     config = _config()
     config.calibration.residual_limit_px = 1e-6
-    with pytest.raises(PipelineError, match=r"0 usable views.*calibration RMS residual .* exceeds calibration.residual_limit_px"):
+    with pytest.raises(
+        PipelineError,
+        match=r"0 usable views.*calibration RMS residual .* exceeds calibration.residual_limit_px",
+    ):
         process_campaign(campaign, tmp_path / "out", config)
     with pytest.raises(PipelineError, match="does not exist"):
         process_campaign(tmp_path / "nowhere", tmp_path / "out", config)
@@ -220,10 +232,14 @@ def test_a_view_takes_its_camera_from_a_file_without_calibration_runs(campaign, 
             os.symlink(source.run_path(theta, "calibration"), layout.run_path(theta, "calibration"))
     (tmp_path / "cams").mkdir()
     save_camera_json(SIM.camera(60.0), tmp_path / "cams" / "theta+60.json")
-    text = _config(output="figures = false").to_toml().replace(
-        "camera_files = []",
-        'camera_files = [{view_angle_deg = 60.0, file = "cams/theta+60.json"},\n'
-        '                {view_angle_deg = -60.0, file = "cams/missing.json"}]',
+    text = (
+        _config(output="figures = false")
+        .to_toml()
+        .replace(
+            "camera_files = []",
+            'camera_files = [{view_angle_deg = 60.0, file = "cams/theta+60.json"},\n'
+            '                {view_angle_deg = -60.0, file = "cams/missing.json"}]',
+        )
     )
     (tmp_path / "process.toml").write_text(text)
     config = load_process_config(tmp_path / "process.toml")  # the file names resolve against its folder
@@ -241,8 +257,10 @@ def test_a_view_takes_its_camera_from_a_file_without_calibration_runs(campaign, 
 
 def test_two_camera_files_for_one_view_are_refused():
     with pytest.raises(CtcError, match="view_angle_deg = 30 has more than one camera file"):
-        config_from_toml('[[calibration.camera_files]]\nview_angle_deg = 30\nfile = "a.json"\n'
-                         '[[calibration.camera_files]]\nview_angle_deg = 30.0\nfile = "b.json"\n')
+        config_from_toml(
+            '[[calibration.camera_files]]\nview_angle_deg = 30\nfile = "a.json"\n'
+            '[[calibration.camera_files]]\nview_angle_deg = 30.0\nfile = "b.json"\n'
+        )
 
 
 def test_the_disk_estimate_covers_the_output_and_the_cache_holds_no_copy_of_the_frames(campaign, processed):

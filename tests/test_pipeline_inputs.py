@@ -43,7 +43,9 @@ def test_ignoring_the_filter_delay_would_be_caught(tmp_path):
     truth = SIM.true_flame_phase_deg(SIM.true_frame_times_s(0))
     ok = vp.bin_index >= 0
     assert _circular_error_deg(vp.phases.phase_deg[ok], truth[ok]).max() < 5.0  # freq estimated here
-    wrong = np.mod(vp.phases.phase_deg[ok] + 360 * SIM.freq_hz * SIM.filter_delay_samples / SIM.sample_rate_hz, 360)
+    wrong = np.mod(
+        vp.phases.phase_deg[ok] + 360 * SIM.freq_hz * SIM.filter_delay_samples / SIM.sample_rate_hz, 360
+    )
     assert _circular_error_deg(wrong, truth[ok]).min() > 30.0
 
 
@@ -64,13 +66,19 @@ def test_nodal_bins_follow_the_turning_nodal_line(tmp_path):
 
 def test_pressure_shorter_than_the_frames_is_refused(tmp_path):
     path = write_forced(tmp_path / "forced.h5", pressure_s=0.02)
-    with RunReader(path) as f, pytest.raises(ViewSkipped, match="pressure record .* is shorter than the frames"):
+    with (
+        RunReader(path) as f,
+        pytest.raises(ViewSkipped, match="pressure record .* is shorter than the frames"),
+    ):
         run_phases(f, PhaseSection(), str(path))
 
 
 def test_wrong_units_are_refused(tmp_path):
     path = write_forced(tmp_path / "forced.h5", pressure_units="kPa")
-    with RunReader(path) as f, pytest.raises(ViewSkipped, match=r"/daq/pressure_pa has units = 'kPa', expected 'Pa'"):
+    with (
+        RunReader(path) as f,
+        pytest.raises(ViewSkipped, match=r"/daq/pressure_pa has units = 'kPa', expected 'Pa'"),
+    ):
         run_phases(f, PhaseSection(), str(path))
 
 
@@ -100,7 +108,12 @@ def test_config_defaults_round_trip_and_refusals():
 
 
 def test_scheduler_off_loopback_needs_tls():
-    assert is_loopback("tcp://127.0.0.1:8786") and is_loopback("localhost:8786") and is_loopback("tls://[::1]:1")
+    assert (
+        is_loopback("tcp://127.0.0.1:8786") and is_loopback("localhost:8786") and is_loopback("tls://[::1]:1")
+    )
     assert not is_loopback("tcp://10.0.0.5:8786") and not is_loopback("scheduler.example.org:8786")
-    with pytest.raises(PipelineError, match="not on loopback: use a tls:// address"), dask_client("tcp://10.0.0.5:8786"):
+    with (
+        pytest.raises(PipelineError, match="not on loopback: use a tls:// address"),
+        dask_client("tcp://10.0.0.5:8786"),
+    ):
         pass

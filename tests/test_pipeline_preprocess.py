@@ -96,7 +96,9 @@ def test_switching_a_step_off_recomputes_and_crop_and_masks_reach_the_reconstruc
     out, first = processed["corrected"]
     again = process_campaign(defects, out, _config())
     assert not any(c.startswith("average") for c in again.computed)  # same chain: every average reused
-    masked = 'flat = false\ncrop = {rows = [4, 124], cols = [8, 120]}\n[[preprocess.masks]]\nname = "corner"\n'
+    masked = (
+        'flat = false\ncrop = {rows = [4, 124], cols = [8, 120]}\n[[preprocess.masks]]\nname = "corner"\n'
+    )
     masked += "polygon_px = [[8, 4], [30, 4], [8, 30]]"
     changed = process_campaign(defects, out, _config(masked))
     assert sorted(changed.computed) == sorted(first.computed)  # flat off + crop: everything again

@@ -67,8 +67,9 @@ def test_a_second_run_reuses_the_self_calibration(processed):
     assert not any(c.startswith("volume") for c in again.computed)  # the volume keys follow the same cameras
     with h5py.File(again.results_path, "r") as f:
         for theta, proj in zip(SIM.views_deg, first, strict=True):
-            np.testing.assert_allclose(read_camera_h5(f[f"cameras/{view_dir_name(theta)}"]).project(PROBE), proj)
-
+            np.testing.assert_allclose(
+                read_camera_h5(f[f"cameras/{view_dir_name(theta)}"]).project(PROBE), proj
+            )
 
 
 def test_a_changed_correction_chain_self_calibrates_again(processed, tmp_path):
@@ -78,6 +79,7 @@ def test_a_changed_correction_chain_self_calibrates_again(processed, tmp_path):
     config.preprocess.clip_epsilon_counts = 0.02  # other mean images: the old result must not be reused
     process_campaign(root, out, config)
     assert len(set((out / "cache").glob("self_calibration-*.h5")) - before) == 1
+
 
 def test_cli_self_calibrates_a_processed_campaign(processed, capsys):
     _, out, _ = processed
@@ -96,7 +98,9 @@ def test_cli_finds_the_results_in_the_default_output_folder_of_ctc_process(proce
     assert main(["self-calibrate", str(tmp_path), "--max-rounds", "0", "--voxels-per-mm", "1.5"]) == 0
     captured = capsys.readouterr()
     assert len(json.loads(captured.out)["views"]) == len(SIM.views_deg)
-    assert "\nself-calibration before correcting: disparity RMS mean" in "\n" + captured.err  # progress on stderr
+    assert (
+        "\nself-calibration before correcting: disparity RMS mean" in "\n" + captured.err
+    )  # progress on stderr
     assert (tmp_path / "self_calibration.h5").exists()
 
 
@@ -111,11 +115,26 @@ def test_cli_corrects_a_shifted_view_of_a_processed_campaign(processed, tmp_path
         base = read_camera_h5(f[f"cameras/{name}"]).base
         angle = f[f"cameras/{name}"].attrs["view_angle_deg"]
         del f[f"cameras/{name}"]
-        group = write_camera_h5(f.create_group(f"cameras/{name}"),
-                                CorrectedCamera(base, ImageCorrection.shift(SIM.image_shape, 1.5, 0.0)))
+        group = write_camera_h5(
+            f.create_group(f"cameras/{name}"),
+            CorrectedCamera(base, ImageCorrection.shift(SIM.image_shape, 1.5, 0.0)),
+        )
         group.attrs["view_angle_deg"] = angle
-    assert main(["self-calibrate", str(tmp_path), "--results", str(results), "--correction-order", "0",
-                 "--voxels-per-mm", str(VPM)]) == 0
+    assert (
+        main(
+            [
+                "self-calibrate",
+                str(tmp_path),
+                "--results",
+                str(results),
+                "--correction-order",
+                "0",
+                "--voxels-per-mm",
+                str(VPM),
+            ]
+        )
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     assert printed["rounds"] >= 1
     with h5py.File(tmp_path / "self_calibration.h5", "r") as f:

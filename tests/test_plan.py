@@ -111,7 +111,9 @@ def test_a_campaign_level_flat_is_pending_once_and_done_for_every_view(tmp_path)
 @pytest.mark.parametrize("amplitude_pa", [1e9, 1000.5])
 def test_pressure_target_above_the_interlock_limit_is_refused(sim_rig, amplitude_pa):
     assert sim_rig.safety.max_pressure_amplitude_pa == 1000.0
-    plan = CampaignPlan.model_validate({"views": [{"angle_deg": 0}], "forced": {"amplitude_pa": amplitude_pa}})
+    plan = CampaignPlan.model_validate(
+        {"views": [{"angle_deg": 0}], "forced": {"amplitude_pa": amplitude_pa}}
+    )
     with pytest.raises(ConfigError) as info:
         check_plan_against_rig(plan, sim_rig, "c.toml")
     assert f"c.toml: forced.amplitude_pa = {amplitude_pa:g}: allowed 0..1000 Pa" in str(info.value)

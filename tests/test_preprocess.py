@@ -53,9 +53,15 @@ def test_full_chain_matches_the_defect_free_image(raw_frames):
     assert rms_fraction(corrected_mean(PreprocessConfig(), raw), truth) < 0.01 / 5  # 1 % with margin
 
 
-@pytest.mark.parametrize("step, worse_than", [
-    ("linearity", 0.01), ("flat", 0.02), ("background", 0.01), ("hot_pixels", 0.003),
-])
+@pytest.mark.parametrize(
+    "step, worse_than",
+    [
+        ("linearity", 0.01),
+        ("flat", 0.02),
+        ("background", 0.01),
+        ("hot_pixels", 0.003),
+    ],
+)
 def test_each_step_removes_its_defect(raw_frames, step, worse_than):
     truth, raw = raw_frames
     assert rms_fraction(corrected_mean(PreprocessConfig().without(step), raw), truth) > worse_than
@@ -156,7 +162,10 @@ def test_linear_chain_on_means_equals_the_chain_on_frames(raw_frames):
     on_mean = chain.correct_mean(raw.mean(axis=0)).images
     assert np.allclose(on_mean, chain.correct(raw).images.mean(axis=0), atol=0.05)
     streamed, means = corrected_bin_images(raw, chain, chunk_frames=5)  # the plain stream_bin_means pass
-    assert np.allclose(streamed.images[0], on_mean, atol=1e-3) and means.checksum == stream_bin_means(raw).checksum
+    assert (
+        np.allclose(streamed.images[0], on_mean, atol=1e-3)
+        and means.checksum == stream_bin_means(raw).checksum
+    )
 
 
 def test_clip_raises_negatives_to_epsilon_never_zero():
@@ -197,8 +206,12 @@ def test_masks_from_polygons_and_files_per_view(tmp_path):
     regions = [
         MaskRegion(name="burner", kind="burner", image_file=str(tmp_path / "burner.png")),
         MaskRegion(name="walls", kind="walls", image_file=str(tmp_path / "walls.npy")),
-        MaskRegion(name="paint", kind="painted_enclosure", polygon_px=[(35.5, -1), (40, -1), (40, 31), (35.5, 31)],
-                   view_angle_deg=30.0),
+        MaskRegion(
+            name="paint",
+            kind="painted_enclosure",
+            polygon_px=[(35.5, -1), (40, -1), (40, 31), (35.5, 31)],
+            view_angle_deg=30.0,
+        ),
     ]
     at_30, at_0 = view_mask(regions, shape, 30.0), view_mask(regions, shape, 0.0)
     assert not at_30[25:, 10:30].any() and not at_30[:, :3].any() and not at_30[:, 36:].any()
@@ -220,16 +233,23 @@ def test_config_is_validated_and_recorded():
         PreprocessConfig().without("gamma")
     config = PreprocessConfig(masks=[{"name": "b", "polygon_px": [[0, 0], [1, 0], [1, 1]]}])
     assert PreprocessConfig.model_validate(json.loads(config.to_json())) == config
-    assert config.without("flat", "masks").enabled_steps() == ["dark", "linearity", "background", "hot_pixels",
-                                                                "clip"]
+    assert config.without("flat", "masks").enabled_steps() == [
+        "dark",
+        "linearity",
+        "background",
+        "hot_pixels",
+        "clip",
+    ]
 
 
 def test_chain_refuses_a_step_without_its_input_and_mismatched_shapes():
     with pytest.raises(ReconstructionInputError, match="'background' is on but no background"):
         CorrectionChain(PreprocessConfig(), CorrectionInputs(dark=inputs().dark, response=inputs().response))
     with pytest.raises(ReconstructionInputError, match="differ in shape"):
-        CorrectionChain(PreprocessConfig(linearity=False, flat=False, hot_pixels=False),
-                        CorrectionInputs(dark=np.zeros((4, 4)), background=np.zeros((4, 5))))
+        CorrectionChain(
+            PreprocessConfig(linearity=False, flat=False, hot_pixels=False),
+            CorrectionInputs(dark=np.zeros((4, 4)), background=np.zeros((4, 5))),
+        )
     chain = CorrectionChain(PreprocessConfig(), inputs())
     with pytest.raises(ReconstructionInputError, match="calibration inputs are"):
         chain.correct(np.zeros((1, 5, 5), np.uint16))
@@ -254,7 +274,10 @@ def test_response_and_inputs_round_trip_through_hdf5(tmp_path):
     assert np.array_equal(back.dark, inputs().dark) and back.sources == inputs().sources
     assert np.array_equal(back.response.curvature, inputs().response.curvature)
     with h5py.File(tmp_path / "inputs.response.h5") as f:
-        assert f["gain"].attrs["units"] == "1" and list(f["curvature"].attrs["units"]) == ["1/counts", "1/counts^2"]
+        assert f["gain"].attrs["units"] == "1" and list(f["curvature"].attrs["units"]) == [
+            "1/counts",
+            "1/counts^2",
+        ]
     with pytest.raises(ReconstructionInputError, match="not an intensifier response"):
         IntensifierResponse.load(tmp_path / "inputs.h5")
 

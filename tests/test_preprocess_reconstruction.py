@@ -28,8 +28,14 @@ N_FRAMES = 16
 
 def cameras() -> list[PinholeCamera]:
     return [
-        PinholeCamera.look_at((1000 * np.sin(t), 0.0, 1000 * np.cos(t)), (0.0, 0.0, 0.0), focal_length_mm=17.0,
-                              pixel_pitch_mm=0.0025, image_shape=SHAPE, principal_point_px=(48, 48))
+        PinholeCamera.look_at(
+            (1000 * np.sin(t), 0.0, 1000 * np.cos(t)),
+            (0.0, 0.0, 0.0),
+            focal_length_mm=17.0,
+            pixel_pitch_mm=0.0025,
+            image_shape=SHAPE,
+            principal_point_px=(48, 48),
+        )
         for t in np.radians(np.linspace(-60, 60, 6))
     ]
 
@@ -37,7 +43,9 @@ def cameras() -> list[PinholeCamera]:
 def view_inputs(cam: CameraDefects) -> CorrectionInputs:
     dark = cam.dark_stack(32).mean(axis=0)
     raw_flats = np.stack([s.mean(axis=0) for s in cam.flat_stacks(LEVELS_COUNTS, 8)])
-    response = fit_response(raw_flats - dark, LEVELS_COUNTS / LEVELS_COUNTS.max(), valid=raw_flats < 0.97 * 4095)
+    response = fit_response(
+        raw_flats - dark, LEVELS_COUNTS / LEVELS_COUNTS.max(), valid=raw_flats < 0.97 * 4095
+    )
     return CorrectionInputs(dark=dark, background=cam.background_stack(32).mean(axis=0), response=response)
 
 
@@ -78,7 +86,9 @@ def test_corrected_images_match_the_defect_free_images():
 def test_reconstruction_quality_from_corrected_images():
     _, _, clean, raw, corrected, dark_only = setup()
     q_clean, q_corrected, q_raw, q_dark = q_of(clean), q_of(corrected), q_of(raw), q_of(dark_only)
-    print(f"Q clean {q_clean:.4f}, corrected {q_corrected:.4f}, uncorrected {q_raw:.4f}, dark only {q_dark:.4f}")
+    print(
+        f"Q clean {q_clean:.4f}, corrected {q_corrected:.4f}, uncorrected {q_raw:.4f}, dark only {q_dark:.4f}"
+    )
     assert abs(q_corrected - q_clean) < 0.01
     assert q_clean - q_raw > 0.015 and q_clean - q_dark > 0.015
 
@@ -88,8 +98,14 @@ def test_cropped_images_reconstruct_with_cropped_cameras():
     from reconstruction import Projector
 
     truth, cams, clean, *_ = setup()
-    config = PreprocessConfig(crop={"rows": [3, 93], "cols": [5, 91]}, dark=False, linearity=False, flat=False,
-                              background=False, hot_pixels=False)
+    config = PreprocessConfig(
+        crop={"rows": [3, 93], "cols": [5, 91]},
+        dark=False,
+        linearity=False,
+        flat=False,
+        background=False,
+        hot_pixels=False,
+    )
     chain = CorrectionChain(config, CorrectionInputs(dark=np.zeros(SHAPE)))
     cropped = [chain.correct_mean(image).images for image in clean]
     cropped_cams = [chain.crop_camera(cam) for cam in cams]
@@ -99,7 +115,9 @@ def test_cropped_images_reconstruct_with_cropped_cameras():
         assert np.allclose(crop_cam.project(points), cam.project(points) - [5, 3])
         assert np.allclose(crop_cam.as_rational().evaluate(points), crop_cam.project(points), atol=1e-9)
     full = Projector(cams, GRID).forward(truth)
-    assert np.allclose(Projector(cropped_cams, GRID).forward(truth)[0][5:-5, 5:-5], full[0][8:88, 10:86], atol=1e-3)
+    assert np.allclose(
+        Projector(cropped_cams, GRID).forward(truth)[0][5:-5, 5:-5], full[0][8:88, 10:86], atol=1e-3
+    )
     q_full = quality(reconstruct(clean, cams, GRID, iterations=5, progress=False), truth)
     q_cropped = quality(reconstruct(cropped, cropped_cams, GRID, iterations=5, progress=False), truth)
     assert abs(q_cropped - q_full) < 0.01

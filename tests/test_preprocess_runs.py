@@ -40,7 +40,9 @@ def runs(tmp_path_factory):
         "dark": write_run(root / "dark.h5", "dark", cam.dark_stack(64)),
         "background": write_run(root / "background.h5", "background", cam.background_stack(64)),
         "flats": flats,
-        "flame": write_run(root / "forced.h5", "forced", cam.apply(np.broadcast_to(flame_image(), (24, *cam.shape)))),
+        "flame": write_run(
+            root / "forced.h5", "forced", cam.apply(np.broadcast_to(flame_image(), (24, *cam.shape)))
+        ),
     }
 
 
@@ -48,8 +50,13 @@ def test_inputs_from_runs_correct_a_flame_run(runs):
     import h5py
 
     config = PreprocessConfig()
-    inputs = build_inputs(config, dark_run=runs["dark"], background_run=runs["background"], flat_runs=runs["flats"],
-                          chunk_frames=10)
+    inputs = build_inputs(
+        config,
+        dark_run=runs["dark"],
+        background_run=runs["background"],
+        flat_runs=runs["flats"],
+        chunk_frames=10,
+    )
     assert inputs.response.level_units == "s" and np.allclose(inputs.response.levels, GATE_S)
     assert inputs.sources["dark"]["frames"] == 64 and inputs.sources["dark"]["checksum"].startswith("fnv1a")
     assert [s["path"] for s in inputs.sources["flat"]] == [str(p) for p in runs["flats"]]
@@ -64,14 +71,17 @@ def test_inputs_from_runs_correct_a_flame_run(runs):
 
 
 def test_explicit_levels_override_and_missing_levels_are_refused(runs, tmp_path):
-    inputs = build_inputs(PreprocessConfig(), dark_run=runs["dark"], flat_runs=runs["flats"],
-                          flat_levels=list(range(1, 8)))
+    inputs = build_inputs(
+        PreprocessConfig(), dark_run=runs["dark"], flat_runs=runs["flats"], flat_levels=list(range(1, 8))
+    )
     assert inputs.response.level_units == "relative" and inputs.background is None
     bare = write_run(tmp_path / "flat.h5", "flat", camera().flat_stacks([1000.0], 2)[0])
     with pytest.raises(ReconstructionInputError, match="do not all record their light level"):
         build_inputs(PreprocessConfig(), dark_run=runs["dark"], flat_runs=[bare] * 4)
     with pytest.raises(ReconstructionInputError, match="3 levels given for 7 flat levels"):
-        build_inputs(PreprocessConfig(), dark_run=runs["dark"], flat_runs=runs["flats"], flat_levels=[1, 2, 3])
+        build_inputs(
+            PreprocessConfig(), dark_run=runs["dark"], flat_runs=runs["flats"], flat_levels=[1, 2, 3]
+        )
 
 
 def test_wrong_kind_partial_run_and_flats_without_dark_are_refused(runs, tmp_path):

@@ -19,8 +19,14 @@ from acquisition.session import EmergencyStopped
 from instruments.camera.settings import CameraSettings
 
 LONG_RECORDING = CameraSettings(
-    frame_rate_hz=100, shutter_s=1 / 250, cols=256, rows=256, bit_depth=12, frame_count=1000,
-    trigger_mode="start", trigger_source="software",
+    frame_rate_hz=100,
+    shutter_s=1 / 250,
+    cols=256,
+    rows=256,
+    bit_depth=12,
+    frame_count=1000,
+    trigger_mode="start",
+    trigger_source="software",
 )
 
 
@@ -183,7 +189,8 @@ def _emergency_stop_order(bench, tmp_path):
     assert len(sim_camera.exposures()[0]) == exposed  # the recording ended with the stop
     assert names[6] == "run file closed as aborted" and report.step("run file closed as aborted").ok
     assert aborted == ["emergency stop: test stop"]
-    assert report.steps[1].time_s - report.trip_time_s <= 0.5
+    # the fuel setpoint is zeroed within 0.5 s of real time (the clock may run faster than real time)
+    assert (report.steps[1].time_s - report.trip_time_s) / bench.clock.speed <= 0.5
     assert bench.model.flows["fuel"].setpoint_slpm == 0.0
     wait_until(bench, lambda: not bench.model.solenoid_open(), bench.watchdog_s + 1.0)
     wait_until(bench, lambda: abs(bench.model.air_slpm() - 100.0) < 5.0)  # air left on at purge

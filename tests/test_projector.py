@@ -39,8 +39,15 @@ def experiment_cameras(n_views=5):
     """About 7 px/mm at 600 mm, 640x400 px: voxels (0.125 mm) project smaller than a pixel."""
     cams = []
     for theta in np.radians(np.linspace(-60, 60, n_views)):
-        cams.append(PinholeCamera.look_at((600 * np.sin(theta), 0, 600 * np.cos(theta)), (0, 0, 0),
-                                          focal_length_mm=84.0, pixel_pitch_mm=0.02, image_shape=(400, 640)))
+        cams.append(
+            PinholeCamera.look_at(
+                (600 * np.sin(theta), 0, 600 * np.cos(theta)),
+                (0, 0, 0),
+                focal_length_mm=84.0,
+                pixel_pitch_mm=0.02,
+                image_shape=(400, 640),
+            )
+        )
     return cams
 
 
@@ -57,9 +64,12 @@ def dot_product_mismatch(projector, rng):
 @pytest.mark.parametrize("cameras", ["thesis", "experiment", "cubic", "cropped"])
 def test_forward_and_back_are_adjoint_on_64_cubed(cameras):
     """Also with images that cut through the volume (footprints crossing the image border)."""
-    cams = {"thesis": lambda: arc_cameras(5), "experiment": experiment_cameras,
-            "cubic": lambda: [CubicCamera(c) for c in arc_cameras(3)],
-            "cropped": lambda: arc_cameras(3, image_shape=(61, 83)) + experiment_cameras(2)[:1]}[cameras]()
+    cams = {
+        "thesis": lambda: arc_cameras(5),
+        "experiment": experiment_cameras,
+        "cubic": lambda: [CubicCamera(c) for c in arc_cameras(3)],
+        "cropped": lambda: arc_cameras(3, image_shape=(61, 83)) + experiment_cameras(2)[:1],
+    }[cameras]()
     projector = Projector(cams, GRID64)
     assert dot_product_mismatch(projector, np.random.default_rng(1)) < 1e-5
 
@@ -143,18 +153,21 @@ def test_masked_pixels_do_not_back_project():
 
 
 def test_camera_that_sees_none_of_the_volume_is_refused():
-    away = PinholeCamera.look_at((0, 0, 1000), (0, 0, 2000), focal_length_mm=30, pixel_pitch_mm=0.0025,
-                                 image_shape=(400, 400))
-    aside = PinholeCamera.look_at((0, 0, 1000), (300, 0, 0), focal_length_mm=30, pixel_pitch_mm=0.0025,
-                                  image_shape=(400, 400))
+    away = PinholeCamera.look_at(
+        (0, 0, 1000), (0, 0, 2000), focal_length_mm=30, pixel_pitch_mm=0.0025, image_shape=(400, 400)
+    )
+    aside = PinholeCamera.look_at(
+        (0, 0, 1000), (300, 0, 0), focal_length_mm=30, pixel_pitch_mm=0.0025, image_shape=(400, 400)
+    )
     for cam in (away, aside):
         with pytest.raises(ReconstructionError, match="camera 1 sees none of the volume"):
             Projector([arc_cameras(1)[0], cam], GRID64)
 
 
 def test_part_of_the_volume_behind_a_camera_is_warned_about(caplog):
-    inside = PinholeCamera.look_at((0, 0, 2), (0, 0, 1000), focal_length_mm=5, pixel_pitch_mm=0.01,
-                                   image_shape=(400, 400))  # in the grid, looking away from most of it
+    inside = PinholeCamera.look_at(
+        (0, 0, 2), (0, 0, 1000), focal_length_mm=5, pixel_pitch_mm=0.01, image_shape=(400, 400)
+    )  # in the grid, looking away from most of it
     with caplog.at_level("WARNING", logger="reconstruction.projectors.matrix_free"):
         Projector([arc_cameras(1)[0], inside], GRID64)
     warned = [r.getMessage() for r in caplog.records]

@@ -17,8 +17,13 @@ DEPTHS_MM = (-20.0, -10.0, 0.0, 10.0, 20.0)
 def camera(theta_deg, image_shape=(400, 640)):
     """The experiment's optics: 84 mm lens, 20 um pixels, 600 mm from the axis (about 7 px/mm)."""
     t = np.radians(theta_deg)
-    return PinholeCamera.look_at((DISTANCE_MM * np.sin(t), 0, DISTANCE_MM * np.cos(t)), (0, 0, 0),
-                                 focal_length_mm=84.0, pixel_pitch_mm=0.02, image_shape=image_shape)
+    return PinholeCamera.look_at(
+        (DISTANCE_MM * np.sin(t), 0, DISTANCE_MM * np.cos(t)),
+        (0, 0, 0),
+        focal_length_mm=84.0,
+        pixel_pitch_mm=0.02,
+        image_shape=image_shape,
+    )
 
 
 def rays(cam, sub=4, window=None):
@@ -73,7 +78,7 @@ def test_gaussian_blob_projects_to_its_line_integral_at_every_depth(theta_deg):
             vol = np.exp(-((gx - x) ** 2 + (gy - 3) ** 2 + (gz - z) ** 2) / (2 * sigma**2))
             u, v = np.round(cam.project(centre[None])[0]).astype(int)
             window = (v - 25, v + 26, u - 25, u + 26)  # +-6 sigma
-            image = Projector([cam], grid).forward(vol)[0][window[0]:window[1], window[2]:window[3]]
+            image = Projector([cam], grid).forward(vol)[0][window[0] : window[1], window[2] : window[3]]
             truth = blob_image(cam, centre, sigma, h, window)
             error = np.abs(image - truth).max() / truth.max()
             assert error < 0.01, (theta_deg, x, z, error)

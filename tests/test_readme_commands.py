@@ -32,29 +32,20 @@ FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 COMMANDS = ("ctc ", ".venv/bin/ctc ", "python ", "python3 ", "kill ", "(command -v ")
 
 NOT_RUN = {
-    "python3 -m venv .venv && .venv/bin/pip install -q -e . && .venv/bin/ctc demo":
-        "the full default demo (minutes of recording and processing); its parts run in tests/test_demo.py",
-    "(command -v chromium >/dev/null || (apt-get update -q && apt-get install -y -q chromium chromium-driver)) && python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/ruff check . && .venv/bin/lint-imports --no-cache && .venv/bin/pytest":
-        "runs this test suite (after installing headless Chromium for the live view's browser tests)",
-    "ctc fgen --rig rig.toml --resource ASRL/dev/ttyUSB1::INSTR":
-        "needs the real function generator on a serial port",
-    "ctc process /data/campaign --out /data/campaign/processed":
-        "needs a dask.distributed scheduler with TLS certificates",
-    "ctc sim serve --write-rig live.toml":
-        "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
-    "ctc sim serve --frame-source flame --write-rig live.toml":
-        "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
-    "ctc process . --config process.toml --out processed":
-        "run by test_record_a_campaign (processes the recorded rehearsal)",
+    "python3 -m venv .venv && .venv/bin/pip install -q -e . && .venv/bin/ctc demo": "the full default demo (minutes of recording and processing); its parts run in tests/test_demo.py",
+    "(command -v chromium >/dev/null || (apt-get update -q && apt-get install -y -q chromium chromium-driver)) && python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/ruff check . && .venv/bin/ruff format --check . && .venv/bin/lint-imports --no-cache && .venv/bin/pytest": "runs this test suite (after installing headless Chromium for the live view's browser tests)",
+    "ctc fgen --rig rig.toml --resource ASRL/dev/ttyUSB1::INSTR": "needs the real function generator on a serial port",
+    "ctc process /data/campaign --out /data/campaign/processed": "needs a dask.distributed scheduler with TLS certificates",
+    "ctc sim serve --write-rig live.toml": "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
+    "ctc sim serve --frame-source flame --write-rig live.toml": "runs until Ctrl-C in its own terminal; the campaign blocks that use it run in test_record_a_campaign",
+    "ctc process . --config process.toml --out processed": "run by test_record_a_campaign (processes the recorded rehearsal)",
     "ctc acquire --config campaign.toml": "run by test_record_a_campaign (needs the served rig)",
     "ctc campaign status --config campaign.toml": "run by test_record_a_campaign",
     "ctc campaign run --config campaign.toml": "run by test_record_a_campaign",
-    "ctc phantom-study --quick --out phantom-study":
-        "the full study runs for hours; `--quick` and `--smoke` run in tests/test_phantom_study.py",
-    "from analysis.modes import analyse_mode\nr = analyse_mode(pressure_pa":
-        "a fragment: pressure_pa and the sensor angles come from a recording",
+    "ctc phantom-study --quick --out phantom-study": "the full study runs for hours; `--quick` and `--smoke` run in tests/test_phantom_study.py",
+    "from analysis.modes import analyse_mode\n\nr = analyse_mode(pressure_pa": "a fragment: pressure_pa and the sensor angles come from a recording",
     "from acquisition.tuning import tune_forcing, drive_groups": "a fragment: the devices come from a rig",
-    "from sim.serve import running_sim_rig, serving\nwith running_sim_rig(rig)": "a fragment (`...`)",
+    "from sim.serve import running_sim_rig, serving\n\nwith running_sim_rig(rig)": "a fragment (`...`)",
 }
 """First-line prefixes of command blocks that are not run here, and why."""
 
@@ -68,7 +59,16 @@ REFUSED_AGAIN = {
 }
 """Commands that refuse, with this line, to run a second time into what the first one wrote."""
 
-SLOW = ("&", "tune-forcing", "demo ", "phantom-study", "self-calibrate", "ctc process", "calib ", "benchmarks/")
+SLOW = (
+    "&",
+    "tune-forcing",
+    "demo ",
+    "phantom-study",
+    "self-calibrate",
+    "ctc process",
+    "calib ",
+    "benchmarks/",
+)
 """A block holding one of these runs for tens of seconds or more: marked slow."""
 
 
@@ -104,7 +104,11 @@ def _blocks() -> list[Block]:
                 found.append(Block(where, "python", (m.group(2),)))
                 continue
             lines = _command_lines(m.group(2))
-            if m.group(1) in ("bash", "sh", "") and lines and all(line.startswith(COMMANDS) for line in lines):
+            if (
+                m.group(1) in ("bash", "sh", "")
+                and lines
+                and all(line.startswith(COMMANDS) for line in lines)
+            ):
                 found.append(Block(where, "shell", tuple(lines)))
     return found
 
@@ -177,7 +181,11 @@ def fresh_copy(tmp_path_factory) -> Path:
 
 def _bash(script: str, cwd: Path, root: Path, timeout_s: float) -> subprocess.CompletedProcess:
     """``script`` run by bash in ``cwd`` with the copy at ``root`` first on the Python path."""
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}", "PYTHONPATH": str(root)}
+    env = {
+        **os.environ,
+        "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+        "PYTHONPATH": str(root),
+    }
     prologue = "set -o errtrace\ntrap 'echo \"FAILED($?): $BASH_COMMAND\" >&2' ERR\n"
     return subprocess.run(["bash", "-c", prologue + script], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=timeout_s, stdin=subprocess.DEVNULL)  # fmt: skip
@@ -252,6 +260,8 @@ def test_the_processing_defaults_shown_in_the_docs_are_the_built_in_ones():
             if isinstance(value, dict):
                 compare(value, actual[key], f"{where}{key}.")
             else:
-                assert value == actual[key], f"{where}{key}: the docs say {value!r}, the default is {actual[key]!r}"
+                assert value == actual[key], (
+                    f"{where}{key}: the docs say {value!r}, the default is {actual[key]!r}"
+                )
 
     compare(shown, built_in, "")

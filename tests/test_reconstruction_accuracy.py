@@ -56,7 +56,9 @@ def setup(obj):
         truth = sum(np.exp(-((x - a) ** 2 + (z - b) ** 2) / (2 * s**2)) for a, b, s in TUBES)
         images = [sum(tube_image(cam, a, b, s, *GRID.y_mm, h) for a, b, s in TUBES) for cam in cams]
     else:
-        truth = sum(np.exp(-((x - a) ** 2 + (y - b) ** 2 + (z - c) ** 2) / (2 * s**2)) for a, b, c, s in BLOBS)
+        truth = sum(
+            np.exp(-((x - a) ** 2 + (y - b) ** 2 + (z - c) ** 2) / (2 * s**2)) for a, b, c, s in BLOBS
+        )
         images = [blob_images(cam, h) for cam in cams]
     return cams, truth.astype(np.float32), images
 

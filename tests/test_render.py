@@ -36,8 +36,14 @@ def test_a_blob_total_falls_with_the_square_of_the_magnification():
     """Line-integral photometry: a blob nearer the camera leaves more light in the image, by the square of
     its magnification relative to the grid centre (a voxel model deposits the same total at any depth)."""
     grid = Grid((-1, 1), (-1, 1), (-1.5, 1.5), voxels_per_mm=8)
-    camera = PinholeCamera.look_at((0.0, 0.0, 40.0), (0.0, 0.0, 0.0), focal_length_mm=1.0,
-                                   pixel_pitch_mm=0.0025, image_shape=(80, 80), principal_point_px=(40, 40))
+    camera = PinholeCamera.look_at(
+        (0.0, 0.0, 40.0),
+        (0.0, 0.0, 0.0),
+        focal_length_mm=1.0,
+        pixel_pitch_mm=0.0025,
+        image_shape=(80, 80),
+        principal_point_px=(40, 40),
+    )
     x, y, z = grid.centres_mm()
     totals = []
     for z0 in (-0.7, 0.0, 0.7):
@@ -101,15 +107,23 @@ def test_pixels_are_the_closed_form_line_integrals_of_a_gaussian_blob():
     the trilinear interpolant of the blob's samples: 16 voxels/mm keep its own error (h^2 / 8 sigma^2 per
     axis, 0.6 % of the peak) under the 1 % asked (at 8 voxels/mm it is 2.6 %)."""
     grid = Grid((-1.6, 1.6), (-1.6, 1.6), (-3.5, 3.5), voxels_per_mm=16)
-    camera = PinholeCamera.look_at((0.0, 0.0, 40.0), (0.0, 0.0, 0.0), focal_length_mm=1.0,
-                                   pixel_pitch_mm=0.0025, image_shape=(60, 60), principal_point_px=(30, 30))
+    camera = PinholeCamera.look_at(
+        (0.0, 0.0, 40.0),
+        (0.0, 0.0, 0.0),
+        focal_length_mm=1.0,
+        pixel_pitch_mm=0.0025,
+        image_shape=(60, 60),
+        principal_point_px=(30, 30),
+    )
     sigma = 0.4
     x, y, z = grid.centres_mm()
     uv = subpixel_uv(camera.image_shape, 2)
     rays = lines_of_sight(camera, uv, np.zeros(3), 5.0)
     for centre in ((0.0, 0.0, -1.5), (0.3, -0.2, 0.0), (0.0, 0.4, 1.5)):
         c = np.asarray(centre)
-        vol = np.exp(-((x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2) / (2 * sigma**2)).astype(np.float32)
+        vol = np.exp(-((x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2) / (2 * sigma**2)).astype(
+            np.float32
+        )
         image = line_integrals(vol[None], grid, camera)[0, 0]
         w = c - rays.origin
         d2 = np.sum(w * w, axis=1) - np.sum(w * rays.direction, axis=1) ** 2

@@ -51,7 +51,9 @@ def test_live_check_reads_every_device_and_changes_nothing(capsys, sim_rig, tmp_
         # nothing changed: no Alicat set command, no fgen set line, same setpoints, camera status, relay
         assert not [c for c in bus.commands if c[1:].lstrip(b"$").startswith(SETTING_COMMANDS)]
         sent = [line for line in fgen.received[fgen_lines_before:]]
-        assert sent and all(b"?" in part for line in sent for part in line.split(b";") if b"SETUPCH" not in part)
+        assert sent and all(
+            b"?" in part for line in sent for part in line.split(b";") if b"SETUPCH" not in part
+        )
         assert {name: f.setpoint_slpm for name, f in model.flows.items()} == setpoints_before
         assert devices["camera"].status() == camera_status_before
         assert not model.solenoid_open()

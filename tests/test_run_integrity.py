@@ -100,15 +100,21 @@ def test_the_disk_pre_flight_refuses_with_the_numbers_before_anything_is_touched
         free = 20 * 10**6
 
     monkeypatch.setattr(disk.shutil, "disk_usage", lambda folder: Usage)
-    with pytest.raises(DiskSpaceError, match=r"view \+0.0's 3 runs need 83 MB of disk in .* it has 20 MB free"):
+    with pytest.raises(
+        DiskSpaceError, match=r"view \+0.0's 3 runs need 83 MB of disk in .* it has 20 MB free"
+    ):
         acquisition.run_view(plan.views[0])
     assert acquisition.session is None
 
 
 def test_a_missing_forcing_setting_is_refused_before_any_device(tmp_path, capsys):
-    plan = write_plan(tmp_path, [0.0], '\n'.join(["", "[calibration.plate]", "dot_diameter_mm = 12.0"]))
-    plan.write_text(plan.read_text().replace("frame_rate_hz = 10000", 'frame_rate_hz = 10000\nsetting = "none.toml"'))
-    code = main(["acquire", "--config", str(plan), "--sim", "--yes", "--view-angle-deg", "0", "--no-progress"])
+    plan = write_plan(tmp_path, [0.0], "\n".join(["", "[calibration.plate]", "dot_diameter_mm = 12.0"]))
+    plan.write_text(
+        plan.read_text().replace("frame_rate_hz = 10000", 'frame_rate_hz = 10000\nsetting = "none.toml"')
+    )
+    code = main(
+        ["acquire", "--config", str(plan), "--sim", "--yes", "--view-angle-deg", "0", "--no-progress"]
+    )
     err = capsys.readouterr().err
     assert code == 2
     assert "forced.setting = 'none.toml': cannot read forcing setting" in err
@@ -118,7 +124,9 @@ def test_a_missing_forcing_setting_is_refused_before_any_device(tmp_path, capsys
 
 def test_a_damaged_run_is_set_aside_and_recorded_again_before_the_flame_is_lit(tmp_path):
     plan_path = write_plan(tmp_path, [0.0])
-    plan_path.write_text(plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["unforced"]}'))
+    plan_path.write_text(
+        plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["unforced"]}')
+    )
     plan = load_plan(plan_path)
     layout = CampaignLayout(tmp_path)
     with sim_bench() as bench:
@@ -161,7 +169,9 @@ def test_process_skips_invalid_corrupt_and_flameless_views_with_the_reason(tmp_p
     assert [v.angle_deg for v in usable] == [-30.0]
     reasons = {s.angle_deg: s.reason for s in skips}
     assert reasons[0.0] == "forced run is corrupt: /daq/exposure_v: contents changed since the run was closed"
-    assert reasons[30.0].startswith("no calibration images (calibration run is invalid: calibration plate not seen")
+    assert reasons[30.0].startswith(
+        "no calibration images (calibration run is invalid: calibration plate not seen"
+    )
     assert reasons[60.0] == "forced run is flameless: 5 of 5 frames carry no flame signal"
 
 
@@ -169,9 +179,13 @@ def test_process_refuses_too_few_views_or_too_narrow_an_arc_naming_them():
     skipped = [Skip(0.0, "forced run is corrupt: /camera/frames: contents changed since the run was closed")]
     config = ProcessConfig()
     assert check_usable_views([-60.0, 0.0, 60.0], [], config) == 120.0
-    with pytest.raises(PipelineError, match=r"span 20 deg, views.min_arc_deg = 60: \+0.0 deg: forced run is corrupt"):
+    with pytest.raises(
+        PipelineError, match=r"span 20 deg, views.min_arc_deg = 60: \+0.0 deg: forced run is corrupt"
+    ):
         check_usable_views([-30.0, -10.0], skipped, config)
-    with pytest.raises(PipelineError, match=r"1 usable views, views.min_views = 2: \+0.0 deg: forced run is corrupt"):
+    with pytest.raises(
+        PipelineError, match=r"1 usable views, views.min_views = 2: \+0.0 deg: forced run is corrupt"
+    ):
         check_usable_views([30.0], skipped, config)
 
 
@@ -200,7 +214,9 @@ def test_running_out_of_disk_mid_run_aborts_it_after_the_fuel_first_stop(tmp_pat
     plan.write_text(FULL_PLAN, encoding="utf-8")
     cmd = [sys.executable, "-m", "ctc", "acquire", "--config", str(plan), "--sim", "--yes", "--view-angle-deg", "0",
            "--no-progress"]  # fmt: skip
-    done = subprocess.run(cmd, preexec_fn=_file_size_limit(8_000_000), capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        cmd, preexec_fn=_file_size_limit(8_000_000), capture_output=True, text=True, timeout=600
+    )
     assert done.returncode == 2, done.stderr[-2000:]
     assert done.stderr.strip().splitlines()[-1].startswith("ctc: error: disk full: ")
     assert "Traceback" not in done.stderr

@@ -40,8 +40,18 @@ def test_a_written_run_reads_back_as_typed_records(tmp_path):
     images, pressure, exposure = _write(path)
     with RunReader(path) as run:
         meta = run.metadata()
-        assert (meta.kind, meta.status, meta.view_angle_deg, meta.format_version) == ("forced", "complete", -30.0, "1.0")
-        assert (meta.rig_toml, meta.run_toml, meta.invalid_reasons, meta.abort_reason) == ("[rig]\n", "[run]\n", (), "")
+        assert (meta.kind, meta.status, meta.view_angle_deg, meta.format_version) == (
+            "forced",
+            "complete",
+            -30.0,
+            "1.0",
+        )
+        assert (meta.rig_toml, meta.run_toml, meta.invalid_reasons, meta.abort_reason) == (
+            "[rig]\n",
+            "[run]\n",
+            (),
+            "",
+        )
         assert meta.start_utc.endswith("Z") and meta.end_utc >= meta.start_utc
         assert run.state().complete and run.state().readable
         frames = run.frames()
@@ -88,7 +98,9 @@ def test_missing_or_mis_stated_datasets_are_named(tmp_path):
     path = tmp_path / "forced.h5"
     _write(path, pressure_units="kPa")
     with RunReader(path) as run:
-        with pytest.raises(RunFileError, match=r"forced\.h5: /daq/pressure_pa has units = 'kPa', expected 'Pa'"):
+        with pytest.raises(
+            RunFileError, match=r"forced\.h5: /daq/pressure_pa has units = 'kPa', expected 'Pa'"
+        ):
             run.pressure()
         with pytest.raises(RunFileError, match=r"forced\.h5: no /camera/flat_level dataset"):
             run.dataset("camera/flat_level")
@@ -98,7 +110,10 @@ def test_missing_or_mis_stated_datasets_are_named(tmp_path):
         RunReader(path, kinds=("calibration",))
     empty = tmp_path / "dark.h5"
     _write(empty, frames=0)
-    with RunReader(empty) as run, pytest.raises(RunFileError, match=r"dark\.h5: /camera/frames holds no frames"):
+    with (
+        RunReader(empty) as run,
+        pytest.raises(RunFileError, match=r"dark\.h5: /camera/frames holds no frames"),
+    ):
         run.frames()
 
 

@@ -32,9 +32,11 @@ PROBE = np.array([[0.0, 0.0, 0.0], [1.5, 2.0, -1.0], [-2.0, -2.5, 1.5]])
 
 
 # a smooth distortion of up to 2 px over the flame in three views (normalised pixel coordinates, 75 px)
-DISTORTIONS = {1: [[0.5, -0.3], [3.0, 0.5], [-1.0, 2.5]],
-               4: [[-0.8, 0.4], [-2.0, 1.0], [1.5, -2.0]],
-               7: [[1.0, 0.6], [1.0, -2.5], [2.0, 1.5]]}
+DISTORTIONS = {
+    1: [[0.5, -0.3], [3.0, 0.5], [-1.0, 2.5]],
+    4: [[-0.8, 0.4], [-2.0, 1.0], [1.5, -2.0]],
+    7: [[1.0, 0.6], [1.0, -2.5], [2.0, 1.5]],
+}
 SHIFT_PX = 2.0  # of the last view (the one MART processes last), along u
 
 
@@ -74,8 +76,12 @@ def shifted_cameras():
 def distorted_cameras():
     _, cams, _ = setup()
     centre = (SHAPE[1] / 2 - 0.5, SHAPE[0] / 2 - 0.5)
-    return [CorrectedCamera(cam, ImageCorrection(1, np.array(DISTORTIONS[k]), centre, SHAPE[0] / 2))
-            if k in DISTORTIONS else cam for k, cam in enumerate(cams)]
+    return [
+        CorrectedCamera(cam, ImageCorrection(1, np.array(DISTORTIONS[k]), centre, SHAPE[0] / 2))
+        if k in DISTORTIONS
+        else cam
+        for k, cam in enumerate(cams)
+    ]
 
 
 # one self-calibration (default settings) per kind of error, asserted by several tests
@@ -103,13 +109,16 @@ def test_affine_correction_composes_exactly_into_the_rational_map():
     corrected = CorrectedCamera(cam, corr)
     pts = np.random.default_rng(0).uniform(-6, 6, (50, 3))
     np.testing.assert_allclose(corrected.as_rational().evaluate(pts), corrected.project(pts), atol=1e-9)
-    np.testing.assert_allclose(corr.invert(corr.apply(pts[:, :2] * 30 + 200)), pts[:, :2] * 30 + 200, atol=1e-6)
+    np.testing.assert_allclose(
+        corr.invert(corr.apply(pts[:, :2] * 30 + 200)), pts[:, :2] * 30 + 200, atol=1e-6
+    )
 
 
 def test_quadratic_correction_is_refitted_within_a_small_error():
     cam = arc_cameras(3)[0]
-    corr = ImageCorrection(2, np.array([[0.5, 0], [0, 0], [0, 0], [1.0, 0.5], [0, -1.0], [0.3, 0]]),
-                           (200.0, 200.0), 200.0)
+    corr = ImageCorrection(
+        2, np.array([[0.5, 0], [0, 0], [0, 0], [1.0, 0.5], [0, -1.0], [0.3, 0]]), (200.0, 200.0), 200.0
+    )
     corrected = CorrectedCamera(cam, corr, fit_box_mm=[GRID.x_mm, GRID.y_mm, GRID.z_mm])
     pts = np.random.default_rng(1).uniform(-3, 3, (50, 3))
     assert np.abs(corrected.as_rational().evaluate(pts) - corrected.project(pts)).max() < 0.01
@@ -117,8 +126,9 @@ def test_quadratic_correction_is_refitted_within_a_small_error():
 
 
 def test_corrected_camera_round_trips_through_json_and_hdf5(tmp_path):
-    cam = CorrectedCamera(arc_cameras(3)[1], ImageCorrection.shift((400, 400), 1.25, -0.5),
-                          record={"disparity_before_px": 1.3})
+    cam = CorrectedCamera(
+        arc_cameras(3)[1], ImageCorrection.shift((400, 400), 1.25, -0.5), record={"disparity_before_px": 1.3}
+    )
     again = camera_from_json(json.dumps(cam.to_dict()))
     np.testing.assert_allclose(again.project(PROBE), cam.project(PROBE))
     with h5py.File(tmp_path / "c.h5", "w") as f:
@@ -230,11 +240,19 @@ def test_an_intermediate_state_of_smart_is_the_shorter_reconstruction():
     # the joint judge is taken from the bias reconstruction (reconstruct(on_iteration=)): it must be the same
     _, cams, images = setup()
     kept = {}
-    longer = reconstruct(images, cams, GRID, method="smart", iterations=5, progress=False,
-                         on_iteration=lambda done, volume: kept.setdefault(done, volume.copy()))
+    longer = reconstruct(
+        images,
+        cams,
+        GRID,
+        method="smart",
+        iterations=5,
+        progress=False,
+        on_iteration=lambda done, volume: kept.setdefault(done, volume.copy()),
+    )
     assert sorted(kept) == [1, 2, 3, 4, 5]
-    np.testing.assert_array_equal(kept[3], reconstruct(images, cams, GRID, method="smart", iterations=3,
-                                                       progress=False))
+    np.testing.assert_array_equal(
+        kept[3], reconstruct(images, cams, GRID, method="smart", iterations=3, progress=False)
+    )
     np.testing.assert_array_equal(kept[5], longer)
 
 
@@ -260,8 +278,9 @@ def test_a_joint_smart_judge_points_at_the_shifted_view():
     _, cams, images = setup()
     bad = list(cams)
     bad[3] = CorrectedCamera(cams[3], ImageCorrection.shift(SHAPE, -2.0, 0.0))
-    result = self_calibrate(images, bad, GRID, SelfCalibrationSettings(correction_order=0, judge="joint",
-                                                                       max_rounds=0))
+    result = self_calibrate(
+        images, bad, GRID, SelfCalibrationSettings(correction_order=0, judge="joint", max_rounds=0)
+    )
     assert int(np.argmax(result.history[0])) == 3
     assert result.rounds == 0 and all(c.correction.is_identity for c in result.cameras)
 

@@ -49,7 +49,9 @@ def record_cold_view(tmp_path, defects: bool):
             operator.close()
         truth = bench.device("sensor").camera((256, 256)) if defects else None
     assert result.runs == {"dark": "complete", "background": "complete", "flat": "complete"}
-    assert bench.acquisition(plan, tmp_path).todo(plan.views[0]) == []  # the campaign's flat counts for the view
+    assert (
+        bench.acquisition(plan, tmp_path).todo(plan.views[0]) == []
+    )  # the campaign's flat counts for the view
     return operator.asked, truth
 
 
@@ -76,7 +78,9 @@ def test_flat_run_steps_the_gate_and_records_each_frames_level(with_defects):
         np.testing.assert_allclose(np.unique(level[...]), GATES_S, rtol=1e-9)
         frames = f["camera/frames"][...].astype(float)
         means = [frames[level[...] == g].mean() for g in GATES_S]
-        assert np.all(np.diff(means) > 0) and 2500 < means[-1] < 3900  # the source's light grows with the gate
+        assert (
+            np.all(np.diff(means) > 0) and 2500 < means[-1] < 3900
+        )  # the source's light grows with the gate
         assert list(f["camera"].attrs["flat_gate_widths_s"]) == pytest.approx(GATES_S)
     with open_run(layout.run_path(10.0, "dark")) as dark, open_run(layout.run_path(10.0, "background")) as bg:
         d, b = dark["camera/frames"][...].mean(axis=0), bg["camera/frames"][...].mean(axis=0)
@@ -108,7 +112,9 @@ def test_flat_runs_need_a_gate_that_follows_the_shutter(tmp_path):
     plan = load_plan(tmp_path / "campaign.toml")
     data = fast_rig().model_dump(mode="json", exclude_none=True)
     data["intensifier"]["gate_source"] = "external"
-    with pytest.raises(ConfigError, match="flat.enabled: the flat levels are stepped by the intensifier gate"):
+    with pytest.raises(
+        ConfigError, match="flat.enabled: the flat levels are stepped by the intensifier gate"
+    ):
         check_plan_against_rig(plan, validate(RigConfig, data, "<rig>"))
     with pytest.raises(ConfigError, match="longer than the frame period"):
         (tmp_path / "campaign.toml").write_text(text + "frame_rate_hz = 2000\n", encoding="utf-8")

@@ -19,7 +19,9 @@ from foundation.runfile import open_run
 
 KINDS = ("calibration", "unforced", "forced")
 REQUESTED = {"calibration": 3, "unforced": 10, "forced": 100}
-PROPERTY = settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+PROPERTY = settings(
+    max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +37,9 @@ def steps(bench, tmp_path_factory):
     seen: list[str] = []
     result = run(bench, folder, seen.append)
     assert CampaignLayout(folder).run_state(-30.0, "forced") == "complete", (
-        result.invalid, f"relay dropouts: {bench.model.relay.dropouts}")
+        result.invalid,
+        f"relay dropouts: {bench.model.relay.dropouts}",
+    )
     return seen
 
 
@@ -116,7 +120,9 @@ def test_second_ctrl_c_is_an_immediate_emergency_stop(bench, tmp_path):
         os.kill(os.getpid(), signal.SIGINT)
 
     plan = load_plan(write_plan(tmp_path, [-30.0]))
-    acq = bench.acquisition(plan, tmp_path, on_step=lambda name: twice() if name == "unforced: record" else None)
+    acq = bench.acquisition(
+        plan, tmp_path, on_step=lambda name: twice() if name == "unforced: record" else None
+    )
     with pytest.raises(KeyboardInterrupt, match="second Ctrl-C"):
         acq.run_view(plan.views[0])
     assert acq.session.estop.report.reason == "second Ctrl-C (operator)"

@@ -42,7 +42,9 @@ def record(folder, views_deg, runs, camera="", frames=40):
     data["sim"].update({"frame_source": "flame", "flame_voxels_per_mm": 1.0})
     rig = validate(RigConfig, data, "<flame-camera rig>")
     views = ", ".join(f"{{angle_deg = {a}, runs = {json.dumps(runs)}}}" for a in views_deg)
-    (folder / "campaign.toml").write_text(PLAN.format(views=views, camera=camera, frames=frames) + SAVED_FORCING, encoding="utf-8")
+    (folder / "campaign.toml").write_text(
+        PLAN.format(views=views, camera=camera, frames=frames) + SAVED_FORCING, encoding="utf-8"
+    )
     save_setting(folder / "saved.toml", saved_setting(0.8))
     plan = load_plan(folder / "campaign.toml")
     with sim_bench(rig) as bench:
@@ -65,7 +67,9 @@ def test_the_truth_is_regenerated_from_the_run_file_as_the_camera_served_it(forc
         truth = forced_run_truth(path, angle)
         with open_run(path) as f:
             frames = f["camera/frames"].shape[0]
-        (served,) = [r for r in log if r.view_angle_deg == angle and r.times_s.size == frames and r.freq_hz > 0]
+        (served,) = [
+            r for r in log if r.view_angle_deg == angle and r.times_s.size == frames and r.freq_hz > 0
+        ]
         assert truth.freq_hz == pytest.approx(served.freq_hz)
         assert np.ptp(truth.coefficients, axis=0).min() > 0.1  # forced: the flame moves over the frames
         # equal up to the frame times measured from the exposure pulses (a fraction of a DAQ sample)
@@ -91,11 +95,28 @@ def test_truth_q_names_what_is_missing(forced_runs, capsys, tmp_path):
 @pytest.mark.slow
 def test_process_then_truth_q_prints_q_of_the_mean_and_every_phase_volume(tmp_path, capsys):
     views_deg = (-30.0, 0.0, 30.0)
-    record(tmp_path, views_deg, ["calibration", "forced"], frames=200)  # frames well inside the pressure record
+    record(
+        tmp_path, views_deg, ["calibration", "forced"], frames=200
+    )  # frames well inside the pressure record
     out = tmp_path / "processed"
     config = tmp_path / "process.toml"  # the simulated rig's plate sits 25 mm up the burner axis
     config.write_text("[calibration]\nplacement_origin_mm = [0.0, 25.0, 0.0]\n", encoding="utf-8")
-    assert main(["process", str(tmp_path), "--serial", "--phases", "4", "--config", str(config), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "process",
+                str(tmp_path),
+                "--serial",
+                "--phases",
+                "4",
+                "--config",
+                str(config),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["sim", "truth-q", str(tmp_path), "--results", str(out / "results.h5")]) == 0
     result = json.loads(capsys.readouterr().out)
@@ -111,4 +132,6 @@ def test_volumes_calibrated_with_the_plate_elsewhere_are_refused_naming_the_sett
     with pytest.raises(TruthUnavailableError, match=r"placement_origin_mm = \[0\.0, 25\.0, 0\.0\]"):
         check_plate_placement(ProcessConfig().to_toml(), tmp_path / "results.h5")
     placed = ProcessConfig.model_validate({"calibration": {"placement_origin_mm": [0.0, 25.0, 0.0]}})
-    check_plate_placement(placed.to_toml(), tmp_path / "results.h5")  # the simulated rig's placement: accepted
+    check_plate_placement(
+        placed.to_toml(), tmp_path / "results.h5"
+    )  # the simulated rig's placement: accepted

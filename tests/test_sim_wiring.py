@@ -222,9 +222,7 @@ def test_flame_lit_through_the_daq_heartbeat_makes_the_acoustics_hot():
         model, live = services.model, services.rig
         assert model.acoustics.hot is False
         daq = open_daq(live.daq)
-        solenoid = FuelSolenoid(
-            daq.digital_line(live.solenoid.line), live.solenoid.heartbeat_period_s
-        )
+        solenoid = FuelSolenoid(daq.digital_line(live.solenoid.line), live.solenoid.heartbeat_period_s)
         try:
             solenoid.open()
             t = model.now()
@@ -238,7 +236,9 @@ def test_flame_lit_through_the_daq_heartbeat_makes_the_acoustics_hot():
             frames = model.frame_source(np.array([model.now()]), (64, 64))
             assert frames.max() > 500  # the flame shows once lit
             solenoid.close()
-            model.clock.sleep(real_margin_s(model.clock, live.solenoid.watchdog_timeout_s) + 1.0)  # relay drops out, the fuel line empties, the flame goes out
+            model.clock.sleep(
+                real_margin_s(model.clock, live.solenoid.watchdog_timeout_s) + 1.0
+            )  # relay drops out, the fuel line empties, the flame goes out
             assert not model.flame_lit  # (reading the state advances the rig)
             assert model.acoustics.hot is False
         finally:

@@ -254,7 +254,9 @@ def test_cli_tune_forcing_refuses_a_target_above_the_pressure_limit(tmp_path, ca
     from ctc.cli.main import main
 
     run_file = tmp_path / "t.h5"
-    code = main(["tune-forcing", "--sim", "--target-sr", "0.5", "--amplitude-pa", "5000", "--run-file", str(run_file)])
+    code = main(
+        ["tune-forcing", "--sim", "--target-sr", "0.5", "--amplitude-pa", "5000", "--run-file", str(run_file)]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and not run_file.exists()
     assert err == [

@@ -53,18 +53,24 @@ def test_each_hot_run_rule_gives_its_reason():
     for reason, change in cases.items():
         verdict = judge_hot_run(**{**GOOD, **change}, flame_samples=None)
         assert not verdict.valid and any(r.startswith(reason) for r in verdict.reasons), (reason, verdict)
-    assert judge_hot_run(**{**GOOD, "frame_signal_counts": dark_tail}, flame_samples=None).flameless_frames == 4
+    assert (
+        judge_hot_run(**{**GOOD, "frame_signal_counts": dark_tail}, flame_samples=None).flameless_frames == 4
+    )
 
 
 def test_the_flame_monitor_log_and_the_background_level_count():
     out = judge_hot_run(**GOOD, flame_samples=[(0.0, True), (0.1, False), (0.2, False)])
     assert out.reasons == ("the flame monitor saw no flame in 2 of 3 samples (first at t = 0.10 s)",)
-    assert judge_hot_run(**GOOD, flame_samples=[]).reasons == ("the flame monitor has no samples over the run",)
+    assert judge_hot_run(**GOOD, flame_samples=[]).reasons == (
+        "the flame monitor has no samples over the run",
+    )
     # a bright background (defects, glow) raises the bar: the same frames are then flameless
     assert judge_hot_run(**GOOD, flame_samples=None, background_signal_counts=1100.0).flameless_frames == 10
     relaxed = ValidityLimits(max_flameless_frames=4)
     dark_tail = np.r_[np.full(6, 1200.0), np.full(4, 7.0)]
-    assert judge_hot_run(**{**GOOD, "frame_signal_counts": dark_tail}, flame_samples=None, limits=relaxed).valid
+    assert judge_hot_run(
+        **{**GOOD, "frame_signal_counts": dark_tail}, flame_samples=None, limits=relaxed
+    ).valid
 
 
 def test_calibration_needs_the_plate_seen():
@@ -121,8 +127,12 @@ def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp
         freq_hz=955.0, target_sr=1.0, target_amplitude_pa=400.0, spin_ratio=0.9, amplitude_pa=390.0, converged=True,
         condition="cold", channels=[ChannelSetting(channel=k, amplitude_vpp=0.6, phase_deg=0.0) for k in (1, 2, 3, 4)],
     ))  # fmt: skip
-    plan_path = write_plan(tmp_path, [0.0], 'setting = "cold.toml"\nretune_hot = false\n')  # a forced run follows
-    plan_path.write_text(plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["unforced", "forced"]}'))
+    plan_path = write_plan(
+        tmp_path, [0.0], 'setting = "cold.toml"\nretune_hot = false\n'
+    )  # a forced run follows
+    plan_path.write_text(
+        plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["unforced", "forced"]}')
+    )
     plan = load_plan(plan_path)
     model = bench.model
     records = []
@@ -145,13 +155,23 @@ def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp
     operator = bench.operator()
     acquisition = bench.acquisition(plan, tmp_path, prompter=operator, on_step=hook)
     result = acquisition.run_view(plan.views[0])
-    assert len(records) == 2 and result.runs == {"unforced": "complete", "forced": "complete"} and result.invalid == {}
+    assert (
+        len(records) == 2
+        and result.runs == {"unforced": "complete", "forced": "complete"}
+        and result.invalid == {}
+    )
     steps = acquisition.session.steps
     first = steps.index("unforced: record")
     between = steps[first : steps.index("unforced: record", first + 1)]
-    assert between.index("extinguish") < between.index("fuel on") < between.index("ignite")  # fuel off, then lit again
+    assert (
+        between.index("extinguish") < between.index("fuel on") < between.index("ignite")
+    )  # fuel off, then lit again
     told = [m for m in operator.asked if "INVALID" in m]
-    assert len(told) == 1 and "unforced run of view +0 is INVALID" in told[0] and told[0].endswith("record it again")
+    assert (
+        len(told) == 1
+        and "unforced run of view +0 is INVALID" in told[0]
+        and told[0].endswith("record it again")
+    )
     kept = list((tmp_path / "view_+000.0").glob("unforced.invalid-*.h5"))
     assert len(kept) == 1
     with h5py.File(kept[0], "r") as f:
@@ -165,7 +185,9 @@ def test_a_hot_run_whose_flame_goes_out_is_invalid_and_recorded_again(bench, tmp
 
 def test_an_operator_who_declines_leaves_the_run_invalid_for_a_resume(bench, tmp_path):
     plan_path = write_plan(tmp_path, [0.0])
-    plan_path.write_text(plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["calibration"]}'))
+    plan_path.write_text(
+        plan_path.read_text().replace("{angle_deg = 0.0}", '{angle_deg = 0.0, runs = ["calibration"]}')
+    )
     plan = load_plan(plan_path)
 
     class NoPlate:  # confirms every prompt but never inserts the plate, declines the second recording

@@ -38,7 +38,9 @@ def add_acquire_options(parser: argparse.ArgumentParser) -> None:
     )
     add_rig_options(parser, required=False)
     parser.add_argument(
-        "--yes", action="store_true", help="unattended: the simulated operator does every prompt (simulated rigs only)"
+        "--yes",
+        action="store_true",
+        help="unattended: the simulated operator does every prompt (simulated rigs only)",
     )
     parser.add_argument("--overwrite", action="store_true", help="record complete runs again (default: skip)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -80,7 +82,9 @@ def acquisition_for(args: argparse.Namespace) -> Iterator[Acquisition]:
         feed = stack.enter_context(live_view(args, rig, f"campaign {plan.name}"))
         live, devices = stack.enter_context(rig_devices(rig, clock))
         prompter: Prompter = ConsolePrompter()
-        if rig.is_simulated:  # the simulated operator's hands do what the prompts ask (answered by --yes or you)
+        if (
+            rig.is_simulated
+        ):  # the simulated operator's hands do what the prompts ask (answered by --yes or you)
             operator = SimulatedOperator.connect(live.sim.link, None if args.yes else prompter)
             stack.callback(operator.close)
             prompter = operator

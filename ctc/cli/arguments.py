@@ -22,13 +22,17 @@ def _number(text: str, kind: type) -> float:
     try:
         value = kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not {'an integer' if kind is int else 'a number'}"
+        ) from None
     if kind is float and not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
     return value
 
 
-def bounded(kind: type, low: float | None = None, high: float | None = None, *, open_low: bool = False) -> Callable:
+def bounded(
+    kind: type, low: float | None = None, high: float | None = None, *, open_low: bool = False
+) -> Callable:
     """A type accepting a finite ``kind`` (int or float) in ``low..high`` (``> low`` when ``open_low``)."""
 
     def check(text: str) -> float:
@@ -69,7 +73,9 @@ def baud_rate(text: str) -> int:
     """One of the Alicat baud rates."""
     value = _number(text, int)
     if value not in ALICAT_BAUD_RATES:
-        raise argparse.ArgumentTypeError(f"{text!r}: allowed baud rates are {', '.join(map(str, ALICAT_BAUD_RATES))}")
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: allowed baud rates are {', '.join(map(str, ALICAT_BAUD_RATES))}"
+        )
     return value
 
 
@@ -97,7 +103,9 @@ def listen_address(text: str) -> str:
     try:
         return str(ipaddress.ip_address(text))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected an IP address such as 127.0.0.1 (or localhost)") from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected an IP address such as 127.0.0.1 (or localhost)"
+        ) from None
 
 
 def scheduler_address(text: str) -> str:
@@ -140,7 +148,9 @@ def existing_dir(text: str) -> Path:
     """A path to an existing directory."""
     path = Path(text)
     if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r}: is not a directory{'' if path.exists() else ' (it does not exist)'}")
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: is not a directory{'' if path.exists() else ' (it does not exist)'}"
+        )
     return path
 
 

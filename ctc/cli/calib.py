@@ -36,37 +36,70 @@ SMALL_SENSOR = {"pixel_pitch_mm": 0.04, "image_shape": (200, 320)}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("calib", help="calibration diagnostics: repeatability, refraction, blur, "
-                                   "two-orientation calibration")
+    parser = subparsers.add_parser(
+        "calib", help="calibration diagnostics: repeatability, refraction, blur, two-orientation calibration"
+    )
     sub = parser.add_subparsers(dest="calib_command", metavar="ANALYSIS", required=True)
 
     p = sub.add_parser("repeatability", help="plate repositioning precision from N placements")
     p.add_argument("inputs", nargs="+", type=existing_file, metavar="IMAGE_OR_RUN")
     p.add_argument("--plate", default="design-dual-plane", help=PLATE_HELP)
-    p.add_argument("--origin-mm", type=finite_float, nargs=3, default=(0.0, 25.0, 0.0), help="plate origin, global mm")
-    p.add_argument("--view-angle-deg", type=finite_float, default=None,
-                   help="camera view angle, deg (default: the run file's)")
+    p.add_argument(
+        "--origin-mm", type=finite_float, nargs=3, default=(0.0, 25.0, 0.0), help="plate origin, global mm"
+    )
+    p.add_argument(
+        "--view-angle-deg",
+        type=finite_float,
+        default=None,
+        help="camera view angle, deg (default: the run file's)",
+    )
     p.add_argument("--out", type=output_dir, required=True, help=OUT_HELP)
     p.set_defaults(func=run_repeatability)
 
     p = sub.add_parser("refraction", help="dot displacement by the enclosure and polynomial orders 2-5")
-    p.add_argument("--with", dest="with_glass", nargs="+", type=existing_file, required=True, metavar="IMAGE",
-                   help="plate images (or calibration runs) through the enclosure, one per view")
-    p.add_argument("--without", dest="without_glass", nargs="+", type=existing_file, required=True, metavar="IMAGE",
-                   help="the same plate placements without the enclosure, one per view, same order")
-    p.add_argument("--view-angle-deg", type=finite_float, nargs="+", required=True,
-                   help="the camera view angle of each view, deg, same order")
+    p.add_argument(
+        "--with",
+        dest="with_glass",
+        nargs="+",
+        type=existing_file,
+        required=True,
+        metavar="IMAGE",
+        help="plate images (or calibration runs) through the enclosure, one per view",
+    )
+    p.add_argument(
+        "--without",
+        dest="without_glass",
+        nargs="+",
+        type=existing_file,
+        required=True,
+        metavar="IMAGE",
+        help="the same plate placements without the enclosure, one per view, same order",
+    )
+    p.add_argument(
+        "--view-angle-deg",
+        type=finite_float,
+        nargs="+",
+        required=True,
+        help="the camera view angle of each view, deg, same order",
+    )
     p.add_argument("--plate", default="design-dual-plane", help=PLATE_HELP)
-    p.add_argument("--origin-mm", type=finite_float, nargs=3, default=(0.0, 25.0, 0.0), help="plate origin, global mm")
+    p.add_argument(
+        "--origin-mm", type=finite_float, nargs=3, default=(0.0, 25.0, 0.0), help="plate origin, global mm"
+    )
     p.add_argument("--out", type=output_dir, required=True, help=OUT_HELP)
     p.set_defaults(func=run_refraction)
 
     p = sub.add_parser("blur", help="blur of every dot (edge-spread sigma) and which views will fail")
     p.add_argument("inputs", nargs="+", type=existing_file, metavar="IMAGE_OR_RUN")
     p.add_argument("--dark-dots", action="store_true", help="dark dots on a bright plate")
-    p.add_argument("--traverse-mm", type=finite_float, nargs="+", default=None,
-                   help="the images are a traverse: the plate's offset (mm, along the view) in each; fits the "
-                   "depth of field")
+    p.add_argument(
+        "--traverse-mm",
+        type=finite_float,
+        nargs="+",
+        default=None,
+        help="the images are a traverse: the plate's offset (mm, along the view) in each; fits the "
+        "depth of field",
+    )
     p.add_argument("--out", type=output_dir, required=True, help=OUT_HELP)
     p.set_defaults(func=run_blur)
 
@@ -77,9 +110,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("simulate", help="simulated inputs (with their truth) for the analyses")
     p.add_argument("what", choices=("repeatability", "refraction", "blur", "two-orientation"))
-    p.add_argument("--out", type=output_dir, required=True, help="output folder for the images and their truth")
-    p.add_argument("--images", type=bounded(int, 2), default=20, help="repeatability: number of placements (>= 2)")
-    p.add_argument("--sigma-mm", type=non_negative_float, default=0.05, help="repeatability: placement jitter (mm)")
+    p.add_argument(
+        "--out", type=output_dir, required=True, help="output folder for the images and their truth"
+    )
+    p.add_argument(
+        "--images", type=bounded(int, 2), default=20, help="repeatability: number of placements (>= 2)"
+    )
+    p.add_argument(
+        "--sigma-mm", type=non_negative_float, default=0.05, help="repeatability: placement jitter (mm)"
+    )
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     p.set_defaults(func=run_simulate)
 
@@ -98,9 +137,16 @@ def run_repeatability(args: argparse.Namespace) -> int:
 
     plate = plate_by_name(args.plate)
     images = load_images(args.inputs)
-    obs = [observe_plate(im.image, plate, PlatePlacement(tuple(args.origin_mm)), view=im.name,
-                         view_angle_deg=im.view_angle_deg if args.view_angle_deg is None else args.view_angle_deg)
-           for im in images]
+    obs = [
+        observe_plate(
+            im.image,
+            plate,
+            PlatePlacement(tuple(args.origin_mm)),
+            view=im.name,
+            view_angle_deg=im.view_angle_deg if args.view_angle_deg is None else args.view_angle_deg,
+        )
+        for im in images
+    ]
     result = repeatability(obs)
     files = repeatability_outputs(result, args.out)
     summary = result.summary()
@@ -119,8 +165,10 @@ def run_refraction(args: argparse.Namespace) -> int:
 
     n = len(args.view_angle_deg)
     if len(args.with_glass) != n or len(args.without_glass) != n:
-        raise ConfigError(f"--with ({len(args.with_glass)}), --without ({len(args.without_glass)}) and "
-                          f"--view-angle-deg ({n}) must list one entry per view")
+        raise ConfigError(
+            f"--with ({len(args.with_glass)}), --without ({len(args.without_glass)}) and "
+            f"--view-angle-deg ({n}) must list one entry per view"
+        )
     plate = plate_by_name(args.plate)
     placement = PlatePlacement(tuple(args.origin_mm))
     with_im, without_im = load_images(args.with_glass), load_images(args.without_glass)
@@ -134,9 +182,19 @@ def run_refraction(args: argparse.Namespace) -> int:
             true_cam = _sim_camera(truth, a, enclosure) if truth else None
             residuals += order_residuals([obs], w.image.shape, a, enclosure, truth=true_cam)
     files = refraction_outputs(maps, residuals, args.out, with_im[0].image.shape)
-    print_json({"views": [{"view_angle_deg": m.view_angle_deg, "dots": len(m.without_px),
-                           "displacement_rms_px": m.rms_px} for m in maps],
-                "files": [str(f) for f in files]})
+    print_json(
+        {
+            "views": [
+                {
+                    "view_angle_deg": m.view_angle_deg,
+                    "dots": len(m.without_px),
+                    "displacement_rms_px": m.rms_px,
+                }
+                for m in maps
+            ],
+            "files": [str(f) for f in files],
+        }
+    )
     return 0
 
 
@@ -155,10 +213,15 @@ def run_blur(args: argparse.Namespace) -> int:
 
         if len(args.traverse_mm) != len(images):
             raise ConfigError(f"--traverse-mm has {len(args.traverse_mm)} offsets for {len(images)} images")
-        dof = fit_depth_of_field([im.image for im in images], args.traverse_mm, dots_bright=not args.dark_dots)
+        dof = fit_depth_of_field(
+            [im.image for im in images], args.traverse_mm, dots_bright=not args.dark_dots
+        )
         files += dof_outputs(dof, args.out)
-        result["depth_of_field"] = {"sigma0_px": dof.sigma0_px, "k_px_per_mm": dof.k_px_per_mm,
-                                    "focus_mm": dof.focus_mm}
+        result["depth_of_field"] = {
+            "sigma0_px": dof.sigma0_px,
+            "k_px_per_mm": dof.k_px_per_mm,
+            "focus_mm": dof.focus_mm,
+        }
     print_json({**result, "files": [str(f) for f in files]})
     return 0
 
@@ -182,7 +245,9 @@ def run_two_orientation(args: argparse.Namespace) -> int:
         if isinstance(single, str):
             single_acc, note = float("nan"), "single orientation refused: " + single
         elif single is not None:
-            single_acc = volume_accuracy(single.camera, _sim_camera(sim, angle, True)).rms_px if sim else float("nan")
+            single_acc = (
+                volume_accuracy(single.camera, _sim_camera(sim, angle, True)).rms_px if sim else float("nan")
+            )
             note = ""
         else:
             single_acc, note = float("nan"), ""
@@ -201,28 +266,60 @@ def run_two_orientation(args: argparse.Namespace) -> int:
 
             t = sim["turned_true"][f"{yaw:g}"]
             err = fit.dot_error_mm(plate, PlatePlacement(tuple(t["origin_mm"]), t["yaw_deg"]))
-        links.append({"turned_yaw_deg": yaw, "link_view_deg": angle, "link_rms_px": fit.rms_px,
-                      "pose_yaw_deg": fit.pose.yaw_deg, "pose_origin_mm": fit.pose.origin_mm.tolist(),
-                      "pose_dot_error_mm": err})
-        lines.append(f"- turned plate (nominal yaw {yaw:+g} deg) linked through theta = {angle:+g}: residual "
-                     f"{fit.rms_px:.3f} px over {fit.n_dots} dots, yaw {fit.pose.yaw_deg:+.3f} deg"
-                     + (f", dot position error against the truth {err:.4f} mm" if err is not None else ""))
-    lines += ["", "| theta | model | dots | fit RMS px | volume RMS px | single orientation px |",
-              "| --- | --- | --- | --- | --- | --- |"]
-    lines += [f"| {r[0]:+g} | {r[1]} | {r[2]} | {r[3]:.4f} | {r[4]:.4f} | {r[5]:.4f} {r[6][:60]} |" for r in rows]
+        links.append(
+            {
+                "turned_yaw_deg": yaw,
+                "link_view_deg": angle,
+                "link_rms_px": fit.rms_px,
+                "pose_yaw_deg": fit.pose.yaw_deg,
+                "pose_origin_mm": fit.pose.origin_mm.tolist(),
+                "pose_dot_error_mm": err,
+            }
+        )
+        lines.append(
+            f"- turned plate (nominal yaw {yaw:+g} deg) linked through theta = {angle:+g}: residual "
+            f"{fit.rms_px:.3f} px over {fit.n_dots} dots, yaw {fit.pose.yaw_deg:+.3f} deg"
+            + (f", dot position error against the truth {err:.4f} mm" if err is not None else "")
+        )
+    lines += [
+        "",
+        "| theta | model | dots | fit RMS px | volume RMS px | single orientation px |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    lines += [
+        f"| {r[0]:+g} | {r[1]} | {r[2]} | {r[3]:.4f} | {r[4]:.4f} | {r[5]:.4f} {r[6][:60]} |" for r in rows
+    ]
     files.append(write_summary(args.out / "two_orientation.md", "Two-orientation calibration", lines))
     files += sorted(args.out.glob("camera_theta*.json"))
-    print_json({"views": [{"view_angle_deg": r[0], "model": r[1], "fit_rms_px": r[3], "volume_rms_px": r[4],
-                           "single_orientation_volume_rms_px": r[5]} for r in rows], "links": links,
-                "out": str(args.out), "files": [str(f) for f in files]})
+    print_json(
+        {
+            "views": [
+                {
+                    "view_angle_deg": r[0],
+                    "model": r[1],
+                    "fit_rms_px": r[3],
+                    "volume_rms_px": r[4],
+                    "single_orientation_volume_rms_px": r[5],
+                }
+                for r in rows
+            ],
+            "links": links,
+            "out": str(args.out),
+            "files": [str(f) for f in files],
+        }
+    )
     return 0
 
 
 def _sim_camera(sim: dict, angle: float, enclosure: bool):
     from sim.calib_scenes import rig_camera
 
-    return rig_camera(angle, enclosure=enclosure, pixel_pitch_mm=sim["pixel_pitch_mm"],
-                      image_shape=tuple(sim["image_shape"]))
+    return rig_camera(
+        angle,
+        enclosure=enclosure,
+        pixel_pitch_mm=sim["pixel_pitch_mm"],
+        image_shape=tuple(sim["image_shape"]),
+    )
 
 
 # ------------------------------------------------------------------------------------------ simulate
@@ -243,18 +340,25 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     if args.what == "repeatability":
         cam = rig_camera(0.0, enclosure=False, **SMALL_SENSOR)
-        rs = repositioning_set(cam, plate, args.images, nominal=main, sigma_mm=args.sigma_mm, noise_std=6.0,
-                               seed=args.seed)
+        rs = repositioning_set(
+            cam, plate, args.images, nominal=main, sigma_mm=args.sigma_mm, noise_std=6.0, seed=args.seed
+        )
         for k, im in enumerate(rs.images):
             save(f"placement_{k:02d}.npy", im)
         off = rs.offsets_mm()
-        truth = {**sim, "sigma_x_mm": float(off[:, 0].std(ddof=1)), "sigma_y_mm": float(off[:, 1].std(ddof=1)),
-                 "offsets_mm": off.tolist()}
+        truth = {
+            **sim,
+            "sigma_x_mm": float(off[:, 0].std(ddof=1)),
+            "sigma_y_mm": float(off[:, 1].std(ddof=1)),
+            "offsets_mm": off.tolist(),
+        }
     elif args.what == "blur":
         offsets = [-30.0, -20.0, -10.0, 0.0, 10.0]  # +20 would put the plate's middle outside the glass
         cam = rig_camera(0.0, **SMALL_SENSOR)
         for d, p in zip(offsets, traverse_placements(main, offsets), strict=True):
-            save(f"traverse_{d:+03.0f}mm.npy", render_view(cam, plate, p, rng=np.random.default_rng(args.seed)))
+            save(
+                f"traverse_{d:+03.0f}mm.npy", render_view(cam, plate, p, rng=np.random.default_rng(args.seed))
+            )
         truth = {**sim, "traverse_mm": offsets}
     elif args.what == "refraction":
         angles = (0.0, 30.0, 70.0)
@@ -262,7 +366,10 @@ def run_simulate(args: argparse.Namespace) -> int:
             for enclosure in (True, False):
                 cam = rig_camera(a, enclosure=enclosure, **SMALL_SENSOR)
                 tag = "with" if enclosure else "without"
-                save(f"theta{a:+03.0f}_{tag}.npy", render_view(cam, plate, main, rng=np.random.default_rng(args.seed)))
+                save(
+                    f"theta{a:+03.0f}_{tag}.npy",
+                    render_view(cam, plate, main, rng=np.random.default_rng(args.seed)),
+                )
         truth = {**sim, "view_angle_deg": list(angles)}
     else:
         steps = [-10.0, 0.0, 10.0]
@@ -271,7 +378,10 @@ def run_simulate(args: argparse.Namespace) -> int:
         for sign in (1.0, -1.0):
             yaw = 40.0 * sign
             true_turned = PlatePlacement((0.6 * sign, 25.4, -0.5), yaw + 0.7 * sign)  # the turn is not exact
-            turned_true[f"{yaw:g}"] = {"origin_mm": list(true_turned.origin_mm), "yaw_deg": true_turned.yaw_deg}
+            turned_true[f"{yaw:g}"] = {
+                "origin_mm": list(true_turned.origin_mm),
+                "yaw_deg": true_turned.yaw_deg,
+            }
             tp = traverse_placements(true_turned, steps)
             for angle, role in ((20.0 * sign, "link"), (70.0 * sign, "wide"), (30.0 * sign, "main")):
                 cam = rig_camera(angle, **SMALL_SENSOR)
@@ -297,8 +407,13 @@ def _task_toml(steps, views, truth) -> str:
     def value(v):
         return json.dumps(v)
 
-    lines = ['plate = "design-dual-plane"', "main_origin_mm = [0.0, 25.0, 0.0]",
-             f"traverse_mm = {value(steps)}", 'model = "rational"', ""]
+    lines = [
+        'plate = "design-dual-plane"',
+        "main_origin_mm = [0.0, 25.0, 0.0]",
+        f"traverse_mm = {value(steps)}",
+        'model = "rational"',
+        "",
+    ]
     for v in views:
         lines.append("[[view]]")
         lines += [f"{k} = {value(x)}" for k, x in v.items()]
@@ -307,5 +422,7 @@ def _task_toml(steps, views, truth) -> str:
     lines.append(f"pixel_pitch_mm = {truth['pixel_pitch_mm']}")
     lines.append(f"image_shape = {value(truth['image_shape'])}")
     for yaw, t in truth["turned_true"].items():
-        lines.append(f'turned_true."{yaw}" = {{ origin_mm = {value(t["origin_mm"])}, yaw_deg = {t["yaw_deg"]} }}')
+        lines.append(
+            f'turned_true."{yaw}" = {{ origin_mm = {value(t["origin_mm"])}, yaw_deg = {t["yaw_deg"]} }}'
+        )
     return "\n".join(lines) + "\n"

@@ -39,7 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     set_parser = actions.add_parser("set", help="change settings of one channel (limits checked first)")
     set_parser.add_argument("--channel", type=int, required=True, choices=(1, 2, 3, 4))
     set_parser.add_argument("--freq-hz", type=positive_float, help="frequency, Hz")
-    set_parser.add_argument("--amplitude-vpp", type=non_negative_float, help="real Vpp at the amplifier input")
+    set_parser.add_argument(
+        "--amplitude-vpp", type=non_negative_float, help="real Vpp at the amplifier input"
+    )
     set_parser.add_argument("--phase-deg", type=finite_float, help="relative to channel 1 when phase-locked")
     set_parser.add_argument("--lock", action="store_true", help="lock channels 2-4 to channel 1 first")
     output = set_parser.add_mutually_exclusive_group()

@@ -19,9 +19,13 @@ from instruments.alicat.factory import open_mfc
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("flows", help="MFC setpoints from bulk velocity and equivalence ratio")
-    parser.add_argument("--velocity-m-s", type=positive_float, required=True, help="bulk velocity in the burners, m/s")
+    parser.add_argument(
+        "--velocity-m-s", type=positive_float, required=True, help="bulk velocity in the burners, m/s"
+    )
     parser.add_argument("--phi", type=positive_float, required=True, help="equivalence ratio")
-    parser.add_argument("--open-burners", type=positive_int, default=None, help="open burners (default: the rig's)")
+    parser.add_argument(
+        "--open-burners", type=positive_int, default=None, help="open burners (default: the rig's)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--apply", action="store_true", help="set the MFCs (air only on a real rig)")
     add_rig_options(parser)

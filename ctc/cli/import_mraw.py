@@ -18,13 +18,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Stream a Photron MRAW recording into the run-file format, checking frame count, "
         "image size and bit depth against its header. Prints a JSON summary.",
     )
-    parser.add_argument("recording", type=existing_file, metavar="RECORDING.cihx|.cih", help="the recording's header")
+    parser.add_argument(
+        "recording", type=existing_file, metavar="RECORDING.cihx|.cih", help="the recording's header"
+    )
     parser.add_argument("--out", type=output_file, required=True, metavar="RUN.h5", help="run file to write")
     parser.add_argument(
         "--view-angle-deg", type=finite_float, default=None, help="camera view angle of the recording"
     )
     parser.add_argument("--kind", choices=RUN_KINDS, default="unforced", help="run kind (default unforced)")
-    parser.add_argument("--chunk-frames", type=positive_int, default=256, help="frames read per chunk (default 256)")
+    parser.add_argument(
+        "--chunk-frames", type=positive_int, default=256, help="frames read per chunk (default 256)"
+    )
     parser.add_argument("--overwrite", action="store_true", help="replace a complete run at --out")
     add_rig_options(parser, required=False)
     parser.set_defaults(func=run)

@@ -50,7 +50,9 @@ def tls_context(args: argparse.Namespace, rig: RigConfig) -> ssl.SSLContext | No
     """The TLS context ``args`` ask for, after the address checks; None for plain HTTP on loopback."""
     address, cert, key = args.live_address, args.live_cert, args.live_key
     if (cert is None) != (key is None):
-        raise ConfigError("--live-cert and --live-key: give both (the certificate and its private key) or neither")
+        raise ConfigError(
+            "--live-cert and --live-key: give both (the certificate and its private key) or neither"
+        )
     if not is_loopback(address):
         if not rig.live_view.allow_remote:
             raise ConfigError(
@@ -68,7 +70,9 @@ def tls_context(args: argparse.Namespace, rig: RigConfig) -> ssl.SSLContext | No
     try:
         context.load_cert_chain(cert, key)
     except (ssl.SSLError, OSError) as exc:
-        raise ConfigError(f"--live-cert {cert} / --live-key {key}: not a usable certificate and key ({exc})") from None
+        raise ConfigError(
+            f"--live-cert {cert} / --live-key {key}: not a usable certificate and key ({exc})"
+        ) from None
     return context
 
 
@@ -89,9 +93,13 @@ def live_view(args: argparse.Namespace, rig: RigConfig, title: str) -> Iterator[
     feed = LiveFeed()
     feed.on_stop(first_ctrl_c)
     try:
-        server = LiveServer(feed, title=title, address=args.live_address, port=args.live_port, ssl_context=context)
+        server = LiveServer(
+            feed, title=title, address=args.live_address, port=args.live_port, ssl_context=context
+        )
     except OSError as exc:
-        raise ConfigError(f"--live-address {args.live_address} --live-port {args.live_port}: cannot listen ({exc.strerror or exc})") from None
+        raise ConfigError(
+            f"--live-address {args.live_address} --live-port {args.live_port}: cannot listen ({exc.strerror or exc})"
+        ) from None
     server.start()
     print(f"live view: {server.url}", file=sys.stderr, flush=True)
     try:

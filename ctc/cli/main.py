@@ -57,8 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {ctc.__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
-    parser.add_argument("--log-file", type=output_file, metavar="PATH",
-                        help="also write the log (and the traceback of an error) to this file")
+    parser.add_argument(
+        "--log-file",
+        type=output_file,
+        metavar="PATH",
+        help="also write the log (and the traceback of an error) to this file",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in subcommand_modules():
         module.register(subparsers)

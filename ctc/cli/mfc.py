@@ -60,9 +60,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where.add_argument("--name", help="MFC name in the rig config (with --rig or --sim)")
     parser.add_argument("--unit", type=unit_id, default="A", help="ASCII unit ID A-Z (default A)")
     parser.add_argument("--baud", type=baud_rate, default=19200, help="serial baud rate (default 19200)")
-    parser.add_argument("--device-id", type=modbus_device_id, default=1, help="Modbus device ID 1-247 (default 1)")
+    parser.add_argument(
+        "--device-id", type=modbus_device_id, default=1, help="Modbus device ID 1-247 (default 1)"
+    )
     parser.add_argument("--meter", action="store_true", help="the unit is a meter (no setpoint column)")
-    parser.add_argument("--timeout-s", type=positive_float, default=0.5, help="reply timeout, s (default 0.5)")
+    parser.add_argument(
+        "--timeout-s", type=positive_float, default=0.5, help="reply timeout, s (default 0.5)"
+    )
     rig = parser.add_mutually_exclusive_group()
     rig.add_argument(
         "--rig", type=Path, metavar="RIG.toml", help="rig config: identifies the unit, checks air"

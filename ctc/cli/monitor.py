@@ -19,8 +19,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("monitor", help="serve the live view of a rig nothing else drives")
     add_rig_options(parser)
     add_live_options(parser, always=True)
-    parser.add_argument("--period-s", type=positive_float, default=0.5, help="polling period, s (default 0.5)")
-    parser.add_argument("--duration-s", type=positive_float, default=None, help="stop after this many real seconds")
+    parser.add_argument(
+        "--period-s", type=positive_float, default=0.5, help="polling period, s (default 0.5)"
+    )
+    parser.add_argument(
+        "--duration-s", type=positive_float, default=None, help="stop after this many real seconds"
+    )
     parser.set_defaults(func=run)
 
 

@@ -27,16 +27,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "volume, one results HDF5 file and figures. Tasks run on a loopback Dask LocalCluster, or on "
         "--scheduler. Finished pieces are cached in OUT/cache and not redone. Prints a JSON summary.",
     )
-    parser.add_argument("campaign", type=existing_dir, nargs="?", metavar="CAMPAIGN_DIR", help="the campaign directory")
-    parser.add_argument("--config", type=existing_file, metavar="PROCESS.toml", help="processing config (default: built-in)")
-    parser.add_argument("--phases", type=bounded(int, 1, 360), default=None, help="phase bins (overrides phase.bins)")
+    parser.add_argument(
+        "campaign", type=existing_dir, nargs="?", metavar="CAMPAIGN_DIR", help="the campaign directory"
+    )
+    parser.add_argument(
+        "--config", type=existing_file, metavar="PROCESS.toml", help="processing config (default: built-in)"
+    )
+    parser.add_argument(
+        "--phases", type=bounded(int, 1, 360), default=None, help="phase bins (overrides phase.bins)"
+    )
     parser.add_argument("--method", choices=METHOD_NAMES, default=None,
                         help="reconstruction method (overrides reconstruction.method)")  # fmt: skip
-    parser.add_argument("--out", type=output_dir, default=None, help="output directory (default CAMPAIGN_DIR/processed)")
+    parser.add_argument(
+        "--out", type=output_dir, default=None, help="output directory (default CAMPAIGN_DIR/processed)"
+    )
     parser.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
                         help="a dask.distributed scheduler (tls://host:port; plain tcp only on loopback)")  # fmt: skip
-    parser.add_argument("--tls-ca", type=existing_file, default=None, help="CA certificate for a TLS scheduler")
-    parser.add_argument("--tls-cert", type=existing_file, default=None, help="client certificate for a TLS scheduler")
+    parser.add_argument(
+        "--tls-ca", type=existing_file, default=None, help="CA certificate for a TLS scheduler"
+    )
+    parser.add_argument(
+        "--tls-cert", type=existing_file, default=None, help="client certificate for a TLS scheduler"
+    )
     parser.add_argument("--tls-key", type=existing_file, default=None, help="client key for a TLS scheduler")
     parser.add_argument("--workers", type=non_negative_int, default=0,
                         help="local cluster: 0 = one in-process worker (default), N = N worker processes")  # fmt: skip

@@ -46,15 +46,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve.add_argument("--frame-source", choices=("synthetic", "flame"), default=None,
                        help="what the simulated camera sees (overrides sim.frame_source): 'flame' renders the "
                        "3D V-flame through the enclosure, whose truth `ctc sim truth-q` scores against")  # fmt: skip
-    serve.add_argument("--duration-s", type=positive_float, default=None, help="stop after this many real seconds")
-    serve.add_argument("--ready-file", type=output_file, default=None, metavar="PATH",
-                       help="write this file once every device serves (removed on exit); see `ctc sim wait`")
+    serve.add_argument(
+        "--duration-s", type=positive_float, default=None, help="stop after this many real seconds"
+    )
+    serve.add_argument(
+        "--ready-file",
+        type=output_file,
+        default=None,
+        metavar="PATH",
+        help="write this file once every device serves (removed on exit); see `ctc sim wait`",
+    )
     add_live_options(serve)
     serve.set_defaults(func=run_serve)
     wait = actions.add_parser("wait", help="wait until a `ctc sim serve --ready-file PATH` is serving")
     wait.add_argument("ready_file", type=Path, metavar="PATH", help="the --ready-file of `ctc sim serve`")
-    wait.add_argument("--timeout-s", type=positive_float, default=120.0,
-                      help="give up after this many real seconds (default 120)")
+    wait.add_argument(
+        "--timeout-s",
+        type=positive_float,
+        default=120.0,
+        help="give up after this many real seconds (default 120)",
+    )
     wait.set_defaults(func=run_wait)
     truth = actions.add_parser(
         "truth-q", help="Q of a processed simulated campaign's mean and phase volumes against the truth"

@@ -44,25 +44,43 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "tune-forcing", help="tune the speakers to a target spin ratio and mode amplitude"
     )
-    parser.add_argument("--target-sr", type=bounded(float, -1.0, 1.0), required=True, help="target spin ratio, -1..1")
-    parser.add_argument("--amplitude-pa", type=positive_float, required=True, help="target sqrt(A+^2 + A-^2), Pa")
-    parser.add_argument("--freq-hz", type=positive_float, default=955.0, help="forcing frequency (default 955)")
+    parser.add_argument(
+        "--target-sr", type=bounded(float, -1.0, 1.0), required=True, help="target spin ratio, -1..1"
+    )
+    parser.add_argument(
+        "--amplitude-pa", type=positive_float, required=True, help="target sqrt(A+^2 + A-^2), Pa"
+    )
+    parser.add_argument(
+        "--freq-hz", type=positive_float, default=955.0, help="forcing frequency (default 955)"
+    )
     add_rig_options(parser)
     parser.add_argument(
         "--hot",
         action="store_true",
         help="the chamber is burning (embedded simulated rig: sets sim.chamber_hot; real rig: a label)",
     )
-    parser.add_argument("--run-file", type=output_file, default=Path("tuning/forcing.h5"), help="tuning run file")
+    parser.add_argument(
+        "--run-file", type=output_file, default=Path("tuning/forcing.h5"), help="tuning run file"
+    )
     parser.add_argument(
         "--setting", type=output_file, help="setting file (default: RUN_setting.toml beside the run file)"
     )
-    parser.add_argument("--plot", type=output_file, help="also write a PNG of SR and amplitude against record")
+    parser.add_argument(
+        "--plot", type=output_file, help="also write a PNG of SR and amplitude against record"
+    )
     parser.add_argument("--overwrite", action="store_true", help="replace an existing complete run file")
-    parser.add_argument("--probe-vpp", type=positive_float, default=0.5, help="probe amplitude per channel (0.5)")
-    parser.add_argument("--record-s", type=positive_float, default=0.5, help="pressure record per step, s (0.5)")
-    parser.add_argument("--settle-s", type=non_negative_float, default=0.2, help="wait after each change, s (0.2)")
-    parser.add_argument("--max-iterations", type=positive_int, default=10, help="records allowed, probes included")
+    parser.add_argument(
+        "--probe-vpp", type=positive_float, default=0.5, help="probe amplitude per channel (0.5)"
+    )
+    parser.add_argument(
+        "--record-s", type=positive_float, default=0.5, help="pressure record per step, s (0.5)"
+    )
+    parser.add_argument(
+        "--settle-s", type=non_negative_float, default=0.2, help="wait after each change, s (0.2)"
+    )
+    parser.add_argument(
+        "--max-iterations", type=positive_int, default=10, help="records allowed, probes included"
+    )
     parser.add_argument("--leave-on", action="store_true", help="leave the best setting on (default: off)")
     add_live_options(parser)
     parser.set_defaults(func=run)
@@ -97,7 +115,13 @@ def run(args: argparse.Namespace) -> int:
         if feed is not None:
             output = ForcingTap(output, feed)
             recorder.on_pressure = lambda block: publish_pressure(feed, rig, block, recorder.sample_rate_hz)
-            feed.set("step", {"name": f"tune the forcing to SR {target.spin_ratio:+.2f}, {target.amplitude_pa:g} Pa", "number": 1})
+            feed.set(
+                "step",
+                {
+                    "name": f"tune the forcing to SR {target.spin_ratio:+.2f}, {target.amplitude_pa:g} Pa",
+                    "number": 1,
+                },
+            )
         options = TuningOptions(
             max_amplitude_vpp=min(rig.fgen.limits.max_amplitude_vpp, output.amplitude_limit_vpp),
             probe_vpp=args.probe_vpp,
@@ -129,7 +153,14 @@ def run(args: argparse.Namespace) -> int:
         ) as writer:
             write_snapshot(writer, {"fgen": output, "daq": recorder.daq})
             result = tune_forcing(
-                output, recorder, drive_groups(rig.speakers), target, clock, options, TuningRunLog(writer), feed
+                output,
+                recorder,
+                drive_groups(rig.speakers),
+                target,
+                clock,
+                options,
+                TuningRunLog(writer),
+                feed,
             )
     setting_path = args.setting or args.run_file.with_name(args.run_file.stem + "_setting.toml")
     save_setting(setting_path, ForcingSetting.from_result(result, "hot" if args.hot else "cold"))

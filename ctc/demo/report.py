@@ -76,9 +76,14 @@ def _chain_lines(outcome: DemoOutcome) -> list[str]:
         runs = [_rel(Path(sources[k]["path"]), outcome.campaign_dir) if k in sources else "-"
                 for k in ("dark", "background")]  # fmt: skip
         flat_run = _rel(Path(flat[0]["path"]), outcome.campaign_dir) if flat and "path" in flat[0] else "-"
-        same = "as above" if chain["frame_steps"] + chain["image_steps"] == steps else ", ".join(
-            chain["frame_steps"] + chain["image_steps"])
-        lines.append(f"| {name} | {same} | {chain['bad_pixels_repaired']} | {runs[0]} | {runs[1]} | {flat_run} |")
+        same = (
+            "as above"
+            if chain["frame_steps"] + chain["image_steps"] == steps
+            else ", ".join(chain["frame_steps"] + chain["image_steps"])
+        )
+        lines.append(
+            f"| {name} | {same} | {chain['bad_pixels_repaired']} | {runs[0]} | {runs[1]} | {flat_run} |"
+        )
     if outcome.uncorrected is not None:
         raw = outcome.uncorrected[1]
         q_raw = [q for q in raw.q_bins if not math.isnan(q)]
@@ -134,34 +139,64 @@ def write_report(outcome: DemoOutcome) -> Path:
         "| record | kind | SR | amplitude (Pa) |",
         "| --- | --- | --- | --- |",
     ]
-    lines += [f"| {s.index + 1} | {s.kind} | {s.spin_ratio:+.3f} | {s.amplitude_pa:.0f} |" for s in cold.steps]
-    lines += ["", "Re-tuned hot before each forced run (the flame changes the chamber's response):", "",
-              "| view | converged | SR | amplitude (Pa) | records |", "| --- | --- | --- | --- | --- |"]
+    lines += [
+        f"| {s.index + 1} | {s.kind} | {s.spin_ratio:+.3f} | {s.amplitude_pa:.0f} |" for s in cold.steps
+    ]
+    lines += [
+        "",
+        "Re-tuned hot before each forced run (the flame changes the chamber's response):",
+        "",
+        "| view | converged | SR | amplitude (Pa) | records |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     for name, r in _hot_tunings(outcome.campaign_dir):
         lines.append(f"| {name} | {r.get('converged')} | {r.get('spin_ratio', float('nan')):+.3f} | "
                      f"{r.get('amplitude_pa', float('nan')):.0f} | {r.get('iterations')} |")  # fmt: skip
-    lines += ["", "Spin ratio measured in each forced run by the pipeline's mode analysis:", "",
-              "| view (deg) | SR |", "| --- | --- |"]
+    lines += [
+        "",
+        "Spin ratio measured in each forced run by the pipeline's mode analysis:",
+        "",
+        "| view (deg) | SR |",
+        "| --- | --- |",
+    ]
     lines += [f"| {a:+.0f} | {s:+.3f} |" for a, s in zip(angles, spin, strict=True)]
-    lines += ["", "## Calibration residuals per view", "", "| view (deg) | dots | RMS (px) | max (px) |",
-              "| --- | --- | --- | --- |"]
+    lines += [
+        "",
+        "## Calibration residuals per view",
+        "",
+        "| view (deg) | dots | RMS (px) | max (px) |",
+        "| --- | --- | --- | --- |",
+    ]
     with h5py.File(processed.results_path, "r") as f:
         for a in processed.views_used_deg:
             g = f[f"cameras/{view_dir_name(a)}"].attrs
-            lines.append(f"| {a:+.0f} | {int(g['n_points'])} | {float(g['rms_px']):.3f} | {float(g['max_px']):.3f} |")
+            lines.append(
+                f"| {a:+.0f} | {int(g['n_points'])} | {float(g['rms_px']):.3f} | {float(g['max_px']):.3f} |"
+            )
     for s in processed.skipped:
         lines.append(f"| {s.angle_deg:+.0f} | not used: {s.reason} | | |")
     n_bins = processed.counts.shape[1]
-    lines += ["", "## Frames per phase bin", "",
-              "| view (deg) | " + " | ".join(f"{k * 360 / n_bins:.0f}" for k in range(n_bins)) + " |",
-              "| --- " * (n_bins + 1) + "|"]
+    lines += [
+        "",
+        "## Frames per phase bin",
+        "",
+        "| view (deg) | " + " | ".join(f"{k * 360 / n_bins:.0f}" for k in range(n_bins)) + " |",
+        "| --- " * (n_bins + 1) + "|",
+    ]
     for a, row in zip(processed.views_used_deg, processed.counts, strict=True):
         lines.append(f"| {a:+.0f} | " + " | ".join(str(int(c)) for c in row) + " |")
     lines.append("| all | " + " | ".join(str(c) for c in scores.frames_per_bin) + " |")
-    lines += ["", "## Reconstruction quality against the simulator's true flame", "",
-              "Q = sum(Er Et) / sqrt(sum(Er^2) sum(Et^2)); the truth of a bin is the true field averaged over "
-              "the frames the pipeline put in it.", "", "| volume | Q |", "| --- | --- |",
-              f"| mean | {scores.q_mean:.3f} |"]
+    lines += [
+        "",
+        "## Reconstruction quality against the simulator's true flame",
+        "",
+        "Q = sum(Er Et) / sqrt(sum(Er^2) sum(Et^2)); the truth of a bin is the true field averaged over "
+        "the frames the pipeline put in it.",
+        "",
+        "| volume | Q |",
+        "| --- | --- |",
+        f"| mean | {scores.q_mean:.3f} |",
+    ]
     lines += [f"| phase {k * 360 / n_bins:.0f} deg | {q:.3f} |" for k, q in enumerate(scores.q_bins)]
     lines += ["", "## Figures", ""]
     lines += [f"![{p.stem}]({_rel(p, out)})" for p in processed.figures]

@@ -165,10 +165,14 @@ def process_config(preset: DemoPreset, preprocess: dict | None = None) -> Proces
     )
 
 
-def _tune_cold(live: RigConfig, clock, layout: CampaignLayout, preset: DemoPreset, rig_toml: str) -> TuningResult:
+def _tune_cold(
+    live: RigConfig, clock, layout: CampaignLayout, preset: DemoPreset, rig_toml: str
+) -> TuningResult:
     target = TuningTarget(preset.target_spin_ratio, preset.amplitude_pa, FORCING_FREQ_HZ)
     with forcing_devices(live) as (output, recorder):
-        options = TuningOptions(max_amplitude_vpp=min(live.fgen.limits.max_amplitude_vpp, output.amplitude_limit_vpp))
+        options = TuningOptions(
+            max_amplitude_vpp=min(live.fgen.limits.max_amplitude_vpp, output.amplitude_limit_vpp)
+        )
         with RunWriter(layout.tuning_dir / "cold.h5", "tuning", rig_toml=rig_toml, overwrite=True) as writer:
             write_snapshot(writer, {"fgen": output, "daq": recorder.daq})
             result = tune_forcing(output, recorder, drive_groups(live.speakers), target, clock, options,
@@ -204,7 +208,9 @@ def run_demo(
         timings["prerender"] = time.perf_counter() - t0
         cold = _tune_cold(live, clock, layout, preset, rig_toml)
         timings["tune cold"] = time.perf_counter() - t0 - timings["prerender"]
-        log.info("cold tuning: SR %.3f, %.0f Pa, converged %s", cold.spin_ratio, cold.amplitude_pa, cold.converged)
+        log.info(
+            "cold tuning: SR %.3f, %.0f Pa, converged %s", cold.spin_ratio, cold.amplitude_pa, cold.converged
+        )
         operator = SimulatedOperator.connect(live.sim.link)
         with rig_devices(live, clock) as (session_rig, devices):
             acquisition = Acquisition(plan, campaign_dir, session_rig, devices, clock, operator,
@@ -224,7 +230,9 @@ def run_demo(
     uncorrected = None
     if compare_uncorrected:
         t2 = time.perf_counter()
-        raw = process_campaign(campaign_dir, out / "processed_uncorrected", process_config(preset, UNCORRECTED))
+        raw = process_campaign(
+            campaign_dir, out / "processed_uncorrected", process_config(preset, UNCORRECTED)
+        )
         uncorrected = (raw, score(raw.results_path, truth_log, flame))
         timings["process uncorrected"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0

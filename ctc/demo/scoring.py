@@ -55,7 +55,10 @@ def forcing_frequency(truth_log: list[TruthRecord]) -> float:
 def score(results_path: Path, truth_log: list[TruthRecord], flame: VFlame) -> Scores:
     """Q of the results file's mean and phase volumes against the truth of the frames in each bin."""
     return score_against(
-        results_path, lambda angle, n: forced_coefficients(truth_log, angle, n), flame, forcing_frequency(truth_log)
+        results_path,
+        lambda angle, n: forced_coefficients(truth_log, angle, n),
+        flame,
+        forcing_frequency(truth_log),
     )
 
 

@@ -20,7 +20,12 @@ def gray_png(image_u8: np.ndarray) -> bytes:
     rows, cols = image.shape
     raw = np.hstack([np.zeros((rows, 1), np.uint8), image]).tobytes()
     header = struct.pack(">IIBBBBB", cols, rows, 8, 0, 0, 0, 0)
-    return PNG_SIGNATURE + _chunk(b"IHDR", header) + _chunk(b"IDAT", zlib.compress(raw, 6)) + _chunk(b"IEND", b"")
+    return (
+        PNG_SIGNATURE
+        + _chunk(b"IHDR", header)
+        + _chunk(b"IDAT", zlib.compress(raw, 6))
+        + _chunk(b"IEND", b"")
+    )
 
 
 def display_image(frame: np.ndarray, max_side_px: int = 320) -> np.ndarray:

@@ -63,7 +63,9 @@ class _Authorised(tornado.web.RequestHandler):
         self.server = server
 
     def prepare(self) -> None:
-        if not self.server.authorised(self.get_query_argument("token", None) or self.request.headers.get(TOKEN_HEADER)):
+        if not self.server.authorised(
+            self.get_query_argument("token", None) or self.request.headers.get(TOKEN_HEADER)
+        ):
             self.set_status(403)
             self.finish("live view: a valid token is required (open the URL the command printed)\n")
 

@@ -24,7 +24,12 @@ PRESSURE_RECORD_S = 0.1
 
 
 def watch_rig(
-    rig: RigConfig, devices: RigDevices, feed: LiveFeed, clock: Clock, stop: threading.Event, period_s: float = 0.5
+    rig: RigConfig,
+    devices: RigDevices,
+    feed: LiveFeed,
+    clock: Clock,
+    stop: threading.Event,
+    period_s: float = 0.5,
 ) -> None:
     """Publish the rig's state every ``period_s`` clock seconds until ``stop`` is set."""
     recorder = None

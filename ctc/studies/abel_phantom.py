@@ -270,12 +270,22 @@ def abel_phantom(
         image, synthetic_base = synthetic_side_image(px_per_mm=px_per_mm)
         base_row = synthetic_base if base_row is None else base_row
     if base_row is None:
-        raise ReconstructionInputError("base_row: the image row at the flame's base is required for a user image")
-    section = cross_section(image, px_per_mm=px_per_mm, base_row=base_row, axis_col=axis_col, crop=crop,
-                            threshold=threshold, axis_zero_mm=axis_zero_mm)
+        raise ReconstructionInputError(
+            "base_row: the image row at the flame's base is required for a user image"
+        )
+    section = cross_section(
+        image,
+        px_per_mm=px_per_mm,
+        base_row=base_row,
+        axis_col=axis_col,
+        crop=crop,
+        threshold=threshold,
+        axis_zero_mm=axis_zero_mm,
+    )
     placed = replace(section, y_mm=section.y_mm + base_y_mm)
-    volume = sweep_about_y(placed, grid.axis_mm(0), grid.axis_mm(1), grid.axis_mm(2),
-                           axis_x_mm=axis_x_mm, axis_z_mm=axis_z_mm)
+    volume = sweep_about_y(
+        placed, grid.axis_mm(0), grid.axis_mm(1), grid.axis_mm(2), axis_x_mm=axis_x_mm, axis_z_mm=axis_z_mm
+    )
     if not volume.any():
         raise ReconstructionInputError(
             f"the Abel phantom does not intersect the grid y = {grid.y_mm} mm (base_y_mm = {base_y_mm}, "
@@ -313,8 +323,12 @@ def render_check(
         axis_col = float((weights * np.arange(img.shape[1])).sum() / weights.sum())
     pitch_mm = 0.0025
     camera = PinholeCamera.look_at(
-        (0.0, base_y_mm, distance_mm), (0.0, base_y_mm, 0.0), focal_length_mm=px_per_mm * distance_mm * pitch_mm,
-        pixel_pitch_mm=pitch_mm, image_shape=img.shape, principal_point_px=(axis_col, base_row),
+        (0.0, base_y_mm, distance_mm),
+        (0.0, base_y_mm, 0.0),
+        focal_length_mm=px_per_mm * distance_mm * pitch_mm,
+        pixel_pitch_mm=pitch_mm,
+        image_shape=img.shape,
+        principal_point_px=(axis_col, base_row),
     )
     rendered = render(volume, grid, [camera], sigma_px=0.5)[0].astype(np.float64)
     footprint = np.zeros(img.shape, dtype=bool)

@@ -86,7 +86,9 @@ class Ceiling:
 def measurable_pressure_pa(rig: RigConfig) -> float:
     """The largest pressure excursion every sensor chain can still measure within the DAQ's range."""
     levels = [
-        (rig.daq.range_v - abs(s.zero_v)) / (s.amplifier_gain * s.sensitivity_mv_per_pa * 1e-3) * s.gain_correction
+        (rig.daq.range_v - abs(s.zero_v))
+        / (s.amplifier_gain * s.sensitivity_mv_per_pa * 1e-3)
+        * s.gain_correction
         for s in rig.sensors
     ]
     return min(levels) if levels else float("inf")
@@ -167,7 +169,9 @@ def _bus_problems(rig: RigConfig) -> list[str]:
             )
     for port, used in protocols.items():
         if len(used) > 1:
-            problems.append(f"mfc: the port {port!r} carries {' and '.join(sorted(used))}: one protocol per bus")
+            problems.append(
+                f"mfc: the port {port!r} carries {' and '.join(sorted(used))}: one protocol per bus"
+            )
     return problems
 
 
@@ -175,7 +179,9 @@ def rig_problems(rig: RigConfig) -> list[str]:
     """Every rule of the whole rig this rig breaks, one line each (empty: the rig is acceptable)."""
     problems: list[str] = []
     if not rig.mfc_units("fuel"):
-        problems.append("mfc: no unit with role = 'fuel': a rig needs its fuel MFC (the stops set it to zero)")
+        problems.append(
+            "mfc: no unit with role = 'fuel': a rig needs its fuel MFC (the stops set it to zero)"
+        )
     if not rig.mfc_units("air"):
         problems.append("mfc: no unit with role = 'air': a rig needs air MFCs (purge, flashback margin)")
     problems += _bus_problems(rig)
@@ -184,11 +190,15 @@ def rig_problems(rig: RigConfig) -> list[str]:
     seen: dict[str, str] = {}
     for key, channel in channels:
         if channel in seen:
-            problems.append(f"{key} = {channel!r}: already wired to {seen[channel]}; each DAQ channel has one signal")
+            problems.append(
+                f"{key} = {channel!r}: already wired to {seen[channel]}; each DAQ channel has one signal"
+            )
         seen.setdefault(channel, key)
     if problems:  # the ceilings below need a consistent rig (air MFCs, sensors)
         return problems
     for ceiling in applied_ceilings(rig):
         if ceiling.exceeded:
-            problems.append(f"{ceiling.key} = {ceiling.value:g}: above its ceiling {ceiling.ceiling:g} ({ceiling.reason})")
+            problems.append(
+                f"{ceiling.key} = {ceiling.value:g}: above its ceiling {ceiling.ceiling:g} ({ceiling.reason})"
+            )
     return problems

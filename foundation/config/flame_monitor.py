@@ -26,7 +26,9 @@ class FlameMonitor(Section):
     )
     channel: str = Field("ai4", description="backend 'daq': analog input of the flame detector")
     threshold_v: float = Field(2.5, description="backend 'daq': detector voltage between flame and no flame")
-    polarity: Literal["high", "low"] = Field("high", description="backend 'daq': 'high' = flame above threshold")
+    polarity: Literal["high", "low"] = Field(
+        "high", description="backend 'daq': 'high' = flame above threshold"
+    )
     daq_backend: Literal["sim", "nidaqmx"] = Field(
         "sim", description="backend 'daq': the second DAQ module's kind (the pressure DAQ's one task records)"
     )

@@ -89,8 +89,9 @@ class Solenoid(Section):
         0.1, description="period of the heartbeat square wave, real seconds (also on a simulated rig)"
     )
     watchdog_timeout_s: PositiveFloat = Field(
-        1.5, description="relay drops out after this long without heartbeat, real seconds also on a simulated "
-        "rig (at most 5 s; at least the heartbeat period plus the measured jitter margin: docs/safety.md)"
+        1.5,
+        description="relay drops out after this long without heartbeat, real seconds also on a simulated "
+        "rig (at most 5 s; at least the heartbeat period plus the measured jitter margin: docs/safety.md)",
     )
 
     @model_validator(mode="after")
@@ -116,10 +117,14 @@ class Safety(Section):
 
     phi_min: PositiveFloat = Field(description="lowest equivalence ratio allowed")
     phi_max: PositiveFloat = Field(description="highest equivalence ratio allowed")
-    flashback_min_velocity_m_s: PositiveFloat = Field(description="bulk velocity below which flashback is a risk")
+    flashback_min_velocity_m_s: PositiveFloat = Field(
+        description="bulk velocity below which flashback is a risk"
+    )
     hot_run_max_s: PositiveFloat = Field(description="longest flame time between cool-down breaks, s")
     cool_down_s: NonNegativeFloat = Field(description="cool-down break with air on after a hot run, s")
-    ignition_timeout_s: PositiveFloat = Field(description="fuel open without a confirmed flame for longer trips, s")
+    ignition_timeout_s: PositiveFloat = Field(
+        description="fuel open without a confirmed flame for longer trips, s"
+    )
     purge_air_slpm: PositiveFloat = Field(description="air kept on after a stop to purge and cool")
     flow_tolerance_fraction: PositiveFloat = Field(description="allowed |reading - setpoint| / setpoint")
     flow_deviation_delay_s: PositiveFloat = Field(description="how long a flow may be off its setpoint, s")
@@ -127,7 +132,9 @@ class Safety(Section):
         description="failed or late polls of one MFC (or failed rounds of one bus) within the last "
         "comm_window_polls that trip the communication interlock"
     )
-    comm_window_polls: PositiveInt = Field(description="length of the communication interlock's sliding window")
+    comm_window_polls: PositiveInt = Field(
+        description="length of the communication interlock's sliding window"
+    )
     late_reply_s: PositiveFloat = Field(
         description="a poll answered later than this (real seconds) counts as failed: a late reply is stale"
     )

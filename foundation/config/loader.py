@@ -29,7 +29,11 @@ def format_validation_error(source: str, error: ValidationError, model: type[Bas
         message = item["msg"].removeprefix("Value error, ")
         if kind == "missing":
             table = _model_at(model, item["loc"])
-            what = f"required table [{key}] is missing" if table is not None else f"{key}: required key is missing"
+            what = (
+                f"required table [{key}] is missing"
+                if table is not None
+                else f"{key}: required key is missing"
+            )
             lines.append(f"{source}: {what}")
         elif not item["loc"]:  # the rig-wide rules: each line names its keys
             lines += [f"{source}: {line}" for line in message.splitlines()]

@@ -50,12 +50,15 @@ class Sim(Section):
         2.0, le=8.0, description="voxel density at which the 'flame' source renders the flame"
     )
     flame_reflection_fraction: float = Field(
-        0.0, ge=0.0, le=0.5,
+        0.0,
+        ge=0.0,
+        le=0.5,
         description="'flame' source: fraction of the flame's emission seen again mirrored behind it (a "
         "self-reflection); 0 = none",
     )
     view_angle_deg: float = Field(
-        0.0, description="hinge angle the simulated camera starts at (then set over the link: "
+        0.0,
+        description="hinge angle the simulated camera starts at (then set over the link: "
         "camera.set_view_angle); the real camera is moved by hand",
     )
     camera_defects: bool = Field(
@@ -86,4 +89,5 @@ class Sim(Section):
             if not sep or not host or not port.isdigit():
                 raise ValueError("expected 'host:port' or 'sim://...'")
         return value
+
     acoustics: AcousticsSim = Field(default_factory=AcousticsSim)

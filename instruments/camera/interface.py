@@ -54,5 +54,3 @@ def check_recorded(recording: RecordingInfo, settings: CameraSettings) -> Record
             f"frame_count = {settings.frame_count} was requested"
         )
     return recording
-
-

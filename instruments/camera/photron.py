@@ -374,7 +374,9 @@ class PhotronCamera:
         )
         check_recorded(recording, settings)
         width, height = ctypes.c_uint32(0), ctypes.c_uint32(0)
-        self._call("PDC_GetMemResolution", self.device_no, pdc.CHILD_NO, ctypes.byref(width), ctypes.byref(height))
+        self._call(
+            "PDC_GetMemResolution", self.device_no, pdc.CHILD_NO, ctypes.byref(width), ctypes.byref(height)
+        )
         memory_shape = (int(height.value), int(width.value))
         if memory_shape != (settings.rows, settings.cols):
             raise CameraError(

@@ -36,22 +36,36 @@ def log_ratio(measured: np.ndarray, projected: np.ndarray, valid: np.ndarray) ->
     return np.log(ratio, out=ratio)
 
 
-def mart_sweep(projector: Projector, volume: np.ndarray, images: np.ndarray, valid: np.ndarray,
-               relaxation: float, view_order: Sequence[int],
-               on_view: Callable[[], None] | None = None) -> None:
+def mart_sweep(
+    projector: Projector,
+    volume: np.ndarray,
+    images: np.ndarray,
+    valid: np.ndarray,
+    relaxation: float,
+    view_order: Sequence[int],
+    on_view: Callable[[], None] | None = None,
+) -> None:
     """One block-MART iteration over ``view_order``, updating ``volume`` in place."""
     order = [int(v) for v in view_order]
     projected = projector.forward_stack(volume, order[:1])[0]
     for k, v in enumerate(order):
         correction = log_ratio(images[v], projected, valid[v])
-        projected = projector.mart_step(volume, correction, relaxation, v,
-                                        order[k + 1] if k + 1 < len(order) else None)
+        projected = projector.mart_step(
+            volume, correction, relaxation, v, order[k + 1] if k + 1 < len(order) else None
+        )
         if on_view is not None:
             on_view()
 
 
-def pixel_mart(projector: Projector, volume: np.ndarray, images: np.ndarray, valid: np.ndarray,
-               relaxation: float, view_order: Sequence[int], iterations: int = 1) -> np.ndarray:
+def pixel_mart(
+    projector: Projector,
+    volume: np.ndarray,
+    images: np.ndarray,
+    valid: np.ndarray,
+    relaxation: float,
+    view_order: Sequence[int],
+    iterations: int = 1,
+) -> np.ndarray:
     """The thesis's pixel-by-pixel MART from ``volume`` (not changed); returns the result (float64).
 
     Slow reference for tests on tiny grids: it builds each view's explicit weight matrix.

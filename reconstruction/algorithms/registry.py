@@ -30,9 +30,16 @@ class Method:
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        Method("mart", "block MART, multiplicative, view by view (thesis 2.1.3)", view_by_view=True, row_sums=False),
+        Method(
+            "mart",
+            "block MART, multiplicative, view by view (thesis 2.1.3)",
+            view_by_view=True,
+            row_sums=False,
+        ),
         Method("smart", "simultaneous MART, all views at once", view_by_view=False, row_sums=False),
-        Method("sart", "SART, additive, view by view (Andersen & Kak 1984)", view_by_view=True, row_sums=True),
+        Method(
+            "sart", "SART, additive, view by view (Andersen & Kak 1984)", view_by_view=True, row_sums=True
+        ),
         Method("sirt", "SIRT, additive, all views at once", view_by_view=False, row_sums=True),
     )
 }

@@ -25,8 +25,9 @@ def row_sums(projector: Projector) -> np.ndarray:
     return projector.forward_stack(np.ones(projector.grid.shape, dtype=np.float32))
 
 
-def normalised_residual(measured: np.ndarray, projected: np.ndarray, rows: np.ndarray,
-                        valid: np.ndarray) -> np.ndarray:
+def normalised_residual(
+    measured: np.ndarray, projected: np.ndarray, rows: np.ndarray, valid: np.ndarray
+) -> np.ndarray:
     """``(I - p) / R`` on valid pixels with ``R > 0``, else 0 (float32)."""
     ok = valid.astype(bool) & (rows > 0)
     out = np.zeros_like(projected, dtype=np.float32)
@@ -34,9 +35,16 @@ def normalised_residual(measured: np.ndarray, projected: np.ndarray, rows: np.nd
     return out
 
 
-def sart_sweep(projector: Projector, volume: np.ndarray, images: np.ndarray, valid: np.ndarray,
-               rows: np.ndarray, relaxation: float, view_order: Sequence[int],
-               on_view: Callable[[], None] | None = None) -> None:
+def sart_sweep(
+    projector: Projector,
+    volume: np.ndarray,
+    images: np.ndarray,
+    valid: np.ndarray,
+    rows: np.ndarray,
+    relaxation: float,
+    view_order: Sequence[int],
+    on_view: Callable[[], None] | None = None,
+) -> None:
     """One SART iteration over ``view_order``, updating ``volume`` in place."""
     for v in view_order:
         s = slice(v, v + 1)
@@ -46,8 +54,14 @@ def sart_sweep(projector: Projector, volume: np.ndarray, images: np.ndarray, val
             on_view()
 
 
-def sirt_iteration(projector: Projector, volume: np.ndarray, images: np.ndarray, valid: np.ndarray,
-                   rows: np.ndarray, relaxation: float) -> None:
+def sirt_iteration(
+    projector: Projector,
+    volume: np.ndarray,
+    images: np.ndarray,
+    valid: np.ndarray,
+    rows: np.ndarray,
+    relaxation: float,
+) -> None:
     """One SIRT update of ``volume`` in place."""
     residual = normalised_residual(images, projector.forward_stack(volume), rows, valid)
     projector.gather(volume, residual, K.ADDITIVE, relaxation, valid=valid)

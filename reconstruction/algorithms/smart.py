@@ -14,8 +14,9 @@ from reconstruction.projectors import kernels as K
 from reconstruction.projectors.matrix_free import Projector
 
 
-def smart_iteration(projector: Projector, volume: np.ndarray, images: np.ndarray, valid: np.ndarray,
-                    relaxation: float) -> None:
+def smart_iteration(
+    projector: Projector, volume: np.ndarray, images: np.ndarray, valid: np.ndarray, relaxation: float
+) -> None:
     """One SMART update of ``volume`` in place."""
     correction = log_ratio(images, projector.forward_stack(volume), valid)
     projector.gather(volume, correction, K.SMART, relaxation, valid=valid)

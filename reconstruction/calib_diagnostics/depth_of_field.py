@@ -46,16 +46,21 @@ class DepthOfField:
         return 2.0 * float(np.sqrt(max_sigma_px**2 - self.sigma0_px**2)) / self.k_px_per_mm
 
 
-def fit_depth_of_field(images: Sequence[np.ndarray], offsets_mm: Sequence[float], *, dots_bright: bool = True
-                       ) -> DepthOfField:
+def fit_depth_of_field(
+    images: Sequence[np.ndarray], offsets_mm: Sequence[float], *, dots_bright: bool = True
+) -> DepthOfField:
     """Blur against depth from a traverse (one image per offset along the viewing direction)."""
     if len(images) != len(offsets_mm) or len(images) < 3:
         raise CalibrationError(
             f"depth of field: {len(images)} images for {len(offsets_mm)} offsets; at least 3 positions needed"
         )
     d = np.asarray(offsets_mm, dtype=np.float64)
-    s = np.array([np.median(sharpness_map(im, dots_bright=dots_bright, name=f"offset {o:+g} mm").sigma_px)
-                  for im, o in zip(images, d, strict=True)])
+    s = np.array(
+        [
+            np.median(sharpness_map(im, dots_bright=dots_bright, name=f"offset {o:+g} mm").sigma_px)
+            for im, o in zip(images, d, strict=True)
+        ]
+    )
 
     def residual(p):
         return np.hypot(p[0], p[1] * (d - p[2])) - s
@@ -73,8 +78,14 @@ class ViewPrediction:
     fails: bool
 
 
-def predict_view(dof: DepthOfField, camera_dots_px: np.ndarray, plate_x_mm: np.ndarray, dot_radius_px: float,
-                 view_angle_deg: float, plate_yaw_deg: float = 0.0) -> ViewPrediction:
+def predict_view(
+    dof: DepthOfField,
+    camera_dots_px: np.ndarray,
+    plate_x_mm: np.ndarray,
+    dot_radius_px: float,
+    view_angle_deg: float,
+    plate_yaw_deg: float = 0.0,
+) -> ViewPrediction:
     """Predict whether the plate dots seen at ``camera_dots_px`` (those in view) stay resolvable.
 
     ``plate_x_mm``: each dot's plate x coordinate (from the plate spec and the nominal placement);

@@ -105,5 +105,7 @@ class FramedCamera:
         rotation = np.asarray(pose["rotation"], dtype=np.float64)
         if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-9):
             raise ValueError("framed camera: pose.rotation must be a 3x3 rotation matrix")
-        return cls(camera_from_dict(data["local"], "framed camera local"), PlatePose(rotation,
-                   np.asarray(pose["origin_mm"], dtype=np.float64).reshape(3)))
+        return cls(
+            camera_from_dict(data["local"], "framed camera local"),
+            PlatePose(rotation, np.asarray(pose["origin_mm"], dtype=np.float64).reshape(3)),
+        )

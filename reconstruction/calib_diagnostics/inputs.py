@@ -45,7 +45,9 @@ def load_image(path: str | Path) -> InputImage:
             f"input {path}: suffix {suffix!r} is not one of {IMAGE_SUFFIXES + ('.npy',) + RUN_SUFFIXES}"
         )
     if image.ndim != 2:
-        raise CalibrationError(f"input {path}: a calibration image must be 2D (rows, cols), got {image.shape}")
+        raise CalibrationError(
+            f"input {path}: a calibration image must be 2D (rows, cols), got {image.shape}"
+        )
     return InputImage(np.asarray(image, dtype=np.float64), path.stem, None)
 
 
@@ -53,13 +55,17 @@ def _load_npy(path: Path) -> np.ndarray:
     """A numeric ``.npy`` array; text, truncated and pickled (object) files are refused, never unpickled."""
     with path.open("rb") as f:
         if f.read(6) != b"\x93NUMPY":  # the format's magic string (NumPy NEP 1, "Format specification")
-            raise CalibrationError(f"input {path}: not a NumPy .npy file (no .npy header: text or another format)")
+            raise CalibrationError(
+                f"input {path}: not a NumPy .npy file (no .npy header: text or another format)"
+            )
     try:
         return np.load(path, allow_pickle=False)
     except ValueError as exc:
         if "allow_pickle" in str(exc):
-            raise CalibrationError(f"input {path}: holds Python objects (pickled), which are never loaded: "
-                                   "save a numeric 2D array") from None
+            raise CalibrationError(
+                f"input {path}: holds Python objects (pickled), which are never loaded: "
+                "save a numeric 2D array"
+            ) from None
         raise CalibrationError(f"input {path}: a damaged .npy file ({exc})") from None
     except (OSError, EOFError) as exc:
         raise CalibrationError(f"input {path}: a damaged .npy file ({exc})") from None

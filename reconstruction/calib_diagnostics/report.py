@@ -39,16 +39,38 @@ def repeatability_outputs(result: RepeatabilityResult, out: Path) -> list[Path]:
     rows = [
         (PLANE_NAMES[p], int(r), int(c), *lm[:2], *mp, *sp, *sm, *rm)
         for p, r, c, lm, mp, sp, sm, rm in zip(
-            result.plane, result.row, result.col, result.local_mm, result.mean_px, result.sigma_px,
-            result.sigma_mm, result.repositioning_sigma_mm, strict=True,
+            result.plane,
+            result.row,
+            result.col,
+            result.local_mm,
+            result.mean_px,
+            result.sigma_px,
+            result.sigma_mm,
+            result.repositioning_sigma_mm,
+            strict=True,
         )
     ]
     files = [
         write_csv(
             out / "repeatability_dots.csv",
-            ["plane", "row", "col", "x_mm", "y_mm", "mean_u_px", "mean_v_px", "sigma_u_px", "sigma_v_px",
-             "sigma_r_px", "sigma_x_mm", "sigma_y_mm", "sigma_r_mm", "repositioning_sigma_x_mm",
-             "repositioning_sigma_y_mm", "repositioning_sigma_r_mm"],
+            [
+                "plane",
+                "row",
+                "col",
+                "x_mm",
+                "y_mm",
+                "mean_u_px",
+                "mean_v_px",
+                "sigma_u_px",
+                "sigma_v_px",
+                "sigma_r_px",
+                "sigma_x_mm",
+                "sigma_y_mm",
+                "sigma_r_mm",
+                "repositioning_sigma_x_mm",
+                "repositioning_sigma_y_mm",
+                "repositioning_sigma_r_mm",
+            ],
             rows,
         )
     ]
@@ -109,27 +131,65 @@ def repeatability_outputs(result: RepeatabilityResult, out: Path) -> list[Path]:
 
 
 # ------------------------------------------------------------------------------------------ refraction
-def refraction_outputs(maps: Sequence[DisplacementMap], residuals: Sequence[OrderResidual], out: Path,
-                       image_shape, arrow_scale: float = 4.0) -> list[Path]:
+def refraction_outputs(
+    maps: Sequence[DisplacementMap],
+    residuals: Sequence[OrderResidual],
+    out: Path,
+    image_shape,
+    arrow_scale: float = 4.0,
+) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
-    rows = [(m.view_angle_deg, *p, *d) for m in maps for p, d in zip(m.without_px, m.displacement_px, strict=True)]
-    files = [write_csv(out / "refraction_displacements.csv",
-                       ["view_angle_deg", "u_px", "v_px", "du_px", "dv_px"], rows)]
-    files.append(write_csv(
-        out / "refraction_orders.csv",
-        ["view_angle_deg", "enclosure", "order", "fit_rms_px", "inside_plate_rms_px", "outside_plate_rms_px",
-         "refused"],
-        [(r.view_angle_deg, r.enclosure, r.order, r.fit_rms_px, r.inside_rms_px, r.outside_rms_px, r.refused)
-         for r in residuals],
-    ))
+    rows = [
+        (m.view_angle_deg, *p, *d) for m in maps for p, d in zip(m.without_px, m.displacement_px, strict=True)
+    ]
+    files = [
+        write_csv(
+            out / "refraction_displacements.csv", ["view_angle_deg", "u_px", "v_px", "du_px", "dv_px"], rows
+        )
+    ]
+    files.append(
+        write_csv(
+            out / "refraction_orders.csv",
+            [
+                "view_angle_deg",
+                "enclosure",
+                "order",
+                "fit_rms_px",
+                "inside_plate_rms_px",
+                "outside_plate_rms_px",
+                "refused",
+            ],
+            [
+                (
+                    r.view_angle_deg,
+                    r.enclosure,
+                    r.order,
+                    r.fit_rms_px,
+                    r.inside_rms_px,
+                    r.outside_rms_px,
+                    r.refused,
+                )
+                for r in residuals
+            ],
+        )
+    )
     rows_px, cols_px = image_shape
     fig, axes = plt.subplots(1, len(maps), figsize=(4.2 * len(maps), 3.2), squeeze=False)
     for ax, m in zip(axes[0], maps, strict=True):
         ax.add_patch(plt.Rectangle((0, 0), cols_px, rows_px, color="0.85", zorder=0))
         ax.add_patch(plt.Polygon(m.hull_px, color="white", zorder=1))
-        ax.quiver(m.without_px[:, 0], m.without_px[:, 1], arrow_scale * m.displacement_px[:, 0],
-                  arrow_scale * m.displacement_px[:, 1], color="red", angles="xy", scale_units="xy", scale=1,
-                  width=0.004, zorder=3)
+        ax.quiver(
+            m.without_px[:, 0],
+            m.without_px[:, 1],
+            arrow_scale * m.displacement_px[:, 0],
+            arrow_scale * m.displacement_px[:, 1],
+            color="red",
+            angles="xy",
+            scale_units="xy",
+            scale=1,
+            width=0.004,
+            zorder=3,
+        )
         ax.plot(m.without_px[:, 0], m.without_px[:, 1], "k.", ms=2, zorder=2)
         ax.set_xlim(0, cols_px)
         ax.set_ylim(rows_px, 0)
@@ -137,8 +197,11 @@ def refraction_outputs(maps: Sequence[DisplacementMap], residuals: Sequence[Orde
         ax.set_xlabel("image column u (px)")
         ax.set_ylabel("image row v (px)")
         ax.set_title(f"theta = {m.view_angle_deg:+g} deg, RMS {m.rms_px:.2f} px")
-    fig.suptitle(f"dot displacement by the enclosure (arrows x{arrow_scale:g}); grey: outside the plate "
-                 "(extrapolation)", fontsize=9)
+    fig.suptitle(
+        f"dot displacement by the enclosure (arrows x{arrow_scale:g}); grey: outside the plate "
+        "(extrapolation)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(out / "refraction_arrows.png", dpi=120)
     plt.close(fig)
@@ -147,8 +210,11 @@ def refraction_outputs(maps: Sequence[DisplacementMap], residuals: Sequence[Orde
     fig, ax = plt.subplots(figsize=(6, 4))
     for enclosure, style in ((True, "-o"), (False, "--s")):
         for order in sorted({r.order for r in residuals}):
-            pts = sorted((r.view_angle_deg, r.fit_rms_px, r.outside_rms_px) for r in residuals
-                         if r.order == order and r.enclosure == enclosure)
+            pts = sorted(
+                (r.view_angle_deg, r.fit_rms_px, r.outside_rms_px)
+                for r in residuals
+                if r.order == order and r.enclosure == enclosure
+            )
             if not pts:
                 continue
             a, fit, outside = np.array(pts).T
@@ -165,27 +231,43 @@ def refraction_outputs(maps: Sequence[DisplacementMap], residuals: Sequence[Orde
     fig.savefig(out / "refraction_orders.png", dpi=120)
     plt.close(fig)
     files.append(out / "refraction_orders.png")
-    lines = [f"- theta = {m.view_angle_deg:+g} deg: {len(m.without_px)} dots, displacement RMS {m.rms_px:.3f} "
-             f"px, max {np.max(np.linalg.norm(m.displacement_px, axis=1)):.3f} px" for m in maps]
-    lines += ["", "| theta | glass | order | fit RMS px | inside plate px | outside plate px |",
-              "| --- | --- | --- | --- | --- | --- |"]
-    lines += [f"| {r.view_angle_deg:+g} | {'yes' if r.enclosure else 'no'} | {r.order} | "
-              f"{'refused' if r.refused else f'{r.fit_rms_px:.4f}'} | {r.inside_rms_px:.4f} | "
-              f"{r.outside_rms_px:.4f} |" for r in residuals]
+    lines = [
+        f"- theta = {m.view_angle_deg:+g} deg: {len(m.without_px)} dots, displacement RMS {m.rms_px:.3f} "
+        f"px, max {np.max(np.linalg.norm(m.displacement_px, axis=1)):.3f} px"
+        for m in maps
+    ]
+    lines += [
+        "",
+        "| theta | glass | order | fit RMS px | inside plate px | outside plate px |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    lines += [
+        f"| {r.view_angle_deg:+g} | {'yes' if r.enclosure else 'no'} | {r.order} | "
+        f"{'refused' if r.refused else f'{r.fit_rms_px:.4f}'} | {r.inside_rms_px:.4f} | "
+        f"{r.outside_rms_px:.4f} |"
+        for r in residuals
+    ]
     files.append(write_summary(out / "refraction.md", "Refraction through the enclosure", lines))
     return files
 
 
 # ------------------------------------------------------------------------------------------ two orientations
-def two_orientation_figure(angles_deg: Sequence[float], fit_rms_px: Sequence[float], volume_rms_px: Sequence[float],
-                           single_rms_px: Sequence[float], out: Path) -> Path:
+def two_orientation_figure(
+    angles_deg: Sequence[float],
+    fit_rms_px: Sequence[float],
+    volume_rms_px: Sequence[float],
+    single_rms_px: Sequence[float],
+    out: Path,
+) -> Path:
     """Each view's calibration error against its view angle: the fit on the dots, and (when the truth is
     known) the accuracy over the volume with two orientations and with the main plate alone."""
     fig, ax = plt.subplots(figsize=(6, 4))
     a = np.asarray(angles_deg, dtype=float)
-    for values, style, label in ((fit_rms_px, "o", "fit residual on the dots"),
-                                 (volume_rms_px, "s", "over the volume, two orientations"),
-                                 (single_rms_px, "x", "over the volume, main plate only")):
+    for values, style, label in (
+        (fit_rms_px, "o", "fit residual on the dots"),
+        (volume_rms_px, "s", "over the volume, two orientations"),
+        (single_rms_px, "x", "over the volume, main plate only"),
+    ):
         v = np.asarray(values, dtype=float)
         if np.isfinite(v).any():
             ax.plot(a[np.isfinite(v)], v[np.isfinite(v)], style, label=label)
@@ -204,15 +286,22 @@ def two_orientation_figure(angles_deg: Sequence[float], fit_rms_px: Sequence[flo
 # ------------------------------------------------------------------------------------------ blur
 def blur_outputs(maps: Sequence[SharpnessMap], out: Path, image_shape) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
-    rows = [(m.image_name, *c, s, sp, bool(ok)) for m in maps
-            for c, s, sp, ok in zip(m.centres_px, m.sigma_px, m.spacing_px, m.sharp, strict=True)]
-    files = [write_csv(out / "blur_dots.csv", ["image", "u_px", "v_px", "edge_sigma_px", "spacing_px", "sharp"],
-                       rows)]
+    rows = [
+        (m.image_name, *c, s, sp, bool(ok))
+        for m in maps
+        for c, s, sp, ok in zip(m.centres_px, m.sigma_px, m.spacing_px, m.sharp, strict=True)
+    ]
+    files = [
+        write_csv(
+            out / "blur_dots.csv", ["image", "u_px", "v_px", "edge_sigma_px", "spacing_px", "sharp"], rows
+        )
+    ]
     fig, axes = plt.subplots(1, len(maps), figsize=(4.2 * len(maps), 3.2), squeeze=False)
     vmax = max(float(np.max(m.sigma_px)) for m in maps)
     for ax, m in zip(axes[0], maps, strict=True):
-        sc = ax.scatter(m.centres_px[:, 0], m.centres_px[:, 1], c=m.sigma_px, s=18, cmap="magma_r", vmin=0,
-                        vmax=vmax)
+        sc = ax.scatter(
+            m.centres_px[:, 0], m.centres_px[:, 1], c=m.sigma_px, s=18, cmap="magma_r", vmin=0, vmax=vmax
+        )
         bad = ~m.sharp
         ax.plot(m.centres_px[bad, 0], m.centres_px[bad, 1], "bx", ms=6)
         ax.set_xlim(0, image_shape[1])
@@ -224,20 +313,32 @@ def blur_outputs(maps: Sequence[SharpnessMap], out: Path, image_shape) -> list[P
     fig.savefig(out / "blur_map.png", dpi=120)
     plt.close(fig)
     files.append(out / "blur_map.png")
-    lines = ["| image | dots | sharp | median sigma px | max sigma px | prediction |", "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "| image | dots | sharp | median sigma px | max sigma px | prediction |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for m in maps:
         s = m.summary()
-        lines.append(f"| {s['image']} | {s['dots']} | {s['sharp_dots']} | {s['sigma_px_median']:.2f} | "
-                     f"{s['sigma_px_max']:.2f} | {'will fail' if s['predicted_to_fail'] else 'ok'} |")
+        lines.append(
+            f"| {s['image']} | {s['dots']} | {s['sharp_dots']} | {s['sigma_px_median']:.2f} | "
+            f"{s['sigma_px_max']:.2f} | {'will fail' if s['predicted_to_fail'] else 'ok'} |"
+        )
     files.append(write_summary(out / "blur.md", "Depth of field: blur of the calibration dots", lines))
     return files
 
 
 def dof_outputs(dof: DepthOfField, out: Path) -> list[Path]:
     """Blur against depth of a traverse, with the fitted thin-lens curve."""
-    files = [write_csv(out / "depth_of_field.csv", ["offset_mm", "median_edge_sigma_px", "fitted_sigma_px"],
-                       [(float(d), float(s), float(dof.sigma_at(d))) for d, s in zip(dof.offsets_mm, dof.sigma_px,
-                                                                                    strict=True)])]
+    files = [
+        write_csv(
+            out / "depth_of_field.csv",
+            ["offset_mm", "median_edge_sigma_px", "fitted_sigma_px"],
+            [
+                (float(d), float(s), float(dof.sigma_at(d)))
+                for d, s in zip(dof.offsets_mm, dof.sigma_px, strict=True)
+            ],
+        )
+    ]
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.plot(dof.offsets_mm, dof.sigma_px, "o", label="median edge sigma")
     d = np.linspace(dof.offsets_mm.min(), dof.offsets_mm.max(), 100)
@@ -250,7 +351,9 @@ def dof_outputs(dof: DepthOfField, out: Path) -> list[Path]:
     plt.close(fig)
     files.append(out / "depth_of_field.png")
     with open(out / "blur.md", "a") as f:
-        f.write(f"\nDepth of field from the traverse: in-focus blur {dof.sigma0_px:.2f} px, growing "
-                f"{dof.k_px_per_mm:.4f} px per mm off focus (focus at {dof.focus_mm:+.1f} mm); the blur stays "
-                f"below 2 px over {dof.depth_of_field_mm(2.0):.0f} mm.\n")
+        f.write(
+            f"\nDepth of field from the traverse: in-focus blur {dof.sigma0_px:.2f} px, growing "
+            f"{dof.k_px_per_mm:.4f} px per mm off focus (focus at {dof.focus_mm:+.1f} mm); the blur stays "
+            f"below 2 px over {dof.depth_of_field_mm(2.0):.0f} mm.\n"
+        )
     return files  # blur.md, which it extends, is listed by blur_outputs

@@ -115,7 +115,9 @@ def link_joint(
     l_turn = np.vstack([o.dots.world_mm for o in turned])
     i_turn = np.vstack([o.image_px for o in turned])
     if len(l_turn) < 10:
-        raise CalibrationError(f"view {view!r}: {len(l_turn)} turned-plate dots identified, at least 10 needed")
+        raise CalibrationError(
+            f"view {view!r}: {len(l_turn)} turned-plate dots identified, at least 10 needed"
+        )
     terms = monomial_terms(order, 2)
     centre = w_main.mean(axis=0)
     scale = np.maximum(np.ptp(w_main, axis=0) / 2, 1.0)
@@ -131,8 +133,14 @@ def link_joint(
     fit = least_squares(residual, start, loss="soft_l1", f_scale=0.3, x_scale=[0.01] * 3 + [1.0] * 3)
     pose = PlatePose.from_vector(fit.x)
     framed = [
-        PlateObservation(o.view, o.placement, replace(o.dots, world_mm=pose.to_global(o.dots.world_mm)),
-                         o.image_px, o.detected, o.parallax_pitch)
+        PlateObservation(
+            o.view,
+            o.placement,
+            replace(o.dots, world_mm=pose.to_global(o.dots.world_mm)),
+            o.image_px,
+            o.detected,
+            o.parallax_pitch,
+        )
         for o in turned
     ]
     cal = fit_camera(main + framed, image_shape, model=model, order=order, z_order=2, view=view)
@@ -140,11 +148,19 @@ def link_joint(
     return LinkFit(pose, res, len(l_turn)), cal
 
 
-def along_normal(observations: Sequence[PlateObservation], offsets_mm: Sequence[float]) -> list[PlateObservation]:
+def along_normal(
+    observations: Sequence[PlateObservation], offsets_mm: Sequence[float]
+) -> list[PlateObservation]:
     """Observations in the plate frame of a traverse along the plate normal: dot z moved by each offset."""
     return [
-        PlateObservation(o.view, o.placement, replace(o.dots, world_mm=o.dots.world_mm + [0.0, 0.0, float(d)]),
-                         o.image_px, o.detected, o.parallax_pitch)
+        PlateObservation(
+            o.view,
+            o.placement,
+            replace(o.dots, world_mm=o.dots.world_mm + [0.0, 0.0, float(d)]),
+            o.image_px,
+            o.detected,
+            o.parallax_pitch,
+        )
         for o, d in zip(observations, offsets_mm, strict=True)
     ]
 
@@ -170,7 +186,12 @@ def observe_predicted(
     predicted = camera.project(table.world_mm)
     rows, cols = camera.image_shape
     ok = np.all(np.isfinite(predicted), axis=1)
-    ok &= (predicted[:, 0] >= 0) & (predicted[:, 0] <= cols - 1) & (predicted[:, 1] >= 0) & (predicted[:, 1] <= rows - 1)
+    ok &= (
+        (predicted[:, 0] >= 0)
+        & (predicted[:, 0] <= cols - 1)
+        & (predicted[:, 1] >= 0)
+        & (predicted[:, 1] <= rows - 1)
+    )
     idx = np.flatnonzero(ok)
     if idx.size < 2 or len(detected) == 0:
         raise CalibrationError(f"view {view!r}: no predicted dot of the plate falls on a detected dot")
@@ -222,8 +243,14 @@ def calibrate_turned_view(
 def to_global(observations: Sequence[PlateObservation], pose: PlatePose) -> list[PlateObservation]:
     """Plate-frame observations with their dots moved into the global frame by ``pose``."""
     return [
-        PlateObservation(o.view, o.placement, replace(o.dots, world_mm=pose.to_global(o.dots.world_mm)),
-                         o.image_px, o.detected, o.parallax_pitch)
+        PlateObservation(
+            o.view,
+            o.placement,
+            replace(o.dots, world_mm=pose.to_global(o.dots.world_mm)),
+            o.image_px,
+            o.detected,
+            o.parallax_pitch,
+        )
         for o in observations
     ]
 

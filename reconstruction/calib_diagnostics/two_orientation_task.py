@@ -37,13 +37,20 @@ def run_task(task: TwoOrientationTask, base: Path) -> TaskResult:
         return [im.image for im in load_images([base / n for n in names])]
 
     def main_obs(v):
-        return [observe_plate(im, plate, p, view=f"theta={v.view_angle_deg:+g} main {k}",
-                              view_angle_deg=v.view_angle_deg)
-                for k, (im, p) in enumerate(zip(images(v.main), main_pl, strict=True))]
+        return [
+            observe_plate(
+                im, plate, p, view=f"theta={v.view_angle_deg:+g} main {k}", view_angle_deg=v.view_angle_deg
+            )
+            for k, (im, p) in enumerate(zip(images(v.main), main_pl, strict=True))
+        ]
 
     def turned_obs(v):
-        obs = [observe_turned(im, plate, v.view_angle_deg, v.turned_yaw_deg,
-                              f"theta={v.view_angle_deg:+g} turned {k}") for k, im in enumerate(images(v.turned))]
+        obs = [
+            observe_turned(
+                im, plate, v.view_angle_deg, v.turned_yaw_deg, f"theta={v.view_angle_deg:+g} turned {k}"
+            )
+            for k, im in enumerate(images(v.turned))
+        ]
         return along_normal(obs, steps)
 
     calibrations: dict[float, ViewCalibration] = {}
@@ -52,12 +59,19 @@ def run_task(task: TwoOrientationTask, base: Path) -> TaskResult:
     for v in task.view:
         if v.role == "main":
             obs = main_obs(v)
-            calibrations[v.view_angle_deg] = fit_camera(obs, _shape(v, base), model=task.model,
-                                                        view=f"theta={v.view_angle_deg:+g}")
+            calibrations[v.view_angle_deg] = fit_camera(
+                obs, _shape(v, base), model=task.model, view=f"theta={v.view_angle_deg:+g}"
+            )
         elif v.role == "link":
             nominal = PlatePlacement(tuple(task.main_origin_mm), v.turned_yaw_deg)
-            fit, cal = link_joint(main_obs(v), turned_obs(v), _shape(v, base), nominal, model=task.model,
-                                  view=f"theta={v.view_angle_deg:+g}")
+            fit, cal = link_joint(
+                main_obs(v),
+                turned_obs(v),
+                _shape(v, base),
+                nominal,
+                model=task.model,
+                view=f"theta={v.view_angle_deg:+g}",
+            )
             links[v.turned_yaw_deg] = (v.view_angle_deg, fit)
             calibrations[v.view_angle_deg] = cal
     for v in task.view:
@@ -66,16 +80,30 @@ def run_task(task: TwoOrientationTask, base: Path) -> TaskResult:
         pose = links[v.turned_yaw_deg][1].pose
         main_images = images(v.main) if v.main else []
         calibrations[v.view_angle_deg] = calibrate_wide_view(
-            turned_obs(v), _shape(v, base), pose, plate=plate, main_images=main_images,
-            main_placements=main_pl if main_images else [], model=task.model,
-            view=f"theta={v.view_angle_deg:+g}")
+            turned_obs(v),
+            _shape(v, base),
+            pose,
+            plate=plate,
+            main_images=main_images,
+            main_placements=main_pl if main_images else [],
+            model=task.model,
+            view=f"theta={v.view_angle_deg:+g}",
+        )
         if main_images:
             try:
-                obs = [observe_plate(im, plate, p, view=f"theta={v.view_angle_deg:+g} main {k}",
-                                     view_angle_deg=v.view_angle_deg)
-                       for k, (im, p) in enumerate(zip(main_images, main_pl, strict=True))]
-                single[v.view_angle_deg] = fit_camera(obs, _shape(v, base), model=task.model,
-                                                      view=f"theta={v.view_angle_deg:+g}")
+                obs = [
+                    observe_plate(
+                        im,
+                        plate,
+                        p,
+                        view=f"theta={v.view_angle_deg:+g} main {k}",
+                        view_angle_deg=v.view_angle_deg,
+                    )
+                    for k, (im, p) in enumerate(zip(main_images, main_pl, strict=True))
+                ]
+                single[v.view_angle_deg] = fit_camera(
+                    obs, _shape(v, base), model=task.model, view=f"theta={v.view_angle_deg:+g}"
+                )
             except CalibrationError as exc:
                 single[v.view_angle_deg] = str(exc)
     return TaskResult(calibrations, links, single)

@@ -69,7 +69,9 @@ class ReconstructionSection(Section):
     relaxation: float = Field(1.0, gt=0.0, le=2.0)
     smooth_sigma_voxels: float = Field(2.0, ge=0.0, le=50.0, description="Gaussian smoothing; 0 = off")
     scale_volumes_to: float = Field(
-        0.0, ge=0.0, description="one factor for the mean and all phase volumes so the largest is this; 0 = off"
+        0.0,
+        ge=0.0,
+        description="one factor for the mean and all phase volumes so the largest is this; 0 = off",
     )
 
 
@@ -83,7 +85,9 @@ class CameraFile(Section):
     """A view's camera from a file instead of its calibration runs (e.g. ``ctc calib two-orientation``)."""
 
     view_angle_deg: float = Field(ge=-180.0, le=180.0)
-    file: str = Field(description="a camera JSON file (reconstruction.cameras.io; relative to this config file)")
+    file: str = Field(
+        description="a camera JSON file (reconstruction.cameras.io; relative to this config file)"
+    )
 
 
 class CalibrationSection(Section):
@@ -94,7 +98,9 @@ class CalibrationSection(Section):
     placement_origin_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     model: Literal["polynomial", "pinhole", "two_plane"] = "polynomial"
     order: int = Field(3, ge=1, le=3)
-    residual_limit_px: PositiveFloat = Field(0.5, description="views whose RMS fit residual exceeds it are dropped")
+    residual_limit_px: PositiveFloat = Field(
+        0.5, description="views whose RMS fit residual exceeds it are dropped"
+    )
     camera_files: list[CameraFile] = Field(
         default_factory=list,
         description="[[calibration.camera_files]] tables: these views use the stored camera (no calibration "
@@ -130,7 +136,9 @@ class ViewsSection(Section):
     exclude_deg: list[float] = Field(default_factory=list)
     min_views: int = Field(2, ge=1, le=100)
     min_arc_deg: float = Field(
-        60.0, ge=0.0, le=360.0,
+        60.0,
+        ge=0.0,
+        le=360.0,
         description="the usable views must span at least this arc (largest minus smallest angle); the "
         "thesis's phantom study: Q falls from 0.96 at 120 deg to 0.91 at 100 deg",
     )
@@ -148,8 +156,10 @@ class SelfCalibrationSection(Section):
 
     enabled: bool = Field(False, description="correct the calibrated cameras from the mean images")
     voxels_per_mm: PositiveFloat = Field(
-        5.0, le=100.0, description="resolution of the judging reconstructions over the grid box; a voxel "
-        "should project to at most about 1.5 px (coarser judges see disparities of their own)"
+        5.0,
+        le=100.0,
+        description="resolution of the judging reconstructions over the grid box; a voxel "
+        "should project to at most about 1.5 px (coarser judges see disparities of their own)",
     )
     correction_order: int = Field(1, ge=0, le=2, description="0 shift, 1 affine, 2 quadratic per view")
     max_rounds: int = Field(12, ge=0, le=100)

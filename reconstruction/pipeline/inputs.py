@@ -47,8 +47,9 @@ class Skip:
         return {"view_angle_deg": self.angle_deg, "reason": self.reason}
 
 
-def discover_views(root: str | Path, views: ViewsSection, camera_file_deg: Sequence[float] = ()
-                   ) -> tuple[list[ViewInputs], list[Skip]]:
+def discover_views(
+    root: str | Path, views: ViewsSection, camera_file_deg: Sequence[float] = ()
+) -> tuple[list[ViewInputs], list[Skip]]:
     """The views of the campaign at ``root`` that have the runs needed, and those skipped with reasons.
 
     A view in ``camera_file_deg`` (its camera given by a file) needs no calibration run.
@@ -99,7 +100,7 @@ def run_problem(layout: CampaignLayout, angle_deg: float, kind: str) -> str:
 
 
 def flameless(path: Path) -> str:
-    """"" unless the run's validity record counts flameless frames (then: how many)."""
+    """ "" unless the run's validity record counts flameless frames (then: how many)."""
     with RunReader(path) as run:
         count = int(run.group_attrs("validity").get("flameless_frames", -1))
         frames = run.frames(required=False).count if count > 0 else 0

@@ -71,7 +71,9 @@ def check_usable_views(angles_deg: list[float], skipped: list[Skip], config: Pro
     every view left out and why; returns the arc (deg)."""
     reasons = "; ".join(f"{s.angle_deg:+.1f} deg: {s.reason}" for s in skipped) or "no view skipped"
     if len(angles_deg) < config.views.min_views:
-        raise PipelineError(f"{len(angles_deg)} usable views, views.min_views = {config.views.min_views}: {reasons}")
+        raise PipelineError(
+            f"{len(angles_deg)} usable views, views.min_views = {config.views.min_views}: {reasons}"
+        )
     arc = float(max(angles_deg) - min(angles_deg))
     if arc < config.views.min_arc_deg:
         raise PipelineError(f"usable views {sorted(angles_deg)} span {arc:g} deg, views.min_arc_deg = "
@@ -99,7 +101,10 @@ def _run_tasks(client: Any, fn: Callable, calls: Sequence[tuple]) -> list[Any]:
 
 
 def process_campaign(
-    campaign_dir: str | Path, out_dir: str | Path, config: ProcessConfig | None = None, client: Any = None,
+    campaign_dir: str | Path,
+    out_dir: str | Path,
+    config: ProcessConfig | None = None,
+    client: Any = None,
     on_disk_estimate: Callable[[int, int], None] | None = None,
 ) -> ProcessResult:
     """Process the forced campaign at ``campaign_dir`` into ``out_dir`` (results.h5, figures, cache).
@@ -111,8 +116,9 @@ def process_campaign(
     out.mkdir(parents=True, exist_ok=True)
     cache_dir = out / "cache"
     toml = config.to_toml()
-    views, skipped = discover_views(campaign_dir, config.views,
-                                    [f.view_angle_deg for f in config.calibration.camera_files])
+    views, skipped = discover_views(
+        campaign_dir, config.views, [f.view_angle_deg for f in config.calibration.camera_files]
+    )
     if on_disk_estimate is not None:
         on_disk_estimate(needed_bytes([v.forced_path for v in views], config), shutil.disk_usage(out).free)
     cameras, dropped = calibrate_views(views, config.calibration)
@@ -135,7 +141,9 @@ def process_campaign(
     for s in skipped:
         log.warning("view %+.1f deg not used: %s", s.angle_deg, s.reason)
     # each view's camera matched to its corrected (cropped) images
-    used = [replace(by_angle[a.angle_deg], camera=a.view_camera(by_angle[a.angle_deg].camera)) for a in averages]
+    used = [
+        replace(by_angle[a.angle_deg], camera=a.view_camera(by_angle[a.angle_deg].camera)) for a in averages
+    ]
     reused = [f"average {view_dir_name(a.angle_deg)}" for a in averages if a.reused]
     computed = [f"average {view_dir_name(a.angle_deg)}" for a in averages if not a.reused]
 
@@ -175,7 +183,9 @@ def process_campaign(
         bins[int(label[3:])] = volume
     volume_scale = 1.0
     if config.reconstruction.scale_volumes_to > 0:
-        volume_scale = config.reconstruction.scale_volumes_to / float(np.nanmax(np.r_[mean.ravel(), bins.ravel()]))
+        volume_scale = config.reconstruction.scale_volumes_to / float(
+            np.nanmax(np.r_[mean.ravel(), bins.ravel()])
+        )
         mean, bins = mean * np.float32(volume_scale), bins * np.float32(volume_scale)
     left_mask = grid.axis_mm(0) < 0
     left = np.nansum(bins[:, left_mask], axis=(1, 2, 3)).astype(float)
@@ -199,7 +209,9 @@ def process_campaign(
                          np.stack([a.counts for a in averages]), computed, reused)  # fmt: skip
 
 
-def _figures(out, grid, mean, bins, labels, reconstructed, centres, left, right, ref: ViewAverage) -> list[Path]:
+def _figures(
+    out, grid, mean, bins, labels, reconstructed, centres, left, right, ref: ViewAverage
+) -> list[Path]:
     shown = np.flatnonzero(reconstructed)
     return [
         figures.pressure_and_spin_ratio(out / "pressure_sr.png", ref.pressure_snippet_pa, ref.sample_rate_hz,

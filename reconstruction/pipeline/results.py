@@ -94,15 +94,21 @@ def write_results(path: Path, *, campaign_dir: str, config_toml: str, grid: Grid
             p = views.create_group(f"phases/{view_dir_name(a.angle_deg)}")
             _dataset(p, "phase_deg", a.phase_deg, "deg")
             _dataset(p, "bin_index", a.bin_index, "1")
-            _dataset(views, f"{view_dir_name(a.angle_deg)}/mean_image", np.asarray(a.mean, np.float32),
-                     "counts (before the condition's image scale factor)")
+            _dataset(
+                views,
+                f"{view_dir_name(a.angle_deg)}/mean_image",
+                np.asarray(a.mean, np.float32),
+                "counts (before the condition's image scale factor)",
+            )
             chain = views.create_group(f"preprocess/{view_dir_name(a.angle_deg)}")
             chain.attrs["preprocess"] = json.dumps(a.preprocess, sort_keys=True)
             _dataset(chain, "mask", a.mask, "1 (True = pixel used)")
         modes = f.create_group("modes")
         for key, units in (("a_plus_pa", "Pa"), ("a_minus_pa", "Pa"), ("spin_ratio", "1"),
                            ("amplitude_pa", "Pa"), ("nodal_drift_rad_s", "rad/s")):  # fmt: skip
-            _dataset(modes, key, [np.nan if a.mode.get(key) is None else a.mode[key] for a in averages], units)
+            _dataset(
+                modes, key, [np.nan if a.mode.get(key) is None else a.mode[key] for a in averages], units
+            )
         for a in averages:
             s = modes.create_group(f"series/{view_dir_name(a.angle_deg)}")
             _dataset(s, "time_s", a.mode_time_s, "s")

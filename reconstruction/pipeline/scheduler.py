@@ -53,7 +53,9 @@ def dask_client(address: str | None = None, tls: TlsFiles | None = None, workers
         if workers == 0:  # in-process transport (inproc://): no socket at all
             kwargs = dict(processes=False, n_workers=1, threads_per_worker=2)
         else:  # worker processes talk over TCP bound to loopback
-            kwargs = dict(processes=True, n_workers=workers, threads_per_worker=1, protocol="tcp", host="127.0.0.1")
+            kwargs = dict(
+                processes=True, n_workers=workers, threads_per_worker=1, protocol="tcp", host="127.0.0.1"
+            )
         with LocalCluster(dashboard_address=None, **kwargs) as cluster, Client(cluster) as client:
             yield client
         return

@@ -42,23 +42,41 @@ GROUP = "self_calibration"
 
 def settings_of(config: ProcessConfig) -> SelfCalibrationSettings:
     sc = config.self_calibration
-    return SelfCalibrationSettings(correction_order=sc.correction_order, max_rounds=sc.max_rounds,
-                                   tolerance_px=sc.tolerance_px, tolerance_u_px=sc.tolerance_px,
-                                   warp_tolerance_px=sc.warp_tolerance_px)
+    return SelfCalibrationSettings(
+        correction_order=sc.correction_order,
+        max_rounds=sc.max_rounds,
+        tolerance_px=sc.tolerance_px,
+        tolerance_u_px=sc.tolerance_px,
+        warp_tolerance_px=sc.warp_tolerance_px,
+    )
 
 
-def self_calibrate_views(used: list[ViewCamera], averages: list[ViewAverage], image_scale: float,
-                         config: ProcessConfig, cache_dir: Path) -> tuple[list[ViewCamera], Path | None]:
+def self_calibrate_views(
+    used: list[ViewCamera],
+    averages: list[ViewAverage],
+    image_scale: float,
+    config: ProcessConfig,
+    cache_dir: Path,
+) -> tuple[list[ViewCamera], Path | None]:
     """The views with self-calibrated cameras and the cached result file (unchanged and None when off)."""
     if not config.self_calibration.enabled:
         return used, None
-    key = cache.make_key("self_calibration", [a.image_key for a in averages], [u.camera.to_dict() for u in used],
-                         repr(image_scale), config.digest("grid", "self_calibration"))
+    key = cache.make_key(
+        "self_calibration",
+        [a.image_key for a in averages],
+        [u.camera.to_dict() for u in used],
+        repr(image_scale),
+        config.digest("grid", "self_calibration"),
+    )
     target = Path(cache_dir) / f"self_calibration-{key}.h5"
     hit = cache.cached(target)
     if hit is None:
-        result = self_calibrate([a.mean * image_scale for a in averages], [u.camera for u in used],
-                                grid_of(config, config.self_calibration.voxels_per_mm), settings_of(config))
+        result = self_calibrate(
+            [a.mean * image_scale for a in averages],
+            [u.camera for u in used],
+            grid_of(config, config.self_calibration.voxels_per_mm),
+            settings_of(config),
+        )
         with cache.writing(target) as f:
             io.write_result_into(f, result)
             f.attrs["views_deg"] = [u.angle_deg for u in used]

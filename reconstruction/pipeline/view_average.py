@@ -121,7 +121,9 @@ def average_view(angle_deg: float, forced_path: str, config_toml: str, cache_dir
         vp = run_phases(run, config.phase, source)
         frames = run.frames()
         raw_shape = np.asarray(frames.image_shape, dtype=np.int64)
-        bins, means = corrected_bin_images(frames.data, chain, vp.bin_index, vp.n_bins, config.averaging.chunk_frames)
+        bins, means = corrected_bin_images(
+            frames.data, chain, vp.bin_index, vp.n_bins, config.averaging.chunk_frames
+        )
     names, rate = list(vp.pressure.sensor_names), vp.pressure.sample_rate_hz
     snippet = vp.pressure.pressure_pa[: int(SNIPPET_CYCLES * rate / vp.freq_hz)]
     result = ViewAverage(

@@ -102,9 +102,7 @@ def run_phases(run: RunReader, cfg: PhaseSection, source: str) -> ViewPhases:
                       report.source, mode, t0, recorded)  # fmt: skip
 
 
-def _drive_fit_phases(
-    analytic: FramePhases, times, reference, rate, freq, t0, delay, n_bins
-) -> FramePhases:
+def _drive_fit_phases(analytic: FramePhases, times, reference, rate, freq, t0, delay, n_bins) -> FramePhases:
     """Phases from one sinusoid at ``freq`` fitted to the whole record (frames kept as ``analytic``)."""
     t = t0 + np.arange(reference.size) / rate
     w = 2 * np.pi * freq

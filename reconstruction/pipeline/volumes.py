@@ -29,14 +29,22 @@ def grid_of(config: ProcessConfig, voxels_per_mm: float | None = None) -> Grid:
     return Grid(tuple(g.x_mm), tuple(g.y_mm), tuple(g.z_mm), voxels_per_mm=voxels_per_mm or g.voxels_per_mm)
 
 
-def volume_key(label: str, image_keys: list[str], cameras: list[dict], scale: float, config: ProcessConfig) -> str:
+def volume_key(
+    label: str, image_keys: list[str], cameras: list[dict], scale: float, config: ProcessConfig
+) -> str:
     """The cache key of one volume; ``image_keys``: each view's ``ViewAverage.image_key`` (its raw frames'
     checksum, the correction chain and the mask)."""
-    return cache.make_key(label, list(image_keys), cameras, repr(scale), config.digest("grid", "reconstruction"))
+    return cache.make_key(
+        label, list(image_keys), cameras, repr(scale), config.digest("grid", "reconstruction")
+    )
 
 
 def reconstruct_piece(
-    label: str, images: list[np.ndarray], cameras: list[dict], config_toml: str, cache_path: str | None,
+    label: str,
+    images: list[np.ndarray],
+    cameras: list[dict],
+    config_toml: str,
+    cache_path: str | None,
     masks: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, bool]:
     """The smoothed volume (float32) of one piece, and whether it came from the cache.

@@ -35,7 +35,9 @@ def bad_from_response(
 ) -> np.ndarray:
     """(rows, cols) True where the gain or the linearity fit says the pixel cannot be trusted."""
     residual = np.nan_to_num(response.fit_residual, nan=np.inf)
-    return (response.gain < dead_gain_below) | (response.gain > hot_gain_above) | (residual > max_fit_residual)
+    return (
+        (response.gain < dead_gain_below) | (response.gain > hot_gain_above) | (residual > max_fit_residual)
+    )
 
 
 def repair(images: np.ndarray, bad: np.ndarray, max_passes: int = 8) -> np.ndarray:

@@ -45,7 +45,10 @@ def _frames(run: RunReader, kind: str) -> RunFrames:
 
 def _source(path: str | Path, kind: str, means: BinMeans, frames: RunFrames) -> dict:
     return {
-        "path": str(path), "kind": kind, "frames": means.frames_read, "checksum": means.checksum,
+        "path": str(path),
+        "kind": kind,
+        "frames": means.frames_read,
+        "checksum": means.checksum,
         "bit_depth": frames.bit_depth,
     }
 
@@ -115,12 +118,18 @@ def flat_response(
                 f"{names}): give the levels (levels=...)"
             )
         if len(units) > 1:
-            raise ReconstructionInputError(f"flat runs record their levels in different units: {sorted(units)}")
+            raise ReconstructionInputError(
+                f"flat runs record their levels in different units: {sorted(units)}"
+            )
         levels, level_units = found, units.pop()
     if len(levels) != len(means):
         raise ReconstructionInputError(f"{len(levels)} levels given for {len(means)} flat levels in the runs")
     response = fit_response(
-        np.stack(means), np.asarray(levels, float), degree=degree, level_units=level_units, valid=np.stack(valid)
+        np.stack(means),
+        np.asarray(levels, float),
+        degree=degree,
+        level_units=level_units,
+        valid=np.stack(valid),
     )
     return response, sources
 
@@ -177,6 +186,9 @@ def view_inputs(
 
     flat = complete("flat") or complete("flat", None)
     return build_inputs(
-        config, dark_run=complete("dark"), background_run=complete("background"),
-        flat_runs=[flat] if flat is not None else [], chunk_frames=chunk_frames,
+        config,
+        dark_run=complete("dark"),
+        background_run=complete("background"),
+        flat_runs=[flat] if flat is not None else [],
+        chunk_frames=chunk_frames,
     )

@@ -122,7 +122,9 @@ class CorrectionChain:
                 raise ReconstructionInputError(
                     f"preprocess step {step!r} is on but no {name} was given: measure it or set {step} = false"
                 )
-        shapes = {n: np.shape(getattr(inputs, n)) for n in ("dark", "background") if getattr(inputs, n) is not None}
+        shapes = {
+            n: np.shape(getattr(inputs, n)) for n in ("dark", "background") if getattr(inputs, n) is not None
+        }
         if inputs.response is not None:
             shapes["response"] = inputs.response.shape
         if len(set(shapes.values())) > 1:
@@ -150,7 +152,9 @@ class CorrectionChain:
             if inp.dark is not None:
                 bad |= hot_from_dark(inp.dark, cfg.hot_sigma)
             if response is not None:
-                bad |= bad_from_response(response, cfg.dead_gain_below, cfg.hot_gain_above, cfg.max_fit_residual)
+                bad |= bad_from_response(
+                    response, cfg.dead_gain_below, cfg.hot_gain_above, cfg.max_fit_residual
+                )
         self.bad_pixels = bad
         """(rows, cols) full-sensor map of the pixels the hot_pixels step repairs."""
         self._background = None
@@ -223,7 +227,9 @@ class CorrectionChain:
         crop = self.config.crop
         if crop is None:
             return camera
-        return CroppedCamera(camera, self.crop_offset_px, (crop.rows[1] - crop.rows[0], crop.cols[1] - crop.cols[0]))
+        return CroppedCamera(
+            camera, self.crop_offset_px, (crop.rows[1] - crop.rows[0], crop.cols[1] - crop.cols[0])
+        )
 
     @cached_property
     def mask(self) -> np.ndarray:
@@ -250,7 +256,9 @@ class CorrectionChain:
     def _check(self, images: np.ndarray, ndim: int | None) -> np.ndarray:
         images = np.asarray(images)
         if ndim is not None and images.ndim != ndim or images.ndim not in (2, 3):
-            raise ReconstructionInputError(f"images must be (n, rows, cols) or (rows, cols), got {images.shape}")
+            raise ReconstructionInputError(
+                f"images must be (n, rows, cols) or (rows, cols), got {images.shape}"
+            )
         if self.shape is not None and images.shape[-2:] != self.shape:
             raise ReconstructionInputError(
                 f"images are {images.shape[-2:]}, the calibration inputs are {self.shape}"

@@ -66,7 +66,9 @@ class MaskRegion(Section):
         if (self.polygon_px is None) == (self.image_file is None):
             raise ValueError(f"mask {self.name!r}: give exactly one of polygon_px and image_file")
         if self.polygon_px is not None and len(self.polygon_px) < 3:
-            raise ValueError(f"mask {self.name!r}: polygon_px has {len(self.polygon_px)} vertices, needs >= 3")
+            raise ValueError(
+                f"mask {self.name!r}: polygon_px has {len(self.polygon_px)} vertices, needs >= 3"
+            )
         return self
 
 
@@ -75,14 +77,16 @@ class PreprocessConfig(Section):
 
     dark: bool | None = Field(True, description="subtract the mean dark frame (None: when measured)")
     linearity: bool | None = Field(
-        True, description="per-pixel linearity correction, runs per frame (None: when a flat run was measured)"
+        True,
+        description="per-pixel linearity correction, runs per frame (None: when a flat run was measured)",
     )
     flat: bool | None = Field(True, description="divide by the intensifier gain map (None: when measured)")
     background: bool | None = Field(
         True, description="subtract the background (glow) image, in corrected units (None: when measured)"
     )
     hot_pixels: bool | None = Field(
-        True, description="replace hot/dead pixels by the mean of good neighbours (None: when dark or flat measured)"
+        True,
+        description="replace hot/dead pixels by the mean of good neighbours (None: when dark or flat measured)",
     )
     clip: bool = Field(True, description="raise values below clip_epsilon_counts to it (never to zero)")
     clip_epsilon_counts: PositiveFloat = Field(
@@ -117,8 +121,12 @@ class PreprocessConfig(Section):
     def enabled_steps(self) -> list[str]:
         """The steps that run, in order (an auto step counts as off until :meth:`resolved`)."""
         on = {
-            "dark": self.dark is True, "linearity": self.linearity is True, "flat": self.flat is True,
-            "background": self.background is True, "hot_pixels": self.hot_pixels is True, "clip": self.clip,
+            "dark": self.dark is True,
+            "linearity": self.linearity is True,
+            "flat": self.flat is True,
+            "background": self.background is True,
+            "hot_pixels": self.hot_pixels is True,
+            "clip": self.clip,
             "crop": self.crop is not None,
             "masks": bool(self.masks),
         }

@@ -36,7 +36,9 @@ class CroppedCamera:
 
     def to_dict(self) -> dict:
         return {
-            "model": "cropped", "base": self.base.to_dict(), "offset_px": list(self.offset_px),
+            "model": "cropped",
+            "base": self.base.to_dict(),
+            "offset_px": list(self.offset_px),
             "image_shape": list(self._shape),
         }
 

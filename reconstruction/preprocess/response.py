@@ -59,7 +59,9 @@ class IntensifierResponse:
             f.create_dataset("gain", data=self.gain).attrs["units"] = "1"
             curv = f.create_dataset("curvature", data=self.curvature)
             curv.attrs["units"] = ["1/counts", "1/counts^2"]
-            f.create_dataset("fit_residual", data=self.fit_residual).attrs["units"] = "1 (fraction of top level)"
+            f.create_dataset("fit_residual", data=self.fit_residual).attrs["units"] = (
+                "1 (fraction of top level)"
+            )
             f.create_dataset("levels", data=self.levels).attrs["units"] = self.level_units
 
     @classmethod
@@ -72,8 +74,11 @@ class IntensifierResponse:
                     f"expected {FORMAT!r})"
                 )
             return cls(
-                gain=f["gain"][()], curvature=f["curvature"][()], fit_residual=f["fit_residual"][()],
-                levels=f["levels"][()], level_units=str(f["levels"].attrs["units"]),
+                gain=f["gain"][()],
+                curvature=f["curvature"][()],
+                fit_residual=f["fit_residual"][()],
+                levels=f["levels"][()],
+                level_units=str(f["levels"].attrs["units"]),
                 degree=int(f.attrs["degree"]),
             )
 
@@ -132,5 +137,7 @@ def fit_response(
         gain=gain.reshape(rows, cols).astype(np.float32),
         curvature=curvature.reshape(2, rows, cols).astype(np.float32),
         fit_residual=fit_residual.reshape(rows, cols).astype(np.float32),
-        levels=levels, level_units=level_units, degree=degree,
+        levels=levels,
+        level_units=level_units,
+        degree=degree,
     )

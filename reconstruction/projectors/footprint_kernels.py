@@ -134,12 +134,35 @@ def project_column(polys, v, z0, h, lo, hi, rows, n_cols, cols):
     ``math.floor`` (which returns an int): that is what lets LLVM vectorise them.
     """
     widest = _column_footprints(polys, v, z0, h, lo, hi, cols[3], cols[4], cols[5], cols[6], cols[7], cols[8])
-    if 0.0 <= widest <= 2.0 and rows >= 3 and n_cols >= 3 and _closed_taps(polys, v, z0, h, lo, hi, rows,
-                                                                            n_cols, cols):
+    if (
+        0.0 <= widest <= 2.0
+        and rows >= 3
+        and n_cols >= 3
+        and _closed_taps(polys, v, z0, h, lo, hi, rows, n_cols, cols)
+    ):
         return True
     p = polys[v]
-    _centres(cols[0], cols[1], cols[2], p[0, 0], p[0, 1], p[0, 2], p[0, 3], p[1, 0], p[1, 1], p[1, 2], p[1, 3],
-             p[2, 0], p[2, 1], p[2, 2], p[2, 3], z0, h, lo, hi)
+    _centres(
+        cols[0],
+        cols[1],
+        cols[2],
+        p[0, 0],
+        p[0, 1],
+        p[0, 2],
+        p[0, 3],
+        p[1, 0],
+        p[1, 1],
+        p[1, 2],
+        p[1, 3],
+        p[2, 0],
+        p[2, 1],
+        p[2, 2],
+        p[2, 3],
+        z0,
+        h,
+        lo,
+        hi,
+    )
     if widest >= 0.0:
         return False
     for iz in range(lo, hi):  # a pole of the camera near the column: every voxel exactly
@@ -155,10 +178,40 @@ def _closed_taps(polys, v, z0, h, lo, hi, rows, n_cols, cols):
     image axis; False if a voxel is behind the camera or wider than 2 px."""
     p = polys[v]
     pw = (p[2, 0], p[2, 1], p[2, 2], p[2, 3])
-    bad = _closed_axis((p[0, 0], p[0, 1], p[0, 2], p[0, 3]), pw, z0, h, lo, hi, cols[3], cols[4], n_cols,
-                       cols[TAPS + 6], cols[TAPS], cols[TAPS + 1], cols[TAPS + 2])
-    return bad == 0 and _closed_axis((p[1, 0], p[1, 1], p[1, 2], p[1, 3]), pw, z0, h, lo, hi, cols[5], cols[6],
-                                     rows, cols[TAPS + 7], cols[TAPS + 3], cols[TAPS + 4], cols[TAPS + 5]) == 0
+    bad = _closed_axis(
+        (p[0, 0], p[0, 1], p[0, 2], p[0, 3]),
+        pw,
+        z0,
+        h,
+        lo,
+        hi,
+        cols[3],
+        cols[4],
+        n_cols,
+        cols[TAPS + 6],
+        cols[TAPS],
+        cols[TAPS + 1],
+        cols[TAPS + 2],
+    )
+    return (
+        bad == 0
+        and _closed_axis(
+            (p[1, 0], p[1, 1], p[1, 2], p[1, 3]),
+            pw,
+            z0,
+            h,
+            lo,
+            hi,
+            cols[5],
+            cols[6],
+            rows,
+            cols[TAPS + 7],
+            cols[TAPS + 3],
+            cols[TAPS + 4],
+            cols[TAPS + 5],
+        )
+        == 0
+    )
 
 
 @numba.njit(**JIT)
@@ -298,7 +351,9 @@ def fast_exp(x):
     ``x`` clamped to [-40, 40]; relative error < 1e-10 for ``|x| <= 4``, < 1e-3 at ``|x| = 40``."""
     x = min(max(x, -40.0), 40.0)
     y = x * 0.015625
-    p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0))))))
+    p = 1.0 + y * (
+        1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0)))))
+    )
     for _ in range(6):
         p = p * p
     return p
@@ -309,4 +364,9 @@ def thread_buffers(n_views, nz):
     """Per-thread buffers of a kernel: column polynomials (``n_views``, :data:`N_POLYS`, 4), column
     arrays (:data:`N_COLUMN`, ``nz``, see :func:`project_column`), the overlaps (2, :data:`MAX_TAPS`)
     of a footprint outside the closed form along u and v, and two sums per voxel (2, ``nz``)."""
-    return np.empty((n_views, N_POLYS, 4)), np.empty((N_COLUMN, nz)), np.empty((2, MAX_TAPS)), np.empty((2, nz))
+    return (
+        np.empty((n_views, N_POLYS, 4)),
+        np.empty((N_COLUMN, nz)),
+        np.empty((2, MAX_TAPS)),
+        np.empty((2, nz)),
+    )

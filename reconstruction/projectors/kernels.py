@@ -42,8 +42,19 @@ SMART = 2  # vol *= exp(mu * sum w img / sum w valid)              (zero voxels 
 ADDITIVE = 3  # vol = max(0, vol + mu * sum w img / sum w valid)
 MFG = 4  # out = geometric mean over seeing views of sum_i (w_ij / a_j) img_i
 
-__all__ = ["ADDITIVE", "BACK", "MART", "MAX_TAPS", "MFG", "SMART", "forward", "gather", "gather_view",
-           "mart_step", "weights"]
+__all__ = [
+    "ADDITIVE",
+    "BACK",
+    "MART",
+    "MAX_TAPS",
+    "MFG",
+    "SMART",
+    "forward",
+    "gather",
+    "gather_view",
+    "mart_step",
+    "weights",
+]
 
 
 @numba.njit(**JIT)
@@ -255,14 +266,14 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
             lo, hi = _nonzero_range(column)
             if lo == hi:
                 continue
-            column_polys(coeffs[view_in:view_in + 1], x, y0 + iy * h, polys)
+            column_polys(coeffs[view_in : view_in + 1], x, y0 + iy * h, polys)
             closed = project_column(polys, 0, z0, h, lo, hi, rows_in, cols_in, cb)
             sums_column(correction, no_valid, cb, lo, hi, rows_in, cols_in, False, closed, taps, sums)
             num = sums[0]
             update_column(column, fracs, num, mu, lo, hi)
             if not project:
                 continue
-            column_polys(coeffs[vo:vo + 1], x, y0 + iy * h, polys)  # the two views only
+            column_polys(coeffs[vo : vo + 1], x, y0 + iy * h, polys)  # the two views only
             closed = project_column(polys, 0, z0, h, lo, hi, rows_out, cols_out, cb)
             splat_column(img, column, cb, lo, hi, rows_out, cols_out, closed, taps)
 

@@ -130,9 +130,16 @@ class Projector:
             K.forward(vol, self._coeffs[idx], self._geom, self.shapes[idx], acc)
         return acc.sum(axis=0).astype(np.float32)
 
-    def gather(self, volume: np.ndarray, stack: np.ndarray, mode: int, mu: float = 1.0,
-               views: Sequence[int] | None = None, valid: np.ndarray | None = None,
-               out: np.ndarray | None = None) -> np.ndarray | None:
+    def gather(
+        self,
+        volume: np.ndarray,
+        stack: np.ndarray,
+        mode: int,
+        mu: float = 1.0,
+        views: Sequence[int] | None = None,
+        valid: np.ndarray | None = None,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray | None:
         """Run the gather kernel (``projector_kernels`` modes) on ``stack`` (len(views), rows, cols).
 
         ``valid`` (same shape, default the projector's mask) marks the pixels of the normalising sums.
@@ -144,13 +151,22 @@ class Projector:
         valid = self.valid[idx] if valid is None else np.ascontiguousarray(valid, dtype=np.uint8)
         kernel = K.gather_view if len(idx) == 1 and mode in (K.BACK, K.MART, K.ADDITIVE) else K.gather
         with threads_for(volume.size * len(idx)):
-            kernel(volume, self._coeffs[idx], self._geom, self.shapes[idx],
-                   np.ascontiguousarray(stack, dtype=np.float32), valid, mode, float(mu),
-                   out if out is not None else volume)
+            kernel(
+                volume,
+                self._coeffs[idx],
+                self._geom,
+                self.shapes[idx],
+                np.ascontiguousarray(stack, dtype=np.float32),
+                valid,
+                mode,
+                float(mu),
+                out if out is not None else volume,
+            )
         return out
 
-    def mart_step(self, volume: np.ndarray, correction: np.ndarray, mu: float, view_in: int,
-                  view_out: int | None) -> np.ndarray | None:
+    def mart_step(
+        self, volume: np.ndarray, correction: np.ndarray, mu: float, view_in: int, view_out: int | None
+    ) -> np.ndarray | None:
         """Block-MART update of ``volume`` (in place) from view ``view_in``'s ``correction`` = ln(I/p).
 
         Fused with the forward projection of ``view_out``: returns that view's projection (rows, cols)
@@ -159,9 +175,17 @@ class Projector:
         rows, cols = self.image_stack_shape[1:]
         with threads_for(volume.size) as n_threads:
             acc = np.zeros((n_threads if view_out is not None else 1, rows, cols), dtype=np.float64)
-            K.mart_step(volume, self._coeffs, self._geom, self.shapes,
-                        np.ascontiguousarray(correction, dtype=np.float32).reshape(rows, cols), float(mu),
-                        int(view_in), -1 if view_out is None else int(view_out), acc)
+            K.mart_step(
+                volume,
+                self._coeffs,
+                self._geom,
+                self.shapes,
+                np.ascontiguousarray(correction, dtype=np.float32).reshape(rows, cols),
+                float(mu),
+                int(view_in),
+                -1 if view_out is None else int(view_out),
+                acc,
+            )
         return None if view_out is None else acc.sum(axis=0).astype(np.float32)
 
     def matrix(self, view: int, fractions: bool = False) -> scipy.sparse.csr_matrix:
@@ -249,14 +273,21 @@ def _check_footprint_size(index: int, camera: Camera, grid: Grid) -> None:
             "supported: use more voxels per mm"
         )
     if too_wide.any():
-        log.warning("camera %d: voxels at %d corners of the grid project wider than %d px; their "
-                    "footprints are cut at that width", index, int(too_wide.sum()), K.MAX_TAPS - 2)
+        log.warning(
+            "camera %d: voxels at %d corners of the grid project wider than %d px; their "
+            "footprints are cut at that width",
+            index,
+            int(too_wide.sum()),
+            K.MAX_TAPS - 2,
+        )
 
 
 def _check_sees_volume(index: int, camera: Camera, grid: Grid, n: int = 9) -> None:
     """Refuse a camera whose image holds no part of the grid (checked on an n^3 lattice)."""
-    axes = [np.linspace(grid.origin_mm[k], grid.origin_mm[k] + grid.shape[k] * grid.spacing_mm, n)
-            for k in range(3)]
+    axes = [
+        np.linspace(grid.origin_mm[k], grid.origin_mm[k] + grid.shape[k] * grid.spacing_mm, n)
+        for k in range(3)
+    ]
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     r = camera.as_rational()
     powers = [np.stack([pts[:, k] ** e for e in range(4)], axis=1) for k in range(3)]
@@ -277,5 +308,11 @@ def _check_sees_volume(index: int, camera: Camera, grid: Grid, n: int = 9) -> No
             "camera %d (%s): its denominator is <= 0 at %d of %d lattice points of the volume x=%s, y=%s, "
             "z=%s mm; those voxels count as behind the camera and are not seen (a rational camera's pole "
             "inside the grid, or the camera inside the volume): shrink the grid or recalibrate",
-            index, type(camera).__name__, behind, w.size, grid.x_mm, grid.y_mm, grid.z_mm,
+            index,
+            type(camera).__name__,
+            behind,
+            w.size,
+            grid.x_mm,
+            grid.y_mm,
+            grid.z_mm,
         )

@@ -130,8 +130,12 @@ class ImageCorrection:
         stored = [tuple(int(e) for e in t) for t in data.get("terms", correction_terms(order))]
         if stored != correction_terms(order):
             raise ValueError(f"stored correction terms {stored} do not match order {order}")
-        return cls(order, np.asarray(data["coeffs_px"], dtype=np.float64), tuple(data["centre_px"]),
-                   float(data["scale_px"]))
+        return cls(
+            order,
+            np.asarray(data["coeffs_px"], dtype=np.float64),
+            tuple(data["centre_px"]),
+            float(data["scale_px"]),
+        )
 
 
 def _lattice(box_mm: np.ndarray, n: int) -> np.ndarray:
@@ -190,8 +194,9 @@ class CorrectedCamera:
         poly = PolynomialCamera.fit(points, uv, self.image_shape, order=3, z_order=2)
         check = _lattice(box, RATIONAL_FIT_LATTICE - 1)  # off the fitted nodes
         rational = poly.as_rational()
-        self.rational_error_px = float(np.max(np.linalg.norm(rational.evaluate(check) - self.project(check),
-                                                             axis=1)))
+        self.rational_error_px = float(
+            np.max(np.linalg.norm(rational.evaluate(check) - self.project(check), axis=1))
+        )
         return rational
 
     def to_dict(self) -> dict:
@@ -215,8 +220,12 @@ class CorrectedCamera:
             raise ValueError(f"not a corrected camera: model = {data.get('model')!r}")
         base = camera_from_dict(data["base"], "corrected camera base")
         box = data.get("fit_box_mm")
-        return cls(base, ImageCorrection.from_dict(data["correction"]),
-                   None if box is None else np.asarray(box, dtype=np.float64), dict(data.get("record", {})))
+        return cls(
+            base,
+            ImageCorrection.from_dict(data["correction"]),
+            None if box is None else np.asarray(box, dtype=np.float64),
+            dict(data.get("record", {})),
+        )
 
     def __repr__(self) -> str:
         return f"CorrectedCamera(base={self.base!r}, correction order {self.correction.order})"

@@ -80,8 +80,13 @@ class DisparityMap:
         return np.linalg.cholesky(np.linalg.inv(cov)).transpose(0, 2, 1)
 
     def with_weights(self, weight: np.ndarray) -> DisparityMap:
-        return DisparityMap(self.centres_px, self.disparity_px, self.covariance_px2, self.correlation,
-                            np.asarray(weight, dtype=np.float64))
+        return DisparityMap(
+            self.centres_px,
+            self.disparity_px,
+            self.covariance_px2,
+            self.correlation,
+            np.asarray(weight, dtype=np.float64),
+        )
 
     def rms_px(self) -> float:
         """Confidence- and robust-weighted RMS of the disparity magnitudes (NaN without windows)."""
@@ -98,8 +103,10 @@ class DisparityMap:
         return np.sqrt(np.sum(w[:, None] * self.disparity_px**2, axis=0) / w.sum())
 
     def to_dict(self) -> dict:
-        return {k: getattr(self, k).tolist() for k in
-                ("centres_px", "disparity_px", "covariance_px2", "correlation", "weight")}
+        return {
+            k: getattr(self, k).tolist()
+            for k in ("centres_px", "disparity_px", "covariance_px2", "correlation", "weight")
+        }
 
 
 def integer_shift(recorded: np.ndarray, reprojected: np.ndarray, max_shift_px: float) -> np.ndarray:
@@ -110,13 +117,14 @@ def integer_shift(recorded: np.ndarray, reprojected: np.ndarray, max_shift_px: f
     rows, cols = b.shape
     centre = np.array([rows - 1, cols - 1])
     r = int(np.ceil(max_shift_px))
-    sub = corr[centre[0] - r: centre[0] + r + 1, centre[1] - r: centre[1] + r + 1]
+    sub = corr[centre[0] - r : centre[0] + r + 1, centre[1] - r : centre[1] + r + 1]
     dv, du = np.unravel_index(int(np.argmax(sub)), sub.shape)
     return np.array([du - r, dv - r], dtype=np.float64)
 
 
-def _window_fit(rec: np.ndarray, patch: np.ndarray, margin: int, start: np.ndarray, taper: np.ndarray,
-                max_shift_px: float):
+def _window_fit(
+    rec: np.ndarray, patch: np.ndarray, margin: int, start: np.ndarray, taper: np.ndarray, max_shift_px: float
+):
     """Gauss-Newton fit of ``rec = g P(x - d) + b`` in one window; (d, std, correlation) or None."""
     d = start.copy()
     n = rec.size
@@ -150,8 +158,9 @@ def _window_fit(rec: np.ndarray, patch: np.ndarray, margin: int, start: np.ndarr
     dof = max(w.sum() - 4.0, 1.0)
     sigma2 = float(np.sum(w * residual**2) / dof)
     cov = sigma2 * np.linalg.inv(normal)
-    jac = np.array([[-theta[1] / theta[0] ** 2, 1.0 / theta[0], 0.0],
-                    [-theta[2] / theta[0] ** 2, 0.0, 1.0 / theta[0]]])
+    jac = np.array(
+        [[-theta[1] / theta[0] ** 2, 1.0 / theta[0], 0.0], [-theta[2] / theta[0] ** 2, 0.0, 1.0 / theta[0]]]
+    )
     cov_d = jac @ cov[:3, :3] @ jac.T
     cm = core.ravel() - np.average(core.ravel(), weights=w)
     rm = y - np.average(y, weights=w)
@@ -168,8 +177,9 @@ def image_pair(recorded: np.ndarray, reprojected: np.ndarray) -> tuple[np.ndarra
     return rec, rep
 
 
-def measure_disparity(recorded: np.ndarray, reprojected: np.ndarray,
-                      settings: DisparitySettings | None = None) -> DisparityMap:
+def measure_disparity(
+    recorded: np.ndarray, reprojected: np.ndarray, settings: DisparitySettings | None = None
+) -> DisparityMap:
     """The disparity map of one view: ``recorded`` image against the ``reprojected`` reconstruction."""
     s = settings or DisparitySettings()
     rec, rep = image_pair(recorded, reprojected)
@@ -186,22 +196,22 @@ def measure_disparity(recorded: np.ndarray, reprojected: np.ndarray,
     taper = np.outer(scipy.signal.windows.hann(2 * hv + 2)[1:-1], scipy.signal.windows.hann(2 * hu + 2)[1:-1])
     centres_v = np.arange(hv, rows - hv + 1, step_v)
     centres_u = np.arange(hu, cols - hu + 1, step_u)
-    sums = np.array([[rec[v - hv: v + hv, u - hu: u + hu].mean() for u in centres_u] for v in centres_v])
+    sums = np.array([[rec[v - hv : v + hv, u - hu : u + hu].mean() for u in centres_u] for v in centres_v])
     threshold = s.min_signal_fraction * sums.max() if sums.size and sums.max() > 0 else np.inf
     found = []
     for i, v in enumerate(centres_v):
         for j, u in enumerate(centres_u):
             if sums[i, j] < threshold:
                 continue
-            window = rec[v - hv: v + hv, u - hu: u + hu]
+            window = rec[v - hv : v + hv, u - hu : u + hu]
             top, left = v - hv + pad - margin, u - hu + pad - margin  # patch corner in padded
-            patch = padded[top: top + 2 * hv + 2 * margin, left: left + 2 * hu + 2 * margin]
+            patch = padded[top : top + 2 * hv + 2 * margin, left : left + 2 * hu + 2 * margin]
             fit = _window_fit(window, patch, margin, start, taper, s.max_shift_px)
             if fit is None or fit[2] < s.min_correlation:
                 continue
             # the window [v - hv, v + hv) has its centre at v - 0.5 in pixel-centre coordinates
             found.append((u - 0.5, v - 0.5, *fit[0], *fit[1].ravel(), fit[2]))
     table = np.array(found, dtype=np.float64).reshape(-1, 9)
-    return DisparityMap(table[:, 0:2], table[:, 2:4], table[:, 4:8].reshape(-1, 2, 2), table[:, 8],
-                        np.ones(len(table)))
-
+    return DisparityMap(
+        table[:, 0:2], table[:, 2:4], table[:, 4:8].reshape(-1, 2, 2), table[:, 8], np.ones(len(table))
+    )

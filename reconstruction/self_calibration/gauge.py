@@ -33,7 +33,8 @@ def projection_jacobians(camera: Camera, points_mm: np.ndarray) -> np.ndarray:
         step = np.zeros(3)
         step[axis] = JACOBIAN_STEP_MM
         jac[:, :, axis] = (camera.project(points_mm + step) - camera.project(points_mm - step)) / (
-            2 * JACOBIAN_STEP_MM)
+            2 * JACOBIAN_STEP_MM
+        )
     return jac
 
 
@@ -64,9 +65,13 @@ def motion_basis(points_mm: np.ndarray, centre_mm: np.ndarray, motion: str) -> n
     return np.stack(cols, axis=2)
 
 
-def common_motion(displacements_px: Sequence[np.ndarray], jacobians: Sequence[np.ndarray],
-                  points_mm: np.ndarray, point_weights: np.ndarray,
-                  motion: str = "similarity") -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+def common_motion(
+    displacements_px: Sequence[np.ndarray],
+    jacobians: Sequence[np.ndarray],
+    points_mm: np.ndarray,
+    point_weights: np.ndarray,
+    motion: str = "similarity",
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     """The part of per-view displacements that a common world motion explains.
 
     ``displacements_px[k]`` (N, 2): view k's correction at the projections of ``points_mm`` (N, 3);
@@ -80,18 +85,27 @@ def common_motion(displacements_px: Sequence[np.ndarray], jacobians: Sequence[np
     params = np.zeros(basis.shape[2])
 
     def view_weights(p):
-        residual = np.array([np.sqrt(np.sum(w[:, None] * (d - r @ p) ** 2))
-                             for d, r in zip(displacements_px, rows, strict=True)])
+        residual = np.array(
+            [
+                np.sqrt(np.sum(w[:, None] * (d - r @ p) ** 2))
+                for d, r in zip(displacements_px, rows, strict=True)
+            ]
+        )
         return bisquare_weights(residual, max(float(np.median(residual)) / 0.6745, GAUGE_FLOOR_PX))
 
     # the weights start from "no common motion": with few views, a least-squares start would let one
     # corrected view's shift be explained by a world translation and spread over all views
     view_w = view_weights(params)
     for _ in range(GAUGE_ITERATIONS):
-        a = np.concatenate([(r * np.sqrt(w * vw)[:, None, None]).reshape(-1, r.shape[2])
-                            for r, vw in zip(rows, view_w, strict=True)])
-        b = np.concatenate([(d * np.sqrt(w * vw)[:, None]).ravel()
-                            for d, vw in zip(displacements_px, view_w, strict=True)])
+        a = np.concatenate(
+            [
+                (r * np.sqrt(w * vw)[:, None, None]).reshape(-1, r.shape[2])
+                for r, vw in zip(rows, view_w, strict=True)
+            ]
+        )
+        b = np.concatenate(
+            [(d * np.sqrt(w * vw)[:, None]).ravel() for d, vw in zip(displacements_px, view_w, strict=True)]
+        )
         new = np.linalg.lstsq(a, b, rcond=None)[0]
         view_w = view_weights(new)
         done = np.allclose(new, params, atol=1e-9)

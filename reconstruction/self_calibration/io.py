@@ -34,12 +34,18 @@ from reconstruction.self_calibration.self_calibrate import SelfCalibrationResult
 
 INPUT_NAME = "self_calibration_input.h5"
 RESULT_NAME = "self_calibration.h5"
-UNITS = {"centres_px": "px (u, v)", "disparity_px": "px (du, dv), recorded - reprojected",
-         "covariance_px2": "px^2", "correlation": "1", "weight": "1 (robust weight, 0 = rejected)"}
+UNITS = {
+    "centres_px": "px (u, v)",
+    "disparity_px": "px (du, dv), recorded - reprojected",
+    "covariance_px2": "px^2",
+    "correlation": "1",
+    "weight": "1 (robust weight, 0 = rejected)",
+}
 
 
-def write_input(path: str | Path, images, cameras: list[Camera], grid: Grid | None = None,
-                view_angles_deg=None) -> Path:
+def write_input(
+    path: str | Path, images, cameras: list[Camera], grid: Grid | None = None, view_angles_deg=None
+) -> Path:
     """Write the input layout (for tests, simulations, or a hand-made campaign)."""
     path = Path(path)
     with h5py.File(path, "w") as f:
@@ -63,7 +69,9 @@ def _reading(path: Path, what: str) -> Iterator[h5py.File]:
         with h5py.File(path, "r") as f:
             yield f
     except (OSError, KeyError, ValueError, TypeError) as exc:
-        raise ReconstructionError(f"{path}: cannot read it as {what} (HDF5: {' '.join(str(exc).split())})") from None
+        raise ReconstructionError(
+            f"{path}: cannot read it as {what} (HDF5: {' '.join(str(exc).split())})"
+        ) from None
 
 
 def read_input(path: str | Path) -> tuple[list[np.ndarray], list[Camera], Grid | None]:
@@ -79,13 +87,19 @@ def read_input(path: str | Path) -> tuple[list[np.ndarray], list[Camera], Grid |
         for k in keys:
             g = f["views"][k]
             if "mean_image" not in g or "camera" not in g.attrs:
-                raise ReconstructionError(f"{path}:/views/{k} needs a mean_image dataset and a camera attribute")
+                raise ReconstructionError(
+                    f"{path}:/views/{k} needs a mean_image dataset and a camera attribute"
+                )
             images.append(g["mean_image"][()].astype(np.float64))
             cameras.append(camera_from_json(g.attrs["camera"], f"{path}:/views/{k}"))
         grid = None
         if "grid_x_mm" in f.attrs:
-            grid = Grid(x_mm=tuple(f.attrs["grid_x_mm"]), y_mm=tuple(f.attrs["grid_y_mm"]),
-                        z_mm=tuple(f.attrs["grid_z_mm"]), voxels_per_mm=float(f.attrs["voxels_per_mm"]))
+            grid = Grid(
+                x_mm=tuple(f.attrs["grid_x_mm"]),
+                y_mm=tuple(f.attrs["grid_y_mm"]),
+                z_mm=tuple(f.attrs["grid_z_mm"]),
+                voxels_per_mm=float(f.attrs["voxels_per_mm"]),
+            )
     return images, cameras, grid
 
 
@@ -125,13 +139,19 @@ def read_results(path: str | Path) -> tuple[list[np.ndarray], list[Camera], Grid
         names = sorted(f["cameras"], key=lambda name: float(f["cameras"][name].attrs["view_angle_deg"]))
         missing = [n for n in names if f"views/{n}/mean_image" not in f]
         if missing:
-            raise ReconstructionError(f"{path}: no mean image for {', '.join(missing)} (/views/<view>/mean_image; "
-                                      "files from before the pipeline stored them: process the campaign again)")
+            raise ReconstructionError(
+                f"{path}: no mean image for {', '.join(missing)} (/views/<view>/mean_image; "
+                "files from before the pipeline stored them: process the campaign again)"
+            )
         scale = float(f.attrs.get("image_scale_factor", 1.0))
         images = [f[f"views/{n}/mean_image"][()].astype(np.float64) * scale for n in names]
         cameras = [read_camera_h5(f["cameras"][n]) for n in names]
         angles = [float(f["cameras"][n].attrs["view_angle_deg"]) for n in names]
         g = f["grid"].attrs
-        grid = Grid(x_mm=tuple(g["x_mm"]), y_mm=tuple(g["y_mm"]), z_mm=tuple(g["z_mm"]),
-                    voxels_per_mm=float(g["voxels_per_mm"]))
+        grid = Grid(
+            x_mm=tuple(g["x_mm"]),
+            y_mm=tuple(g["y_mm"]),
+            z_mm=tuple(g["z_mm"]),
+            voxels_per_mm=float(g["voxels_per_mm"]),
+        )
     return images, cameras, grid, angles

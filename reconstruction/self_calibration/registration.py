@@ -47,13 +47,18 @@ class WarpFit:
     steps: int
 
 
-def register_warp(recorded: np.ndarray, reprojected: np.ndarray, order: int = 1,
-                  max_shift_px: float = 6.0) -> WarpFit:
+def register_warp(
+    recorded: np.ndarray, reprojected: np.ndarray, order: int = 1, max_shift_px: float = 6.0
+) -> WarpFit:
     """Fit ``recorded(x) = g reprojected(x - d(x)) + b`` with ``d`` polynomial of total degree ``order``."""
     rec, rep = image_pair(recorded, reprojected)
     rows, cols = rec.shape
-    support = (rec > SUPPORT_FRACTION * max(rec.max(), 1e-300)) | (rep > SUPPORT_FRACTION * max(rep.max(), 1e-300))
-    support = scipy.ndimage.binary_dilation(support, iterations=SUPPORT_DILATION_PX + int(np.ceil(max_shift_px)))
+    support = (rec > SUPPORT_FRACTION * max(rec.max(), 1e-300)) | (
+        rep > SUPPORT_FRACTION * max(rep.max(), 1e-300)
+    )
+    support = scipy.ndimage.binary_dilation(
+        support, iterations=SUPPORT_DILATION_PX + int(np.ceil(max_shift_px))
+    )
     vv, uu = np.nonzero(support)
     uv = np.stack([uu, vv], axis=1).astype(np.float64)
     warp = ImageCorrection.identity(rec.shape, order)
@@ -70,13 +75,14 @@ def register_warp(recorded: np.ndarray, reprojected: np.ndarray, order: int = 1,
         pw = scipy.ndimage.map_coordinates(spline, at, order=3, mode="nearest", prefilter=False)
         gu = _spline_derivative(spline, at, axis=1)
         gv = _spline_derivative(spline, at, axis=0)
-        a = np.concatenate([pw[:, None], np.ones((pw.size, 1)), -gu[:, None] * basis, -gv[:, None] * basis],
-                           axis=1)
+        a = np.concatenate(
+            [pw[:, None], np.ones((pw.size, 1)), -gu[:, None] * basis, -gv[:, None] * basis], axis=1
+        )
         theta = np.linalg.lstsq(a, y, rcond=None)[0]
         gain = float(theta[0])
         if not gain > 0:
             raise ValueError("registration failed: the reprojection does not correlate with the image")
-        delta = np.stack([theta[2: 2 + n_terms], theta[2 + n_terms:]], axis=1) / gain
+        delta = np.stack([theta[2 : 2 + n_terms], theta[2 + n_terms :]], axis=1) / gain
         coeffs = coeffs + delta
         if np.max(np.abs(basis @ delta)) < GN_TOLERANCE_PX:
             break
@@ -95,8 +101,9 @@ def _spline_derivative(spline: np.ndarray, at: list[np.ndarray], axis: int) -> n
     hi = [c.copy() for c in at]
     lo[axis] = lo[axis] - 0.5
     hi[axis] = hi[axis] + 0.5
-    return (scipy.ndimage.map_coordinates(spline, hi, order=3, mode="nearest", prefilter=False)
-            - scipy.ndimage.map_coordinates(spline, lo, order=3, mode="nearest", prefilter=False))
+    return scipy.ndimage.map_coordinates(
+        spline, hi, order=3, mode="nearest", prefilter=False
+    ) - scipy.ndimage.map_coordinates(spline, lo, order=3, mode="nearest", prefilter=False)
 
 
 def warp_difference(a: ImageCorrection, b: ImageCorrection) -> ImageCorrection:

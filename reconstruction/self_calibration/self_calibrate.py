@@ -59,7 +59,9 @@ MAX_GAUGE_POINTS = 3000
 SUPPORT_FRACTION = 0.2  # voxels above this fraction of the judge's maximum define the flame region
 ROBUST_FLOOR = 1.5  # robust residual scale floor, in window standard errors
 FLOOR_PERCENTILE = 25.0  # of the views' disparities: the judges' own floor
-MAX_JUDGE_VOXEL_PX = 1.6  # 1.5 px measured good; 2.7 px judges moved good cameras by 0.1-0.3 px (docs/self-calibration.md)
+MAX_JUDGE_VOXEL_PX = (
+    1.6  # 1.5 px measured good; 2.7 px judges moved good cameras by 0.1-0.3 px (docs/self-calibration.md)
+)
 WARP_SAMPLE_STEP_PX = 4  # lattice on which a fitted warp is sampled into a disparity map
 WARP_SAMPLE_STD_PX = 0.1  # nominal standard error given to those samples (they are exact values of the warp)
 
@@ -96,23 +98,29 @@ class SelfCalibrationSettings:
     def check(self, n_views: int) -> None:
         if self.measurement not in MEASUREMENTS:
             raise ReconstructionError(
-                f"measurement = {self.measurement!r}: must be one of {', '.join(MEASUREMENTS)}")
+                f"measurement = {self.measurement!r}: must be one of {', '.join(MEASUREMENTS)}"
+            )
         for name in ("judge", "warp_judge"):
             if getattr(self, name) not in JUDGES:
-                raise ReconstructionError(f"{name} = {getattr(self, name)!r}: must be one of {', '.join(JUDGES)}")
+                raise ReconstructionError(
+                    f"{name} = {getattr(self, name)!r}: must be one of {', '.join(JUDGES)}"
+                )
         if self.method not in JUDGE_METHODS:
             raise ReconstructionError(
                 f"method = {self.method!r}: the judging reconstruction must be order-independent, one of "
-                f"{', '.join(JUDGE_METHODS)} (MART hides the error of the view it processes last)")
+                f"{', '.join(JUDGE_METHODS)} (MART hides the error of the view it processes last)"
+            )
         if not 0 <= self.correction_order <= 2:
             raise ReconstructionError(f"correction_order = {self.correction_order}: must be 0, 1 or 2")
         if self.gauge not in GAUGES:
             raise ReconstructionError(f"gauge = {self.gauge!r}: must be one of {', '.join(GAUGES)}")
         if self.gauge == "reference" and not (
-                self.reference_view is not None and 0 <= self.reference_view < n_views):
+            self.reference_view is not None and 0 <= self.reference_view < n_views
+        ):
             raise ReconstructionError(
                 f"reference_view = {self.reference_view!r}: the reference gauge needs a view index in "
-                f"0..{n_views - 1}")
+                f"0..{n_views - 1}"
+            )
         if self.judge == "leave_one_out" and n_views < 3:
             raise ReconstructionError(f"{n_views} views: leave-one-out self-calibration needs at least 3")
         if not (isinstance(self.max_rounds, int) and self.max_rounds >= 0):
@@ -138,9 +146,14 @@ class SelfCalibrationSettings:
         shifts = replace(self, correction_order=0)
         if self.correction_order == 0:
             return [shifts]
-        warps = replace(self, judge=self.warp_judge, iterations=self.warp_iterations,
-                        tolerance_px=self.warp_tolerance_px, tolerance_u_px=self.warp_tolerance_px,
-                        worst_fraction=self.warp_worst_fraction)
+        warps = replace(
+            self,
+            judge=self.warp_judge,
+            iterations=self.warp_iterations,
+            tolerance_px=self.warp_tolerance_px,
+            tolerance_u_px=self.warp_tolerance_px,
+            worst_fraction=self.warp_worst_fraction,
+        )
         return [replace(shifts, stop_when_ambiguous=True), warps, shifts]
 
     def to_dict(self) -> dict:
@@ -173,9 +186,14 @@ class SelfCalibrationResult:
         views = []
         for k, cam in enumerate(self.cameras):
             views.append({"view": k, **cam.record})
-        return {"rounds": self.rounds, "stop_reason": self.stop_reason,
-                "disparity_history_px": self.history,
-                "history_orders": self.round_orders, "views": views, "settings": self.settings.to_dict()}
+        return {
+            "rounds": self.rounds,
+            "stop_reason": self.stop_reason,
+            "disparity_history_px": self.history,
+            "history_orders": self.round_orders,
+            "views": views,
+            "settings": self.settings.to_dict(),
+        }
 
 
 def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings, joint_volume=None):
@@ -202,8 +220,12 @@ def judge_reprojections(images, cameras, grid, s: SelfCalibrationSettings, joint
 def judge_voxel_px(cameras, grid: Grid) -> float:
     """The largest size (px) a voxel of ``grid`` projects to in any view, at the grid's centre."""
     centre = np.array([[np.mean(grid.x_mm), np.mean(grid.y_mm), np.mean(grid.z_mm)]])
-    return float(max(grid.spacing_mm * np.linalg.norm(projection_jacobians(cam, centre)[0], axis=1).max()
-                     for cam in cameras))
+    return float(
+        max(
+            grid.spacing_mm * np.linalg.norm(projection_jacobians(cam, centre)[0], axis=1).max()
+            for cam in cameras
+        )
+    )
 
 
 def judge_bias(images, cameras, grid, s: SelfCalibrationSettings, volume=None) -> list[ImageCorrection]:
@@ -216,20 +238,32 @@ def judge_bias(images, cameras, grid, s: SelfCalibrationSettings, volume=None) -
     magnified or shrunk (up to about 0.6 px at the flame's edge on the test phantom).
     """
     if volume is None:
-        volume = reconstruct(images, cameras, grid, method=s.method, iterations=s.bias_iterations,
-                             relaxation=s.relaxation, progress=False)
+        volume = reconstruct(
+            images,
+            cameras,
+            grid,
+            method=s.method,
+            iterations=s.bias_iterations,
+            relaxation=s.relaxation,
+            progress=False,
+        )
     synthetic = list(Projector(cameras, grid).forward(volume))
     reprojections, _ = judge_reprojections(synthetic, cameras, grid, s)
-    return [register_warp(synthetic[k], reprojections[k], s.correction_order,
-                          s.disparity.max_shift_px).warp for k in range(len(cameras))]
+    return [
+        register_warp(synthetic[k], reprojections[k], s.correction_order, s.disparity.max_shift_px).warp
+        for k in range(len(cameras))
+    ]
 
 
-def judge_warps(images, reprojections, cameras, grid, s: SelfCalibrationSettings,
-                bias_volume=None) -> list[ImageCorrection]:
+def judge_warps(
+    images, reprojections, cameras, grid, s: SelfCalibrationSettings, bias_volume=None
+) -> list[ImageCorrection]:
     """Per view, the warp from its judge's reprojection to its image, less the judges' bias
     (``bias_volume``: the all-view reconstruction of :func:`judge_bias`, if already made)."""
-    warps = [register_warp(images[k], reprojections[k], s.correction_order, s.disparity.max_shift_px).warp
-             for k in range(len(cameras))]
+    warps = [
+        register_warp(images[k], reprojections[k], s.correction_order, s.disparity.max_shift_px).warp
+        for k in range(len(cameras))
+    ]
     if not s.bias_correction:
         return warps
     bias = judge_bias(images, cameras, grid, s, bias_volume)
@@ -240,8 +274,10 @@ def warp_map(image: np.ndarray, warp: ImageCorrection) -> DisparityMap:
     """A fitted warp sampled on a lattice over the flame (pixels above ``SUPPORT_FRACTION`` of the image's
     maximum): the disparity map of the warp measurement (uniform weights, nominal covariance)."""
     rows, cols = image.shape
-    vv, uu = np.mgrid[WARP_SAMPLE_STEP_PX // 2: rows: WARP_SAMPLE_STEP_PX,
-                      WARP_SAMPLE_STEP_PX // 2: cols: WARP_SAMPLE_STEP_PX]
+    vv, uu = np.mgrid[
+        WARP_SAMPLE_STEP_PX // 2 : rows : WARP_SAMPLE_STEP_PX,
+        WARP_SAMPLE_STEP_PX // 2 : cols : WARP_SAMPLE_STEP_PX,
+    ]
     inside = image[vv, uu] > SUPPORT_FRACTION * float(image.max())
     recorded_uv = np.stack([uu[inside], vv[inside]], axis=1).astype(np.float64)
     disparity = warp.displacement(recorded_uv)
@@ -297,8 +333,11 @@ def _robust_whitened(design: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, n
     for iteration in range(30):
         norms = np.linalg.norm(rhs - design @ coeffs, axis=1)
         scale = max(residual_scale(norms, 2), ROBUST_FLOOR)
-        weights = (np.minimum(1.0, HUBER_TUNING * scale / np.maximum(norms, 1e-300)) if iteration < 3
-                   else bisquare_weights(norms, scale))
+        weights = (
+            np.minimum(1.0, HUBER_TUNING * scale / np.maximum(norms, 1e-300))
+            if iteration < 3
+            else bisquare_weights(norms, scale)
+        )
         sw = np.repeat(np.sqrt(weights), 2)
         new = np.linalg.lstsq(a * sw[:, None], b * sw, rcond=None)[0]
         done = iteration >= 3 and np.max(np.abs(new - coeffs)) < 1e-6
@@ -331,9 +370,12 @@ def self_calibrate(
     box = np.array([grid.x_mm, grid.y_mm, grid.z_mm], dtype=np.float64)
     voxel_px = judge_voxel_px(cameras, grid)
     if voxel_px > MAX_JUDGE_VOXEL_PX:
-        log.warning("self-calibration: the judging voxels project to %.2f px (> %.1f px): the judges read "
-                    "disparities of their own and may move good cameras; use a finer grid", voxel_px,
-                    MAX_JUDGE_VOXEL_PX)
+        log.warning(
+            "self-calibration: the judging voxels project to %.2f px (> %.1f px): the judges read "
+            "disparities of their own and may move good cameras; use a finer grid",
+            voxel_px,
+            MAX_JUDGE_VOXEL_PX,
+        )
     corrections = [ImageCorrection.identity(cam.image_shape, s.correction_order) for cam in cameras]
 
     def corrected(corrs):
@@ -385,10 +427,14 @@ def self_calibrate(
             break
         if reason is None:
             chosen = _chosen_axes(maps, fits, st)
-            measured = [None if f is None else f[0].coeffs - c.coeffs for f, c in zip(fits, corrections, strict=True)]
+            measured = [
+                None if f is None else f[0].coeffs - c.coeffs for f, c in zip(fits, corrections, strict=True)
+            ]
             steps = gains.steps(measured, chosen)
-            proposed = [_take_axes(c, replace(c, coeffs=c.coeffs + steps[k]), chosen[k]) if chosen[k].any() else c
-                        for k, c in enumerate(corrections)]
+            proposed = [
+                _take_axes(c, replace(c, coeffs=c.coeffs + steps[k]), chosen[k]) if chosen[k].any() else c
+                for k, c in enumerate(corrections)
+            ]
             points, weights = _flame_points(support, grid)
             proposed, params = _fix_gauge(cameras, proposed, points, weights, st)
             new_maps, new_fits, new_support = measure(proposed, st)
@@ -397,7 +443,9 @@ def self_calibrate(
             if new_mean > old_mean:
                 reason = f"round {rounds + 1} made the disparity grow ({old_mean:.3f} -> {new_mean:.3f} px): undone"
             else:
-                gains.applied([p.coeffs - c.coeffs for p, c in zip(proposed, corrections, strict=True)], chosen)
+                gains.applied(
+                    [p.coeffs - c.coeffs for p, c in zip(proposed, corrections, strict=True)], chosen
+                )
                 corrections, maps, fits, support = proposed, new_maps, new_fits, new_support
                 history.append(new_rms)
                 round_orders.append(st.correction_order)
@@ -437,8 +485,9 @@ def self_calibrate(
             "change_rms_px": float(np.sqrt(np.average(change**2, weights=weights))),
             "stop_reason": stop_reason,
         }
-    return SelfCalibrationResult(result_cams, before, maps, history, rounds, stop_reason, s, gauge_params,
-                                 round_orders)
+    return SelfCalibrationResult(
+        result_cams, before, maps, history, rounds, stop_reason, s, gauge_params, round_orders
+    )
 
 
 class _AllViews:
@@ -466,8 +515,16 @@ class _AllViews:
                     snapshots[done] = volume.copy()
 
             s = self.s
-            volume = reconstruct(self.images, cameras, self.grid, method=s.method, iterations=s.bias_iterations,
-                                 relaxation=s.relaxation, progress=False, on_iteration=keep)
+            volume = reconstruct(
+                self.images,
+                cameras,
+                self.grid,
+                method=s.method,
+                iterations=s.bias_iterations,
+                relaxation=s.relaxation,
+                progress=False,
+                on_iteration=keep,
+            )
             self.made[key] = volume, snapshots
         return self.made[key]
 
@@ -500,8 +557,10 @@ class _Gains:
             if s is not None and m0 is not None and np.sum(s**2) > 1e-12:
                 self.gain[k] = float(np.clip(np.sum((m0 - m) * s) / np.sum(s**2), *GAIN_RANGE))
             out.append(m / self.gain[k])
-        self.measured = [None if m is None else m * np.asarray(c, dtype=float)[None, :]
-                         for m, c in zip(measured, chosen, strict=True)]
+        self.measured = [
+            None if m is None else m * np.asarray(c, dtype=float)[None, :]
+            for m, c in zip(measured, chosen, strict=True)
+        ]
         return out
 
     def applied(self, steps: list[np.ndarray], chosen: np.ndarray) -> None:
@@ -521,8 +580,10 @@ def _stage_stop(maps, fits, st: SelfCalibrationSettings) -> str | None:
         return f"views {together.tolist()} stand out together: left to the next stage"
     if not chosen.any():
         floor = np.nanpercentile(np.array([m.rms_axes_px() for m in maps]), FLOOR_PERCENTILE, axis=0)
-        return (f"no view stands out ({st.worst_fraction:g} x the worst view, "
-                f"{st.significance:g} x the quartile: u {floor[0]:.3f} px, v {floor[1]:.3f} px)")
+        return (
+            f"no view stands out ({st.worst_fraction:g} x the worst view, "
+            f"{st.significance:g} x the quartile: u {floor[0]:.3f} px, v {floor[1]:.3f} px)"
+        )
     return None
 
 
@@ -540,8 +601,9 @@ def _chosen_axes(maps, fits, st: SelfCalibrationSettings) -> np.ndarray:
     """
     axes = np.array([m.rms_axes_px() for m in maps])  # (views, 2)
     floor = np.nanpercentile(axes, FLOOR_PERCENTILE, axis=0)
-    limit = np.maximum(np.maximum(st.tolerances_uv_px, st.worst_fraction * np.nanmax(axes, axis=0)),
-                       st.significance * floor)
+    limit = np.maximum(
+        np.maximum(st.tolerances_uv_px, st.worst_fraction * np.nanmax(axes, axis=0)), st.significance * floor
+    )
     return (axes >= limit) & np.array([f is not None for f in fits])[:, None]
 
 
@@ -560,12 +622,19 @@ def _fix_gauge(cameras, corrections, points, weights, s: SelfCalibrationSettings
     base_uv = [cam.project(points) for cam in cameras]
     if s.gauge == "reference":
         ref = s.reference_view
-        held = [replace(c, coeffs=np.zeros_like(c.coeffs)) if k == ref else c for k, c in enumerate(corrections)]
+        held = [
+            replace(c, coeffs=np.zeros_like(c.coeffs)) if k == ref else c for k, c in enumerate(corrections)
+        ]
         return held, []
     displacements = [c.displacement(uv) for c, uv in zip(corrections, base_uv, strict=True)]
     jacobians = [projection_jacobians(cam, points) for cam in cameras]
-    gauge, params, _ = common_motion(displacements, jacobians, points, weights,
-                                     motion="affine" if s.correction_order >= 1 else "translation")
+    gauge, params, _ = common_motion(
+        displacements,
+        jacobians,
+        points,
+        weights,
+        motion="affine" if s.correction_order >= 1 else "translation",
+    )
     fixed = []
     sw = np.sqrt(weights / weights.sum())[:, None]
     for c, uv, d, g in zip(corrections, base_uv, displacements, gauge, strict=True):

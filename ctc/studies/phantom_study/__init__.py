@@ -2,8 +2,16 @@
 
 from foundation.lazy_exports import lazy_exports
 
-__all__ = ["PRESETS", "STUDIES", "StudyConfig", "StudyResults", "StudyRun", "load_study_config",
-           "run_phantom_study", "run_studies"]
+__all__ = [
+    "PRESETS",
+    "STUDIES",
+    "StudyConfig",
+    "StudyResults",
+    "StudyRun",
+    "load_study_config",
+    "run_phantom_study",
+    "run_studies",
+]
 
 lazy_exports(
     __name__,

@@ -92,7 +92,7 @@ def add_reflection(image: np.ndarray, fraction: float, rows: int, cols: int) -> 
     c0 = int(np.floor(cc - (cols - 1) / 2.0 + 0.5))
     r0 = min(max(r0, 0), max(out.shape[0] - rows, 0))
     c0 = min(max(c0, 0), max(out.shape[1] - cols, 0))
-    strip = out[r0:r0 + rows, c0:c0 + cols]
+    strip = out[r0 : r0 + rows, c0 : c0 + cols]
     strip += np.float32(fraction * total / strip.size)
     return out
 
@@ -102,8 +102,13 @@ def shift_image(image: np.ndarray, shift_px: float, direction_deg: float) -> np.
     if shift_px == 0:
         return np.asarray(image, dtype=np.float32).copy()
     t = np.radians(direction_deg)
-    return scipy.ndimage.shift(np.asarray(image, dtype=np.float32), (-shift_px * np.sin(t), shift_px * np.cos(t)),
-                               order=1, mode="constant", cval=0.0)
+    return scipy.ndimage.shift(
+        np.asarray(image, dtype=np.float32),
+        (-shift_px * np.sin(t), shift_px * np.cos(t)),
+        order=1,
+        mode="constant",
+        cval=0.0,
+    )
 
 
 # ------------------------------------------------------------------------------------------ worker state
@@ -117,7 +122,9 @@ def init_worker(config_data: dict, scene_dir: str, threads: int | None) -> None:
 
         numba.set_num_threads(threads)
     _STATE.clear()
-    _STATE.update(config=StudyConfig.model_validate(config_data), scene_dir=Path(scene_dir), truth={}, cams={})
+    _STATE.update(
+        config=StudyConfig.model_validate(config_data), scene_dir=Path(scene_dir), truth={}, cams={}
+    )
 
 
 def _truth(phantom: str) -> np.ndarray:
@@ -149,19 +156,33 @@ def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
         return cache[key]
     DualPlanePlate, PlatePlacement, calibrate_view, render_plate = calibration_api()
     p = config.calibration_model.plate
-    plate = DualPlanePlate(front_shape=p.front_shape, back_shape=p.back_shape, pitch_mm=p.pitch_mm,
-                           plane_gap_mm=p.plane_gap_mm, dot_diameter_mm=p.dot_diameter_mm,
-                           origin_marker_diameter_mm=p.origin_marker_diameter_mm, name="phantom-study")
+    plate = DualPlanePlate(
+        front_shape=p.front_shape,
+        back_shape=p.back_shape,
+        pitch_mm=p.pitch_mm,
+        plane_gap_mm=p.plane_gap_mm,
+        dot_diameter_mm=p.dot_diameter_mm,
+        origin_marker_diameter_mm=p.origin_marker_diameter_mm,
+        name="phantom-study",
+    )
     truth_camera = camera_at(rig_optics(config, rig), angle_deg)
     rng = np.random.default_rng(abs(int(angle_deg * 1e6)) % (2**32))
     image = render_plate(truth_camera, plate, PlatePlacement(), noise_std=p.noise_std, rng=rng)
     # the operator's clicks on the origin dot and its two neighbours (thesis 2.1.6), here from the true camera
     clicks = truth_camera.project(np.array([[0.0, 0.0, 0.0], [p.pitch_mm, 0.0, 0.0], [0.0, p.pitch_mm, 0.0]]))
     try:
-        calibration = calibrate_view(image, plate, placements=PlatePlacement(), model="polynomial", order=p.order,
-                                     view=f"theta {angle_deg:+.1f} deg", view_angle_deg=float(angle_deg),
-                                     origin_px=tuple(clicks[0]), x_neighbour_px=tuple(clicks[1]),
-                                     y_neighbour_px=tuple(clicks[2]))
+        calibration = calibrate_view(
+            image,
+            plate,
+            placements=PlatePlacement(),
+            model="polynomial",
+            order=p.order,
+            view=f"theta {angle_deg:+.1f} deg",
+            view_angle_deg=float(angle_deg),
+            origin_px=tuple(clicks[0]),
+            x_neighbour_px=tuple(clicks[1]),
+            y_neighbour_px=tuple(clicks[2]),
+        )
     except CtcError as exc:  # CalibrationError: too few dots, a rank-deficient fit
         raise StudyError(f"calibration_model: {exc}") from None
     # accuracy where it matters: against the true camera on a 9^3 lattice filling the volume
@@ -169,7 +190,11 @@ def _fitted_camera(config: StudyConfig, rig: str, angle_deg: float):
     axes = [np.linspace(lo, hi, 9) for lo, hi in (d.x_mm, d.y_mm, d.z_mm)]
     points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     volume_error = np.linalg.norm(calibration.camera.project(points) - truth_camera.project(points), axis=1)
-    cache[key] = (calibration.camera, float(calibration.report.rms_px), float(np.sqrt(np.mean(volume_error**2))))
+    cache[key] = (
+        calibration.camera,
+        float(calibration.report.rms_px),
+        float(np.sqrt(np.mean(volume_error**2))),
+    )
     return cache[key]
 
 
@@ -189,9 +214,18 @@ def run_case(case: Case) -> CaseResult:
     if case.shift_view is not None:
         v = case.shift_view - 1
         images[v] = shift_image(images[v], case.shift_px, case.shift_direction_deg)
-    row = {"study": case.study, "phantom": case.phantom, "rig": case.rig, "beta_deg": case.beta_deg,
-           "views": case.views, "method": case.method, "iterations": case.iterations,
-           "relaxation": case.relaxation, "camera_model": case.camera_model, **dict(case.params)}
+    row = {
+        "study": case.study,
+        "phantom": case.phantom,
+        "rig": case.rig,
+        "beta_deg": case.beta_deg,
+        "views": case.views,
+        "method": case.method,
+        "iterations": case.iterations,
+        "relaxation": case.relaxation,
+        "camera_model": case.camera_model,
+        **dict(case.params),
+    }
     if case.camera_model == "polynomial":
         fitted = [_fitted_camera(config, case.rig, a) for a in arc_angles_deg(case.beta_deg, case.views)]
         cameras = [cam for cam, _, _ in fitted]
@@ -199,17 +233,29 @@ def run_case(case: Case) -> CaseResult:
         row["calibration_rms_px_max"] = float(np.max([f[1] for f in fitted]))
         row["volume_rms_px_max"] = float(np.max([f[2] for f in fitted]))  # against the true camera
     order = None if case.view_order is None else [v - 1 for v in case.view_order]
-    volume = reconstruct(images, cameras, grid, method=case.method, iterations=case.iterations,
-                         relaxation=case.relaxation, first_guess=config.reconstruction.first_guess,
-                         view_order=order, progress=False)
+    volume = reconstruct(
+        images,
+        cameras,
+        grid,
+        method=case.method,
+        iterations=case.iterations,
+        relaxation=case.relaxation,
+        first_guess=config.reconstruction.first_guess,
+        view_order=order,
+        progress=False,
+    )
     row["Q"] = quality(volume, truth)
     row["case_s"] = time.perf_counter() - start  # wall time of this case in its worker
     result = CaseResult(case, row)
     if case.keep_slice:
         j = int(np.argmin(np.abs(grid.axis_mm(1))))  # the XZ slice nearest Y = 0
         k = int(np.argmin(np.abs(grid.axis_mm(2))))  # the XY slice nearest Z = 0
-        result.slices = {"xz_truth": truth[:, j, :].copy(), "xz_rec": volume[:, j, :].copy(),
-                         "xy_truth": truth[:, :, k].copy(), "xy_rec": volume[:, :, k].copy()}
+        result.slices = {
+            "xz_truth": truth[:, j, :].copy(),
+            "xz_rec": volume[:, j, :].copy(),
+            "xy_truth": truth[:, :, k].copy(),
+            "xy_rec": volume[:, :, k].copy(),
+        }
     return result
 
 

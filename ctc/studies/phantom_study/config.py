@@ -45,7 +45,9 @@ class CamerasSection(Section):
     image_shape: tuple[PositiveInt, PositiveInt] = Field((400, 400), description="(rows, cols)")
     principal_point_px: tuple[float, float] = Field((200.0, 200.0), description="(u0, v0)")
     sigma_px: PositiveFloat = Field(0.5, description="renderer's Gaussian spread (thesis 2.1.4)")
-    supersample: Annotated[int, Field(ge=1, le=4, description="renderer's rays per pixel along each axis")] = 2
+    supersample: Annotated[
+        int, Field(ge=1, le=4, description="renderer's rays per pixel along each axis")
+    ] = 2
     noise: NonNegativeFloat = Field(0.0, description="Gaussian noise, fraction of each image's maximum")
     seed: int = 0
 
@@ -74,8 +76,9 @@ class ConicalSection(Section):
 class AbelSection(Section):
     """The thesis's phantom: inverse Abel transform of a side image (default: our synthetic flame image)."""
 
-    image: str | None = Field(None, description="a side image file (PNG...), relative to the study file; "
-                                                "None: the synthetic image")
+    image: str | None = Field(
+        None, description="a side image file (PNG...), relative to the study file; None: the synthetic image"
+    )
     px_per_mm: PositiveFloat = 10.0
     base_row: float | None = Field(None, description="image row at the flame base (required for a file)")
     axis_col: float | None = Field(None, description="symmetry-axis column; None: the intensity centroid")
@@ -131,8 +134,9 @@ class ArcStudy(Section):
     phantom: PhantomName = "abel"
     beta_deg: list[ArcWidth] = Field(default_factory=lambda: [60.0 + 10 * k for k in range(9)], min_length=2)
     views: list[ViewCount] = Field(default_factory=lambda: list(range(3, 20)), min_length=2)
-    slices: list[Layout] = Field(default_factory=lambda: [Layout(beta_deg=b, views=n) for b in (100, 140)
-                                                          for n in (5, 15)])
+    slices: list[Layout] = Field(
+        default_factory=lambda: [Layout(beta_deg=b, views=n) for b in (100, 140) for n in (5, 15)]
+    )
 
 
 class PlateSection(Section):
@@ -144,7 +148,8 @@ class PlateSection(Section):
     plane_gap_mm: PositiveFloat = 2.0
     dot_diameter_mm: PositiveFloat = 0.5
     origin_marker_diameter_mm: PositiveFloat | None = Field(
-        None, description="None: no marker, the origin dot and two neighbours are given (as the thesis's operator)"
+        None,
+        description="None: no marker, the origin dot and two neighbours are given (as the thesis's operator)",
     )
     noise_std: NonNegativeFloat = Field(1.0, description="Gaussian noise of the plate image, counts of 200")
     order: Annotated[int, Field(ge=1, le=3)] = 3
@@ -155,8 +160,10 @@ class CalibrationModelStudy(Section):
 
     enabled: bool = True
     phantom: PhantomName = "abel"
-    layouts: list[Layout] = Field(default_factory=lambda: [Layout(beta_deg=b, views=n) for b in (100, 120, 140)
-                                                           for n in (5, 15)], min_length=1)
+    layouts: list[Layout] = Field(
+        default_factory=lambda: [Layout(beta_deg=b, views=n) for b in (100, 120, 140) for n in (5, 15)],
+        min_length=1,
+    )
     plate: PlateSection = Field(default_factory=PlateSection)
 
 
@@ -173,8 +180,9 @@ class ReflectionStudy(Section):
         "all", description="1-based views that get the strip, one at a time, under MART"
     )
     other_methods: list[Method] = Field(default_factory=lambda: ["smart", "sart"])
-    other_views: list[PositiveInt] = Field(default_factory=lambda: [1, 8, 15],
-                                           description="views given the strip under the other methods")
+    other_views: list[PositiveInt] = Field(
+        default_factory=lambda: [1, 8, 15], description="views given the strip under the other methods"
+    )
     other_iterations: dict[str, Annotated[int, Field(ge=1, le=500)]] = Field(
         default_factory=lambda: {"smart": 10, "sart": 5, "sirt": 20},
         description="iterations per other method (they converge at different rates)",
@@ -187,33 +195,45 @@ class ShiftStudy(Section):
     enabled: bool = True
     phantom: PhantomName = "abel"
     layout: Layout = Field(default_factory=lambda: Layout(beta_deg=140, views=15))
-    shift_px: list[NonNegativeFloat] = Field(default_factory=lambda: [0.0, 0.5, 1.0, 2.0, 3.0, 4.0], min_length=2)
-    direction_deg: float = Field(0.0, description="shift direction in the image: 0 = +u (right), 90 = -v (up)")
+    shift_px: list[NonNegativeFloat] = Field(
+        default_factory=lambda: [0.0, 0.5, 1.0, 2.0, 3.0, 4.0], min_length=2
+    )
+    direction_deg: float = Field(
+        0.0, description="shift direction in the image: 0 = +u (right), 90 = -v (up)"
+    )
     views: list[PositiveInt] = Field(default_factory=lambda: [1, 4, 8, 13, 14, 15])
-    swap: tuple[PositiveInt, PositiveInt] = Field((8, 15), description="views exchanged in the processing order")
+    swap: tuple[PositiveInt, PositiveInt] = Field(
+        (8, 15), description="views exchanged in the processing order"
+    )
 
 
 class AlgorithmStudy(Section):
     """MART vs SMART vs SART vs SIRT against iterations and relaxation (thesis 6.2.4, 6.2.5)."""
 
     enabled: bool = True
-    phantoms: list[PhantomName] = Field(default_factory=lambda: ["abel", "tilted", "one_sided", "multi_lobe"],
-                                        min_length=1)
+    phantoms: list[PhantomName] = Field(
+        default_factory=lambda: ["abel", "tilted", "one_sided", "multi_lobe"], min_length=1
+    )
     layout: Layout = Field(default_factory=lambda: Layout(beta_deg=120, views=13))
     methods: list[Method] = Field(default_factory=lambda: ["mart", "smart", "sart", "sirt"], min_length=1)
-    iterations: list[Annotated[int, Field(ge=1, le=500)]] = Field(default_factory=lambda: [1, 5, 20], min_length=1)
-    relaxation: list[Annotated[float, Field(gt=0.0, le=2.0)]] = Field(default_factory=lambda: [0.5, 1.0],
-                                                                      min_length=1)
+    iterations: list[Annotated[int, Field(ge=1, le=500)]] = Field(
+        default_factory=lambda: [1, 5, 20], min_length=1
+    )
+    relaxation: list[Annotated[float, Field(gt=0.0, le=2.0)]] = Field(
+        default_factory=lambda: [0.5, 1.0], min_length=1
+    )
 
 
 class ExperimentStudy(Section):
     """The experiment's own layout (docs/conventions.md): 13 or 15 views over 120/140 degrees, 600 mm, 7 px/mm."""
 
     enabled: bool = True
-    phantoms: list[PhantomName] = Field(default_factory=lambda: ["abel", "tilted", "one_sided", "multi_lobe"],
-                                        min_length=1)
-    layouts: list[Layout] = Field(default_factory=lambda: [Layout(beta_deg=120, views=13),
-                                                           Layout(beta_deg=140, views=15)], min_length=1)
+    phantoms: list[PhantomName] = Field(
+        default_factory=lambda: ["abel", "tilted", "one_sided", "multi_lobe"], min_length=1
+    )
+    layouts: list[Layout] = Field(
+        default_factory=lambda: [Layout(beta_deg=120, views=13), Layout(beta_deg=140, views=15)], min_length=1
+    )
     distance_mm: PositiveFloat = 600.0
     px_per_mm: PositiveFloat = Field(7.0, description="image scale at the flame")
     pixel_pitch_mm: PositiveFloat = Field(0.020, description="Photron SA1.1: 20 um pixels")
@@ -240,8 +260,10 @@ class StudyConfig(Section):
 
     @model_validator(mode="after")
     def _views_in_layouts(self) -> StudyConfig:
-        for name, study, keys in (("reflection", self.reflection, ("other_views",)),
-                                  ("shift", self.shift, ("views", "swap"))):
+        for name, study, keys in (
+            ("reflection", self.reflection, ("other_views",)),
+            ("shift", self.shift, ("views", "swap")),
+        ):
             n = study.layout.views
             for key in keys + (("mart_views",) if name == "reflection" else ()):
                 views = getattr(study, key)
@@ -249,20 +271,28 @@ class StudyConfig(Section):
                     continue
                 bad = [v for v in views if not 1 <= v <= n]
                 if bad:
-                    raise ValueError(f"{name}.{key} = {list(views)}: views are numbered 1..{n} "
-                                     f"(the layout has {n} views)")
+                    raise ValueError(
+                        f"{name}.{key} = {list(views)}: views are numbered 1..{n} (the layout has {n} views)"
+                    )
         for method in self.reflection.other_methods:
             if method not in self.reflection.other_iterations:
-                raise ValueError(f"reflection.other_iterations has no entry for {method!r} "
-                                 f"(keys: {', '.join(self.reflection.other_iterations)})")
+                raise ValueError(
+                    f"reflection.other_iterations has no entry for {method!r} "
+                    f"(keys: {', '.join(self.reflection.other_iterations)})"
+                )
         return self
 
 
 STUDIES = ("arc", "calibration_model", "reflection", "shift", "algorithms", "experiment")
 
 # at the quick preset's 6 px/mm: dots of 6 px, and a plane gap that keeps the two lattices apart at 70 deg
-QUICK_PLATE = {"front_shape": [6, 6], "back_shape": [5, 5], "pitch_mm": 2.5, "dot_diameter_mm": 1.0,
-               "plane_gap_mm": 1.0}
+QUICK_PLATE = {
+    "front_shape": [6, 6],
+    "back_shape": [5, 5],
+    "pitch_mm": 2.5,
+    "dot_diameter_mm": 1.0,
+    "plane_gap_mm": 1.0,
+}
 
 PRESETS: dict[str, dict] = {
     "full": {},
@@ -270,10 +300,16 @@ PRESETS: dict[str, dict] = {
         "domain": {"voxels_per_mm": 4.0},
         "cameras": {"pixel_pitch_mm": 0.005, "image_shape": [200, 200], "principal_point_px": [100.0, 100.0]},
         "arc": {"beta_deg": [60, 80, 100, 120, 140], "views": [3, 5, 9, 15, 19]},
-        "calibration_model": {"layouts": [{"beta_deg": 100, "views": 5}, {"beta_deg": 140, "views": 15}],
-                              "plate": QUICK_PLATE},
-        "reflection": {"fractions": [0.0, 0.25, 0.5], "mart_views": [1, 8, 11, 13, 15], "strip_rows": 25,
-                       "strip_cols": 50},
+        "calibration_model": {
+            "layouts": [{"beta_deg": 100, "views": 5}, {"beta_deg": 140, "views": 15}],
+            "plate": QUICK_PLATE,
+        },
+        "reflection": {
+            "fractions": [0.0, 0.25, 0.5],
+            "mart_views": [1, 8, 11, 13, 15],
+            "strip_rows": 25,
+            "strip_cols": 50,
+        },
         "shift": {"shift_px": [0.0, 1.0, 3.0], "views": [1, 8, 15]},
         "algorithms": {"phantoms": ["abel", "one_sided"]},
         "experiment": {"phantoms": ["abel", "tilted"]},
@@ -281,18 +317,39 @@ PRESETS: dict[str, dict] = {
     "smoke": {
         "domain": {"voxels_per_mm": 3.0},
         "cameras": {"pixel_pitch_mm": 1 / 150, "image_shape": [150, 150], "principal_point_px": [75.0, 75.0]},
-        "arc": {"beta_deg": [60, 140], "views": [5, 9], "slices": [{"beta_deg": 60, "views": 5},
-                                                                    {"beta_deg": 140, "views": 9}]},
+        "arc": {
+            "beta_deg": [60, 140],
+            "views": [5, 9],
+            "slices": [{"beta_deg": 60, "views": 5}, {"beta_deg": 140, "views": 9}],
+        },
         "calibration_model": {"enabled": False},  # plate dots too small to find at 5 px/mm
-        "reflection": {"layout": {"beta_deg": 140, "views": 9}, "fractions": [0.0, 0.4], "mart_views": [1, 9],
-                       "other_views": [1, 9], "strip_rows": 19, "strip_cols": 38,
-                       "other_methods": ["smart", "sart", "sirt"], "other_iterations": {"smart": 10, "sart": 5,
-                                                                                         "sirt": 10}},
-        "shift": {"layout": {"beta_deg": 140, "views": 9}, "shift_px": [0.0, 2.0], "views": [5, 9],
-                  "swap": [5, 9]},
-        "algorithms": {"phantoms": ["one_sided"], "methods": ["mart", "smart", "sart", "sirt"],
-                       "iterations": [2], "relaxation": [1.0]},
-        "experiment": {"phantoms": ["abel"], "layouts": [{"beta_deg": 120, "views": 13}], "methods": ["mart"]},
+        "reflection": {
+            "layout": {"beta_deg": 140, "views": 9},
+            "fractions": [0.0, 0.4],
+            "mart_views": [1, 9],
+            "other_views": [1, 9],
+            "strip_rows": 19,
+            "strip_cols": 38,
+            "other_methods": ["smart", "sart", "sirt"],
+            "other_iterations": {"smart": 10, "sart": 5, "sirt": 10},
+        },
+        "shift": {
+            "layout": {"beta_deg": 140, "views": 9},
+            "shift_px": [0.0, 2.0],
+            "views": [5, 9],
+            "swap": [5, 9],
+        },
+        "algorithms": {
+            "phantoms": ["one_sided"],
+            "methods": ["mart", "smart", "sart", "sirt"],
+            "iterations": [2],
+            "relaxation": [1.0],
+        },
+        "experiment": {
+            "phantoms": ["abel"],
+            "layouts": [{"beta_deg": 120, "views": 13}],
+            "methods": ["mart"],
+        },
     },
 }
 

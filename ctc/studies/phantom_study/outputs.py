@@ -41,7 +41,9 @@ def _toml_value(value) -> str:
 
 def to_toml(data: dict, prefix: str = "") -> str:
     """``data`` (a config dump: tables, scalars, lists, inline tables) as TOML; ``None`` values are left out."""
-    scalars = [f"{k} = {_toml_value(v)}" for k, v in data.items() if v is not None and not isinstance(v, dict)]
+    scalars = [
+        f"{k} = {_toml_value(v)}" for k, v in data.items() if v is not None and not isinstance(v, dict)
+    ]
     tables = [to_toml(v, f"{prefix}{k}.") for k, v in data.items() if isinstance(v, dict)]
     head = [f"[{prefix[:-1]}]"] if prefix and scalars else []
     return "\n".join(part for part in ("\n".join(head + scalars), *tables) if part) + "\n"
@@ -49,8 +51,10 @@ def to_toml(data: dict, prefix: str = "") -> str:
 
 def write_config(path: Path, config: StudyConfig) -> Path:
     """The run's complete configuration as a study file: ``--config`` on it reruns the same study."""
-    path.write_text("# the complete configuration of this phantom study run\n"
-                    + to_toml(config.model_dump(mode="json")), encoding="utf-8")
+    path.write_text(
+        "# the complete configuration of this phantom study run\n" + to_toml(config.model_dump(mode="json")),
+        encoding="utf-8",
+    )
     return path
 
 
@@ -82,8 +86,13 @@ def plot_arc(rows: list[dict], out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     cmap = plt.get_cmap("viridis")
     for k, b in enumerate(betas):
-        _line(ax, [r for r in rows if r["beta_deg"] == b], "views", f"beta = {b:g} deg",
-              color=cmap(k / max(len(betas) - 1, 1)))
+        _line(
+            ax,
+            [r for r in rows if r["beta_deg"] == b],
+            "views",
+            f"beta = {b:g} deg",
+            color=cmap(k / max(len(betas) - 1, 1)),
+        )
     ax.set(xlabel="number of views Nc", ylabel="Q", title=f"Q against Nc ({rows[0]['phantom']} phantom)")
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
@@ -102,12 +111,16 @@ def plot_calibration_model(rows: list[dict], out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6.0, 3.8))
     x = np.arange(len(layouts))
     for k, model in enumerate(("pinhole", "polynomial")):
-        q = [next(r["Q"] for r in rows if (r["beta_deg"], r["views"]) == lay and r["camera_model"] == model)
-             for lay in layouts]
+        q = [
+            next(r["Q"] for r in rows if (r["beta_deg"], r["views"]) == lay and r["camera_model"] == model)
+            for lay in layouts
+        ]
         ax.bar(x + (k - 0.5) * 0.38, q, 0.38, label=model)
     ax.set_xticks(x, [f"{b:g}/{n}" for b, n in layouts])
     lo = min(r["Q"] for r in rows)
-    ax.set(xlabel="beta (deg) / Nc", ylabel="Q", ylim=(max(0.0, lo - 0.05), 1.0), title="pinhole vs polynomial")
+    ax.set(
+        xlabel="beta (deg) / Nc", ylabel="Q", ylim=(max(0.0, lo - 0.05), 1.0), title="pinhole vs polynomial"
+    )
     ax.legend()
     return [_save(fig, out / "calibration_model.png")]
 
@@ -121,8 +134,13 @@ def plot_reflection(rows: list[dict], out: Path) -> list[Path]:
         views = sorted({r["reflection_view"] for r in mine if r["reflection_view"]})
         cmap = plt.get_cmap("plasma")
         for k, v in enumerate(views):
-            _line(ax, clean + [r for r in mine if r["reflection_view"] == v], "fraction", f"view {v}",
-                  color=cmap(k / max(len(views) - 1, 1)))
+            _line(
+                ax,
+                clean + [r for r in mine if r["reflection_view"] == v],
+                "fraction",
+                f"view {v}",
+                color=cmap(k / max(len(views) - 1, 1)),
+            )
         ax.set(xlabel="strip intensity (fraction of the image sum)", title=method.upper())
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6, ncol=2)
@@ -136,8 +154,13 @@ def plot_shift(rows: list[dict], out: Path) -> list[Path]:
         mine = [r for r in rows if r["order"] == order]
         clean = [r for r in mine if r["shift_px"] == 0.0]
         for v in sorted({r["shift_view"] for r in mine if r["shift_view"]}):
-            _line(ax, clean + [r for r in mine if r["shift_view"] == v], "shift_px", f"view {v}, {order}",
-                  linestyle=style)
+            _line(
+                ax,
+                clean + [r for r in mine if r["shift_view"] == v],
+                "shift_px",
+                f"view {v}, {order}",
+                linestyle=style,
+            )
     ax.set(xlabel="calibration shift (px)", ylabel="Q", title="uniform calibration error in one view")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6, ncol=2)
@@ -153,9 +176,23 @@ def plot_algorithms(rows: list[dict], out: Path) -> list[Path]:
     for ax, ph in zip(axes[0], phantoms, strict=True):
         for method in dict.fromkeys(r["method"] for r in rows):
             for mu, style in zip(mus, styles * 4, strict=False):
-                _line(ax, [r for r in rows if r["phantom"] == ph and r["method"] == method and r["relaxation"] == mu],
-                      "iterations", f"{method.upper()} mu={mu:g}", color=colours[method], linestyle=style)
-        ax.set(xlabel="iterations", title=ph, xscale="log" if max(r["iterations"] for r in rows) > 10 else "linear")
+                _line(
+                    ax,
+                    [
+                        r
+                        for r in rows
+                        if r["phantom"] == ph and r["method"] == method and r["relaxation"] == mu
+                    ],
+                    "iterations",
+                    f"{method.upper()} mu={mu:g}",
+                    color=colours[method],
+                    linestyle=style,
+                )
+        ax.set(
+            xlabel="iterations",
+            title=ph,
+            xscale="log" if max(r["iterations"] for r in rows) > 10 else "linear",
+        )
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("Q")
     axes[0][-1].legend(fontsize=6, ncol=2)
@@ -169,12 +206,24 @@ def plot_experiment(rows: list[dict], out: Path) -> list[Path]:
     x = np.arange(len(labels))
     width = 0.8 / len(methods)
     for k, m in enumerate(methods):
-        q = [next((r["Q"] for r in rows if (r["phantom"], r["beta_deg"], r["views"]) == lab and r["method"] == m),
-                  np.nan) for lab in labels]
+        q = [
+            next(
+                (
+                    r["Q"]
+                    for r in rows
+                    if (r["phantom"], r["beta_deg"], r["views"]) == lab and r["method"] == m
+                ),
+                np.nan,
+            )
+            for lab in labels
+        ]
         ax.bar(x + (k - (len(methods) - 1) / 2) * width, q, width, label=m.upper())
     ax.set_xticks(x, [f"{p}\n{b:g}/{n}" for p, b, n in labels], fontsize=7)
-    ax.set(ylabel="Q", ylim=(max(0.0, min(r["Q"] for r in rows) - 0.05), 1.0),
-           title="experiment layout (600 mm, 7 px/mm)")
+    ax.set(
+        ylabel="Q",
+        ylim=(max(0.0, min(r["Q"] for r in rows) - 0.05), 1.0),
+        title="experiment layout (600 mm, 7 px/mm)",
+    )
     ax.legend()
     return [_save(fig, out / "experiment.png")]
 
@@ -186,16 +235,20 @@ def plot_slices(results: list[CaseResult], out: Path, name: str) -> list[Path]:
     fig, axes = plt.subplots(len(results), 4, figsize=(9.6, 2.5 * len(results)), squeeze=False)
     for row, res in zip(axes, results, strict=True):
         c = res.case
-        for ax, key, title in zip(row, ("xz_truth", "xz_rec", "xy_truth", "xy_rec"),
-                                  ("phantom XZ, Y=0", "reconstruction XZ", "phantom XY, Z=0", "reconstruction XY"),
-                                  strict=True):
+        for ax, key, title in zip(
+            row,
+            ("xz_truth", "xz_rec", "xy_truth", "xy_rec"),
+            ("phantom XZ, Y=0", "reconstruction XZ", "phantom XY, Z=0", "reconstruction XY"),
+            strict=True,
+        ):
             img = res.slices[key]
             ax.imshow(img.T, origin="lower", cmap="inferno", vmin=0, vmax=float(img.max()) or 1.0)
             ax.set_xticks([])
             ax.set_yticks([])
             ax.set_title(title, fontsize=7)
-        row[0].set_ylabel(f"{c.phantom}\n{c.method.upper()} {c.beta_deg:g}/{c.views}\nQ={res.row['Q']:.3f}",
-                          fontsize=7)
+        row[0].set_ylabel(
+            f"{c.phantom}\n{c.method.upper()} {c.beta_deg:g}/{c.views}\nQ={res.row['Q']:.3f}", fontsize=7
+        )
     return [_save(fig, out / f"slices_{name}.png")]
 
 

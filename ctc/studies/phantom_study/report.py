@@ -34,21 +34,27 @@ def table_3_1(results: StudyResults) -> tuple[list[str], list[float]]:
     """Markdown rows of table 3.1 and the |ours - thesis| differences that could be formed."""
     cal = results.rows.get("calibration_model", [])
     arc = results.rows.get("arc", [])
-    lines = ["| beta | Nc | thesis Q poly | thesis Q pinhole | our Q poly | our Q pinhole | our fit RMS (px) | "
-             "our volume RMS, worst view (px) |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = [
+        "| beta | Nc | thesis Q poly | thesis Q pinhole | our Q poly | our Q pinhole | our fit RMS (px) | "
+        "our volume RMS, worst view (px) |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     diffs = []
     for (b, n), (t_poly, t_pin) in THESIS_TABLE_3_1.items():
         poly = _lookup(cal, beta_deg=b, views=n, camera_model="polynomial")
         pin = _lookup(cal, beta_deg=b, views=n, camera_model="pinhole")
         if pin is None:
             pin = _lookup(arc, beta_deg=b, views=n)
-        poly_row = next((r for r in cal if (r["beta_deg"], r["views"]) == (b, n)
-                         and r["camera_model"] == "polynomial"), {})
+        poly_row = next(
+            (r for r in cal if (r["beta_deg"], r["views"]) == (b, n) and r["camera_model"] == "polynomial"),
+            {},
+        )
         rms, vol = poly_row.get("calibration_rms_px_mean"), poly_row.get("volume_rms_px_max")
         diffs += [abs(q - t) for q, t in ((poly, t_poly), (pin, t_pin)) if q is not None]
-        lines.append(f"| {b:g} | {n} | {t_poly:.3f} | {t_pin:.3f} | {_fmt(poly)} | {_fmt(pin)} | "
-                     f"{'-' if rms is None else f'{rms:.3f}'} | {'-' if vol is None else f'{vol:.3f}'} |")
+        lines.append(
+            f"| {b:g} | {n} | {t_poly:.3f} | {t_pin:.3f} | {_fmt(poly)} | {_fmt(pin)} | "
+            f"{'-' if rms is None else f'{rms:.3f}'} | {'-' if vol is None else f'{vol:.3f}'} |"
+        )
     return lines, diffs
 
 
@@ -69,8 +75,11 @@ def _trend_lines(trends: list[Trend]) -> list[str]:
 def _best(rows: list[dict], keys: tuple[str, ...]) -> list[str]:
     lines = ["| " + " | ".join(keys) + " | Q |", "|" + " --- |" * (len(keys) + 1)]
     for r in rows:
-        lines.append("| " + " | ".join(f"{r.get(k):g}" if isinstance(r.get(k), float) else str(r.get(k))
-                                       for k in keys) + f" | {r['Q']:.3f} |")
+        lines.append(
+            "| "
+            + " | ".join(f"{r.get(k):g}" if isinstance(r.get(k), float) else str(r.get(k)) for k in keys)
+            + f" | {r['Q']:.3f} |"
+        )
     return lines
 
 
@@ -104,23 +113,34 @@ def build_report(results: StudyResults, preset: str, plots: list[Path]) -> str:
         if diffs:
             worst = max(diffs)
             verdict = "within" if worst <= THESIS_AGREEMENT_Q else "outside"
-            out += [f"Largest difference from the thesis: {worst:.3f} ({verdict} the {THESIS_AGREEMENT_Q} "
-                    f"expected with the Abel phantom at the thesis's grid).", ""]
+            out += [
+                f"Largest difference from the thesis: {worst:.3f} ({verdict} the {THESIS_AGREEMENT_Q} "
+                f"expected with the Abel phantom at the thesis's grid).",
+                "",
+            ]
     if "arc" in results.rows:
         rows = results.rows["arc"]
         best = max(rows, key=lambda r: r["Q"])
         worst = min(rows, key=lambda r: r["Q"])
-        out += ["## Arc width and view count (figures 3.1, 3.2, 3.3)", "",
-                f"Best Q {best['Q']:.3f} at beta {best['beta_deg']:g} deg / Nc {best['views']}; worst "
-                f"{worst['Q']:.3f} at beta {worst['beta_deg']:g} / Nc {worst['views']}. Plots: "
-                "`arc_q_vs_views.png`, `arc_q_vs_beta.png`; slices: `slices_arc.png`.", "",
-                "The view count of the best Q for each arc width (the thesis: a maximum at 5-8 views, and Q "
-                "falling with more views at narrow arcs):", "",
-                "| beta | best Nc | best Q | Q at the largest Nc |", "| ---: | ---: | ---: | ---: |"]
+        out += [
+            "## Arc width and view count (figures 3.1, 3.2, 3.3)",
+            "",
+            f"Best Q {best['Q']:.3f} at beta {best['beta_deg']:g} deg / Nc {best['views']}; worst "
+            f"{worst['Q']:.3f} at beta {worst['beta_deg']:g} / Nc {worst['views']}. Plots: "
+            "`arc_q_vs_views.png`, `arc_q_vs_beta.png`; slices: `slices_arc.png`.",
+            "",
+            "The view count of the best Q for each arc width (the thesis: a maximum at 5-8 views, and Q "
+            "falling with more views at narrow arcs):",
+            "",
+            "| beta | best Nc | best Q | Q at the largest Nc |",
+            "| ---: | ---: | ---: | ---: |",
+        ]
         for b in sorted({r["beta_deg"] for r in rows}):
             mine = sorted((r for r in rows if r["beta_deg"] == b), key=lambda r: r["views"])
             top = max(mine, key=lambda r: r["Q"])
-            out.append(f"| {b:g} | {top['views']} | {top['Q']:.3f} | {mine[-1]['Q']:.3f} (Nc {mine[-1]['views']}) |")
+            out.append(
+                f"| {b:g} | {top['views']} | {top['Q']:.3f} | {mine[-1]['Q']:.3f} (Nc {mine[-1]['views']}) |"
+            )
         out.append("")
     if "reflection" in results.rows:
         rows = results.rows["reflection"]
@@ -132,9 +152,17 @@ def build_report(results: StudyResults, preset: str, plots: list[Path]) -> str:
         out += ["", "Plot: `reflection.png`.", ""]
     if "shift" in results.rows:
         rows = results.rows["shift"]
-        out += ["## Calibration shift (figures 3.7, 3.8)", "",
-                *_best([r for r in rows if r["shift_px"] == max(x["shift_px"] for x in rows)],
-                       ("order", "shift_view", "shift_px")), "", "Plot: `shift.png`.", ""]
+        out += [
+            "## Calibration shift (figures 3.7, 3.8)",
+            "",
+            *_best(
+                [r for r in rows if r["shift_px"] == max(x["shift_px"] for x in rows)],
+                ("order", "shift_view", "shift_px"),
+            ),
+            "",
+            "Plot: `shift.png`.",
+            "",
+        ]
     if "algorithms" in results.rows:
         rows = results.rows["algorithms"]
         best = {}
@@ -142,19 +170,39 @@ def build_report(results: StudyResults, preset: str, plots: list[Path]) -> str:
             k = (r["phantom"], r["method"])
             if k not in best or r["Q"] > best[k]["Q"]:
                 best[k] = r
-        out += ["## MART vs SMART vs SART vs SIRT (thesis 6.2.4, 6.2.5)", "",
-                "Best Q of each method on each phantom over the iterations and relaxations tried:", "",
-                *_best(list(best.values()), ("phantom", "method", "iterations", "relaxation")), "",
-                "Plot: `algorithms.png`; slices: `slices_algorithms.png`.", ""]
+        out += [
+            "## MART vs SMART vs SART vs SIRT (thesis 6.2.4, 6.2.5)",
+            "",
+            "Best Q of each method on each phantom over the iterations and relaxations tried:",
+            "",
+            *_best(list(best.values()), ("phantom", "method", "iterations", "relaxation")),
+            "",
+            "Plot: `algorithms.png`; slices: `slices_algorithms.png`.",
+            "",
+        ]
     if "experiment" in results.rows:
-        out += ["## The experiment's layout (600 mm, 7 px/mm)", "",
-                *_best(results.rows["experiment"], ("phantom", "beta_deg", "views", "method", "iterations")), "",
-                "Plot: `experiment.png`; slices: `slices_experiment.png`.", ""]
-    out += ["## Where and why we differ from the thesis", "", *_measured_differences(results), *WHY_WE_DIFFER, ""]
+        out += [
+            "## The experiment's layout (600 mm, 7 px/mm)",
+            "",
+            *_best(results.rows["experiment"], ("phantom", "beta_deg", "views", "method", "iterations")),
+            "",
+            "Plot: `experiment.png`; slices: `slices_experiment.png`.",
+            "",
+        ]
+    out += [
+        "## Where and why we differ from the thesis",
+        "",
+        *_measured_differences(results),
+        *WHY_WE_DIFFER,
+        "",
+    ]
     if grid.shape != (96, 112, 96):
-        out += [f"This run used a reduced grid ({cfg.domain.voxels_per_mm:g} voxels/mm instead of 8, with "
-                "pixels scaled alike): the flame sheet spans fewer voxels, which changes every Q, so table 3.1 "
-                "should be judged on the full default run only.", ""]
+        out += [
+            f"This run used a reduced grid ({cfg.domain.voxels_per_mm:g} voxels/mm instead of 8, with "
+            "pixels scaled alike): the flame sheet spans fewer voxels, which changes every Q, so table 3.1 "
+            "should be judged on the full default run only.",
+            "",
+        ]
     out += ["## Files", "", *[f"- `{p.name}`" for p in plots], ""]
     return "\n".join(out)
 
@@ -165,11 +213,13 @@ def _measured_differences(results: StudyResults) -> list[str]:
     arc = results.rows.get("arc", [])
     wide = [r["Q"] for r in arc if r["beta_deg"] == 140.0 and r["views"] in (5, 15)]
     if wide:
-        out.append(f"- **Absolute Q at wide arcs.** Ours at beta = 140 deg (Nc 5, 15): "
-                   f"{', '.join(f'{q:.3f}' for q in wide)}; the thesis: 0.967, 0.970. Our default phantom comes from a "
-                   "smooth synthetic image (a hollow cone); the thesis's came from a photograph, whose inversion "
-                   "keeps small-scale structure and noise that no set of views resolves, which likely caps its "
-                   "Q. Rerun with `[phantoms.abel] image` set to a real flame image to compare like with like.")
+        out.append(
+            f"- **Absolute Q at wide arcs.** Ours at beta = 140 deg (Nc 5, 15): "
+            f"{', '.join(f'{q:.3f}' for q in wide)}; the thesis: 0.967, 0.970. Our default phantom comes from a "
+            "smooth synthetic image (a hollow cone); the thesis's came from a photograph, whose inversion "
+            "keeps small-scale structure and noise that no set of views resolves, which likely caps its "
+            "Q. Rerun with `[phantoms.abel] image` set to a real flame image to compare like with like."
+        )
     cal = results.rows.get("calibration_model", [])
     pairs = {}
     for r in cal:
@@ -177,18 +227,22 @@ def _measured_differences(results: StudyResults) -> list[str]:
     gaps = [abs(p["polynomial"]["Q"] - p["pinhole"]["Q"]) for p in pairs.values() if len(p) == 2]
     if gaps:
         vol = max(p["polynomial"].get("volume_rms_px_max", 0.0) for p in pairs.values() if "polynomial" in p)
-        out.append(f"- **Polynomial vs pinhole.** Our largest |Q poly - Q pinhole| is {max(gaps):.3f}, with the "
-                   f"fitted cameras within {vol:.3f} px RMS of the truth over the volume (worst view). The "
-                   "thesis's one clear gap (0.945 vs 0.967 at beta = 140 / Nc = 5) is not reproduced: with "
-                   "calibrations this accurate the model choice does not change Q, as the thesis concluded.")
+        out.append(
+            f"- **Polynomial vs pinhole.** Our largest |Q poly - Q pinhole| is {max(gaps):.3f}, with the "
+            f"fitted cameras within {vol:.3f} px RMS of the truth over the volume (worst view). The "
+            "thesis's one clear gap (0.945 vs 0.967 at beta = 140 / Nc = 5) is not reproduced: with "
+            "calibrations this accurate the model choice does not change Q, as the thesis concluded."
+        )
     refl = results.rows.get("reflection", [])
     if refl:
         _, drops = reflection_drops(refl, "mart")
         hurt = sorted(v for v, d in drops.items() if d > 0.01)
-        out.append(f"- **Which views a reflection hurts.** Under our MART a strip costs more than 0.01 of Q only "
-                   f"in view(s) {', '.join(map(str, hurt)) or 'none'}; in the thesis views 11-15 all lost "
-                   "quality. Our block MART corrects a whole view at once, so the views after a bad one "
-                   "likely overwrite its error more completely than the thesis's pixel-by-pixel MART did.")
+        out.append(
+            f"- **Which views a reflection hurts.** Under our MART a strip costs more than 0.01 of Q only "
+            f"in view(s) {', '.join(map(str, hurt)) or 'none'}; in the thesis views 11-15 all lost "
+            "quality. Our block MART corrects a whole view at once, so the views after a bad one "
+            "likely overwrite its error more completely than the thesis's pixel-by-pixel MART did."
+        )
     return out
 
 

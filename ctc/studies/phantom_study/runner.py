@@ -79,16 +79,26 @@ def run_studies(config: StudyConfig, out_dir: Path, progress: bool = True) -> St
     for phantom in sorted({c.phantom for c in cases}):
         np.save(truth_path(scene_dir, phantom), phantom_volume(config, phantom, grid))
     keys = sorted({k for c in cases for k in c.image_keys()}, key=lambda k: (k.rig, k.phantom, k.angle_deg))
-    log.info("phantom study: %d cases in %s, %d images to render, grid %s, %d workers", len(cases),
-             ", ".join(names), len(keys), grid.shape, config.workers)
+    log.info(
+        "phantom study: %d cases in %s, %d images to render, grid %s, %d workers",
+        len(cases),
+        ", ".join(names),
+        len(keys),
+        grid.shape,
+        config.workers,
+    )
     init_args = (config.model_dump(mode="json"), str(scene_dir))
     results = StudyResults(config)
     if config.workers == 0:
         case_mod.init_worker(*init_args, None)
         pool = None
     else:
-        pool = ProcessPoolExecutor(max_workers=config.workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=case_mod.init_worker, initargs=(*init_args, 1))
+        pool = ProcessPoolExecutor(
+            max_workers=config.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=case_mod.init_worker,
+            initargs=(*init_args, 1),
+        )
     try:
         _map(pool, case_mod.render_task, keys, "render", progress)
         results.wall_s["render"] = time.perf_counter() - t0

@@ -59,8 +59,13 @@ def rig_optics(config: StudyConfig, rig: str) -> RigOptics:
     """The optics of the ``phantom`` or ``experiment`` rig."""
     if rig == "phantom":
         c = config.cameras
-        return RigOptics(c.distance_mm, c.focal_length_mm, c.pixel_pitch_mm, tuple(c.image_shape),
-                         tuple(c.principal_point_px))
+        return RigOptics(
+            c.distance_mm,
+            c.focal_length_mm,
+            c.pixel_pitch_mm,
+            tuple(c.image_shape),
+            tuple(c.principal_point_px),
+        )
     e = config.experiment
     rows, cols = e.image_shape
     focal = e.px_per_mm * e.distance_mm * e.pixel_pitch_mm  # magnification px_per_mm * pitch at the axis
@@ -71,8 +76,11 @@ def camera_at(optics: RigOptics, angle_deg: float) -> PinholeCamera:
     t = np.radians(angle_deg)
     r = optics.distance_mm
     return PinholeCamera.look_at(
-        (r * np.sin(t), 0.0, r * np.cos(t)), (0.0, 0.0, 0.0), focal_length_mm=optics.focal_length_mm,
-        pixel_pitch_mm=optics.pixel_pitch_mm, image_shape=optics.image_shape,
+        (r * np.sin(t), 0.0, r * np.cos(t)),
+        (0.0, 0.0, 0.0),
+        focal_length_mm=optics.focal_length_mm,
+        pixel_pitch_mm=optics.pixel_pitch_mm,
+        image_shape=optics.image_shape,
         principal_point_px=optics.principal_point_px,
     )
 
@@ -85,8 +93,12 @@ def arc_cameras(config: StudyConfig, rig: str, beta_deg: float, views: int) -> l
 def _sheet(config: StudyConfig) -> ConicalSheetPhantom:
     c = config.phantoms.conical
     return ConicalSheetPhantom(
-        base_radius_mm=c.base_radius_mm, half_angle_deg=c.half_angle_deg, thickness_mm=c.thickness_mm,
-        length_mm=c.length_mm, base_mm=(0.0, c.base_y_mm, 0.0), axis_clear_mm=c.axis_clear_mm,
+        base_radius_mm=c.base_radius_mm,
+        half_angle_deg=c.half_angle_deg,
+        thickness_mm=c.thickness_mm,
+        length_mm=c.length_mm,
+        base_mm=(0.0, c.base_y_mm, 0.0),
+        axis_clear_mm=c.axis_clear_mm,
         threshold=c.threshold,
     )
 
@@ -97,11 +109,16 @@ def side_image(config: StudyConfig) -> tuple[np.ndarray, float]:
     if a.image is not None:
         return load_side_image(a.image), a.base_row
     rows = int(round((a.synthetic_height_mm + 2.0) * a.px_per_mm))
-    half_width_mm = a.synthetic_base_radius_mm + a.synthetic_height_mm * np.tan(np.radians(a.synthetic_half_angle_deg))
+    half_width_mm = a.synthetic_base_radius_mm + a.synthetic_height_mm * np.tan(
+        np.radians(a.synthetic_half_angle_deg)
+    )
     cols = 2 * int(np.ceil((half_width_mm + 3 * a.synthetic_sheet_mm) * a.px_per_mm)) + 1
     return synthetic_side_image(
-        (rows, cols), a.px_per_mm, base_radius_mm=a.synthetic_base_radius_mm,
-        half_angle_deg=a.synthetic_half_angle_deg, sheet_mm=a.synthetic_sheet_mm,
+        (rows, cols),
+        a.px_per_mm,
+        base_radius_mm=a.synthetic_base_radius_mm,
+        half_angle_deg=a.synthetic_half_angle_deg,
+        sheet_mm=a.synthetic_sheet_mm,
         height_mm=a.synthetic_height_mm,
     )
 
@@ -112,9 +129,16 @@ def phantom_volume(config: StudyConfig, name: str, grid: Grid | None = None) -> 
     p = config.phantoms
     if name == "abel":
         image, base_row = side_image(config)
-        volume, _ = abel_phantom(grid, image, px_per_mm=p.abel.px_per_mm, base_row=base_row,
-                                 base_y_mm=p.abel.base_y_mm, axis_col=p.abel.axis_col,
-                                 threshold=p.abel.threshold, axis_zero_mm=p.abel.axis_zero_mm)
+        volume, _ = abel_phantom(
+            grid,
+            image,
+            px_per_mm=p.abel.px_per_mm,
+            base_row=base_row,
+            base_y_mm=p.abel.base_y_mm,
+            axis_col=p.abel.axis_col,
+            threshold=p.abel.threshold,
+            axis_zero_mm=p.abel.axis_zero_mm,
+        )
         return volume
     sheet = _sheet(config)
     if name == "conical":
@@ -156,5 +180,12 @@ def render_image(config: StudyConfig, key: ImageKey, volume: np.ndarray) -> np.n
     c = config.cameras
     camera = camera_at(rig_optics(config, key.rig), key.angle_deg)
     seed = zlib.crc32(f"{key.rig}/{key.phantom}/{angle_key(key.angle_deg)}/{c.seed}".encode())
-    return render(volume, study_grid(config), [camera], sigma_px=c.sigma_px, supersample=c.supersample,
-                  noise=c.noise, rng=np.random.default_rng(seed))[0]
+    return render(
+        volume,
+        study_grid(config),
+        [camera],
+        sigma_px=c.sigma_px,
+        supersample=c.supersample,
+        noise=c.noise,
+        rng=np.random.default_rng(seed),
+    )[0]

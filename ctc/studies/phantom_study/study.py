@@ -19,8 +19,9 @@ class StudyRun:
     files: list[Path]
 
 
-def run_phantom_study(config: StudyConfig, out_dir: str | Path, preset: str = "full",
-                      progress: bool = True) -> StudyRun:
+def run_phantom_study(
+    config: StudyConfig, out_dir: str | Path, preset: str = "full", progress: bool = True
+) -> StudyRun:
     """Run every enabled study of ``config`` and write its files into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

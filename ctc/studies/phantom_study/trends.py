@@ -41,15 +41,24 @@ def _q(rows, **match) -> float | None:
 def arc_trend(rows: list[dict]) -> Trend:
     betas = sorted({r["beta_deg"] for r in rows})
     views = sorted({r["views"] for r in rows})
-    beta_gain = float(np.median([_q(rows, beta_deg=betas[-1], views=n) - _q(rows, beta_deg=betas[0], views=n)
-                                 for n in views]))
-    nc_gain = float(np.median([_q(rows, beta_deg=b, views=views[-1]) - _q(rows, beta_deg=b, views=views[0])
-                               for b in betas]))
+    beta_gain = float(
+        np.median(
+            [_q(rows, beta_deg=betas[-1], views=n) - _q(rows, beta_deg=betas[0], views=n) for n in views]
+        )
+    )
+    nc_gain = float(
+        np.median(
+            [_q(rows, beta_deg=b, views=views[-1]) - _q(rows, beta_deg=b, views=views[0]) for b in betas]
+        )
+    )
     holds = beta_gain > 0 and beta_gain > 2 * abs(nc_gain)
-    return Trend("arc", holds,
-                 f"median Q gain from beta {betas[0]:g} to {betas[-1]:g} deg: {beta_gain:+.3f}; "
-                 f"from Nc {views[0]} to {views[-1]}: {nc_gain:+.3f}",
-                 {"beta_gain": beta_gain, "nc_gain": nc_gain})
+    return Trend(
+        "arc",
+        holds,
+        f"median Q gain from beta {betas[0]:g} to {betas[-1]:g} deg: {beta_gain:+.3f}; "
+        f"from Nc {views[0]} to {views[-1]}: {nc_gain:+.3f}",
+        {"beta_gain": beta_gain, "nc_gain": nc_gain},
+    )
 
 
 def reflection_drops(rows: list[dict], method: str) -> tuple[float, dict[int, float]]:
@@ -57,8 +66,9 @@ def reflection_drops(rows: list[dict], method: str) -> tuple[float, dict[int, fl
     mine = [r for r in rows if r["method"] == method and r["order"] == "forward"]
     clean = _q(mine, fraction=0.0)
     worst = max(r["fraction"] for r in mine)
-    return worst, {r["reflection_view"]: clean - r["Q"] for r in mine
-                   if r["fraction"] == worst and r["reflection_view"]}
+    return worst, {
+        r["reflection_view"]: clean - r["Q"] for r in mine if r["fraction"] == worst and r["reflection_view"]
+    }
 
 
 def reflection_trends(rows: list[dict]) -> list[Trend]:
@@ -68,18 +78,28 @@ def reflection_trends(rows: list[dict]) -> list[Trend]:
     out = []
     if last is not None and first is not None:
         holds = last >= max(drops.values()) - 1e-12 and last >= 2 * first and last > 0.01
-        out.append(Trend("reflection_last_view", holds,
-                         f"MART, strip of {worst:.0%}: Q drops {first:.3f} in view 1 (processed first), "
-                         f"{last:.3f} in view {n} (processed last); largest drop "
-                         f"{max(drops.values()):.3f} in view {max(drops, key=drops.get)}",
-                         {"first": first, "last": last, "drops": drops}))
+        out.append(
+            Trend(
+                "reflection_last_view",
+                holds,
+                f"MART, strip of {worst:.0%}: Q drops {first:.3f} in view 1 (processed first), "
+                f"{last:.3f} in view {n} (processed last); largest drop "
+                f"{max(drops.values()):.3f} in view {max(drops, key=drops.get)}",
+                {"first": first, "last": last, "drops": drops},
+            )
+        )
     forward = _q(rows, method="mart", reflection_view=n, fraction=worst, order="forward")
     backward = _q(rows, method="mart", reflection_view=n, fraction=worst, order="reversed")
     if forward is not None and backward is not None:
-        out.append(Trend("reflection_reorder", backward > forward,
-                         f"MART, strip of {worst:.0%} in view {n}: Q {forward:.3f} processed last, "
-                         f"{backward:.3f} processed first (order reversed)",
-                         {"last": forward, "first": backward}))
+        out.append(
+            Trend(
+                "reflection_reorder",
+                backward > forward,
+                f"MART, strip of {worst:.0%} in view {n}: Q {forward:.3f} processed last, "
+                f"{backward:.3f} processed first (order reversed)",
+                {"last": forward, "first": backward},
+            )
+        )
     out.append(order_independence(rows))
     return out
 
@@ -97,8 +117,12 @@ def order_independence(rows: list[dict]) -> Trend:
     simultaneous = {m: d for m, d in changes.items() if m in ("smart", "sirt")}
     holds = bool(simultaneous) and all(abs(d) <= ORDER_TOLERANCE_Q for d in simultaneous.values())
     detail = "; ".join(f"{m.upper()} {d:+.4f}" for m, d in changes.items())
-    return Trend("order_independent", holds, f"Q change when the view order is reversed: {detail}",
-                 {"changes": changes})
+    return Trend(
+        "order_independent",
+        holds,
+        f"Q change when the view order is reversed: {detail}",
+        {"changes": changes},
+    )
 
 
 def shift_trends(rows: list[dict]) -> list[Trend]:
@@ -111,11 +135,20 @@ def shift_trends(rows: list[dict]) -> list[Trend]:
     q_default = _q(rows, order=default, shift_view=last, shift_px=worst)
     q_swapped = _q(rows, order=swapped, shift_view=last, shift_px=worst)
     clean = _q(rows, order=default, shift_px=0.0)
-    drops = {r["shift_view"]: clean - r["Q"] for r in rows
-             if r["order"] == default and r["shift_px"] == worst and r["shift_view"]}
-    return [Trend("shift_reorder", q_swapped > q_default,
-                  f"{worst:g} px shift in view {last}: Q {q_default:.3f} processed last, {q_swapped:.3f} with "
-                  f"the order {swapped}", {"last": q_default, "swapped": q_swapped, "drops": drops})]
+    drops = {
+        r["shift_view"]: clean - r["Q"]
+        for r in rows
+        if r["order"] == default and r["shift_px"] == worst and r["shift_view"]
+    }
+    return [
+        Trend(
+            "shift_reorder",
+            q_swapped > q_default,
+            f"{worst:g} px shift in view {last}: Q {q_default:.3f} processed last, {q_swapped:.3f} with "
+            f"the order {swapped}",
+            {"last": q_default, "swapped": q_swapped, "drops": drops},
+        )
+    ]
 
 
 def all_trends(rows_by_study: dict[str, list[dict]]) -> list[Trend]:
