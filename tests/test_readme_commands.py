@@ -46,6 +46,9 @@ NOT_RUN = {
     "from analysis.modes import analyse_mode\n\nr = analyse_mode(pressure_pa": "a fragment: pressure_pa and the sensor angles come from a recording",
     "from acquisition.tuning import tune_forcing, drive_groups": "a fragment: the devices come from a rig",
     "from sim.serve import running_sim_rig, serving\n\nwith running_sim_rig(rig)": "a fragment (`...`)",
+    "from instruments.camera import CameraSettings, check_capabilities, open_camera": "a fragment: the rig, clock, endpoint and run path come from a rig session",
+    "from foundation.config import load_rig\nfrom instruments.tga1244 import TGA1244": "needs the real function generator (the VISA resource of `rig.toml`)",
+    "from reconstruction.grid import Grid\nfrom sim.flame import phase_bin_truth": "a fragment: the served rig's model and a forced run's frame times and phases",
 }
 """First-line prefixes of command blocks that are not run here, and why."""
 
