@@ -38,6 +38,7 @@ class FuelSolenoid:
         self.line = line
         self.heartbeat_period_s = heartbeat_period_s
         self._stop = threading.Event()
+        self._first_edge = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         self.fault: BaseException | None = None
@@ -53,15 +54,21 @@ class FuelSolenoid:
         return thread is not None and thread.is_alive()
 
     def open(self) -> None:
-        """Start the heartbeat: the relay energises and the solenoid opens."""
+        """Start the heartbeat and return once its first rising edge is written (the relay energises and
+        the solenoid opens), so that whatever the caller does next comes after the opening. Raises the
+        error that stopped the heartbeat before that edge (the line stays low: nothing opened)."""
         with self._lock:
             if self.is_open:
                 return
             self.fault = None
             self.worst_gap_real_s = 0.0
             self._stop.clear()
+            self._first_edge.clear()
             self._thread = threading.Thread(target=self._beat, name="solenoid-heartbeat", daemon=True)
             self._thread.start()
+            self._first_edge.wait()
+            if self.fault is not None:
+                raise self.fault
         log.info("fuel solenoid: heartbeat started on %s", self.line.name)
 
     def close(self) -> None:
@@ -94,6 +101,7 @@ class FuelSolenoid:
             while not self._stop.is_set():
                 level = not level
                 self.line.write(level)
+                self._first_edge.set()
                 now = time.monotonic()
                 if level:
                     if last_rising is not None:
@@ -104,6 +112,8 @@ class FuelSolenoid:
         except Exception as exc:
             self.fault = exc
             log.error("fuel solenoid: heartbeat stopped by %s; the relay drops out", exc)
+        finally:
+            self._first_edge.set()  # open() waits for the first edge, or for this end
 
     def __enter__(self) -> FuelSolenoid:
         return self

@@ -68,6 +68,30 @@ def test_close_works_after_the_heartbeat_died(live):
     _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
 
 
+def test_open_returns_with_the_relay_energised_so_the_fuel_is_set_after_the_opening(live):
+    """The sequencer sets the fuel right after ``open()``: the first edge must be on the wire by then."""
+    rig, model = live
+    line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
+    for _ in range(5):
+        solenoid.open()
+        assert model.solenoid_open()  # no wait: the relay saw the rising edge before open() returned
+        solenoid.close()
+        _wait(lambda: not model.solenoid_open(), rig.solenoid.watchdog_timeout_s + 1.0)
+    line.close()
+
+
+def test_open_on_a_line_that_cannot_be_written_raises_and_leaves_it_closed(live):
+    rig, model = live
+    line = SimLinkDigitalLine.connect(rig.sim.link, "Dev9/port0/line7")  # no such line on the rig
+    solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
+    with pytest.raises(DigitalLineError, match="no digital line"):
+        solenoid.open()
+    assert not solenoid.is_open and not model.solenoid_open()
+    solenoid.close()
+    line.close()
+
+
 def test_wrong_line_name_is_an_error(live):
     rig, _ = live
     line = SimLinkDigitalLine.connect(rig.sim.link, "Dev9/port0/line7")
