@@ -73,7 +73,7 @@ def test_open_returns_with_the_relay_energised_so_the_fuel_is_set_after_the_open
     rig, model = live
     line = SimLinkDigitalLine.connect(rig.sim.link, rig.solenoid.line)
     solenoid = FuelSolenoid(line, rig.solenoid.heartbeat_period_s)
-    for _ in range(5):
+    for _ in range(2):  # each round waits out the relay's watchdog
         solenoid.open()
         assert model.solenoid_open()  # no wait: the relay saw the rising edge before open() returned
         solenoid.close()
