@@ -234,7 +234,7 @@ def test_record_a_campaign(fresh_copy):
         "ctc sim serve --frame-source flame --write-rig live.toml --ready-file live.ready &",
         "ctc sim wait live.ready",
         "yes '' | ctc acquire --config campaign.toml --rig live.toml --view-angle-deg -30 --no-progress",
-        "ctc campaign status --config campaign.toml",
+        "ctc campaign status --config campaign.toml --verify",
         "ctc campaign run --config campaign.toml --rig live.toml --yes --no-progress",
         "kill %1", "wait",
         "printf '[calibration]\\nplacement_origin_mm = [0.0, 25.0, 0.0]\\n' > process.toml",
