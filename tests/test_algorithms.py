@@ -133,6 +133,8 @@ def test_bad_inputs_get_clear_errors(tiny):
         (dict(iterations=-1), "iterations = -1"),
         (dict(iterations=2.5), "iterations = 2.5"),
         (dict(relaxation=0.0), "relaxation = 0.0"),
+        (dict(skip_below=1.0), r"skip_below = 1.0: must be in \[0, 1\)"),
+        (dict(skip_below=float("nan")), "skip_below = nan"),
         (dict(view_order=[0, 3]), r"view_order = \[0, 3\]"),
         (dict(mask=[np.ones((40, 40), bool)] * 2), "mask has 2 images for 3 cameras"),
         (
@@ -169,3 +171,19 @@ def test_masked_pixels_are_ignored(tiny):
     masked = reconstruct(spoiled, projector.cameras, grid, mask=mask, progress=False)
     clean = reconstruct(imgs, projector.cameras, grid, mask=mask, progress=False)
     assert masked == pytest.approx(clean, rel=1e-5, abs=1e-8)
+
+
+def test_skip_below_zeroes_the_faint_first_guess_for_good_and_costs_little_q():
+    """The explicit rule of dense first guesses: voxels whose MFG is below 5 % of its maximum start at
+    zero and stay there (MART skips zeros); on images floored at 1e-3 of their peak (as after the
+    pre-processing's epsilon floor, so that the MFG zeroes nothing) Q falls by less than 0.001."""
+    grid, truth, cams, images = small_setup()
+    floored = [np.maximum(im, 1e-3 * im.max()) for im in images]
+    projector = Projector(cams, grid)
+    first = mfg(projector, projector.stack(floored))
+    faint = first < 0.05 * first.max()
+    assert 0.3 < faint.mean() < 0.95 and first[faint].min() > 0  # the rule, not the MFG, zeroes them
+    kept = reconstruct(floored, cams, grid, progress=False, skip_below=0.05)
+    every = reconstruct(floored, cams, grid, progress=False)
+    assert not kept[faint].any() and every[faint].all()
+    assert quality(every, truth) - quality(kept, truth) < 0.001

@@ -99,6 +99,8 @@ def test_config_defaults_round_trip_and_refusals():
         config_from_toml("[phase]\nbin = 12\n")
     with pytest.raises(ConfigError, match="reconstruction.relaxation = 3.0"):
         config_from_toml("[reconstruction]\nrelaxation = 3.0\n")
+    with pytest.raises(ConfigError, match="reconstruction.skip_below = 1.0"):
+        config_from_toml("[reconstruction]\nskip_below = 1.0\n")
     with pytest.raises(ConfigError, match="grid.x_mm"):
         config_from_toml("[grid]\nx_mm = [5.0, -5.0]\n")
     with pytest.raises(ConfigError, match="calibration.plate = 'nope'|known plates"):
@@ -117,3 +119,28 @@ def test_scheduler_off_loopback_needs_tls():
         dask_client("tcp://10.0.0.5:8786"),
     ):
         pass
+
+
+def test_the_skip_below_setting_reaches_the_reconstruction_and_its_cache_key():
+    """``[reconstruction] skip_below``: faint first-guess voxels stay zero in the piece's volume."""
+    from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera
+    from reconstruction.pipeline.volumes import reconstruct_piece, volume_key
+    from sim.render import render
+
+    grid = Grid((-3, 3), (-3, 3), (-3, 3), voxels_per_mm=3)
+    cams = [
+        PinholeCamera.look_at((1000 * np.sin(t), 0, 1000 * np.cos(t)), (0, 0, 0), focal_length_mm=30,
+                              pixel_pitch_mm=0.01, image_shape=(60, 60))
+        for t in np.radians([-60, -20, 20, 60])
+    ]  # fmt: skip
+    images = [
+        np.maximum(im, 1e-3 * im.max())
+        for im in render(ConicalSheetPhantom().scaled(0.5).sample(grid), grid, cams)
+    ]
+    zeros = {}
+    for skip in (0.0, 0.2):
+        config = config_from_toml(f"[grid]\nx_mm = [-3.0, 3.0]\ny_mm = [-3.0, 3.0]\nz_mm = [-3.0, 3.0]\nvoxels_per_mm = 3.0\n"
+                                  f"[reconstruction]\nsmooth_sigma_voxels = 0.0\nskip_below = {skip}\n")  # fmt: skip
+        volume, _ = reconstruct_piece("mean", images, [c.to_dict() for c in cams], config.to_toml(), None)
+        zeros[skip] = (np.count_nonzero(volume == 0), volume_key("mean", ["a"], [], 1.0, config))
+    assert zeros[0.2][0] > zeros[0.0][0] + 100 and zeros[0.2][1] != zeros[0.0][1]

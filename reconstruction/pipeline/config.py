@@ -67,6 +67,14 @@ class ReconstructionSection(Section):
     method: MethodName = "mart"
     iterations: int = Field(5, ge=0, le=1000)
     relaxation: float = Field(1.0, gt=0.0, le=2.0)
+    skip_below: float = Field(
+        0.0,
+        ge=0.0,
+        lt=1.0,
+        description="first-guess voxels below this fraction of its maximum start at zero and are skipped "
+        "(MART, SMART); 0 = keep all (docs/reconstruction.md: 0.05 is 2.9x faster at experiment scale, "
+        "Q 0.0005 lower)",
+    )
     smooth_sigma_voxels: float = Field(2.0, ge=0.0, le=50.0, description="Gaussian smoothing; 0 = off")
     scale_volumes_to: float = Field(
         0.0,

@@ -66,6 +66,7 @@ def reconstruct_piece(
         method=r.method,
         iterations=r.iterations,
         relaxation=r.relaxation,
+        skip_below=r.skip_below,
         mask=None if masks is None or all(np.all(m) for m in masks) else [np.asarray(m, bool) for m in masks],
         progress=False,
     )

@@ -42,6 +42,11 @@ SMART = 2  # vol *= exp(mu * sum w img / sum w valid)              (zero voxels 
 ADDITIVE = 3  # vol = max(0, vol + mu * sum w img / sum w valid)
 MFG = 4  # out = geometric mean over seeing views of sum_i (w_ij / a_j) img_i
 
+# How :func:`sums_column` forms the normalising sums ``sum w valid``.
+NO_DEN = 0  # not needed
+DEN_VALID = 1  # from the view's valid pixels
+DEN_ALL_VALID = 2  # every pixel of the view is valid: from the overlaps alone
+
 __all__ = [
     "ADDITIVE",
     "BACK",
@@ -116,9 +121,15 @@ def splat_column(img, column, cols, lo, hi, rows, n_cols, closed, taps):
 @numba.njit(**JIT)
 def sums_column(im, va, cols, lo, hi, rows, n_cols, need_den, closed, taps, sums):
     """``sums[0, iz] = sum ov_u ov_v im`` and (if ``need_den``) ``sums[1, iz] = sum ov_u ov_v va`` over
-    the footprint of each voxel ``lo..hi-1`` (no amplitude; 0 behind the camera)."""
+    the footprint of each voxel ``lo..hi-1`` (no amplitude; 0 behind the camera).
+
+    ``need_den`` is :data:`NO_DEN`, :data:`DEN_VALID` (read ``va``) or :data:`DEN_ALL_VALID` (every pixel
+    of the view is valid: ``sum ov_u ov_v`` from the overlaps alone, the same sum without reading ``va``).
+    """
     num = sums[0]
     den = sums[1]
+    read_va = need_den == DEN_VALID
+    all_valid = need_den == DEN_ALL_VALID
     if closed:
         first_c = cols[TAPS + 6]
         first_r = cols[TAPS + 7]
@@ -136,8 +147,10 @@ def sums_column(im, va, cols, lo, hi, rows, n_cols, need_den, closed, taps, sums
             d_sum = 0.0
             for r, ov in ((r0, ov0[iz]), (r1, ov1[iz]), (r2, ov2[iz])):
                 n_sum += ov * (u0 * im[r, c0] + u1 * im[r, c1] + u2 * im[r, c2])
-                if need_den:
+                if read_va:
                     d_sum += ov * (u0 * va[r, c0] + u1 * va[r, c1] + u2 * va[r, c2])
+            if all_valid:
+                d_sum = (ov0[iz] + ov1[iz] + ov2[iz]) * (u0 + u1 + u2)
             num[iz] = n_sum
             den[iz] = d_sum
         return
@@ -150,17 +163,31 @@ def sums_column(im, va, cols, lo, hi, rows, n_cols, need_den, closed, taps, sums
         if ws[iz] > 0.0:
             c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
             r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
+            col_w = 0.0
+            for c in range(nc):
+                col_w += wu[c]
             for r in range(nr):
                 row_n = 0.0
                 row_d = 0.0
                 for c in range(nc):
                     row_n += wu[c] * im[r_lo + r, c_lo + c]
-                    if need_den:
+                    if read_va:
                         row_d += wu[c] * va[r_lo + r, c_lo + c]
                 n_sum += wv[r] * row_n
-                d_sum += wv[r] * row_d
+                d_sum += wv[r] * (col_w if all_valid else row_d)
         num[iz] = n_sum
         den[iz] = d_sum
+
+
+@numba.njit(**JIT)
+def _den_modes(valid, need_den):
+    """Per view, how :func:`sums_column` forms the normalising sums: :data:`NO_DEN` when they are not
+    needed, else :data:`DEN_ALL_VALID` for a view whose pixels are all valid, :data:`DEN_VALID` otherwise."""
+    modes = np.zeros(valid.shape[0], dtype=np.int64)
+    if need_den:
+        for v in range(valid.shape[0]):
+            modes[v] = DEN_ALL_VALID if valid[v].min() > 0 else DEN_VALID
+    return modes
 
 
 @numba.njit(**JIT)
@@ -208,7 +235,7 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
     im = img[0]
     va = valid[0]
     skip_zero = mode == MART
-    need_den = mode == ADDITIVE
+    den_mode = _den_modes(valid, mode == ADDITIVE)[0]
     for ix in numba.prange(nx):
         polys, cb, taps, sums = thread_buffers(1, nz)
         amps = cb[7]
@@ -222,7 +249,7 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
             column_polys(coeffs, x, y0 + iy * h, polys)
             target = out[ix, iy]
             closed = project_column(polys, 0, z0, h, lo, hi, rows, cols, cb)
-            sums_column(im, va, cb, lo, hi, rows, cols, need_den, closed, taps, sums)
+            sums_column(im, va, cb, lo, hi, rows, cols, den_mode, closed, taps, sums)
             for iz in range(lo, hi):
                 e = column[iz]
                 if skip_zero and e == 0.0:
@@ -268,7 +295,7 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
                 continue
             column_polys(coeffs[view_in : view_in + 1], x, y0 + iy * h, polys)
             closed = project_column(polys, 0, z0, h, lo, hi, rows_in, cols_in, cb)
-            sums_column(correction, no_valid, cb, lo, hi, rows_in, cols_in, False, closed, taps, sums)
+            sums_column(correction, no_valid, cb, lo, hi, rows_in, cols_in, NO_DEN, closed, taps, sums)
             num = sums[0]
             update_column(column, fracs, num, mu, lo, hi)
             if not project:
@@ -290,7 +317,7 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
     nv = coeffs.shape[0]
     x0, y0, z0, h = geom[0], geom[1], geom[2], geom[3]
     skip_zero = mode == MART or mode == SMART
-    need_den = mode == SMART or mode == ADDITIVE or mode == MFG
+    den_modes = _den_modes(valid, mode == SMART or mode == ADDITIVE or mode == MFG)
     for ix in numba.prange(nx):
         polys, cb, taps, sums = thread_buffers(nv, nz)
         amps = cb[7]
@@ -320,7 +347,7 @@ def gather(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
                 im = img[v]
                 va = valid[v]
                 closed = project_column(polys, v, z0, h, lo, hi, rows, cols, cb)
-                sums_column(im, va, cb, lo, hi, rows, cols, need_den, closed, taps, sums)
+                sums_column(im, va, cb, lo, hi, rows, cols, den_modes[v], closed, taps, sums)
                 for i in range(np.uint64(hi - lo)):  # unsigned: no tests for negative indices
                     iz = np.uint64(lo) + i
                     if (skip_zero and column[iz] == 0.0) or blank[iz]:
