@@ -15,7 +15,6 @@ frames (it must not grow with the frame count).
 from __future__ import annotations
 
 import argparse
-import resource
 import shutil
 import subprocess
 import sys
@@ -28,6 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from analysis.phase import frame_phases  # noqa: E402
+from benchmarks.memory import peak_memory_mb  # noqa: E402
 from foundation.runfile import RunWriter  # noqa: E402
 from reconstruction.averaging import stream_bin_means  # noqa: E402
 
@@ -91,10 +91,10 @@ def peak_memory_mib(paths: list[Path], limit: int) -> float:
     root = str(Path(__file__).resolve().parents[1])
     files = [str(p) for p in paths]
     code = (
-        f"import resource, sys; sys.path.insert(0, {root!r});"
+        f"import sys; sys.path.insert(0, {root!r});"
         "from pathlib import Path; from benchmarks.bench_phase_average import phase_average;"
         f"phase_average([Path(p) for p in {files!r}], {limit});"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+        "from benchmarks.memory import peak_memory_mb; print(peak_memory_mb())"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
@@ -144,7 +144,7 @@ def main() -> None:
     print(
         f"peak memory: {half:.0f} MiB over half the frames, {full:.0f} MiB over all (ratio {full / half:.2f})"
     )
-    print(f"own process peak: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+    print(f"own process peak: {peak_memory_mb():.0f} MiB")
     if not args.keep:
         shutil.rmtree(args.dir)
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -38,6 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.memory import peak_memory_mb  # noqa: E402
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector  # noqa: E402
 from reconstruction.algorithms.first_guess import mfg, skip_faint  # noqa: E402
 from reconstruction.algorithms.mart import log_ratio, mart_sweep  # noqa: E402
@@ -302,7 +302,7 @@ def part_full(images_path: str, skip_below: float = 0.0) -> dict:
         "iterations_s": its,
         "total_s": time.perf_counter() - t0,
         "nonzero_after_mfg": float((volume > 0).mean()),
-        "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_memory_mb": peak_memory_mb(),
     }
 
 

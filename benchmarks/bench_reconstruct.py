@@ -2,7 +2,7 @@
 
 (a) Full scale: 40 x 50 x 40 mm at 8 voxels/mm (320 x 400 x 320 = 41 M voxels), 13 views of 640 x 400 px
     on a 120 degree arc at 600 mm (about 7 px/mm), MFG + 5 MART iterations: wall time, voxel-view
-    updates per second, peak memory (ru_maxrss). Targets: < 60 s, < 3 GB.
+    updates per second, peak memory (VmHWM). Targets: < 60 s, < 3 GB.
 (b) Reduced scale: 20 x 25 x 20 mm (160 x 200 x 160 = 5.1 M voxels), same cameras; the same block-MART
     update with a precomputed scipy.sparse CSR matrix per view, against the matrix-free projector:
     matrix build time, per-iteration times, end-to-end times (set-up + MFG + 5 iterations), peak
@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.memory import peak_memory_mb  # noqa: E402
 from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera, Projector, quality  # noqa: E402
 from reconstruction.algorithms.first_guess import mfg  # noqa: E402
 from reconstruction.algorithms.mart import log_ratio, mart_sweep  # noqa: E402
@@ -125,10 +125,6 @@ def reconstruction_cameras(scale: str, workdir: Path) -> tuple[list, str]:
 
     cams = [load_camera_json(workdir / f"{scale}_camera_{k:02d}.json") for k in range(N_VIEWS)]
     return cams, f"{type(cams[0]).__name__} fitted from rendered plates ({len(PLATE_Z_MM)}-position traverse)"
-
-
-def peak_memory_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 # ------------------------------------------------------------------------------------------ parts
