@@ -6,7 +6,7 @@ Set-up (the tests'): half-scale reference phantom, 48 x 56 x 48 voxels, 9 pinhol
 a uniform u shift of view 9 (the last one MART processes) of 0..3 px, and a smooth (affine) distortion of
 views 2, 5 and 8 scaled to at most 0..2 px over the flame. Self-calibration with the default settings.
 
-    python benchmarks/self_calibration_figures.py      # about 8 minutes on two shared cores
+    python benchmarks/self_calibration_figures.py      # 208 s with a cold numba cache (idle 2-core machine)
     python benchmarks/self_calibration_figures.py --maps-only   # the disparity figure only (1-2 minutes)
 
 The disparity maps are the warp stage's measurement (joint judge, affine warp, bias subtracted) of the
