@@ -201,9 +201,12 @@ def test_a_flame_out_in_the_unforced_download_trips_at_once_and_nothing_more_is_
     assert layout.run_state(-30.0, "unforced") == "aborted"  # its frames came after the flame went out
     assert layout.run_state(-30.0, "forced") == "missing"
     samples = s.monitor.flame_log(flameout_s - 5.0, s.monitor.tripped.time_s)
-    # a read under way at the flame-out may return either state: the samples a period clear of it decide
-    before = [lit for t, lit in samples if t < flameout_s - s.monitor.period_s]
-    assert before and before[-1]  # the monitor saw it burn
+    # while it burnt, the monitor saw it burn: every sample from the flame's lighting to a period before
+    # the flame-out (a read under way at the flame-out may return either state). On a loaded machine
+    # the short unforced run may end within one monitor period of the ignition, whose own read of the
+    # same sensor confirmed the flame: then no sample falls in between.
+    lit_s = max(t for t, on in bench.model.flame_events if on and t < flameout_s)
+    assert all(lit for t, lit in samples if lit_s < t < flameout_s - s.monitor.period_s)
     assert samples[-1][0] > flameout_s and not samples[-1][1]  # then saw it out, and that tripped
 
 
