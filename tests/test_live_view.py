@@ -113,7 +113,8 @@ def test_the_page_shows_the_spin_ratio_after_a_tuning_record(bench, browser, liv
     assert text_of(browser, "a-plus") == f"{last.a_plus_pa:.1f}"
     assert text_of(browser, "target-sr") == "0.500"
     assert text_of(browser, "tuning-record").startswith(f"{last.index} ")
-    assert "ON" not in text_of(browser, "forcing")  # the outputs were switched off at the end
+    # the outputs were switched off at the end: a later message than the last record's
+    wait_for(lambda: "ON" not in text_of(browser, "forcing"), what="the forcing outputs shown off")
 
 
 def test_the_page_shows_the_trip_reason_after_an_injected_fault(bench, browser, live, sitting):
