@@ -207,7 +207,9 @@ def test_a_flame_out_in_the_unforced_download_trips_at_once_and_nothing_more_is_
     # same sensor confirmed the flame: then no sample falls in between.
     lit_s = max(t for t, on in bench.model.flame_events if on and t < flameout_s)
     assert all(lit for t, lit in samples if lit_s < t < flameout_s - s.monitor.period_s)
-    assert samples[-1][0] > flameout_s and not samples[-1][1]  # then saw it out, and that tripped
+    # then saw it out, and that tripped: the sample is stamped before its read, so a read under way at
+    # the flame-out can be stamped just before it
+    assert samples[-1][0] > flameout_s - s.monitor.period_s and not samples[-1][1]
 
 
 def test_a_lean_blow_out_trips_on_the_flame_not_after_the_mixture_delay(bench, link, tmp_path):
