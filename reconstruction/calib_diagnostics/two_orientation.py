@@ -132,17 +132,7 @@ def link_joint(
     start = PlatePose.from_placement(nominal).to_vector()
     fit = least_squares(residual, start, loss="soft_l1", f_scale=0.3, x_scale=[0.01] * 3 + [1.0] * 3)
     pose = PlatePose.from_vector(fit.x)
-    framed = [
-        PlateObservation(
-            o.view,
-            o.placement,
-            replace(o.dots, world_mm=pose.to_global(o.dots.world_mm)),
-            o.image_px,
-            o.detected,
-            o.parallax_pitch,
-        )
-        for o in turned
-    ]
+    framed = to_global(turned, pose)
     cal = fit_camera(main + framed, image_shape, model=model, order=order, z_order=2, view=view)
     res = np.linalg.norm(cal.camera.project(pose.to_global(l_turn)) - i_turn, axis=1)
     return LinkFit(pose, res, len(l_turn)), cal
