@@ -163,9 +163,10 @@ def sums_column(im, va, cols, lo, hi, rows, n_cols, need_den, closed, taps, sums
         if ws[iz] > 0.0:
             c_lo, nc = axis_weights(cols[0, iz], cols[3, iz], cols[4, iz], n_cols, wu)
             r_lo, nr = axis_weights(cols[1, iz], cols[5, iz], cols[6, iz], rows, wv)
-            col_w = 0.0
-            for c in range(nc):
-                col_w += wu[c]
+            col_w = 0.0  # sum of the column overlaps: the valid sum of a row when every pixel is valid
+            if all_valid:
+                for c in range(nc):
+                    col_w += wu[c]
             for r in range(nr):
                 row_n = 0.0
                 row_d = 0.0
