@@ -123,24 +123,22 @@ def test_scheduler_off_loopback_needs_tls():
 
 def test_the_skip_below_setting_reaches_the_reconstruction_and_its_cache_key():
     """``[reconstruction] skip_below``: faint first-guess voxels stay zero in the piece's volume."""
-    from reconstruction import ConicalSheetPhantom, Grid, PinholeCamera
+    from recon_setup import arc_cameras
+
+    from reconstruction import ConicalSheetPhantom, Grid
     from reconstruction.pipeline.volumes import reconstruct_piece, volume_key
     from sim.render import render
 
     grid = Grid((-3, 3), (-3, 3), (-3, 3), voxels_per_mm=3)
-    cams = [
-        PinholeCamera.look_at((1000 * np.sin(t), 0, 1000 * np.cos(t)), (0, 0, 0), focal_length_mm=30,
-                              pixel_pitch_mm=0.01, image_shape=(60, 60))
-        for t in np.radians([-60, -20, 20, 60])
-    ]  # fmt: skip
-    images = [
-        np.maximum(im, 1e-3 * im.max())
-        for im in render(ConicalSheetPhantom().scaled(0.5).sample(grid), grid, cams)
-    ]
+    cams = arc_cameras(4, 120.0, image_shape=(100, 100))
+    truth = ConicalSheetPhantom().scaled(0.5).sample(grid)
+    images = [np.maximum(im, 1e-3 * im.max()) for im in render(truth, grid, cams)]
     zeros = {}
     for skip in (0.0, 0.2):
-        config = config_from_toml(f"[grid]\nx_mm = [-3.0, 3.0]\ny_mm = [-3.0, 3.0]\nz_mm = [-3.0, 3.0]\nvoxels_per_mm = 3.0\n"
-                                  f"[reconstruction]\nsmooth_sigma_voxels = 0.0\nskip_below = {skip}\n")  # fmt: skip
+        config = ProcessConfig.model_validate({
+            "grid": {"x_mm": [-3.0, 3.0], "y_mm": [-3.0, 3.0], "z_mm": [-3.0, 3.0], "voxels_per_mm": 3.0},
+            "reconstruction": {"smooth_sigma_voxels": 0.0, "skip_below": skip},
+        })  # fmt: skip
         volume, _ = reconstruct_piece("mean", images, [c.to_dict() for c in cams], config.to_toml(), None)
         zeros[skip] = (np.count_nonzero(volume == 0), volume_key("mean", ["a"], [], 1.0, config))
     assert zeros[0.2][0] > zeros[0.0][0] + 100 and zeros[0.2][1] != zeros[0.0][1]
