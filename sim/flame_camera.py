@@ -104,13 +104,17 @@ def tabulated(camera: RefractedCamera, box_mm=FLAME_BOX_MM, step_mm: float = 2.0
     return camera.tabulated(lower, upper, step_mm)
 
 
+IN_VIEW_MARGIN_PX = 100.0
+"""How far outside the image (px, straight projection) :class:`InViewCamera` still refracts a point."""
+
+
 class InViewCamera:
     """A refracting camera that refracts only points near the image: points whose straight projection
     lands more than ``margin_px`` outside the image keep it (they are not seen either way; the glass
     moves points by at most a few tens of pixels), which saves the exact solve for plate dots far out
     of view next to the glass."""
 
-    def __init__(self, camera, margin_px: float = 100.0) -> None:
+    def __init__(self, camera, margin_px: float = IN_VIEW_MARGIN_PX) -> None:
         self.camera = camera
         self.base = camera.exact.base if isinstance(camera, TabulatedCamera) else camera.base
         self.margin_px = float(margin_px)
@@ -361,6 +365,16 @@ class PlateFrames:
         )  # fmt: skip
         plate, placement = state.plate, state.placement
         dots = plate.dots(placement).world_mm
+        # tabulate the refraction only around the dots InViewCamera refracts (near the image) and their
+        # samples (within a dot's radius: far fewer pixels than the 50 px spare); e.g. 13 of 221 dots at
+        # 256 x 256 px
+        uv = exact.base.project(dots)
+        rows, cols = shape
+        reach = IN_VIEW_MARGIN_PX + 50.0
+        near = (
+            (uv[:, 0] > -reach) & (uv[:, 0] < cols + reach) & (uv[:, 1] > -reach) & (uv[:, 1] < rows + reach)
+        )
+        dots = dots[near] if near.any() else dots
         margin = plate.dot_diameter_mm + 1.0
         box = tuple((float(dots[:, k].min() - margin), float(dots[:, k].max() + margin)) for k in range(3))
         camera = InViewCamera(tabulated(exact, box, step_mm=2.0))

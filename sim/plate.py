@@ -73,6 +73,15 @@ def _jacobians(camera, centres_mm: np.ndarray, axes: np.ndarray, step_mm: float)
     return np.stack(cols, axis=2)
 
 
+def _wholly_outside(centres_px: np.ndarray, radius_px: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """True for dots whose every sample lands off the image (they add nothing): the centre farther than
+    twice the projected radius plus 2 px from the pixel centres (a sample reaches pixels within 1 px).
+    A centre that does not project (NaN) is not ruled out."""
+    reach = 2.0 * radius_px + 2.0
+    u, v = centres_px[:, 0], centres_px[:, 1]
+    return (u < -reach) | (u > cols - 1 + reach) | (v < -reach) | (v > rows - 1 + reach)
+
+
 def _disc_template(radius_samples: float) -> np.ndarray:
     """Unit-disc sample offsets (M, 2) on a regular grid with ``radius_samples`` samples per radius."""
     n = max(int(np.ceil(radius_samples)), 1)
@@ -123,6 +132,7 @@ def plate_coverage(
     px_per_mm = np.linalg.norm(jac, ord=2, axis=(1, 2))
     h_mm = 1.0 / (supersample * float(px_per_mm.max()))  # sample spacing: <= 1/supersample px everywhere
     area_px = h_mm**2 * np.abs(np.linalg.det(jac))  # image area one sample covers, per dot
+    seen = ~_wholly_outside(camera.project(dots.world_mm), 0.5 * dots.diameter_mm * px_per_mm, rows, cols)
 
     if callable(blur_sigma_px):
         sigmas = np.asarray(blur_sigma_px(dots.world_mm), dtype=np.float64)
@@ -136,7 +146,9 @@ def plate_coverage(
     for diameter in np.unique(dots.diameter_mm):
         template = _disc_template(0.5 * diameter / h_mm) * (0.5 * diameter)  # (M, 2) mm in the plate plane
         for b in np.unique(blur_bin[dots.diameter_mm == diameter]):
-            pick = np.flatnonzero((dots.diameter_mm == diameter) & (blur_bin == b))
+            pick = np.flatnonzero((dots.diameter_mm == diameter) & (blur_bin == b) & seen)
+            if pick.size == 0:
+                continue
             samples = dots.world_mm[pick, None, :] + template @ axes  # (n, M, 3)
             uv = camera.project(samples.reshape(-1, 3))
             weight = np.repeat(area_px[pick], template.shape[0])

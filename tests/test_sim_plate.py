@@ -58,6 +58,24 @@ def test_dot_intensity_centroid_is_the_projected_centre_and_area_is_right() -> N
         assert w.sum() == pytest.approx(np.pi * (0.35 * 12) ** 2, rel=0.01)
 
 
+def test_a_window_of_the_image_sees_what_the_whole_image_sees_there() -> None:
+    """Dots off a small image are not sampled; those straddling its edge still are, in full."""
+    plate = PLATES["design-dual-plane"]
+
+    def camera(shape: tuple[int, int], principal_point_px: tuple[float, float]) -> PinholeCamera:
+        return PinholeCamera.look_at((0.0, 0.0, 1000.0), (0.0, 0.0, 0.0), focal_length_mm=30.0,
+                                     pixel_pitch_mm=0.0025, image_shape=shape,
+                                     principal_point_px=principal_point_px)  # fmt: skip
+
+    whole = plate_coverage(camera((1000, 1000), (499.5, 499.5)), plate, supersample=2)
+    r0, c0 = 397, 433  # a 96 x 80 px window cutting through dots on every side
+    window = plate_coverage(camera((96, 80), (499.5 - c0, 499.5 - r0)), plate, supersample=2)
+    crop = whole[r0 : r0 + 96, c0 : c0 + 80]
+    edges = np.concatenate([window[0], window[-1], window[:, 0], window[:, -1]])
+    assert edges.max() > 0.5  # dots straddle the window's edges
+    np.testing.assert_allclose(window, crop, atol=1e-12)
+
+
 def test_blur_lighting_noise_and_occlusion() -> None:
     cam = phantom_camera(0.0)
     plate = isolated_dot_plate()
