@@ -27,6 +27,9 @@ class DemoPreset:
     """Per view: dark frames (lens capped) and background frames (flame out)."""
     flat_frames_per_level: int = 64
     """The campaign's flat run: frames at each of its six gate widths."""
+    cool_down_s: float = 30.0
+    """The simulated rig's cool-down between views, s of simulated time (the embedded rig keeps the
+    thesis's 10 minutes): simulated time costs real time, and a simulated rig does not get hot."""
 
     @property
     def arc_deg(self) -> float:
@@ -59,6 +62,7 @@ PRESETS: dict[str, DemoPreset] = {
         frame_source_voxels_per_mm=1.0,
         dark_frames=8,
         flat_frames_per_level=8,
+        cool_down_s=5.0,
     ),
     "full": DemoPreset(
         "full",

@@ -90,11 +90,6 @@ def check_disk(preset: DemoPreset, out: Path) -> None:
         )
 
 
-DEMO_COOL_DOWN_S = 30.0
-"""The demo's simulated rig cools down for 30 s between views (the embedded rig keeps the thesis's 10
-minutes): simulated time costs real time, and a simulated rig does not get hot."""
-
-
 def demo_rig(preset: DemoPreset) -> RigConfig:
     """The embedded simulated rig with the rendered flame as the camera's frame source, seen through a
     camera with every defect of an intensified camera (``sim.camera_defects``)."""
@@ -103,7 +98,7 @@ def demo_rig(preset: DemoPreset) -> RigConfig:
         update={"frame_source": "flame", "flame_voxels_per_mm": preset.frame_source_voxels_per_mm,
                 "camera_defects": True}
     )  # fmt: skip
-    safety = rig.safety.model_copy(update={"cool_down_s": DEMO_COOL_DOWN_S})
+    safety = rig.safety.model_copy(update={"cool_down_s": preset.cool_down_s})
     return rig.model_copy(update={"sim": sim, "safety": safety})
 
 
