@@ -7,7 +7,9 @@ is ``w_ij = A * ov_u * ov_v``, the product of the box's overlaps with the pixel 
 :func:`splat_column` (forward) and :func:`sums_column` (gathers) use the same overlaps (the closed
 form's 3 x 3 pixels, or :func:`axis_weights` for wider footprints), and :func:`weights` the same
 ones, so the operators are exact adjoints of each other. The per-voxel loops are functions of a
-column, compiled once and shared by the kernels (numba-level inlining multiplies compile time).
+column, compiled once and shared by the kernels (numba-level inlining multiplies compile time); a
+constant argument is passed as ``np.int64(k)``, since a literal one (``Literal[int](k)``) would compile
+its callee once more.
 
 Gather modes use either ``w_ij`` (BACK, SMART, ADDITIVE: sums that the update normalises itself) or the
 footprint fractions ``w_ij / a_j = F * ov_u * ov_v`` that sum to 1 (MART, MFG: a weighted geometric
@@ -238,7 +240,7 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
     skip_zero = mode == MART
     den_mode = _den_modes(valid, mode == ADDITIVE)[0]
     for ix in numba.prange(nx):
-        polys, cb, taps, sums = thread_buffers(1, nz)
+        polys, cb, taps, sums = thread_buffers(np.int64(1), nz)
         amps = cb[7]
         fracs = cb[8]
         x = x0 + ix * h
@@ -249,7 +251,7 @@ def gather_view(vol, coeffs, geom, shapes, img, valid, mode, mu, out):
                 continue
             column_polys(coeffs, x, y0 + iy * h, polys)
             target = out[ix, iy]
-            closed = project_column(polys, 0, z0, h, lo, hi, rows, cols, cb)
+            closed = project_column(polys, np.int64(0), z0, h, lo, hi, rows, cols, cb)
             sums_column(im, va, cb, lo, hi, rows, cols, den_mode, closed, taps, sums)
             for iz in range(lo, hi):
                 e = column[iz]
@@ -286,7 +288,7 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
     no_valid = np.zeros((1, 1), dtype=np.uint8)  # not read: no normalising sums
     for ix in numba.prange(nx):
         img = out[numba.get_thread_id()]
-        polys, cb, taps, sums = thread_buffers(1, nz)
+        polys, cb, taps, sums = thread_buffers(np.int64(1), nz)
         fracs = cb[8]
         x = x0 + ix * h
         for iy in range(ny):
@@ -295,14 +297,16 @@ def mart_step(vol, coeffs, geom, shapes, correction, mu, view_in, view_out, out)
             if lo == hi:
                 continue
             column_polys(coeffs[view_in : view_in + 1], x, y0 + iy * h, polys)
-            closed = project_column(polys, 0, z0, h, lo, hi, rows_in, cols_in, cb)
-            sums_column(correction, no_valid, cb, lo, hi, rows_in, cols_in, NO_DEN, closed, taps, sums)
+            closed = project_column(polys, np.int64(0), z0, h, lo, hi, rows_in, cols_in, cb)
+            sums_column(
+                correction, no_valid, cb, lo, hi, rows_in, cols_in, np.int64(NO_DEN), closed, taps, sums
+            )
             num = sums[0]
             update_column(column, fracs, num, mu, lo, hi)
             if not project:
                 continue
             column_polys(coeffs[vo : vo + 1], x, y0 + iy * h, polys)  # the two views only
-            closed = project_column(polys, 0, z0, h, lo, hi, rows_out, cols_out, cb)
+            closed = project_column(polys, np.int64(0), z0, h, lo, hi, rows_out, cols_out, cb)
             splat_column(img, column, cb, lo, hi, rows_out, cols_out, closed, taps)
 
 
@@ -404,7 +408,7 @@ def weights(shape, coeffs, geom, shapes, fractions, count_only, indptr, pixel, w
     rows = shapes[0, 0]
     cols = shapes[0, 1]
     for ix in numba.prange(nx):
-        polys, cb, taps, _ = thread_buffers(1, nz)
+        polys, cb, taps, _ = thread_buffers(np.int64(1), nz)
         ws = cb[2]
         amps = cb[7]
         fracs = cb[8]
@@ -413,7 +417,7 @@ def weights(shape, coeffs, geom, shapes, fractions, count_only, indptr, pixel, w
         x = x0 + ix * h
         for iy in range(ny):
             column_polys(coeffs, x, y0 + iy * h, polys)
-            closed = project_column(polys, 0, z0, h, 0, nz, rows, cols, cb)
+            closed = project_column(polys, np.int64(0), z0, h, np.int64(0), nz, rows, cols, cb)
             for iz in range(nz):
                 j = (ix * ny + iy) * nz + iz
                 n = 0
