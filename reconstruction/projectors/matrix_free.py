@@ -29,14 +29,17 @@ the same weights in the same order: exact adjoints.
 from __future__ import annotations
 
 import logging
+import threading
+from collections import OrderedDict
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 import scipy.sparse
 
-from reconstruction.cameras.base import Camera
+from reconstruction.cameras.base import Camera, RationalMap
 from reconstruction.errors import ReconstructionError
 from reconstruction.grid import Grid
 from reconstruction.projectors import kernels as K
@@ -73,10 +76,11 @@ class Projector:
         self.image_stack_shape = (len(cameras), int(self.shapes[:, 0].max()), int(self.shapes[:, 1].max()))
         h = grid.spacing_mm
         self._geom = np.array([*(o + 0.5 * h for o in grid.origin_mm), h], dtype=np.float64)
-        for k, cam in enumerate(cameras):
-            _check_sees_volume(k, cam, grid)
-            _check_footprint_size(k, cam, grid)
-        self.half_widths_px = np.array([footprint(cam, grid, [_centre(grid)])[0, :2] for cam in cameras])
+        facts = [_camera_facts(cam, grid) for cam in cameras]
+        for k, (cam, f) in enumerate(zip(cameras, facts, strict=True)):
+            _check_sees_volume(k, cam, grid, f)
+            _check_footprint_size(k, grid, f)
+        self.half_widths_px = np.array([f.half_widths_px for f in facts])
         """Half widths (u, v) of each view's footprint at the grid centre, px (information only)."""
         self.valid = self._valid_pixels(mask)
 
@@ -245,7 +249,11 @@ def footprint(camera: Camera, grid: Grid, points_mm: Sequence[Sequence[float]]) 
     """``(hu, hv, A, a)`` (N, 4) of a voxel of ``grid`` centred at each point: half widths (px),
     amplitude and projected area (px^2) of its footprint, from the Jacobian by central differences.
     """
-    rational = camera.as_rational()
+    return _footprint_of(camera.as_rational(), grid, points_mm)
+
+
+def _footprint_of(rational: RationalMap, grid: Grid, points_mm: Sequence[Sequence[float]]) -> np.ndarray:
+    """:func:`footprint` of a camera's rational map."""
     h = grid.spacing_mm
     pts = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
     steps = 1e-3 * h * np.eye(3)
@@ -257,61 +265,118 @@ def footprint(camera: Camera, grid: Grid, points_mm: Sequence[Sequence[float]]) 
     return np.stack([0.5 * wu, 0.5 * wv, area / (wu * wv), area], axis=1)
 
 
-def _check_footprint_size(index: int, camera: Camera, grid: Grid) -> None:
-    """Refuse a camera in which the voxel at the grid's centre projects wider than the kernels' tap
-    buffers, and warn if one at a corner does (its footprint is cut at that width); points behind the
-    camera are left to :func:`_check_sees_volume`."""
+@dataclass(frozen=True)
+class _CameraFacts:
+    """What :class:`Projector` checks of one camera on one grid (see :func:`_camera_facts`)."""
+
+    sees_volume: bool  # some lattice point of the grid projects into the image, in front of the camera
+    behind: int  # lattice points with the denominator <= 0
+    lattice: int
+    centre_width_px: float  # the footprint's width at the grid's centre
+    centre_too_wide: bool
+    corners_too_wide: int
+    half_widths_px: np.ndarray  # (u, v) at the grid's centre
+
+
+FACTS_CACHE_SIZE = 256
+_facts_cache: OrderedDict[tuple, _CameraFacts] = OrderedDict()
+_facts_lock = threading.Lock()
+
+
+def _camera_facts(camera: Camera, grid: Grid) -> _CameraFacts:
+    """The checks of one camera on ``grid``, kept (least recently used, by the camera's rational
+    coefficients, image shape and the grid) for the next projector of the same camera: self-calibration
+    and leave-one-out reconstructions build many projectors of the same cameras."""
+    rational = camera.as_rational()
+    shape = tuple(int(n) for n in camera.image_shape)
+    key = (rational.cu.tobytes(), rational.cv.tobytes(), rational.cw.tobytes(), shape, grid)
+    with _facts_lock:
+        found = _facts_cache.get(key)
+        if found is not None:
+            _facts_cache.move_to_end(key)
+            return found
+    sees, behind, lattice = _sees_volume(rational, shape, grid)
+    width, too_wide = _footprint_widths(rational, grid)
+    facts = _CameraFacts(
+        sees_volume=sees,
+        behind=behind,
+        lattice=lattice,
+        centre_width_px=float(width[0]),
+        centre_too_wide=bool(too_wide[0]),
+        corners_too_wide=int(too_wide.sum()),
+        half_widths_px=_footprint_of(rational, grid, [_centre(grid)])[0, :2],
+    )
+    with _facts_lock:
+        _facts_cache[key] = facts
+        if len(_facts_cache) > FACTS_CACHE_SIZE:
+            _facts_cache.popitem(last=False)
+    return facts
+
+
+def _footprint_widths(rational: RationalMap, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """Footprint widths (px) at the grid's centre and corners, and which exceed the kernels' buffers
+    (points behind the camera excluded)."""
     points = np.vstack([_centre(grid), grid.corners_mm()])
     with np.errstate(divide="ignore", invalid="ignore"):
-        width = 2 * footprint(camera, grid, points)[:, :2].max(axis=1)
-    r = camera.as_rational()
+        width = 2 * _footprint_of(rational, grid, points)[:, :2].max(axis=1)
     powers = [np.stack([points[:, k] ** e for e in range(4)], axis=1) for k in range(3)]
-    too_wide = (np.einsum("na,nb,nc,abc->n", *powers, r.cw) > 0) & ~(width <= K.MAX_TAPS - 2)
-    if too_wide[0]:
-        raise ReconstructionError(
-            f"camera {index}: a voxel projects {width[0]:.1f} px wide; at most {K.MAX_TAPS - 2} px are "
-            "supported: use more voxels per mm"
-        )
-    if too_wide.any():
-        log.warning(
-            "camera %d: voxels at %d corners of the grid project wider than %d px; their "
-            "footprints are cut at that width",
-            index,
-            int(too_wide.sum()),
-            K.MAX_TAPS - 2,
-        )
+    too_wide = (np.einsum("na,nb,nc,abc->n", *powers, rational.cw) > 0) & ~(width <= K.MAX_TAPS - 2)
+    return width, too_wide
 
 
-def _check_sees_volume(index: int, camera: Camera, grid: Grid, n: int = 9) -> None:
-    """Refuse a camera whose image holds no part of the grid (checked on an n^3 lattice)."""
+def _sees_volume(rational: RationalMap, image_shape: tuple[int, ...], grid: Grid, n: int = 9):
+    """(some point of an n^3 lattice of the grid projects into the image, points behind the camera, n^3)."""
     axes = [
         np.linspace(grid.origin_mm[k], grid.origin_mm[k] + grid.shape[k] * grid.spacing_mm, n)
         for k in range(3)
     ]
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    r = camera.as_rational()
     powers = [np.stack([pts[:, k] ** e for e in range(4)], axis=1) for k in range(3)]
-    w = np.einsum("na,nb,nc,abc->n", *powers, r.cw)
+    w = np.einsum("na,nb,nc,abc->n", *powers, rational.cw)
     with np.errstate(divide="ignore", invalid="ignore"):
-        uv = r.evaluate(pts)
-    rows, cols = camera.image_shape
+        uv = rational.evaluate(pts)
+    rows, cols = image_shape
     u, v = uv[:, 0], uv[:, 1]
     inside = (w > 0) & (u > -0.5) & (u < cols - 0.5) & (v > -0.5) & (v < rows - 0.5)
-    if not inside.any():
+    return bool(inside.any()), int(np.count_nonzero(w <= 0)), int(w.size)
+
+
+def _check_footprint_size(index: int, grid: Grid, facts: _CameraFacts) -> None:
+    """Refuse a camera in which the voxel at the grid's centre projects wider than the kernels' tap
+    buffers, and warn if one at a corner does (its footprint is cut at that width); points behind the
+    camera are left to :func:`_check_sees_volume`."""
+    if facts.centre_too_wide:
+        raise ReconstructionError(
+            f"camera {index}: a voxel projects {facts.centre_width_px:.1f} px wide; at most {K.MAX_TAPS - 2} px are "
+            "supported: use more voxels per mm"
+        )
+    if facts.corners_too_wide:
+        log.warning(
+            "camera %d: voxels at %d corners of the grid project wider than %d px; their "
+            "footprints are cut at that width",
+            index,
+            facts.corners_too_wide,
+            K.MAX_TAPS - 2,
+        )
+
+
+def _check_sees_volume(index: int, camera: Camera, grid: Grid, facts: _CameraFacts) -> None:
+    """Refuse a camera whose image holds no part of the grid (checked on an n^3 lattice)."""
+    if not facts.sees_volume:
+        rows, cols = camera.image_shape
         raise ReconstructionError(
             f"camera {index} sees none of the volume x={grid.x_mm}, y={grid.y_mm}, z={grid.z_mm} mm: "
             f"no part of the grid projects into its {cols}x{rows} px image"
         )
-    behind = int(np.count_nonzero(w <= 0))
-    if behind:
+    if facts.behind:
         log.warning(
             "camera %d (%s): its denominator is <= 0 at %d of %d lattice points of the volume x=%s, y=%s, "
             "z=%s mm; those voxels count as behind the camera and are not seen (a rational camera's pole "
             "inside the grid, or the camera inside the volume): shrink the grid or recalibrate",
             index,
             type(camera).__name__,
-            behind,
-            w.size,
+            facts.behind,
+            facts.lattice,
             grid.x_mm,
             grid.y_mm,
             grid.z_mm,
