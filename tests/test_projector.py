@@ -160,19 +160,22 @@ def test_camera_that_sees_none_of_the_volume_is_refused():
         (0, 0, 1000), (300, 0, 0), focal_length_mm=30, pixel_pitch_mm=0.0025, image_shape=(400, 400)
     )
     for cam in (away, aside):
-        with pytest.raises(ReconstructionError, match="camera 1 sees none of the volume"):
-            Projector([arc_cameras(1)[0], cam], GRID64)
+        for _ in range(2):  # the second time from the checks kept for the camera
+            with pytest.raises(ReconstructionError, match="camera 1 sees none of the volume"):
+                Projector([arc_cameras(1)[0], cam], GRID64)
 
 
 def test_part_of_the_volume_behind_a_camera_is_warned_about(caplog):
     inside = PinholeCamera.look_at(
         (0, 0, 2), (0, 0, 1000), focal_length_mm=5, pixel_pitch_mm=0.01, image_shape=(400, 400)
     )  # in the grid, looking away from most of it
-    with caplog.at_level("WARNING", logger="reconstruction.projectors.matrix_free"):
-        Projector([arc_cameras(1)[0], inside], GRID64)
-    warned = [r.getMessage() for r in caplog.records]
-    assert warned[0].startswith("camera 1 (PinholeCamera): its denominator is <= 0")
-    assert all(w.startswith("camera 1") for w in warned)  # and voxels 2 mm from it project > 62 px
+    for _ in range(2):  # warned again by a second projector, whose checks are the kept ones
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="reconstruction.projectors.matrix_free"):
+            Projector([arc_cameras(1)[0], inside], GRID64)
+        warned = [r.getMessage() for r in caplog.records]
+        assert warned[0].startswith("camera 1 (PinholeCamera): its denominator is <= 0")
+        assert all(w.startswith("camera 1") for w in warned)  # and voxels 2 mm from it project > 62 px
     caplog.clear()
     with caplog.at_level("WARNING", logger="reconstruction.projectors.matrix_free"):
         Projector(arc_cameras(3), GRID64)
