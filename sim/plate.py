@@ -8,7 +8,8 @@ covers; a pixel's value is therefore the fraction of its area covered by the pro
 keeps dot centroids exact and adds a one-pixel triangle footprint, a minimal sensor blur). Optional
 effects: defocus blur (one Gaussian sigma, or one per dot, e.g. growing with the dot's distance from the
 focal plane), a multiplicative illumination field (uneven lighting), Gaussian noise, and occluded image
-regions. Dots that project outside the image are lost, as on a real wide view.
+regions. Dots that project outside the image are lost, as on a real wide view (a dot wholly off the
+image is not sampled at all).
 
 This module deliberately knows nothing of the dot detector in ``reconstruction.calibration``.
 """
