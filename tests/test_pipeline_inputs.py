@@ -121,6 +121,7 @@ def test_scheduler_off_loopback_needs_tls():
         pass
 
 
+@pytest.mark.integration  # it reconstructs: the projector kernels' cold compile is out of the quick loop
 def test_the_skip_below_setting_reaches_the_reconstruction_and_its_cache_key():
     """``[reconstruction] skip_below``: faint first-guess voxels stay zero in the piece's volume."""
     from recon_setup import arc_cameras

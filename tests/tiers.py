@@ -34,6 +34,7 @@ INTEGRATION_MODULES = frozenset(
         "test_polynomial_reconstruction",
         "test_projector",  # the projector kernels' numba compile (a minute cold) and 64^3 adjoint checks
         "test_projector_accuracy",
+        "test_projector_closed_form",
         "test_preprocess_reconstruction",
         "test_self_calibration",
         "test_sequencer_flat",
