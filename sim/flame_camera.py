@@ -108,6 +108,13 @@ IN_VIEW_MARGIN_PX = 100.0
 """How far outside the image (px, straight projection) :class:`InViewCamera` still refracts a point."""
 
 
+def _near_image(uv: np.ndarray, shape: tuple[int, int], margin_px: float) -> np.ndarray:
+    """True for image points ``uv`` (N, 2) at most ``margin_px`` outside an image of ``shape`` (rows, cols)."""
+    rows, cols = shape
+    u, v = uv[:, 0], uv[:, 1]
+    return (u > -margin_px) & (u < cols + margin_px) & (v > -margin_px) & (v < rows + margin_px)
+
+
 class InViewCamera:
     """A refracting camera that refracts only points near the image: points whose straight projection
     lands more than ``margin_px`` outside the image keep it (they are not seen either way; the glass
@@ -125,10 +132,7 @@ class InViewCamera:
 
     def _near(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         uv = self.base.project(points)
-        rows, cols = self.image_shape
-        m = self.margin_px
-        near = (uv[:, 0] > -m) & (uv[:, 0] < cols + m) & (uv[:, 1] > -m) & (uv[:, 1] < rows + m)
-        return uv, near
+        return uv, _near_image(uv, self.image_shape, self.margin_px)
 
     def project(self, points_mm: np.ndarray) -> np.ndarray:
         p = np.asarray(points_mm, dtype=np.float64)
@@ -368,12 +372,7 @@ class PlateFrames:
         # tabulate the refraction only around the dots InViewCamera refracts (near the image) and their
         # samples (within a dot's radius: far fewer pixels than the 50 px spare); e.g. 13 of 221 dots at
         # 256 x 256 px
-        uv = exact.base.project(dots)
-        rows, cols = shape
-        reach = IN_VIEW_MARGIN_PX + 50.0
-        near = (
-            (uv[:, 0] > -reach) & (uv[:, 0] < cols + reach) & (uv[:, 1] > -reach) & (uv[:, 1] < rows + reach)
-        )
+        near = _near_image(exact.base.project(dots), shape, IN_VIEW_MARGIN_PX + 50.0)
         dots = dots[near] if near.any() else dots
         margin = plate.dot_diameter_mm + 1.0
         box = tuple((float(dots[:, k].min() - margin), float(dots[:, k].max() + margin)) for k in range(3))
